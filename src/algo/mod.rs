@@ -1,0 +1,5 @@
+//! The seed papers' algorithms: pure, deterministic, no allocation per step.
+
+pub mod mems_filter;
+pub mod roll_autopilot;
+pub mod sideslip;

@@ -1,0 +1,155 @@
+//! An isolated iceoryx2 domain per deployment run: its own file prefix, cleaned when the run ends
+//! and, if the run was killed, on the next start.
+
+use iceoryx2::config::Config;
+use iceoryx2::prelude::{FileName, SemanticString};
+use std::path::{Path, PathBuf};
+
+/// The iceoryx2 settings skybus ships (`config/iceoryx2.toml`), embedded so a binary works from
+/// any directory and never depends on a user's global iceoryx2 config.
+pub const ICEORYX2_TOML: &str = include_str!("../../config/iceoryx2.toml");
+
+/// Every skybus domain prefix starts with this, followed by the launcher's pid.
+const PREFIX_HEAD: &str = "skybus";
+
+#[derive(Debug, thiserror::Error)]
+pub enum DomainError {
+    #[error("config/iceoryx2.toml is invalid: {0}")]
+    Config(String),
+    #[error("domain prefix `{0}` is not a valid iceoryx2 file name")]
+    Prefix(String),
+}
+
+/// One isolated iceoryx2 domain.
+#[derive(Clone)]
+pub struct Domain {
+    prefix: String,
+    config: Config,
+}
+
+impl Domain {
+    /// A fresh domain owned by the current process (its pid is part of the prefix, so a later
+    /// start can tell whether the owner is still alive).
+    pub fn new_for_this_process() -> Result<Self, DomainError> {
+        use std::sync::atomic::{AtomicU32, Ordering};
+        static COUNTER: AtomicU32 = AtomicU32::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let nonce = (crate::exec::clock::monotonic_ns() / 1000) % 0xFFFF_FF;
+        Self::with_prefix(&format!("{PREFIX_HEAD}{}x{nonce:x}{n}_", std::process::id()))
+    }
+
+    /// Joins the domain with the given prefix (a service process joining its launcher's run).
+    pub fn with_prefix(prefix: &str) -> Result<Self, DomainError> {
+        let mut config: Config =
+            toml::from_str(ICEORYX2_TOML).map_err(|e| DomainError::Config(e.to_string()))?;
+        config.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|_| DomainError::Prefix(prefix.to_string()))?;
+        Ok(Self { prefix: prefix.to_string(), config })
+    }
+
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The directories where iceoryx2 puts this domain's files.
+    fn resource_dirs(&self) -> Vec<PathBuf> {
+        let root = PathBuf::from(self.config.global.root_path().to_string());
+        vec![PathBuf::from("/dev/shm"), root]
+    }
+
+    /// Every file or directory of this domain that still exists.
+    pub fn leftovers(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        for dir in self.resource_dirs() {
+            collect_with_prefix(&dir, &self.prefix, &mut found);
+        }
+        found
+    }
+
+    /// Removes every resource of this domain. Only call when no process of the domain runs.
+    pub fn remove_all(&self) -> usize {
+        remove_paths(self.leftovers())
+    }
+
+    /// Removes the resources of every skybus domain whose owning launcher is dead (a run that was
+    /// killed before it could clean up). Returns how many files were removed.
+    pub fn remove_leftovers(&self) -> usize {
+        let mut dead = Vec::new();
+        for dir in self.resource_dirs() {
+            let mut all = Vec::new();
+            collect_with_prefix(&dir, PREFIX_HEAD, &mut all);
+            for p in all {
+                let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+                if let Some(pid) = owner_pid(name) {
+                    if pid != std::process::id() && !process_alive(pid) {
+                        dead.push(p);
+                    }
+                }
+            }
+        }
+        remove_paths(dead)
+    }
+}
+
+fn owner_pid(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix(PREFIX_HEAD)?;
+    let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+    if rest[digits.len()..].starts_with('x') {
+        digits.parse().ok()
+    } else {
+        None
+    }
+}
+
+fn process_alive(pid: u32) -> bool {
+    // kill(pid, 0) fails with ESRCH when no such process exists.
+    let r = unsafe { libc::kill(pid as libc::pid_t, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+}
+
+fn collect_with_prefix(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let path = e.path();
+        let name = e.file_name();
+        let name = name.to_string_lossy();
+        if name.starts_with(prefix) {
+            out.push(path);
+        } else if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+            collect_with_prefix(&path, prefix, out);
+        }
+    }
+}
+
+fn remove_paths(paths: Vec<PathBuf>) -> usize {
+    let mut n = 0;
+    for p in paths {
+        let ok = if p.is_dir() { std::fs::remove_dir_all(&p).is_ok() } else { std::fs::remove_file(&p).is_ok() };
+        n += ok as usize;
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn owner_pid_parses_only_skybus_prefixes() {
+        assert_eq!(owner_pid("skybus123xabc0_foo.service"), Some(123));
+        assert_eq!(owner_pid("skybusxyz"), None);
+        assert_eq!(owner_pid("iox2_foo"), None);
+    }
+
+    #[test]
+    fn each_domain_has_its_own_prefix() {
+        let a = Domain::new_for_this_process().unwrap();
+        let b = Domain::new_for_this_process().unwrap();
+        assert_ne!(a.prefix(), b.prefix());
+        assert!(a.prefix().starts_with(&format!("skybus{}x", std::process::id())));
+    }
+}

@@ -1,0 +1,370 @@
+//! Typed topics over iceoryx2 shared memory.
+//!
+//! * **Single writer**: every topic's service is created with `max_publishers = 1`; a second
+//!   [`Writer`] is refused with [`BusError::SecondWriter`].
+//! * **Latest value, LET reads**: a [`Reader`] drains its iceoryx2 queue into a small fixed ring and
+//!   answers "the newest valid sample whose `logical_ns` ≤ t" ([`Reader::read_at`]), so a consumer
+//!   sees exactly what the logical timeline allows, however early the producer ran.
+//! * **Safe overflow + history**: the queue overwrites its oldest entry instead of blocking the
+//!   writer; a late subscriber gets the last value from the service's history.
+//! * **Validation**: every received payload goes through [`Message::validate`]; rejected samples
+//!   are counted per reader and never reach an algorithm. Writers validate too, so a fault inside a
+//!   producer is refused before it is flown.
+//! * **Stale detection**: [`Input::stale`] says the newest usable sample is older than the topic's
+//!   expected period allows.
+//! * **Isolation**: every deployment run lives in its own iceoryx2 [`Domain`] (file prefix), so
+//!   parallel runs and tests never collide, and [`Domain::remove_leftovers`] clears a killed run.
+//!
+//! All QoS values live in [`qos`] and are used by every opener, because iceoryx2 fixes a
+//! service's QoS at creation and treats openers' values as minimums.
+//!
+//! Time-triggered tasks poll at their release; they never wait on iceoryx2 events (≈ 14 µs per
+//! hop on the reference VM against ≈ 1.3 µs for a polled receive).
+
+mod domain;
+mod stats;
+
+pub use domain::{Domain, DomainError};
+pub use stats::{ReaderStats, WriterStats};
+
+use crate::exec::clock::monotonic_ns;
+use crate::metrics::LatencyHistogram;
+use crate::msg::{flags, Message, Reject};
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+
+/// The QoS every topic is created and opened with.
+pub mod qos {
+    /// The largest queue a subscriber may ask for (the recorder uses it).
+    pub const MAX_BUFFER: usize = 256;
+    /// Queue depth of a task's reader: enough for 10 samples of a 10× faster producer plus slack.
+    pub const TASK_BUFFER: usize = 32;
+    /// Samples kept for late subscribers.
+    pub const HISTORY: usize = 1;
+    pub const MAX_SUBSCRIBERS: usize = 8;
+    pub const MAX_NODES: usize = 16;
+    /// Readers' local ring of accepted samples (must hold every sample between two releases of a
+    /// 10× slower consumer plus the not-yet-valid ones).
+    pub const RING: usize = 32;
+}
+
+/// Errors of the bus.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    #[error("topic `{topic}`: invalid name: {reason}")]
+    BadName { topic: String, reason: String },
+    #[error("cannot create iceoryx2 node `{node}`: {reason}")]
+    Node { node: String, reason: String },
+    #[error("topic `{topic}`: cannot open or create the service: {reason}")]
+    Service { topic: String, reason: String },
+    #[error("topic `{topic}` already has a writer; skybus topics are single-writer")]
+    SecondWriter { topic: String },
+    #[error("topic `{topic}`: cannot create the {port}: {reason}")]
+    Port { topic: String, port: &'static str, reason: String },
+    #[error("topic `{topic}`: send failed: {reason}")]
+    Send { topic: String, reason: String },
+    #[error("topic `{topic}`: refused to send an invalid sample: {reject}")]
+    Refused { topic: String, reject: Reject },
+}
+
+/// One process's (or one task thread's) attachment to a domain.
+///
+/// iceoryx2's `ipc` ports are single-threaded, so every task thread opens its own `Bus`.
+pub struct Bus {
+    node: Node<ipc::Service>,
+}
+
+impl Bus {
+    /// Opens a node in `domain`. Dead nodes' resources are cleaned up on creation (iceoryx2
+    /// default), which is what lets a restarted single writer take its topic back.
+    pub fn open(domain: &Domain, node_name: &str) -> Result<Self, BusError> {
+        let name = NodeName::new(node_name).map_err(|e| BusError::Node {
+            node: node_name.into(),
+            reason: format!("{e:?}"),
+        })?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(domain.config())
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| BusError::Node { node: node_name.into(), reason: format!("{e:?}") })?;
+        // A restarted writer must not find its dead predecessor's port still registered.
+        let _ = node.try_cleanup_dead_nodes();
+        Ok(Self { node })
+    }
+
+    fn service<T: Message>(
+        &self,
+        topic: &str,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, BusError> {
+        let name = ServiceName::new(&format!("skybus/{topic}")).map_err(|e| BusError::BadName {
+            topic: topic.into(),
+            reason: format!("{e:?}"),
+        })?;
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(1)
+            .max_subscribers(qos::MAX_SUBSCRIBERS)
+            .max_nodes(qos::MAX_NODES)
+            .history_size(qos::HISTORY)
+            .subscriber_max_buffer_size(qos::MAX_BUFFER)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| BusError::Service { topic: topic.into(), reason: format!("{e:?}") })
+    }
+
+    /// The single writer of `topic`.
+    pub fn writer<T: Message>(&self, topic: &str) -> Result<Writer<T>, BusError> {
+        let service = self.service::<T>(topic)?;
+        let publisher = service.publisher_builder().create().map_err(|e| match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                BusError::SecondWriter { topic: topic.into() }
+            }
+            other => BusError::Port { topic: topic.into(), port: "writer", reason: format!("{other:?}") },
+        })?;
+        Ok(Writer {
+            topic: topic.to_string(),
+            publisher,
+            _service: service,
+            seq: 0,
+            stats: WriterStats::default(),
+        })
+    }
+
+    /// A reader of `topic` whose producer publishes every `period_ns`; the input counts as stale
+    /// when its newest usable sample is older than `stale_after_ns`.
+    pub fn reader<T: Message>(
+        &self,
+        topic: &str,
+        stale_after_ns: u64,
+        buffer: usize,
+    ) -> Result<Reader<T>, BusError> {
+        let service = self.service::<T>(topic)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer.min(qos::MAX_BUFFER))
+            .history_request(qos::HISTORY)
+            .create()
+            .map_err(|e| BusError::Port { topic: topic.into(), port: "reader", reason: format!("{e:?}") })?;
+        Ok(Reader {
+            topic: topic.to_string(),
+            subscriber,
+            _service: service,
+            ring: [T::default(); qos::RING],
+            ring_len: 0,
+            ring_head: 0,
+            last_logical: None,
+            last_seq: None,
+            consumed_seq: None,
+            stale_after_ns,
+            was_stale: false,
+            stats: ReaderStats::default(),
+            e2e: LatencyHistogram::new(),
+        })
+    }
+}
+
+/// The single writer of a topic.
+pub struct Writer<T: Message> {
+    topic: String,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    seq: u64,
+    stats: WriterStats,
+}
+
+impl<T: Message> Writer<T> {
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// Connects to every subscriber that exists now and delivers history to them. Called once
+    /// before the first release so that no connection work happens on the hot path.
+    pub fn connect(&self) {
+        let _ = self.publisher.update_connections();
+    }
+
+    /// Stamps the header (seq, publish time, VALID unless other flags were set), validates and
+    /// sends `msg` zero-copy. The caller sets `logical_ns` and `origin_ns`.
+    pub fn publish(&mut self, mut msg: T) -> Result<(), BusError> {
+        let h = msg.header_mut();
+        h.seq = self.seq;
+        h.publish_ns = monotonic_ns();
+        h.flags |= flags::VALID;
+        if let Err(reject) = msg.validate() {
+            self.stats.refused += 1;
+            return Err(BusError::Refused { topic: self.topic.clone(), reject });
+        }
+        self.send_unchecked(msg)
+    }
+
+    /// Sends without validation: only for fault-injection tests that must put a bad sample on
+    /// the wire to prove readers reject it.
+    #[doc(hidden)]
+    pub fn publish_unvalidated(&mut self, mut msg: T) -> Result<(), BusError> {
+        let h = msg.header_mut();
+        h.seq = self.seq;
+        h.publish_ns = monotonic_ns();
+        self.send_unchecked(msg)
+    }
+
+    fn send_unchecked(&mut self, msg: T) -> Result<(), BusError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| BusError::Send { topic: self.topic.clone(), reason: format!("{e:?}") })?;
+        let sample = sample.write_payload(msg);
+        sample
+            .send()
+            .map_err(|e| BusError::Send { topic: self.topic.clone(), reason: format!("{e:?}") })?;
+        self.seq += 1;
+        self.stats.published += 1;
+        Ok(())
+    }
+
+    pub fn stats(&self) -> WriterStats {
+        self.stats
+    }
+}
+
+/// What a task sees of one input at its release.
+#[derive(Debug, Clone, Copy)]
+pub struct Input<T> {
+    /// The newest valid sample with `logical_ns ≤ t`, if any ever arrived.
+    pub value: Option<T>,
+    /// `t − value.logical_ns` (u64::MAX when there is no value).
+    pub age_ns: u64,
+    /// No value, or the value is older than the reader's `stale_after_ns`, or its producer was
+    /// itself holding (flag HOLD).
+    pub stale: bool,
+    /// This sample was not returned by an earlier `read_at` (first consumption).
+    pub fresh: bool,
+}
+
+/// A validating, latest-value reader of one topic.
+pub struct Reader<T: Message> {
+    topic: String,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    ring: [T; qos::RING],
+    ring_len: usize,
+    ring_head: usize,
+    last_logical: Option<u64>,
+    last_seq: Option<u64>,
+    consumed_seq: Option<(u64, u64)>,
+    stale_after_ns: u64,
+    was_stale: bool,
+    stats: ReaderStats,
+    e2e: LatencyHistogram,
+}
+
+impl<T: Message> Reader<T> {
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    /// Drains the iceoryx2 queue: validates each sample, counts rejects and gaps, and keeps the
+    /// accepted ones in the ring. No allocation (iceoryx2 may allocate once after a peer restart,
+    /// when it maps the new peer's segment).
+    pub fn poll(&mut self) {
+        self.poll_with(|_| {});
+    }
+
+    /// Like [`Reader::poll`], and calls `f` on every accepted sample in arrival order (the
+    /// recorder uses this so it never loses a sample to the ring's size).
+    pub fn poll_with(&mut self, mut f: impl FnMut(&T)) {
+        loop {
+            let sample = match self.subscriber.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(_) => {
+                    self.stats.receive_errors += 1;
+                    break;
+                }
+            };
+            let msg: T = *sample.payload();
+            drop(sample);
+            if self.accept(msg) {
+                f(&msg);
+            }
+        }
+    }
+
+    fn accept(&mut self, msg: T) -> bool {
+        self.stats.received += 1;
+        let h = *msg.header();
+        // Sequence gaps are drops (queue overflow); a reset means the writer restarted.
+        match self.last_seq {
+            Some(prev) if h.seq > prev + 1 => self.stats.dropped += h.seq - prev - 1,
+            Some(prev) if h.seq <= prev => self.stats.writer_restarts += 1,
+            _ => {}
+        }
+        self.last_seq = Some(h.seq);
+        let verdict = msg.validate().and_then(|()| match self.last_logical {
+            Some(prev) if h.logical_ns <= prev => {
+                Err(Reject::LogicalTimeBackwards { previous_ns: prev, logical_ns: h.logical_ns })
+            }
+            _ => Ok(()),
+        });
+        if let Err(reject) = verdict {
+            self.stats.rejected += 1;
+            self.stats.last_reject = Some(reject);
+            return false;
+        }
+        self.last_logical = Some(h.logical_ns);
+        self.ring[self.ring_head] = msg;
+        self.ring_head = (self.ring_head + 1) % qos::RING;
+        self.ring_len = (self.ring_len + 1).min(qos::RING);
+        true
+    }
+
+    /// The newest accepted sample valid at logical time `t` (ns since epoch), after polling.
+    pub fn read_at(&mut self, t: u64) -> Input<T> {
+        self.poll();
+        let mut best: Option<T> = None;
+        for i in 0..self.ring_len {
+            let idx = (self.ring_head + qos::RING - 1 - i) % qos::RING;
+            let m = self.ring[idx];
+            if m.header().logical_ns <= t {
+                best = Some(m);
+                break;
+            }
+        }
+        let (age_ns, stale, fresh) = match best {
+            None => (u64::MAX, true, false),
+            Some(m) => {
+                let h = m.header();
+                let age = t - h.logical_ns;
+                let key = (h.seq, h.logical_ns);
+                let fresh = self.consumed_seq != Some(key);
+                if fresh {
+                    self.consumed_seq = Some(key);
+                    let now = monotonic_ns();
+                    self.e2e.record(now.saturating_sub(h.origin_ns));
+                }
+                (age, age > self.stale_after_ns || h.flags & flags::HOLD != 0, fresh)
+            }
+        };
+        if stale {
+            self.stats.stale_reads += 1;
+            if !self.was_stale {
+                self.stats.stale_episodes += 1;
+                if age_ns != u64::MAX {
+                    self.stats.max_stale_detect_ns = self.stats.max_stale_detect_ns.max(age_ns);
+                }
+            }
+        }
+        self.was_stale = stale;
+        Input { value: best, age_ns, stale, fresh }
+    }
+
+    pub fn stats(&self) -> ReaderStats {
+        self.stats
+    }
+
+    /// End-to-end latency (`origin_ns` → first consumption) of the samples this reader consumed.
+    pub fn e2e(&self) -> &LatencyHistogram {
+        &self.e2e
+    }
+}

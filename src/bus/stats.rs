@@ -1,0 +1,35 @@
+//! Per-port counters, kept in the port and copied out for the report.
+
+use crate::msg::Reject;
+
+/// Counters of one writer.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WriterStats {
+    /// Samples sent.
+    pub published: u64,
+    /// Samples refused before sending because they failed validation.
+    pub refused: u64,
+}
+
+/// Counters of one reader.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ReaderStats {
+    /// Samples taken off the queue (accepted or not).
+    pub received: u64,
+    /// Samples that failed validation; never used.
+    pub rejected: u64,
+    /// Samples lost to queue overflow (gaps in the writer's sequence numbers).
+    pub dropped: u64,
+    /// Times the writer's sequence restarted (the producing process was restarted).
+    pub writer_restarts: u64,
+    /// Receive calls that failed (connection problems).
+    pub receive_errors: u64,
+    /// Reads at which the input was stale.
+    pub stale_reads: u64,
+    /// Transitions from fresh to stale.
+    pub stale_episodes: u64,
+    /// Largest sample age at the moment staleness was detected, ns.
+    pub max_stale_detect_ns: u64,
+    /// The reason for the last rejection, for diagnostics.
+    pub last_reject: Option<Reject>,
+}

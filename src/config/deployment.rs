@@ -1,0 +1,611 @@
+//! The deployment file's schema and its validation.
+
+use super::kinds::{PortDir, TaskKind};
+use super::ConfigError;
+use crate::msg::MsgKind;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+
+/// `aircraft.file` value that selects the aircraft compiled into the binary.
+pub const EMBEDDED_AIRCRAFT: &str = "embedded:heavy-transport";
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Deployment {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// CPU ids the deployment may use; tasks are pinned to these.
+    pub cores: Vec<usize>,
+    /// Logical duration of a run, s (a run ends by itself at this logical time).
+    pub duration_s: f64,
+    /// Seed of every simulator's random generator.
+    pub seed: u64,
+    /// Every period and offset is a multiple of this, so the hyperperiod is finite, µs.
+    #[serde(default = "default_tick")]
+    pub base_tick_us: u64,
+    #[serde(default)]
+    pub exec: ExecSettings,
+    pub aircraft: AircraftRef,
+    #[serde(default)]
+    pub scenario: Scenario,
+    #[serde(default)]
+    pub imu: ImuSettings,
+    #[serde(default)]
+    pub gyro_filter: GyroFilterSettings,
+    #[serde(default)]
+    pub roll_autopilot: RollAutopilotSettings,
+    #[serde(rename = "service")]
+    pub services: Vec<ServiceSpec>,
+    #[serde(rename = "chain", default)]
+    pub chains: Vec<ChainSpec>,
+    #[serde(default)]
+    pub record: RecordSpec,
+}
+
+fn default_tick() -> u64 {
+    100
+}
+
+/// How the executor may use the machine.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExecSettings {
+    /// `auto`: use SCHED_FIFO/affinity/mlock when permitted, else warn once and run anyway;
+    /// `require`: refuse to run without them; `off`: never try (report says not real-time).
+    #[serde(default)]
+    pub realtime: RealtimeMode,
+    /// Sleep until release − margin, then spin (0 = pure sleep), µs.
+    #[serde(default)]
+    pub spin_margin_us: u64,
+    /// `mlockall` the service processes.
+    #[serde(default = "yes")]
+    pub lock_memory: bool,
+    /// SCHED_FIFO priority band handed out rate-monotonically, highest first.
+    #[serde(default = "default_prio_high")]
+    pub priority_highest: i32,
+    #[serde(default = "default_prio_low")]
+    pub priority_lowest: i32,
+    /// Delay between all services being ready and the logical epoch, ms.
+    #[serde(default = "default_start_delay")]
+    pub start_delay_ms: u64,
+    /// Keep the deployment's cores from halting when idle: one SCHED_IDLE busy thread per core
+    /// (the user-space equivalent of the kernel's `idle=poll`). On a VM an idle vCPU halts and its
+    /// wake-up dominates release jitter; a SCHED_IDLE thread yields to everything else at once.
+    #[serde(default)]
+    pub keep_awake: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+fn default_prio_high() -> i32 {
+    80
+}
+fn default_prio_low() -> i32 {
+    40
+}
+fn default_start_delay() -> u64 {
+    200
+}
+
+impl Default for ExecSettings {
+    fn default() -> Self {
+        Self {
+            realtime: RealtimeMode::Auto,
+            spin_margin_us: 0,
+            lock_memory: true,
+            priority_highest: default_prio_high(),
+            priority_lowest: default_prio_low(),
+            start_delay_ms: default_start_delay(),
+            keep_awake: false,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RealtimeMode {
+    #[default]
+    Auto,
+    Require,
+    Off,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AircraftRef {
+    /// Aircraft file relative to the deployment file, or "embedded:heavy-transport".
+    pub file: String,
+    /// True airspeed of the flight condition, m/s.
+    #[serde(default = "default_speed")]
+    pub speed_m_s: f64,
+    /// Pitch angle of the flight condition, deg.
+    #[serde(default)]
+    pub pitch_deg: f64,
+}
+
+fn default_speed() -> f64 {
+    100.0
+}
+
+/// What the simulated flight does.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Bank-angle commands: from `at_s` on, fly `bank_deg`.
+    #[serde(default, rename = "bank_step")]
+    pub bank_steps: Vec<BankStep>,
+    /// Injected sensor faults (for robustness tests and demonstrations).
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<FaultSpec>,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BankStep {
+    pub at_s: f64,
+    pub bank_deg: f64,
+}
+
+/// Replace `count` consecutive gyro samples from `at_s` on with a corrupted value.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultSpec {
+    pub at_s: f64,
+    pub kind: FaultKind,
+    #[serde(default = "one")]
+    pub count: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FaultKind {
+    Nan,
+    PosInf,
+    NegInf,
+    OutOfRange,
+}
+
+/// MEMS gyro model (σ ≈ 0.46 °/s as in the MEMS paper).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuSettings {
+    #[serde(default = "default_white")]
+    pub white_sigma_deg_s: f64,
+    #[serde(default = "default_flicker")]
+    pub flicker_sigma_deg_s: f64,
+    #[serde(default)]
+    pub bias_deg_s: f64,
+}
+
+fn default_white() -> f64 {
+    0.46
+}
+fn default_flicker() -> f64 {
+    0.05
+}
+
+impl Default for ImuSettings {
+    fn default() -> Self {
+        Self { white_sigma_deg_s: default_white(), flicker_sigma_deg_s: default_flicker(), bias_deg_s: 0.0 }
+    }
+}
+
+/// Fixed-compensation filter: window N and compensation Δσ = k·σ.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GyroFilterSettings {
+    #[serde(default = "default_window")]
+    pub window: usize,
+    /// k in Δσ = k·σ(N).
+    #[serde(default = "default_k")]
+    pub compensation_k: f64,
+    /// σ of the input noise the compensation is scaled by, °/s.
+    #[serde(default = "default_white")]
+    pub sigma_deg_s: f64,
+}
+
+fn default_window() -> usize {
+    65
+}
+fn default_k() -> f64 {
+    1.0
+}
+
+impl Default for GyroFilterSettings {
+    fn default() -> Self {
+        Self { window: default_window(), compensation_k: default_k(), sigma_deg_s: default_white() }
+    }
+}
+
+/// Desired roll dynamics of the PID-P law (eq. 27, 38 of the roll paper).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RollAutopilotSettings {
+    #[serde(default = "default_tg")]
+    pub t_gamma_s: f64,
+    #[serde(default = "default_xi")]
+    pub xi_gamma: f64,
+    #[serde(default = "default_ti")]
+    pub t_integral_s: f64,
+}
+
+fn default_tg() -> f64 {
+    1.0
+}
+fn default_xi() -> f64 {
+    0.85
+}
+fn default_ti() -> f64 {
+    3.5
+}
+
+impl Default for RollAutopilotSettings {
+    fn default() -> Self {
+        Self { t_gamma_s: default_tg(), xi_gamma: default_xi(), t_integral_s: default_ti() }
+    }
+}
+
+/// One service process.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServiceSpec {
+    pub name: String,
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    #[serde(default = "default_max_restarts")]
+    pub max_restarts: u32,
+    #[serde(default = "default_backoff")]
+    pub backoff_ms: u64,
+    #[serde(rename = "task")]
+    pub tasks: Vec<TaskSpec>,
+}
+
+fn default_max_restarts() -> u32 {
+    3
+}
+fn default_backoff() -> u64 {
+    100
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    Never,
+    #[default]
+    OnFailure,
+    Always,
+}
+
+/// One periodic task.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    pub name: String,
+    pub kind: TaskKind,
+    pub period_us: u64,
+    /// Relative deadline = logical execution time: outputs become visible at release + deadline.
+    /// Defaults to the period.
+    #[serde(default)]
+    pub deadline_us: Option<u64>,
+    /// Worst-case execution-time budget used by the response-time analysis.
+    pub wcet_us: u64,
+    #[serde(default)]
+    pub offset_us: u64,
+    /// CPU id; omitted = let the partitioner choose.
+    #[serde(default)]
+    pub core: Option<usize>,
+    /// Port name → topic name.
+    #[serde(default)]
+    pub inputs: BTreeMap<String, String>,
+    #[serde(default)]
+    pub outputs: BTreeMap<String, String>,
+}
+
+impl TaskSpec {
+    pub fn deadline_us(&self) -> u64 {
+        self.deadline_us.unwrap_or(self.period_us)
+    }
+}
+
+/// An end-to-end chain: latency from the first topic's sensor origin to the consumption of the
+/// last topic's samples.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChainSpec {
+    pub name: String,
+    pub topics: Vec<String>,
+}
+
+/// Topics the launcher records to `DIR/record/<topic>.csv`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordSpec {
+    #[serde(default)]
+    pub topics: Vec<String>,
+}
+
+/// A topic as the validated wiring sees it.
+#[derive(Debug, Clone)]
+pub struct TopicInfo {
+    pub name: String,
+    pub msg: MsgKind,
+    /// (service, task) of the writer.
+    pub writer: (String, String),
+    pub writer_period_us: u64,
+    pub readers: Vec<(String, String)>,
+}
+
+impl Deployment {
+    /// Parses and validates deployment text; `origin` names the file in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let d: Deployment = toml::from_str(text)
+            .map_err(|e| ConfigError::Parse { file: origin.into(), message: e.to_string() })?;
+        d.validate(origin)?;
+        Ok(d)
+    }
+
+    pub fn duration_ns(&self) -> u64 {
+        (self.duration_s * 1e9).round() as u64
+    }
+
+    /// Every task with its service, in file order.
+    pub fn tasks(&self) -> impl Iterator<Item = (&ServiceSpec, &TaskSpec)> {
+        self.services.iter().flat_map(|s| s.tasks.iter().map(move |t| (s, t)))
+    }
+
+    pub fn find_task(&self, service: &str, task: &str) -> Option<&TaskSpec> {
+        self.services.iter().find(|s| s.name == service)?.tasks.iter().find(|t| t.name == task)
+    }
+
+    /// The topic table (writer, readers, type). Only valid after [`Deployment::validate`].
+    pub fn topics(&self) -> BTreeMap<String, TopicInfo> {
+        let mut topics = BTreeMap::new();
+        for (s, t) in self.tasks() {
+            for p in t.kind.ports().iter().filter(|p| p.dir == PortDir::Out) {
+                if let Some(topic) = t.outputs.get(p.name) {
+                    topics.insert(
+                        topic.clone(),
+                        TopicInfo {
+                            name: topic.clone(),
+                            msg: p.msg,
+                            writer: (s.name.clone(), t.name.clone()),
+                            writer_period_us: t.period_us,
+                            readers: Vec::new(),
+                        },
+                    );
+                }
+            }
+        }
+        for (s, t) in self.tasks() {
+            for topic in t.inputs.values() {
+                if let Some(info) = topics.get_mut(topic) {
+                    info.readers.push((s.name.clone(), t.name.clone()));
+                }
+            }
+        }
+        topics
+    }
+
+    /// Checks everything that can be checked without starting anything.
+    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        let bad = |key: String, problem: String, fix: &str| ConfigError::Invalid {
+            file: file.into(),
+            key,
+            problem,
+            fix: fix.into(),
+        };
+        if self.name.trim().is_empty() {
+            return Err(bad("name".into(), "is empty".into(), "give the deployment a name"));
+        }
+        if self.cores.is_empty() {
+            return Err(bad("cores".into(), "is empty".into(), "list the CPU ids to use, e.g. cores = [0, 1]"));
+        }
+        let online = online_cpus();
+        for (i, &c) in self.cores.iter().enumerate() {
+            if c >= online {
+                return Err(bad(
+                    format!("cores[{i}]"),
+                    format!("CPU {c} does not exist (this machine has CPUs 0..{})", online - 1),
+                    "use CPU ids below the number of online CPUs",
+                ));
+            }
+            if self.cores[..i].contains(&c) {
+                return Err(bad(format!("cores[{i}]"), format!("CPU {c} listed twice"), "list each CPU once"));
+            }
+        }
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 86_400.0) {
+            return Err(bad(
+                "duration_s".into(),
+                format!("{} is not a duration", self.duration_s),
+                "give a positive number of seconds (at most one day)",
+            ));
+        }
+        if self.base_tick_us == 0 {
+            return Err(bad("base_tick_us".into(), "is 0".into(), "use a positive tick, e.g. 100"));
+        }
+        let e = &self.exec;
+        if !(1..=99).contains(&e.priority_lowest) || !(1..=99).contains(&e.priority_highest) || e.priority_lowest > e.priority_highest {
+            return Err(bad(
+                "exec.priority_highest".into(),
+                format!("band {}..{} is not a SCHED_FIFO band", e.priority_highest, e.priority_lowest),
+                "use 1 ≤ priority_lowest ≤ priority_highest ≤ 99",
+            ));
+        }
+        if !(100..=10_000).contains(&e.start_delay_ms) {
+            return Err(bad("exec.start_delay_ms".into(), format!("{} ms", e.start_delay_ms), "use 100..10000 ms (services warm up 50 ms before the epoch)"));
+        }
+        if e.spin_margin_us > 1000 {
+            return Err(bad("exec.spin_margin_us".into(), format!("{} µs of spinning per release", e.spin_margin_us), "use at most 1000 µs"));
+        }
+        let ac = &self.aircraft;
+        if !(ac.speed_m_s.is_finite() && ac.speed_m_s > 30.0 && ac.speed_m_s < 400.0) {
+            return Err(bad("aircraft.speed_m_s".into(), format!("{} m/s is not a flight speed", ac.speed_m_s), "use 30..400 m/s"));
+        }
+        if !(ac.pitch_deg.is_finite() && ac.pitch_deg.abs() < 30.0) {
+            return Err(bad("aircraft.pitch_deg".into(), format!("{}", ac.pitch_deg), "use |pitch| < 30°"));
+        }
+        for (i, b) in self.scenario.bank_steps.iter().enumerate() {
+            if !(b.at_s.is_finite() && b.at_s >= 0.0) {
+                return Err(bad(format!("scenario.bank_step[{i}].at_s"), format!("{}", b.at_s), "use a time ≥ 0 s"));
+            }
+            if !(b.bank_deg.is_finite() && b.bank_deg.abs() <= 60.0) {
+                return Err(bad(format!("scenario.bank_step[{i}].bank_deg"), format!("{}° is beyond ±60°", b.bank_deg), "command |bank| ≤ 60°"));
+            }
+            if i > 0 && b.at_s < self.scenario.bank_steps[i - 1].at_s {
+                return Err(bad(format!("scenario.bank_step[{i}].at_s"), "steps are not in time order".into(), "sort the bank steps by at_s"));
+            }
+        }
+        for (i, f) in self.scenario.faults.iter().enumerate() {
+            if !(f.at_s.is_finite() && f.at_s >= 0.0) || f.count == 0 {
+                return Err(bad(format!("scenario.fault[{i}]"), "at_s must be ≥ 0 and count ≥ 1".into(), "fix at_s/count"));
+            }
+        }
+        let imu = &self.imu;
+        for (k, v) in [("imu.white_sigma_deg_s", imu.white_sigma_deg_s), ("imu.flicker_sigma_deg_s", imu.flicker_sigma_deg_s)] {
+            if !(v.is_finite() && (0.0..=50.0).contains(&v)) {
+                return Err(bad(k.into(), format!("{v}"), "use a σ between 0 and 50 °/s"));
+            }
+        }
+        if !(imu.bias_deg_s.is_finite() && imu.bias_deg_s.abs() <= 50.0) {
+            return Err(bad("imu.bias_deg_s".into(), format!("{}", imu.bias_deg_s), "use |bias| ≤ 50 °/s"));
+        }
+        let gf = &self.gyro_filter;
+        if gf.window == 0 || gf.window > 1024 {
+            return Err(bad("gyro_filter.window".into(), format!("{}", gf.window), "use a window of 1..1024 samples"));
+        }
+        if !(gf.compensation_k.is_finite() && gf.compensation_k >= 0.0 && gf.sigma_deg_s.is_finite() && gf.sigma_deg_s >= 0.0) {
+            return Err(bad("gyro_filter.compensation_k".into(), "k and σ must be finite and ≥ 0".into(), "e.g. compensation_k = 1.0, sigma_deg_s = 0.46"));
+        }
+        let ra = &self.roll_autopilot;
+        for (k, v) in [("roll_autopilot.t_gamma_s", ra.t_gamma_s), ("roll_autopilot.xi_gamma", ra.xi_gamma), ("roll_autopilot.t_integral_s", ra.t_integral_s)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(k.into(), format!("{v} is not positive"), "desired dynamics need positive time constants and damping"));
+            }
+        }
+
+        // Services and tasks.
+        if self.services.is_empty() {
+            return Err(bad("service".into(), "no services".into(), "add at least one [[service]]"));
+        }
+        let mut task_names = HashMap::new();
+        for (si, s) in self.services.iter().enumerate() {
+            let sk = format!("service[{si}] ({})", s.name);
+            if s.name.is_empty() || !s.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                return Err(bad(format!("{sk}.name"), format!("`{}` is not a name", s.name), "use letters, digits, '-' and '_'"));
+            }
+            if self.services[..si].iter().any(|o| o.name == s.name) {
+                return Err(bad(format!("{sk}.name"), "duplicate service name".into(), "give every service its own name"));
+            }
+            if s.tasks.is_empty() {
+                return Err(bad(format!("{sk}.task"), "service has no tasks".into(), "add a [[service.task]]"));
+            }
+            let binary = s.tasks[0].kind.binary();
+            for (ti, t) in s.tasks.iter().enumerate() {
+                let tk = format!("{sk}.task[{ti}] ({})", t.name);
+                if t.name.is_empty() || !t.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
+                    return Err(bad(format!("{tk}.name"), format!("`{}` is not a name", t.name), "use letters, digits, '-' and '_'"));
+                }
+                if let Some(prev) = task_names.insert(t.name.clone(), s.name.clone()) {
+                    return Err(bad(format!("{tk}.name"), format!("task name already used in service `{prev}`"), "task names are unique in a deployment"));
+                }
+                if t.kind.binary() != binary {
+                    return Err(bad(format!("{tk}.kind"), format!("kind `{}` runs in binary `{}`, but this service runs `{binary}`", t.kind.name(), t.kind.binary()), "put tasks of different kinds in different services"));
+                }
+                if t.period_us == 0 {
+                    return Err(bad(format!("{tk}.period_us"), "period 0".into(), "use a positive period"));
+                }
+                if t.period_us % self.base_tick_us != 0 || t.offset_us % self.base_tick_us != 0 {
+                    return Err(bad(format!("{tk}.period_us"), format!("period {} µs / offset {} µs are not multiples of base_tick_us = {}", t.period_us, t.offset_us, self.base_tick_us), "make periods and offsets multiples of the base tick"));
+                }
+                let d = t.deadline_us();
+                if d == 0 {
+                    return Err(bad(format!("{tk}.deadline_us"), "deadline 0".into(), "use a positive deadline"));
+                }
+                if d > t.period_us {
+                    return Err(bad(format!("{tk}.deadline_us"), format!("deadline {d} µs > period {} µs", t.period_us), "skybus uses constrained deadlines (deadline ≤ period); lengthen the period or shorten the deadline"));
+                }
+                if t.wcet_us == 0 || t.wcet_us > d {
+                    return Err(bad(format!("{tk}.wcet_us"), format!("WCET budget {} µs is 0 or exceeds the deadline {d} µs", t.wcet_us), "give a measured WCET budget ≤ deadline"));
+                }
+                if t.offset_us >= t.period_us {
+                    return Err(bad(format!("{tk}.offset_us"), format!("offset {} µs ≥ period {} µs", t.offset_us, t.period_us), "use an offset smaller than the period"));
+                }
+                if let Some(c) = t.core {
+                    if !self.cores.contains(&c) {
+                        return Err(bad(format!("{tk}.core"), format!("core {c} is not in cores = {:?}", self.cores), "pin to one of the deployment's cores or omit `core`"));
+                    }
+                }
+                for p in t.kind.ports() {
+                    let map = if p.dir == PortDir::In { &t.inputs } else { &t.outputs };
+                    let table = if p.dir == PortDir::In { "inputs" } else { "outputs" };
+                    match map.get(p.name) {
+                        None => return Err(bad(format!("{tk}.{table}.{}", p.name), format!("port `{}` ({}) of kind `{}` is not wired", p.name, p.msg, t.kind.name()), "map it to a topic name")),
+                        Some(topic) if !valid_topic(topic) => return Err(bad(format!("{tk}.{table}.{}", p.name), format!("`{topic}` is not a topic name"), "use letters, digits, '.', '-' and '_'")),
+                        _ => {}
+                    }
+                }
+                for (map, table, dir) in [(&t.inputs, "inputs", PortDir::In), (&t.outputs, "outputs", PortDir::Out)] {
+                    for port in map.keys() {
+                        if !t.kind.ports().iter().any(|p| p.name == port && p.dir == dir) {
+                            let known: Vec<_> = t.kind.ports().iter().filter(|p| p.dir == dir).map(|p| p.name).collect();
+                            return Err(bad(format!("{tk}.{table}.{port}"), format!("kind `{}` has no {table} port `{port}`", t.kind.name()), &format!("its {table} ports are {known:?}")));
+                        }
+                    }
+                }
+            }
+        }
+        // Topics: one writer each, every read topic written, types agree.
+        let mut writers: HashMap<&str, (String, MsgKind)> = HashMap::new();
+        for (s, t) in self.tasks() {
+            for p in t.kind.ports().iter().filter(|p| p.dir == PortDir::Out) {
+                let topic = &t.outputs[p.name];
+                if let Some((other, _)) = writers.get(topic.as_str()) {
+                    return Err(bad(format!("service {}.task {}.outputs.{}", s.name, t.name, p.name), format!("topic `{topic}` already has a writer ({other}); topics are single-writer"), "give this output its own topic"));
+                }
+                writers.insert(topic, (format!("{}/{}", s.name, t.name), p.msg));
+            }
+        }
+        for (s, t) in self.tasks() {
+            for p in t.kind.ports().iter().filter(|p| p.dir == PortDir::In) {
+                let topic = &t.inputs[p.name];
+                match writers.get(topic.as_str()) {
+                    None => return Err(bad(format!("service {}.task {}.inputs.{}", s.name, t.name, p.name), format!("nobody writes topic `{topic}`"), "wire it to a topic some task outputs, or add that task")),
+                    Some((w, kind)) if *kind != p.msg => return Err(bad(format!("service {}.task {}.inputs.{}", s.name, t.name, p.name), format!("topic `{topic}` carries {kind} (written by {w}) but this port reads {}", p.msg), "wire the port to a topic of its type")),
+                    _ => {}
+                }
+            }
+        }
+        for (i, c) in self.chains.iter().enumerate() {
+            if c.topics.is_empty() {
+                return Err(bad(format!("chain[{i}].topics"), "empty chain".into(), "list the topics from sensor to actuator"));
+            }
+            for topic in &c.topics {
+                if !writers.contains_key(topic.as_str()) {
+                    return Err(bad(format!("chain[{i}] ({}).topics", c.name), format!("unknown topic `{topic}`"), "use topics the deployment writes"));
+                }
+            }
+        }
+        for (i, topic) in self.record.topics.iter().enumerate() {
+            if !writers.contains_key(topic.as_str()) {
+                return Err(bad(format!("record.topics[{i}]"), format!("unknown topic `{topic}`"), "record only topics the deployment writes"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn valid_topic(t: &str) -> bool {
+    !t.is_empty() && t.len() <= 64 && t.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'))
+}
+
+/// Number of CPUs the machine has online.
+pub fn online_cpus() -> usize {
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    if n < 1 { 1 } else { n as usize }
+}

@@ -1,0 +1,93 @@
+//! Deployments: which services run, their tasks (period, deadline, WCET budget, core), how task
+//! ports are wired to topics, and the algorithm and scenario settings.
+//!
+//! Parsing is strict (`deny_unknown_fields`); every error names the file, the key and the fix.
+//! The default deployment (`config/default.toml`) and its aircraft are compiled into the binary.
+
+mod deployment;
+mod kinds;
+
+pub use deployment::*;
+pub use kinds::{PortDir, PortSpec, TaskKind};
+
+use std::path::{Path, PathBuf};
+
+/// The embedded default deployment.
+pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../config/default.toml");
+/// The embedded default aircraft.
+pub const DEFAULT_AIRCRAFT: &str = include_str!("../../config/aircraft/heavy-transport.toml");
+/// Name under which the embedded default deployment reports itself in errors.
+pub const DEFAULT_ORIGIN: &str = "<embedded>/config/default.toml";
+
+/// A configuration error that says where and what.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {reason}")]
+    Read { file: String, reason: String },
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    #[error("{file}: key `{key}`: {problem}; fix: {fix}")]
+    Invalid { file: String, key: String, problem: String, fix: String },
+}
+
+/// A deployment with the files it refers to resolved and validated.
+#[derive(Debug, Clone)]
+pub struct LoadedDeployment {
+    pub origin: String,
+    pub deployment: Deployment,
+    /// Text of the aircraft file, handed to the services so they need no file access.
+    pub aircraft_toml: String,
+    pub aircraft_origin: String,
+}
+
+/// Loads the embedded default deployment.
+pub fn load_default() -> Result<LoadedDeployment, ConfigError> {
+    let d = Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN)?;
+    let aircraft_origin = "<embedded>/config/aircraft/heavy-transport.toml".to_string();
+    finish(d, DEFAULT_ORIGIN.into(), DEFAULT_AIRCRAFT.into(), aircraft_origin)
+}
+
+/// Loads a deployment file; its aircraft path is relative to the deployment file.
+pub fn load_file(path: &Path) -> Result<LoadedDeployment, ConfigError> {
+    let origin = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::Read { file: origin.clone(), reason: e.to_string() })?;
+    let d = Deployment::parse(&text, &origin)?;
+    let (aircraft_toml, aircraft_origin) = if d.aircraft.file == EMBEDDED_AIRCRAFT {
+        (DEFAULT_AIRCRAFT.to_string(), "<embedded>/config/aircraft/heavy-transport.toml".to_string())
+    } else {
+        let base = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+        let ap = base.join(&d.aircraft.file);
+        let t = std::fs::read_to_string(&ap).map_err(|e| ConfigError::Invalid {
+            file: origin.clone(),
+            key: "aircraft.file".into(),
+            problem: format!("cannot read `{}`: {e}", ap.display()),
+            fix: "give a path relative to the deployment file, or \"embedded:heavy-transport\"".into(),
+        })?;
+        (t, ap.display().to_string())
+    };
+    finish(d, origin, aircraft_toml, aircraft_origin)
+}
+
+/// `None` → the embedded default; `Some(path)` → that file.
+pub fn load(path: Option<&Path>) -> Result<LoadedDeployment, ConfigError> {
+    match path {
+        None => load_default(),
+        Some(p) => load_file(p),
+    }
+}
+
+fn finish(
+    deployment: Deployment,
+    origin: String,
+    aircraft_toml: String,
+    aircraft_origin: String,
+) -> Result<LoadedDeployment, ConfigError> {
+    // The aircraft file must parse and be physically sensible before anything starts.
+    crate::sim::aircraft::AircraftFile::from_toml_str(&aircraft_toml, &aircraft_origin)
+        .map_err(|e| ConfigError::Parse { file: aircraft_origin.clone(), message: e.to_string() })?;
+    Ok(LoadedDeployment { origin, deployment, aircraft_toml, aircraft_origin })
+}
+
+#[cfg(test)]
+mod tests;

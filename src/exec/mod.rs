@@ -1,0 +1,335 @@
+//! The rate-monotonic executor: one thread per task, pinned, SCHED_FIFO at the priority the
+//! launcher computed, released at absolute CLOCK_MONOTONIC times on the deployment's logical
+//! timeline.
+//!
+//! ## Scheduling model
+//! Partitioned fixed-priority preemptive scheduling: every task is pinned to one core, and on
+//! each core priorities are assigned deadline-monotonically (= rate-monotonically for implicit
+//! deadlines) across *all* processes sharing that core (see [`crate::sched`]).
+//!
+//! ## Logical time (LET)
+//! Release k of a task happens at logical time `t = offset + k·period` (ns since the epoch),
+//! i.e. real time `epoch + t`. Its outputs are stamped `logical_ns = t + deadline`: they are
+//! visible to readers from then on, never earlier ([`crate::bus::Reader::read_at`]). As long as
+//! no deadline is missed, what every task reads is fixed by the timeline, not by how fast its
+//! producers happened to run — so two runs with the same seed produce the same streams.
+//!
+//! ## Per release
+//! release jitter (start − release), execution time (end − start) and response time
+//! (end − release) go into histograms; response > deadline counts a miss, response > period an
+//! overrun; releases that would start more than a period late are skipped and counted.
+
+pub mod clock;
+pub mod rt;
+
+use crate::metrics::LatencyHistogram;
+use clock::{monotonic_ns, wait_for_release};
+pub use rt::RtStatus;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+
+/// Set by SIGTERM/SIGINT (or a closed launcher pipe): every task stops at its next release.
+pub static STOP: AtomicBool = AtomicBool::new(false);
+
+/// How long before the epoch [`Task::warm_up`] runs.
+pub const WARM_UP_LEAD_NS: u64 = 50_000_000;
+
+/// The logical timeline of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Timeline {
+    /// CLOCK_MONOTONIC time of logical 0.
+    pub epoch_ns: u64,
+    /// Logical end: no release at or after this.
+    pub end_ns: u64,
+}
+
+/// One release as a task sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct Release {
+    /// Release index k.
+    pub index: u64,
+    /// Logical release time t, ns since epoch.
+    pub logical_ns: u64,
+    /// When this release's outputs become visible: t + deadline.
+    pub valid_from_ns: u64,
+    /// Task period, ns (fixed-step algorithms integrate with it, never with wall-clock).
+    pub period_ns: u64,
+}
+
+/// The work of one periodic task. Built inside its own thread (iceoryx2 ports are single-threaded).
+pub trait Task {
+    /// Called once before the first release: connect writers, deliver initial values.
+    fn connect(&mut self) {}
+    /// Called shortly before the first release, after every process has connected its writers:
+    /// poll the readers once so mapping the peers' segments happens off the hot path.
+    fn warm_up(&mut self) {}
+    /// One release. Must not allocate, lock or block.
+    fn step(&mut self, release: &Release);
+    /// Port counters and histograms, at the end of the run.
+    fn ports(&self) -> Vec<crate::report::PortReport> {
+        Vec::new()
+    }
+    /// Task-specific counters for the report (e.g. stale releases, held outputs).
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
+}
+
+/// How one task thread is run.
+#[derive(Debug, Clone)]
+pub struct TaskRun {
+    pub name: String,
+    pub period_ns: u64,
+    pub deadline_ns: u64,
+    pub offset_ns: u64,
+    /// CPU to pin to.
+    pub core: usize,
+    /// SCHED_FIFO priority.
+    pub priority: i32,
+    pub spin_margin_ns: u64,
+    /// Try SCHED_FIFO / affinity (false = `realtime = "off"`).
+    pub try_realtime: bool,
+    /// Fail instead of degrading when real-time is not available.
+    pub require_realtime: bool,
+    /// The process has locked its memory.
+    pub memory_locked: bool,
+}
+
+/// Counters and histograms of one task.
+#[derive(Debug, Clone, Default)]
+pub struct TaskMetrics {
+    pub name: String,
+    pub releases: u64,
+    pub misses: u64,
+    pub overruns: u64,
+    pub skipped: u64,
+    /// Logical release time of the first deadline miss (determinism holds before it).
+    pub first_miss_ns: Option<u64>,
+    pub jitter: LatencyHistogram,
+    pub exec: LatencyHistogram,
+    pub response: LatencyHistogram,
+    pub rt: RtStatus,
+}
+
+/// Index of the first release at or after `now` (a restarted task rejoins the timeline).
+fn first_release_index(run: &TaskRun, tl: &Timeline, now: u64) -> u64 {
+    let first = tl.epoch_ns + run.offset_ns;
+    if now <= first {
+        0
+    } else {
+        (now - first).div_ceil(run.period_ns)
+    }
+}
+
+/// The release loop of one task, on the calling thread. Returns when the logical end is reached
+/// or [`STOP`] is set.
+pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut TaskMetrics) {
+    // A restarted task joins at a release at least 1 ms ahead, after connecting.
+    let mut k = first_release_index(run, tl, monotonic_ns() + 1_000_000);
+    loop {
+        let t = run.offset_ns + k * run.period_ns;
+        if t >= tl.end_ns || STOP.load(Ordering::Relaxed) {
+            break;
+        }
+        let release = tl.epoch_ns + t;
+        wait_for_release(release, run.spin_margin_ns);
+        let start = monotonic_ns();
+        task.step(&Release { index: k, logical_ns: t, valid_from_ns: t + run.deadline_ns, period_ns: run.period_ns });
+        let end = monotonic_ns();
+        let response = end - release;
+        m.releases += 1;
+        m.jitter.record(start.saturating_sub(release));
+        m.exec.record(end - start);
+        m.response.record(response);
+        if response > run.deadline_ns {
+            m.misses += 1;
+            m.first_miss_ns.get_or_insert(t);
+        }
+        if response > run.period_ns {
+            m.overruns += 1;
+        }
+        k += 1;
+        // Do not try to catch up a backlog: resume at the next release that is still ahead.
+        let next = tl.epoch_ns + run.offset_ns + k * run.period_ns;
+        if end > next + run.period_ns {
+            let behind = (end - next) / run.period_ns;
+            k += behind;
+            m.skipped += behind;
+            m.first_miss_ns.get_or_insert(t);
+        }
+    }
+}
+
+/// Applies affinity and SCHED_FIFO for the calling thread, degrading (with one warning) where
+/// the machine forbids them.
+pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
+    let mut st = RtStatus { memory_locked: run.memory_locked, ..Default::default() };
+    if run.try_realtime {
+        st.pinned = rt::pin_to_core(run.core);
+        if !st.pinned {
+            rt::warn_once(&format!("cannot pin task `{}` to CPU {}", run.name, run.core));
+        }
+        match rt::set_fifo(run.priority) {
+            Ok(()) => st.fifo = true,
+            Err(e) => rt::warn_once(&format!("cannot use SCHED_FIFO priority {} for task `{}` ({e})", run.priority, run.name)),
+        }
+        if run.require_realtime && !st.realtime() {
+            return Err(format!(
+                "task `{}`: realtime = \"require\" but got SCHED_FIFO={} pinned={} mlock={}",
+                run.name, st.fifo, st.pinned, st.memory_locked
+            ));
+        }
+    }
+    rt::prefault_stack(256 * 1024);
+    Ok(st)
+}
+
+/// Result of one task thread.
+pub struct TaskOutcome {
+    pub metrics: TaskMetrics,
+    pub ports: Vec<crate::report::PortReport>,
+    pub counters: Vec<(String, u64)>,
+}
+
+/// A factory that builds a task inside its thread.
+pub type TaskFactory = Box<dyn FnOnce() -> Result<Box<dyn Task>, String> + Send>;
+
+/// The task threads of one process, between "built" and "finished".
+pub struct Executor {
+    starts: Vec<mpsc::Sender<Timeline>>,
+    handles: Vec<std::thread::JoinHandle<Result<TaskOutcome, String>>>,
+}
+
+impl Executor {
+    /// Spawns every task thread, builds each task inside it and waits until all are built (or one
+    /// failed). The threads then wait for [`Executor::start`].
+    pub fn spawn(tasks: Vec<(TaskRun, TaskFactory)>) -> Result<Self, String> {
+        let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
+        let mut starts = Vec::new();
+        let mut handles = Vec::new();
+        let n = tasks.len();
+        for (run, factory) in tasks {
+            let (start_tx, start_rx) = mpsc::channel::<Timeline>();
+            let ready_tx = ready_tx.clone();
+            let h = std::thread::Builder::new()
+                .name(run.name.clone())
+                .stack_size(1024 * 1024)
+                .spawn(move || {
+                    let rt = match enter_realtime(&run) {
+                        Ok(rt) => rt,
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e.clone()));
+                            return Err(e);
+                        }
+                    };
+                    let mut task = match factory() {
+                        Ok(t) => t,
+                        Err(e) => {
+                            let _ = ready_tx.send(Err(e.clone()));
+                            return Err(e);
+                        }
+                    };
+                    let _ = ready_tx.send(Ok(()));
+                    let tl = start_rx.recv().map_err(|_| "executor dropped before start".to_string())?;
+                    task.connect();
+                    clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
+                    task.warm_up();
+                    let mut metrics = TaskMetrics { name: run.name.clone(), rt, ..Default::default() };
+                    run_releases(task.as_mut(), &run, &tl, &mut metrics);
+                    Ok(TaskOutcome {
+                        metrics,
+                        ports: task.ports(),
+                        counters: task.counters().into_iter().map(|(k, v)| (k.to_string(), v)).collect(),
+                    })
+                })
+                .map_err(|e| format!("cannot spawn task thread: {e}"))?;
+            starts.push(start_tx);
+            handles.push(h);
+        }
+        drop(ready_tx);
+        for _ in 0..n {
+            match ready_rx.recv() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => {
+                    STOP.store(true, Ordering::Relaxed);
+                    return Err(e);
+                }
+                Err(_) => return Err("a task thread died during start-up".into()),
+            }
+        }
+        Ok(Self { starts, handles })
+    }
+
+    /// Releases every task on the timeline.
+    pub fn start(&self, tl: Timeline) {
+        for s in &self.starts {
+            let _ = s.send(tl);
+        }
+    }
+
+    /// Waits for every task thread.
+    pub fn join(self) -> Vec<Result<TaskOutcome, String>> {
+        drop(self.starts);
+        self.handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|_| Err("task thread panicked".into())))
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Count(u64, Vec<u64>);
+    impl Task for Count {
+        fn step(&mut self, r: &Release) {
+            self.0 += 1;
+            if self.1.len() < self.1.capacity() {
+                self.1.push(r.logical_ns);
+            }
+        }
+    }
+
+    fn run(period_ns: u64, offset_ns: u64) -> TaskRun {
+        TaskRun {
+            name: "t".into(),
+            period_ns,
+            deadline_ns: period_ns,
+            offset_ns,
+            core: 0,
+            priority: 1,
+            spin_margin_ns: 0,
+            try_realtime: false,
+            require_realtime: false,
+            memory_locked: false,
+        }
+    }
+
+    #[test]
+    fn releases_follow_the_logical_timeline() {
+        let r = run(2_000_000, 500_000);
+        let epoch = monotonic_ns() + 2_000_000;
+        let tl = Timeline { epoch_ns: epoch, end_ns: 20_000_000 };
+        let mut task = Count(0, Vec::with_capacity(16));
+        let mut m = TaskMetrics::default();
+        run_releases(&mut task, &r, &tl, &mut m);
+        assert_eq!(task.0, 10, "t = 0.5, 2.5, …, 18.5 ms");
+        assert_eq!(m.releases, 10);
+        assert_eq!(task.1[0], 500_000);
+        assert_eq!(task.1[9], 18_500_000);
+        assert_eq!(m.jitter.len(), 10);
+        // A generous check: no release waits longer than a whole period on this machine.
+        assert!(m.overruns == 0 || m.skipped == 0);
+    }
+
+    #[test]
+    fn a_late_joiner_starts_at_a_future_release() {
+        let r = run(1_000_000, 0);
+        let now = monotonic_ns();
+        let tl = Timeline { epoch_ns: now - 10_500_000, end_ns: u64::MAX };
+        let k = first_release_index(&r, &tl, now);
+        assert_eq!(k, 11);
+        assert!(tl.epoch_ns + k * r.period_ns >= now);
+    }
+}

@@ -1,0 +1,338 @@
+//! The launcher: admits a deployment (response-time analysis), starts every service as its own
+//! process in a fresh iceoryx2 domain, supervises them (exit status; restart policy with
+//! backoff), forwards Ctrl-C, stops them cleanly, records topics, merges every process's
+//! histograms into the report and removes the domain's shared memory.
+
+pub mod plan;
+pub mod recorder;
+pub mod service;
+
+use crate::bus::Domain;
+use crate::config::{LoadedDeployment, RestartPolicy};
+use crate::exec::clock::monotonic_ns;
+use crate::exec::STOP;
+use crate::report::{self, Report};
+use plan::{admit, assignments, Plan, RefusalError};
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::ExitStatusExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::atomic::Ordering;
+use std::sync::mpsc;
+use std::time::Duration;
+
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    #[error(transparent)]
+    Refused(#[from] RefusalError),
+    #[error("{0}")]
+    Io(String),
+    #[error("service `{service}` did not become ready: {reason}")]
+    NotReady { service: String, reason: String },
+}
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    pub out_dir: PathBuf,
+    /// Overrides the deployment's duration.
+    pub duration_s: Option<f64>,
+    /// Where the service binaries are (default: next to the current executable).
+    pub bin_dir: Option<PathBuf>,
+    pub progress: bool,
+}
+
+struct Running {
+
+    incarnation: u32,
+    child: Child,
+    stdin: Option<ChildStdin>,
+    started: bool,
+}
+
+/// Default directory of the service binaries: beside the running executable (cargo puts all
+/// of a package's binaries in one directory), or `SKYBUS_BIN_DIR`.
+pub fn default_bin_dir() -> PathBuf {
+    if let Ok(d) = std::env::var("SKYBUS_BIN_DIR") {
+        return PathBuf::from(d);
+    }
+    std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+fn io<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> LaunchError + '_ {
+    move |e| LaunchError::Io(format!("{what}: {e}"))
+}
+
+fn spawn_service(
+    bin_dir: &Path,
+    plan_path: &Path,
+    plan: &Plan,
+    idx: usize,
+    incarnation: u32,
+    lines: &mpsc::Sender<(usize, u32, String)>,
+) -> Result<Running, LaunchError> {
+    let spec = &plan.deployment.services[idx];
+    let binary = bin_dir.join(spec.tasks[0].kind.binary());
+    let mut child = Command::new(&binary)
+        .arg("--plan")
+        .arg(plan_path)
+        .arg("--service")
+        .arg(&spec.name)
+        .arg("--incarnation")
+        .arg(incarnation.to_string())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .map_err(|e| LaunchError::Io(format!("cannot start `{}`: {e}", binary.display())))?;
+    let stdout = child.stdout.take().expect("piped");
+    let tx = lines.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send((idx, incarnation, line));
+        }
+    });
+    let pid_dir = Path::new(&plan.run_dir).join("pids");
+    let _ = std::fs::create_dir_all(&pid_dir);
+    let _ = std::fs::write(pid_dir.join(format!("{}.{incarnation}", spec.name)), child.id().to_string());
+    let stdin = child.stdin.take();
+    Ok(Running { incarnation, child, stdin, started: false })
+}
+
+fn send_start(r: &mut Running, epoch: u64, end: u64) {
+    if let Some(s) = r.stdin.as_mut() {
+        let _ = writeln!(s, "START {epoch} {end}");
+        let _ = s.flush();
+        r.started = true;
+    }
+}
+
+fn describe(status: std::process::ExitStatus) -> String {
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exit {c}"),
+        (None, Some(s)) => format!("signal {s}"),
+        _ => "unknown".into(),
+    }
+}
+
+extern "C" fn on_sigint(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// Runs a deployment to completion and returns its report (also written to `out_dir`).
+pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, LaunchError> {
+    let mut deployment = loaded.deployment.clone();
+    if let Some(d) = opts.duration_s {
+        deployment.duration_s = d;
+        deployment.validate(&loaded.origin).map_err(|e| LaunchError::Io(e.to_string()))?;
+    }
+    let schedule = admit(loaded)?;
+    // SAFETY: the handler only stores to an atomic.
+    unsafe {
+        libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, on_sigint as *const () as libc::sighandler_t);
+    }
+    let out = &opts.out_dir;
+    std::fs::create_dir_all(out).map_err(io("creating the output directory"))?;
+    for sub in ["metrics", "pids", "record", "histograms"] {
+        let p = out.join(sub);
+        if p.exists() {
+            std::fs::remove_dir_all(&p).map_err(io("clearing an old run"))?;
+        }
+    }
+    let run_dir = std::fs::canonicalize(out).map_err(io("output directory"))?;
+    let domain = Domain::new_for_this_process().map_err(|e| LaunchError::Io(e.to_string()))?;
+    let cleaned = domain.remove_leftovers();
+    if cleaned > 0 {
+        eprintln!("skybus: removed {cleaned} shared-memory leftovers of killed runs");
+    }
+    let plan = Plan {
+        deployment: deployment.clone(),
+        aircraft_toml: loaded.aircraft_toml.clone(),
+        aircraft_origin: loaded.aircraft_origin.clone(),
+        domain_prefix: domain.prefix().to_string(),
+        run_dir: run_dir.display().to_string(),
+        assignments: assignments(&schedule),
+    };
+    let plan_path = run_dir.join("plan.json");
+    std::fs::write(&plan_path, serde_json::to_string_pretty(&plan).expect("plan serialises"))
+        .map_err(io("writing plan.json"))?;
+
+    let topics = deployment.topics();
+    let record: Vec<_> = deployment.record.topics.iter().map(|t| (t.clone(), topics[t].msg)).collect();
+    let recorder = recorder::Recorder::start(&domain, record, &run_dir.join("record")).map_err(LaunchError::Io)?;
+
+    let keep_awake = deployment.exec.keep_awake.then(|| crate::exec::rt::KeepAwake::start(&deployment.cores));
+    let result = supervise(&plan, &plan_path, opts);
+    drop(keep_awake);
+    let recording = recorder.finish();
+    let (exits, restarts) = match result {
+        Ok(v) => v,
+        Err(e) => {
+            domain.remove_all();
+            return Err(e);
+        }
+    };
+    let report = report::build::build(&plan, &schedule, &run_dir, &exits, &restarts, &recording)
+        .map_err(LaunchError::Io)?;
+    report::build::write(&report, &plan, &run_dir).map_err(LaunchError::Io)?;
+    domain.remove_all();
+    Ok(report)
+}
+
+/// Starts, supervises and stops the services. Returns each service's exit descriptions and
+/// restart counts.
+fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<(Vec<Vec<String>>, Vec<u32>), LaunchError> {
+    let d = &plan.deployment;
+    let bin_dir = opts.bin_dir.clone().unwrap_or_else(default_bin_dir);
+    let (tx, rx) = mpsc::channel::<(usize, u32, String)>();
+    let n = d.services.len();
+    let mut running: Vec<Option<Running>> = Vec::with_capacity(n);
+    for i in 0..n {
+        running.push(Some(spawn_service(&bin_dir, plan_path, plan, i, 0, &tx)?));
+    }
+    let mut exits: Vec<Vec<String>> = vec![Vec::new(); n];
+    let mut restarts = vec![0u32; n];
+
+    // Every service must have built its ports before the epoch is set.
+    let ready_deadline = monotonic_ns() + 20_000_000_000;
+    let mut ready = vec![false; n];
+    while !ready.iter().all(|&r| r) {
+        if let Ok((i, _, line)) = rx.recv_timeout(Duration::from_millis(20)) {
+            if line.trim() == "READY" {
+                ready[i] = true;
+            }
+        }
+        for (i, r) in running.iter_mut().enumerate() {
+            if let Some(r) = r {
+                if let Ok(Some(st)) = r.child.try_wait() {
+                    let reason = describe(st);
+                    stop_all(&mut running);
+                    return Err(LaunchError::NotReady { service: d.services[i].name.clone(), reason });
+                }
+            }
+        }
+        if monotonic_ns() > ready_deadline || STOP.load(Ordering::Relaxed) {
+            let who = d.services.iter().zip(&ready).find(|(_, &r)| !r).map(|(s, _)| s.name.clone()).unwrap_or_default();
+            stop_all(&mut running);
+            return Err(LaunchError::NotReady { service: who, reason: "timed out (20 s) or interrupted".into() });
+        }
+    }
+    let end_ns = d.duration_ns();
+    let epoch = monotonic_ns() + d.exec.start_delay_ms * 1_000_000;
+    for r in running.iter_mut().flatten() {
+        send_start(r, epoch, end_ns);
+    }
+
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new((end_ns / 1_000_000) as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} flying [{bar:40}] {pos}/{len} ms logical {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Some(b)
+    } else {
+        None
+    };
+    let mut pending: Vec<(usize, u64)> = Vec::new(); // (service, restart time)
+    let mut interrupted = false;
+    let hard_end = epoch + end_ns + 10_000_000_000;
+    loop {
+        let now = monotonic_ns();
+        if let Some(b) = &bar {
+            b.set_position(now.saturating_sub(epoch).min(end_ns) / 1_000_000);
+            let r: u32 = restarts.iter().sum();
+            if r > 0 {
+                b.set_message(format!("restarts: {r}"));
+            }
+        }
+        if STOP.load(Ordering::Relaxed) && !interrupted {
+            interrupted = true;
+            for r in running.iter_mut().flatten() {
+                unsafe { libc::kill(r.child.id() as i32, libc::SIGTERM) };
+            }
+        }
+        while let Ok((i, inc, line)) = rx.try_recv() {
+            if line.trim() == "READY" {
+                if let Some(r) = running[i].as_mut() {
+                    if r.incarnation == inc && !r.started {
+                        send_start(r, epoch, end_ns);
+                    }
+                }
+            }
+        }
+        for i in 0..n {
+            let Some(r) = running[i].as_mut() else { continue };
+            let Ok(Some(st)) = r.child.try_wait() else { continue };
+            exits[i].push(describe(st));
+            running[i] = None;
+            let spec = &d.services[i];
+            let time_left = epoch + end_ns > now + 200_000_000;
+            let wants = match spec.restart {
+                RestartPolicy::Never => false,
+                RestartPolicy::OnFailure => !st.success(),
+                RestartPolicy::Always => true,
+            };
+            if wants && time_left && !interrupted && restarts[i] < spec.max_restarts {
+                pending.push((i, now + spec.backoff_ms * 1_000_000));
+            }
+        }
+        let mut k = 0;
+        while k < pending.len() {
+            let (i, at) = pending[k];
+            if now >= at {
+                pending.remove(k);
+                restarts[i] += 1;
+                eprintln!("skybus: restarting service `{}` (restart {})", d.services[i].name, restarts[i]);
+                running[i] = Some(spawn_service(&bin_dir, plan_path, plan, i, restarts[i], &tx)?);
+            } else {
+                k += 1;
+            }
+        }
+        if running.iter().all(Option::is_none) && pending.is_empty() {
+            break;
+        }
+        if now > hard_end {
+            eprintln!("skybus: services did not stop at the logical end; terminating them");
+            stop_all(&mut running);
+            for (i, r) in running.iter_mut().enumerate() {
+                if let Some(r) = r.take() {
+                    exits[i].push("terminated".into());
+                    drop(r);
+                }
+            }
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Ok((exits, restarts))
+}
+
+/// SIGTERM every service, give them 2 s, then SIGKILL; always reaps (a zombie would look alive
+/// to iceoryx2).
+fn stop_all(running: &mut [Option<Running>]) {
+    for r in running.iter_mut().flatten() {
+        unsafe { libc::kill(r.child.id() as i32, libc::SIGTERM) };
+        r.stdin = None;
+    }
+    let until = monotonic_ns() + 2_000_000_000;
+    for r in running.iter_mut().flatten() {
+        loop {
+            match r.child.try_wait() {
+                Ok(Some(_)) | Err(_) => break,
+                Ok(None) if monotonic_ns() > until => {
+                    let _ = r.child.kill();
+                    let _ = r.child.wait();
+                    break;
+                }
+                Ok(None) => std::thread::sleep(Duration::from_millis(10)),
+            }
+        }
+    }
+}

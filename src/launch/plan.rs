@@ -1,0 +1,111 @@
+//! The plan: everything a service process needs to join a run, written by the launcher as
+//! `DIR/plan.json` and read by every service at start-up.
+
+use crate::config::{Deployment, LoadedDeployment};
+use crate::sched::{analyse, PriorityRange, Schedule, SchedError, TaskSpec as SchedTask};
+use serde::{Deserialize, Serialize};
+
+/// Where and at what priority one task runs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Assignment {
+    pub service: String,
+    pub task: String,
+    /// CPU id.
+    pub core: usize,
+    pub priority: i32,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Plan {
+    pub deployment: Deployment,
+    pub aircraft_toml: String,
+    pub aircraft_origin: String,
+    pub domain_prefix: String,
+    pub run_dir: String,
+    pub assignments: Vec<Assignment>,
+}
+
+impl Plan {
+    pub fn assignment(&self, service: &str, task: &str) -> Option<&Assignment> {
+        self.assignments.iter().find(|a| a.service == service && a.task == task)
+    }
+}
+
+/// Runs the schedulability analysis of a deployment over its cores and maps the analysis' core
+/// indices back to CPU ids.
+pub fn schedule(d: &Deployment) -> Result<Schedule, SchedError> {
+    let tasks: Vec<SchedTask> = d
+        .tasks()
+        .map(|(s, t)| SchedTask {
+            name: t.name.clone(),
+            service: s.name.clone(),
+            period_ns: t.period_us * 1000,
+            deadline_ns: t.deadline_us() * 1000,
+            wcet_ns: t.wcet_us * 1000,
+            offset_ns: t.offset_us * 1000,
+            core: t.core.map(|cpu| d.cores.iter().position(|&c| c == cpu).expect("validated core")),
+        })
+        .collect();
+    let prio = PriorityRange { highest: d.exec.priority_highest, lowest: d.exec.priority_lowest };
+    let mut s = analyse(&tasks, d.cores.len(), prio)?;
+    for c in &mut s.cores {
+        c.core = d.cores[c.core];
+        for t in &mut c.tasks {
+            t.core = d.cores[t.core];
+        }
+    }
+    Ok(s)
+}
+
+/// Why a deployment may not run.
+#[derive(Debug, thiserror::Error)]
+pub enum RefusalError {
+    #[error("{file}: schedule: {source}")]
+    Sched { file: String, source: SchedError },
+    #[error(
+        "{file}: deployment refused: task `{task}` (service `{service}`) on CPU {core} cannot meet its deadline: \
+worst-case response time {response_us} µs exceeds the deadline {deadline_us} µs (WCET budget {wcet_us} µs, period {period_us} µs, \
+priority {priority}); lower the WCET budgets, lengthen periods, or move tasks to another core"
+    )]
+    Unschedulable {
+        file: String,
+        task: String,
+        service: String,
+        core: usize,
+        response_us: String,
+        deadline_us: f64,
+        wcet_us: f64,
+        period_us: f64,
+        priority: i32,
+    },
+}
+
+/// Analyses `loaded` and refuses it if any deadline can be missed.
+pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
+    let s = schedule(&loaded.deployment).map_err(|source| RefusalError::Sched { file: loaded.origin.clone(), source })?;
+    if let Some(t) = s.first_failure() {
+        let response_us = match t.wcrt_ns {
+            Some(r) => format!("{:.1}", r as f64 / 1000.0),
+            None => format!("at least {:.1}", t.response_bound_ns as f64 / 1000.0),
+        };
+        return Err(RefusalError::Unschedulable {
+            file: loaded.origin.clone(),
+            task: t.name.clone(),
+            service: t.service.clone(),
+            core: t.core,
+            response_us,
+            deadline_us: t.deadline_ns as f64 / 1000.0,
+            wcet_us: t.wcet_ns as f64 / 1000.0,
+            period_us: t.period_ns as f64 / 1000.0,
+            priority: t.priority,
+        });
+    }
+    Ok(s)
+}
+
+/// The per-task assignments of an admitted schedule.
+pub fn assignments(s: &Schedule) -> Vec<Assignment> {
+    s.tasks()
+        .map(|t| Assignment { service: t.service.clone(), task: t.name.clone(), core: t.core, priority: t.priority })
+        .collect()
+}

@@ -1,0 +1,153 @@
+//! Records topics of a running deployment to CSV (`DIR/record/<topic>.csv`) from the launcher
+//! process, off the real-time path, and keeps what the flight scoring needs.
+//!
+//! Columns: `logical_ns,seq,flags,origin_ns,publish_ns,<payload fields>`; f64 in shortest
+//! round-trip form, so equal text is equal bits (the determinism test compares these files).
+
+use crate::bus::{qos, Bus, Domain, Reader};
+use crate::msg::{flags, AircraftState, FilteredRate, GyroSample, Message, MsgKind, SurfaceCommand};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
+use std::thread::JoinHandle;
+
+/// What the recorder kept for scoring.
+#[derive(Debug, Default, Clone)]
+pub struct Recording {
+    /// (logical_ns, bank_rad, sideslip_rad) of every aircraft state.
+    pub attitude: Vec<(u64, f64, f64)>,
+    /// Surface commands flagged HOLD.
+    pub held_commands: u64,
+    /// Rows written per topic.
+    pub rows: Vec<(String, u64)>,
+    /// Samples the recorder's own readers lost or rejected (should be 0).
+    pub lost: u64,
+}
+
+trait TopicTap {
+    fn poll(&mut self, rec: &mut Recording);
+    fn finish(&mut self, rec: &mut Recording);
+}
+
+struct Tap<T: Message> {
+    reader: Reader<T>,
+    out: BufWriter<File>,
+    rows: u64,
+    line: String,
+}
+
+impl<T: Message> TopicTap for Tap<T> {
+    fn poll(&mut self, rec: &mut Recording) {
+        let Self { reader, out, rows, line } = self;
+        reader.poll_with(|m| {
+            let h = m.header();
+            line.clear();
+            use std::fmt::Write as _;
+            let _ = write!(line, "{},{},{},{},{}", h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns);
+            m.write_csv(line);
+            line.push('\n');
+            let _ = out.write_all(line.as_bytes());
+            *rows += 1;
+            observe(m, rec);
+        });
+    }
+    fn finish(&mut self, rec: &mut Recording) {
+        let _ = self.out.flush();
+        let s = self.reader.stats();
+        rec.lost += s.dropped + s.rejected;
+        rec.rows.push((self.reader.topic().to_string(), self.rows));
+    }
+}
+
+/// Type-directed scoring hooks (aircraft attitude, held commands).
+fn observe<T: Message>(m: &T, rec: &mut Recording) {
+    let any = m as &dyn std::any::Any;
+    if let Some(s) = any.downcast_ref::<AircraftState>() {
+        rec.attitude.push((s.header.logical_ns, s.bank_rad, s.sideslip_rad));
+    } else if let Some(c) = any.downcast_ref::<SurfaceCommand>() {
+        if c.header.flags & flags::HOLD != 0 {
+            rec.held_commands += 1;
+        }
+    }
+}
+
+fn tap<T: Message>(bus: &Bus, topic: &str, dir: &Path) -> Result<Box<dyn TopicTap>, String> {
+    let reader = bus.reader::<T>(topic, u64::MAX, qos::MAX_BUFFER).map_err(|e| e.to_string())?;
+    let path = dir.join(format!("{topic}.csv"));
+    let mut out = BufWriter::with_capacity(1 << 22, File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
+    let mut header = String::from("logical_ns,seq,flags,origin_ns,publish_ns");
+    for f in T::CSV_FIELDS {
+        header.push(',');
+        header.push_str(f);
+    }
+    writeln!(out, "{header}").map_err(|e| e.to_string())?;
+    Ok(Box::new(Tap { reader, out, rows: 0, line: String::with_capacity(256) }))
+}
+
+/// A running recorder thread.
+pub struct Recorder {
+    stop: Arc<AtomicBool>,
+    handle: JoinHandle<Recording>,
+}
+
+impl Recorder {
+    /// Starts recording `topics` (name, type); returns once every reader exists, so nothing
+    /// published after this call is missed.
+    pub fn start(domain: &Domain, topics: Vec<(String, MsgKind)>, dir: &Path) -> Result<Self, String> {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let (tx, rx) = mpsc::channel::<Result<(), String>>();
+        let domain = domain.clone();
+        let dir = dir.to_path_buf();
+        let stop_c = stop.clone();
+        let handle = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || {
+                let mut rec = Recording::default();
+                let setup = (|| -> Result<(Bus, Vec<Box<dyn TopicTap>>), String> {
+                    let bus = Bus::open(&domain, "launcher.recorder").map_err(|e| e.to_string())?;
+                    let mut taps = Vec::new();
+                    for (topic, kind) in &topics {
+                        taps.push(match kind {
+                            MsgKind::AircraftState => tap::<AircraftState>(&bus, topic, &dir)?,
+                            MsgKind::GyroSample => tap::<GyroSample>(&bus, topic, &dir)?,
+                            MsgKind::FilteredRate => tap::<FilteredRate>(&bus, topic, &dir)?,
+                            MsgKind::SurfaceCommand => tap::<SurfaceCommand>(&bus, topic, &dir)?,
+                        });
+                    }
+                    Ok((bus, taps))
+                })();
+                let (_bus, mut taps) = match setup {
+                    Ok(t) => {
+                        let _ = tx.send(Ok(()));
+                        t
+                    }
+                    Err(e) => {
+                        let _ = tx.send(Err(e));
+                        return rec;
+                    }
+                };
+                while !stop_c.load(Ordering::Relaxed) {
+                    for t in taps.iter_mut() {
+                        t.poll(&mut rec);
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(2));
+                }
+                for t in taps.iter_mut() {
+                    t.poll(&mut rec);
+                    t.finish(&mut rec);
+                }
+                rec
+            })
+            .map_err(|e| e.to_string())?;
+        rx.recv().map_err(|_| "recorder thread died".to_string())??;
+        Ok(Self { stop, handle })
+    }
+
+    pub fn finish(self) -> Recording {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.join().unwrap_or_default()
+    }
+}

@@ -1,0 +1,185 @@
+//! The service side of the launch protocol. Every service binary's `main` is one call to
+//! [`service_main`]:
+//!
+//! 1. read `--plan FILE --service NAME --incarnation N`, load the plan;
+//! 2. lock memory, spawn one executor thread per task (each builds its ports), print `READY`;
+//! 3. read `START <epoch_ns> <end_ns>` from stdin, release the tasks on that timeline;
+//! 4. stop at the logical end, on SIGTERM/SIGINT, or when the launcher's pipe closes;
+//! 5. write `DIR/metrics/<service>.<incarnation>.json` and exit.
+
+use super::plan::Plan;
+use crate::bus::Domain;
+use crate::config::TaskKind;
+use crate::exec::{rt, Executor, TaskFactory, TaskRun, Timeline, STOP};
+use crate::report::{ServiceMetrics, TaskRecord};
+use std::io::{BufRead, Write};
+use std::process::ExitCode;
+use std::sync::atomic::Ordering;
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+/// Routes SIGTERM and SIGINT to [`STOP`].
+pub fn install_stop_handlers() {
+    // SAFETY: the handler only stores to an atomic (async-signal-safe).
+    unsafe {
+        libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
+        libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
+    }
+}
+
+struct Args {
+    plan: String,
+    service: String,
+    incarnation: u32,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut plan = None;
+    let mut service = None;
+    let mut incarnation = 0;
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--plan" => plan = it.next(),
+            "--service" => service = it.next(),
+            "--incarnation" => incarnation = it.next().and_then(|v| v.parse().ok()).ok_or("bad --incarnation")?,
+            other => return Err(format!("unknown argument `{other}`")),
+        }
+    }
+    Ok(Args {
+        plan: plan.ok_or("missing --plan FILE (services are started by `skybus run`)")?,
+        service: service.ok_or("missing --service NAME")?,
+        incarnation,
+    })
+}
+
+/// Runs one service process of kind `kind` (see the module docs).
+pub fn service_main(kind: TaskKind) -> ExitCode {
+    match run_service(kind) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("skybus {}: error: {e}", kind.binary());
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
+    install_stop_handlers();
+    let args = parse_args()?;
+    let text = std::fs::read_to_string(&args.plan).map_err(|e| format!("{}: {e}", args.plan))?;
+    let plan: Plan = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", args.plan))?;
+    let d = &plan.deployment;
+    let spec = d
+        .services
+        .iter()
+        .find(|s| s.name == args.service)
+        .ok_or_else(|| format!("service `{}` is not in the plan", args.service))?
+        .clone();
+    let try_rt = d.exec.realtime != crate::config::RealtimeMode::Off;
+    let require_rt = d.exec.realtime == crate::config::RealtimeMode::Require;
+    let mut locked = false;
+    if try_rt && d.exec.lock_memory {
+        match rt::lock_memory() {
+            Ok(()) => locked = true,
+            Err(e) => {
+                if require_rt {
+                    return Err(format!("realtime = \"require\" but mlockall failed: {e}"));
+                }
+                rt::warn_once(&format!("mlockall failed ({e})"));
+            }
+        }
+    }
+    let domain = Domain::with_prefix(&plan.domain_prefix).map_err(|e| e.to_string())?;
+    let mut tasks: Vec<(TaskRun, TaskFactory)> = Vec::new();
+    for t in &spec.tasks {
+        if t.kind != kind {
+            return Err(format!("task `{}` has kind `{}`, but this binary runs `{}`", t.name, t.kind.name(), kind.name()));
+        }
+        let a = plan
+            .assignment(&spec.name, &t.name)
+            .ok_or_else(|| format!("no assignment for task `{}`", t.name))?;
+        let run = TaskRun {
+            name: t.name.clone(),
+            period_ns: t.period_us * 1000,
+            deadline_ns: t.deadline_us() * 1000,
+            offset_ns: t.offset_us * 1000,
+            core: a.core,
+            priority: a.priority,
+            spin_margin_ns: d.exec.spin_margin_us * 1000,
+            try_realtime: try_rt,
+            require_realtime: require_rt,
+            memory_locked: locked,
+        };
+        let plan_c = plan.clone();
+        let task_c = t.clone();
+        let domain_c = domain.clone();
+        let node = format!("{}.{}.{}", spec.name, t.name, args.incarnation);
+        let factory: TaskFactory = Box::new(move || crate::tasks::build(&plan_c, &task_c, &domain_c, &node));
+        tasks.push((run, factory));
+    }
+    let exec = Executor::spawn(tasks)?;
+    println!("READY");
+    let _ = std::io::stdout().flush();
+
+    let stdin = std::io::stdin();
+    let mut line = String::new();
+    stdin.lock().read_line(&mut line).map_err(|e| e.to_string())?;
+    let mut parts = line.split_whitespace();
+    let tl = match (parts.next(), parts.next(), parts.next()) {
+        (Some("START"), Some(e), Some(end)) => Timeline {
+            epoch_ns: e.parse().map_err(|_| "bad START epoch")?,
+            end_ns: end.parse().map_err(|_| "bad START end")?,
+        },
+        _ => {
+            STOP.store(true, Ordering::Relaxed);
+            exec.start(Timeline { epoch_ns: 0, end_ns: 0 });
+            exec.join();
+            return Err(format!("expected `START <epoch> <end>` on stdin, got `{}`", line.trim()));
+        }
+    };
+    // The launcher closing our stdin (or saying STOP) stops the run: no orphaned services.
+    std::thread::spawn(|| {
+        let mut l = String::new();
+        loop {
+            l.clear();
+            match std::io::stdin().lock().read_line(&mut l) {
+                Ok(0) | Err(_) => break,
+                Ok(_) if l.trim() == "STOP" => break,
+                Ok(_) => {}
+            }
+        }
+        STOP.store(true, Ordering::Relaxed);
+    });
+    exec.start(tl);
+    let outcomes = exec.join();
+
+    let mut metrics = ServiceMetrics {
+        service: spec.name.clone(),
+        incarnation: args.incarnation,
+        pid: std::process::id(),
+        tasks: Vec::new(),
+        failures: Vec::new(),
+    };
+    for o in outcomes {
+        match o {
+            Ok(o) => metrics.tasks.push(TaskRecord::new(&o.metrics, o.ports, o.counters)),
+            Err(e) => metrics.failures.push(e),
+        }
+    }
+    let dir = std::path::Path::new(&plan.run_dir).join("metrics");
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let path = dir.join(format!("{}.{}.json", spec.name, args.incarnation));
+    let json = serde_json::to_string(&metrics).map_err(|e| e.to_string())?;
+    std::fs::write(&path, json).map_err(|e| format!("{}: {e}", path.display()))?;
+    if metrics.failures.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        for f in &metrics.failures {
+            eprintln!("skybus {}: task failed: {f}", spec.name);
+        }
+        Ok(ExitCode::from(1))
+    }
+}

@@ -1,0 +1,30 @@
+//! # skybus
+//!
+//! Zero-copy shared-memory real-time middleware for avionics. Every flight algorithm runs as its
+//! own deterministic service process; processes exchange fixed-size typed messages over iceoryx2
+//! shared memory ([`bus`]); each process's tasks are released by a rate-monotonic executor
+//! ([`exec`]) on a fixed core; latency histograms ([`metrics`]) prove every deadline.
+//!
+//! Layout (one concern per module; see `docs/DESIGN.md`):
+//! - [`msg`] — `#[repr(C)]` payloads with one [`msg::Header`], and their validation;
+//! - [`bus`] — single-writer topics, latest-value LET reads, stale detection, isolated domains;
+//! - [`exec`] — SCHED_FIFO task threads, absolute releases, per-release histograms;
+//! - [`sched`] — priority assignment, Liu–Layland, exact response-time analysis, partitioning;
+//! - [`config`] — deployments (strict TOML) and their validation;
+//! - [`launch`] — spawning, supervising and stopping service processes; the service runtime;
+//! - [`report`] — report.json, the deadline table, HdrHistogram logs;
+//! - [`tasks`] — the bus glue of each task kind;
+//! - [`algo`] — the seed papers' algorithms, pure and allocation-free per step;
+//! - [`sim`] — plants and sensors.
+
+pub mod algo;
+pub mod bus;
+pub mod config;
+pub mod exec;
+pub mod launch;
+pub mod metrics;
+pub mod msg;
+pub mod report;
+pub mod sched;
+pub mod sim;
+pub mod tasks;

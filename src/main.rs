@@ -1,0 +1,115 @@
+//! The `skybus` command line: run a deployment, check its schedulability.
+
+use clap::{Parser, Subcommand};
+use skybus::config;
+use skybus::launch::{self, plan, RunOptions};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Zero-copy shared-memory real-time middleware for avionics.
+///
+/// Without a subcommand, runs the embedded default deployment (heavy-transport roll loop, four
+/// service processes on two cores) and prints the deadline table.
+#[derive(Parser)]
+#[command(name = "skybus", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Cmd>,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Start every service of a deployment as its own process, fly it, print and write the report.
+    Run {
+        /// Deployment file (default: the embedded config/default.toml).
+        config: Option<PathBuf>,
+        /// Logical duration, s (default: the deployment's duration_s).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Output directory for report.json, report.txt, histograms/, record/.
+        #[arg(long, default_value = "skybus-out")]
+        out: PathBuf,
+        /// Print report.json to stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a deployment and print its schedulability analysis.
+    Check {
+        /// Deployment file (default: the embedded config/default.toml).
+        config: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let cmd = cli.command.unwrap_or(Cmd::Run { config: None, duration: None, out: "skybus-out".into(), json: false, quiet: false });
+    match cmd {
+        Cmd::Check { config, json } => check(config, json),
+        Cmd::Run { config, duration, out, json, quiet } => run(config, duration, out, json, quiet),
+    }
+}
+
+fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
+    let loaded = match config::load(path.as_deref()) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let schedule = match plan::schedule(&loaded.deployment) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("skybus: {}: {e}", loaded.origin);
+            return ExitCode::from(2);
+        }
+    };
+    if json {
+        println!("{}", serde_json::to_string_pretty(&schedule).expect("schedule serialises"));
+    } else {
+        println!("deployment `{}` ({})", loaded.deployment.name, loaded.origin);
+        print!("{schedule}");
+    }
+    match plan::admit(&loaded) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, quiet: bool) -> ExitCode {
+    let loaded = match config::load(path.as_deref()) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let opts = RunOptions { out_dir: out.clone(), duration_s: duration, bin_dir: None, progress: !quiet && !json };
+    match launch::run(&loaded, &opts) {
+        Ok(report) => {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+            } else {
+                print!("{}", skybus::report::print_table(&report));
+                println!("\nreport: {}", out.join("report.json").display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e @ launch::LaunchError::Refused(_)) => {
+            eprintln!("skybus: {e}");
+            ExitCode::from(1)
+        }
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,207 @@
+//! Merging the services' metrics files into the run report, and writing it out.
+
+use super::*;
+use crate::launch::plan::Plan;
+use crate::launch::recorder::Recording;
+use crate::sched::Schedule;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+fn read_metrics(run_dir: &Path) -> Result<Vec<ServiceMetrics>, String> {
+    let dir = run_dir.join("metrics");
+    let mut out = Vec::new();
+    let Ok(entries) = std::fs::read_dir(&dir) else { return Ok(out) };
+    let mut paths: Vec<_> = entries.flatten().map(|e| e.path()).collect();
+    paths.sort();
+    for p in paths {
+        let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let m: ServiceMetrics = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+        out.push(m);
+    }
+    Ok(out)
+}
+
+/// Builds the report of a finished run.
+pub fn build(
+    plan: &Plan,
+    schedule: &Schedule,
+    run_dir: &Path,
+    exits: &[Vec<String>],
+    restarts: &[u32],
+    rec: &Recording,
+) -> Result<Report, String> {
+    let d = &plan.deployment;
+    let metrics = read_metrics(run_dir)?;
+    let mut tasks = Vec::new();
+    let mut all_ports: Vec<(String, PortReport)> = Vec::new(); // (task, port)
+    let mut realtime = true;
+    for (s, t) in d.tasks() {
+        let records: Vec<&TaskRecord> = metrics
+            .iter()
+            .filter(|m| m.service == s.name)
+            .flat_map(|m| m.tasks.iter())
+            .filter(|r| r.name == t.name)
+            .collect();
+        let (m, ports, stale) = merge_task(&records);
+        realtime &= !records.is_empty() && records.iter().all(|r| r.rt.realtime());
+        let v = schedule.verdict(&t.name);
+        let max_stale = ports.iter().map(|p| p.max_stale_detect_us).fold(0.0, f64::max);
+        tasks.push(TaskReport {
+            name: t.name.clone(),
+            service: s.name.clone(),
+            core: v.map(|v| v.core).unwrap_or(0),
+            priority: v.map(|v| v.priority).unwrap_or(0),
+            period_us: t.period_us as f64,
+            deadline_us: t.deadline_us() as f64,
+            wcet_us: t.wcet_us as f64,
+            wcrt_us: v.and_then(|v| v.wcrt_ns).map(|r| r as f64 / 1000.0),
+            releases: m.releases,
+            misses: m.misses,
+            overruns: m.overruns,
+            skipped: m.skipped,
+            first_miss_s: m.first_miss_ns.map(|t| t as f64 * 1e-9),
+            stale_releases: stale,
+            realtime: records.iter().all(|r| r.rt.realtime()),
+            jitter_us: m.jitter.summary_us(),
+            exec_us: m.exec.summary_us(),
+            response_us: m.response.summary_us(),
+            max_stale_detect_us: max_stale,
+        });
+        for p in ports {
+            all_ports.push((t.name.clone(), p));
+        }
+    }
+    let mut topics: BTreeMap<String, TopicReport> = BTreeMap::new();
+    for (name, info) in d.topics() {
+        topics.insert(name.clone(), TopicReport { name, readers: info.readers.len(), ..Default::default() });
+    }
+    for (_, p) in &all_ports {
+        let Some(t) = topics.get_mut(&p.topic) else { continue };
+        t.published += p.published;
+        t.refused += p.refused;
+        t.received += p.received;
+        t.rejected += p.rejected;
+        t.dropped += p.dropped;
+    }
+    let chains = d
+        .chains
+        .iter()
+        .map(|c| {
+            let last = c.topics.last().cloned().unwrap_or_default();
+            let mut h = LatencyHistogram::new();
+            for (_, p) in all_ports.iter().filter(|(_, p)| p.dir == "in" && p.topic == last) {
+                if let Some(x) = p.e2e_hdr.as_deref().and_then(|b| LatencyHistogram::from_base64(b).ok()) {
+                    h.merge(&x);
+                }
+            }
+            ChainReport { name: c.name.clone(), topics: c.topics.clone(), e2e_us: h.summary_us() }
+        })
+        .collect();
+    let services = d
+        .services
+        .iter()
+        .enumerate()
+        .map(|(i, s)| ServiceReport {
+            name: s.name.clone(),
+            restarts: restarts.get(i).copied().unwrap_or(0),
+            exits: exits.get(i).cloned().unwrap_or_default(),
+            incarnations_reported: metrics.iter().filter(|m| m.service == s.name).count() as u32,
+        })
+        .collect();
+    Ok(Report {
+        deployment: d.name.clone(),
+        realtime,
+        cores: d.cores.clone(),
+        duration_s: d.duration_s,
+        seed: d.seed,
+        tasks,
+        chains,
+        topics: topics.into_values().collect(),
+        services,
+        flight: flight(d, rec),
+    })
+}
+
+/// Bank-capture scoring from the recorded true attitude and the scenario's bank steps.
+pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
+    let steps = &d.scenario.bank_steps;
+    let att = &rec.attitude;
+    let mut captures = Vec::new();
+    for (i, st) in steps.iter().enumerate() {
+        let from = if i == 0 { 0.0 } else { steps[i - 1].bank_deg };
+        if i == 0 && st.bank_deg == 0.0 {
+            continue;
+        }
+        let t0 = (st.at_s * 1e9) as u64;
+        let t1 = steps.get(i + 1).map(|n| (n.at_s * 1e9) as u64).unwrap_or(u64::MAX);
+        let seg: Vec<_> = att.iter().filter(|(t, _, _)| *t >= t0 && *t < t1).collect();
+        if seg.is_empty() {
+            continue;
+        }
+        let dir = (st.bank_deg - from).signum();
+        let mut overshoot: f64 = 0.0;
+        let mut last_out = None;
+        for (t, bank, _) in &seg {
+            let b = bank.to_degrees();
+            overshoot = overshoot.max((b - st.bank_deg) * dir);
+            if (b - st.bank_deg).abs() > 1.0 {
+                last_out = Some(*t);
+            }
+        }
+        let end_t = seg.last().map(|s| s.0).unwrap_or(t0);
+        let settling_s = match last_out {
+            None => Some(0.0),
+            Some(t) if t < end_t => Some((t - t0) as f64 / 1e9),
+            _ => None,
+        };
+        let final_error_deg = seg.last().map(|s| s.1.to_degrees() - st.bank_deg).unwrap_or(0.0);
+        captures.push(BankCapture { at_s: st.at_s, from_deg: from, to_deg: st.bank_deg, overshoot_deg: overshoot.max(0.0), settling_s, final_error_deg });
+    }
+    FlightReport {
+        bank_overshoot_deg: captures.iter().map(|c| c.overshoot_deg).fold(0.0, f64::max),
+        max_sideslip_deg: att.iter().map(|a| a.2.to_degrees().abs()).fold(0.0, f64::max),
+        captures,
+        held_commands: rec.held_commands,
+        samples: att.len() as u64,
+    }
+}
+
+/// Writes `report.json`, the HdrHistogram logs (`histograms/<task>.hlog`) and `report.txt`.
+pub fn write(r: &Report, plan: &Plan, run_dir: &Path) -> Result<(), String> {
+    let json = serde_json::to_string_pretty(r).map_err(|e| e.to_string())?;
+    std::fs::write(run_dir.join("report.json"), json).map_err(|e| e.to_string())?;
+    std::fs::write(run_dir.join("report.txt"), print_table(r)).map_err(|e| e.to_string())?;
+    write_hlogs(plan, run_dir)
+}
+
+fn write_hlogs(plan: &Plan, run_dir: &Path) -> Result<(), String> {
+    use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
+    use hdrhistogram::serialization::V2DeflateSerializer;
+    let dir = run_dir.join("histograms");
+    std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
+    let metrics = read_metrics(run_dir)?;
+    for (s, t) in plan.deployment.tasks() {
+        let records: Vec<&TaskRecord> = metrics
+            .iter()
+            .filter(|m| m.service == s.name)
+            .flat_map(|m| m.tasks.iter())
+            .filter(|r| r.name == t.name)
+            .collect();
+        let (m, _, _) = merge_task(&records);
+        let mut buf = Vec::new();
+        let mut ser = V2DeflateSerializer::new();
+        {
+            let mut w = IntervalLogWriterBuilder::new()
+                .add_comment(&format!("skybus task {} (service {}), values in ns", t.name, s.name))
+                .begin_log_with(&mut buf, &mut ser)
+                .map_err(|e| e.to_string())?;
+            let dur = std::time::Duration::from_secs_f64(plan.deployment.duration_s);
+            for (tag, h) in [("jitter", &m.jitter), ("exec", &m.exec), ("response", &m.response)] {
+                w.write_histogram(h.inner(), std::time::Duration::ZERO, dur, Tag::new(tag))
+                    .map_err(|e| format!("{e:?}"))?;
+            }
+        }
+        std::fs::write(dir.join(format!("{}.hlog", t.name)), buf).map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}

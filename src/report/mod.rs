@@ -1,0 +1,253 @@
+//! What a run produced: every service's per-incarnation metrics file, the merged
+//! `report.json`, the printed deadline table and the HdrHistogram logs.
+
+pub mod build;
+mod table;
+
+pub use table::print_table;
+
+use crate::bus::{Reader, ReaderStats, Writer};
+use crate::exec::{RtStatus, TaskMetrics};
+use crate::metrics::{LatencyHistogram, Percentiles};
+use crate::msg::Message;
+use serde::{Deserialize, Serialize};
+
+/// Counters of one port of a task, as written by the service.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct PortReport {
+    pub topic: String,
+    /// "in" or "out".
+    pub dir: String,
+    pub published: u64,
+    pub refused: u64,
+    pub received: u64,
+    pub rejected: u64,
+    pub dropped: u64,
+    pub writer_restarts: u64,
+    pub stale_reads: u64,
+    pub stale_episodes: u64,
+    pub max_stale_detect_us: f64,
+    /// End-to-end latency (sensor origin → consumption) of samples this reader consumed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub e2e_hdr: Option<String>,
+}
+
+impl PortReport {
+    pub fn of_writer<T: Message>(w: &Writer<T>) -> Self {
+        let s = w.stats();
+        Self { topic: w.topic().into(), dir: "out".into(), published: s.published, refused: s.refused, ..Default::default() }
+    }
+
+    pub fn of_reader<T: Message>(r: &Reader<T>) -> Self {
+        let s: ReaderStats = r.stats();
+        Self {
+            topic: r.topic().into(),
+            dir: "in".into(),
+            received: s.received,
+            rejected: s.rejected,
+            dropped: s.dropped,
+            writer_restarts: s.writer_restarts,
+            stale_reads: s.stale_reads,
+            stale_episodes: s.stale_episodes,
+            max_stale_detect_us: s.max_stale_detect_ns as f64 / 1000.0,
+            e2e_hdr: Some(r.e2e().to_base64()),
+            ..Default::default()
+        }
+    }
+}
+
+/// One task's metrics as a service writes them at exit.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TaskRecord {
+    pub name: String,
+    pub releases: u64,
+    pub misses: u64,
+    pub overruns: u64,
+    pub skipped: u64,
+    pub first_miss_ns: Option<u64>,
+    pub rt: RtStatus,
+    pub jitter_hdr: String,
+    pub exec_hdr: String,
+    pub response_hdr: String,
+    pub ports: Vec<PortReport>,
+    pub counters: Vec<(String, u64)>,
+}
+
+impl TaskRecord {
+    pub fn new(m: &TaskMetrics, ports: Vec<PortReport>, counters: Vec<(String, u64)>) -> Self {
+        Self {
+            name: m.name.clone(),
+            releases: m.releases,
+            misses: m.misses,
+            overruns: m.overruns,
+            skipped: m.skipped,
+            first_miss_ns: m.first_miss_ns,
+            rt: m.rt,
+            jitter_hdr: m.jitter.to_base64(),
+            exec_hdr: m.exec.to_base64(),
+            response_hdr: m.response.to_base64(),
+            ports,
+            counters,
+        }
+    }
+}
+
+/// What one incarnation of one service wrote (`DIR/metrics/<service>.<incarnation>.json`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ServiceMetrics {
+    pub service: String,
+    pub incarnation: u32,
+    pub pid: u32,
+    pub tasks: Vec<TaskRecord>,
+    /// Task threads that failed (build error, panic).
+    pub failures: Vec<String>,
+}
+
+/// The run report (`DIR/report.json`); the shape DESIGN.md gives.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Report {
+    pub deployment: String,
+    pub realtime: bool,
+    pub cores: Vec<usize>,
+    pub duration_s: f64,
+    pub seed: u64,
+    pub tasks: Vec<TaskReport>,
+    pub chains: Vec<ChainReport>,
+    pub topics: Vec<TopicReport>,
+    pub services: Vec<ServiceReport>,
+    pub flight: FlightReport,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TaskReport {
+    pub name: String,
+    pub service: String,
+    pub core: usize,
+    pub priority: i32,
+    pub period_us: f64,
+    pub deadline_us: f64,
+    pub wcet_us: f64,
+    /// Worst-case response time from the response-time analysis with the WCET budgets.
+    pub wcrt_us: Option<f64>,
+    pub releases: u64,
+    pub misses: u64,
+    pub overruns: u64,
+    pub skipped: u64,
+    /// Logical time of the first miss or skip, s (None = none).
+    pub first_miss_s: Option<f64>,
+    /// Releases at which at least one input was stale (the task held its safe output).
+    pub stale_releases: u64,
+    pub realtime: bool,
+    pub jitter_us: Percentiles,
+    pub exec_us: Percentiles,
+    pub response_us: Percentiles,
+    /// Largest age of an input at the moment it was detected stale, µs.
+    pub max_stale_detect_us: f64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ChainReport {
+    pub name: String,
+    pub topics: Vec<String>,
+    pub e2e_us: Percentiles,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct TopicReport {
+    pub name: String,
+    pub published: u64,
+    /// Refused by the writer's own validation (never sent).
+    pub refused: u64,
+    /// Summed over the topic's readers (the recorder excluded).
+    pub received: u64,
+    pub rejected: u64,
+    pub dropped: u64,
+    pub readers: usize,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ServiceReport {
+    pub name: String,
+    pub restarts: u32,
+    /// How each incarnation ended ("exit 0", "signal 9", …).
+    pub exits: Vec<String>,
+    pub incarnations_reported: u32,
+}
+
+/// Flight results of the scenario.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct FlightReport {
+    pub captures: Vec<BankCapture>,
+    /// Largest overshoot over the bank captures, deg.
+    pub bank_overshoot_deg: f64,
+    pub max_sideslip_deg: f64,
+    /// Surface commands flown that were held (flag HOLD) because an input was stale.
+    pub held_commands: u64,
+    pub samples: u64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BankCapture {
+    pub at_s: f64,
+    pub from_deg: f64,
+    pub to_deg: f64,
+    pub overshoot_deg: f64,
+    /// Time after the step until |bank − target| stays below 1°, s (None = never).
+    pub settling_s: Option<f64>,
+    pub final_error_deg: f64,
+}
+
+/// Merges one task's incarnations.
+pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64) {
+    let mut m = TaskMetrics::default();
+    let mut ports: Vec<PortReport> = Vec::new();
+    let mut stale = 0;
+    let mut rt_all = true;
+    for r in records {
+        m.name = r.name.clone();
+        m.releases += r.releases;
+        m.misses += r.misses;
+        m.overruns += r.overruns;
+        m.skipped += r.skipped;
+        m.first_miss_ns = match (m.first_miss_ns, r.first_miss_ns) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        rt_all &= r.rt.realtime();
+        m.rt = r.rt;
+        for (hdr, h) in [(&r.jitter_hdr, &mut m.jitter), (&r.exec_hdr, &mut m.exec), (&r.response_hdr, &mut m.response)] {
+            if let Ok(x) = LatencyHistogram::from_base64(hdr) {
+                h.merge(&x);
+            }
+        }
+        for (k, v) in &r.counters {
+            if k == "stale_releases" {
+                stale += v;
+            }
+        }
+        for p in &r.ports {
+            match ports.iter_mut().find(|q| q.topic == p.topic && q.dir == p.dir) {
+                None => ports.push(p.clone()),
+                Some(q) => {
+                    q.published += p.published;
+                    q.refused += p.refused;
+                    q.received += p.received;
+                    q.rejected += p.rejected;
+                    q.dropped += p.dropped;
+                    q.writer_restarts += p.writer_restarts;
+                    q.stale_reads += p.stale_reads;
+                    q.stale_episodes += p.stale_episodes;
+                    q.max_stale_detect_us = q.max_stale_detect_us.max(p.max_stale_detect_us);
+                    if let (Some(a), Some(b)) = (&q.e2e_hdr, &p.e2e_hdr) {
+                        if let (Ok(mut x), Ok(y)) = (LatencyHistogram::from_base64(a), LatencyHistogram::from_base64(b)) {
+                            x.merge(&y);
+                            q.e2e_hdr = Some(x.to_base64());
+                        }
+                    }
+                }
+            }
+        }
+    }
+    m.rt.fifo &= rt_all;
+    (m, ports, stale)
+}

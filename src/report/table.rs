@@ -1,0 +1,71 @@
+//! The deadline table a person reads after a run.
+
+use super::Report;
+use std::fmt::Write as _;
+
+/// Renders the report as the deadline table (tasks, chains, topics, services, flight).
+pub fn print_table(r: &Report) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "skybus run `{}`: {:.1} s, cores {:?}, seed {}, realtime: {}",
+        r.deployment, r.duration_s, r.cores, r.seed, r.realtime
+    );
+    let _ = writeln!(s, "\nTASKS (times in µs)");
+    let _ = writeln!(
+        s,
+        "{:<16} {:<15} {:>4} {:>4} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>6} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}",
+        "task", "service", "core", "prio", "period", "deadline", "wcet", "wcrt", "rel", "miss", "stale",
+        "resp50", "resp99", "r99.9", "r99.99", "respmax", "jit50", "jit99.9", "jitmax", "exec99"
+    );
+    for t in &r.tasks {
+        let wcrt = t.wcrt_us.map(|v| format!("{v:.0}")).unwrap_or_else(|| "-".into());
+        let _ = writeln!(
+            s,
+            "{:<16} {:<15} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>6} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
+            t.name, t.service, t.core, t.priority, t.period_us, t.deadline_us, t.wcet_us, wcrt, t.releases, t.misses,
+            t.stale_releases, t.response_us.p50, t.response_us.p99, t.response_us.p999, t.response_us.p9999,
+            t.response_us.max, t.jitter_us.p50, t.jitter_us.p999, t.jitter_us.max, t.exec_us.p99
+        );
+    }
+    if !r.chains.is_empty() {
+        let _ = writeln!(s, "\nCHAINS end-to-end (sensor origin → consumption), µs");
+        for c in &r.chains {
+            let e = &c.e2e_us;
+            let _ = writeln!(
+                s,
+                "{:<20} p50 {:>8.1}  p99 {:>8.1}  p99.9 {:>8.1}  p99.99 {:>8.1}  max {:>8.1}  (n = {})  [{}]",
+                c.name, e.p50, e.p99, e.p999, e.p9999, e.max, e.count, c.topics.join(" → ")
+            );
+        }
+    }
+    let _ = writeln!(s, "\nTOPICS");
+    let _ = writeln!(s, "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}", "topic", "published", "refused", "received", "rejected", "dropped", "readers");
+    for t in &r.topics {
+        let _ = writeln!(
+            s,
+            "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}",
+            t.name, t.published, t.refused, t.received, t.rejected, t.dropped, t.readers
+        );
+    }
+    let _ = writeln!(s, "\nSERVICES");
+    for sv in &r.services {
+        let _ = writeln!(s, "{:<16} restarts {:>2}   exits: {}", sv.name, sv.restarts, sv.exits.join(", "));
+    }
+    let f = &r.flight;
+    let _ = writeln!(s, "\nFLIGHT");
+    for c in &f.captures {
+        let settle = c.settling_s.map(|v| format!("{v:.2} s")).unwrap_or_else(|| "never".into());
+        let _ = writeln!(
+            s,
+            "bank {:>6.1}° → {:>6.1}° at {:>5.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
+            c.from_deg, c.to_deg, c.at_s, c.overshoot_deg, settle, c.final_error_deg
+        );
+    }
+    let _ = writeln!(
+        s,
+        "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}",
+        f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands
+    );
+    s
+}

@@ -1,0 +1,4 @@
+//! Plants and sensors: the heavy transport's lateral dynamics and the MEMS rate gyro.
+
+pub mod aircraft;
+pub mod gyro;

@@ -1,0 +1,100 @@
+//! The plant: the heavy transport's linear lateral dynamics (roll paper eq. 15), fixed-step RK4
+//! at the task's period, flying the surfaces it is commanded (within actuator limits).
+
+use super::{BuildCtx, InputHealth};
+use crate::bus::{Reader, Writer};
+use crate::exec::clock::monotonic_ns;
+use crate::exec::{Release, Task};
+use crate::msg::{flags, AircraftState, Header, SurfaceCommand};
+use crate::report::PortReport;
+use crate::sim::aircraft::{LateralState, LinearLateralModel, SurfaceLimits};
+
+pub struct AircraftTask {
+    surfaces: Reader<SurfaceCommand>,
+    state_out: Writer<AircraftState>,
+    model: LinearLateralModel,
+    limits: SurfaceLimits,
+    x: LateralState,
+    /// Surfaces actually applied (actuator positions), rad.
+    applied: [f64; 2],
+    /// Last commanded surfaces (held when the command goes stale).
+    commanded: [f64; 2],
+    health: InputHealth,
+    sim_time_s: f64,
+}
+
+impl AircraftTask {
+    pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let coeffs = ctx.coefficients()?;
+        let file = ctx.aircraft()?;
+        Ok(Self {
+            surfaces: ctx.reader("surfaces")?,
+            state_out: ctx.writer("state")?,
+            model: LinearLateralModel::from_coefficients(&coeffs),
+            limits: file.surface_limits(),
+            x: LateralState::default(),
+            applied: [0.0; 2],
+            commanded: [0.0; 2],
+            health: InputHealth::default(),
+            sim_time_s: 0.0,
+        })
+    }
+
+    fn state_msg(&self, logical_ns: u64, extra_flags: u32) -> AircraftState {
+        let now = monotonic_ns();
+        AircraftState {
+            header: Header { logical_ns, origin_ns: now, flags: extra_flags, ..Default::default() },
+            bank_rad: self.x.bank_rad,
+            roll_rate_rad_s: self.x.roll_rate_rad_s,
+            yaw_rate_rad_s: self.x.yaw_rate_rad_s,
+            sideslip_rad: self.x.sideslip_rad,
+            aileron_rad: self.applied[0],
+            rudder_rad: self.applied[1],
+            sim_time_s: self.sim_time_s,
+        }
+    }
+
+    /// Moves an actuator toward its command within deflection and rate limits.
+    fn actuate(current: f64, cmd: f64, max: f64, rate: f64, dt: f64) -> f64 {
+        let target = cmd.clamp(-max, max);
+        let step = rate * dt;
+        current + (target - current).clamp(-step, step)
+    }
+}
+
+impl Task for AircraftTask {
+    fn connect(&mut self) {
+        self.state_out.connect();
+        // The initial state, valid from logical 0, so the sensor has truth at its first release.
+        let init = self.state_msg(0, flags::INITIAL);
+        let _ = self.state_out.publish(init);
+    }
+
+    fn warm_up(&mut self) {
+        self.surfaces.poll();
+    }
+
+    fn step(&mut self, r: &Release) {
+        let cmd = self.surfaces.read_at(r.logical_ns);
+        let hold = self.health.hold(cmd.value.is_none(), cmd.stale);
+        if let (Some(c), false) = (cmd.value, hold) {
+            self.commanded = [c.aileron_rad, c.rudder_rad];
+        }
+        let dt = r.period_ns as f64 * 1e-9;
+        let l = &self.limits;
+        self.applied[0] = Self::actuate(self.applied[0], self.commanded[0], l.aileron_max_rad, l.aileron_rate_max_rad_s, dt);
+        self.applied[1] = Self::actuate(self.applied[1], self.commanded[1], l.rudder_max_rad, l.rudder_rate_max_rad_s, dt);
+        self.model.step_rk4(&mut self.x, self.applied, dt);
+        self.sim_time_s = (r.index + 1) as f64 * dt;
+        let msg = self.state_msg(r.valid_from_ns, 0);
+        let _ = self.state_out.publish(msg);
+    }
+
+    fn ports(&self) -> Vec<PortReport> {
+        vec![PortReport::of_reader(&self.surfaces), PortReport::of_writer(&self.state_out)]
+    }
+
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        self.health.counters()
+    }
+}

@@ -1,0 +1,96 @@
+//! The roll autopilot service's task: the astatic PID-P roll law (roll paper eq. 29, 34–37)
+//! with the yaw-rate cross-feed (20), flying the scenario's bank commands.
+
+use super::{BuildCtx, InputHealth};
+use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
+use crate::bus::{Reader, Writer};
+use crate::config::BankStep;
+use crate::exec::{Release, Task};
+use crate::msg::{flags, AircraftState, FilteredRate, Header, SurfaceCommand};
+use crate::report::PortReport;
+
+pub struct AutopilotTask {
+    rates: Reader<FilteredRate>,
+    attitude: Reader<AircraftState>,
+    out: Writer<SurfaceCommand>,
+    law: RollAutopilot,
+    steps: Vec<BankStep>,
+    last: Option<SurfaceCommand>,
+    health: InputHealth,
+}
+
+impl AutopilotTask {
+    pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let c = ctx.coefficients()?;
+        let s = &ctx.plan.deployment.roll_autopilot;
+        let gains = RollGains::design(&c, s.t_gamma_s, s.xi_gamma, s.t_integral_s).map_err(|e| format!("roll_autopilot: {e}"))?;
+        let limits = AileronLimits::from(&ctx.aircraft()?.surface_limits());
+        Ok(Self {
+            rates: ctx.reader("rates")?,
+            attitude: ctx.reader("attitude")?,
+            out: ctx.writer("surfaces")?,
+            law: RollAutopilot::new(gains, limits),
+            steps: ctx.plan.deployment.scenario.bank_steps.clone(),
+            last: None,
+            health: InputHealth::default(),
+        })
+    }
+
+    /// The scenario's bank command at logical time `t_ns`, rad.
+    fn bank_command(&self, t_ns: u64) -> f64 {
+        let t = t_ns as f64 * 1e-9;
+        self.steps.iter().rev().find(|s| s.at_s <= t).map(|s| s.bank_deg.to_radians()).unwrap_or(0.0)
+    }
+}
+
+impl Task for AutopilotTask {
+    fn connect(&mut self) {
+        self.out.connect();
+    }
+
+    fn warm_up(&mut self) {
+        self.rates.poll();
+        self.attitude.poll();
+    }
+
+    fn step(&mut self, r: &Release) {
+        let rates = self.rates.read_at(r.logical_ns);
+        let att = self.attitude.read_at(r.logical_ns);
+        let missing = rates.value.is_none() || att.value.is_none();
+        let hold = self.health.hold(missing, rates.stale || att.stale);
+        if hold {
+            if let Some(mut last) = self.last {
+                last.header.logical_ns = r.valid_from_ns;
+                last.header.flags = flags::HOLD;
+                self.health.held_outputs += 1;
+                let _ = self.out.publish(last);
+            }
+            return;
+        }
+        let (Some(w), Some(a)) = (rates.value, att.value) else { return };
+        let bank_cmd = self.bank_command(r.logical_ns);
+        let dt = r.period_ns as f64 * 1e-9;
+        let aileron = self.law.step(bank_cmd, a.bank_rad, w.roll_rate_rad_s, w.yaw_rate_rad_s, dt);
+        let msg = SurfaceCommand {
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: w.header.origin_ns.min(a.header.origin_ns),
+                ..Default::default()
+            },
+            aileron_rad: aileron,
+            rudder_rad: self.law.rudder_rad(),
+            bank_cmd_rad: bank_cmd,
+        };
+        if self.out.publish(msg).is_ok() {
+            self.last = Some(msg);
+        }
+    }
+
+    fn ports(&self) -> Vec<PortReport> {
+        vec![PortReport::of_reader(&self.rates), PortReport::of_reader(&self.attitude), PortReport::of_writer(&self.out)]
+    }
+
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        self.health.counters()
+    }
+}

@@ -1,0 +1,79 @@
+//! The gyro filter service's task: the fixed-compensation filter (MEMS paper) on both axes.
+
+use super::{BuildCtx, InputHealth};
+use crate::algo::mems_filter::{FixedCompensationFilter, RateFilter};
+use crate::bus::{Reader, Writer};
+use crate::exec::{Release, Task};
+use crate::msg::{flags, FilteredRate, GyroSample, Header};
+use crate::report::PortReport;
+
+pub struct GyroFilterTask {
+    raw: Reader<GyroSample>,
+    out: Writer<FilteredRate>,
+    roll: FixedCompensationFilter,
+    yaw: FixedCompensationFilter,
+    last: Option<FilteredRate>,
+    health: InputHealth,
+}
+
+impl GyroFilterTask {
+    pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let s = &ctx.plan.deployment.gyro_filter;
+        let mk = || {
+            FixedCompensationFilter::with_relative(s.window, s.compensation_k, s.sigma_deg_s.to_radians())
+                .map_err(|e| format!("gyro_filter: {e}"))
+        };
+        Ok(Self {
+            raw: ctx.reader("raw")?,
+            out: ctx.writer("filtered")?,
+            roll: mk()?,
+            yaw: mk()?,
+            last: None,
+            health: InputHealth::default(),
+        })
+    }
+}
+
+impl Task for GyroFilterTask {
+    fn connect(&mut self) {
+        self.out.connect();
+    }
+
+    fn warm_up(&mut self) {
+        self.raw.poll();
+    }
+
+    fn step(&mut self, r: &Release) {
+        let input = self.raw.read_at(r.logical_ns);
+        let hold = self.health.hold(input.value.is_none(), input.stale);
+        if hold {
+            if let Some(mut last) = self.last {
+                last.header.logical_ns = r.valid_from_ns;
+                last.header.flags = flags::HOLD;
+                self.health.held_outputs += 1;
+                let _ = self.out.publish(last);
+            }
+            return;
+        }
+        let Some(g) = input.value else { return };
+        if !input.fresh {
+            return;
+        }
+        let msg = FilteredRate {
+            header: Header { logical_ns: r.valid_from_ns, origin_ns: g.header.origin_ns, ..Default::default() },
+            roll_rate_rad_s: self.roll.step(g.roll_rate_rad_s),
+            yaw_rate_rad_s: self.yaw.step(g.yaw_rate_rad_s),
+        };
+        if self.out.publish(msg).is_ok() {
+            self.last = Some(msg);
+        }
+    }
+
+    fn ports(&self) -> Vec<PortReport> {
+        vec![PortReport::of_reader(&self.raw), PortReport::of_writer(&self.out)]
+    }
+
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        self.health.counters()
+    }
+}

@@ -1,0 +1,110 @@
+//! Task bodies: the bus glue around the pure algorithms (`algo`) and plants (`sim`).
+//!
+//! Every task follows the same pattern at its release t: read each input with
+//! [`Reader::read_at`] (LET: newest valid sample with `logical_ns ≤ t`), compute, publish with
+//! `logical_ns = t + deadline`. A task does nothing until it has seen each input once ("armed");
+//! after that, a stale input makes it hold its last safe output (flag HOLD) and count the release
+//! in `stale_releases`. Nothing here allocates per release.
+
+mod aircraft;
+mod autopilot;
+mod filter;
+mod imu;
+
+use crate::bus::{Bus, Domain, Reader};
+use crate::config::TaskSpec;
+use crate::exec::Task;
+use crate::launch::plan::Plan;
+use crate::msg::Message;
+
+pub use aircraft::AircraftTask;
+pub use autopilot::AutopilotTask;
+pub use filter::GyroFilterTask;
+pub use imu::ImuTask;
+
+/// Builds the task `spec` of the plan, opening its ports on `domain` as node `node`.
+pub fn build(plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str) -> Result<Box<dyn Task>, String> {
+    let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
+    let ctx = BuildCtx { plan, spec, bus };
+    use crate::config::TaskKind::*;
+    Ok(match spec.kind {
+        Aircraft => Box::new(AircraftTask::new(ctx)?),
+        Imu => Box::new(ImuTask::new(ctx)?),
+        GyroFilter => Box::new(GyroFilterTask::new(ctx)?),
+        RollAutopilot => Box::new(AutopilotTask::new(ctx)?),
+    })
+}
+
+/// What a task constructor gets.
+pub struct BuildCtx<'a> {
+    pub plan: &'a Plan,
+    pub spec: &'a TaskSpec,
+    pub bus: Bus,
+}
+
+impl BuildCtx<'_> {
+    /// Reader of input port `port`, stale when older than its producer's period.
+    pub fn reader<T: Message>(&self, port: &str) -> Result<Reader<T>, String> {
+        let topic = &self.spec.inputs[port];
+        let producer = self
+            .plan
+            .deployment
+            .topics()
+            .get(topic)
+            .map(|t| t.writer_period_us)
+            .ok_or_else(|| format!("topic `{topic}` has no writer"))?;
+        self.bus
+            .reader::<T>(topic, producer * 1000, crate::bus::qos::TASK_BUFFER)
+            .map_err(|e| e.to_string())
+    }
+
+    pub fn writer<T: Message>(&self, port: &str) -> Result<crate::bus::Writer<T>, String> {
+        self.bus.writer::<T>(&self.spec.outputs[port]).map_err(|e| e.to_string())
+    }
+
+    pub fn aircraft(&self) -> Result<crate::sim::aircraft::AircraftFile, String> {
+        crate::sim::aircraft::AircraftFile::from_toml_str(&self.plan.aircraft_toml, &self.plan.aircraft_origin)
+            .map_err(|e| e.to_string())
+    }
+
+    /// The aircraft's bar coefficients at the deployment's flight condition.
+    pub fn coefficients(&self) -> Result<crate::sim::aircraft::LateralCoefficients, String> {
+        let file = self.aircraft()?;
+        let mut cond = file.flight_condition();
+        cond.speed_m_s = self.plan.deployment.aircraft.speed_m_s;
+        cond.pitch_rad = self.plan.deployment.aircraft.pitch_deg.to_radians();
+        cond.bank_rad = 0.0;
+        Ok(crate::sim::aircraft::LateralCoefficients::at(&file, &cond))
+    }
+}
+
+/// Counters every task keeps about its inputs.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct InputHealth {
+    /// All inputs have been seen at least once.
+    pub armed: bool,
+    /// Releases after arming at which some input was stale.
+    pub stale_releases: u64,
+    /// Outputs published with HOLD.
+    pub held_outputs: u64,
+}
+
+impl InputHealth {
+    /// Updates arming and returns true when the task should hold (armed and some input stale).
+    pub fn hold(&mut self, any_value_missing: bool, any_stale: bool) -> bool {
+        if !self.armed {
+            if any_value_missing {
+                return false;
+            }
+            self.armed = true;
+        }
+        if any_stale {
+            self.stale_releases += 1;
+        }
+        any_stale
+    }
+
+    pub fn counters(&self) -> Vec<(&'static str, u64)> {
+        vec![("stale_releases", self.stale_releases), ("held_outputs", self.held_outputs)]
+    }
+}

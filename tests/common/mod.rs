@@ -1,0 +1,94 @@
+//! Helpers shared by the integration tests: run the real `skybus` binary (which starts the real
+//! service binaries as processes) on variants of the default deployment.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Mutex;
+
+/// Multi-process runs in one test binary take turns: each uses both cores at SCHED_FIFO.
+pub static RUNS: Mutex<()> = Mutex::new(());
+
+pub fn skybus() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_skybus"))
+}
+
+/// A fresh scratch directory under the target dir.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The default deployment text, pointing at the embedded aircraft so it works from any dir.
+pub fn default_toml() -> String {
+    skybus::config::DEFAULT_DEPLOYMENT.replace(
+        "file = \"aircraft/heavy-transport.toml\"",
+        "file = \"embedded:heavy-transport\"",
+    )
+}
+
+/// Writes `text` as a deployment file in `dir`.
+pub fn write_deployment(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+pub fn run_ok(cmd: &mut Command) -> Output {
+    let out = cmd.output().expect("run skybus");
+    assert!(
+        out.status.success(),
+        "skybus failed: {}\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+pub fn report(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("report.json")).expect("report.json");
+    serde_json::from_str(&text).unwrap()
+}
+
+pub fn task<'a>(r: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    r["tasks"].as_array().unwrap().iter().find(|t| t["name"] == name).unwrap_or_else(|| panic!("task {name}"))
+}
+
+pub fn topic<'a>(r: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    r["topics"].as_array().unwrap().iter().find(|t| t["name"] == name).unwrap_or_else(|| panic!("topic {name}"))
+}
+
+/// Rows of a recorded topic: (logical_ns, flags, payload cells as text).
+pub fn record(dir: &Path, topic: &str) -> Vec<(u64, u32, Vec<String>)> {
+    let text = std::fs::read_to_string(dir.join("record").join(format!("{topic}.csv"))).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[0].parse().unwrap(), c[2].parse().unwrap(), c[5..].iter().map(|s| s.to_string()).collect())
+        })
+        .collect()
+}
+
+/// Shared-memory files of any skybus domain owned by `pid` (the launcher).
+pub fn leftovers_of(pid: u32) -> Vec<PathBuf> {
+    let head = format!("skybus{pid}x");
+    let mut found = Vec::new();
+    fn walk(d: &Path, head: &str, out: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(d) else { return };
+        for e in rd.flatten() {
+            let n = e.file_name().to_string_lossy().to_string();
+            if n.starts_with(head) {
+                out.push(e.path());
+            } else if e.path().is_dir() {
+                walk(&e.path(), head, out);
+            }
+        }
+    }
+    walk(Path::new("/dev/shm"), &head, &mut found);
+    walk(Path::new("/tmp/iceoryx2"), &head, &mut found);
+    found
+}

@@ -1,0 +1,58 @@
+//! The default deployment, as separate processes on two cores: deadlines, report shape, flight.
+
+mod common;
+use common::*;
+
+#[test]
+fn default_deployment_meets_deadlines_and_captures_bank() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("default-run");
+    let out = run_ok(skybus().args(["run", "--quiet", "--out"]).arg(&dir));
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("TASKS") && table.contains("gyro-to-surface"), "{table}");
+    let r = report(&dir);
+    // Every task ran every release of the 20 s timeline.
+    for (name, releases) in [("plant", 20_000), ("gyro", 20_000), ("filter", 20_000), ("autopilot", 2_000)] {
+        let t = task(&r, name);
+        let got = t["releases"].as_u64().unwrap();
+        assert!(got + t["skipped"].as_u64().unwrap() == releases, "{name}: {got} releases of {releases}");
+        for key in ["jitter_us", "exec_us", "response_us"] {
+            for p in ["p50", "p99", "p999", "p9999", "max"] {
+                assert!(t[key][p].as_f64().unwrap() > 0.0, "{name}.{key}.{p}");
+            }
+        }
+    }
+    // The hard-deadline tasks.
+    for name in ["filter", "autopilot"] {
+        let t = task(&r, name);
+        assert_eq!(t["misses"], 0, "{name} missed deadlines: {t}");
+        assert!(t["response_us"]["max"].as_f64().unwrap() <= t["deadline_us"].as_f64().unwrap());
+    }
+    // Each service ran once and exited cleanly; nothing was restarted.
+    for s in r["services"].as_array().unwrap() {
+        assert_eq!(s["restarts"], 0);
+        assert_eq!(s["exits"][0], "exit 0");
+    }
+    // No sample was rejected or lost on any topic.
+    for t in r["topics"].as_array().unwrap() {
+        assert_eq!(t["rejected"], 0, "{t}");
+        assert_eq!(t["dropped"], 0, "{t}");
+        assert!(t["published"].as_u64().unwrap() > 0);
+    }
+    let chain = &r["chains"][0];
+    assert_eq!(chain["name"], "gyro-to-surface");
+    assert!(chain["e2e_us"]["count"].as_u64().unwrap() > 1900);
+    // Flight: the 30° capture, with the overshoot the paper claims for the roll loop.
+    let f = &r["flight"];
+    let cap = &f["captures"][0];
+    assert_eq!(cap["to_deg"], 30.0);
+    assert!(cap["overshoot_deg"].as_f64().unwrap() <= 0.2, "{cap}");
+    assert!(cap["final_error_deg"].as_f64().unwrap().abs() < 0.5, "{cap}");
+    assert!(cap["settling_s"].as_f64().is_some(), "{cap}");
+    // The run wrote its histograms in HdrHistogram's log format, and recorded the topics.
+    for t in ["plant", "gyro", "filter", "autopilot"] {
+        let log = std::fs::read_to_string(dir.join("histograms").join(format!("{t}.hlog"))).unwrap();
+        assert!(log.contains("Tag=response"), "{t}.hlog");
+    }
+    assert!(record(&dir, "surface.cmd").len() > 1900);
+}

@@ -1,0 +1,65 @@
+//! A service killed with SIGKILL mid-run is restarted; its consumer detects the stale input
+//! within two of its periods, holds its last safe output, and the run completes cleanly.
+
+mod common;
+use common::*;
+use std::time::{Duration, Instant};
+
+#[test]
+fn killed_filter_is_restarted_and_autopilot_holds() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("restart");
+    let mut child = skybus()
+        .args(["run", "--quiet", "--duration", "8", "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let launcher = child.id();
+    // Wait for the filter's first incarnation, let it fly 3 s, then kill it hard.
+    let pid_file = dir.join("pids").join("gyro-filter.0");
+    let t0 = Instant::now();
+    while !pid_file.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(20), "gyro-filter never started");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    let pid: i32 = std::fs::read_to_string(&pid_file).unwrap().trim().parse().unwrap();
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    let status = child.wait().unwrap();
+    assert!(status.success(), "the run must complete despite the crash");
+
+    let r = report(&dir);
+    let svc = r["services"].as_array().unwrap().iter().find(|s| s["name"] == "gyro-filter").unwrap();
+    assert_eq!(svc["restarts"], 1, "{svc}");
+    assert_eq!(svc["exits"][0], "signal 9", "{svc}");
+    assert_eq!(svc["exits"][1], "exit 0", "{svc}");
+    assert!(dir.join("pids").join("gyro-filter.1").exists());
+
+    // The consumer saw the stale input within two of its periods and counted it.
+    let ap = task(&r, "autopilot");
+    let stale = ap["stale_releases"].as_u64().unwrap();
+    assert!(stale >= 1, "{ap}");
+    let detect = ap["max_stale_detect_us"].as_f64().unwrap();
+    assert!(detect <= 2.0 * ap["period_us"].as_f64().unwrap(), "stale detected at age {detect} µs: {ap}");
+    assert!(r["flight"]["held_commands"].as_u64().unwrap() >= 1);
+
+    // While holding it repeated its last good aileron command, then it resumed.
+    let cmds = record(&dir, "surface.cmd");
+    let first_hold = cmds.iter().position(|c| c.1 & 2 != 0).expect("a held command");
+    assert!(first_hold > 0);
+    let last_good = &cmds[first_hold - 1].2;
+    let holds: Vec<_> = cmds.iter().skip(first_hold).take_while(|c| c.1 & 2 != 0).collect();
+    assert_eq!(holds.len() as u64, stale, "every stale release published one held command");
+    for h in &holds {
+        assert_eq!(&h.2, last_good, "a held command repeats the last good one");
+    }
+    let after = cmds.iter().skip(first_hold + holds.len()).filter(|c| c.1 == 1).count();
+    assert!(after > 100, "the autopilot resumed flying after the restart ({after} commands)");
+    // The restarted filter publishes again.
+    let filtered = record(&dir, "gyro.filtered");
+    assert!(filtered.iter().any(|f| f.0 > 5_000_000_000 && f.1 == 1));
+
+    // The run removed its shared memory.
+    assert!(leftovers_of(launcher).is_empty(), "left behind: {:?}", leftovers_of(launcher));
+}
