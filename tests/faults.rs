@@ -45,14 +45,22 @@ count = 3
             }
         }
     }
-    // The filter produced no output from a rejected sample: for each corrupted gyro release
-    // (valid from t+1 ms), the filter release at t+1 ms has no fresh input and publishes nothing.
-    let filtered: std::collections::HashSet<u64> = record(&dir, "gyro.filtered").iter().map(|r| r.0).collect();
-    for at_ms in [1000u64, 1500, 2000, 2500] {
-        for k in 0..3 {
-            let filter_valid_from = (at_ms + k + 1 + 1) * 1_000_000;
-            assert!(!filtered.contains(&filter_valid_from), "output derived from a rejected sample at {filter_valid_from}");
+    // Nothing derived from a rejected sample: the corrupted gyro samples of imu releases
+    // k0..k0+2 (valid from k0+1 .. k0+3 ms) never reach the filter. Its release at k0+1 has no
+    // fresh input and publishes nothing; at k0+2 and k0+3 the input is stale (older than one
+    // producer period) and it holds its last good output (flag HOLD); at k0+4 it resumes.
+    let filtered: std::collections::HashMap<u64, (u32, Vec<String>)> =
+        record(&dir, "gyro.filtered").into_iter().map(|(t, f, c)| (t, (f, c))).collect();
+    let ms = |m: u64| m * 1_000_000;
+    for k0 in [1000u64, 1500, 2000, 2500] {
+        let last_good = &filtered[&ms(k0 + 1)];
+        assert_eq!(last_good.0, 1, "normal output before the fault");
+        assert!(!filtered.contains_key(&ms(k0 + 2)), "no output at {} ms", k0 + 2);
+        for held in [k0 + 3, k0 + 4] {
+            let h = &filtered[&ms(held)];
+            assert_eq!(h.0, 3, "held output (VALID|HOLD) at {held} ms");
+            assert_eq!(h.1, last_good.1, "a held output repeats the last good one");
         }
-        assert!(filtered.contains(&((at_ms + 5) * 1_000_000)), "the filter resumed after the fault");
+        assert_eq!(filtered[&ms(k0 + 5)].0, 1, "the filter resumed at {} ms", k0 + 5);
     }
 }

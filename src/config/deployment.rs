@@ -223,7 +223,8 @@ impl Default for GyroFilterSettings {
     }
 }
 
-/// Desired roll dynamics of the PID-P law (eq. 27, 38 of the roll paper).
+/// Desired roll dynamics of the PID-P law (eq. 27, 38 of the roll paper) and of the astatic
+/// zero-sideslip rudder loop (eq. 41, 47).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RollAutopilotSettings {
@@ -233,6 +234,35 @@ pub struct RollAutopilotSettings {
     pub xi_gamma: f64,
     #[serde(default = "default_ti")]
     pub t_integral_s: f64,
+    /// Fly the zero-sideslip rudder loop (false = rudder held at 0, roll law only).
+    #[serde(default = "yes")]
+    pub sideslip_loop: bool,
+    #[serde(default = "default_tb")]
+    pub t_beta_s: f64,
+    #[serde(default = "default_xi")]
+    pub xi_beta: f64,
+    #[serde(default = "default_tbi")]
+    pub t_beta_integral_s: f64,
+    /// How the rudder law stays out of a coordinated turn: "none" (law 42), "turn-rate" (law 50,
+    /// sign of 49 corrected) or "full" (50 plus the turn-trim and roll-rate feed-forward).
+    #[serde(default)]
+    pub decoupling: DecouplingMode,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DecouplingMode {
+    None,
+    TurnRate,
+    #[default]
+    Full,
+}
+
+fn default_tb() -> f64 {
+    1.5
+}
+fn default_tbi() -> f64 {
+    2.0
 }
 
 fn default_tg() -> f64 {
@@ -247,7 +277,16 @@ fn default_ti() -> f64 {
 
 impl Default for RollAutopilotSettings {
     fn default() -> Self {
-        Self { t_gamma_s: default_tg(), xi_gamma: default_xi(), t_integral_s: default_ti() }
+        Self {
+            t_gamma_s: default_tg(),
+            xi_gamma: default_xi(),
+            t_integral_s: default_ti(),
+            sideslip_loop: true,
+            t_beta_s: default_tb(),
+            xi_beta: default_xi(),
+            t_beta_integral_s: default_tbi(),
+            decoupling: DecouplingMode::Full,
+        }
     }
 }
 
@@ -483,7 +522,14 @@ impl Deployment {
             return Err(bad("gyro_filter.compensation_k".into(), "k and σ must be finite and ≥ 0".into(), "e.g. compensation_k = 1.0, sigma_deg_s = 0.46"));
         }
         let ra = &self.roll_autopilot;
-        for (k, v) in [("roll_autopilot.t_gamma_s", ra.t_gamma_s), ("roll_autopilot.xi_gamma", ra.xi_gamma), ("roll_autopilot.t_integral_s", ra.t_integral_s)] {
+        for (k, v) in [
+            ("roll_autopilot.t_gamma_s", ra.t_gamma_s),
+            ("roll_autopilot.xi_gamma", ra.xi_gamma),
+            ("roll_autopilot.t_integral_s", ra.t_integral_s),
+            ("roll_autopilot.t_beta_s", ra.t_beta_s),
+            ("roll_autopilot.xi_beta", ra.xi_beta),
+            ("roll_autopilot.t_beta_integral_s", ra.t_beta_integral_s),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(k.into(), format!("{v} is not positive"), "desired dynamics need positive time constants and damping"));
             }

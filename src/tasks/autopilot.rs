@@ -1,8 +1,12 @@
 //! The roll autopilot service's task: the astatic PID-P roll law (roll paper eq. 29, 34–37)
-//! with the yaw-rate cross-feed (20), flying the scenario's bank commands.
+//! with the yaw-rate cross-feed (20), and the astatic zero-sideslip rudder loop (40–50), flying
+//! the scenario's bank commands. Rates come from the gyro filter; bank and sideslip from the
+//! attitude topic (the plant's truth stands in for an AHRS and a sideslip vane).
 
 use super::{BuildCtx, InputHealth};
 use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
+use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoop};
+use crate::config::DecouplingMode;
 use crate::bus::{Reader, Writer};
 use crate::config::BankStep;
 use crate::exec::{Release, Task};
@@ -24,12 +28,24 @@ impl AutopilotTask {
         let c = ctx.coefficients()?;
         let s = &ctx.plan.deployment.roll_autopilot;
         let gains = RollGains::design(&c, s.t_gamma_s, s.xi_gamma, s.t_integral_s).map_err(|e| format!("roll_autopilot: {e}"))?;
-        let limits = AileronLimits::from(&ctx.aircraft()?.surface_limits());
+        let surface = ctx.aircraft()?.surface_limits();
+        let mut law = RollAutopilot::new(gains, AileronLimits::from(&surface));
+        if s.sideslip_loop {
+            let decoupling = match s.decoupling {
+                DecouplingMode::None => Decoupling::None,
+                DecouplingMode::TurnRate => Decoupling::TurnRate,
+                DecouplingMode::Full => Decoupling::Full,
+            };
+            let g = SideslipGains::design(&c, s.t_beta_s, s.xi_beta, s.t_beta_integral_s)
+                .map_err(|e| format!("roll_autopilot (sideslip loop): {e}"))?
+                .with_decoupling(decoupling);
+            law = law.with_sideslip(SideslipLoop::new(g, RudderLimits::from(&surface)));
+        }
         Ok(Self {
             rates: ctx.reader("rates")?,
             attitude: ctx.reader("attitude")?,
             out: ctx.writer("surfaces")?,
-            law: RollAutopilot::new(gains, limits),
+            law,
             steps: ctx.plan.deployment.scenario.bank_steps.clone(),
             last: None,
             health: InputHealth::default(),
@@ -70,7 +86,8 @@ impl Task for AutopilotTask {
         let (Some(w), Some(a)) = (rates.value, att.value) else { return };
         let bank_cmd = self.bank_command(r.logical_ns);
         let dt = r.period_ns as f64 * 1e-9;
-        let aileron = self.law.step(bank_cmd, a.bank_rad, w.roll_rate_rad_s, w.yaw_rate_rad_s, dt);
+        let (aileron, rudder) =
+            self.law.step_full(bank_cmd, a.bank_rad, w.roll_rate_rad_s, w.yaw_rate_rad_s, a.sideslip_rad, dt);
         let msg = SurfaceCommand {
             header: Header {
                 logical_ns: r.valid_from_ns,
@@ -78,7 +95,7 @@ impl Task for AutopilotTask {
                 ..Default::default()
             },
             aileron_rad: aileron,
-            rudder_rad: self.law.rudder_rad(),
+            rudder_rad: rudder,
             bank_cmd_rad: bank_cmd,
         };
         if self.out.publish(msg).is_ok() {
