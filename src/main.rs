@@ -35,6 +35,10 @@ enum Cmd {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Fly the whole deployment in this process on a virtual clock (no real time): the
+        /// streams a miss-free real run must reproduce bit for bit.
+        #[arg(long)]
+        lockstep: bool,
     },
     /// Validate a deployment and print its schedulability analysis.
     Check {
@@ -47,10 +51,18 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let cmd = cli.command.unwrap_or(Cmd::Run { config: None, duration: None, out: "skybus-out".into(), json: false, quiet: false });
+    let cmd = cli.command.unwrap_or(Cmd::Run {
+        config: None,
+        duration: None,
+        out: "skybus-out".into(),
+        json: false,
+        quiet: false,
+        lockstep: false,
+    });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
-        Cmd::Run { config, duration, out, json, quiet } => run(config, duration, out, json, quiet),
+        Cmd::Run { config, duration, out, json, quiet, lockstep: true } => run_lockstep(config, duration, out, json, quiet),
+        Cmd::Run { config, duration, out, json, quiet, lockstep: false } => run(config, duration, out, json, quiet),
     }
 }
 
@@ -106,6 +118,43 @@ fn run(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, q
         Err(e @ launch::LaunchError::Refused(_)) => {
             eprintln!("skybus: {e}");
             ExitCode::from(1)
+        }
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run_lockstep(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, _quiet: bool) -> ExitCode {
+    let loaded = match config::load(path.as_deref()) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(&out) {
+        eprintln!("skybus: {}: {e}", out.display());
+        return ExitCode::from(2);
+    }
+    match launch::lockstep::run(&loaded, duration, &out) {
+        Ok(r) => {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).expect("serialises"));
+            } else {
+                println!("lockstep run `{}`: {:.1} s logical, {} releases, seed {}", r.deployment, r.duration_s, r.releases, r.seed);
+                for c in &r.flight.captures {
+                    println!(
+                        "bank {:.1}° → {:.1}° at {:.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
+                        c.from_deg, c.to_deg, c.at_s, c.overshoot_deg,
+                        c.settling_s.map(|v| format!("{v:.2} s")).unwrap_or_else(|| "never".into()),
+                        c.final_error_deg
+                    );
+                }
+                println!("max |sideslip| {:.3}°; records in {}", r.flight.max_sideslip_deg, out.join("record").display());
+            }
+            ExitCode::SUCCESS
         }
         Err(e) => {
             eprintln!("skybus: {e}");

@@ -243,6 +243,11 @@ pub struct RollAutopilotSettings {
     pub xi_beta: f64,
     #[serde(default = "default_tbi")]
     pub t_beta_integral_s: f64,
+    /// Slew limit of the bank command, °/s (0 = fly the scenario's steps as steps). A command
+    /// model keeps a large step from driving the ailerons into their rate limit, where the
+    /// astatic loop's integrator winds a slow tail into the capture.
+    #[serde(default)]
+    pub bank_command_rate_deg_s: f64,
     /// How the rudder law stays out of a coordinated turn: "none" (law 42), "turn-rate" (law 50,
     /// sign of 49 corrected) or "full" (50 plus the turn-trim and roll-rate feed-forward).
     #[serde(default)]
@@ -286,6 +291,7 @@ impl Default for RollAutopilotSettings {
             xi_beta: default_xi(),
             t_beta_integral_s: default_tbi(),
             decoupling: DecouplingMode::Full,
+            bank_command_rate_deg_s: 0.0,
         }
     }
 }
@@ -535,6 +541,9 @@ impl Deployment {
             }
         }
 
+        if !(ra.bank_command_rate_deg_s.is_finite() && ra.bank_command_rate_deg_s >= 0.0) {
+            return Err(bad("roll_autopilot.bank_command_rate_deg_s".into(), format!("{}", ra.bank_command_rate_deg_s), "use 0 (steps) or a positive slew rate in °/s"));
+        }
         // Services and tasks.
         if self.services.is_empty() {
             return Err(bad("service".into(), "no services".into(), "add at least one [[service]]"));

@@ -3,6 +3,7 @@
 //! backoff), forwards Ctrl-C, stops them cleanly, records topics, merges every process's
 //! histograms into the report and removes the domain's shared memory.
 
+pub mod lockstep;
 pub mod plan;
 pub mod recorder;
 pub mod service;

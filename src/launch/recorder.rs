@@ -86,6 +86,43 @@ fn tap<T: Message>(bus: &Bus, topic: &str, dir: &Path) -> Result<Box<dyn TopicTa
     Ok(Box::new(Tap { reader, out, rows: 0, line: String::with_capacity(256) }))
 }
 
+/// Taps on a set of topics, polled by whoever owns them (the recorder thread, or the lockstep
+/// runner after every tick).
+pub struct Taps {
+    _bus: Bus,
+    taps: Vec<Box<dyn TopicTap>>,
+}
+
+impl Taps {
+    pub fn open(domain: &Domain, node: &str, topics: &[(String, MsgKind)], dir: &Path) -> Result<Self, String> {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
+        let mut taps = Vec::new();
+        for (topic, kind) in topics {
+            taps.push(match kind {
+                MsgKind::AircraftState => tap::<AircraftState>(&bus, topic, dir)?,
+                MsgKind::GyroSample => tap::<GyroSample>(&bus, topic, dir)?,
+                MsgKind::FilteredRate => tap::<FilteredRate>(&bus, topic, dir)?,
+                MsgKind::SurfaceCommand => tap::<SurfaceCommand>(&bus, topic, dir)?,
+            });
+        }
+        Ok(Self { _bus: bus, taps })
+    }
+
+    pub fn poll(&mut self, rec: &mut Recording) {
+        for t in self.taps.iter_mut() {
+            t.poll(rec);
+        }
+    }
+
+    pub fn finish(mut self, rec: &mut Recording) {
+        self.poll(rec);
+        for t in self.taps.iter_mut() {
+            t.finish(rec);
+        }
+    }
+}
+
 /// A running recorder thread.
 pub struct Recorder {
     stop: Arc<AtomicBool>,
@@ -96,7 +133,6 @@ impl Recorder {
     /// Starts recording `topics` (name, type); returns once every reader exists, so nothing
     /// published after this call is missed.
     pub fn start(domain: &Domain, topics: Vec<(String, MsgKind)>, dir: &Path) -> Result<Self, String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel::<Result<(), String>>();
         let domain = domain.clone();
@@ -106,20 +142,7 @@ impl Recorder {
             .name("recorder".into())
             .spawn(move || {
                 let mut rec = Recording::default();
-                let setup = (|| -> Result<(Bus, Vec<Box<dyn TopicTap>>), String> {
-                    let bus = Bus::open(&domain, "launcher.recorder").map_err(|e| e.to_string())?;
-                    let mut taps = Vec::new();
-                    for (topic, kind) in &topics {
-                        taps.push(match kind {
-                            MsgKind::AircraftState => tap::<AircraftState>(&bus, topic, &dir)?,
-                            MsgKind::GyroSample => tap::<GyroSample>(&bus, topic, &dir)?,
-                            MsgKind::FilteredRate => tap::<FilteredRate>(&bus, topic, &dir)?,
-                            MsgKind::SurfaceCommand => tap::<SurfaceCommand>(&bus, topic, &dir)?,
-                        });
-                    }
-                    Ok((bus, taps))
-                })();
-                let (_bus, mut taps) = match setup {
+                let mut taps = match Taps::open(&domain, "launcher.recorder", &topics, &dir) {
                     Ok(t) => {
                         let _ = tx.send(Ok(()));
                         t
@@ -130,15 +153,10 @@ impl Recorder {
                     }
                 };
                 while !stop_c.load(Ordering::Relaxed) {
-                    for t in taps.iter_mut() {
-                        t.poll(&mut rec);
-                    }
+                    taps.poll(&mut rec);
                     std::thread::sleep(std::time::Duration::from_millis(2));
                 }
-                for t in taps.iter_mut() {
-                    t.poll(&mut rec);
-                    t.finish(&mut rec);
-                }
+                taps.finish(&mut rec);
                 rec
             })
             .map_err(|e| e.to_string())?;

@@ -21,6 +21,9 @@ pub struct AutopilotTask {
     steps: Vec<BankStep>,
     last: Option<SurfaceCommand>,
     health: InputHealth,
+    /// Slewed bank command, rad, and its slew limit, rad/s (0 = none).
+    bank_cmd: f64,
+    bank_rate: f64,
 }
 
 impl AutopilotTask {
@@ -29,7 +32,10 @@ impl AutopilotTask {
         let s = &ctx.plan.deployment.roll_autopilot;
         let gains = RollGains::design(&c, s.t_gamma_s, s.xi_gamma, s.t_integral_s).map_err(|e| format!("roll_autopilot: {e}"))?;
         let surface = ctx.aircraft()?.surface_limits();
-        let mut law = RollAutopilot::new(gains, AileronLimits::from(&surface));
+        // The law limits deflection only: the rate limit is the actuator's (the plant's). A law
+        // that rate-limits its own output saturates on sensor noise, and its anti-windup then
+        // freezes the integrator half the time.
+        let mut law = RollAutopilot::new(gains, AileronLimits::deflection(surface.aileron_max_rad));
         if s.sideslip_loop {
             let decoupling = match s.decoupling {
                 DecouplingMode::None => Decoupling::None,
@@ -39,7 +45,7 @@ impl AutopilotTask {
             let g = SideslipGains::design(&c, s.t_beta_s, s.xi_beta, s.t_beta_integral_s)
                 .map_err(|e| format!("roll_autopilot (sideslip loop): {e}"))?
                 .with_decoupling(decoupling);
-            law = law.with_sideslip(SideslipLoop::new(g, RudderLimits::from(&surface)));
+            law = law.with_sideslip(SideslipLoop::new(g, RudderLimits::deflection(surface.rudder_max_rad)));
         }
         Ok(Self {
             rates: ctx.reader("rates")?,
@@ -49,13 +55,27 @@ impl AutopilotTask {
             steps: ctx.plan.deployment.scenario.bank_steps.clone(),
             last: None,
             health: InputHealth::default(),
+            bank_cmd: 0.0,
+            bank_rate: s.bank_command_rate_deg_s.to_radians(),
         })
     }
 
-    /// The scenario's bank command at logical time `t_ns`, rad.
-    fn bank_command(&self, t_ns: u64) -> f64 {
+    /// The scenario's bank target at logical time `t_ns`, rad.
+    fn bank_target(&self, t_ns: u64) -> f64 {
         let t = t_ns as f64 * 1e-9;
         self.steps.iter().rev().find(|s| s.at_s <= t).map(|s| s.bank_deg.to_radians()).unwrap_or(0.0)
+    }
+
+    /// The bank command: the target, slewed at most `bank_rate` per second.
+    fn bank_command(&mut self, t_ns: u64, dt: f64) -> f64 {
+        let target = self.bank_target(t_ns);
+        self.bank_cmd = if self.bank_rate > 0.0 {
+            let step = self.bank_rate * dt;
+            self.bank_cmd + (target - self.bank_cmd).clamp(-step, step)
+        } else {
+            target
+        };
+        self.bank_cmd
     }
 }
 
@@ -84,8 +104,8 @@ impl Task for AutopilotTask {
             return;
         }
         let (Some(w), Some(a)) = (rates.value, att.value) else { return };
-        let bank_cmd = self.bank_command(r.logical_ns);
         let dt = r.period_ns as f64 * 1e-9;
+        let bank_cmd = self.bank_command(r.logical_ns, dt);
         let (aileron, rudder) =
             self.law.step_full(bank_cmd, a.bank_rad, w.roll_rate_rad_s, w.yaw_rate_rad_s, a.sideslip_rad, dt);
         let msg = SurfaceCommand {
