@@ -20,6 +20,7 @@
 //! overrun; releases that would start more than a period late are skipped and counted.
 
 pub mod clock;
+pub mod monitor;
 pub mod rt;
 
 use crate::metrics::LatencyHistogram;
@@ -105,10 +106,22 @@ pub struct TaskMetrics {
     pub skipped: u64,
     /// Logical release time of the first deadline miss (determinism holds before it).
     pub first_miss_ns: Option<u64>,
+    /// (release, end) CLOCK_MONOTONIC times of the first [`MISS_LOG`] misses, so the report can
+    /// tell the platform's misses (stalls) from the schedule's.
+    pub miss_log: Vec<(u64, u64)>,
     pub jitter: LatencyHistogram,
     pub exec: LatencyHistogram,
     pub response: LatencyHistogram,
     pub rt: RtStatus,
+}
+
+/// How many misses a task remembers in detail.
+pub const MISS_LOG: usize = 256;
+
+impl TaskMetrics {
+    pub fn new(name: &str, rt: RtStatus) -> Self {
+        Self { name: name.to_string(), rt, miss_log: Vec::with_capacity(MISS_LOG), ..Default::default() }
+    }
 }
 
 /// Index of the first release at or after `now` (a restarted task rejoins the timeline).
@@ -144,6 +157,9 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         if response > run.deadline_ns {
             m.misses += 1;
             m.first_miss_ns.get_or_insert(t);
+            if m.miss_log.len() < m.miss_log.capacity() {
+                m.miss_log.push((release, end));
+            }
         }
         if response > run.period_ns {
             m.overruns += 1;
@@ -234,8 +250,9 @@ impl Executor {
                     task.connect();
                     clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
                     task.warm_up();
-                    let mut metrics = TaskMetrics { name: run.name.clone(), rt, ..Default::default() };
+                    let mut metrics = TaskMetrics::new(&run.name, rt);
                     run_releases(task.as_mut(), &run, &tl, &mut metrics);
+                    rt::set_normal();
                     Ok(TaskOutcome {
                         metrics,
                         ports: task.ports(),

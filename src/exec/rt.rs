@@ -47,6 +47,14 @@ pub fn set_fifo(priority: i32) -> Result<(), std::io::Error> {
     }
 }
 
+/// Back to SCHED_OTHER: a task thread's teardown (dropping its iceoryx2 ports unmaps segments and
+/// removes files, about a millisecond) must not run at real-time priority over a peer's release.
+pub fn set_normal() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: plain syscall on the calling thread.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+}
+
 /// Pins the calling thread to CPU `core`.
 pub fn pin_to_core(core: usize) -> bool {
     core_affinity::set_for_current(core_affinity::CoreId { id: core })

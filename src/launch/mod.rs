@@ -167,26 +167,38 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     let recorder = recorder::Recorder::start(&domain, record, &run_dir.join("record")).map_err(LaunchError::Io)?;
 
     let keep_awake = deployment.exec.keep_awake.then(|| crate::exec::rt::KeepAwake::start(&deployment.cores));
+    let monitor = crate::exec::monitor::PlatformMonitor::start(&deployment.cores);
     let result = supervise(&plan, &plan_path, opts);
+    let platform = monitor.finish();
+    let _ = std::fs::write(run_dir.join("platform.json"), serde_json::to_string(&platform).unwrap_or_default());
     drop(keep_awake);
     let recording = recorder.finish();
-    let (exits, restarts) = match result {
+    let outcome = match result {
         Ok(v) => v,
         Err(e) => {
             domain.remove_all();
             return Err(e);
         }
     };
-    let report = report::build::build(&plan, &schedule, &run_dir, &exits, &restarts, &recording)
+    let report = report::build::build(&plan, &schedule, &run_dir, &outcome, &recording, &platform)
         .map_err(LaunchError::Io)?;
     report::build::write(&report, &plan, &run_dir).map_err(LaunchError::Io)?;
     domain.remove_all();
     Ok(report)
 }
 
-/// Starts, supervises and stops the services. Returns each service's exit descriptions and
-/// restart counts.
-fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<(Vec<Vec<String>>, Vec<u32>), LaunchError> {
+/// How the services ended.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// Per service, how each incarnation ended ("exit 0", "signal 9", …).
+    pub exits: Vec<Vec<String>>,
+    pub restarts: Vec<u32>,
+    /// CLOCK_MONOTONIC time of logical 0.
+    pub epoch_ns: u64,
+}
+
+/// Starts, supervises and stops the services.
+fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutcome, LaunchError> {
     let d = &plan.deployment;
     let bin_dir = opts.bin_dir.clone().unwrap_or_else(default_bin_dir);
     let (tx, rx) = mpsc::channel::<(usize, u32, String)>();
@@ -312,7 +324,7 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<(Vec<Ve
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    Ok((exits, restarts))
+    Ok(RunOutcome { exits, restarts, epoch_ns: epoch })
 }
 
 /// SIGTERM every service, give them 2 s, then SIGKILL; always reaps (a zombie would look alive

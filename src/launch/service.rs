@@ -16,6 +16,9 @@ use std::io::{BufRead, Write};
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 
+/// How long after the logical end a service waits before tearing down.
+const TEARDOWN_GRACE_NS: u64 = 20_000_000;
+
 extern "C" fn on_signal(_: libc::c_int) {
     STOP.store(true, Ordering::Relaxed);
 }
@@ -155,6 +158,12 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
     });
     exec.start(tl);
     let outcomes = exec.join();
+    // Tear down only after every task of every process has had its last release: a process
+    // exiting (unmapping shared memory, removing its node) while a peer's release is running
+    // costs that release up to a millisecond on a non-preemptible kernel.
+    if !STOP.load(Ordering::Relaxed) {
+        crate::exec::clock::sleep_until(tl.epoch_ns.saturating_add(tl.end_ns).saturating_add(TEARDOWN_GRACE_NS));
+    }
 
     let mut metrics = ServiceMetrics {
         service: spec.name.clone(),

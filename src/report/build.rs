@@ -1,7 +1,9 @@
 //! Merging the services' metrics files into the run report, and writing it out.
 
 use super::*;
+use crate::exec::monitor::{PlatformObservation, STALL_THRESHOLD_NS};
 use crate::launch::plan::Plan;
+use crate::launch::RunOutcome;
 use crate::launch::recorder::Recording;
 use crate::sched::Schedule;
 use std::collections::BTreeMap;
@@ -26,10 +28,11 @@ pub fn build(
     plan: &Plan,
     schedule: &Schedule,
     run_dir: &Path,
-    exits: &[Vec<String>],
-    restarts: &[u32],
+    outcome: &RunOutcome,
     rec: &Recording,
+    platform: &PlatformObservation,
 ) -> Result<Report, String> {
+    let (exits, restarts) = (&outcome.exits, &outcome.restarts);
     let d = &plan.deployment;
     let metrics = read_metrics(run_dir)?;
     let mut tasks = Vec::new();
@@ -45,6 +48,8 @@ pub fn build(
         let (m, ports, stale) = merge_task(&records);
         realtime &= !records.is_empty() && records.iter().all(|r| r.rt.realtime());
         let v = schedule.verdict(&t.name);
+        let core = v.map(|v| v.core).unwrap_or(0);
+        let in_stalls = m.miss_log.iter().filter(|(from, to)| platform.overlaps(core, *from, *to)).count() as u64;
         let max_stale = ports.iter().map(|p| p.max_stale_detect_us).fold(0.0, f64::max);
         tasks.push(TaskReport {
             name: t.name.clone(),
@@ -57,6 +62,8 @@ pub fn build(
             wcrt_us: v.and_then(|v| v.wcrt_ns).map(|r| r as f64 / 1000.0),
             releases: m.releases,
             misses: m.misses,
+            misses_in_stalls: in_stalls,
+            own_misses: m.misses - in_stalls,
             overruns: m.overruns,
             skipped: m.skipped,
             first_miss_s: m.first_miss_ns.map(|t| t as f64 * 1e-9),
@@ -118,8 +125,29 @@ pub fn build(
         chains,
         topics: topics.into_values().collect(),
         services,
+        platform: platform_report(d, outcome, platform),
         flight: flight(d, rec),
     })
+}
+
+fn platform_report(d: &crate::config::Deployment, outcome: &RunOutcome, p: &PlatformObservation) -> PlatformReport {
+    let mut worst: Vec<_> = p
+        .stalls
+        .iter()
+        .map(|s| (s.core, (s.start_ns as f64 - outcome.epoch_ns as f64) * 1e-9, (s.end_ns - s.start_ns) as f64 / 1000.0))
+        .collect();
+    worst.sort_by(|a, b| b.2.total_cmp(&a.2));
+    worst.truncate(20);
+    PlatformReport {
+        epoch_ns: outcome.epoch_ns,
+        monitored: p.realtime,
+        stall_threshold_us: STALL_THRESHOLD_NS as f64 / 1000.0,
+        stall_count: p.stalls.len(),
+        max_stall_us: worst.first().map(|w| w.2).unwrap_or(0.0),
+        worst_stalls: worst,
+        steal_ms: p.steal_ms.clone(),
+        keep_awake: d.exec.keep_awake,
+    }
 }
 
 /// Bank-capture scoring from the recorded true attitude and the scenario's bank steps.

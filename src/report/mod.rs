@@ -65,6 +65,8 @@ pub struct TaskRecord {
     pub overruns: u64,
     pub skipped: u64,
     pub first_miss_ns: Option<u64>,
+    #[serde(default)]
+    pub miss_log: Vec<(u64, u64)>,
     pub rt: RtStatus,
     pub jitter_hdr: String,
     pub exec_hdr: String,
@@ -82,6 +84,7 @@ impl TaskRecord {
             overruns: m.overruns,
             skipped: m.skipped,
             first_miss_ns: m.first_miss_ns,
+            miss_log: m.miss_log.clone(),
             rt: m.rt,
             jitter_hdr: m.jitter.to_base64(),
             exec_hdr: m.exec.to_base64(),
@@ -115,7 +118,25 @@ pub struct Report {
     pub chains: Vec<ChainReport>,
     pub topics: Vec<TopicReport>,
     pub services: Vec<ServiceReport>,
+    pub platform: PlatformReport,
     pub flight: FlightReport,
+}
+
+/// What the platform monitor saw on the deployment's cores.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct PlatformReport {
+    /// CLOCK_MONOTONIC time of logical 0 (to relate platform.json and miss logs to the timeline).
+    pub epoch_ns: u64,
+    /// The monitor ran at SCHED_FIFO (otherwise its stalls mean little).
+    pub monitored: bool,
+    pub stall_threshold_us: f64,
+    pub stall_count: usize,
+    pub max_stall_us: f64,
+    /// The longest stalls: (core, logical time s, duration µs), at most 20.
+    pub worst_stalls: Vec<(usize, f64, f64)>,
+    /// Hypervisor steal time per core during the run, ms.
+    pub steal_ms: Vec<(usize, f64)>,
+    pub keep_awake: bool,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -131,6 +152,11 @@ pub struct TaskReport {
     pub wcrt_us: Option<f64>,
     pub releases: u64,
     pub misses: u64,
+    /// Misses during which the platform monitor saw the task's core stalled (hypervisor steal,
+    /// non-preemptible kernel): the platform's, not the schedule's.
+    pub misses_in_stalls: u64,
+    /// `misses − misses_in_stalls`: misses nothing outside skybus explains.
+    pub own_misses: u64,
     pub overruns: u64,
     pub skipped: u64,
     /// Logical time of the first miss or skip, s (None = none).
@@ -209,6 +235,7 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
         m.misses += r.misses;
         m.overruns += r.overruns;
         m.skipped += r.skipped;
+        m.miss_log.extend_from_slice(&r.miss_log);
         m.first_miss_ns = match (m.first_miss_ns, r.first_miss_ns) {
             (Some(a), Some(b)) => Some(a.min(b)),
             (a, b) => a.or(b),

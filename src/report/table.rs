@@ -14,20 +14,29 @@ pub fn print_table(r: &Report) -> String {
     let _ = writeln!(s, "\nTASKS (times in µs)");
     let _ = writeln!(
         s,
-        "{:<16} {:<15} {:>4} {:>4} {:>8} {:>8} {:>8} {:>8} {:>6} {:>6} {:>6} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}",
-        "task", "service", "core", "prio", "period", "deadline", "wcet", "wcrt", "rel", "miss", "stale",
+        "{:<16} {:<15} {:>4} {:>4} {:>8} {:>8} {:>8} {:>8} {:>6} {:>7} {:>6} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}",
+        "task", "service", "core", "prio", "period", "deadline", "wcet", "wcrt", "rel", "miss*", "stale",
         "resp50", "resp99", "r99.9", "r99.99", "respmax", "jit50", "jit99.9", "jitmax", "exec99"
     );
     for t in &r.tasks {
         let wcrt = t.wcrt_us.map(|v| format!("{v:.0}")).unwrap_or_else(|| "-".into());
         let _ = writeln!(
             s,
-            "{:<16} {:<15} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>6} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
-            t.name, t.service, t.core, t.priority, t.period_us, t.deadline_us, t.wcet_us, wcrt, t.releases, t.misses,
+            "{:<16} {:<15} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>7} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
+            t.name, t.service, t.core, t.priority, t.period_us, t.deadline_us, t.wcet_us, wcrt, t.releases,
+            format!("{}/{}", t.own_misses, t.misses),
             t.stale_releases, t.response_us.p50, t.response_us.p99, t.response_us.p999, t.response_us.p9999,
             t.response_us.max, t.jitter_us.p50, t.jitter_us.p999, t.jitter_us.max, t.exec_us.p99
         );
     }
+    let p = &r.platform;
+    let _ = writeln!(
+        s,
+        "* misses: own/total — a miss overlapping a platform stall on its core (monitor at SCHED_FIFO {}, \
+stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; steal {:?} ms; keep_awake {}",
+        crate::exec::monitor::MONITOR_PRIORITY, p.stall_threshold_us, p.stall_count, p.max_stall_us,
+        p.steal_ms.iter().map(|(c, ms)| format!("cpu{c} {ms:.0}")).collect::<Vec<_>>(), p.keep_awake
+    );
     if !r.chains.is_empty() {
         let _ = writeln!(s, "\nCHAINS end-to-end (sensor origin → consumption), µs");
         for c in &r.chains {

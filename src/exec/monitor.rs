@@ -1,0 +1,150 @@
+//! The platform monitor: one high-priority SCHED_FIFO thread per deployment core that sleeps to
+//! an absolute release every millisecond and records every wake-up later than a threshold.
+//!
+//! Nothing skybus schedules outranks it, so when *it* is late the core was not available at all:
+//! the hypervisor stole the vCPU, or a non-preemptible kernel section held it. A task's deadline
+//! miss that overlaps such a stall on its own core is the platform's, not the schedule's; the
+//! report counts the two apart. This is cyclictest/hwlatdetect's idea, built into every run.
+
+use super::clock::{monotonic_ns, sleep_until};
+use super::rt;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// Priority of the monitor threads: above every task band, below the kernel's own (99).
+pub const MONITOR_PRIORITY: i32 = 95;
+/// Wake-up period: short enough that any stall long enough to push a 1 ms task past its
+/// deadline (≳ 0.9 ms) covers at least one monitor wake-up by ≥ 0.4 ms.
+const PERIOD_NS: u64 = 500_000;
+/// A wake-up later than this is a stall.
+pub const STALL_THRESHOLD_NS: u64 = 100_000;
+const MAX_STALLS: usize = 4096;
+
+/// A time during which a core could run nothing we scheduled.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Stall {
+    pub core: usize,
+    /// CLOCK_MONOTONIC: when the monitor should have woken, and when it did.
+    pub start_ns: u64,
+    pub end_ns: u64,
+}
+
+/// One monitor thread per core.
+pub struct PlatformMonitor {
+    stop: Arc<AtomicBool>,
+    threads: Vec<(usize, JoinHandle<(Vec<Stall>, bool)>)>,
+    steal_before: Vec<u64>,
+}
+
+/// What the monitor saw.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct PlatformObservation {
+    pub stalls: Vec<Stall>,
+    /// Monitor threads that got SCHED_FIFO (without it the monitor proves nothing).
+    pub realtime: bool,
+    /// Hypervisor steal time per core during the run, ms (from /proc/stat).
+    pub steal_ms: Vec<(usize, f64)>,
+}
+
+impl PlatformMonitor {
+    pub fn start(cores: &[usize]) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let steal_before = cores.iter().map(|&c| steal_ticks(c)).collect();
+        let threads = cores
+            .iter()
+            .map(|&core| {
+                let stop = stop.clone();
+                let h = std::thread::Builder::new()
+                    .name(format!("monitor-{core}"))
+                    .spawn(move || {
+                        rt::pin_to_core(core);
+                        let fifo = rt::set_fifo(MONITOR_PRIORITY).is_ok();
+                        let mut stalls = Vec::with_capacity(MAX_STALLS);
+                        // Half a period out of phase with whole-millisecond task releases.
+                        let mut next = (monotonic_ns() / PERIOD_NS + 1) * PERIOD_NS + PERIOD_NS / 2;
+                        while !stop.load(Ordering::Relaxed) {
+                            sleep_until(next);
+                            let now = monotonic_ns();
+                            if now > next + STALL_THRESHOLD_NS && stalls.len() < MAX_STALLS {
+                                stalls.push(Stall { core, start_ns: next, end_ns: now });
+                            }
+                            next += PERIOD_NS;
+                            if now >= next {
+                                next = (now / PERIOD_NS + 1) * PERIOD_NS + PERIOD_NS / 2;
+                            }
+                        }
+                        (stalls, fifo)
+                    })
+                    .expect("spawn monitor thread");
+                (core, h)
+            })
+            .collect();
+        Self { stop, threads, steal_before }
+    }
+
+    pub fn finish(self) -> PlatformObservation {
+        self.stop.store(true, Ordering::Relaxed);
+        let mut obs = PlatformObservation { realtime: true, ..Default::default() };
+        for ((core, h), before) in self.threads.into_iter().zip(self.steal_before) {
+            let (stalls, fifo) = h.join().unwrap_or_default();
+            obs.realtime &= fifo;
+            obs.stalls.extend(stalls);
+            let ticks = steal_ticks(core).saturating_sub(before);
+            obs.steal_ms.push((core, ticks as f64 * 1000.0 / clock_ticks_per_s()));
+        }
+        obs.stalls.sort_by_key(|s| s.start_ns);
+        obs
+    }
+}
+
+impl PlatformObservation {
+    /// Does a stall on `core` overlap the interval [from, to] (CLOCK_MONOTONIC ns)?
+    pub fn overlaps(&self, core: usize, from: u64, to: u64) -> bool {
+        self.stalls.iter().any(|s| s.core == core && s.start_ns <= to && s.end_ns >= from)
+    }
+}
+
+fn clock_ticks_per_s() -> f64 {
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 { t as f64 } else { 100.0 }
+}
+
+/// The `steal` column of `/proc/stat` for one CPU, in clock ticks.
+fn steal_ticks(core: usize) -> u64 {
+    let Ok(text) = std::fs::read_to_string("/proc/stat") else { return 0 };
+    let key = format!("cpu{core} ");
+    text.lines()
+        .find(|l| l.starts_with(&key))
+        .and_then(|l| l.split_whitespace().nth(8))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlap_is_per_core_and_inclusive() {
+        let obs = PlatformObservation {
+            stalls: vec![Stall { core: 1, start_ns: 100, end_ns: 200 }],
+            realtime: true,
+            steal_ms: vec![],
+        };
+        assert!(obs.overlaps(1, 150, 300));
+        assert!(obs.overlaps(1, 0, 100));
+        assert!(!obs.overlaps(1, 201, 300));
+        assert!(!obs.overlaps(0, 150, 300), "a stall on another core does not explain a miss");
+    }
+
+    #[test]
+    fn monitor_runs_and_stops() {
+        let m = PlatformMonitor::start(&[0]);
+        std::thread::sleep(std::time::Duration::from_millis(30));
+        let obs = m.finish();
+        assert_eq!(obs.steal_ms.len(), 1);
+        assert!(obs.stalls.iter().all(|s| s.end_ns > s.start_ns + STALL_THRESHOLD_NS));
+    }
+}
