@@ -1,0 +1,178 @@
+//! The task hot path does not allocate: a counting global allocator watches every release of the
+//! real tasks (bus reads and writes, validation, filter, autopilot, plant RK4, executor
+//! bookkeeping) after warm-up.
+//!
+//! One allocation per *published sample* remains, and it is iceoryx2's, not ours: 0.10's
+//! `Publisher::loan_uninit` wraps each loan's shared state in an `Rc` (48 bytes,
+//! `ChunkMutSharedState::new`), freed when the sample is sent. glibc serves that alloc/free pair
+//! from its per-thread cache (no lock, no syscall). The test pins it exactly: every allocation on
+//! the watched path must be that 48-byte block, and there must be exactly one per sample sent —
+//! anything skybus itself allocated would break one of the two counts.
+
+use skybus::bus::Domain;
+use skybus::exec::{run_releases, Release, Task, TaskMetrics, TaskRun, Timeline};
+use skybus::launch::lockstep::{build_all, plan_for, step_tick, SteppedTask};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+/// Allocations of the size of iceoryx2 0.10's per-loan `Rc<ChunkMutInnerSharedState>`.
+const ICEORYX2_LOAN_RC: usize = 48;
+// Per thread, so tests running in parallel do not see each other's allocations.
+thread_local! {
+    static ALLOCS: Cell<u64> = const { Cell::new(0) };
+    static OTHER: Cell<u64> = const { Cell::new(0) };
+}
+
+fn bump(c: &'static std::thread::LocalKey<Cell<u64>>) {
+    let _ = c.try_with(|c| c.set(c.get() + 1));
+}
+
+fn get(c: &'static std::thread::LocalKey<Cell<u64>>) -> u64 {
+    c.with(|c| c.get())
+}
+
+fn count(l: &Layout) {
+    if watched() {
+        if l.size() == ICEORYX2_LOAN_RC {
+            bump(&ALLOCS);
+        } else {
+            bump(&OTHER);
+        }
+    }
+}
+thread_local! {
+    static WATCHED: Cell<bool> = const { Cell::new(false) };
+}
+
+fn watched() -> bool {
+    WATCHED.try_with(|w| w.get()).unwrap_or(false)
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        count(&l);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn alloc_zeroed(&self, l: Layout) -> *mut u8 {
+        count(&l);
+        unsafe { System.alloc_zeroed(l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        // A realloc is never the loan's Rc: count it as ours.
+        if watched() {
+            bump(&OTHER);
+        }
+        unsafe { System.realloc(p, l, n) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn watch(on: bool) {
+    WATCHED.with(|w| w.set(on));
+}
+
+fn default_tasks(domain: &Domain) -> Vec<SteppedTask> {
+    let loaded = skybus::config::load_default().unwrap();
+    let plan = plan_for(&loaded, domain).unwrap();
+    build_all(&plan, domain).unwrap()
+}
+
+#[test]
+fn lockstep_releases_of_every_task_allocate_nothing() {
+    let domain = Domain::new_for_this_process().unwrap();
+    let mut tasks = default_tasks(&domain);
+    let tick = 100_000;
+    let mut t = 0;
+    let mut releases = 0;
+    while t < 2_000_000_000 {
+        step_tick(&mut tasks, t);
+        t += tick;
+    }
+    watch(true);
+    let (before, other_before) = (get(&ALLOCS), get(&OTHER));
+    while t < 12_000_000_000 {
+        releases += step_tick(&mut tasks, t);
+        t += tick;
+    }
+    let loans = get(&ALLOCS) - before;
+    let other = get(&OTHER) - other_before;
+    watch(false);
+    drop(tasks);
+    domain.remove_all();
+    assert_eq!(releases, 31_000, "10 s of the default deployment: 3 × 10 000 + 1 000 releases");
+    assert_eq!(other, 0, "{other} allocations of skybus's own in {releases} releases");
+    // In steady state every release publishes exactly one sample.
+    assert_eq!(loans, releases, "one iceoryx2 loan Rc per sample sent, nothing else of that size");
+}
+
+/// All tasks of the deployment stepped from inside one real executor task (so the executor's
+/// own bookkeeping — clock, sleep, histograms, counters — is on the watched path too).
+struct Everything {
+    tasks: Vec<SteppedTask>,
+    watch_from: u64,
+}
+
+impl Task for Everything {
+    fn step(&mut self, r: &Release) {
+        if r.index == self.watch_from {
+            watch(true);
+        }
+        let mut t = r.logical_ns;
+        while t < r.logical_ns + r.period_ns {
+            step_tick(&mut self.tasks, t);
+            t += 100_000;
+        }
+    }
+}
+
+#[test]
+fn executor_release_loop_allocates_nothing() {
+    let domain = Domain::new_for_this_process().unwrap();
+    let d2 = domain.clone();
+    let n = std::thread::spawn(move || {
+        let mut task = Everything { tasks: default_tasks(&d2), watch_from: 300 };
+        let run = TaskRun {
+            name: "everything".into(),
+            period_ns: 1_000_000,
+            deadline_ns: 1_000_000,
+            offset_ns: 0,
+            core: 0,
+            priority: 1,
+            spin_margin_ns: 0,
+            try_realtime: false,
+            require_realtime: false,
+            memory_locked: false,
+        };
+        let mut m = TaskMetrics::new("everything", Default::default());
+        let now = skybus::exec::clock::monotonic_ns();
+        let tl = Timeline { epoch_ns: now + 5_000_000, end_ns: 1_300_000_000 };
+        let other_before = get(&OTHER);
+        run_releases(&mut task, &run, &tl, &mut m);
+        let other = get(&OTHER) - other_before;
+        watch(false);
+        assert!(m.releases + m.skipped >= 1_299, "{} releases", m.releases);
+        other
+    })
+    .join()
+    .unwrap();
+    domain.remove_all();
+    assert_eq!(n, 0, "{n} allocations of skybus's own on the executor's release path after warm-up");
+}
+
+#[test]
+fn the_counter_does_count() {
+    // The two tests above would pass vacuously if the counter were broken.
+    watch(true);
+    let before = get(&OTHER);
+    let v: Vec<u64> = Vec::with_capacity(16);
+    let n = get(&OTHER) - before;
+    watch(false);
+    drop(v);
+    assert_eq!(n, 1);
+}
