@@ -10,9 +10,12 @@ fn two_runs_with_the_same_seed_fly_identical_surface_commands() {
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
     let a = scratch("det-a");
     let b = scratch("det-b");
+    let lockstep = scratch("det-lockstep");
     for d in [&a, &b] {
         run_ok(skybus().args(["run", "--quiet", "--duration", "6", "--out"]).arg(d));
     }
+    // The same deployment in one process on a virtual clock (DESIGN.md's time rules at work).
+    run_ok(skybus().args(["run", "--lockstep", "--duration", "6", "--out"]).arg(&lockstep));
     let first_miss = |d: &std::path::Path| {
         report(d)["tasks"]
             .as_array()
@@ -28,9 +31,12 @@ fn two_runs_with_the_same_seed_fly_identical_surface_commands() {
         let ra: Vec<_> = record(&a, topic).into_iter().filter(|r| r.0 < cutoff_ns).collect();
         let rb: Vec<_> = record(&b, topic).into_iter().filter(|r| r.0 < cutoff_ns).collect();
         assert!(ra.len() > 100, "{topic}: only {} samples before the cutoff {cutoff_s} s", ra.len());
+        let rl: Vec<_> = record(&lockstep, topic).into_iter().filter(|r| r.0 < cutoff_ns).collect();
         assert_eq!(ra.len(), rb.len(), "{topic}: different sample counts");
-        for (x, y) in ra.iter().zip(&rb) {
-            assert_eq!(x, y, "{topic}: streams differ at logical {} ns", x.0);
+        assert_eq!(ra.len(), rl.len(), "{topic}: process run and lockstep differ in sample count");
+        for ((x, y), z) in ra.iter().zip(&rb).zip(&rl) {
+            assert_eq!(x, y, "{topic}: the two process runs differ at logical {} ns", x.0);
+            assert_eq!(x, z, "{topic}: process run and lockstep differ at logical {} ns", x.0);
         }
     }
     if cutoff_s.is_finite() {

@@ -1,0 +1,179 @@
+//! The bus over real iceoryx2 shared memory, in-process: single writer, history for late
+//! readers, LET reads, validation, stale detection, safe overflow, domain isolation and cleanup.
+
+use skybus::bus::{Bus, BusError, Domain};
+use skybus::msg::{flags, GyroSample, Header, Reject};
+
+fn sample(logical_ns: u64, rate: f64) -> GyroSample {
+    GyroSample {
+        header: Header { logical_ns, origin_ns: skybus::exec::clock::monotonic_ns(), ..Default::default() },
+        roll_rate_rad_s: rate,
+        yaw_rate_rad_s: 0.0,
+    }
+}
+
+fn domain() -> Domain {
+    Domain::new_for_this_process().unwrap()
+}
+
+#[test]
+fn a_second_writer_is_refused() {
+    let d = domain();
+    let a = Bus::open(&d, "a").unwrap();
+    let b = Bus::open(&d, "b").unwrap();
+    let _w = a.writer::<GyroSample>("imu.gyro").unwrap();
+    match b.writer::<GyroSample>("imu.gyro") {
+        Err(BusError::SecondWriter { topic }) => assert_eq!(topic, "imu.gyro"),
+        other => panic!("expected SecondWriter, got {:?}", other.err()),
+    }
+    drop((a, b, _w));
+    d.remove_all();
+}
+
+#[test]
+fn a_late_reader_gets_the_last_value_and_reads_follow_let() {
+    let d = domain();
+    let bus = Bus::open(&d, "n").unwrap();
+    let mut w = bus.writer::<GyroSample>("t").unwrap();
+    for k in 1..=5u64 {
+        w.publish(sample(k * 1000, k as f64 * 0.01)).unwrap();
+    }
+    // Created after all five were sent: history delivers the last one.
+    let mut r = bus.reader::<GyroSample>("t", 1000, 32).unwrap();
+    w.connect();
+    let got = r.read_at(10_000);
+    assert_eq!(got.value.unwrap().header.logical_ns, 5000, "history gives the newest sample");
+    // LET: a sample valid from 7000 is invisible at 6999 and visible at 7000.
+    w.publish(sample(7000, 0.07)).unwrap();
+    let before = r.read_at(6999);
+    assert_eq!(before.value.unwrap().header.logical_ns, 5000);
+    assert!(!before.fresh, "already consumed");
+    let at = r.read_at(7000);
+    assert_eq!(at.value.unwrap().header.logical_ns, 7000);
+    assert!(at.fresh);
+    assert_eq!(at.age_ns, 0);
+    drop((w, r, bus));
+    d.remove_all();
+}
+
+#[test]
+fn invalid_samples_are_rejected_counted_and_never_returned() {
+    let d = domain();
+    let bus = Bus::open(&d, "n").unwrap();
+    let mut w = bus.writer::<GyroSample>("t").unwrap();
+    let mut r = bus.reader::<GyroSample>("t", 10_000, 32).unwrap();
+    w.connect();
+    w.publish(sample(1000, 0.1)).unwrap();
+    // The writer refuses to send a NaN ...
+    match w.publish(sample(2000, f64::NAN)) {
+        Err(BusError::Refused { reject: Reject::NonFinite { field }, .. }) => assert_eq!(field, "roll_rate_rad_s"),
+        other => panic!("expected Refused, got {other:?}"),
+    }
+    assert_eq!(w.stats().refused, 1);
+    // ... and a reader rejects what a faulty writer puts on the wire anyway.
+    let mut bad = |logical, v| {
+        let mut s = sample(logical, v);
+        s.header.flags = flags::VALID;
+        w.publish_unvalidated(s).unwrap();
+    };
+    bad(3000, f64::NAN);
+    bad(4000, f64::INFINITY);
+    bad(5000, f64::NEG_INFINITY);
+    bad(6000, 1.0e3);
+    let mut no_flags = sample(7000, 0.2);
+    no_flags.header.flags = 0;
+    w.publish_unvalidated(no_flags).unwrap();
+    // A sample whose logical time goes backwards is a replay.
+    w.publish(sample(500, 0.3)).unwrap();
+    let got = r.read_at(u64::MAX / 2);
+    assert_eq!(got.value.unwrap().roll_rate_rad_s, 0.1, "only the valid sample is ever returned");
+    let st = r.stats();
+    assert_eq!(st.rejected, 6, "{st:?}");
+    assert!(matches!(st.last_reject, Some(Reject::LogicalTimeBackwards { .. })));
+    drop((w, r, bus));
+    d.remove_all();
+}
+
+#[test]
+fn staleness_is_the_age_of_the_newest_usable_sample() {
+    let d = domain();
+    let bus = Bus::open(&d, "n").unwrap();
+    let mut w = bus.writer::<GyroSample>("t").unwrap();
+    let mut r = bus.reader::<GyroSample>("t", 1_000_000, 32).unwrap();
+    w.connect();
+    assert!(r.read_at(0).stale, "no value yet is stale");
+    w.publish(sample(1_000_000, 0.0)).unwrap();
+    assert!(!r.read_at(2_000_000).stale, "age = one period: fresh enough");
+    let s = r.read_at(2_000_001);
+    assert!(s.stale && s.age_ns == 1_000_001, "older than one producer period: stale");
+    // A held output (producer's own inputs stale) counts as stale for the consumer.
+    let mut held = sample(3_000_000, 0.0);
+    held.header.flags = flags::HOLD;
+    w.publish(held).unwrap();
+    assert!(r.read_at(3_000_000).stale);
+    assert_eq!(r.stats().stale_episodes, 2);
+    drop((w, r, bus));
+    d.remove_all();
+}
+
+#[test]
+fn overflow_drops_the_oldest_and_counts_the_gap() {
+    let d = domain();
+    let bus = Bus::open(&d, "n").unwrap();
+    let mut w = bus.writer::<GyroSample>("t").unwrap();
+    let mut r = bus.reader::<GyroSample>("t", u64::MAX, 8).unwrap();
+    w.connect();
+    for k in 1..=100u64 {
+        w.publish(sample(k, 0.0)).unwrap(); // never blocks on the slow reader
+    }
+    let got = r.read_at(1000);
+    assert_eq!(got.value.unwrap().header.logical_ns, 100, "the newest survives");
+    let st = r.stats();
+    assert_eq!(st.received, 8, "the queue kept its 8 newest");
+    assert_eq!(st.dropped, 0, "the first sample seen sets the baseline");
+    for k in 101..=120u64 {
+        w.publish(sample(k, 0.0)).unwrap();
+    }
+    r.poll();
+    assert_eq!(r.stats().dropped, 12, "20 sent, 8 kept: a gap of 12 sequence numbers");
+    drop((w, r, bus));
+    d.remove_all();
+}
+
+#[test]
+fn domains_are_isolated_and_cleaned() {
+    let (d1, d2) = (domain(), domain());
+    let b1 = Bus::open(&d1, "n").unwrap();
+    let b2 = Bus::open(&d2, "n").unwrap();
+    let mut w1 = b1.writer::<GyroSample>("same.name").unwrap();
+    // The same topic in another domain is another topic: its own single writer is fine.
+    let _w2 = b2.writer::<GyroSample>("same.name").unwrap();
+    let mut r2 = b2.reader::<GyroSample>("same.name", u64::MAX, 8).unwrap();
+    w1.publish(sample(1, 0.0)).unwrap();
+    assert!(r2.read_at(10).value.is_none(), "no cross-talk between domains");
+    assert!(!d1.leftovers().is_empty());
+    drop((w1, _w2, r2, b1, b2));
+    d1.remove_all();
+    d2.remove_all();
+    assert!(d1.leftovers().is_empty() && d2.leftovers().is_empty());
+}
+
+#[test]
+fn leftovers_of_a_dead_owner_are_removed_on_the_next_start() {
+    // A domain whose owner pid is dead: a child that has exited and been reaped.
+    let mut child = std::process::Command::new("true").spawn().unwrap();
+    let dead = child.id();
+    child.wait().unwrap();
+    let stale = Domain::with_prefix(&format!("skybus{dead}xdead0_")).unwrap();
+    {
+        let bus = Bus::open(&stale, "n").unwrap();
+        let w = bus.writer::<GyroSample>("t").unwrap();
+        // Simulate a crash: the files stay behind.
+        std::mem::forget(w);
+        std::mem::forget(bus);
+    }
+    assert!(!stale.leftovers().is_empty());
+    let fresh = domain();
+    assert!(fresh.remove_leftovers() > 0);
+    assert!(stale.leftovers().is_empty(), "left: {:?}", stale.leftovers());
+}
