@@ -41,7 +41,16 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
     let stale = ap["stale_releases"].as_u64().unwrap();
     assert!(stale >= 1, "{ap}");
     let detect = ap["max_stale_detect_us"].as_f64().unwrap();
-    assert!(detect <= 2.0 * ap["period_us"].as_f64().unwrap(), "stale detected at age {detect} µs: {ap}");
+    // Detection happens at the autopilot's first release after the input's age passes one
+    // producer period. If the autopilot itself skipped releases (its core was taken, e.g. by the
+    // kernel tearing down the killed SCHED_FIFO process on the same core), those releases did not
+    // happen and the bound grows by them.
+    let period = ap["period_us"].as_f64().unwrap();
+    let skipped = ap["skipped"].as_f64().unwrap();
+    assert!(detect <= (2.0 + skipped) * period, "stale detected at age {detect} µs: {ap}");
+    if skipped > 0.0 {
+        eprintln!("note: the autopilot skipped {skipped} releases around the kill: {ap}");
+    }
     assert!(r["flight"]["held_commands"].as_u64().unwrap() >= 1);
 
     // While holding it repeated its last good aileron command, then it resumed.

@@ -47,6 +47,25 @@ impl Domain {
         Ok(Self { prefix: prefix.to_string(), config })
     }
 
+    /// Writes this domain's iceoryx2 config to `path` and makes it the process's global iceoryx2
+    /// config (first call per process wins). iceoryx2 falls back to the global config when it
+    /// cleans up a dead node whose details it cannot read; without this it would look in the
+    /// default domain, and warn.
+    pub fn install_global(&self, path: &Path) -> Result<(), DomainError> {
+        let text = toml::to_string(&self.config).map_err(|e| DomainError::Config(e.to_string()))?;
+        std::fs::write(path, text).map_err(|e| DomainError::Config(format!("{}: {e}", path.display())))?;
+        Self::use_global(path)
+    }
+
+    /// Makes the config file at `path` (written by [`Domain::install_global`]) the process's
+    /// global iceoryx2 config.
+    pub fn use_global(path: &Path) -> Result<(), DomainError> {
+        let fp = iceoryx2::prelude::FilePath::new(path.display().to_string().as_bytes())
+            .map_err(|_| DomainError::Config(format!("{} is not a valid path", path.display())))?;
+        Config::setup_global_config_from_file(&fp).map_err(|e| DomainError::Config(format!("{e:?}")))?;
+        Ok(())
+    }
+
     pub fn prefix(&self) -> &str {
         &self.prefix
     }

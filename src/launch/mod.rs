@@ -158,6 +158,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         run_dir: run_dir.display().to_string(),
         assignments: assignments(&schedule),
     };
+    domain.install_global(&run_dir.join("iceoryx2.toml")).map_err(|e| LaunchError::Io(e.to_string()))?;
     let plan_path = run_dir.join("plan.json");
     std::fs::write(&plan_path, serde_json::to_string_pretty(&plan).expect("plan serialises"))
         .map_err(io("writing plan.json"))?;

@@ -96,6 +96,7 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         }
     }
     let domain = Domain::with_prefix(&plan.domain_prefix).map_err(|e| e.to_string())?;
+    Domain::use_global(&std::path::Path::new(&plan.run_dir).join("iceoryx2.toml")).map_err(|e| e.to_string())?;
     let mut tasks: Vec<(TaskRun, TaskFactory)> = Vec::new();
     for t in &spec.tasks {
         if t.kind != kind {
