@@ -66,14 +66,13 @@ fn main() -> ExitCode {
     }
 }
 
+/// Loads a deployment (None = the embedded default), printing why it cannot be loaded.
+fn load(path: Option<&std::path::Path>) -> Option<config::LoadedDeployment> {
+    config::load(path).map_err(|e| eprintln!("skybus: {e}")).ok()
+}
+
 fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
-    let loaded = match config::load(path.as_deref()) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("skybus: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let Some(loaded) = load(path.as_deref()) else { return ExitCode::from(2) };
     let schedule = match plan::schedule(&loaded.deployment) {
         Ok(s) => s,
         Err(e) => {
@@ -97,13 +96,7 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
 }
 
 fn run(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, quiet: bool) -> ExitCode {
-    let loaded = match config::load(path.as_deref()) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("skybus: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let Some(loaded) = load(path.as_deref()) else { return ExitCode::from(2) };
     let opts = RunOptions { out_dir: out.clone(), duration_s: duration, bin_dir: None, progress: !quiet && !json };
     match launch::run(&loaded, &opts) {
         Ok(report) => {
@@ -127,13 +120,7 @@ fn run(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, q
 }
 
 fn run_lockstep(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, _quiet: bool) -> ExitCode {
-    let loaded = match config::load(path.as_deref()) {
-        Ok(l) => l,
-        Err(e) => {
-            eprintln!("skybus: {e}");
-            return ExitCode::from(2);
-        }
-    };
+    let Some(loaded) = load(path.as_deref()) else { return ExitCode::from(2) };
     if let Err(e) = std::fs::create_dir_all(&out) {
         eprintln!("skybus: {}: {e}", out.display());
         return ExitCode::from(2);
