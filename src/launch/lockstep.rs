@@ -117,6 +117,9 @@ pub fn run(loaded: &LoadedDeployment, duration_s: Option<f64>, out: &Path) -> Re
         }
         drop(tasks);
         taps.finish(&mut rec);
+        let plots = out.join("plots");
+        std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
+        crate::report::plot::bank_capture(&plots.join("bank_capture.svg"), &format!("{} (lockstep): flown trajectory", d.name), &rec.trajectory(4000))?;
         Ok(LockstepReport {
             mode: "lockstep".into(),
             deployment: d.name.clone(),

@@ -183,7 +183,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     };
     let report = report::build::build(&plan, &schedule, &run_dir, &outcome, &recording, &platform)
         .map_err(LaunchError::Io)?;
-    report::build::write(&report, &plan, &run_dir).map_err(LaunchError::Io)?;
+    report::build::write(&report, &plan, &run_dir, &recording).map_err(LaunchError::Io)?;
     domain.remove_all();
     Ok(report)
 }

@@ -18,6 +18,10 @@ use std::thread::JoinHandle;
 pub struct Recording {
     /// (logical_ns, bank_rad, sideslip_rad) of every aircraft state.
     pub attitude: Vec<(u64, f64, f64)>,
+    /// (logical_ns, aileron_rad, rudder_rad) applied, every aircraft state.
+    pub surfaces: Vec<(u64, f64, f64)>,
+    /// (logical_ns, bank command rad) of every surface command.
+    pub bank_commands: Vec<(u64, f64)>,
     /// Surface commands flagged HOLD.
     pub held_commands: u64,
     /// Rows written per topic.
@@ -66,7 +70,9 @@ fn observe<T: Message>(m: &T, rec: &mut Recording) {
     let any = m as &dyn std::any::Any;
     if let Some(s) = any.downcast_ref::<AircraftState>() {
         rec.attitude.push((s.header.logical_ns, s.bank_rad, s.sideslip_rad));
+        rec.surfaces.push((s.header.logical_ns, s.aileron_rad, s.rudder_rad));
     } else if let Some(c) = any.downcast_ref::<SurfaceCommand>() {
+        rec.bank_commands.push((c.header.logical_ns, c.bank_cmd_rad));
         if c.header.flags & flags::HOLD != 0 {
             rec.held_commands += 1;
         }
@@ -167,5 +173,25 @@ impl Recorder {
     pub fn finish(self) -> Recording {
         self.stop.store(true, Ordering::Relaxed);
         self.handle.join().unwrap_or_default()
+    }
+}
+
+impl Recording {
+    /// The flown trajectory for plotting, decimated to about `max_points`.
+    pub fn trajectory(&self, max_points: usize) -> Vec<crate::report::plot::TrajectoryPoint> {
+        let step = (self.attitude.len() / max_points.max(1)).max(1);
+        let mut cmd_i = 0;
+        let mut cmd = 0.0;
+        let mut out = Vec::with_capacity(self.attitude.len() / step + 1);
+        for (i, (&(t, bank, beta), &(_, ail, rud))) in self.attitude.iter().zip(&self.surfaces).enumerate() {
+            while cmd_i < self.bank_commands.len() && self.bank_commands[cmd_i].0 <= t {
+                cmd = self.bank_commands[cmd_i].1;
+                cmd_i += 1;
+            }
+            if i % step == 0 {
+                out.push((t as f64 * 1e-9, bank.to_degrees(), beta.to_degrees(), ail.to_degrees(), rud.to_degrees(), cmd.to_degrees()));
+            }
+        }
+        out
     }
 }

@@ -194,20 +194,28 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
     }
 }
 
-/// Writes `report.json`, the HdrHistogram logs (`histograms/<task>.hlog`) and `report.txt`.
-pub fn write(r: &Report, plan: &Plan, run_dir: &Path) -> Result<(), String> {
+/// Writes `report.json`, `report.txt`, the HdrHistogram logs (`histograms/<task>.hlog`) and the
+/// plots (`plots/bank_capture.svg`, `plots/response_percentiles.svg`).
+pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result<(), String> {
     let json = serde_json::to_string_pretty(r).map_err(|e| e.to_string())?;
     std::fs::write(run_dir.join("report.json"), json).map_err(|e| e.to_string())?;
     std::fs::write(run_dir.join("report.txt"), print_table(r)).map_err(|e| e.to_string())?;
-    write_hlogs(plan, run_dir)
+    let merged = write_hlogs(plan, run_dir)?;
+    let plots = run_dir.join("plots");
+    std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
+    super::plot::bank_capture(&plots.join("bank_capture.svg"), &format!("{}: flown trajectory", r.deployment), &rec.trajectory(4000))?;
+    let curves: Vec<(String, &LatencyHistogram)> = merged.iter().map(|(n, m)| (n.clone(), &m.response)).collect();
+    super::plot::percentiles(&plots.join("response_percentiles.svg"), "task response time (release → end)", &curves)
 }
 
-fn write_hlogs(plan: &Plan, run_dir: &Path) -> Result<(), String> {
+/// Writes one interval log per task; returns each task's merged metrics.
+fn write_hlogs(plan: &Plan, run_dir: &Path) -> Result<Vec<(String, crate::exec::TaskMetrics)>, String> {
     use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
     use hdrhistogram::serialization::V2DeflateSerializer;
     let dir = run_dir.join("histograms");
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
     let metrics = read_metrics(run_dir)?;
+    let mut merged = Vec::new();
     for (s, t) in plan.deployment.tasks() {
         let records: Vec<&TaskRecord> = metrics
             .iter()
@@ -230,6 +238,7 @@ fn write_hlogs(plan: &Plan, run_dir: &Path) -> Result<(), String> {
             }
         }
         std::fs::write(dir.join(format!("{}.hlog", t.name)), buf).map_err(|e| e.to_string())?;
+        merged.push((t.name.clone(), m));
     }
-    Ok(())
+    Ok(merged)
 }

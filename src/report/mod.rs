@@ -2,6 +2,7 @@
 //! `report.json`, the printed deadline table and the HdrHistogram logs.
 
 pub mod build;
+pub mod plot;
 mod table;
 
 pub use table::print_table;
