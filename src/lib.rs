@@ -18,6 +18,7 @@
 //! - [`sim`] — plants and sensors.
 
 pub mod algo;
+pub mod analyze;
 pub mod bus;
 pub mod config;
 pub mod exec;

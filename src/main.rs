@@ -1,6 +1,24 @@
 //! The `skybus` command line: run a deployment, check its schedulability.
 
 use clap::{Parser, Subcommand};
+
+/// Writes to stdout; a closed pipe (`skybus … | head`) ends the program quietly instead of
+/// panicking.
+fn emit(text: &str) {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    if o.write_all(text.as_bytes()).and_then(|()| o.flush()).is_err() {
+        std::process::exit(0);
+    }
+}
+
+macro_rules! out {
+    ($($t:tt)*) => { emit(&format!($($t)*)) };
+}
+
+macro_rules! outln {
+    ($($t:tt)*) => {{ emit(&format!($($t)*)); emit("\n"); }};
+}
 use skybus::config;
 use skybus::launch::{self, plan, RunOptions};
 use std::path::PathBuf;
@@ -81,10 +99,10 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
         }
     };
     if json {
-        println!("{}", serde_json::to_string_pretty(&schedule).expect("schedule serialises"));
+        outln!("{}", serde_json::to_string_pretty(&schedule).expect("schedule serialises"));
     } else {
-        println!("deployment `{}` ({})", loaded.deployment.name, loaded.origin);
-        print!("{schedule}");
+        outln!("deployment `{}` ({})", loaded.deployment.name, loaded.origin);
+        out!("{schedule}");
     }
     match plan::admit(&loaded) {
         Ok(_) => ExitCode::SUCCESS,
@@ -101,10 +119,10 @@ fn run(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, q
     match launch::run(&loaded, &opts) {
         Ok(report) => {
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+                outln!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
             } else {
-                print!("{}", skybus::report::print_table(&report));
-                println!("\nreport: {}", out.join("report.json").display());
+                out!("{}", skybus::report::print_table(&report));
+                outln!("\nreport: {}", out.join("report.json").display());
             }
             ExitCode::SUCCESS
         }
@@ -128,18 +146,18 @@ fn run_lockstep(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json
     match launch::lockstep::run(&loaded, duration, &out) {
         Ok(r) => {
             if json {
-                println!("{}", serde_json::to_string_pretty(&r).expect("serialises"));
+                outln!("{}", serde_json::to_string_pretty(&r).expect("serialises"));
             } else {
-                println!("lockstep run `{}`: {:.1} s logical, {} releases, seed {}", r.deployment, r.duration_s, r.releases, r.seed);
+                outln!("lockstep run `{}`: {:.1} s logical, {} releases, seed {}", r.deployment, r.duration_s, r.releases, r.seed);
                 for c in &r.flight.captures {
-                    println!(
+                    outln!(
                         "bank {:.1}° → {:.1}° at {:.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
                         c.from_deg, c.to_deg, c.at_s, c.overshoot_deg,
                         c.settling_s.map(|v| format!("{v:.2} s")).unwrap_or_else(|| "never".into()),
                         c.final_error_deg
                     );
                 }
-                println!("max |sideslip| {:.3}°; records in {}", r.flight.max_sideslip_deg, out.join("record").display());
+                outln!("max |sideslip| {:.3}°; records in {}", r.flight.max_sideslip_deg, out.join("record").display());
             }
             ExitCode::SUCCESS
         }

@@ -48,6 +48,7 @@ impl TaskKind {
             port("rates", In, FilteredRate),
             port("attitude", In, AircraftState),
             port("surfaces", Out, SurfaceCommand),
+            port("gains", Out, AutopilotGains),
         ];
         match self {
             TaskKind::Aircraft => AIRCRAFT,

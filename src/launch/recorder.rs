@@ -5,7 +5,7 @@
 //! round-trip form, so equal text is equal bits (the determinism test compares these files).
 
 use crate::bus::{qos, Bus, Domain, Reader};
-use crate::msg::{flags, AircraftState, FilteredRate, GyroSample, Message, MsgKind, SurfaceCommand};
+use crate::msg::{flags, AircraftState, AutopilotGains, FilteredRate, GyroSample, Message, MsgKind, StabilityVerdict, SurfaceCommand};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -26,6 +26,8 @@ pub struct Recording {
     pub held_commands: u64,
     /// Rows written per topic.
     pub rows: Vec<(String, u64)>,
+    /// The last stability verdict seen.
+    pub last_verdict: Option<StabilityVerdict>,
     /// Samples the recorder's own readers lost or rejected (should be 0).
     pub lost: u64,
 }
@@ -76,6 +78,8 @@ fn observe<T: Message>(m: &T, rec: &mut Recording) {
         if c.header.flags & flags::HOLD != 0 {
             rec.held_commands += 1;
         }
+    } else if let Some(v) = any.downcast_ref::<StabilityVerdict>() {
+        rec.last_verdict = Some(*v);
     }
 }
 
@@ -110,6 +114,8 @@ impl Taps {
                 MsgKind::GyroSample => tap::<GyroSample>(&bus, topic, dir)?,
                 MsgKind::FilteredRate => tap::<FilteredRate>(&bus, topic, dir)?,
                 MsgKind::SurfaceCommand => tap::<SurfaceCommand>(&bus, topic, dir)?,
+                MsgKind::AutopilotGains => tap::<AutopilotGains>(&bus, topic, dir)?,
+                MsgKind::StabilityVerdict => tap::<StabilityVerdict>(&bus, topic, dir)?,
             });
         }
         Ok(Self { _bus: bus, taps })

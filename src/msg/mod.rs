@@ -124,6 +124,8 @@ pub enum MsgKind {
     GyroSample,
     FilteredRate,
     SurfaceCommand,
+    AutopilotGains,
+    StabilityVerdict,
 }
 
 impl fmt::Display for MsgKind {
@@ -133,6 +135,8 @@ impl fmt::Display for MsgKind {
             MsgKind::GyroSample => "gyro-sample",
             MsgKind::FilteredRate => "filtered-rate",
             MsgKind::SurfaceCommand => "surface-command",
+            MsgKind::AutopilotGains => "autopilot-gains",
+            MsgKind::StabilityVerdict => "stability-verdict",
         };
         f.write_str(s)
     }
@@ -272,6 +276,114 @@ impl Message for SurfaceCommand {
     }
     fn write_csv(&self, out: &mut String) {
         csv_cells!(out, self.aileron_rad, self.rudder_rad, self.bank_cmd_rad);
+    }
+}
+
+/// The autopilot's design point and the gains it is flying, for the stability monitor.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.AutopilotGains.v1")]
+pub struct AutopilotGains {
+    pub header: Header,
+    /// Flight condition the gains were designed for.
+    pub speed_m_s: f64,
+    pub pitch_rad: f64,
+    /// Desired dynamics (roll paper eq. 27, 41).
+    pub t_gamma_s: f64,
+    pub xi_gamma: f64,
+    pub t_integral_s: f64,
+    pub t_beta_s: f64,
+    pub xi_beta: f64,
+    pub t_beta_integral_s: f64,
+    /// 0 = rudder loop off; 1 = none, 2 = turn-rate, 3 = full decoupling.
+    pub sideslip_mode: u32,
+    pub reserved: u32,
+    /// Roll law (29, 34–36): rate, error, bank and integral gains actually flown.
+    pub k_omega_x: f64,
+    pub k_error: f64,
+    pub k_bank: f64,
+    pub k_integral: f64,
+    /// Sideslip law (42): yaw damper, sideslip and sideslip-integral gains actually flown.
+    pub mu_omega_y: f64,
+    pub eta_beta: f64,
+    pub eta_beta_int: f64,
+}
+
+impl Message for AutopilotGains {
+    const KIND: MsgKind = MsgKind::AutopilotGains;
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "speed_m_s", "pitch_rad", "t_gamma_s", "xi_gamma", "t_integral_s", "t_beta_s", "xi_beta", "t_beta_integral_s",
+        "sideslip_mode", "k_omega_x", "k_error", "k_bank", "k_integral", "mu_omega_y", "eta_beta", "eta_beta_int",
+    ];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        check_range("speed_m_s", self.speed_m_s, 400.0)?;
+        if self.speed_m_s <= 0.0 {
+            return Err(Reject::Inconsistent { what: "speed must be positive" });
+        }
+        check_range("pitch_rad", self.pitch_rad, 1.0)?;
+        for (f, v) in [("t_gamma_s", self.t_gamma_s), ("xi_gamma", self.xi_gamma), ("t_integral_s", self.t_integral_s),
+                       ("t_beta_s", self.t_beta_s), ("xi_beta", self.xi_beta), ("t_beta_integral_s", self.t_beta_integral_s)] {
+            check_range(f, v, 1.0e3)?;
+            if v <= 0.0 {
+                return Err(Reject::Inconsistent { what: "desired dynamics must be positive" });
+            }
+        }
+        if self.sideslip_mode > 3 {
+            return Err(Reject::Inconsistent { what: "unknown sideslip mode" });
+        }
+        for (f, v) in [("k_omega_x", self.k_omega_x), ("k_error", self.k_error), ("k_bank", self.k_bank), ("k_integral", self.k_integral),
+                       ("mu_omega_y", self.mu_omega_y), ("eta_beta", self.eta_beta), ("eta_beta_int", self.eta_beta_int)] {
+            check_range(f, v, 1.0e4)?;
+        }
+        Ok(())
+    }
+    fn write_csv(&self, out: &mut String) {
+        csv_cells!(out, self.speed_m_s, self.pitch_rad, self.t_gamma_s, self.xi_gamma, self.t_integral_s, self.t_beta_s,
+            self.xi_beta, self.t_beta_integral_s, self.sideslip_mode, self.k_omega_x, self.k_error, self.k_bank,
+            self.k_integral, self.mu_omega_y, self.eta_beta, self.eta_beta_int);
+    }
+}
+
+/// The stability monitor's verdict on the autopilot's closed loop.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.StabilityVerdict.v1")]
+pub struct StabilityVerdict {
+    pub header: Header,
+    /// 1 = Hurwitz-stable and inside the stability domain's bounds for its leading coefficients.
+    pub stable: u32,
+    /// Order of the characteristic polynomial (6 with the rudder loop, 5 without… see monitor).
+    pub order: u32,
+    /// −max Re(root), 1/s (positive = stable).
+    pub margin: f64,
+    /// Characteristic polynomial, highest power first (leading 1), padded with 0.
+    pub coefficients: [f64; 7],
+    pub roots_re: [f64; 6],
+    pub roots_im: [f64; 6],
+    /// Largest ratio of a coefficient to the stability domain's maximum for it (< 1 inside).
+    pub domain_ratio: f64,
+}
+
+impl Message for StabilityVerdict {
+    const KIND: MsgKind = MsgKind::StabilityVerdict;
+    const CSV_FIELDS: &'static [&'static str] = &["stable", "order", "margin", "domain_ratio"];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        if self.stable > 1 || self.order as usize > 6 {
+            return Err(Reject::Inconsistent { what: "stable must be 0/1 and order ≤ 6" });
+        }
+        check_range("margin", self.margin, 1.0e6)?;
+        check_range("domain_ratio", self.domain_ratio, 1.0e12)?;
+        for v in self.coefficients.iter().chain(&self.roots_re).chain(&self.roots_im) {
+            check_range("coefficients/roots", *v, 1.0e12)?;
+        }
+        Ok(())
+    }
+    fn write_csv(&self, out: &mut String) {
+        csv_cells!(out, self.stable, self.order, self.margin, self.domain_ratio);
     }
 }
 

@@ -2,3 +2,4 @@
 
 pub mod aircraft;
 pub mod gyro;
+pub mod lateral_nonlinear;

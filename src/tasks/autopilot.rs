@@ -10,13 +10,16 @@ use crate::config::DecouplingMode;
 use crate::bus::{Reader, Writer};
 use crate::config::BankStep;
 use crate::exec::{Release, Task};
-use crate::msg::{flags, AircraftState, FilteredRate, Header, SurfaceCommand};
+use crate::msg::{flags, AircraftState, AutopilotGains, FilteredRate, Header, SurfaceCommand};
 use crate::report::PortReport;
 
 pub struct AutopilotTask {
     rates: Reader<FilteredRate>,
     attitude: Reader<AircraftState>,
     out: Writer<SurfaceCommand>,
+    gains_out: Writer<AutopilotGains>,
+    /// The design point and gains, republished every release for the stability monitor.
+    gains: AutopilotGains,
     law: RollAutopilot,
     steps: Vec<BankStep>,
     last: Option<SurfaceCommand>,
@@ -36,6 +39,22 @@ impl AutopilotTask {
         // that rate-limits its own output saturates on sensor noise, and its anti-windup then
         // freezes the integrator half the time.
         let mut law = RollAutopilot::new(gains, AileronLimits::deflection(surface.aileron_max_rad));
+        let g = law.gains();
+        let mut gains = AutopilotGains {
+            speed_m_s: c.speed_m_s,
+            pitch_rad: ctx.plan.deployment.aircraft.pitch_deg.to_radians(),
+            t_gamma_s: s.t_gamma_s,
+            xi_gamma: s.xi_gamma,
+            t_integral_s: s.t_integral_s,
+            t_beta_s: s.t_beta_s,
+            xi_beta: s.xi_beta,
+            t_beta_integral_s: s.t_beta_integral_s,
+            k_omega_x: g.k_omega_x,
+            k_error: g.k_error,
+            k_bank: g.k_bank,
+            k_integral: g.k_integral,
+            ..Default::default()
+        };
         if s.sideslip_loop {
             let decoupling = match s.decoupling {
                 DecouplingMode::None => Decoupling::None,
@@ -45,12 +64,22 @@ impl AutopilotTask {
             let g = SideslipGains::design(&c, s.t_beta_s, s.xi_beta, s.t_beta_integral_s)
                 .map_err(|e| format!("roll_autopilot (sideslip loop): {e}"))?
                 .with_decoupling(decoupling);
+            gains.sideslip_mode = match s.decoupling {
+                DecouplingMode::None => 1,
+                DecouplingMode::TurnRate => 2,
+                DecouplingMode::Full => 3,
+            };
+            gains.mu_omega_y = g.mu_omega_y;
+            gains.eta_beta = g.eta_beta;
+            gains.eta_beta_int = g.eta_beta_int;
             law = law.with_sideslip(SideslipLoop::new(g, RudderLimits::deflection(surface.rudder_max_rad)));
         }
         Ok(Self {
             rates: ctx.reader("rates")?,
             attitude: ctx.reader("attitude")?,
             out: ctx.writer("surfaces")?,
+            gains_out: ctx.writer("gains")?,
+            gains,
             law,
             steps: ctx.plan.deployment.scenario.bank_steps.clone(),
             last: None,
@@ -82,6 +111,7 @@ impl AutopilotTask {
 impl Task for AutopilotTask {
     fn connect(&mut self) {
         self.out.connect();
+        self.gains_out.connect();
     }
 
     fn warm_up(&mut self) {
@@ -121,10 +151,18 @@ impl Task for AutopilotTask {
         if self.out.publish(msg).is_ok() {
             self.last = Some(msg);
         }
+        let mut g = self.gains;
+        g.header = Header { logical_ns: r.valid_from_ns, origin_ns: msg.header.origin_ns, ..Default::default() };
+        let _ = self.gains_out.publish(g);
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.rates), PortReport::of_reader(&self.attitude), PortReport::of_writer(&self.out)]
+        vec![
+            PortReport::of_reader(&self.rates),
+            PortReport::of_reader(&self.attitude),
+            PortReport::of_writer(&self.out),
+            PortReport::of_writer(&self.gains_out),
+        ]
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
