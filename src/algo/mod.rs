@@ -4,4 +4,5 @@ pub mod mems_filter;
 pub mod roll_autopilot;
 pub mod sideslip;
 pub mod closed_loop;
+pub mod datalink;
 pub mod stability;

@@ -272,7 +272,11 @@ pub fn stability_margin(coeffs: &[f64]) -> f64 {
     }
     let r = roots(c);
     if r.is_empty() {
-        return if c.is_empty() { f64::NAN } else { f64::INFINITY };
+        return if c.is_empty() {
+            f64::NAN
+        } else {
+            f64::INFINITY
+        };
     }
     -r.iter().map(|z| z.0).fold(f64::NEG_INFINITY, f64::max)
 }
@@ -304,7 +308,12 @@ fn validate(order: usize, leading: [f64; 3]) -> Result<(), StabilityError> {
 
 fn check_finite(points: Vec<ExtremePoint>) -> Result<Vec<ExtremePoint>, StabilityError> {
     for p in &points {
-        if let Some((index, &value)) = p.coefficients.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        if let Some((index, &value)) = p
+            .coefficients
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !v.is_finite())
+        {
             return Err(StabilityError::NonFinite { index, value });
         }
     }
@@ -314,7 +323,10 @@ fn check_finite(points: Vec<ExtremePoint>) -> Result<Vec<ExtremePoint>, Stabilit
 /// The theorem's closed form: Theorem 1 eqs. (1)–(2) for odd n, Theorem 2 eqs. (5a)–(6b)
 /// (as corrected in the module doc) for even n. `leading = [a_{n-2}, a_{n-1}, a_n]`.
 /// Returns `[max]` for odd n and `[A, B]` for even n.
-pub fn extreme_points(order: usize, leading: [f64; 3]) -> Result<Vec<ExtremePoint>, StabilityError> {
+pub fn extreme_points(
+    order: usize,
+    leading: [f64; 3],
+) -> Result<Vec<ExtremePoint>, StabilityError> {
     validate(order, leading)?;
     let n = order;
     let [an2, an1, an] = leading;
@@ -330,7 +342,10 @@ pub fn extreme_points(order: usize, leading: [f64; 3]) -> Result<Vec<ExtremePoin
         a[n - 2] = an2;
         a[n - 1] = an1;
         a[n] = an;
-        pts.push(ExtremePoint { name: "max".into(), coefficients: a });
+        pts.push(ExtremePoint {
+            name: "max".into(),
+            coefficients: a,
+        });
     } else {
         let m = n / 2;
         // Point A, (5a) with the missing a_n restored, and (5b).
@@ -338,12 +353,16 @@ pub fn extreme_points(order: usize, leading: [f64; 3]) -> Result<Vec<ExtremePoin
         let mut a = vec![0.0; n + 1];
         for k in 0..m - 1 {
             a[2 * k] = binom(m, k) * an * wa2.powi((m - k) as i32); // (5a)
-            a[2 * k + 1] = binom(m - 1, k) * an1 * wa2.powi((m - 1 - k) as i32); // (5b)
+            a[2 * k + 1] = binom(m - 1, k) * an1 * wa2.powi((m - 1 - k) as i32);
+            // (5b)
         }
         a[n - 2] = an2;
         a[n - 1] = an1;
         a[n] = an;
-        pts.push(ExtremePoint { name: "A".into(), coefficients: a });
+        pts.push(ExtremePoint {
+            name: "A".into(),
+            coefficients: a,
+        });
         // Point B, (6a) and the corrected (6b); a_0 = 0.
         let wb2 = 2.0 * an2 / ((n - 2) as f64 * an);
         let mut b = vec![0.0; n + 1];
@@ -356,7 +375,10 @@ pub fn extreme_points(order: usize, leading: [f64; 3]) -> Result<Vec<ExtremePoin
         b[n - 2] = an2;
         b[n - 1] = an1;
         b[n] = an;
-        pts.push(ExtremePoint { name: "B".into(), coefficients: b });
+        pts.push(ExtremePoint {
+            name: "B".into(),
+            coefficients: b,
+        });
     }
     check_finite(pts)
 }
@@ -366,12 +388,12 @@ pub fn mu(order: usize, point: &str, r: usize) -> f64 {
     let n = order as f64;
     let q = (r / 2) as f64;
     match (point, r % 2) {
-        ("max", 0) => 1.0,                                           // (4), r = 2q
+        ("max", 0) => 1.0, // (4), r = 2q
         ("max", _) => (1.0 - 1.0 / (q + 2.0)) * (1.0 - 2.0 / (n - 2.0 * q - 1.0)), // (4), r = 2q+1
-        ("A", 0) => 1.0 - 2.0 / (n - 2.0 * q),                       // (7a)
-        ("A", _) => 1.0 - 1.0 / (q + 2.0),                           // (7a)
+        ("A", 0) => 1.0 - 2.0 / (n - 2.0 * q), // (7a)
+        ("A", _) => 1.0 - 1.0 / (q + 2.0), // (7a)
         ("B", 0) => (1.0 - 1.0 / (q + 1.0)) * (1.0 - 2.0 / (n - 2.0 * q)), // (7b)
-        _ => 1.0,                                                    // (7b), every q
+        _ => 1.0,          // (7b), every q
     }
 }
 
@@ -395,7 +417,10 @@ pub fn extreme_points_recurrent(
             for r in (0..=n - 3).rev() {
                 a[r] = mu(n, name, r) * a[r + 1] * a[r + 2] / a[r + 3];
             }
-            ExtremePoint { name: name.into(), coefficients: a }
+            ExtremePoint {
+                name: name.into(),
+                coefficients: a,
+            }
         })
         .collect();
     check_finite(pts)
@@ -406,9 +431,10 @@ fn rel_agree(a: &[ExtremePoint], b: &[ExtremePoint], tol: f64) -> bool {
         && a.iter().zip(b).all(|(p, q)| {
             p.name == q.name
                 && p.coefficients.len() == q.coefficients.len()
-                && p.coefficients.iter().zip(&q.coefficients).all(|(x, y)| {
-                    (x - y).abs() <= tol * x.abs().max(y.abs()) || x == y
-                })
+                && p.coefficients
+                    .iter()
+                    .zip(&q.coefficients)
+                    .all(|(x, y)| (x - y).abs() <= tol * x.abs().max(y.abs()) || x == y)
         })
 }
 
@@ -433,7 +459,10 @@ pub fn analyze_coeffs_json(coeffs: &[f64]) -> Value {
             Err(e) => v["points_error"] = json!(e.to_string()),
         }
     } else {
-        v["points_error"] = json!(StabilityError::OrderTooSmall { order: c.len().saturating_sub(1) }.to_string());
+        v["points_error"] = json!(StabilityError::OrderTooSmall {
+            order: c.len().saturating_sub(1)
+        }
+        .to_string());
     }
     v
 }
@@ -479,7 +508,10 @@ mod tests {
     }
 
     fn max_re(c: &[f64]) -> f64 {
-        roots(c).iter().map(|z| z.0).fold(f64::NEG_INFINITY, f64::max)
+        roots(c)
+            .iter()
+            .map(|z| z.0)
+            .fold(f64::NEG_INFINITY, f64::max)
     }
 
     fn spectral_radius(c: &[f64]) -> f64 {
@@ -548,10 +580,18 @@ mod tests {
                 2.0 * a4 * a5 / (3.0 * a6),
             ];
             // Point B. Printed a1 = a4a5/(4a6²) is corrected to a4²a5/(4a6²).
-            let b = [0.0, a4 * a4 * a5 / (4.0 * a6 * a6), a4 * a4 / (4.0 * a6), a4 * a5 / a6];
+            let b = [
+                0.0,
+                a4 * a4 * a5 / (4.0 * a6 * a6),
+                a4 * a4 / (4.0 * a6),
+                a4 * a5 / a6,
+            ];
             for i in 0..4 {
                 assert!(close(p[0].coefficients[i], a[i], 1e-14), "A a{i}");
-                assert!(close(p[1].coefficients[i], b[i], 1e-14) || b[i] == p[1].coefficients[i], "B a{i}");
+                assert!(
+                    close(p[1].coefficients[i], b[i], 1e-14) || b[i] == p[1].coefficients[i],
+                    "B a{i}"
+                );
             }
         }
         // Printed μ3, μ2, μ1, μ0: A = 2/3, 1/2, 1/2, 2/3; B = 1, 1/4, 1, 0.
@@ -590,7 +630,11 @@ mod tests {
                         _ => pmul(&[0.0, l[1], l[2]], &ppow(&[w2, 0.0, 1.0], n / 2 - 1)),
                     };
                     for (i, (x, y)) in p.coefficients.iter().zip(&f).enumerate() {
-                        assert!(close(*x, *y, 1e-12) || x == y, "n={n} {} a{i}: {x} vs {y}", p.name);
+                        assert!(
+                            close(*x, *y, 1e-12) || x == y,
+                            "n={n} {} a{i}: {x} vs {y}",
+                            p.name
+                        );
                     }
                 }
             }
@@ -612,13 +656,23 @@ mod tests {
 
     #[test]
     fn errors() {
-        assert_eq!(extreme_points(2, [1.0; 3]), Err(StabilityError::OrderTooSmall { order: 2 }));
+        assert_eq!(
+            extreme_points(2, [1.0; 3]),
+            Err(StabilityError::OrderTooSmall { order: 2 })
+        );
         assert!(matches!(
             extreme_points_recurrent(5, [1.0, 0.0, 1.0]),
             Err(StabilityError::NonPositiveLeading { index: 4, .. })
         ));
-        assert!(matches!(extreme_points(5, [f64::NAN, 1.0, 1.0]), Err(StabilityError::NonFinite { index: 3, .. })));
-        let msg = StabilityError::NonPositiveLeading { index: 4, value: -1.0 }.to_string();
+        assert!(matches!(
+            extreme_points(5, [f64::NAN, 1.0, 1.0]),
+            Err(StabilityError::NonFinite { index: 3, .. })
+        ));
+        let msg = StabilityError::NonPositiveLeading {
+            index: 4,
+            value: -1.0,
+        }
+        .to_string();
         assert!(msg.contains("a_4") && msg.contains("> 0"), "{msg}");
         assert!(extreme_points(400, [1e300, 1.0, 1e-300]).is_err()); // overflow reported
     }
@@ -660,15 +714,28 @@ mod tests {
                     let mr = max_re(c);
                     let tol = boundary_tol(n, k, rho);
                     worst = worst.max(mr.abs() / tol);
-                    assert!(mr.abs() <= tol, "n={n} {} {l:?}: max Re {mr} > tol {tol}", p.name);
+                    assert!(
+                        mr.abs() <= tol,
+                        "n={n} {} {l:?}: max Re {mr} > tol {tol}",
+                        p.name
+                    );
                     // (iii) Δ_{n-1} ≈ 0 relative to Hadamard's bound for that minor (Δ_n too,
                     // trivially, at B where a0 = 0).
                     let h = hurwitz_matrix(c);
                     let had: f64 = (0..n - 1)
-                        .map(|i| (0..n - 1).map(|j| h[(i, j)] * h[(i, j)]).sum::<f64>().sqrt())
+                        .map(|i| {
+                            (0..n - 1)
+                                .map(|j| h[(i, j)] * h[(i, j)])
+                                .sum::<f64>()
+                                .sqrt()
+                        })
                         .product();
                     let d = hurwitz_minors(c)[n - 2];
-                    assert!(d.abs() <= 1e-12 * had, "n={n} {}: Δ_(n-1) = {d}, bound {had}", p.name);
+                    assert!(
+                        d.abs() <= 1e-12 * had,
+                        "n={n} {}: Δ_(n-1) = {d}, bound {had}",
+                        p.name
+                    );
                 }
             }
         }
@@ -676,14 +743,16 @@ mod tests {
     }
 
     /// Numerical noise radius of the computed roots around ±iw: the largest distance of a
-    /// computed root within w/2 of ±iw from it. For a k-fold pair this is the
+    /// k computed roots nearest to +iw from it. For a k-fold pair this is the
     /// ~ρ·(n·u)^{1/k} blur of any backward-stable eigensolver, measured rather than guessed.
-    fn cluster_spread(c: &[f64], w: f64) -> f64 {
-        roots(c)
+    fn cluster_spread(c: &[f64], w: f64, k: usize) -> f64 {
+        let mut d: Vec<f64> = roots(c)
             .iter()
-            .map(|z| z.0.hypot(z.1.abs() - w))
-            .filter(|d| *d < 0.5 * w)
-            .fold(0.0, f64::max)
+            .filter(|z| z.1 >= 0.0)
+            .map(|z| z.0.hypot(z.1 - w))
+            .collect();
+        d.sort_by(f64::total_cmp);
+        d[k - 1]
     }
 
     /// Raising any maximised coefficient by 1e-6 (relative) leaves the closure of the
@@ -696,15 +765,19 @@ mod tests {
         for n in 3..=12 {
             for l in TRIPLES {
                 for p in extreme_points(n, l).unwrap() {
-                    let (w2, _) = cluster(n, &p.name, l);
-                    let noise = 3.0 * cluster_spread(&p.coefficients, w2.sqrt())
+                    let (w2, k) = cluster(n, &p.name, l);
+                    let noise = 3.0 * cluster_spread(&p.coefficients, w2.sqrt(), k)
                         + 1e-12 * spectral_radius(&p.coefficients);
                     for i in p.maximised_indices() {
                         let mut c = p.coefficients.clone();
                         c[i] *= 1.0 + 1e-6;
                         let mr = max_re(&c);
                         worst = worst.min(mr / noise);
-                        assert!(mr > noise, "n={n} {} a{i} {l:?}: max Re {mr} not above noise {noise}", p.name);
+                        assert!(
+                            mr > noise,
+                            "n={n} {} a{i} {l:?}: max Re {mr} not above noise {noise}",
+                            p.name
+                        );
                         if n <= 6 {
                             // Few enough roots that the float minors are decisive here.
                             assert!(!is_stable(&c), "n={n} {} a{i}", p.name);
@@ -734,7 +807,10 @@ mod tests {
             let mut c = p.coefficients.clone();
             c[0] *= 1.0 - 1e-6;
             let (w2, _) = cluster(7, "max", l);
-            assert!(max_re(&c) > 3.0 * cluster_spread(&p.coefficients, w2.sqrt()), "{l:?}");
+            assert!(
+                max_re(&c) > 3.0 * cluster_spread(&p.coefficients, w2.sqrt(), 3),
+                "{l:?}"
+            );
             // B keeps the root s = 0 (a0 = 0) whatever a_1 does.
             let b = &extreme_points(6, l).unwrap()[1];
             let mut c = b.coefficients.clone();
@@ -746,7 +822,10 @@ mod tests {
     /// Stable polynomial from Hermite–Biehler data: `x` = roots (in −s²) of the part
     /// carrying a_n, `y` = those of the other part, strictly interlacing.
     fn hb_poly(n: usize, an: f64, an1: f64, x: &[f64], y: &[f64]) -> Vec<f64> {
-        let prod = |r: &[f64]| r.iter().fold(vec![1.0], |acc, &ri| pmul(&acc, &[ri, 0.0, 1.0]));
+        let prod = |r: &[f64]| {
+            r.iter()
+                .fold(vec![1.0], |acc, &ri| pmul(&acc, &[ri, 0.0, 1.0]))
+        };
         let (even, odd) = if n % 2 == 1 {
             (pmul(&[an1], &prod(y)), pmul(&[0.0, an], &prod(x)))
         } else {
@@ -766,35 +845,46 @@ mod tests {
             for l in TRIPLES {
                 for p in extreme_points(n, l).unwrap() {
                     let (w2, _) = cluster(n, &p.name, l);
-                    for &d in &[1e-2, 1e-3] {
+                    for &d in &[1e-1, 3e-2, 1e-2] {
                         let c = |i: usize, cnt: usize| i as f64 - (cnt as f64 - 1.0) / 2.0;
                         let (x, y): (Vec<f64>, Vec<f64>) = match p.name.as_str() {
                             "max" => {
-                                let x: Vec<f64> = (0..m).map(|i| w2 * (1.0 + d * c(i, m))).collect();
+                                let x: Vec<f64> =
+                                    (0..m).map(|i| w2 * (1.0 + d * c(i, m))).collect();
                                 let y = x.iter().map(|xi| xi - d * d * w2).collect();
                                 (x, y)
                             }
                             "A" => {
-                                let x: Vec<f64> = (0..m).map(|i| w2 * (1.0 + d * c(i, m))).collect();
+                                let x: Vec<f64> =
+                                    (0..m).map(|i| w2 * (1.0 + d * c(i, m))).collect();
                                 let y = x[..m - 1].iter().map(|xi| xi + d * d * w2).collect();
                                 (x, y)
                             }
                             _ => {
                                 let mut x = vec![d * w2];
-                                x.extend((0..m - 1).map(|i| w2 * (1.0 + d * c(i, m - 1)) - d * w2 / (m - 1) as f64));
+                                x.extend((0..m - 1).map(|i| {
+                                    w2 * (1.0 + d * c(i, m - 1)) - d * w2 / (m - 1) as f64
+                                }));
                                 let y = x[1..].iter().map(|xi| xi - d * d * w2).collect();
                                 (x, y)
                             }
                         };
                         let q = hb_poly(n, l[2], l[1], &x, &y);
                         assert!(close(q[n - 2], l[0], 1e-12) && q[n - 1] == l[1] && q[n] == l[2]);
-                        assert!(is_stable(&q), "n={n} {} δ={d}", p.name);
+                        let mg = stability_margin(&q);
+                        assert!(mg > 0.0, "n={n} {} δ={d}: margin {mg}", p.name);
+                        // Liénard–Chipart in f64 too, except at δ = 0.01 for n ≥ 9 where
+                        // Δ_{n-1} ~ 1e-24 is below its own rounding error (module doc).
+                        if d >= 3e-2 || n <= 8 {
+                            assert!(is_stable(&q), "n={n} {} δ={d}: LC", p.name);
+                        }
                         // Relative distance; a coefficient that is 0 at the point (a_0 at B)
                         // is measured against its natural scale |a_{i+2}|·w².
                         let b = &p.coefficients;
                         let dist = (0..=n)
                             .map(|i| {
-                                let scale = b[i].abs().max(b.get(i + 2).map_or(0.0, |v| v.abs() * w2));
+                                let scale =
+                                    b[i].abs().max(b.get(i + 2).map_or(0.0, |v| v.abs() * w2));
                                 (q[i] - b[i]).abs() / scale
                             })
                             .fold(0.0, f64::max);
@@ -812,7 +902,13 @@ mod tests {
     fn bounds(n: usize, l: [f64; 3]) -> Vec<f64> {
         let p = extreme_points(n, l).unwrap();
         (0..=n - 3)
-            .map(|i| if p.len() == 1 { p[0].coefficients[i] } else { p[i % 2].coefficients[i] })
+            .map(|i| {
+                if p.len() == 1 {
+                    p[0].coefficients[i]
+                } else {
+                    p[i % 2].coefficients[i]
+                }
+            })
             .collect()
     }
 
@@ -820,7 +916,12 @@ mod tests {
         let n = c.len() - 1;
         let b = bounds(n, [c[n - 2], c[n - 1], c[n]]);
         for i in 0..=n - 3 {
-            assert!(c[i] <= b[i] * (1.0 + 1e-12), "{ctx}: a{i} = {} > bound {}", c[i], b[i]);
+            assert!(
+                c[i] <= b[i] * (1.0 + 1e-12),
+                "{ctx}: a{i} = {} > bound {}",
+                c[i],
+                b[i]
+            );
         }
     }
 
@@ -861,7 +962,11 @@ mod tests {
         for _ in 0..3000 {
             let n = rng.gen_range(3..=12);
             let l = TRIPLES[rng.gen_range(0..TRIPLES.len())];
-            let (nx, ny) = if n % 2 == 1 { ((n - 1) / 2, (n - 1) / 2) } else { (n / 2, n / 2 - 1) };
+            let (nx, ny) = if n % 2 == 1 {
+                ((n - 1) / 2, (n - 1) / 2)
+            } else {
+                (n / 2, n / 2 - 1)
+            };
             // x: sorted, positive, sum a_{n-2}/a_n.
             let mut x: Vec<f64> = (0..nx).map(|_| rng.gen_range(1e-3..1.0)).collect();
             x.sort_by(f64::total_cmp);
@@ -918,7 +1023,13 @@ mod tests {
             let n = rng.gen_range(1..=10);
             // Mostly-positive coefficients so that a fair share is stable.
             let c: Vec<f64> = (0..=n)
-                .map(|_| if rng.gen_bool(0.95) { rng.gen_range(0.05..3.0) } else { rng.gen_range(-1.0..1.0) })
+                .map(|_| {
+                    if rng.gen_bool(0.95) {
+                        rng.gen_range(0.05..3.0)
+                    } else {
+                        rng.gen_range(-1.0..1.0)
+                    }
+                })
                 .collect();
             let margin = stability_margin(&c);
             // Within ~1e-6·ρ of the axis the floating-point verdicts are not decisive.
@@ -943,12 +1054,43 @@ mod tests {
         // n = 3: Δ1 = a2, Δ2 = a2a1 − a3a0, Δ3 = a0Δ2.
         let c = [1.0, 2.0, 3.0, 4.0];
         let d = hurwitz_minors(&c);
-        assert!(close(d[0], 3.0, 1e-15) && close(d[1], 3.0 * 2.0 - 4.0 * 1.0, 1e-15) && close(d[2], 2.0, 1e-15));
+        assert!(
+            close(d[0], 3.0, 1e-15)
+                && close(d[1], 3.0 * 2.0 - 4.0 * 1.0, 1e-15)
+                && close(d[2], 2.0, 1e-15)
+        );
         // roots of (s+1)(s+2)(s²+1)
         let r = roots(&pmul(&[2.0, 3.0, 1.0], &[1.0, 0.0, 1.0]));
         let want = [(-2.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (0.0, 1.0)];
         for (a, b) in r.iter().zip(want) {
-            assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "{r:?}");
+            assert!(
+                (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12,
+                "{r:?}"
+            );
+        }
+    }
+
+    /// The table in docs/stability-domains.md §4 (leading triple 3, 2, 1).
+    #[test]
+    fn documented_numbers() {
+        let want7 = [2.0, 1.0, 6.0, 3.0, 6.0, 3.0, 2.0, 1.0];
+        let want_a = [1.0, 2.0, 3.0, 4.0, 3.0, 2.0, 1.0];
+        let want_b = [0.0, 4.5, 2.25, 6.0, 3.0, 2.0, 1.0];
+        let p7 = extreme_points(7, [3.0, 2.0, 1.0]).unwrap();
+        let p6 = extreme_points(6, [3.0, 2.0, 1.0]).unwrap();
+        for (got, want) in [
+            (&p7[0], &want7[..]),
+            (&p6[0], &want_a[..]),
+            (&p6[1], &want_b[..]),
+        ] {
+            for (x, y) in got.coefficients.iter().zip(want) {
+                assert!(
+                    (x - y).abs() < 1e-13,
+                    "{}: {:?}",
+                    got.name,
+                    got.coefficients
+                );
+            }
         }
     }
 

@@ -35,6 +35,10 @@ pub struct Deployment {
     pub gyro_filter: GyroFilterSettings,
     #[serde(default)]
     pub roll_autopilot: RollAutopilotSettings,
+    #[serde(default)]
+    pub ship: ShipSettings,
+    #[serde(default)]
+    pub datalink: DatalinkSettings,
     #[serde(rename = "service")]
     pub services: Vec<ServiceSpec>,
     #[serde(rename = "chain", default)]
@@ -296,6 +300,128 @@ impl Default for RollAutopilotSettings {
     }
 }
 
+/// The maneuvering ship (datalink paper).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShipSettings {
+    #[serde(default = "default_ship_speed")]
+    pub speed_m_s: f64,
+    #[serde(default)]
+    pub course_deg: f64,
+    #[serde(default)]
+    pub sea_state: SeaStateKind,
+    /// Maneuver schedule: from `at_s` on, accelerate at `accel_m_s2` and turn at `turn_rate_deg_s`.
+    #[serde(default, rename = "maneuver")]
+    pub maneuvers: Vec<crate::sim::ship::ManeuverStep>,
+}
+
+fn default_ship_speed() -> f64 {
+    8.0
+}
+
+impl Default for ShipSettings {
+    fn default() -> Self {
+        Self { speed_m_s: default_ship_speed(), course_deg: 0.0, sea_state: SeaStateKind::Moderate, maneuvers: Vec::new() }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SeaStateKind {
+    Calm,
+    #[default]
+    Moderate,
+}
+
+/// The datalink channel. Its update period is the `ship-datalink` task's period and its
+/// transport delay is that task's deadline (LET): an update measured at release t is visible to
+/// the aircraft from t + deadline.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatalinkSettings {
+    /// "mls" (auxiliary data, 0.6 s) or "rsbn" (36 s): checked against the task's period.
+    #[serde(default)]
+    pub channel: Channel,
+    /// Least significant bits of the message format.
+    #[serde(default = "default_lsb_pos")]
+    pub position_lsb_m: f64,
+    #[serde(default = "default_lsb_speed")]
+    pub speed_lsb_m_s: f64,
+    #[serde(default = "default_lsb_course")]
+    pub course_lsb_deg: f64,
+    #[serde(default = "default_lsb_pos")]
+    pub heave_lsb_m: f64,
+    /// Probability that an update is lost (seeded).
+    #[serde(default)]
+    pub drop_probability: f64,
+    /// Send the ship's acceleration and turn rate too.
+    #[serde(default)]
+    pub transmit_maneuver: bool,
+    /// Corrupted updates for robustness runs.
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<DatalinkFault>,
+}
+
+fn default_lsb_pos() -> f64 {
+    0.01
+}
+fn default_lsb_speed() -> f64 {
+    0.01
+}
+fn default_lsb_course() -> f64 {
+    0.01
+}
+
+impl Default for DatalinkSettings {
+    fn default() -> Self {
+        Self {
+            channel: Channel::Mls,
+            position_lsb_m: default_lsb_pos(),
+            speed_lsb_m_s: default_lsb_speed(),
+            course_lsb_deg: default_lsb_course(),
+            heave_lsb_m: default_lsb_pos(),
+            drop_probability: 0.0,
+            transmit_maneuver: false,
+            faults: Vec::new(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Channel {
+    #[default]
+    Mls,
+    Rsbn,
+}
+
+impl Channel {
+    /// The channel's update period, µs (paper: RSBN 36 s, MLS auxiliary data 0.6 s).
+    pub fn period_us(self) -> u64 {
+        match self {
+            Channel::Mls => 600_000,
+            Channel::Rsbn => 36_000_000,
+        }
+    }
+}
+
+/// Replace the update sent at the first release at or after `at_s`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatalinkFault {
+    pub at_s: f64,
+    pub kind: DatalinkFaultKind,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DatalinkFaultKind {
+    /// NaN position: the bus rejects it.
+    Nan,
+    /// Position 1 km off: the predictor rejects it as an impossible jump.
+    Jump,
+}
+
 /// One service process.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -544,6 +670,27 @@ impl Deployment {
         if !(ra.bank_command_rate_deg_s.is_finite() && ra.bank_command_rate_deg_s >= 0.0) {
             return Err(bad("roll_autopilot.bank_command_rate_deg_s".into(), format!("{}", ra.bank_command_rate_deg_s), "use 0 (steps) or a positive slew rate in °/s"));
         }
+        let sh = &self.ship;
+        if !(sh.speed_m_s.is_finite() && (0.0..=30.0).contains(&sh.speed_m_s)) || !sh.course_deg.is_finite() {
+            return Err(bad("ship.speed_m_s".into(), format!("{} m/s", sh.speed_m_s), "use 0..30 m/s and a finite course"));
+        }
+        for (i, m) in sh.maneuvers.iter().enumerate() {
+            if !(m.at_s.is_finite() && m.at_s >= 0.0 && m.accel_m_s2.abs() <= 1.0 && m.turn_rate_deg_s.abs() <= 5.0) {
+                return Err(bad(format!("ship.maneuver[{i}]"), format!("{m:?}"), "at_s ≥ 0, |accel| ≤ 1 m/s², |turn rate| ≤ 5 °/s"));
+            }
+            if i > 0 && m.at_s < sh.maneuvers[i - 1].at_s {
+                return Err(bad(format!("ship.maneuver[{i}].at_s"), "not in time order".into(), "sort the maneuvers by at_s"));
+            }
+        }
+        let dl = &self.datalink;
+        for (k, v) in [("datalink.position_lsb_m", dl.position_lsb_m), ("datalink.speed_lsb_m_s", dl.speed_lsb_m_s), ("datalink.course_lsb_deg", dl.course_lsb_deg), ("datalink.heave_lsb_m", dl.heave_lsb_m)] {
+            if !(v.is_finite() && v > 0.0 && v < 100.0) {
+                return Err(bad(k.into(), format!("{v}"), "use a positive least significant bit"));
+            }
+        }
+        if !(0.0..1.0).contains(&dl.drop_probability) {
+            return Err(bad("datalink.drop_probability".into(), format!("{}", dl.drop_probability), "use 0 ≤ p < 1"));
+        }
         // Services and tasks.
         if self.services.is_empty() {
             return Err(bad("service".into(), "no services".into(), "add at least one [[service]]"));
@@ -590,6 +737,9 @@ impl Deployment {
                 }
                 if t.offset_us >= t.period_us {
                     return Err(bad(format!("{tk}.offset_us"), format!("offset {} µs ≥ period {} µs", t.offset_us, t.period_us), "use an offset smaller than the period"));
+                }
+                if t.kind == TaskKind::ShipDatalink && t.period_us != self.datalink.channel.period_us() {
+                    return Err(bad(format!("{tk}.period_us"), format!("{} µs, but the {:?} channel updates every {} µs", t.period_us, self.datalink.channel, self.datalink.channel.period_us()), "set the datalink task's period to its channel's update period"));
                 }
                 if let Some(c) = t.core {
                     if !self.cores.contains(&c) {

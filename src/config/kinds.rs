@@ -15,6 +15,14 @@ pub enum TaskKind {
     GyroFilter,
     /// Astatic PID-P roll autopilot (roll paper).
     RollAutopilot,
+    /// Maneuvering ship with sea state (datalink paper), publishing its true state.
+    Ship,
+    /// RSBN/MLS datalink channel: quantised, delayed updates of the ship's state.
+    ShipDatalink,
+    /// Deck-position predictors: constant-course (paper) and maneuver-aware (skybus).
+    DeckPredictor,
+    /// Checks the autopilot's closed loop against the stability domain (stability paper).
+    StabilityMonitor,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,7 +43,16 @@ const fn port(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
 }
 
 impl TaskKind {
-    pub const ALL: [TaskKind; 4] = [TaskKind::Aircraft, TaskKind::Imu, TaskKind::GyroFilter, TaskKind::RollAutopilot];
+    pub const ALL: [TaskKind; 8] = [
+        TaskKind::Aircraft,
+        TaskKind::Imu,
+        TaskKind::GyroFilter,
+        TaskKind::RollAutopilot,
+        TaskKind::Ship,
+        TaskKind::ShipDatalink,
+        TaskKind::DeckPredictor,
+        TaskKind::StabilityMonitor,
+    ];
 
     /// The ports of this kind.
     pub fn ports(self) -> &'static [PortSpec] {
@@ -50,11 +67,19 @@ impl TaskKind {
             port("surfaces", Out, SurfaceCommand),
             port("gains", Out, AutopilotGains),
         ];
+        const SHIP: &[PortSpec] = &[port("state", Out, ShipState)];
+        const DATALINK: &[PortSpec] = &[port("truth", In, ShipState), port("link", Out, DatalinkMessage)];
+        const PREDICTOR: &[PortSpec] = &[port("link", In, DatalinkMessage), port("prediction", Out, DeckPrediction)];
+        const MONITOR: &[PortSpec] = &[port("gains", In, AutopilotGains), port("verdict", Out, StabilityVerdict)];
         match self {
             TaskKind::Aircraft => AIRCRAFT,
             TaskKind::Imu => IMU,
             TaskKind::GyroFilter => FILTER,
             TaskKind::RollAutopilot => AUTOPILOT,
+            TaskKind::Ship => SHIP,
+            TaskKind::ShipDatalink => DATALINK,
+            TaskKind::DeckPredictor => PREDICTOR,
+            TaskKind::StabilityMonitor => MONITOR,
         }
     }
 
@@ -65,6 +90,10 @@ impl TaskKind {
             TaskKind::Imu => "skybus-imu",
             TaskKind::GyroFilter => "skybus-gyro-filter",
             TaskKind::RollAutopilot => "skybus-roll-autopilot",
+            TaskKind::Ship => "skybus-ship",
+            TaskKind::ShipDatalink => "skybus-ship-datalink",
+            TaskKind::DeckPredictor => "skybus-deck-predictor",
+            TaskKind::StabilityMonitor => "skybus-stability-monitor",
         }
     }
 
@@ -75,6 +104,10 @@ impl TaskKind {
             TaskKind::Imu => "imu",
             TaskKind::GyroFilter => "gyro-filter",
             TaskKind::RollAutopilot => "roll-autopilot",
+            TaskKind::Ship => "ship",
+            TaskKind::ShipDatalink => "ship-datalink",
+            TaskKind::DeckPredictor => "deck-predictor",
+            TaskKind::StabilityMonitor => "stability-monitor",
         }
     }
 }

@@ -120,6 +120,7 @@ pub fn run(loaded: &LoadedDeployment, duration_s: Option<f64>, out: &Path) -> Re
         let plots = out.join("plots");
         std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
         crate::report::plot::bank_capture(&plots.join("bank_capture.svg"), &format!("{} (lockstep): flown trajectory", d.name), &rec.trajectory(4000))?;
+        crate::report::plot::prediction_error(&plots.join("deck_prediction_error.svg"), &rec.prediction_errors())?;
         Ok(LockstepReport {
             mode: "lockstep".into(),
             deployment: d.name.clone(),

@@ -5,7 +5,10 @@
 //! round-trip form, so equal text is equal bits (the determinism test compares these files).
 
 use crate::bus::{qos, Bus, Domain, Reader};
-use crate::msg::{flags, AircraftState, AutopilotGains, FilteredRate, GyroSample, Message, MsgKind, StabilityVerdict, SurfaceCommand};
+use crate::msg::{
+    flags, AircraftState, AutopilotGains, DatalinkMessage, DeckPrediction, FilteredRate, GyroSample, Message, MsgKind,
+    ShipState, StabilityVerdict, SurfaceCommand,
+};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -26,6 +29,10 @@ pub struct Recording {
     pub held_commands: u64,
     /// Rows written per topic.
     pub rows: Vec<(String, u64)>,
+    /// Ship truth by time: (t_ms, x, y, heave).
+    pub ship: Vec<(u64, f64, f64, f64)>,
+    /// Deck predictions: (t_ms, cv_x, cv_y, ma_x, ma_y, heave, stale, rejected updates).
+    pub predictions: Vec<(u64, f64, f64, f64, f64, f64, bool, u32)>,
     /// The last stability verdict seen.
     pub last_verdict: Option<StabilityVerdict>,
     /// Samples the recorder's own readers lost or rejected (should be 0).
@@ -78,6 +85,19 @@ fn observe<T: Message>(m: &T, rec: &mut Recording) {
         if c.header.flags & flags::HOLD != 0 {
             rec.held_commands += 1;
         }
+    } else if let Some(sh) = any.downcast_ref::<ShipState>() {
+        rec.ship.push(((sh.t_s * 1000.0).round() as u64, sh.x_m, sh.y_m, sh.heave_m));
+    } else if let Some(p) = any.downcast_ref::<DeckPrediction>() {
+        rec.predictions.push((
+            (p.t_s * 1000.0).round() as u64,
+            p.cv_x_m,
+            p.cv_y_m,
+            p.ma_x_m,
+            p.ma_y_m,
+            p.heave_m,
+            p.link_stale == 1,
+            p.rejected_updates,
+        ));
     } else if let Some(v) = any.downcast_ref::<StabilityVerdict>() {
         rec.last_verdict = Some(*v);
     }
@@ -116,6 +136,9 @@ impl Taps {
                 MsgKind::SurfaceCommand => tap::<SurfaceCommand>(&bus, topic, dir)?,
                 MsgKind::AutopilotGains => tap::<AutopilotGains>(&bus, topic, dir)?,
                 MsgKind::StabilityVerdict => tap::<StabilityVerdict>(&bus, topic, dir)?,
+                MsgKind::ShipState => tap::<ShipState>(&bus, topic, dir)?,
+                MsgKind::DatalinkMessage => tap::<DatalinkMessage>(&bus, topic, dir)?,
+                MsgKind::DeckPrediction => tap::<DeckPrediction>(&bus, topic, dir)?,
             });
         }
         Ok(Self { _bus: bus, taps })
@@ -199,5 +222,19 @@ impl Recording {
             }
         }
         out
+    }
+}
+
+impl Recording {
+    /// (t s, constant-velocity error m, maneuver-aware error m) at every prediction with truth.
+    pub fn prediction_errors(&self) -> Vec<(f64, f64, f64)> {
+        let truth: std::collections::HashMap<u64, (f64, f64)> = self.ship.iter().map(|s| (s.0, (s.1, s.2))).collect();
+        self.predictions
+            .iter()
+            .filter_map(|p| {
+                let &(x, y) = truth.get(&p.0)?;
+                Some((p.0 as f64 * 1e-3, (p.1 - x).hypot(p.2 - y), (p.3 - x).hypot(p.4 - y)))
+            })
+            .collect()
     }
 }

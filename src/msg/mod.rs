@@ -126,6 +126,9 @@ pub enum MsgKind {
     SurfaceCommand,
     AutopilotGains,
     StabilityVerdict,
+    ShipState,
+    DatalinkMessage,
+    DeckPrediction,
 }
 
 impl fmt::Display for MsgKind {
@@ -137,6 +140,9 @@ impl fmt::Display for MsgKind {
             MsgKind::SurfaceCommand => "surface-command",
             MsgKind::AutopilotGains => "autopilot-gains",
             MsgKind::StabilityVerdict => "stability-verdict",
+            MsgKind::ShipState => "ship-state",
+            MsgKind::DatalinkMessage => "datalink-message",
+            MsgKind::DeckPrediction => "deck-prediction",
         };
         f.write_str(s)
     }
@@ -384,6 +390,159 @@ impl Message for StabilityVerdict {
     }
     fn write_csv(&self, out: &mut String) {
         csv_cells!(out, self.stable, self.order, self.margin, self.domain_ratio);
+    }
+}
+
+/// Limits of the ship domain: a carrier operates within a few hundred km of its datum.
+pub mod ship_limits {
+    pub const POSITION_M: f64 = 1.0e6;
+    pub const SPEED_M_S: f64 = 40.0;
+    pub const ACCEL_M_S2: f64 = 5.0;
+    pub const TURN_RATE_RAD_S: f64 = 0.2;
+    pub const HEAVE_M: f64 = 20.0;
+    pub const TIME_S: f64 = 1.0e7;
+}
+
+/// The ship's true motion (the simulator's truth, used for scoring).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.ShipState.v1")]
+pub struct ShipState {
+    pub header: Header,
+    /// Simulated time of this state, s.
+    pub t_s: f64,
+    /// Touchdown point, local level frame (x north, y east), m.
+    pub x_m: f64,
+    pub y_m: f64,
+    pub speed_m_s: f64,
+    pub course_rad: f64,
+    pub turn_rate_rad_s: f64,
+    pub accel_m_s2: f64,
+    /// Deck vertical displacement, m (up positive).
+    pub heave_m: f64,
+}
+
+impl Message for ShipState {
+    const KIND: MsgKind = MsgKind::ShipState;
+    const CSV_FIELDS: &'static [&'static str] =
+        &["t_s", "x_m", "y_m", "speed_m_s", "course_rad", "turn_rate_rad_s", "accel_m_s2", "heave_m"];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        use ship_limits::*;
+        check_range("t_s", self.t_s, TIME_S)?;
+        check_range("x_m", self.x_m, POSITION_M)?;
+        check_range("y_m", self.y_m, POSITION_M)?;
+        check_range("speed_m_s", self.speed_m_s, SPEED_M_S)?;
+        check_range("course_rad", self.course_rad, 1.0e4)?;
+        check_range("turn_rate_rad_s", self.turn_rate_rad_s, TURN_RATE_RAD_S)?;
+        check_range("accel_m_s2", self.accel_m_s2, ACCEL_M_S2)?;
+        check_range("heave_m", self.heave_m, HEAVE_M)
+    }
+    fn write_csv(&self, out: &mut String) {
+        csv_cells!(out, self.t_s, self.x_m, self.y_m, self.speed_m_s, self.course_rad, self.turn_rate_rad_s, self.accel_m_s2, self.heave_m);
+    }
+}
+
+/// One datalink update as the aircraft receives it (RSBN or MLS auxiliary data), quantised.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.DatalinkMessage.v1")]
+pub struct DatalinkMessage {
+    pub header: Header,
+    /// Time the ship's state was measured, s (the message arrives a transport delay later).
+    pub measured_t_s: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub speed_m_s: f64,
+    pub course_rad: f64,
+    pub heave_m: f64,
+    /// Transmitted maneuver data, valid when `has_maneuver` = 1.
+    pub accel_m_s2: f64,
+    pub turn_rate_rad_s: f64,
+    pub has_maneuver: u32,
+    pub reserved: u32,
+}
+
+impl Message for DatalinkMessage {
+    const KIND: MsgKind = MsgKind::DatalinkMessage;
+    const CSV_FIELDS: &'static [&'static str] =
+        &["measured_t_s", "x_m", "y_m", "speed_m_s", "course_rad", "heave_m", "accel_m_s2", "turn_rate_rad_s", "has_maneuver"];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        use ship_limits::*;
+        check_range("measured_t_s", self.measured_t_s, TIME_S)?;
+        check_range("x_m", self.x_m, POSITION_M)?;
+        check_range("y_m", self.y_m, POSITION_M)?;
+        check_range("speed_m_s", self.speed_m_s, SPEED_M_S)?;
+        check_range("course_rad", self.course_rad, 1.0e4)?;
+        check_range("heave_m", self.heave_m, HEAVE_M)?;
+        check_range("accel_m_s2", self.accel_m_s2, ACCEL_M_S2)?;
+        check_range("turn_rate_rad_s", self.turn_rate_rad_s, TURN_RATE_RAD_S)?;
+        if self.has_maneuver > 1 {
+            return Err(Reject::Inconsistent { what: "has_maneuver must be 0 or 1" });
+        }
+        Ok(())
+    }
+    fn write_csv(&self, out: &mut String) {
+        csv_cells!(out, self.measured_t_s, self.x_m, self.y_m, self.speed_m_s, self.course_rad, self.heave_m,
+            self.accel_m_s2, self.turn_rate_rad_s, self.has_maneuver);
+    }
+}
+
+/// Where the deck's touchdown point is predicted to be now, by both predictors.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.DeckPrediction.v1")]
+pub struct DeckPrediction {
+    pub header: Header,
+    /// The time the prediction is for, s (the predictor's release time).
+    pub t_s: f64,
+    /// The paper's constant-course-and-speed extrapolation (eq. 1–2).
+    pub cv_x_m: f64,
+    pub cv_y_m: f64,
+    pub cv_sigma_m: f64,
+    /// skybus's maneuver-aware extrapolation (eq. 3–6, delay-compensated).
+    pub ma_x_m: f64,
+    pub ma_y_m: f64,
+    pub ma_sigma_m: f64,
+    pub heave_m: f64,
+    /// Age of the last good update, s.
+    pub update_age_s: f64,
+    /// 1 = no update for 3 channel periods.
+    pub link_stale: u32,
+    /// Updates rejected by the predictors so far.
+    pub rejected_updates: u32,
+}
+
+impl Message for DeckPrediction {
+    const KIND: MsgKind = MsgKind::DeckPrediction;
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "t_s", "cv_x_m", "cv_y_m", "cv_sigma_m", "ma_x_m", "ma_y_m", "ma_sigma_m", "heave_m", "update_age_s", "link_stale",
+        "rejected_updates",
+    ];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        use ship_limits::*;
+        check_range("t_s", self.t_s, TIME_S)?;
+        for (f, v) in [("cv_x_m", self.cv_x_m), ("cv_y_m", self.cv_y_m), ("ma_x_m", self.ma_x_m), ("ma_y_m", self.ma_y_m)] {
+            check_range(f, v, POSITION_M * 2.0)?;
+        }
+        for (f, v) in [("cv_sigma_m", self.cv_sigma_m), ("ma_sigma_m", self.ma_sigma_m)] {
+            check_range(f, v, POSITION_M * 2.0)?;
+        }
+        check_range("heave_m", self.heave_m, HEAVE_M)?;
+        check_range("update_age_s", self.update_age_s, TIME_S)?;
+        if self.link_stale > 1 {
+            return Err(Reject::Inconsistent { what: "link_stale must be 0 or 1" });
+        }
+        Ok(())
+    }
+    fn write_csv(&self, out: &mut String) {
+        csv_cells!(out, self.t_s, self.cv_x_m, self.cv_y_m, self.cv_sigma_m, self.ma_x_m, self.ma_y_m, self.ma_sigma_m,
+            self.heave_m, self.update_age_s, self.link_stale, self.rejected_updates);
     }
 }
 

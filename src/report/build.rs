@@ -186,12 +186,69 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
         captures.push(BankCapture { at_s: st.at_s, from_deg: from, to_deg: st.bank_deg, overshoot_deg: overshoot.max(0.0), settling_s, final_error_deg });
     }
     FlightReport {
+        datalink: datalink_score(d, rec),
         bank_overshoot_deg: captures.iter().map(|c| c.overshoot_deg).fold(0.0, f64::max),
         max_sideslip_deg: att.iter().map(|a| a.2.to_degrees().abs()).fold(0.0, f64::max),
         captures,
         held_commands: rec.held_commands,
         samples: att.len() as u64,
     }
+}
+
+/// Errors of both deck predictors against the ship's truth at the same instants.
+pub fn datalink_score(d: &crate::config::Deployment, rec: &Recording) -> Option<DatalinkScore> {
+    if rec.predictions.is_empty() || rec.ship.is_empty() {
+        return None;
+    }
+    let link = d.tasks().find(|(_, t)| t.kind == crate::config::TaskKind::ShipDatalink).map(|(_, t)| t.clone());
+    let period_s = d.datalink.channel.period_us() as f64 * 1e-6;
+    let delay_s = link.as_ref().map(|t| t.deadline_us() as f64 * 1e-6).unwrap_or(0.0);
+    let truth: std::collections::HashMap<u64, (f64, f64, f64)> = rec.ship.iter().map(|s| (s.0, (s.1, s.2, s.3))).collect();
+    let changes: Vec<f64> = d.ship.maneuvers.iter().map(|m| m.at_s).collect();
+    let mut acc = [(0.0f64, 0.0f64, 0u64); 4]; // cv, ma, cv steady, ma steady: (sum sq, max, n)
+    let mut heave = (0.0, 0u64);
+    let mut stale = 0;
+    let mut n = 0;
+    for p in &rec.predictions {
+        let Some(&(x, y, h)) = truth.get(&p.0) else { continue };
+        n += 1;
+        stale += p.6 as u64;
+        let t = p.0 as f64 * 1e-3;
+        let steady = !changes.iter().any(|&c| t >= c && t < c + 2.0 * period_s + delay_s);
+        let ecv = ((p.1 - x).powi(2) + (p.2 - y).powi(2)).sqrt();
+        let ema = ((p.3 - x).powi(2) + (p.4 - y).powi(2)).sqrt();
+        for (i, e) in [(0, ecv), (1, ema)] {
+            let mut put = |k: usize| {
+                acc[k].0 += e * e;
+                acc[k].1 = acc[k].1.max(e);
+                acc[k].2 += 1;
+            };
+            put(i);
+            if steady {
+                put(i + 2);
+            }
+        }
+        heave.0 += (p.5 - h).powi(2);
+        heave.1 += 1;
+    }
+    let err = |k: usize| PredictionError {
+        rms_m: if acc[k].2 > 0 { (acc[k].0 / acc[k].2 as f64).sqrt() } else { 0.0 },
+        max_m: acc[k].1,
+        samples: acc[k].2,
+    };
+    Some(DatalinkScore {
+        channel: format!("{:?}", d.datalink.channel).to_lowercase(),
+        update_period_s: period_s,
+        transport_delay_s: delay_s,
+        constant_velocity: err(0),
+        maneuver_aware: err(1),
+        constant_velocity_steady: err(2),
+        maneuver_aware_steady: err(3),
+        heave_rms_m: if heave.1 > 0 { (heave.0 / heave.1 as f64).sqrt() } else { 0.0 },
+        predictions: n,
+        stale_predictions: stale,
+        rejected_updates: rec.predictions.last().map(|p| p.7).unwrap_or(0),
+    })
 }
 
 /// Writes `report.json`, `report.txt`, the HdrHistogram logs (`histograms/<task>.hlog`) and the
@@ -204,6 +261,7 @@ pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result
     let plots = run_dir.join("plots");
     std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
     super::plot::bank_capture(&plots.join("bank_capture.svg"), &format!("{}: flown trajectory", r.deployment), &rec.trajectory(4000))?;
+    super::plot::prediction_error(&plots.join("deck_prediction_error.svg"), &rec.prediction_errors())?;
     let curves: Vec<(String, &LatencyHistogram)> = merged.iter().map(|(n, m)| (n.clone(), &m.response)).collect();
     super::plot::percentiles(&plots.join("response_percentiles.svg"), "task response time (release → end)", &curves)
 }

@@ -211,6 +211,36 @@ pub struct FlightReport {
     /// Surface commands flown that were held (flag HOLD) because an input was stale.
     pub held_commands: u64,
     pub samples: u64,
+    /// Deck-position prediction against the ship simulator's truth (datalink paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub datalink: Option<DatalinkScore>,
+}
+
+/// How well each deck predictor did over the run.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct DatalinkScore {
+    pub channel: String,
+    pub update_period_s: f64,
+    pub transport_delay_s: f64,
+    /// The paper's constant-course-and-speed predictor (eq. 1–2).
+    pub constant_velocity: PredictionError,
+    /// skybus's maneuver-aware predictor.
+    pub maneuver_aware: PredictionError,
+    /// The same, excluding the two update periods after each maneuver change.
+    pub constant_velocity_steady: PredictionError,
+    pub maneuver_aware_steady: PredictionError,
+    /// RMS heave prediction error of the maneuver-aware predictor, m.
+    pub heave_rms_m: f64,
+    pub predictions: u64,
+    pub stale_predictions: u64,
+    pub rejected_updates: u32,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct PredictionError {
+    pub rms_m: f64,
+    pub max_m: f64,
+    pub samples: u64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

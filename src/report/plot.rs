@@ -96,3 +96,31 @@ pub fn percentiles(path: &Path, title: &str, curves: &[(String, &LatencyHistogra
     chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(err)?;
     root.present().map_err(err)
 }
+
+/// Horizontal prediction error of both deck predictors against time (log scale).
+pub fn prediction_error(path: &Path, pts: &[(f64, f64, f64)]) -> PlotResult {
+    if pts.is_empty() {
+        return Ok(());
+    }
+    let t_end = pts.last().map(|p| p.0).unwrap_or(1.0).max(pts[0].0 + 1e-3);
+    let hi = pts.iter().map(|p| p.1.max(p.2)).fold(1e-3, f64::max) * 2.0;
+    let root = SVGBackend::new(path, (1000, 500)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("deck position prediction error vs simulator truth", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(pts[0].0..t_end, (1e-4f64..hi).log_scale())
+        .map_err(err)?;
+    chart.configure_mesh().x_desc("t, s").y_desc("horizontal error, m").draw().map_err(err)?;
+    for (name, color, f) in [("constant course & speed (paper eq. 1–2)", RED, 1usize), ("maneuver-aware (skybus)", BLUE, 2)] {
+        chart
+            .draw_series(LineSeries::new(pts.iter().map(move |p| (p.0, if f == 1 { p.1 } else { p.2 }.max(1e-4))), color.stroke_width(2)))
+            .map_err(err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+    }
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(err)?;
+    root.present().map_err(err)
+}

@@ -76,5 +76,15 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
         "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}",
         f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands
     );
+    if let Some(dl) = &f.datalink {
+        let _ = writeln!(
+            s,
+            "deck prediction over {} ({} s updates, {} s delay), horizontal error RMS/max: constant course {:.4}/{:.4} m, \
+maneuver-aware {:.4}/{:.4} m; away from maneuver onsets {:.4}/{:.4} vs {:.4}/{:.4} m; heave RMS {:.3} m; {} stale, {} rejected updates",
+            dl.channel, dl.update_period_s, dl.transport_delay_s, dl.constant_velocity.rms_m, dl.constant_velocity.max_m,
+            dl.maneuver_aware.rms_m, dl.maneuver_aware.max_m, dl.constant_velocity_steady.rms_m, dl.constant_velocity_steady.max_m,
+            dl.maneuver_aware_steady.rms_m, dl.maneuver_aware_steady.max_m, dl.heave_rms_m, dl.stale_predictions, dl.rejected_updates
+        );
+    }
     s
 }

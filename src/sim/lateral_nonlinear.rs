@@ -463,8 +463,8 @@ mod tests {
                 assert!((a[i] - b[i]).abs() < 1e-9, "{ch:?} drifted: {a:?} vs {b:?}");
             }
             assert!((x.pitch_rad - x0.pitch_rad).abs() < 1e-9);
-            // ψ̇ = (ωy cosγ − ωz sinγ)/cosϑ = −g tgγ/V·(1 + n_z0/(cosϑ sinγ))/cosϑ·cosϑ …
-            // i.e. the standard turn rate g·tgγ/V to within n_z0.
+            // ψ̇ = (ωy0 cosγ − ωz0 sinγ)/cosϑ = ωy0/(cosγ cosϑ) = −(g/V) tgγ·(1 + n_z0/(cosϑ sinγ)):
+            // the standard turn rate g·tgγ/V (to the right, ψ > 0 left) to within n_z0.
             let psi_rate = x.heading_rad / 60.0;
             let want = -STANDARD_GRAVITY * 30f64.to_radians().tan() / 100.0;
             assert!((psi_rate / want - 1.0).abs() < 2e-3, "{psi_rate} vs {want}");

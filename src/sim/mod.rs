@@ -3,3 +3,4 @@
 pub mod aircraft;
 pub mod gyro;
 pub mod lateral_nonlinear;
+pub mod ship;

@@ -10,6 +10,7 @@ mod aircraft;
 mod autopilot;
 mod filter;
 mod imu;
+mod ship;
 
 use crate::bus::{Bus, Domain, Reader};
 use crate::config::TaskSpec;
@@ -21,6 +22,7 @@ pub use aircraft::AircraftTask;
 pub use autopilot::AutopilotTask;
 pub use filter::GyroFilterTask;
 pub use imu::ImuTask;
+pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
 /// Builds the task `spec` of the plan, opening its ports on `domain` as node `node`.
 pub fn build(plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str) -> Result<Box<dyn Task>, String> {
@@ -32,6 +34,10 @@ pub fn build(plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str) -> Resul
         Imu => Box::new(ImuTask::new(ctx)?),
         GyroFilter => Box::new(GyroFilterTask::new(ctx)?),
         RollAutopilot => Box::new(AutopilotTask::new(ctx)?),
+        Ship => Box::new(ShipTask::new(ctx)?),
+        ShipDatalink => Box::new(DatalinkTask::new(ctx)?),
+        DeckPredictor => Box::new(DeckPredictorTask::new(ctx)?),
+        StabilityMonitor => return Err("stability-monitor: not built yet".into()),
     })
 }
 
