@@ -141,7 +141,9 @@ fn executor_release_loop_allocates_nothing() {
     let domain = Domain::new_for_this_process().unwrap();
     let d2 = domain.clone();
     let n = std::thread::spawn(move || {
-        let mut task = Everything { tasks: default_tasks(&d2), watch_from: 300 };
+        // Watch from 1.1 s: after the stability monitor's first analysis (its 1 Hz release at
+        // 1 s), which, like any change of the autopilot's gains, allocates by design.
+        let mut task = Everything { tasks: default_tasks(&d2), watch_from: 1_100 };
         let run = TaskRun {
             name: "everything".into(),
             period_ns: 1_000_000,
@@ -156,12 +158,12 @@ fn executor_release_loop_allocates_nothing() {
         };
         let mut m = TaskMetrics::new("everything", Default::default());
         let now = skybus::exec::clock::monotonic_ns();
-        let tl = Timeline { epoch_ns: now + 5_000_000, end_ns: 1_300_000_000 };
+        let tl = Timeline { epoch_ns: now + 5_000_000, end_ns: 2_300_000_000 };
         let other_before = get(&OTHER);
         run_releases(&mut task, &run, &tl, &mut m);
         let other = get(&OTHER) - other_before;
         watch(false);
-        assert!(m.releases + m.skipped >= 1_299, "{} releases", m.releases);
+        assert!(m.releases + m.skipped >= 2_299, "{} releases", m.releases);
         other
     })
     .join()

@@ -187,6 +187,14 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
     }
     FlightReport {
         datalink: datalink_score(d, rec),
+        stability: rec.last_verdict.map(|v| StabilityReport {
+            verdict: if v.stable == 1 { "stable" } else { "unstable" }.into(),
+            margin: v.margin,
+            domain_ratio: v.domain_ratio,
+            coefficients: v.coefficients[..=v.order as usize].to_vec(),
+            roots: (0..v.order as usize).map(|i| [v.roots_re[i], v.roots_im[i]]).collect(),
+            at_s: v.header.logical_ns as f64 * 1e-9,
+        }),
         bank_overshoot_deg: captures.iter().map(|c| c.overshoot_deg).fold(0.0, f64::max),
         max_sideslip_deg: att.iter().map(|a| a.2.to_degrees().abs()).fold(0.0, f64::max),
         captures,

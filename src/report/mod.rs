@@ -211,9 +211,25 @@ pub struct FlightReport {
     /// Surface commands flown that were held (flag HOLD) because an input was stale.
     pub held_commands: u64,
     pub samples: u64,
+    /// The stability monitor's last verdict on the autopilot's closed loop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stability: Option<StabilityReport>,
     /// Deck-position prediction against the ship simulator's truth (datalink paper).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub datalink: Option<DatalinkScore>,
+}
+
+/// The closed loop's characteristic polynomial as the stability monitor last saw it.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct StabilityReport {
+    /// "stable" or "unstable".
+    pub verdict: String,
+    pub margin: f64,
+    pub domain_ratio: f64,
+    pub coefficients: Vec<f64>,
+    pub roots: Vec<[f64; 2]>,
+    /// Logical time of that verdict, s.
+    pub at_s: f64,
 }
 
 /// How well each deck predictor did over the run.

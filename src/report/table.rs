@@ -76,6 +76,14 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
         "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}",
         f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands
     );
+    if let Some(st) = &f.stability {
+        let _ = writeln!(
+            s,
+            "stability monitor (at {:.1} s): closed loop {} — margin {:.4} 1/s, domain ratio {:.3}, polynomial {:?}",
+            st.at_s, st.verdict, st.margin, st.domain_ratio,
+            st.coefficients.iter().map(|c| format!("{c:.4}")).collect::<Vec<_>>()
+        );
+    }
     if let Some(dl) = &f.datalink {
         let _ = writeln!(
             s,

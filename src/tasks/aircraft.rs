@@ -1,5 +1,7 @@
-//! The plant: the heavy transport's linear lateral dynamics (roll paper eq. 15), fixed-step RK4
-//! at the task's period, flying the surfaces it is commanded (within actuator limits).
+//! The plant: the heavy transport's nonlinear lateral dynamics (roll paper eq. 2 with the
+//! kinematics of eq. 4 and the aerodynamics of eq. 7–8, `sim::lateral_nonlinear`), fixed-step
+//! RK4 at the task's period, flying the surfaces it is commanded within the actuators'
+//! deflection and rate limits. The linear model (15) stays for analysis.
 
 use super::{BuildCtx, InputHealth};
 use crate::bus::{Reader, Writer};
@@ -7,14 +9,15 @@ use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, Task};
 use crate::msg::{flags, AircraftState, Header, SurfaceCommand};
 use crate::report::PortReport;
-use crate::sim::aircraft::{LateralState, LinearLateralModel, SurfaceLimits};
+use crate::sim::aircraft::SurfaceLimits;
+use crate::sim::lateral_nonlinear::{NonlinearLateralModel, NonlinearState};
 
 pub struct AircraftTask {
     surfaces: Reader<SurfaceCommand>,
     state_out: Writer<AircraftState>,
-    model: LinearLateralModel,
+    model: NonlinearLateralModel,
     limits: SurfaceLimits,
-    x: LateralState,
+    x: NonlinearState,
     /// Surfaces actually applied (actuator positions), rad.
     applied: [f64; 2],
     /// Last commanded surfaces (held when the command goes stale).
@@ -25,14 +28,15 @@ pub struct AircraftTask {
 
 impl AircraftTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
-        let coeffs = ctx.coefficients()?;
         let file = ctx.aircraft()?;
+        let model = NonlinearLateralModel::new(&file, &ctx.flight_condition()?);
+        let x = NonlinearLateralModel::trim_state(model.reference());
         Ok(Self {
             surfaces: ctx.reader("surfaces")?,
             state_out: ctx.writer("state")?,
-            model: LinearLateralModel::from_coefficients(&coeffs),
+            model,
             limits: file.surface_limits(),
-            x: LateralState::default(),
+            x,
             applied: [0.0; 2],
             commanded: [0.0; 2],
             health: InputHealth::default(),

@@ -10,6 +10,7 @@ mod aircraft;
 mod autopilot;
 mod filter;
 mod imu;
+mod monitor;
 mod ship;
 
 use crate::bus::{Bus, Domain, Reader};
@@ -22,6 +23,7 @@ pub use aircraft::AircraftTask;
 pub use autopilot::AutopilotTask;
 pub use filter::GyroFilterTask;
 pub use imu::ImuTask;
+pub use monitor::StabilityMonitorTask;
 pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
 /// Builds the task `spec` of the plan, opening its ports on `domain` as node `node`.
@@ -37,7 +39,7 @@ pub fn build(plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str) -> Resul
         Ship => Box::new(ShipTask::new(ctx)?),
         ShipDatalink => Box::new(DatalinkTask::new(ctx)?),
         DeckPredictor => Box::new(DeckPredictorTask::new(ctx)?),
-        StabilityMonitor => return Err("stability-monitor: not built yet".into()),
+        StabilityMonitor => Box::new(StabilityMonitorTask::new(ctx)?),
     })
 }
 
@@ -73,14 +75,19 @@ impl BuildCtx<'_> {
             .map_err(|e| e.to_string())
     }
 
-    /// The aircraft's bar coefficients at the deployment's flight condition.
-    pub fn coefficients(&self) -> Result<crate::sim::aircraft::LateralCoefficients, String> {
-        let file = self.aircraft()?;
-        let mut cond = file.flight_condition();
+    /// The deployment's flight condition: straight flight at its speed and pitch, the file's
+    /// air density.
+    pub fn flight_condition(&self) -> Result<crate::sim::aircraft::FlightCondition, String> {
+        let mut cond = self.aircraft()?.flight_condition();
         cond.speed_m_s = self.plan.deployment.aircraft.speed_m_s;
         cond.pitch_rad = self.plan.deployment.aircraft.pitch_deg.to_radians();
         cond.bank_rad = 0.0;
-        Ok(crate::sim::aircraft::LateralCoefficients::at(&file, &cond))
+        Ok(cond)
+    }
+
+    /// The aircraft's bar coefficients at the deployment's flight condition.
+    pub fn coefficients(&self) -> Result<crate::sim::aircraft::LateralCoefficients, String> {
+        Ok(crate::sim::aircraft::LateralCoefficients::at(&self.aircraft()?, &self.flight_condition()?))
     }
 }
 
