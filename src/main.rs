@@ -58,10 +58,74 @@ enum Cmd {
         #[arg(long)]
         lockstep: bool,
     },
+    /// Compute what the seed papers compute, for your inputs or (without them) the papers' own examples.
+    Analyze {
+        #[command(subcommand)]
+        what: AnalyzeCmd,
+    },
     /// Validate a deployment and print its schedulability analysis.
     Check {
         /// Deployment file (default: the embedded config/default.toml).
         config: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum AnalyzeCmd {
+    /// Roll paper: trim, open-loop polynomials, roll/sideslip/full closed loops, a bank capture
+    /// on the nonlinear plant.
+    RollAutopilot {
+        /// Aircraft file (default: the embedded heavy transport).
+        #[arg(long)]
+        aircraft: Option<PathBuf>,
+        #[arg(long, default_value_t = 30.0)]
+        bank_deg: f64,
+        #[arg(long, default_value_t = 100.0)]
+        speed: f64,
+        #[arg(long, default_value_t = 8.0)]
+        pitch_deg: f64,
+        /// Slew limit of the capture's bank command, °/s (0 = a pure step).
+        #[arg(long, default_value_t = 15.0)]
+        bank_rate: f64,
+        /// Write the bank-capture plot (SVG) here.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Stability-domain paper: stability, roots and Hurwitz minors of a polynomial, and the
+    /// extreme points of the domain.
+    Stability {
+        /// a0,a1,…,an (ascending powers, P(s) = a0 + a1·s + … + an·sⁿ).
+        #[arg(long, allow_hyphen_values = true)]
+        coeffs: Option<String>,
+        /// Order n, with --leading.
+        #[arg(long)]
+        order: Option<usize>,
+        /// a_{n-2},a_{n-1},a_n.
+        #[arg(long)]
+        leading: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Datalink paper: prediction error of the constant-course predictor (ΔR, eq. 7) and of
+    /// skybus's maneuver-aware one; without motion flags, the paper's Tables 1–2.
+    Datalink {
+        #[arg(long)]
+        speed: Option<f64>,
+        #[arg(long, default_value_t = 0.0)]
+        accel: f64,
+        /// rad/s.
+        #[arg(long = "turn-rate", default_value_t = 0.0, allow_hyphen_values = true)]
+        turn_rate: f64,
+        /// Update period, s.
+        #[arg(long)]
+        period: Option<f64>,
+        /// Write ΔR vs update period for the paper's three cases (SVG).
+        #[arg(long)]
+        plot: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -79,6 +143,7 @@ fn main() -> ExitCode {
     });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
+        Cmd::Analyze { what } => analyze(what),
         Cmd::Run { config, duration, out, json, quiet, lockstep: true } => run_lockstep(config, duration, out, json, quiet),
         Cmd::Run { config, duration, out, json, quiet, lockstep: false } => run(config, duration, out, json, quiet),
     }
@@ -166,4 +231,144 @@ fn run_lockstep(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json
             ExitCode::from(2)
         }
     }
+}
+
+fn fail(msg: impl std::fmt::Display) -> ExitCode {
+    eprintln!("skybus: {msg}");
+    ExitCode::from(2)
+}
+
+fn parse_list(what: &str, text: &str) -> Result<Vec<f64>, String> {
+    text.split(',')
+        .map(|t| t.trim().parse::<f64>().map_err(|_| format!("{what}: `{t}` is not a number")))
+        .collect()
+}
+
+fn analyze(what: AnalyzeCmd) -> ExitCode {
+    use skybus::analyze;
+    match what {
+        AnalyzeCmd::RollAutopilot { aircraft, bank_deg, speed, pitch_deg, bank_rate, plot, json } => {
+            let (text, origin) = match &aircraft {
+                None => (config::DEFAULT_AIRCRAFT.to_string(), "<embedded>/config/aircraft/heavy-transport.toml".to_string()),
+                Some(p) => match std::fs::read_to_string(p) {
+                    Ok(t) => (t, p.display().to_string()),
+                    Err(e) => return fail(format!("{}: {e}", p.display())),
+                },
+            };
+            let mut input = analyze::roll::RollAnalysisInput::new(text, origin);
+            input.bank_deg = bank_deg;
+            input.speed = speed;
+            input.pitch_deg = pitch_deg;
+            input.bank_command_rate_deg_s = bank_rate;
+            let v = match analyze::roll::analyze_roll(&input) {
+                Ok(v) => v,
+                Err(e) => return fail(e),
+            };
+            if let Some(p) = plot {
+                let trace = match analyze::roll::bank_capture_trace(&input) {
+                    Ok(t) => t,
+                    Err(e) => return fail(e),
+                };
+                let pts: Vec<_> = trace.iter().map(|r| (r.0, r.1, r.2, r.3, r.4, bank_deg)).collect();
+                if let Err(e) = skybus::report::plot::bank_capture(&p, &format!("{bank_deg}° bank capture, nonlinear plant"), &pts) {
+                    return fail(e);
+                }
+            }
+            if json {
+                outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
+            } else {
+                print_roll_summary(&v);
+            }
+            ExitCode::SUCCESS
+        }
+        AnalyzeCmd::Stability { coeffs, order, leading, json } => {
+            let v = match (coeffs, order, leading) {
+                (Some(c), None, None) => match parse_list("--coeffs", &c) {
+                    Ok(c) if c.len() >= 2 => skybus::algo::stability::analyze_coeffs_json(&c),
+                    Ok(_) => return fail("--coeffs needs at least a0,a1"),
+                    Err(e) => return fail(e),
+                },
+                (None, Some(n), Some(l)) => match parse_list("--leading", &l) {
+                    Ok(l) if l.len() == 3 => match skybus::algo::stability::analyze_order_json(n, [l[0], l[1], l[2]]) {
+                        Ok(v) => v,
+                        Err(e) => return fail(e),
+                    },
+                    Ok(_) => return fail("--leading needs three numbers: a_{n-2},a_{n-1},a_n"),
+                    Err(e) => return fail(e),
+                },
+                (None, None, None) => {
+                    // The paper's own examples: n = 7 and n = 6 with leading coefficients 3, 2, 1.
+                    let a = skybus::algo::stability::analyze_order_json(7, [3.0, 2.0, 1.0]).expect("paper example");
+                    let b = skybus::algo::stability::analyze_order_json(6, [3.0, 2.0, 1.0]).expect("paper example");
+                    serde_json::json!({ "examples": [a, b] })
+                }
+                _ => return fail("give either --coeffs a0,…,an or --order N --leading a,b,c"),
+            };
+            if json {
+                outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
+            } else {
+                outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
+            }
+            ExitCode::SUCCESS
+        }
+        AnalyzeCmd::Datalink { speed, accel, turn_rate, period, plot, json } => {
+            if let Some(p) = plot {
+                if let Err(e) = analyze::datalink::plot_error_vs_period(&p) {
+                    return fail(e);
+                }
+            }
+            let v = match (speed, period) {
+                (Some(w), Some(dt)) => {
+                    if !(w.is_finite() && w >= 0.0 && dt.is_finite() && dt > 0.0 && accel.is_finite() && turn_rate.is_finite()) {
+                        return fail("--speed ≥ 0, --period > 0, finite --accel and --turn-rate");
+                    }
+                    analyze::datalink::case_json(w, accel, turn_rate, dt)
+                }
+                (None, None) => analyze::datalink::tables_json(),
+                _ => return fail("give both --speed and --period (or neither, for the paper's tables)"),
+            };
+            if json {
+                outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
+            } else if let Some(cases) = v["cases"].as_array() {
+                outln!("{:>8} {:>8} {:>10} {:>8} {:>16} {:>16}", "W, m/s", "a, m/s²", "ω, rad/s", "ΔT, s", "const-course, m", "maneuver, m");
+                for c in cases {
+                    outln!(
+                        "{:>8} {:>8} {:>10} {:>8} {:>16.4} {:>16.4}",
+                        c["speed"].as_f64().unwrap_or(f64::NAN), c["accel"].as_f64().unwrap_or(f64::NAN),
+                        c["turn_rate"].as_f64().unwrap_or(f64::NAN), c["period"].as_f64().unwrap_or(f64::NAN),
+                        c["constant_velocity_error_m"].as_f64().unwrap_or(f64::NAN),
+                        c["maneuver_aware_error_m"].as_f64().unwrap_or(f64::NAN)
+                    );
+                }
+            } else {
+                outln!(
+                    "constant-course error ΔR = {:.4} m, maneuver-aware error = {:.4} m",
+                    v["constant_velocity_error_m"].as_f64().unwrap_or(f64::NAN),
+                    v["maneuver_aware_error_m"].as_f64().unwrap_or(f64::NAN)
+                );
+            }
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn print_roll_summary(v: &serde_json::Value) {
+    let t = &v["trim"];
+    outln!(
+        "trim: ω_y0 {:.3} °/s, ω_z0 {:.3} °/s, ω_x0 {:.3} °/s, n_z0 {:.6}, rudder {:.3}°, aileron {:.3}°",
+        t["omega_y0_deg_s"].as_f64().unwrap_or(f64::NAN), t["omega_z0_deg_s"].as_f64().unwrap_or(f64::NAN),
+        t["omega_x0_deg_s"].as_f64().unwrap_or(f64::NAN), t["n_z0"].as_f64().unwrap_or(f64::NAN),
+        t["rudder_deg"].as_f64().unwrap_or(f64::NAN), t["aileron_deg"].as_f64().unwrap_or(f64::NAN)
+    );
+    for k in ["open_loop", "with_crossfeed"] {
+        outln!("{k}: coefficients {}, roots {}", v[k]["coefficients"], v[k]["roots"]);
+    }
+    for k in ["roll_loop", "sideslip_loop", "full_loop"] {
+        outln!("{k}: roots {}", v[k]["roots"]);
+    }
+    let b = &v["bank_capture"];
+    outln!(
+        "bank capture to {}°: overshoot {:.3}°, max |sideslip| {:.3}°, settling {} s",
+        b["target_deg"], b["overshoot_deg"].as_f64().unwrap_or(f64::NAN), b["max_sideslip_deg"].as_f64().unwrap_or(f64::NAN), b["settling_s"]
+    );
 }

@@ -1,1 +1,2 @@
 pub mod roll;
+pub mod datalink;

@@ -222,7 +222,9 @@ pub fn datalink_score(d: &crate::config::Deployment, rec: &Recording) -> Option<
         n += 1;
         stale += p.6 as u64;
         let t = p.0 as f64 * 1e-3;
-        let steady = !changes.iter().any(|&c| t >= c && t < c + 2.0 * period_s + delay_s);
+        // Information-free time: from a maneuver change until the first update that reports it
+        // arrives. No predictor can know about a maneuver before that.
+        let steady = !changes.iter().any(|&c| t >= c && t < (c / period_s).ceil() * period_s + delay_s);
         let ecv = ((p.1 - x).powi(2) + (p.2 - y).powi(2)).sqrt();
         let ema = ((p.3 - x).powi(2) + (p.4 - y).powi(2)).sqrt();
         for (i, e) in [(0, ecv), (1, ema)] {

@@ -242,7 +242,8 @@ pub struct DatalinkScore {
     pub constant_velocity: PredictionError,
     /// skybus's maneuver-aware predictor.
     pub maneuver_aware: PredictionError,
-    /// The same, excluding the two update periods after each maneuver change.
+    /// The same, excluding each maneuver change's information-free time: from the change until
+    /// the first update that reports it arrives.
     pub constant_velocity_steady: PredictionError,
     pub maneuver_aware_steady: PredictionError,
     /// RMS heave prediction error of the maneuver-aware predictor, m.
