@@ -12,7 +12,16 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     assert!(table.contains("TASKS") && table.contains("gyro-to-surface"), "{table}");
     let r = report(&dir);
     // Every task ran every release of the 20 s timeline.
-    for (name, releases) in [("plant", 20_000), ("gyro", 20_000), ("filter", 20_000), ("autopilot", 2_000)] {
+    for (name, releases) in [
+        ("plant", 20_000),
+        ("gyro", 20_000),
+        ("filter", 20_000),
+        ("autopilot", 2_000),
+        ("ship", 1_000),
+        ("datalink", 34),
+        ("deck", 1_000),
+        ("stability", 20),
+    ] {
         let t = task(&r, name);
         let got = t["releases"].as_u64().unwrap();
         assert!(got + t["skipped"].as_u64().unwrap() == releases, "{name}: {got} releases of {releases}");
@@ -26,7 +35,7 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     // platform monitor (SCHED_FIFO above every task) saw the task's core stalled at that moment
     // (hypervisor steal on this shared VM); those are reported, counted apart, and printed here.
     assert_eq!(r["platform"]["monitored"], true, "the platform monitor must run at SCHED_FIFO");
-    for name in ["filter", "autopilot"] {
+    for name in ["filter", "autopilot", "deck"] {
         let t = task(&r, name);
         assert_eq!(t["own_misses"], 0, "{name} missed deadlines the platform does not explain: {t}");
         let total = t["misses"].as_u64().unwrap();
@@ -56,8 +65,21 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     assert!(cap["overshoot_deg"].as_f64().unwrap() <= 0.2, "{cap}");
     assert!(cap["final_error_deg"].as_f64().unwrap().abs() < 0.5, "{cap}");
     assert!(cap["settling_s"].as_f64().is_some(), "{cap}");
+    // The stability monitor judged the flown closed loop stable and inside the domain.
+    let st = &f["stability"];
+    assert_eq!(st["verdict"], "stable", "{st}");
+    assert_eq!(st["coefficients"].as_array().unwrap().len(), 7);
+    // The deck predictors over MLS: within a tenth of a metre once an update has reported the maneuver.
+    let dl = &f["datalink"];
+    assert_eq!(dl["channel"], "mls");
+    for k in ["constant_velocity_steady", "maneuver_aware_steady"] {
+        assert!(dl[k]["max_m"].as_f64().unwrap() < 0.1, "{k}: {dl}");
+    }
+    for p in ["bank_capture.svg", "response_percentiles.svg", "deck_prediction_error.svg"] {
+        assert!(std::fs::read_to_string(dir.join("plots").join(p)).unwrap().contains("<svg"), "{p}");
+    }
     // The run wrote its histograms in HdrHistogram's log format, and recorded the topics.
-    for t in ["plant", "gyro", "filter", "autopilot"] {
+    for t in ["plant", "gyro", "filter", "autopilot", "ship", "datalink", "deck", "stability"] {
         let log = std::fs::read_to_string(dir.join("histograms").join(format!("{t}.hlog"))).unwrap();
         assert!(log.contains("Tag=response"), "{t}.hlog");
     }
