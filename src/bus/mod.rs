@@ -159,6 +159,7 @@ impl Bus {
             consumed_seq: None,
             stale_after_ns,
             was_stale: false,
+            subsampling: false,
             stats: ReaderStats::default(),
             e2e: LatencyHistogram::new(),
         })
@@ -255,6 +256,7 @@ pub struct Reader<T: Message> {
     consumed_seq: Option<(u64, u64)>,
     stale_after_ns: u64,
     was_stale: bool,
+    subsampling: bool,
     stats: ReaderStats,
     e2e: LatencyHistogram,
 }
@@ -262,6 +264,12 @@ pub struct Reader<T: Message> {
 impl<T: Message> Reader<T> {
     pub fn topic(&self) -> &str {
         &self.topic
+    }
+
+    /// Declares that this reader samples a faster producer (its consumer's period is longer):
+    /// sequence gaps then count as `overwritten`, not `dropped`.
+    pub fn set_subsampling(&mut self, yes: bool) {
+        self.subsampling = yes;
     }
 
     /// Drains the iceoryx2 queue: validates each sample, counts rejects and gaps, and keeps the
@@ -296,6 +304,7 @@ impl<T: Message> Reader<T> {
         let h = *msg.header();
         // Sequence gaps are drops (queue overflow); a reset means the writer restarted.
         match self.last_seq {
+            Some(prev) if h.seq > prev + 1 && self.subsampling => self.stats.overwritten += h.seq - prev - 1,
             Some(prev) if h.seq > prev + 1 => self.stats.dropped += h.seq - prev - 1,
             Some(prev) if h.seq <= prev => self.stats.writer_restarts += 1,
             _ => {}

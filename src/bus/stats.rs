@@ -20,6 +20,9 @@ pub struct ReaderStats {
     pub rejected: u64,
     /// Samples lost to queue overflow (gaps in the writer's sequence numbers).
     pub dropped: u64,
+    /// Gaps on a reader that samples a faster producer by design (latest-value reads): the
+    /// skipped samples were superseded, not lost.
+    pub overwritten: u64,
     /// Times the writer's sequence restarted (the producing process was restarted).
     pub writer_restarts: u64,
     /// Receive calls that failed (connection problems).

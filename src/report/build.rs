@@ -89,6 +89,7 @@ pub fn build(
         t.received += p.received;
         t.rejected += p.rejected;
         t.dropped += p.dropped;
+        t.overwritten += p.overwritten;
     }
     let chains = d
         .chains

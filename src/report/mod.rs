@@ -24,6 +24,8 @@ pub struct PortReport {
     pub received: u64,
     pub rejected: u64,
     pub dropped: u64,
+    #[serde(default)]
+    pub overwritten: u64,
     pub writer_restarts: u64,
     pub stale_reads: u64,
     pub stale_episodes: u64,
@@ -47,6 +49,7 @@ impl PortReport {
             received: s.received,
             rejected: s.rejected,
             dropped: s.dropped,
+            overwritten: s.overwritten,
             writer_restarts: s.writer_restarts,
             stale_reads: s.stale_reads,
             stale_episodes: s.stale_episodes,
@@ -189,6 +192,8 @@ pub struct TopicReport {
     pub received: u64,
     pub rejected: u64,
     pub dropped: u64,
+    /// Superseded samples on readers that subsample a faster producer by design.
+    pub overwritten: u64,
     pub readers: usize,
 }
 
@@ -309,6 +314,7 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
                     q.received += p.received;
                     q.rejected += p.rejected;
                     q.dropped += p.dropped;
+                    q.overwritten += p.overwritten;
                     q.writer_restarts += p.writer_restarts;
                     q.stale_reads += p.stale_reads;
                     q.stale_episodes += p.stale_episodes;

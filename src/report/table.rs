@@ -49,12 +49,16 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
         }
     }
     let _ = writeln!(s, "\nTOPICS");
-    let _ = writeln!(s, "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}", "topic", "published", "refused", "received", "rejected", "dropped", "readers");
+    let _ = writeln!(
+        s,
+        "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
+        "topic", "published", "refused", "received", "rejected", "dropped", "overwritten", "readers"
+    );
     for t in &r.topics {
         let _ = writeln!(
             s,
-            "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>8}",
-            t.name, t.published, t.refused, t.received, t.rejected, t.dropped, t.readers
+            "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
+            t.name, t.published, t.refused, t.received, t.rejected, t.dropped, t.overwritten, t.readers
         );
     }
     let _ = writeln!(s, "\nSERVICES");

@@ -61,9 +61,14 @@ impl BuildCtx<'_> {
             .get(topic)
             .map(|t| t.writer_period_us)
             .ok_or_else(|| format!("topic `{topic}` has no writer"))?;
-        self.bus
+        let mut r = self
+            .bus
             .reader::<T>(topic, producer * 1000, crate::bus::qos::TASK_BUFFER)
-            .map_err(|e| e.to_string())
+            .map_err(|e| e.to_string())?;
+        // A reader slower than its producer samples it: more than a queue's worth of samples
+        // between two releases is expected, not a loss.
+        r.set_subsampling(self.spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
+        Ok(r)
     }
 
     pub fn writer<T: Message>(&self, port: &str) -> Result<crate::bus::Writer<T>, String> {
