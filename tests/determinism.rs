@@ -11,9 +11,6 @@ fn two_runs_with_the_same_seed_fly_identical_surface_commands() {
     let a = scratch("det-a");
     let b = scratch("det-b");
     let lockstep = scratch("det-lockstep");
-    for d in [&a, &b] {
-        run_ok(skybus().args(["run", "--quiet", "--duration", "6", "--out"]).arg(d));
-    }
     // The same deployment in one process on a virtual clock (DESIGN.md's time rules at work).
     run_ok(skybus().args(["run", "--lockstep", "--duration", "6", "--out"]).arg(&lockstep));
     let first_miss = |d: &std::path::Path| {
@@ -24,7 +21,20 @@ fn two_runs_with_the_same_seed_fly_identical_surface_commands() {
             .filter_map(|t| t["first_miss_s"].as_f64())
             .fold(f64::INFINITY, f64::min)
     };
-    let cutoff_s = first_miss(&a).min(first_miss(&b));
+    // On a shared VM the host can stall a core at any moment; a run needs a few miss-free seconds
+    // to show anything. Retry (at most three times) a pair whose first miss came too early.
+    let mut cutoff_s = 0.0;
+    for attempt in 1..=3 {
+        for d in [&a, &b] {
+            run_ok(skybus().args(["run", "--quiet", "--duration", "6", "--out"]).arg(d));
+        }
+        cutoff_s = first_miss(&a).min(first_miss(&b));
+        if cutoff_s >= 2.0 {
+            break;
+        }
+        eprintln!("note: attempt {attempt}: a deadline miss at {cutoff_s} s (platform stall); running the pair again");
+    }
+    assert!(cutoff_s >= 2.0, "three pairs of runs never had 2 s without a deadline miss: {}", report(&a)["platform"]);
     // Outputs valid before the first miss (plus one autopilot LET of slack) must agree.
     let cutoff_ns = if cutoff_s.is_finite() { (cutoff_s * 1e9) as u64 } else { u64::MAX };
     for topic in ["surface.cmd", "gyro.filtered", "aircraft.state", "imu.gyro"] {

@@ -1,2 +1,3 @@
 pub mod roll;
 pub mod datalink;
+pub mod mems;
