@@ -1447,13 +1447,24 @@ mod tests {
 
     #[test]
     fn passes_option_iterates() {
-        // two passes catch what the masked first pass misses in the 6-sample session
-        let u = 1e-5;
-        let m = session(&[0.0, 0.0, 0.0, 12.0 * u, 0.0, 0.0], 60.0);
+        // n = 14, β = 0 except β_4 = 100u (below δ, so (5) lets it through): one pass of (19)
+        // clips it to β̄* + 3σ_β = 8u + 77.1u; each further pass clips it again (σ_β shrinks).
+        let u = 1e-6;
+        let mut b = vec![0.0; 14];
+        b[3] = 100.0 * u;
+        let m = session(&b, 60.0);
         let r1 = process_session(&p14(), &m).unwrap();
-        assert!(r1.rejected.is_empty());
         let r3 = process_session(&SessionParams { passes: 3, ..p14() }, &m).unwrap();
-        let _ = r3; // behaviour reported in the docs; must not panic and stay finite
-        assert!(r3.drift_rad_s.is_finite() && r3.beta_rad.iter().all(|x| x.is_finite()));
+        assert_eq!(r1.rejected, vec![3]);
+        assert_eq!(r3.rejected, vec![3]);
+        let s1 = r1.steps.beta_star_normalised[3];
+        let s3 = r3.steps.beta_star_normalised[3];
+        let sig = (9248.0f64 / 14.0).sqrt() * u;
+        assert!(close(s1, 8.0 * u + 3.0 * sig, 1e-9), "{s1:e}");
+        assert!(s3 < s1);
+        assert!(r3.steps.beta_cp_normalised.abs() < r1.steps.beta_cp_normalised.abs());
+        // a 6-measurement session can never flag one sample: population z ≤ (n − 1)/√n = 2.04
+        let m6 = session(&[0.0, 0.0, 0.0, 12.0 * u, 0.0, 0.0], 60.0);
+        assert!(process_session(&SessionParams { passes: 10, ..p14() }, &m6).unwrap().rejected.is_empty());
     }
 }

@@ -758,8 +758,9 @@ pub struct MonteCarlo {
     pub mean_bias: [f64; 3],
     /// Sample covariance of `ê − e_c` without exclusion (eq. 5 predicts `R_C1`).
     pub not_excluded_covariance: [[f64; 3]; 3],
-    /// rms of the true angle `acos(ê·e_c/‖ê‖)` without exclusion: the `−q e_c` bias is along
-    /// `e_c` and disappears on normalisation, so this is much smaller than eq. (7).
+    /// rms of the true angle between `ê/‖ê‖` and `e_c` without exclusion: the `−q e_c` bias is
+    /// along `e_c` and disappears on normalisation, so this is smaller than eq. (7) (by ~15 %
+    /// for the paper's case: the failure scatter `R_C1`, not the bias, dominates).
     pub not_excluded_angle_rms_rad: f64,
     /// rms true angle with exclusion.
     pub excluded_angle_rms_rad: f64,

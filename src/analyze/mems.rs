@@ -20,7 +20,7 @@
 //!   unit-agnostic; its docs say rad/s but it is linear). `white`: all white; `flicker`: all
 //!   1/f; `mixed`: σ/√2 of each (equal variances, total σ). Δσ = `compensation`·σ.
 //! * **Noise ratio** σ_out/σ_in: population standard deviations of output and input over the
-//!   same samples, after a common warm-up of max(N, ⌈10β⌉) samples.
+//!   same samples, after a common warm-up of max(N, ⌈30β⌉) samples.
 //! * **Sine response** (Tables 1–2, Fig. 5): clean input Ω·sin(2πf n/f_s) (no noise); after
 //!   the warm-up plus one period, a window of max(4, ⌈f·1 s⌉) whole periods is measured:
 //!   - `amplitude_ratio`: least-squares fundamental (a·sin + b·cos + c) amplitude / Ω;
@@ -157,9 +157,9 @@ impl MemsInput {
         self.first_order_time_constant_s * self.sample_rate_hz
     }
 
-    /// Common warm-up excluded from every measurement: max(N, ⌈10β⌉) samples.
+    /// Common warm-up excluded from every measurement: max(N, ⌈30β⌉) samples.
     pub fn warmup_samples(&self) -> usize {
-        self.window.max((10.0 * self.beta()).ceil() as usize)
+        self.window.max((30.0 * self.beta()).ceil() as usize)
     }
 
     /// Checks the input; the `*_json` functions return `{"error": msg}` when this fails.
@@ -556,7 +556,7 @@ pub fn frequency_response_json(input: &MemsInput) -> Value {
     let first40 = at(40.0).next().expect("40 Hz row").first;
     let t18 = time_constant_for_lag(ADMISSIBLE_LAG_DEG, 5.0, fs);
     let f18 = input.first_order_with(t18);
-    let nr18 = noise_ratio(&mut input.first_order_with(t18), &noise, input.window.max((10.0 * t18 * fs).ceil() as usize));
+    let nr18 = noise_ratio(&mut input.first_order_with(t18), &noise, input.window.max((30.0 * t18 * fs).ceil() as usize));
     let table3 = json!({
         "noise_ratio": {
             "fixed_compensation": nr_fixed,
