@@ -1448,7 +1448,7 @@ mod tests {
     #[test]
     fn passes_option_iterates() {
         // n = 14, β = 0 except β_4 = 100u (below δ, so (5) lets it through): one pass of (19)
-        // clips it to β̄* + 3σ_β = 8u + 77.1u; each further pass clips it again (σ_β shrinks).
+        // clips it to β̄* + 3σ_β = 7.14u + 77.3u; each further pass clips it again (σ_β shrinks).
         let u = 1e-6;
         let mut b = vec![0.0; 14];
         b[3] = 100.0 * u;
@@ -1459,8 +1459,9 @@ mod tests {
         assert_eq!(r3.rejected, vec![3]);
         let s1 = r1.steps.beta_star_normalised[3];
         let s3 = r3.steps.beta_star_normalised[3];
-        let sig = (9248.0f64 / 14.0).sqrt() * u;
-        assert!(close(s1, 8.0 * u + 3.0 * sig, 1e-9), "{s1:e}");
+        let mu: f64 = 100.0 / 14.0;
+        let sig = ((13.0 * mu * mu + (100.0 - mu) * (100.0 - mu)) / 14.0).sqrt(); // 25.75
+        assert!(close(s1, (mu + 3.0 * sig) * u, 1e-9), "{s1:e}");
         assert!(s3 < s1);
         assert!(r3.steps.beta_cp_normalised.abs() < r1.steps.beta_cp_normalised.abs());
         // a 6-measurement session can never flag one sample: population z ≤ (n − 1)/√n = 2.04

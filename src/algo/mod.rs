@@ -6,3 +6,5 @@ pub mod sideslip;
 pub mod closed_loop;
 pub mod datalink;
 pub mod stability;
+pub mod ins_session;
+pub mod sun_sensor;

@@ -159,7 +159,7 @@ fn spd_inverse(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     let eig = SymmetricEigen::new(*m);
     let max = eig.eigenvalues.iter().cloned().fold(f64::MIN, f64::max);
     let min = eig.eigenvalues.iter().cloned().fold(f64::MAX, f64::min);
-    if !(max > 0.0) || min <= RANK_TOL * max {
+    if max.is_nan() || max <= 0.0 || min <= RANK_TOL * max {
         return None;
     }
     m.try_inverse()
@@ -218,7 +218,7 @@ impl DetectorLayout {
                 });
             }
             let len = dot(v, v).sqrt();
-            if !(len > 1e-12) {
+            if len <= 1e-12 {
                 return Err(SunError::Detector {
                     origin: origin.into(),
                     detector: i + 1,
@@ -488,7 +488,7 @@ pub fn normal_upper_quantile(alpha: f64) -> f64 {
 fn inv_norm_cdf(p: f64) -> f64 {
     const A: [f64; 6] = [
         -3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
-        1.383577518672690e+02, -3.066479806614716e+01, 2.506628277459239e+00,
+        1.38357751867269e+02, -3.066479806614716e+01, 2.506628277459239e+00,
     ];
     const B: [f64; 5] = [
         -5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,

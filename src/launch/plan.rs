@@ -60,6 +60,8 @@ pub fn schedule(d: &Deployment) -> Result<Schedule, SchedError> {
 /// Why a deployment may not run.
 #[derive(Debug, thiserror::Error)]
 pub enum RefusalError {
+    #[error("{file}: deployment refused: {message}; fix: choose desired dynamics (time constants, damping) the aircraft can realise")]
+    Design { file: String, message: String },
     #[error("{file}: schedule: {source}")]
     Sched { file: String, source: SchedError },
     #[error(
@@ -80,8 +82,20 @@ priority {priority}); lower the WCET budgets, lengthen periods, or move tasks to
     },
 }
 
-/// Analyses `loaded` and refuses it if any deadline can be missed.
+/// Analyses `loaded` and refuses it if any deadline can be missed, or if its autopilot's desired
+/// dynamics cannot be realised on its aircraft.
 pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
+    let d = &loaded.deployment;
+    if d.tasks().any(|(_, t)| t.kind == crate::config::TaskKind::RollAutopilot) {
+        let file = crate::sim::aircraft::AircraftFile::from_toml_str(&loaded.aircraft_toml, &loaded.aircraft_origin)
+            .map_err(|e| RefusalError::Design { file: loaded.aircraft_origin.clone(), message: e.to_string() })?;
+        let mut cond = file.flight_condition();
+        cond.speed_m_s = d.aircraft.speed_m_s;
+        cond.pitch_rad = d.aircraft.pitch_deg.to_radians();
+        cond.bank_rad = 0.0;
+        crate::tasks::autopilot_design(&file, &cond, &d.roll_autopilot)
+            .map_err(|e| RefusalError::Design { file: loaded.origin.clone(), message: e.to_string() })?;
+    }
     let s = schedule(&loaded.deployment).map_err(|source| RefusalError::Sched { file: loaded.origin.clone(), source })?;
     if let Some(t) = s.first_failure() {
         let response_us = match t.wcrt_ns {

@@ -6,7 +6,8 @@
 use super::{BuildCtx, InputHealth};
 use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
 use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoop};
-use crate::config::DecouplingMode;
+use crate::config::{DecouplingMode, RollAutopilotSettings};
+use crate::sim::aircraft::{AircraftFile, FlightCondition, LateralCoefficients};
 use crate::bus::{Reader, Writer};
 use crate::config::BankStep;
 use crate::exec::{Release, Task};
@@ -29,51 +30,105 @@ pub struct AutopilotTask {
     bank_rate: f64,
 }
 
+/// Why the desired dynamics cannot be flown on this aircraft.
+#[derive(Debug, thiserror::Error)]
+#[error("`roll_autopilot.{field}`: {problem}")]
+pub struct DesignError {
+    /// The deployment key at fault.
+    pub field: &'static str,
+    pub problem: String,
+}
+
+/// Designs the autopilot from the aircraft and the desired dynamics: the PID-P roll law
+/// (28, 34, 36) and, when enabled, the zero-sideslip rudder loop (45, 46) — and checks that the
+/// resulting full closed loop (51) is stable. Used by the task at start-up and by admission
+/// (`check`/`run`), so a deployment that cannot be flown is refused before anything starts.
+pub fn design(
+    file: &AircraftFile,
+    cond: &FlightCondition,
+    s: &RollAutopilotSettings,
+) -> Result<(RollAutopilot, AutopilotGains), DesignError> {
+    let c = LateralCoefficients::at(file, cond);
+    let field_of = |name: &str| match name {
+        "t_gamma" => "t_gamma_s",
+        "xi_gamma" => "xi_gamma",
+        "t_int" => "t_integral_s",
+        "t_beta" => "t_beta_s",
+        "xi_beta" => "xi_beta",
+        "t_beta_int" => "t_beta_integral_s",
+        _ => "t_gamma_s",
+    };
+    let roll = RollGains::design(&c, s.t_gamma_s, s.xi_gamma, s.t_integral_s).map_err(|e| DesignError {
+        field: match &e {
+            crate::algo::roll_autopilot::RollDesignError::NotPositive { name, .. } => field_of(name),
+            _ => "t_gamma_s",
+        },
+        problem: e.to_string(),
+    })?;
+    let surface = file.surface_limits();
+    // The law limits deflection only: the rate limit is the actuator's (the plant's). A law
+    // that rate-limits its own output saturates on sensor noise, and its anti-windup then
+    // freezes the integrator half the time.
+    let mut law = RollAutopilot::new(roll, AileronLimits::deflection(surface.aileron_max_rad));
+    let g = law.gains();
+    let mut gains = AutopilotGains {
+        speed_m_s: cond.speed_m_s,
+        pitch_rad: cond.pitch_rad,
+        t_gamma_s: s.t_gamma_s,
+        xi_gamma: s.xi_gamma,
+        t_integral_s: s.t_integral_s,
+        t_beta_s: s.t_beta_s,
+        xi_beta: s.xi_beta,
+        t_beta_integral_s: s.t_beta_integral_s,
+        k_omega_x: g.k_omega_x,
+        k_error: g.k_error,
+        k_bank: g.k_bank,
+        k_integral: g.k_integral,
+        ..Default::default()
+    };
+    if s.sideslip_loop {
+        let decoupling = match s.decoupling {
+            DecouplingMode::None => Decoupling::None,
+            DecouplingMode::TurnRate => Decoupling::TurnRate,
+            DecouplingMode::Full => Decoupling::Full,
+        };
+        let y = SideslipGains::design(&c, s.t_beta_s, s.xi_beta, s.t_beta_integral_s)
+            .map_err(|e| DesignError {
+                field: match &e {
+                    crate::algo::sideslip::SideslipDesignError::NotPositive { name, .. } => field_of(name),
+                    _ => "t_beta_s",
+                },
+                problem: e.to_string(),
+            })?
+            .with_decoupling(decoupling);
+        gains.sideslip_mode = match s.decoupling {
+            DecouplingMode::None => 1,
+            DecouplingMode::TurnRate => 2,
+            DecouplingMode::Full => 3,
+        };
+        gains.mu_omega_y = y.mu_omega_y;
+        gains.eta_beta = y.eta_beta;
+        gains.eta_beta_int = y.eta_beta_int;
+        law = law.with_sideslip(SideslipLoop::new(y, RudderLimits::deflection(surface.rudder_max_rad)));
+    }
+    let verdict = super::monitor::analyse(file, &gains).map_err(|e| DesignError { field: "t_gamma_s", problem: e })?;
+    if verdict.margin <= 0.0 {
+        return Err(DesignError {
+            field: if s.sideslip_loop { "t_beta_s" } else { "sideslip_loop" },
+            problem: format!(
+                "the full closed loop (51) is unstable (slowest root at Re = {:.4} 1/s): these desired dynamics cannot be realised on this aircraft",
+                -verdict.margin
+            ),
+        });
+    }
+    Ok((law, gains))
+}
+
 impl AutopilotTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
-        let c = ctx.coefficients()?;
-        let s = &ctx.plan.deployment.roll_autopilot;
-        let gains = RollGains::design(&c, s.t_gamma_s, s.xi_gamma, s.t_integral_s).map_err(|e| format!("roll_autopilot: {e}"))?;
-        let surface = ctx.aircraft()?.surface_limits();
-        // The law limits deflection only: the rate limit is the actuator's (the plant's). A law
-        // that rate-limits its own output saturates on sensor noise, and its anti-windup then
-        // freezes the integrator half the time.
-        let mut law = RollAutopilot::new(gains, AileronLimits::deflection(surface.aileron_max_rad));
-        let g = law.gains();
-        let mut gains = AutopilotGains {
-            speed_m_s: c.speed_m_s,
-            pitch_rad: ctx.plan.deployment.aircraft.pitch_deg.to_radians(),
-            t_gamma_s: s.t_gamma_s,
-            xi_gamma: s.xi_gamma,
-            t_integral_s: s.t_integral_s,
-            t_beta_s: s.t_beta_s,
-            xi_beta: s.xi_beta,
-            t_beta_integral_s: s.t_beta_integral_s,
-            k_omega_x: g.k_omega_x,
-            k_error: g.k_error,
-            k_bank: g.k_bank,
-            k_integral: g.k_integral,
-            ..Default::default()
-        };
-        if s.sideslip_loop {
-            let decoupling = match s.decoupling {
-                DecouplingMode::None => Decoupling::None,
-                DecouplingMode::TurnRate => Decoupling::TurnRate,
-                DecouplingMode::Full => Decoupling::Full,
-            };
-            let g = SideslipGains::design(&c, s.t_beta_s, s.xi_beta, s.t_beta_integral_s)
-                .map_err(|e| format!("roll_autopilot (sideslip loop): {e}"))?
-                .with_decoupling(decoupling);
-            gains.sideslip_mode = match s.decoupling {
-                DecouplingMode::None => 1,
-                DecouplingMode::TurnRate => 2,
-                DecouplingMode::Full => 3,
-            };
-            gains.mu_omega_y = g.mu_omega_y;
-            gains.eta_beta = g.eta_beta;
-            gains.eta_beta_int = g.eta_beta_int;
-            law = law.with_sideslip(SideslipLoop::new(g, RudderLimits::deflection(surface.rudder_max_rad)));
-        }
+        let d = &ctx.plan.deployment;
+        let (law, gains) = design(&ctx.aircraft()?, &ctx.flight_condition()?, &d.roll_autopilot).map_err(|e| e.to_string())?;
+        let s = &d.roll_autopilot;
         Ok(Self {
             rates: ctx.reader("rates")?,
             attitude: ctx.reader("attitude")?,

@@ -20,6 +20,7 @@ use crate::launch::plan::Plan;
 use crate::msg::Message;
 
 pub use aircraft::AircraftTask;
+pub use autopilot::design as autopilot_design;
 pub use autopilot::AutopilotTask;
 pub use filter::GyroFilterTask;
 pub use imu::ImuTask;

@@ -58,12 +58,21 @@ pub fn analyse(aircraft: &AircraftFile, g: &AutopilotGains) -> Result<StabilityV
         yaw.eta_beta = g.eta_beta;
         yaw.eta_beta_int = g.eta_beta_int;
     }
-    let poly = characteristic_polynomial_6(&c, &roll, &yaw); // highest power first, leading 1
-    let roots = matrix_roots(&full_loop_matrix(&c, &roll, &yaw));
+    let mut poly = characteristic_polynomial_6(&c, &roll, &yaw); // highest power first, leading 1
+    let mut roots = matrix_roots(&full_loop_matrix(&c, &roll, &yaw));
+    let mut n = 6;
+    if g.sideslip_mode == 0 {
+        // Without the rudder loop its integrator state is disconnected: drop its root at 0 and
+        // the factor λ it puts into the polynomial; the aircraft's loop is 5th order.
+        if let Some(i) = roots.iter().position(|r| r.0.abs() < 1e-9 && r.1.abs() < 1e-9) {
+            roots.remove(i);
+        }
+        poly = [0.0, poly[0], poly[1], poly[2], poly[3], poly[4], poly[5]];
+        n = 5;
+    }
     let margin = -roots.iter().map(|r| r.0).fold(f64::NEG_INFINITY, f64::max);
-    // The domain check of the stability paper works on ascending coefficients a0..a6.
-    let ascending: Vec<f64> = poly.iter().rev().copied().collect();
-    let n = ascending.len() - 1;
+    // The domain check of the stability paper works on ascending coefficients a0..an.
+    let ascending: Vec<f64> = poly.iter().skip(6 - n).rev().copied().collect();
     let leading = [ascending[n - 2], ascending[n - 1], ascending[n]];
     let mut domain_ratio: f64 = 0.0;
     if let Ok(points) = extreme_points(n, leading) {
@@ -81,7 +90,11 @@ pub fn analyse(aircraft: &AircraftFile, g: &AutopilotGains) -> Result<StabilityV
         stable: (margin > 0.0 && domain_ratio <= 1.0) as u32,
         order: n as u32,
         margin: if margin.is_finite() { margin } else { 0.0 },
-        coefficients: poly,
+        coefficients: {
+            let mut c = [0.0; 7];
+            c[..=n].copy_from_slice(&poly[6 - n..]);
+            c
+        },
         domain_ratio: if domain_ratio.is_finite() { domain_ratio } else { 1.0e12 },
         ..Default::default()
     };
