@@ -110,6 +110,48 @@ enum AnalyzeCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Sun-sensor paper: least-squares direction, its covariance, failures not excluded vs excluded.
+    SunSensor {
+        /// Detector layout file (default: the paper's 13-detector hemisphere).
+        #[arg(long)]
+        layout: Option<PathBuf>,
+        /// Sun direction x,y,z (default: the paper's e_c = 0.2,0.959,0.2).
+        #[arg(long, allow_hyphen_values = true)]
+        sun: Option<String>,
+        /// Detector noise σ/u_m.
+        #[arg(long, default_value_t = 0.001)]
+        noise: f64,
+        /// Failed (dark) detectors, 1-based as in the paper: i,j,…
+        #[arg(long)]
+        failed: Option<String>,
+        #[arg(long = "failure-prob")]
+        failure_prob: Option<f64>,
+        #[arg(long, default_value_t = 10_000)]
+        trials: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write Fig. 4 (rms error vs q, with and without exclusion) as SVG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// INS-correction paper: session processing of a CSV (t_s,beta_rad), or a comparison with a
+    /// Kalman filter over simulated sessions.
+    Ins {
+        #[arg(long)]
+        input: Option<PathBuf>,
+        #[arg(long)]
+        compare: bool,
+        #[arg(long, default_value_t = 2000)]
+        sessions: usize,
+        #[arg(long = "outlier-prob", default_value_t = 0.05)]
+        outlier_prob: f64,
+        #[arg(long, default_value_t = 42)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Datalink paper: prediction error of the constant-course predictor (ΔR, eq. 7) and of
     /// skybus's maneuver-aware one; without motion flags, the paper's Tables 1–2.
     Datalink {
@@ -309,6 +351,69 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             } else {
                 outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
             }
+            ExitCode::SUCCESS
+        }
+        AnalyzeCmd::SunSensor { layout, sun, noise, failed, failure_prob, trials, seed, plot, json } => {
+            use skybus::algo::sun_sensor::{analyze_json, analyze_text, DetectorLayout, McParams};
+            let layout = match &layout {
+                None => DetectorLayout::paper_default(),
+                Some(p) => match std::fs::read_to_string(p) {
+                    Ok(t) => match DetectorLayout::from_toml_str(&t, &p.display().to_string()) {
+                        Ok(l) => l,
+                        Err(e) => return fail(e),
+                    },
+                    Err(e) => return fail(format!("{}: {e}", p.display())),
+                },
+            };
+            let sun = match sun.as_deref().map(|s| parse_list("--sun", s)) {
+                None => skybus::analyze::sensing::PAPER_SUN,
+                Some(Ok(v)) if v.len() == 3 => [v[0], v[1], v[2]],
+                Some(Ok(_)) => return fail("--sun needs x,y,z"),
+                Some(Err(e)) => return fail(e),
+            };
+            let failed: Vec<usize> = match failed.as_deref().map(|s| parse_list("--failed", s)) {
+                None => Vec::new(),
+                Some(Ok(v)) if v.iter().all(|x| *x >= 1.0 && x.fract() == 0.0) => v.iter().map(|x| *x as usize).collect(),
+                Some(Ok(_)) => return fail("--failed: detector numbers are 1-based integers"),
+                Some(Err(e)) => return fail(e),
+            };
+            if !(noise.is_finite() && noise > 0.0) {
+                return fail("--noise must be positive");
+            }
+            let mc = failure_prob.map(|q| McParams { q, trials, seed });
+            if let Some(p) = plot {
+                if let Err(e) = skybus::analyze::sensing::plot_fig4(&p, &layout, sun, noise, trials.min(20_000), seed) {
+                    return fail(e);
+                }
+            }
+            match analyze_json(&layout, sun, noise, &failed, mc) {
+                Ok(v) if json => outln!("{}", serde_json::to_string_pretty(&v).expect("json")),
+                Ok(v) => out!("{}", analyze_text(&v)),
+                Err(e) => return fail(e),
+            }
+            ExitCode::SUCCESS
+        }
+        AnalyzeCmd::Ins { input, compare, sessions, outlier_prob, seed, json } => {
+            use skybus::algo::ins_session::{analyze_compare_json, analyze_input_json, SessionParams};
+            let params = SessionParams::default();
+            let v = match (input, compare) {
+                (Some(p), false) => match std::fs::read_to_string(&p) {
+                    Ok(t) => analyze_input_json(&params, &t, &p.display().to_string()),
+                    Err(e) => return fail(format!("{}: {e}", p.display())),
+                },
+                (None, true) => {
+                    if !(0.0..1.0).contains(&outlier_prob) || sessions == 0 {
+                        return fail("--outlier-prob in [0, 1) and --sessions ≥ 1");
+                    }
+                    analyze_compare_json(&params, sessions, outlier_prob, seed)
+                }
+                _ => return fail("give --input FILE (CSV t_s,beta_rad) or --compare"),
+            };
+            match v {
+                Ok(v) => outln!("{}", serde_json::to_string_pretty(&v).expect("json")),
+                Err(e) => return fail(e),
+            }
+            let _ = json;
             ExitCode::SUCCESS
         }
         AnalyzeCmd::Datalink { speed, accel, turn_rate, period, plot, json } => {

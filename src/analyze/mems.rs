@@ -1029,15 +1029,37 @@ mod tests {
         eprintln!("table3: {}", serde_json::to_string_pretty(t3).unwrap());
     }
 
+    /// The numbers quoted in docs/mems-filter.md §6, at the CLI defaults (200 000 samples,
+    /// seed 1), for each noise kind.
+    #[test]
+    fn default_numbers() {
+        for kind in [NoiseKind::White, NoiseKind::Mixed, NoiseKind::Flicker] {
+            let input = MemsInput { noise: kind, ..MemsInput::default() };
+            let v = noise_ratio_json(&input);
+            let s = sweep_json(&input);
+            let (fc, fo) = (v["noise_ratio"]["fixed_compensation"].as_f64().unwrap(), v["noise_ratio"]["first_order"].as_f64().unwrap());
+            eprintln!(
+                "{kind:?}: fixed {fc:.4}, first-order {fo:.4}; optimum k = {:.1} → {:.4}",
+                s["optimum"]["compensation"].as_f64().unwrap(),
+                s["optimum"]["noise_ratio"].as_f64().unwrap()
+            );
+            assert!(fc < 1.0 && fo < 1.0);
+        }
+    }
+
     #[test]
     fn plots_are_written() {
         let dir = std::env::temp_dir().join(format!("skybus-mems-plots-{}", std::process::id()));
-        let input = MemsInput { samples: 20_000, ..MemsInput::default() };
+        let input = MemsInput { samples: 50_000, ..MemsInput::default() };
         plots(&input, &dir).unwrap();
         for name in ["fig3_noise_vs_compensation.svg", "fig5_frequency_response.svg"] {
             let s = std::fs::read_to_string(dir.join(name)).unwrap();
             assert!(s.starts_with("<svg") && s.contains("polyline") && s.len() > 2000, "{name}");
         }
-        std::fs::remove_dir_all(&dir).ok();
+        if std::env::var_os("SKYBUS_KEEP_PLOTS").is_none() {
+            std::fs::remove_dir_all(&dir).ok();
+        } else {
+            eprintln!("plots kept in {}", dir.display());
+        }
     }
 }
