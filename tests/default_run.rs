@@ -21,6 +21,8 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
         ("datalink", 34),
         ("deck", 1_000),
         ("stability", 20),
+        ("sun", 200),
+        ("ins", 40),
     ] {
         let t = task(&r, name);
         let got = t["releases"].as_u64().unwrap();
@@ -97,7 +99,7 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
         assert!(std::fs::read_to_string(dir.join("plots").join(p)).unwrap().contains("<svg"), "{p}");
     }
     // The run wrote its histograms in HdrHistogram's log format, and recorded the topics.
-    for t in ["plant", "gyro", "filter", "autopilot", "ship", "datalink", "deck", "stability"] {
+    for t in ["plant", "gyro", "filter", "autopilot", "ship", "datalink", "deck", "stability", "sun", "ins"] {
         let log = std::fs::read_to_string(dir.join("histograms").join(format!("{t}.hlog"))).unwrap();
         assert!(log.contains("Tag=response"), "{t}.hlog");
     }

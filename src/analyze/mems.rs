@@ -734,6 +734,9 @@ fn plot_fig5(input: &MemsInput, path: &Path) -> Result<(), String> {
         .configure_mesh()
         .x_desc("frequency, Hz")
         .y_desc("phase lag (zero crossing), °")
+        .x_labels(20)
+        .light_line_style(WHITE)
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, (label, pts)) in lag_series.iter().enumerate() {
@@ -777,6 +780,9 @@ fn plot_fig5(input: &MemsInput, path: &Path) -> Result<(), String> {
         .configure_mesh()
         .x_desc("frequency, Hz")
         .y_desc("Ω_out / Ω_in")
+        .x_labels(20)
+        .light_line_style(WHITE)
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .draw()
         .map_err(|e| e.to_string())?;
     for (i, (label, pts)) in amp_series.iter().enumerate() {

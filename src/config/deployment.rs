@@ -39,6 +39,10 @@ pub struct Deployment {
     pub ship: ShipSettings,
     #[serde(default)]
     pub datalink: DatalinkSettings,
+    #[serde(default)]
+    pub sun_sensor: SunSensorSettings,
+    #[serde(default)]
+    pub ins: InsSettings,
     #[serde(rename = "service")]
     pub services: Vec<ServiceSpec>,
     #[serde(rename = "chain", default)]
@@ -422,6 +426,102 @@ pub enum DatalinkFaultKind {
     Jump,
 }
 
+/// The simulated pyro-detector sun sensor (sun-sensor paper), the paper's 13-detector layout.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SunSensorSettings {
+    /// Detector noise σ/u_m.
+    #[serde(default = "default_sun_noise")]
+    pub noise: f64,
+    /// Sun direction at t = 0, body axes (normalised on use).
+    #[serde(default = "default_sun_dir")]
+    pub sun: [f64; 3],
+    /// The sun turns about the hemisphere's axis (body y) at this rate, °/s.
+    #[serde(default = "default_sun_rate")]
+    pub rotation_deg_s: f64,
+    #[serde(default, rename = "failure")]
+    pub failures: Vec<SunFailure>,
+}
+
+fn default_sun_noise() -> f64 {
+    0.001
+}
+fn default_sun_dir() -> [f64; 3] {
+    [0.2, 0.959, 0.2]
+}
+fn default_sun_rate() -> f64 {
+    3.0
+}
+
+impl Default for SunSensorSettings {
+    fn default() -> Self {
+        Self { noise: default_sun_noise(), sun: default_sun_dir(), rotation_deg_s: default_sun_rate(), failures: Vec::new() }
+    }
+}
+
+/// From `at_s` on, detector `detector` (1-based) fails.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SunFailure {
+    pub at_s: f64,
+    pub detector: usize,
+    pub kind: SunFailureKind,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SunFailureKind {
+    /// Output 0 (the paper's failure).
+    Dark,
+    /// Output stuck at full scale.
+    Stuck,
+    /// Output biased by +20σ.
+    Bias,
+}
+
+/// Astro corrections of the INS and their session processing (INS paper).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InsSettings {
+    /// Measurements per session (paper: 14).
+    #[serde(default = "default_ins_n")]
+    pub n: usize,
+    /// Scenario time between corrections, s (paper: 60). The ins-corrector task's period sets
+    /// how fast scenario time runs: one correction per release.
+    #[serde(default = "default_ins_dt")]
+    pub dt_s: f64,
+    /// D of the jump threshold D/6370, km.
+    #[serde(default = "default_ins_d")]
+    pub d_km: f64,
+    /// Simulated astro sensor: white noise σ, rad; gross-failure probability.
+    #[serde(default = "default_ins_noise")]
+    pub noise_rad: f64,
+    #[serde(default = "default_ins_outliers")]
+    pub outlier_probability: f64,
+}
+
+fn default_ins_n() -> usize {
+    14
+}
+fn default_ins_dt() -> f64 {
+    60.0
+}
+fn default_ins_d() -> f64 {
+    1.0
+}
+fn default_ins_noise() -> f64 {
+    2.0e-5
+}
+fn default_ins_outliers() -> f64 {
+    0.05
+}
+
+impl Default for InsSettings {
+    fn default() -> Self {
+        Self { n: default_ins_n(), dt_s: default_ins_dt(), d_km: default_ins_d(), noise_rad: default_ins_noise(), outlier_probability: default_ins_outliers() }
+    }
+}
+
 /// One service process.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -690,6 +790,26 @@ impl Deployment {
         }
         if !(0.0..1.0).contains(&dl.drop_probability) {
             return Err(bad("datalink.drop_probability".into(), format!("{}", dl.drop_probability), "use 0 ≤ p < 1"));
+        }
+        let ss = &self.sun_sensor;
+        if !(ss.noise.is_finite() && ss.noise > 0.0 && ss.noise < 0.1) || !ss.rotation_deg_s.is_finite() {
+            return Err(bad("sun_sensor.noise".into(), format!("{}", ss.noise), "use 0 < σ/u_m < 0.1 and a finite rotation"));
+        }
+        let norm = ss.sun.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(norm.is_finite() && norm > 1e-9) {
+            return Err(bad("sun_sensor.sun".into(), format!("{:?} is not a direction", ss.sun), "give a non-zero x, y, z"));
+        }
+        for (i, f) in ss.failures.iter().enumerate() {
+            if !(f.at_s.is_finite() && f.at_s >= 0.0) || f.detector == 0 || f.detector > 13 {
+                return Err(bad(format!("sun_sensor.failure[{i}]"), format!("{f:?}"), "at_s ≥ 0 and a detector number 1..13"));
+            }
+        }
+        let ins = &self.ins;
+        if !(3..=64).contains(&ins.n) || !(ins.dt_s.is_finite() && ins.dt_s > 0.0) || !(ins.d_km.is_finite() && ins.d_km > 0.0) {
+            return Err(bad("ins".into(), format!("n = {}, dt_s = {}, d_km = {}", ins.n, ins.dt_s, ins.d_km), "use 3 ≤ n ≤ 64 and positive dt_s, d_km"));
+        }
+        if !(ins.noise_rad.is_finite() && ins.noise_rad > 0.0) || !(0.0..1.0).contains(&ins.outlier_probability) {
+            return Err(bad("ins.noise_rad".into(), format!("{} / {}", ins.noise_rad, ins.outlier_probability), "positive noise and 0 ≤ outlier_probability < 1"));
         }
         // Services and tasks.
         if self.services.is_empty() {

@@ -23,6 +23,10 @@ pub enum TaskKind {
     DeckPredictor,
     /// Checks the autopilot's closed loop against the stability domain (stability paper).
     StabilityMonitor,
+    /// Pyro-detector sun sensor with least-squares estimation and failure isolation.
+    SunSensor,
+    /// Session processing of astro corrections of the INS (INS paper).
+    InsCorrector,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,7 +47,9 @@ const fn port(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
 }
 
 impl TaskKind {
-    pub const ALL: [TaskKind; 8] = [
+    pub const ALL: [TaskKind; 10] = [
+        TaskKind::SunSensor,
+        TaskKind::InsCorrector,
         TaskKind::Aircraft,
         TaskKind::Imu,
         TaskKind::GyroFilter,
@@ -71,6 +77,8 @@ impl TaskKind {
         const DATALINK: &[PortSpec] = &[port("truth", In, ShipState), port("link", Out, DatalinkMessage)];
         const PREDICTOR: &[PortSpec] = &[port("link", In, DatalinkMessage), port("prediction", Out, DeckPrediction)];
         const MONITOR: &[PortSpec] = &[port("gains", In, AutopilotGains), port("verdict", Out, StabilityVerdict)];
+        const SUN: &[PortSpec] = &[port("estimate", Out, SunEstimate)];
+        const INS: &[PortSpec] = &[port("correction", Out, InsCorrection)];
         match self {
             TaskKind::Aircraft => AIRCRAFT,
             TaskKind::Imu => IMU,
@@ -80,6 +88,8 @@ impl TaskKind {
             TaskKind::ShipDatalink => DATALINK,
             TaskKind::DeckPredictor => PREDICTOR,
             TaskKind::StabilityMonitor => MONITOR,
+            TaskKind::SunSensor => SUN,
+            TaskKind::InsCorrector => INS,
         }
     }
 
@@ -94,6 +104,8 @@ impl TaskKind {
             TaskKind::ShipDatalink => "skybus-ship-datalink",
             TaskKind::DeckPredictor => "skybus-deck-predictor",
             TaskKind::StabilityMonitor => "skybus-stability-monitor",
+            TaskKind::SunSensor => "skybus-sun-sensor",
+            TaskKind::InsCorrector => "skybus-ins-corrector",
         }
     }
 
@@ -108,6 +120,8 @@ impl TaskKind {
             TaskKind::ShipDatalink => "ship-datalink",
             TaskKind::DeckPredictor => "deck-predictor",
             TaskKind::StabilityMonitor => "stability-monitor",
+            TaskKind::SunSensor => "sun-sensor",
+            TaskKind::InsCorrector => "ins-corrector",
         }
     }
 }

@@ -7,7 +7,7 @@
 use crate::bus::{qos, Bus, Domain, Reader};
 use crate::msg::{
     flags, AircraftState, AutopilotGains, DatalinkMessage, DeckPrediction, FilteredRate, GyroSample, Message, MsgKind,
-    ShipState, StabilityVerdict, SurfaceCommand,
+    InsCorrection, ShipState, StabilityVerdict, SunEstimate, SurfaceCommand,
 };
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -33,6 +33,10 @@ pub struct Recording {
     pub ship: Vec<(u64, f64, f64, f64)>,
     /// Deck predictions: (t_ms, cv_x, cv_y, ma_x, ma_y, heave, stale, rejected updates).
     pub predictions: Vec<(u64, f64, f64, f64, f64, f64, bool, u32)>,
+    /// Sun estimates: (angle error rad, isolated mask).
+    pub sun: Vec<(f64, u64)>,
+    /// INS outputs with an estimate: (mode, β error rad, rejected mask, sessions).
+    pub ins: Vec<(u32, f64, u64, u32)>,
     /// The last stability verdict seen.
     pub last_verdict: Option<StabilityVerdict>,
     /// Samples the recorder's own readers lost or rejected (should be 0).
@@ -98,6 +102,13 @@ fn observe<T: Message>(m: &T, rec: &mut Recording) {
             p.link_stale == 1,
             p.rejected_updates,
         ));
+    } else if let Some(e) = any.downcast_ref::<SunEstimate>() {
+        let dot: f64 = (0..3).map(|i| e.direction[i] * e.true_direction[i]).sum();
+        rec.sun.push((dot.clamp(-1.0, 1.0).acos(), e.isolated_mask));
+    } else if let Some(c) = any.downcast_ref::<InsCorrection>() {
+        if c.mode > 0 {
+            rec.ins.push((c.mode, c.beta_rad - c.true_beta_rad, c.rejected_mask, c.sessions));
+        }
     } else if let Some(v) = any.downcast_ref::<StabilityVerdict>() {
         rec.last_verdict = Some(*v);
     }
@@ -139,6 +150,8 @@ impl Taps {
                 MsgKind::ShipState => tap::<ShipState>(&bus, topic, dir)?,
                 MsgKind::DatalinkMessage => tap::<DatalinkMessage>(&bus, topic, dir)?,
                 MsgKind::DeckPrediction => tap::<DeckPrediction>(&bus, topic, dir)?,
+                MsgKind::SunEstimate => tap::<SunEstimate>(&bus, topic, dir)?,
+                MsgKind::InsCorrection => tap::<InsCorrection>(&bus, topic, dir)?,
             });
         }
         Ok(Self { _bus: bus, taps })

@@ -129,6 +129,8 @@ pub enum MsgKind {
     ShipState,
     DatalinkMessage,
     DeckPrediction,
+    SunEstimate,
+    InsCorrection,
 }
 
 impl fmt::Display for MsgKind {
@@ -143,6 +145,8 @@ impl fmt::Display for MsgKind {
             MsgKind::ShipState => "ship-state",
             MsgKind::DatalinkMessage => "datalink-message",
             MsgKind::DeckPrediction => "deck-prediction",
+            MsgKind::SunEstimate => "sun-estimate",
+            MsgKind::InsCorrection => "ins-correction",
         };
         f.write_str(s)
     }
@@ -543,6 +547,101 @@ impl Message for DeckPrediction {
     fn write_csv(&self, out: &mut String) {
         csv_cells!(out, self.t_s, self.cv_x_m, self.cv_y_m, self.cv_sigma_m, self.ma_x_m, self.ma_y_m, self.ma_sigma_m,
             self.heave_m, self.update_age_s, self.link_stale, self.rejected_updates);
+    }
+}
+
+/// The sun sensor's least-squares direction (sun-sensor paper eq. 1–2) and what it used.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.SunEstimate.v1")]
+pub struct SunEstimate {
+    pub header: Header,
+    /// Estimated unit sun direction, body axes.
+    pub direction: [f64; 3],
+    /// Covariance of the estimate (eq. 2), row-major 3×3.
+    pub covariance: [f64; 9],
+    /// Detectors used / excluded (dark or isolated) / isolated by the residual test, bit i = detector i+1.
+    pub used_mask: u64,
+    pub excluded_mask: u64,
+    pub isolated_mask: u64,
+    pub residual_rms: f64,
+    /// 1 = the residuals are consistent with the noise after isolation.
+    pub consistent: u32,
+    pub reserved: u32,
+    /// The simulated true direction (the sensor is simulated in the same task), for scoring.
+    pub true_direction: [f64; 3],
+}
+
+impl Message for SunEstimate {
+    const KIND: MsgKind = MsgKind::SunEstimate;
+    const CSV_FIELDS: &'static [&'static str] =
+        &["dx", "dy", "dz", "used_mask", "excluded_mask", "isolated_mask", "residual_rms", "consistent", "tx", "ty", "tz"];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        for v in self.direction.iter().chain(&self.true_direction) {
+            check_range("direction", *v, 1.0 + 1e-6)?;
+        }
+        for v in &self.covariance {
+            check_range("covariance", *v, 1.0)?;
+        }
+        check_range("residual_rms", self.residual_rms, 10.0)?;
+        if self.consistent > 1 {
+            return Err(Reject::Inconsistent { what: "consistent must be 0 or 1" });
+        }
+        Ok(())
+    }
+    fn write_csv(&self, out: &mut String) {
+        let d = self.direction;
+        let t = self.true_direction;
+        csv_cells!(out, d[0], d[1], d[2], self.used_mask, self.excluded_mask, self.isolated_mask, self.residual_rms, self.consistent, t[0], t[1], t[2]);
+    }
+}
+
+/// The INS corrector's output (INS paper): the corrected error angle β and drift of the last
+/// session, carried forward in prediction mode.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.InsCorrection.v1")]
+pub struct InsCorrection {
+    pub header: Header,
+    /// Scenario time of this output (corrections one per `dt_s`, time-scaled), s.
+    pub t_s: f64,
+    /// The astro correction measured at this release, rad.
+    pub measured_beta_rad: f64,
+    /// β now: the last session's corrected estimate (eq. 20) carried forward with its drift.
+    pub beta_rad: f64,
+    pub drift_rad_s: f64,
+    /// 0 = first session still collecting (no estimate), 1 = a session just completed, 2 = predicting.
+    pub mode: u32,
+    /// Sessions completed so far.
+    pub sessions: u32,
+    /// Measurements normalised in the last session (bit i = measurement i).
+    pub rejected_mask: u64,
+    /// The simulated true β (the astro sensor is simulated in the same task), for scoring.
+    pub true_beta_rad: f64,
+}
+
+impl Message for InsCorrection {
+    const KIND: MsgKind = MsgKind::InsCorrection;
+    const CSV_FIELDS: &'static [&'static str] =
+        &["t_s", "measured_beta_rad", "beta_rad", "drift_rad_s", "mode", "sessions", "rejected_mask", "true_beta_rad"];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        check_range("t_s", self.t_s, 1.0e9)?;
+        check_range("measured_beta_rad", self.measured_beta_rad, 1.0)?;
+        check_range("beta_rad", self.beta_rad, 1.0)?;
+        check_range("drift_rad_s", self.drift_rad_s, 1.0e-2)?;
+        check_range("true_beta_rad", self.true_beta_rad, 1.0)?;
+        if self.mode > 2 {
+            return Err(Reject::Inconsistent { what: "mode must be 0, 1 or 2" });
+        }
+        Ok(())
+    }
+    fn write_csv(&self, out: &mut String) {
+        csv_cells!(out, self.t_s, self.measured_beta_rad, self.beta_rad, self.drift_rad_s, self.mode, self.sessions,
+            self.rejected_mask, self.true_beta_rad);
     }
 }
 

@@ -187,6 +187,33 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
         captures.push(BankCapture { at_s: st.at_s, from_deg: from, to_deg: st.bank_deg, overshoot_deg: overshoot.max(0.0), settling_s, final_error_deg });
     }
     FlightReport {
+        sun: (!rec.sun.is_empty()).then(|| {
+            let n = rec.sun.len() as f64;
+            let iso = rec.sun.iter().fold(0u64, |m, s| m | s.1);
+            SunScore {
+                estimates: rec.sun.len() as u64,
+                rms_angle_error_rad: (rec.sun.iter().map(|s| s.0 * s.0).sum::<f64>() / n).sqrt(),
+                max_angle_error_rad: rec.sun.iter().map(|s| s.0).fold(0.0, f64::max),
+                isolated_detectors: (0..64).filter(|i| iso >> i & 1 == 1).map(|i| i + 1).collect(),
+            }
+        }),
+        ins: (!rec.ins.is_empty()).then(|| {
+            let n = rec.ins.len() as f64;
+            let mut rejected = 0;
+            let mut last_session = 0;
+            for x in &rec.ins {
+                if x.0 == 1 && x.3 != last_session {
+                    rejected += x.2.count_ones();
+                    last_session = x.3;
+                }
+            }
+            InsScore {
+                sessions: rec.ins.last().map(|x| x.3).unwrap_or(0),
+                beta_rms_error_rad: (rec.ins.iter().map(|x| x.1 * x.1).sum::<f64>() / n).sqrt(),
+                beta_max_error_rad: rec.ins.iter().map(|x| x.1.abs()).fold(0.0, f64::max),
+                rejected_measurements: rejected,
+            }
+        }),
         datalink: datalink_score(d, rec),
         stability: rec.last_verdict.map(|v| StabilityReport {
             verdict: if v.stable == 1 { "stable" } else { "unstable" }.into(),

@@ -219,6 +219,12 @@ pub struct FlightReport {
     /// The stability monitor's last verdict on the autopilot's closed loop.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stability: Option<StabilityReport>,
+    /// Sun-direction estimation against the simulated truth (sun-sensor paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sun: Option<SunScore>,
+    /// INS session corrections against the simulated truth (INS paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ins: Option<InsScore>,
     /// Deck-position prediction against the ship simulator's truth (datalink paper).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub datalink: Option<DatalinkScore>,
@@ -235,6 +241,25 @@ pub struct StabilityReport {
     pub roots: Vec<[f64; 2]>,
     /// Logical time of that verdict, s.
     pub at_s: f64,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct SunScore {
+    pub estimates: u64,
+    pub rms_angle_error_rad: f64,
+    pub max_angle_error_rad: f64,
+    /// Detectors (1-based) the residual test isolated at some point.
+    pub isolated_detectors: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct InsScore {
+    pub sessions: u32,
+    /// RMS of corrected-β error once the first session completed, rad.
+    pub beta_rms_error_rad: f64,
+    pub beta_max_error_rad: f64,
+    /// Measurements normalised over all completed sessions.
+    pub rejected_measurements: u32,
 }
 
 /// How well each deck predictor did over the run.

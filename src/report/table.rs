@@ -88,6 +88,20 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
             st.coefficients.iter().map(|c| format!("{c:.4}")).collect::<Vec<_>>()
         );
     }
+    if let Some(sun) = &f.sun {
+        let _ = writeln!(
+            s,
+            "sun sensor: {} estimates, angle error RMS {:.2e} rad, max {:.2e} rad; isolated detectors {:?}",
+            sun.estimates, sun.rms_angle_error_rad, sun.max_angle_error_rad, sun.isolated_detectors
+        );
+    }
+    if let Some(ins) = &f.ins {
+        let _ = writeln!(
+            s,
+            "INS corrector: {} sessions, corrected β error RMS {:.2e} rad, max {:.2e} rad; {} measurements normalised",
+            ins.sessions, ins.beta_rms_error_rad, ins.beta_max_error_rad, ins.rejected_measurements
+        );
+    }
     if let Some(dl) = &f.datalink {
         let _ = writeln!(
             s,

@@ -11,6 +11,7 @@ mod autopilot;
 mod filter;
 mod imu;
 mod monitor;
+mod sensing;
 mod ship;
 
 use crate::bus::{Bus, Domain, Reader};
@@ -25,6 +26,7 @@ pub use autopilot::AutopilotTask;
 pub use filter::GyroFilterTask;
 pub use imu::ImuTask;
 pub use monitor::StabilityMonitorTask;
+pub use sensing::{InsCorrectorTask, SunSensorTask};
 pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
 /// Builds the task `spec` of the plan, opening its ports on `domain` as node `node`.
@@ -41,6 +43,8 @@ pub fn build(plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str) -> Resul
         ShipDatalink => Box::new(DatalinkTask::new(ctx)?),
         DeckPredictor => Box::new(DeckPredictorTask::new(ctx)?),
         StabilityMonitor => Box::new(StabilityMonitorTask::new(ctx)?),
+        SunSensor => Box::new(SunSensorTask::new(ctx)?),
+        InsCorrector => Box::new(InsCorrectorTask::new(ctx)?),
     })
 }
 

@@ -1,0 +1,204 @@
+//! The sensing papers as services: the pyro-detector sun sensor (simulated detectors, the
+//! paper's least squares with dark-detector exclusion and residual-based isolation of stuck or
+//! biased detectors) and the INS corrector (simulated astro corrections, session processing,
+//! prediction mode between sessions). Each simulates its own sensor, seeded, and publishes the
+//! simulator's truth beside its estimate for scoring.
+
+use super::BuildCtx;
+use crate::algo::ins_session::{Predictor, SessionParams, SessionProcessor};
+use crate::algo::sun_sensor::{default_threshold, estimate_fixed, simulate_signals_into, DetectorLayout, FdiConfig, MAX_DETECTORS};
+use crate::bus::Writer;
+use crate::config::{SunFailure, SunFailureKind};
+use crate::exec::clock::monotonic_ns;
+use crate::exec::{Release, Task};
+use crate::msg::{Header, InsCorrection, SunEstimate};
+use crate::report::PortReport;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+pub struct SunSensorTask {
+    out: Writer<SunEstimate>,
+    layout: DetectorLayout,
+    sun0: [f64; 3],
+    rate_rad_s: f64,
+    noise: f64,
+    failures: Vec<SunFailure>,
+    rng: ChaCha8Rng,
+    signals: [f64; MAX_DETECTORS],
+    fdi: FdiConfig,
+    errors: u64,
+}
+
+impl SunSensorTask {
+    pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let d = &ctx.plan.deployment;
+        let s = &d.sun_sensor;
+        let n = s.sun.iter().map(|v| v * v).sum::<f64>().sqrt();
+        Ok(Self {
+            out: ctx.writer("estimate")?,
+            layout: DetectorLayout::paper_default(),
+            sun0: [s.sun[0] / n, s.sun[1] / n, s.sun[2] / n],
+            rate_rad_s: s.rotation_deg_s.to_radians(),
+            noise: s.noise,
+            failures: s.failures.clone(),
+            rng: ChaCha8Rng::seed_from_u64(d.seed.wrapping_add(0x5A11)),
+            signals: [0.0; MAX_DETECTORS],
+            fdi: FdiConfig::default(),
+            errors: 0,
+        })
+    }
+
+    /// The true sun direction at time t: e(0) turned about the body y axis.
+    fn sun_at(&self, t_s: f64) -> [f64; 3] {
+        let (s, c) = (self.rate_rad_s * t_s).sin_cos();
+        let e = self.sun0;
+        [c * e[0] + s * e[2], e[1], -s * e[0] + c * e[2]]
+    }
+}
+
+impl Task for SunSensorTask {
+    fn connect(&mut self) {
+        self.out.connect();
+    }
+
+    fn step(&mut self, r: &Release) {
+        let t = r.logical_ns as f64 * 1e-9;
+        let truth = self.sun_at(t);
+        let n = self.layout.len();
+        let mut dark_mask = 0u64;
+        for f in self.failures.iter().filter(|f| f.at_s <= t && f.kind == SunFailureKind::Dark) {
+            dark_mask |= 1 << (f.detector - 1);
+        }
+        simulate_signals_into(&self.layout, truth, self.noise, dark_mask, &mut self.rng, &mut self.signals[..n]);
+        for f in self.failures.iter().filter(|f| f.at_s <= t) {
+            let i = f.detector - 1;
+            match f.kind {
+                SunFailureKind::Dark => {}
+                SunFailureKind::Stuck => self.signals[i] = 1.0,
+                SunFailureKind::Bias => self.signals[i] += 20.0 * self.noise,
+            }
+        }
+        let thr = default_threshold(self.noise);
+        let Ok(e) = estimate_fixed(&self.layout, &self.signals[..n], thr, 0, self.noise, Some(&self.fdi)) else {
+            self.errors += 1; // fewer than three usable detectors: nothing to publish
+            return;
+        };
+        let mut cov = [0.0; 9];
+        for i in 0..3 {
+            for j in 0..3 {
+                cov[3 * i + j] = e.covariance[i][j];
+            }
+        }
+        let msg = SunEstimate {
+            header: Header { logical_ns: r.valid_from_ns, origin_ns: monotonic_ns(), ..Default::default() },
+            direction: e.direction,
+            covariance: cov,
+            used_mask: e.used,
+            excluded_mask: e.excluded,
+            isolated_mask: e.isolated,
+            residual_rms: e.residual_rms,
+            consistent: e.consistent as u32,
+            reserved: 0,
+            true_direction: truth,
+        };
+        let _ = self.out.publish(msg);
+    }
+
+    fn ports(&self) -> Vec<PortReport> {
+        vec![PortReport::of_writer(&self.out)]
+    }
+
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        vec![("estimate_failures", self.errors)]
+    }
+}
+
+pub struct InsCorrectorTask {
+    out: Writer<InsCorrection>,
+    proc: SessionProcessor,
+    predictor: Option<Predictor>,
+    dt_s: f64,
+    beta0: f64,
+    drift: f64,
+    noise: Normal<f64>,
+    outlier_p: f64,
+    rng: ChaCha8Rng,
+    sessions: u32,
+    last_rejected: u64,
+}
+
+impl InsCorrectorTask {
+    pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let d = &ctx.plan.deployment;
+        let s = &d.ins;
+        let params = SessionParams { n: s.n, dt_s: s.dt_s, d_km: s.d_km, ..Default::default() };
+        let mut rng = ChaCha8Rng::seed_from_u64(d.seed.wrapping_add(0x1A5));
+        // The simulated INS error: an initial misalignment and a constant drift.
+        let beta0 = Normal::new(0.0, 1.0e-3).map_err(|e| e.to_string())?.sample(&mut rng);
+        let drift = Normal::new(0.0, 4.85e-7).map_err(|e| e.to_string())?.sample(&mut rng);
+        Ok(Self {
+            out: ctx.writer("correction")?,
+            proc: SessionProcessor::new(params).map_err(|e| format!("ins: {e}"))?,
+            predictor: None,
+            dt_s: s.dt_s,
+            beta0,
+            drift,
+            noise: Normal::new(0.0, s.noise_rad).map_err(|e| e.to_string())?,
+            outlier_p: s.outlier_probability,
+            rng,
+            sessions: 0,
+            last_rejected: 0,
+        })
+    }
+}
+
+impl Task for InsCorrectorTask {
+    fn connect(&mut self) {
+        self.out.connect();
+    }
+
+    fn step(&mut self, r: &Release) {
+        // One astro correction per release; scenario time runs at dt_s per release.
+        let t = (r.index + 1) as f64 * self.dt_s;
+        let truth = self.beta0 + self.drift * t;
+        let mut z = truth + self.noise.sample(&mut self.rng);
+        if self.rng.gen::<f64>() < self.outlier_p {
+            let mag = self.rng.gen_range(2.0e-4..5.0e-3);
+            z += if self.rng.gen::<bool>() { mag } else { -mag };
+        }
+        let mut mode = if self.predictor.is_some() { 2 } else { 0 };
+        if let Ok(Some(res)) = self.proc.push(t, z) {
+            self.sessions += 1;
+            self.last_rejected = res.rejected_mask;
+            if res.quorum_ok {
+                self.predictor = Some(Predictor::from_fixed(&res));
+                mode = 1;
+            }
+        }
+        let (beta, drift) = match &self.predictor {
+            Some(p) => (p.predict(t), p.drift_rad_s),
+            None => (z, 0.0),
+        };
+        let msg = InsCorrection {
+            header: Header { logical_ns: r.valid_from_ns, origin_ns: monotonic_ns(), ..Default::default() },
+            t_s: t,
+            measured_beta_rad: z,
+            beta_rad: beta,
+            drift_rad_s: drift,
+            mode,
+            sessions: self.sessions,
+            rejected_mask: self.last_rejected,
+            true_beta_rad: truth,
+        };
+        let _ = self.out.publish(msg);
+    }
+
+    fn ports(&self) -> Vec<PortReport> {
+        vec![PortReport::of_writer(&self.out)]
+    }
+
+    fn counters(&self) -> Vec<(&'static str, u64)> {
+        vec![("sessions", self.sessions as u64)]
+    }
+}

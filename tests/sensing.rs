@@ -1,0 +1,128 @@
+//! The sensing papers: the sun sensor and the INS corrector as services (lockstep), and their
+//! `analyze` commands against the papers' numbers.
+
+mod common;
+use common::*;
+use serde_json::Value;
+
+fn analyze(args: &[&str]) -> Value {
+    let out = run_ok(skybus().arg("analyze").args(args));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn sun_sensor_service_excludes_the_dark_detector_and_isolates_the_stuck_one() {
+    let dir = scratch("sensing-run");
+    let out = run_ok(skybus().args(["run", "--lockstep", "--json", "--out"]).arg(&dir));
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let sun = &r["flight"]["sun"];
+    assert_eq!(sun["isolated_detectors"], serde_json::json!([11]), "the stuck detector 11, and only it: {sun}");
+    assert!(sun["rms_angle_error_rad"].as_f64().unwrap() < 2e-3, "{sun}");
+    // After 8 s detector 4 is dark: excluded (bit 3), never used.
+    for (t, _, cells) in record(&dir, "sun.estimate") {
+        let excluded: u64 = cells[4].parse().unwrap();
+        if t > 8_200_000_000 {
+            assert!(excluded & (1 << 3) != 0, "dark detector 4 excluded at {t}");
+        }
+    }
+    let ins = &r["flight"]["ins"];
+    assert_eq!(ins["sessions"], 2, "{ins}");
+    assert!(ins["beta_rms_error_rad"].as_f64().unwrap() < 2e-4, "{ins}");
+}
+
+#[test]
+fn ins_sessions_survive_gross_astro_failures() {
+    let dir = scratch("ins-outliers");
+    let text = default_toml().replace("outlier_probability = 0.05", "outlier_probability = 0.2");
+    let cfg = write_deployment(&dir, "d.toml", &text);
+    let out = run_ok(skybus().args(["run", "--lockstep", "--json", "--duration", "60", "--out"]).arg(&dir).arg(&cfg));
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ins = &r["flight"]["ins"];
+    assert!(ins["sessions"].as_u64().unwrap() >= 8, "{ins}");
+    assert!(ins["rejected_measurements"].as_u64().unwrap() > 0, "outliers were normalised: {ins}");
+    // Gross failures are 2e-4..5e-3 rad; the corrected β stays an order of magnitude better.
+    assert!(ins["beta_rms_error_rad"].as_f64().unwrap() < 5e-4, "{ins}");
+}
+
+#[test]
+fn analyze_sun_sensor_reproduces_the_papers_matrices() {
+    let v = analyze(&["sun-sensor", "--json"]);
+    let c = &v["covariance"];
+    for (i, want) in [3.333e-7, 1.429e-7, 3.333e-7].iter().enumerate() {
+        let got = c[i][i].as_f64().unwrap();
+        assert!((got - want).abs() < 0.01 * want, "R_C[{i}][{i}] = {got}");
+    }
+    assert!(v["rms_angle_error_rad"].as_f64().unwrap() > 0.0);
+    // Two failed detectors (4 and 11): the paper's matrix.
+    let v = analyze(&["sun-sensor", "--failed", "4,11", "--json"]);
+    let c = &v["covariance"];
+    for (i, j, want) in [(0, 0, 4.3e-7), (0, 1, -4.2e-8), (0, 2, 3.3e-8), (1, 1, 1.7e-7), (1, 2, 6.9e-9), (2, 2, 3.8e-7)] {
+        let got = c[i][j].as_f64().unwrap();
+        assert!((got - want).abs() < 0.02 * want.abs(), "R_C[{i}][{j}] = {got} vs printed {want}");
+    }
+    // Failures not excluded: the mean error is −q·e_c.
+    let v = analyze(&["sun-sensor", "--failure-prob", "0.1", "--trials", "20000", "--seed", "3", "--json"]);
+    let mc = &v["monte_carlo"];
+    for k in ["not_excluded_rms_rad", "excluded_rms_rad", "mean_bias"] {
+        assert!(!mc[k].is_null(), "{k}");
+    }
+    let e_c = [0.2, 0.959, 0.2];
+    for (i, e) in e_c.iter().enumerate() {
+        let b = mc["mean_bias"][i].as_f64().unwrap();
+        assert!((b + 0.1 * e).abs() < 0.01, "bias[{i}] = {b}");
+    }
+    assert!(mc["excluded_rms_rad"].as_f64().unwrap() < mc["not_excluded_rms_rad"].as_f64().unwrap() / 10.0);
+    let dir = scratch("sun-plot");
+    run_ok(skybus().args(["analyze", "sun-sensor", "--trials", "500", "--plot"]).arg(dir.join("fig4.svg")));
+    assert!(std::fs::read_to_string(dir.join("fig4.svg")).unwrap().contains("<svg"));
+}
+
+#[test]
+fn analyze_sun_sensor_refuses_bad_layouts() {
+    let dir = scratch("sun-bad");
+    let zero = dir.join("zero.toml");
+    std::fs::write(&zero, "[[detector]]\nnormal = [0.0, 0.0, 0.0]\n[[detector]]\nnormal = [0.0, 1.0, 0.0]\n[[detector]]\nnormal = [1.0, 0.0, 0.0]\n[[detector]]\nnormal = [0.0, 0.0, 1.0]\n").unwrap();
+    let out = skybus().args(["analyze", "sun-sensor", "--layout"]).arg(&zero).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("zero.toml") && err.contains("detector 1"), "{err}");
+    let two = dir.join("two.toml");
+    std::fs::write(&two, "[[detector]]\nnormal = [0.0, 1.0, 0.0]\n[[detector]]\nnormal = [1.0, 0.0, 0.0]\n").unwrap();
+    let out = skybus().args(["analyze", "sun-sensor", "--layout"]).arg(&two).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("two.toml"));
+}
+
+#[test]
+fn analyze_ins_processes_files_and_compares_with_kalman() {
+    let dir = scratch("ins-analyze");
+    let csv = dir.join("s.csv");
+    let mut text = String::from("t_s,beta_rad\n");
+    for i in 0..14 {
+        let t = 60.0 * (i + 1) as f64;
+        let outlier = if i == 7 { 3e-3 } else { 0.0 };
+        text += &format!("{t},{}\n", 1e-3 + 2e-7 * t + outlier);
+    }
+    std::fs::write(&csv, text).unwrap();
+    let v = analyze(&["ins", "--input", csv.to_str().unwrap(), "--json"]);
+    let drift = v["drift_rad_s"].as_f64().unwrap();
+    assert!((drift - 2e-7).abs() < 5e-8, "drift {drift}");
+    assert_eq!(v["beta_rad"].as_array().unwrap().len(), 14);
+    assert!(v["rejected"].as_array().unwrap().iter().any(|i| i == 7), "the gross outlier is normalised: {v}");
+    let v = analyze(&["ins", "--compare", "--sessions", "300", "--outlier-prob", "0.1", "--seed", "5", "--json"]);
+    for m in ["session", "kalman"] {
+        for q in ["beta", "drift"] {
+            assert!(v["rms"][m][q].as_f64().unwrap() > 0.0, "{m}.{q}");
+        }
+    }
+    let short = dir.join("short.csv");
+    std::fs::write(&short, "t_s,beta_rad\n60,0.001\n120,0.001\n").unwrap();
+    let out = skybus().args(["analyze", "ins", "--input"]).arg(&short).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("short.csv"));
+    let nan = dir.join("nan.csv");
+    std::fs::write(&nan, "t_s,beta_rad\n60,0.001\n120,NaN\n180,0.001\n").unwrap();
+    let out = skybus().args(["analyze", "ins", "--input"]).arg(&nan).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nan.csv"));
+}
