@@ -152,6 +152,47 @@ enum AnalyzeCmd {
         #[arg(long)]
         json: bool,
     },
+    /// MEMS-filter paper: noise suppression, the Δσ sweep (Fig. 3), frequency response (Tables 1–3).
+    MemsFilter {
+        /// Input noise σ, °/s.
+        #[arg(long, default_value_t = 0.46)]
+        sigma: f64,
+        #[arg(long, default_value_t = 65)]
+        window: usize,
+        /// k in Δσ = k·σ.
+        #[arg(long, default_value_t = 1.0)]
+        compensation: f64,
+        #[arg(long, default_value_t = 200_000)]
+        samples: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// white | flicker | mixed
+        #[arg(long, default_value = "white")]
+        noise: String,
+        #[arg(long = "sweep-compensation")]
+        sweep: bool,
+        #[arg(long = "frequency-response")]
+        frequency_response: bool,
+        /// Write Fig. 3- and Fig. 5-like plots into this directory.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Identification paper: longitudinal parameters u24, u31, u33, u34 by modal splitting.
+    Identification {
+        /// Recorded data, CSV t_s,x1,x2,x3,x4,u (default: simulated flight data).
+        #[arg(long)]
+        input: Option<PathBuf>,
+        #[arg(long = "noise-scale", default_value_t = 1.0)]
+        noise_scale: f64,
+        #[arg(long, default_value_t = 0)]
+        trials: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Datalink paper: prediction error of the constant-course predictor (ΔR, eq. 7) and of
     /// skybus's maneuver-aware one; without motion flags, the paper's Tables 1–2.
     Datalink {
@@ -412,6 +453,50 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             match v {
                 Ok(v) => outln!("{}", serde_json::to_string_pretty(&v).expect("json")),
                 Err(e) => return fail(e),
+            }
+            let _ = json;
+            ExitCode::SUCCESS
+        }
+        AnalyzeCmd::MemsFilter { sigma, window, compensation, samples, seed, noise, sweep, frequency_response, plot, json } => {
+            use skybus::analyze::mems::{frequency_response_json, noise_ratio_json, plots, sweep_json, MemsInput};
+            let noise = match noise.parse() {
+                Ok(n) => n,
+                Err(e) => return fail(format!("--noise: {e}")),
+            };
+            let input = MemsInput { sigma_deg_s: sigma, window, compensation, samples, seed, noise, ..Default::default() };
+            if let Err(e) = input.validate() {
+                return fail(e);
+            }
+            if let Some(dir) = plot {
+                if let Err(e) = std::fs::create_dir_all(&dir).map_err(|e| e.to_string()).and_then(|()| plots(&input, &dir)) {
+                    return fail(e);
+                }
+            }
+            let v = if sweep {
+                sweep_json(&input)
+            } else if frequency_response {
+                frequency_response_json(&input)
+            } else {
+                noise_ratio_json(&input)
+            };
+            let _ = json;
+            outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
+            ExitCode::SUCCESS
+        }
+        AnalyzeCmd::Identification { input, noise_scale, trials, seed, json } => {
+            use skybus::algo::identification::{analyze_json, IdentificationInput};
+            let csv = match &input {
+                None => None,
+                Some(p) => match std::fs::read_to_string(p) {
+                    Ok(t) => Some(t),
+                    Err(e) => return fail(format!("{}: {e}", p.display())),
+                },
+            };
+            let origin = input.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "simulated flight data".into());
+            let v = IdentificationInput::new(config::TU154B_LONGITUDINAL, csv, noise_scale, trials, seed).and_then(analyze_json);
+            match v {
+                Ok(v) => outln!("{}", serde_json::to_string_pretty(&v).expect("json")),
+                Err(e) => return fail(format!("{origin}: {e}")),
             }
             let _ = json;
             ExitCode::SUCCESS

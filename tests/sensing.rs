@@ -126,3 +126,63 @@ fn analyze_ins_processes_files_and_compares_with_kalman() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("nan.csv"));
 }
+
+#[test]
+fn analyze_mems_filter_has_the_contract_keys_and_the_papers_shape() {
+    let v = analyze(&["mems-filter", "--samples", "50000", "--json"]);
+    let fc = v["noise_ratio"]["fixed_compensation"].as_f64().unwrap();
+    let fo = v["noise_ratio"]["first_order"].as_f64().unwrap();
+    assert!(fc > 0.5 && fc < 0.7, "fixed compensation σ_out/σ_in = {fc}");
+    assert!(fo > 0.0 && fo < 1.0);
+    let s = analyze(&["mems-filter", "--samples", "30000", "--sweep-compensation", "--json"]);
+    let sweep = s["sweep"].as_array().unwrap();
+    let best = s["optimum"]["compensation"].as_f64().unwrap();
+    let first = sweep.first().unwrap()["compensation"].as_f64().unwrap();
+    let last = sweep.last().unwrap()["compensation"].as_f64().unwrap();
+    assert!(best > first && best < last, "Fig. 3's optimum is interior: {best} in ({first}, {last})");
+    let f = analyze(&["mems-filter", "--frequency-response", "--json"]);
+    let rows = f["frequency_response"].as_array().unwrap();
+    assert_eq!(rows.len(), 21, "7 frequencies × 3 amplitudes (Tables 1–2)");
+    for r in rows {
+        for k in ["fixed_compensation", "first_order"] {
+            assert!(r[k]["amplitude_ratio"].is_number() && r[k]["phase_lag_deg"].is_number(), "{r}");
+        }
+    }
+    assert!(f["table3"].is_object() || f["table3"].is_array());
+    let dir = scratch("mems-plots");
+    run_ok(skybus().args(["analyze", "mems-filter", "--samples", "20000", "--plot"]).arg(&dir));
+    assert!(dir.join("fig3_noise_vs_compensation.svg").exists() && dir.join("fig5_frequency_response.svg").exists());
+    let out = skybus().args(["analyze", "mems-filter", "--noise", "pink"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn analyze_identification_recovers_the_unknowns_with_the_least_trace_splitting() {
+    let v = analyze(&["identification", "--json"]);
+    for k in ["u24", "u31", "u33", "u34"] {
+        let t = v["true"][k].as_f64().unwrap();
+        let e = v["estimated"][k].as_f64().unwrap();
+        let s = v["std"][k].as_f64().unwrap();
+        assert!(s > 0.0 && (e - t).abs() <= 4.0 * s, "{k}: estimated {e} ± {s}, true {t}");
+    }
+    // The paper's preferred (second) transforming matrix has the least noise trace.
+    assert_eq!(v["k1_columns"], serde_json::json!([3, 4]));
+    assert_eq!(v["k2_columns"], serde_json::json!([1, 2]));
+    let alts = v["alternatives"].as_array().unwrap();
+    assert!(alts.len() > 1);
+    let traces: Vec<f64> = alts.iter().map(|a| a["noise_trace"].as_f64().unwrap()).collect();
+    assert!(traces.windows(2).all(|w| w[0] <= w[1]), "ranked by noise trace");
+    // Noise-free data: recovered (almost) exactly.
+    let z = analyze(&["identification", "--noise-scale", "0", "--json"]);
+    for k in ["u24", "u31", "u33", "u34"] {
+        let t = z["true"][k].as_f64().unwrap();
+        let e = z["estimated"][k].as_f64().unwrap();
+        assert!(((e - t) / t).abs() < 1e-6, "{k}: {e} vs {t}");
+    }
+    let dir = scratch("ident-bad");
+    let bad = dir.join("short.csv");
+    std::fs::write(&bad, "t_s,x1,x2,x3,x4,u\n0,0,0,0,0,0\n0.05,0,0,0,0,0\n").unwrap();
+    let out = skybus().args(["analyze", "identification", "--input"]).arg(&bad).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("short.csv"));
+}

@@ -6,5 +6,6 @@ pub mod sideslip;
 pub mod closed_loop;
 pub mod datalink;
 pub mod stability;
+pub mod identification;
 pub mod ins_session;
 pub mod sun_sensor;

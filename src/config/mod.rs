@@ -16,6 +16,8 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../config/default.toml");
 /// The embedded default aircraft.
 pub const DEFAULT_AIRCRAFT: &str = include_str!("../../config/aircraft/heavy-transport.toml");
+/// The embedded Tu-154B-like longitudinal model for `analyze identification`.
+pub const TU154B_LONGITUDINAL: &str = include_str!("../../config/aircraft/tu154b-longitudinal.toml");
 /// Name under which the embedded default deployment reports itself in errors.
 pub const DEFAULT_ORIGIN: &str = "<embedded>/config/default.toml";
 
