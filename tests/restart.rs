@@ -53,16 +53,22 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
     }
     assert!(r["flight"]["held_commands"].as_u64().unwrap() >= 1);
 
-    // While holding it repeated its last good aileron command, then it resumed.
+    // While holding it repeated its last good aileron command, then it resumed. (A platform stall
+    // elsewhere in the run can make other, shorter hold episodes; each follows the same rule.)
     let cmds = record(&dir, "surface.cmd");
     let first_hold = cmds.iter().position(|c| c.1 & 2 != 0).expect("a held command");
     assert!(first_hold > 0);
-    let last_good = &cmds[first_hold - 1].2;
-    let holds: Vec<_> = cmds.iter().skip(first_hold).take_while(|c| c.1 & 2 != 0).collect();
-    assert_eq!(holds.len() as u64, stale, "every stale release published one held command");
-    for h in &holds {
-        assert_eq!(&h.2, last_good, "a held command repeats the last good one");
+    let held = cmds.iter().filter(|c| c.1 & 2 != 0).count() as u64;
+    assert_eq!(held, stale, "every stale release published one held command");
+    let mut last_good: Option<&Vec<String>> = None;
+    for c in &cmds {
+        if c.1 & 2 == 0 {
+            last_good = Some(&c.2);
+        } else {
+            assert_eq!(Some(&c.2), last_good, "a held command repeats the last good one (at {} ns)", c.0);
+        }
     }
+    let holds: Vec<_> = cmds.iter().skip(first_hold).take_while(|c| c.1 & 2 != 0).collect();
     let after = cmds.iter().skip(first_hold + holds.len()).filter(|c| c.1 == 1).count();
     assert!(after > 100, "the autopilot resumed flying after the restart ({after} commands)");
     // The restarted filter publishes again.

@@ -43,6 +43,8 @@ pub struct Deployment {
     pub sun_sensor: SunSensorSettings,
     #[serde(default)]
     pub ins: InsSettings,
+    #[serde(default)]
+    pub identification: IdentificationSettings,
     #[serde(rename = "service")]
     pub services: Vec<ServiceSpec>,
     #[serde(rename = "chain", default)]
@@ -430,6 +432,10 @@ pub enum DatalinkFaultKind {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SunSensorSettings {
+    /// Detector layout file, relative to the deployment file (default: the paper's 13-detector
+    /// hemisphere, `config/sun-sensor-13.toml`).
+    #[serde(default)]
+    pub layout: Option<String>,
     /// Detector noise σ/u_m.
     #[serde(default = "default_sun_noise")]
     pub noise: f64,
@@ -455,7 +461,7 @@ fn default_sun_rate() -> f64 {
 
 impl Default for SunSensorSettings {
     fn default() -> Self {
-        Self { noise: default_sun_noise(), sun: default_sun_dir(), rotation_deg_s: default_sun_rate(), failures: Vec::new() }
+        Self { layout: None, noise: default_sun_noise(), sun: default_sun_dir(), rotation_deg_s: default_sun_rate(), failures: Vec::new() }
     }
 }
 
@@ -520,6 +526,19 @@ impl Default for InsSettings {
     fn default() -> Self {
         Self { n: default_ins_n(), dt_s: default_ins_dt(), d_km: default_ins_d(), noise_rad: default_ins_noise(), outlier_probability: default_ins_outliers() }
     }
+}
+
+/// The background identification of longitudinal dynamics (identification paper).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IdentificationSettings {
+    /// Recorded flight data, CSV `t_s,x1,x2,x3,x4,u`, relative to the deployment file (default:
+    /// a seeded simulated record of the Tu-154B-like model).
+    #[serde(default)]
+    pub input: Option<String>,
+    /// Scale of the paper's measurement noise for the simulated record (default 1).
+    #[serde(default)]
+    pub noise_scale: Option<f64>,
 }
 
 /// One service process.
@@ -800,8 +819,8 @@ impl Deployment {
             return Err(bad("sun_sensor.sun".into(), format!("{:?} is not a direction", ss.sun), "give a non-zero x, y, z"));
         }
         for (i, f) in ss.failures.iter().enumerate() {
-            if !(f.at_s.is_finite() && f.at_s >= 0.0) || f.detector == 0 || f.detector > 13 {
-                return Err(bad(format!("sun_sensor.failure[{i}]"), format!("{f:?}"), "at_s ≥ 0 and a detector number 1..13"));
+            if !(f.at_s.is_finite() && f.at_s >= 0.0) || f.detector == 0 || f.detector > 64 {
+                return Err(bad(format!("sun_sensor.failure[{i}]"), format!("{f:?}"), "at_s ≥ 0 and a detector number of the layout (1-based)"));
             }
         }
         let ins = &self.ins;
@@ -810,6 +829,11 @@ impl Deployment {
         }
         if !(ins.noise_rad.is_finite() && ins.noise_rad > 0.0) || !(0.0..1.0).contains(&ins.outlier_probability) {
             return Err(bad("ins.noise_rad".into(), format!("{} / {}", ins.noise_rad, ins.outlier_probability), "positive noise and 0 ≤ outlier_probability < 1"));
+        }
+        if let Some(s) = self.identification.noise_scale {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(bad("identification.noise_scale".into(), format!("{s}"), "use a scale ≥ 0"));
+            }
         }
         // Services and tasks.
         if self.services.is_empty() {

@@ -27,6 +27,8 @@ pub enum TaskKind {
     SunSensor,
     /// Session processing of astro corrections of the INS (INS paper).
     InsCorrector,
+    /// Background identification of longitudinal dynamics by modal splitting (identification paper).
+    Identifier,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,7 +49,8 @@ const fn port(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
 }
 
 impl TaskKind {
-    pub const ALL: [TaskKind; 10] = [
+    pub const ALL: [TaskKind; 11] = [
+        TaskKind::Identifier,
         TaskKind::SunSensor,
         TaskKind::InsCorrector,
         TaskKind::Aircraft,
@@ -79,6 +82,7 @@ impl TaskKind {
         const MONITOR: &[PortSpec] = &[port("gains", In, AutopilotGains), port("verdict", Out, StabilityVerdict)];
         const SUN: &[PortSpec] = &[port("estimate", Out, SunEstimate)];
         const INS: &[PortSpec] = &[port("correction", Out, InsCorrection)];
+        const IDENT: &[PortSpec] = &[port("estimate", Out, IdentificationEstimate)];
         match self {
             TaskKind::Aircraft => AIRCRAFT,
             TaskKind::Imu => IMU,
@@ -90,6 +94,7 @@ impl TaskKind {
             TaskKind::StabilityMonitor => MONITOR,
             TaskKind::SunSensor => SUN,
             TaskKind::InsCorrector => INS,
+            TaskKind::Identifier => IDENT,
         }
     }
 
@@ -106,6 +111,7 @@ impl TaskKind {
             TaskKind::StabilityMonitor => "skybus-stability-monitor",
             TaskKind::SunSensor => "skybus-sun-sensor",
             TaskKind::InsCorrector => "skybus-ins-corrector",
+            TaskKind::Identifier => "skybus-identifier",
         }
     }
 
@@ -122,6 +128,7 @@ impl TaskKind {
             TaskKind::StabilityMonitor => "stability-monitor",
             TaskKind::SunSensor => "sun-sensor",
             TaskKind::InsCorrector => "ins-corrector",
+            TaskKind::Identifier => "identifier",
         }
     }
 }

@@ -40,13 +40,20 @@ pub struct LoadedDeployment {
     /// Text of the aircraft file, handed to the services so they need no file access.
     pub aircraft_toml: String,
     pub aircraft_origin: String,
+    /// Other files the deployment names (sun-sensor layout, identification record), by key,
+    /// as (origin, text): read once at load, handed to the services in the plan.
+    pub files: std::collections::BTreeMap<String, (String, String)>,
 }
+
+/// Keys of [`LoadedDeployment::files`].
+pub const SUN_LAYOUT_FILE: &str = "sun_sensor.layout";
+pub const IDENTIFICATION_INPUT_FILE: &str = "identification.input";
 
 /// Loads the embedded default deployment.
 pub fn load_default() -> Result<LoadedDeployment, ConfigError> {
     let d = Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN)?;
     let aircraft_origin = "<embedded>/config/aircraft/heavy-transport.toml".to_string();
-    finish(d, DEFAULT_ORIGIN.into(), DEFAULT_AIRCRAFT.into(), aircraft_origin)
+    finish(d, DEFAULT_ORIGIN.into(), DEFAULT_AIRCRAFT.into(), aircraft_origin, Default::default())
 }
 
 /// Loads a deployment file; its aircraft path is relative to the deployment file.
@@ -68,7 +75,20 @@ pub fn load_file(path: &Path) -> Result<LoadedDeployment, ConfigError> {
         })?;
         (t, ap.display().to_string())
     };
-    finish(d, origin, aircraft_toml, aircraft_origin)
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+    let mut files = std::collections::BTreeMap::new();
+    for (key, rel) in [(SUN_LAYOUT_FILE, d.sun_sensor.layout.clone()), (IDENTIFICATION_INPUT_FILE, d.identification.input.clone())] {
+        let Some(rel) = rel else { continue };
+        let p = base.join(&rel);
+        let text = std::fs::read_to_string(&p).map_err(|e| ConfigError::Invalid {
+            file: origin.clone(),
+            key: key.into(),
+            problem: format!("cannot read `{}`: {e}", p.display()),
+            fix: "give a path relative to the deployment file".into(),
+        })?;
+        files.insert(key.to_string(), (p.display().to_string(), text));
+    }
+    finish(d, origin, aircraft_toml, aircraft_origin, files)
 }
 
 /// `None` → the embedded default; `Some(path)` → that file.
@@ -84,11 +104,19 @@ fn finish(
     origin: String,
     aircraft_toml: String,
     aircraft_origin: String,
+    files: std::collections::BTreeMap<String, (String, String)>,
 ) -> Result<LoadedDeployment, ConfigError> {
     // The aircraft file must parse and be physically sensible before anything starts.
     crate::sim::aircraft::AircraftFile::from_toml_str(&aircraft_toml, &aircraft_origin)
         .map_err(|e| ConfigError::Parse { file: aircraft_origin.clone(), message: e.to_string() })?;
-    Ok(LoadedDeployment { origin, deployment, aircraft_toml, aircraft_origin })
+    // So must a sun-sensor layout and an identification record.
+    if let Some((o, t)) = files.get(SUN_LAYOUT_FILE) {
+        crate::algo::sun_sensor::DetectorLayout::from_toml_str(t, o).map_err(|e| ConfigError::Parse { file: o.clone(), message: e.to_string() })?;
+    }
+    if let Some((o, t)) = files.get(IDENTIFICATION_INPUT_FILE) {
+        crate::algo::identification::parse_csv(t).map_err(|e| ConfigError::Parse { file: o.clone(), message: e.to_string() })?;
+    }
+    Ok(LoadedDeployment { origin, deployment, aircraft_toml, aircraft_origin, files })
 }
 
 #[cfg(test)]

@@ -83,6 +83,7 @@ pub fn plan_for(loaded: &LoadedDeployment, domain: &Domain) -> Result<Plan, Refu
         deployment: loaded.deployment.clone(),
         aircraft_toml: loaded.aircraft_toml.clone(),
         aircraft_origin: loaded.aircraft_origin.clone(),
+        files: loaded.files.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: String::new(),
         assignments: assignments(&schedule),

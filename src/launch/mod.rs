@@ -154,6 +154,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         deployment: deployment.clone(),
         aircraft_toml: loaded.aircraft_toml.clone(),
         aircraft_origin: loaded.aircraft_origin.clone(),
+        files: loaded.files.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: run_dir.display().to_string(),
         assignments: assignments(&schedule),

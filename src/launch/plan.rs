@@ -20,6 +20,9 @@ pub struct Plan {
     pub deployment: Deployment,
     pub aircraft_toml: String,
     pub aircraft_origin: String,
+    /// Auxiliary files by key (see `config::LoadedDeployment::files`): (origin, text).
+    #[serde(default)]
+    pub files: std::collections::BTreeMap<String, (String, String)>,
     pub domain_prefix: String,
     pub run_dir: String,
     pub assignments: Vec<Assignment>,

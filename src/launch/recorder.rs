@@ -7,7 +7,7 @@
 use crate::bus::{qos, Bus, Domain, Reader};
 use crate::msg::{
     flags, AircraftState, AutopilotGains, DatalinkMessage, DeckPrediction, FilteredRate, GyroSample, Message, MsgKind,
-    InsCorrection, ShipState, StabilityVerdict, SunEstimate, SurfaceCommand,
+    IdentificationEstimate, InsCorrection, ShipState, StabilityVerdict, SunEstimate, SurfaceCommand,
 };
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -37,6 +37,8 @@ pub struct Recording {
     pub sun: Vec<(f64, u64)>,
     /// INS outputs with an estimate: (mode, β error rad, rejected mask, sessions).
     pub ins: Vec<(u32, f64, u64, u32)>,
+    /// The last identification estimate seen.
+    pub last_identification: Option<IdentificationEstimate>,
     /// The last stability verdict seen.
     pub last_verdict: Option<StabilityVerdict>,
     /// Samples the recorder's own readers lost or rejected (should be 0).
@@ -109,6 +111,8 @@ fn observe<T: Message>(m: &T, rec: &mut Recording) {
         if c.mode > 0 {
             rec.ins.push((c.mode, c.beta_rad - c.true_beta_rad, c.rejected_mask, c.sessions));
         }
+    } else if let Some(e) = any.downcast_ref::<IdentificationEstimate>() {
+        rec.last_identification = Some(*e);
     } else if let Some(v) = any.downcast_ref::<StabilityVerdict>() {
         rec.last_verdict = Some(*v);
     }
@@ -152,6 +156,7 @@ impl Taps {
                 MsgKind::DeckPrediction => tap::<DeckPrediction>(&bus, topic, dir)?,
                 MsgKind::SunEstimate => tap::<SunEstimate>(&bus, topic, dir)?,
                 MsgKind::InsCorrection => tap::<InsCorrection>(&bus, topic, dir)?,
+                MsgKind::IdentificationEstimate => tap::<IdentificationEstimate>(&bus, topic, dir)?,
             });
         }
         Ok(Self { _bus: bus, taps })

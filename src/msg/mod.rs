@@ -131,6 +131,7 @@ pub enum MsgKind {
     DeckPrediction,
     SunEstimate,
     InsCorrection,
+    IdentificationEstimate,
 }
 
 impl fmt::Display for MsgKind {
@@ -147,6 +148,7 @@ impl fmt::Display for MsgKind {
             MsgKind::DeckPrediction => "deck-prediction",
             MsgKind::SunEstimate => "sun-estimate",
             MsgKind::InsCorrection => "ins-correction",
+            MsgKind::IdentificationEstimate => "identification-estimate",
         };
         f.write_str(s)
     }
@@ -642,6 +644,46 @@ impl Message for InsCorrection {
     fn write_csv(&self, out: &mut String) {
         csv_cells!(out, self.t_s, self.measured_beta_rad, self.beta_rad, self.drift_rad_s, self.mode, self.sessions,
             self.rejected_mask, self.true_beta_rad);
+    }
+}
+
+/// The identifier's estimate of the four poorly known longitudinal elements (identification
+/// paper), with standard deviations and the transforming matrices it chose.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("skybus.IdentificationEstimate.v1")]
+pub struct IdentificationEstimate {
+    pub header: Header,
+    /// u24, u31, u33, u34.
+    pub estimate: [f64; 4],
+    pub std: [f64; 4],
+    /// The simulated record's true values (when `has_truth` = 1).
+    pub truth: [f64; 4],
+    pub has_truth: u32,
+    /// Column pairs (1-based) of K1 and K2: the least-trace splitting.
+    pub k1_columns: [u32; 2],
+    pub k2_columns: [u32; 2],
+    pub reserved: u32,
+}
+
+impl Message for IdentificationEstimate {
+    const KIND: MsgKind = MsgKind::IdentificationEstimate;
+    const CSV_FIELDS: &'static [&'static str] =
+        &["u24", "u31", "u33", "u34", "std_u24", "std_u31", "std_u33", "std_u34", "has_truth"];
+    fn header(&self) -> &Header { &self.header }
+    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn validate_payload(&self) -> Result<(), Reject> {
+        for v in self.estimate.iter().chain(&self.std).chain(&self.truth) {
+            check_range("estimate/std/truth", *v, 1.0e6)?;
+        }
+        if self.has_truth > 1 || self.k1_columns.iter().chain(&self.k2_columns).any(|&c| c == 0 || c > 4) {
+            return Err(Reject::Inconsistent { what: "has_truth 0/1 and column numbers 1..4" });
+        }
+        Ok(())
+    }
+    fn write_csv(&self, out: &mut String) {
+        let (e, s) = (self.estimate, self.std);
+        csv_cells!(out, e[0], e[1], e[2], e[3], s[0], s[1], s[2], s[3], self.has_truth);
     }
 }
 

@@ -187,6 +187,13 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
         captures.push(BankCapture { at_s: st.at_s, from_deg: from, to_deg: st.bank_deg, overshoot_deg: overshoot.max(0.0), settling_s, final_error_deg });
     }
     FlightReport {
+        identification: rec.last_identification.map(|e| IdentificationScore {
+            estimated: e.estimate,
+            std: e.std,
+            truth: (e.has_truth == 1).then_some(e.truth),
+            k1_columns: e.k1_columns,
+            k2_columns: e.k2_columns,
+        }),
         sun: (!rec.sun.is_empty()).then(|| {
             let n = rec.sun.len() as f64;
             let iso = rec.sun.iter().fold(0u64, |m, s| m | s.1);

@@ -225,6 +225,9 @@ pub struct FlightReport {
     /// INS session corrections against the simulated truth (INS paper).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ins: Option<InsScore>,
+    /// The identifier's estimate of the longitudinal unknowns (identification paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identification: Option<IdentificationScore>,
     /// Deck-position prediction against the ship simulator's truth (datalink paper).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub datalink: Option<DatalinkScore>,
@@ -250,6 +253,17 @@ pub struct SunScore {
     pub max_angle_error_rad: f64,
     /// Detectors (1-based) the residual test isolated at some point.
     pub isolated_detectors: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct IdentificationScore {
+    /// u24, u31, u33, u34.
+    pub estimated: [f64; 4],
+    pub std: [f64; 4],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth: Option<[f64; 4]>,
+    pub k1_columns: [u32; 2],
+    pub k2_columns: [u32; 2],
 }
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]

@@ -102,6 +102,13 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
             ins.sessions, ins.beta_rms_error_rad, ins.beta_max_error_rad, ins.rejected_measurements
         );
     }
+    if let Some(id) = &f.identification {
+        let _ = writeln!(
+            s,
+            "identifier: u24, u31, u33, u34 = {:?} ± {:?} (true {:?}); splitting K1 {:?}, K2 {:?}",
+            id.estimated.map(|v| (v * 1e4).round() / 1e4), id.std.map(|v| (v * 1e4).round() / 1e4), id.truth, id.k1_columns, id.k2_columns
+        );
+    }
     if let Some(dl) = &f.datalink {
         let _ = writeln!(
             s,

@@ -26,7 +26,7 @@ pub use autopilot::AutopilotTask;
 pub use filter::GyroFilterTask;
 pub use imu::ImuTask;
 pub use monitor::StabilityMonitorTask;
-pub use sensing::{InsCorrectorTask, SunSensorTask};
+pub use sensing::{IdentifierTask, InsCorrectorTask, SunSensorTask};
 pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
 /// Builds the task `spec` of the plan, opening its ports on `domain` as node `node`.
@@ -45,6 +45,7 @@ pub fn build(plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str) -> Resul
         StabilityMonitor => Box::new(StabilityMonitorTask::new(ctx)?),
         SunSensor => Box::new(SunSensorTask::new(ctx)?),
         InsCorrector => Box::new(InsCorrectorTask::new(ctx)?),
+        Identifier => Box::new(IdentifierTask::new(ctx)?),
     })
 }
 
