@@ -27,7 +27,8 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     ] {
         let t = task(&r, name);
         let got = t["releases"].as_u64().unwrap();
-        assert!(got + t["skipped"].as_u64().unwrap() == releases, "{name}: {got} releases of {releases}");
+        let lost = t["skipped"].as_u64().unwrap() + t["late_start"].as_u64().unwrap();
+        assert_eq!(got + lost, releases, "{name}: {got} run + {lost} skipped or before a late start, of {releases}");
         for key in ["jitter_us", "exec_us", "response_us"] {
             for p in ["p50", "p99", "p999", "p9999", "max"] {
                 assert!(t[key][p].as_f64().unwrap() > 0.0, "{name}.{key}.{p}");
@@ -55,7 +56,7 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     // Did the platform take the cores away at any point? Then releases were skipped, queues may
     // have overflowed on the side that kept running, and the flight is no longer the exact
     // deterministic one (it is still flown, with holds).
-    let clean = r["tasks"].as_array().unwrap().iter().all(|t| t["misses"] == 0 && t["skipped"] == 0);
+    let clean = r["tasks"].as_array().unwrap().iter().all(|t| t["misses"] == 0 && t["skipped"] == 0 && t["late_start"] == 0);
     if !clean {
         eprintln!("note: platform stalls during this run: {}", r["platform"]);
     }

@@ -104,6 +104,9 @@ pub struct TaskMetrics {
     pub misses: u64,
     pub overruns: u64,
     pub skipped: u64,
+    /// Releases of the timeline before this incarnation's first one (it started late, or it is a
+    /// restart rejoining the timeline).
+    pub late_start: u64,
     /// Logical release time of the first deadline miss (determinism holds before it).
     pub first_miss_ns: Option<u64>,
     /// (release, end) CLOCK_MONOTONIC times of the first [`MISS_LOG`] misses, so the report can
@@ -139,6 +142,11 @@ fn first_release_index(run: &TaskRun, tl: &Timeline, now: u64) -> u64 {
 pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut TaskMetrics) {
     // A restarted task joins at a release at least 1 ms ahead, after connecting.
     let mut k = first_release_index(run, tl, monotonic_ns() + 1_000_000);
+    m.late_start = k.min(tl.end_ns.saturating_sub(run.offset_ns).div_ceil(run.period_ns));
+    if m.late_start > 0 {
+        // The releases it never ran break determinism from the start of the timeline.
+        m.first_miss_ns.get_or_insert(run.offset_ns);
+    }
     loop {
         let t = run.offset_ns + k * run.period_ns;
         if t >= tl.end_ns || STOP.load(Ordering::Relaxed) {

@@ -66,6 +66,7 @@ pub fn build(
             own_misses: m.misses - in_stalls,
             overruns: m.overruns,
             skipped: m.skipped,
+            late_start: m.late_start,
             first_miss_s: m.first_miss_ns.map(|t| t as f64 * 1e-9),
             stale_releases: stale,
             realtime: records.iter().all(|r| r.rt.realtime()),

@@ -68,6 +68,8 @@ pub struct TaskRecord {
     pub misses: u64,
     pub overruns: u64,
     pub skipped: u64,
+    #[serde(default)]
+    pub late_start: u64,
     pub first_miss_ns: Option<u64>,
     #[serde(default)]
     pub miss_log: Vec<(u64, u64)>,
@@ -87,6 +89,7 @@ impl TaskRecord {
             misses: m.misses,
             overruns: m.overruns,
             skipped: m.skipped,
+            late_start: m.late_start,
             first_miss_ns: m.first_miss_ns,
             miss_log: m.miss_log.clone(),
             rt: m.rt,
@@ -163,6 +166,8 @@ pub struct TaskReport {
     pub own_misses: u64,
     pub overruns: u64,
     pub skipped: u64,
+    /// Releases before each incarnation's first release (a late start, or a restart rejoining).
+    pub late_start: u64,
     /// Logical time of the first miss or skip, s (None = none).
     pub first_miss_s: Option<f64>,
     /// Releases at which at least one input was stale (the task held its safe output).
@@ -327,6 +332,7 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
         m.misses += r.misses;
         m.overruns += r.overruns;
         m.skipped += r.skipped;
+        m.late_start += r.late_start;
         m.miss_log.extend_from_slice(&r.miss_log);
         m.first_miss_ns = match (m.first_miss_ns, r.first_miss_ns) {
             (Some(a), Some(b)) => Some(a.min(b)),
