@@ -33,3 +33,19 @@ fn sideslip_returns_to_zero_after_a_rudder_pulse() {
     assert!(p.final_sideslip_deg < 0.01, "sideslip returns to zero: {p:?}");
     assert!(p.max_bank_deg < 1.0, "the roll loop holds the wings level: {p:?}");
 }
+
+#[test]
+fn the_classical_first_order_filter_is_interchangeable() {
+    let dir = scratch("flight-first-order");
+    let text = default_toml().replace("filter = \"fixed-compensation\"", "filter = \"first-order\"");
+    let cfg = write_deployment(&dir, "fo.toml", &text);
+    let out = run_ok(skybus().args(["run", "--lockstep", "--json", "--out"]).arg(&dir).arg(&cfg));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let cap = &r["flight"]["captures"][0];
+    assert!(cap["overshoot_deg"].as_f64().unwrap() <= 0.3, "{cap}");
+    // A different filter really flew: the filtered stream differs from the default's.
+    let base = scratch("flight-fixed");
+    run_ok(skybus().args(["run", "--lockstep", "--duration", "3", "--out"]).arg(&base));
+    run_ok(skybus().args(["run", "--lockstep", "--duration", "3", "--out"]).arg(&dir).arg(&cfg));
+    assert_ne!(record(&base, "gyro.filtered"), record(&dir, "gyro.filtered"));
+}

@@ -206,10 +206,17 @@ impl Default for ImuSettings {
     }
 }
 
-/// Fixed-compensation filter: window N and compensation Δσ = k·σ.
+/// The gyro filter: the MEMS paper's fixed-compensation filter (window N, Δσ = k·σ) or the
+/// classical first-order ("two-link") filter it is compared with — interchangeable behind one
+/// trait (`algo::mems_filter::RateFilter`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GyroFilterSettings {
+    #[serde(default)]
+    pub filter: FilterKind,
+    /// Time constant of the first-order filter, s.
+    #[serde(default = "default_fo_t")]
+    pub first_order_time_constant_s: f64,
     #[serde(default = "default_window")]
     pub window: usize,
     /// k in Δσ = k·σ(N).
@@ -223,13 +230,30 @@ pub struct GyroFilterSettings {
 fn default_window() -> usize {
     65
 }
+fn default_fo_t() -> f64 {
+    0.0028
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FilterKind {
+    #[default]
+    FixedCompensation,
+    FirstOrder,
+}
 fn default_k() -> f64 {
     1.0
 }
 
 impl Default for GyroFilterSettings {
     fn default() -> Self {
-        Self { window: default_window(), compensation_k: default_k(), sigma_deg_s: default_white() }
+        Self {
+            filter: FilterKind::FixedCompensation,
+            first_order_time_constant_s: default_fo_t(),
+            window: default_window(),
+            compensation_k: default_k(),
+            sigma_deg_s: default_white(),
+        }
     }
 }
 
@@ -771,6 +795,9 @@ impl Deployment {
         }
         if !(gf.compensation_k.is_finite() && gf.compensation_k >= 0.0 && gf.sigma_deg_s.is_finite() && gf.sigma_deg_s >= 0.0) {
             return Err(bad("gyro_filter.compensation_k".into(), "k and σ must be finite and ≥ 0".into(), "e.g. compensation_k = 1.0, sigma_deg_s = 0.46"));
+        }
+        if !(gf.first_order_time_constant_s.is_finite() && gf.first_order_time_constant_s > 0.0 && gf.first_order_time_constant_s < 10.0) {
+            return Err(bad("gyro_filter.first_order_time_constant_s".into(), format!("{}", gf.first_order_time_constant_s), "use 0 < T < 10 s"));
         }
         let ra = &self.roll_autopilot;
         for (k, v) in [

@@ -1,7 +1,9 @@
-//! The gyro filter service's task: the fixed-compensation filter (MEMS paper) on both axes.
+//! The gyro filter service's task: the fixed-compensation filter (MEMS paper), or the classical
+//! first-order filter it is compared with, on both axes.
 
 use super::{BuildCtx, InputHealth};
-use crate::algo::mems_filter::{FixedCompensationFilter, RateFilter};
+use crate::algo::mems_filter::{FirstOrderFilter, FixedCompensationFilter, RateFilter};
+use crate::config::FilterKind;
 use crate::bus::{Reader, Writer};
 use crate::exec::{Release, Task};
 use crate::msg::{flags, FilteredRate, GyroSample, Header};
@@ -10,8 +12,9 @@ use crate::report::PortReport;
 pub struct GyroFilterTask {
     raw: Reader<GyroSample>,
     out: Writer<FilteredRate>,
-    roll: FixedCompensationFilter,
-    yaw: FixedCompensationFilter,
+    // Built once at start-up; stepping through the trait object allocates nothing.
+    roll: Box<dyn RateFilter + Send>,
+    yaw: Box<dyn RateFilter + Send>,
     last: Option<FilteredRate>,
     health: InputHealth,
 }
@@ -19,9 +22,18 @@ pub struct GyroFilterTask {
 impl GyroFilterTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
         let s = &ctx.plan.deployment.gyro_filter;
-        let mk = || {
-            FixedCompensationFilter::with_relative(s.window, s.compensation_k, s.sigma_deg_s.to_radians())
-                .map_err(|e| format!("gyro_filter: {e}"))
+        let rate_hz = 1e6 / ctx.spec.period_us as f64;
+        let mk = || -> Result<Box<dyn RateFilter + Send>, String> {
+            Ok(match s.filter {
+                FilterKind::FixedCompensation => Box::new(
+                    FixedCompensationFilter::with_relative(s.window, s.compensation_k, s.sigma_deg_s.to_radians())
+                        .map_err(|e| format!("gyro_filter: {e}"))?,
+                ),
+                FilterKind::FirstOrder => Box::new(
+                    FirstOrderFilter::from_time_constant(s.first_order_time_constant_s, rate_hz)
+                        .map_err(|e| format!("gyro_filter: {e}"))?,
+                ),
+            })
         };
         Ok(Self {
             raw: ctx.reader("raw")?,
