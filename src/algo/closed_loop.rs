@@ -217,15 +217,9 @@ pub fn coupling_deviation(
 mod tests {
     use super::*;
     use crate::algo::sideslip::Decoupling;
-    use crate::sim::aircraft::AircraftFile;
 
     fn coeffs() -> LateralCoefficients {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/aircraft/heavy-transport.toml"
-        );
-        let text = std::fs::read_to_string(path).expect("config/aircraft/heavy-transport.toml");
-        AircraftFile::from_toml_str(&text, path).unwrap().coefficients()
+        crate::sim::aircraft::test_aircraft().coefficients()
     }
 
     fn gains(c: &LateralCoefficients, d: Decoupling) -> (RollGains, SideslipGains) {

@@ -441,12 +441,7 @@ mod tests {
     use super::*;
 
     fn input() -> RollAnalysisInput {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/aircraft/heavy-transport.toml"
-        );
-        let text = std::fs::read_to_string(path).expect("config/aircraft/heavy-transport.toml");
-        RollAnalysisInput::new(text, path)
+        RollAnalysisInput::new(crate::config::DEFAULT_AIRCRAFT, "config/aircraft/heavy-transport.toml")
     }
 
     fn sig3(x: f64) -> f64 {

@@ -624,17 +624,19 @@ pub fn characteristic_polynomial_4(a: &SMatrix<f64, 4, 4>) -> [f64; 5] {
     coeffs
 }
 
+/// The embedded heavy transport (`config/aircraft/heavy-transport.toml`), for tests.
+#[cfg(test)]
+pub(crate) fn test_aircraft() -> AircraftFile {
+    AircraftFile::from_toml_str(crate::config::DEFAULT_AIRCRAFT, "config/aircraft/heavy-transport.toml").unwrap()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     /// The shipped aircraft file (the test reads it from the repository, the library never does).
     fn heavy_transport_text() -> String {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/aircraft/heavy-transport.toml"
-        );
-        std::fs::read_to_string(path).expect("config/aircraft/heavy-transport.toml")
+        crate::config::DEFAULT_AIRCRAFT.to_string()
     }
 
     fn heavy_transport() -> AircraftFile {

@@ -334,12 +334,7 @@ mod tests {
     use crate::sim::aircraft::LinearLateralModel;
 
     fn aircraft() -> AircraftFile {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/config/aircraft/heavy-transport.toml"
-        );
-        let text = std::fs::read_to_string(path).expect("config/aircraft/heavy-transport.toml");
-        AircraftFile::from_toml_str(&text, path).unwrap()
+        crate::sim::aircraft::test_aircraft()
     }
 
     fn turn_condition(file: &AircraftFile) -> FlightCondition {
