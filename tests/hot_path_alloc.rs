@@ -8,6 +8,10 @@
 //! from its per-thread cache (no lock, no syscall). The test pins it exactly: every allocation on
 //! the watched path must be that 48-byte block, and there must be exactly one per sample sent —
 //! anything skybus itself allocated would break one of the two counts.
+//!
+//! The same tests count the thread's voluntary context switches (`getrusage(RUSAGE_THREAD)`):
+//! a lock, a blocking syscall or a sleep on the path would show up there. In lockstep there must
+//! be none; under the real executor, at most the one release sleep per release.
 
 use skybus::bus::Domain;
 use skybus::exec::{run_releases, Release, Task, TaskMetrics, TaskRun, Timeline};
@@ -77,6 +81,14 @@ fn watch(on: bool) {
     WATCHED.with(|w| w.set(on));
 }
 
+/// Voluntary context switches of the calling thread: each one is the thread blocking (a lock,
+/// a sleep, blocking I/O).
+fn voluntary_switches() -> i64 {
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut u) };
+    u.ru_nvcsw
+}
+
 fn default_tasks(domain: &Domain) -> Vec<SteppedTask> {
     let loaded = skybus::config::load_default().unwrap();
     let plan = plan_for(&loaded, domain).unwrap();
@@ -98,6 +110,7 @@ fn lockstep_releases_of_every_task_allocate_nothing() {
         tasks.iter().flat_map(|t| t.task.ports()).map(|p| p.published).sum()
     };
     let sent_before = published(&tasks);
+    let switches_before = voluntary_switches();
     watch(true);
     let (before, other_before) = (get(&ALLOCS), get(&OTHER));
     while t < 12_000_000_000 {
@@ -107,6 +120,7 @@ fn lockstep_releases_of_every_task_allocate_nothing() {
     let loans = get(&ALLOCS) - before;
     let other = get(&OTHER) - other_before;
     watch(false);
+    let blocked = voluntary_switches() - switches_before;
     let sent = published(&tasks) - sent_before;
     drop(tasks);
     domain.remove_all();
@@ -114,6 +128,8 @@ fn lockstep_releases_of_every_task_allocate_nothing() {
     assert_eq!(other, 0, "{other} allocations of skybus's own in {releases} releases");
     assert!(sent >= releases, "every release publishes at least one sample ({sent} for {releases})");
     assert_eq!(loans, sent, "one iceoryx2 loan Rc per sample sent, nothing else of that size");
+    // No lock, no sleep, no blocking I/O on the path: the thread never blocked in 31 000 releases.
+    assert_eq!(blocked, 0, "{blocked} voluntary context switches on the release path");
 }
 
 /// All tasks of the deployment stepped from inside one real executor task (so the executor's
@@ -160,9 +176,14 @@ fn executor_release_loop_allocates_nothing() {
         let now = skybus::exec::clock::monotonic_ns();
         let tl = Timeline { epoch_ns: now + 5_000_000, end_ns: 2_300_000_000 };
         let other_before = get(&OTHER);
+        let switches_before = voluntary_switches();
         run_releases(&mut task, &run, &tl, &mut m);
+        let blocked = voluntary_switches() - switches_before;
         let other = get(&OTHER) - other_before;
         watch(false);
+        // The only blocking call on the executor's path is the release sleep itself: at most one
+        // voluntary switch per release.
+        assert!(blocked as u64 <= m.releases + m.skipped + 1, "{blocked} blocking waits for {} releases", m.releases);
         assert!(m.releases + m.skipped >= 2_299, "{} releases", m.releases);
         other
     })
