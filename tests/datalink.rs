@@ -38,20 +38,19 @@ fn rsbn_maneuver_aware_error_is_at_most_a_tenth_of_the_constant_course_one() {
     let text = ship_only(&default_toml())
         .replace("channel = \"mls\"", "channel = \"rsbn\"")
         .replace("period_us = 600000", "period_us = 36000000");
-    let r = lockstep(&dir, &text, 600);
+    // Half an hour of a turning, accelerating ship: long against the 36 s update period.
+    let r = lockstep(&dir, &text, 1800);
     let dl = &r["flight"]["datalink"];
     assert_eq!(dl["channel"], "rsbn");
-    // Scored once the first update after the maneuver onset has arrived: until then neither
-    // predictor has any information that the ship turns (the whole-run figures are reported too).
-    let cv = dl["constant_velocity_steady"]["rms_m"].as_f64().unwrap();
-    let ma = dl["maneuver_aware_steady"]["rms_m"].as_f64().unwrap();
-    eprintln!(
-        "RSBN 36 s, 600 s of a turning, accelerating ship: RMS constant-course {cv:.2} m, maneuver-aware {ma:.2} m \
-(whole run incl. the 31 s before the first update after onset: {:.2} vs {:.2} m)",
-        dl["constant_velocity"]["rms_m"], dl["maneuver_aware"]["rms_m"]
-    );
+    let rms = |k: &str| dl[k]["rms_m"].as_f64().unwrap();
+    let (cv, ma) = (rms("constant_velocity"), rms("maneuver_aware"));
+    // Also scored once the first update after the onset has arrived: before it, no predictor can
+    // know that the ship turns.
+    let (cvs, mas) = (rms("constant_velocity_steady"), rms("maneuver_aware_steady"));
+    eprintln!("RSBN 36 s, 1800 s: RMS constant-course {cv:.2} m, maneuver-aware {ma:.2} m (after the onset's first update: {cvs:.2} vs {mas:.2} m)");
     assert!(cv > 10.0, "the legacy predictor must be visibly wrong over 36 s: {cv}");
-    assert!(ma <= 0.1 * cv, "maneuver-aware {ma} m vs constant-course {cv} m: {dl}");
+    assert!(ma <= 0.1 * cv, "whole run: maneuver-aware {ma} m vs constant-course {cv} m: {dl}");
+    assert!(mas <= 0.1 * cvs, "after the onset: maneuver-aware {mas} m vs constant-course {cvs} m: {dl}");
 }
 
 #[test]
