@@ -105,14 +105,18 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
     if let Some(id) = &f.identification {
         let _ = writeln!(
             s,
-            "identifier: u24, u31, u33, u34 = {:?} ± {:?} (true {:?}); splitting K1 {:?}, K2 {:?}",
-            id.estimated.map(|v| (v * 1e4).round() / 1e4), id.std.map(|v| (v * 1e4).round() / 1e4), id.truth, id.k1_columns, id.k2_columns
+            "identifier: u24, u31, u33, u34 = {:?} ± {:?}{}; splitting K1 {:?}, K2 {:?}",
+            id.estimated.map(|v| (v * 1e4).round() / 1e4),
+            id.std.map(|v| (v * 1e4).round() / 1e4),
+            id.truth.map(|t| format!(" (true {t:?})")).unwrap_or_default(),
+            id.k1_columns,
+            id.k2_columns
         );
     }
     if let Some(dl) = &f.datalink {
         let _ = writeln!(
             s,
-            "deck prediction over {} ({} s updates, {} s delay), horizontal error RMS/max: constant course {:.4}/{:.4} m, \
+            "deck prediction over {} ({:.3} s updates, {:.3} s delay), horizontal error RMS/max: constant course {:.4}/{:.4} m, \
 maneuver-aware {:.4}/{:.4} m; away from maneuver onsets {:.4}/{:.4} vs {:.4}/{:.4} m; heave RMS {:.3} m; {} stale, {} rejected updates",
             dl.channel, dl.update_period_s, dl.transport_delay_s, dl.constant_velocity.rms_m, dl.constant_velocity.max_m,
             dl.maneuver_aware.rms_m, dl.maneuver_aware.max_m, dl.constant_velocity_steady.rms_m, dl.constant_velocity_steady.max_m,
