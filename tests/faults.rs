@@ -64,3 +64,18 @@ count = 3
         assert_eq!(filtered[&ms(k0 + 5)].0, 1, "the filter resumed at {} ms", k0 + 5);
     }
 }
+
+#[test]
+fn without_realtime_it_still_runs_and_says_so() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("no-rt");
+    let text = default_toml().replace("realtime = \"auto\"", "realtime = \"off\"");
+    let cfg = write_deployment(&dir, "no-rt.toml", &text);
+    run_ok(skybus().args(["run", "--quiet", "--duration", "2", "--out"]).arg(&dir).arg(&cfg));
+    let r = report(&dir);
+    assert_eq!(r["realtime"], false, "the report must say the run was not real-time");
+    for t in r["tasks"].as_array().unwrap() {
+        assert_eq!(t["realtime"], false, "{}", t["name"]);
+    }
+    assert!(task(&r, "filter")["releases"].as_u64().unwrap() > 1500, "it ran anyway");
+}
