@@ -77,5 +77,8 @@ fn without_realtime_it_still_runs_and_says_so() {
     for t in r["tasks"].as_array().unwrap() {
         assert_eq!(t["realtime"], false, "{}", t["name"]);
     }
-    assert!(task(&r, "filter")["releases"].as_u64().unwrap() > 1500, "it ran anyway");
+    let f = task(&r, "filter");
+    let accounted = ["releases", "skipped", "late_start"].iter().map(|k| f[k].as_u64().unwrap()).sum::<u64>();
+    assert_eq!(accounted, 2000, "every release of the 2 s timeline ran or is accounted for: {f}");
+    assert!(f["releases"].as_u64().unwrap() > 0, "it ran anyway");
 }
