@@ -160,18 +160,7 @@ fn executor_release_loop_allocates_nothing() {
         // Watch from 1.1 s: after the stability monitor's first analysis (its 1 Hz release at
         // 1 s), which, like any change of the autopilot's gains, allocates by design.
         let mut task = Everything { tasks: default_tasks(&d2), watch_from: 1_100 };
-        let run = TaskRun {
-            name: "everything".into(),
-            period_ns: 1_000_000,
-            deadline_ns: 1_000_000,
-            offset_ns: 0,
-            core: 0,
-            priority: 1,
-            spin_margin_ns: 0,
-            try_realtime: false,
-            require_realtime: false,
-            memory_locked: false,
-        };
+        let run = TaskRun::unprivileged("everything", 1_000_000);
         let mut m = TaskMetrics::new("everything", Default::default());
         let now = skybus::exec::clock::monotonic_ns();
         let tl = Timeline { epoch_ns: now + 5_000_000, end_ns: 2_300_000_000 };

@@ -463,34 +463,10 @@ mod tests {
         a
     }
 
-    /// Full 6th-order closed loop (51), state [∫Δγ, γ, ωx, ωy, β, ∫β]: the 4-state plant (15)
-    /// (all couplings, incl. M̄x^δr and Z̄^ωy) with the roll law (37)+(20) and the rudder law,
-    /// both probed as black boxes. γ_cmd = 0.
-    fn full_loop(
-        c: &LateralCoefficients,
-        rg: &RollGains,
-        sg: &SideslipGains,
-    ) -> SMatrix<f64, 6, 6> {
-        let plant = LinearLateralModel::from_coefficients(c);
-        // aileron row over the 6 states
-        let aileron = |x: [f64; 6]| rg.aileron_law(-x[1], x[1], x[2], x[3], x[0]);
-        let rudder = |x: [f64; 6]| sg.rudder_law(x[4], x[3], x[1], x[2], x[5]);
-        let mut a = SMatrix::<f64, 6, 6>::zeros();
-        a[(0, 1)] = -1.0; // d/dt ∫Δγ = γ_cmd − γ
-        a[(5, 4)] = 1.0; // d/dt ∫β = β
-        for j in 0..6 {
-            let mut x = [0.0; 6];
-            x[j] = 1.0;
-            let (da, dr) = (aileron(x), rudder(x));
-            for i in 0..4 {
-                let mut v = plant.b[(i, 0)] * da + plant.b[(i, 1)] * dr;
-                if (1..5).contains(&j) {
-                    v += plant.a[(i, j - 1)];
-                }
-                a[(i + 1, j)] = v;
-            }
-        }
-        a
+    /// Full 6th-order closed loop (51), state [∫Δγ, γ, ωx, ωy, β, ∫β]: the one the stability
+    /// monitor checks (`algo::closed_loop`), built from plant (15) and both laws.
+    fn full_loop(c: &LateralCoefficients, rg: &RollGains, sg: &SideslipGains) -> SMatrix<f64, 6, 6> {
+        crate::algo::closed_loop::full_loop_matrix(c, rg, sg)
     }
 
     #[test]

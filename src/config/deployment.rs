@@ -664,6 +664,16 @@ impl Deployment {
         Ok(d)
     }
 
+    /// The deployment's flight condition: straight flight at its speed and pitch, the aircraft
+    /// file's air density.
+    pub fn flight_condition(&self, file: &crate::sim::aircraft::AircraftFile) -> crate::sim::aircraft::FlightCondition {
+        let mut cond = file.flight_condition();
+        cond.speed_m_s = self.aircraft.speed_m_s;
+        cond.pitch_rad = self.aircraft.pitch_deg.to_radians();
+        cond.bank_rad = 0.0;
+        cond
+    }
+
     pub fn duration_ns(&self) -> u64 {
         (self.duration_s * 1e9).round() as u64
     }

@@ -49,20 +49,6 @@ const fn port(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
 }
 
 impl TaskKind {
-    pub const ALL: [TaskKind; 11] = [
-        TaskKind::Identifier,
-        TaskKind::SunSensor,
-        TaskKind::InsCorrector,
-        TaskKind::Aircraft,
-        TaskKind::Imu,
-        TaskKind::GyroFilter,
-        TaskKind::RollAutopilot,
-        TaskKind::Ship,
-        TaskKind::ShipDatalink,
-        TaskKind::DeckPredictor,
-        TaskKind::StabilityMonitor,
-    ];
-
     /// The ports of this kind.
     pub fn ports(self) -> &'static [PortSpec] {
         use MsgKind::*;

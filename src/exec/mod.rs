@@ -96,6 +96,25 @@ pub struct TaskRun {
     pub memory_locked: bool,
 }
 
+impl TaskRun {
+    /// A task that asks for no real-time treatment (tests, tools): SCHED_OTHER, unpinned,
+    /// deadline = period, no offset.
+    pub fn unprivileged(name: &str, period_ns: u64) -> Self {
+        Self {
+            name: name.to_string(),
+            period_ns,
+            deadline_ns: period_ns,
+            offset_ns: 0,
+            core: 0,
+            priority: 1,
+            spin_margin_ns: 0,
+            try_realtime: false,
+            require_realtime: false,
+            memory_locked: false,
+        }
+    }
+}
+
 /// Counters and histograms of one task.
 #[derive(Debug, Clone, Default)]
 pub struct TaskMetrics {
@@ -317,18 +336,7 @@ mod tests {
     }
 
     fn run(period_ns: u64, offset_ns: u64) -> TaskRun {
-        TaskRun {
-            name: "t".into(),
-            period_ns,
-            deadline_ns: period_ns,
-            offset_ns,
-            core: 0,
-            priority: 1,
-            spin_margin_ns: 0,
-            try_realtime: false,
-            require_realtime: false,
-            memory_locked: false,
-        }
+        TaskRun { offset_ns, ..TaskRun::unprivileged("t", period_ns) }
     }
 
     #[test]

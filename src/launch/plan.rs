@@ -92,11 +92,7 @@ pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
     if d.tasks().any(|(_, t)| t.kind == crate::config::TaskKind::RollAutopilot) {
         let file = crate::sim::aircraft::AircraftFile::from_toml_str(&loaded.aircraft_toml, &loaded.aircraft_origin)
             .map_err(|e| RefusalError::Design { file: loaded.aircraft_origin.clone(), message: e.to_string() })?;
-        let mut cond = file.flight_condition();
-        cond.speed_m_s = d.aircraft.speed_m_s;
-        cond.pitch_rad = d.aircraft.pitch_deg.to_radians();
-        cond.bank_rad = 0.0;
-        crate::tasks::autopilot_design(&file, &cond, &d.roll_autopilot)
+        crate::tasks::autopilot_design(&file, &d.flight_condition(&file), &d.roll_autopilot)
             .map_err(|e| RefusalError::Design { file: loaded.origin.clone(), message: e.to_string() })?;
     }
     let s = schedule(&loaded.deployment).map_err(|source| RefusalError::Sched { file: loaded.origin.clone(), source })?;

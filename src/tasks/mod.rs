@@ -89,11 +89,7 @@ impl BuildCtx<'_> {
     /// The deployment's flight condition: straight flight at its speed and pitch, the file's
     /// air density.
     pub fn flight_condition(&self) -> Result<crate::sim::aircraft::FlightCondition, String> {
-        let mut cond = self.aircraft()?.flight_condition();
-        cond.speed_m_s = self.plan.deployment.aircraft.speed_m_s;
-        cond.pitch_rad = self.plan.deployment.aircraft.pitch_deg.to_radians();
-        cond.bank_rad = 0.0;
-        Ok(cond)
+        Ok(self.plan.deployment.flight_condition(&self.aircraft()?))
     }
 
     /// The aircraft's bar coefficients at the deployment's flight condition.
