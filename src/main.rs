@@ -7,7 +7,10 @@ use clap::{Parser, Subcommand};
 fn emit(text: &str) {
     use std::io::Write;
     let mut o = std::io::stdout().lock();
-    if o.write_all(text.as_bytes()).and_then(|()| o.flush()).is_err() {
+    if o.write_all(text.as_bytes())
+        .and_then(|()| o.flush())
+        .is_err()
+    {
         std::process::exit(0);
     }
 }
@@ -227,18 +230,36 @@ fn main() -> ExitCode {
     match cmd {
         Cmd::Check { config, json } => check(config, json),
         Cmd::Analyze { what } => analyze(what),
-        Cmd::Run { config, duration, out, json, quiet, lockstep: true } => run_lockstep(config, duration, out, json, quiet),
-        Cmd::Run { config, duration, out, json, quiet, lockstep: false } => run(config, duration, out, json, quiet),
+        Cmd::Run {
+            config,
+            duration,
+            out,
+            json,
+            quiet,
+            lockstep: true,
+        } => run_lockstep(config, duration, out, json, quiet),
+        Cmd::Run {
+            config,
+            duration,
+            out,
+            json,
+            quiet,
+            lockstep: false,
+        } => run(config, duration, out, json, quiet),
     }
 }
 
 /// Loads a deployment (None = the embedded default), printing why it cannot be loaded.
 fn load(path: Option<&std::path::Path>) -> Option<config::LoadedDeployment> {
-    config::load(path).map_err(|e| eprintln!("skybus: {e}")).ok()
+    config::load(path)
+        .map_err(|e| eprintln!("skybus: {e}"))
+        .ok()
 }
 
 fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
-    let Some(loaded) = load(path.as_deref()) else { return ExitCode::from(2) };
+    let Some(loaded) = load(path.as_deref()) else {
+        return ExitCode::from(2);
+    };
     let schedule = match plan::schedule(&loaded.deployment) {
         Ok(s) => s,
         Err(e) => {
@@ -247,9 +268,16 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
         }
     };
     if json {
-        outln!("{}", serde_json::to_string_pretty(&schedule).expect("schedule serialises"));
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(&schedule).expect("schedule serialises")
+        );
     } else {
-        outln!("deployment `{}` ({})", loaded.deployment.name, loaded.origin);
+        outln!(
+            "deployment `{}` ({})",
+            loaded.deployment.name,
+            loaded.origin
+        );
         out!("{schedule}");
     }
     match plan::admit(&loaded) {
@@ -261,13 +289,29 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
     }
 }
 
-fn run(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, quiet: bool) -> ExitCode {
-    let Some(loaded) = load(path.as_deref()) else { return ExitCode::from(2) };
-    let opts = RunOptions { out_dir: out.clone(), duration_s: duration, bin_dir: None, progress: !quiet && !json };
+fn run(
+    path: Option<PathBuf>,
+    duration: Option<f64>,
+    out: PathBuf,
+    json: bool,
+    quiet: bool,
+) -> ExitCode {
+    let Some(loaded) = load(path.as_deref()) else {
+        return ExitCode::from(2);
+    };
+    let opts = RunOptions {
+        out_dir: out.clone(),
+        duration_s: duration,
+        bin_dir: None,
+        progress: !quiet && !json,
+    };
     match launch::run(&loaded, &opts) {
         Ok(report) => {
             if json {
-                outln!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+                outln!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).expect("report serialises")
+                );
             } else {
                 out!("{}", skybus::report::print_table(&report));
                 outln!("\nreport: {}", out.join("report.json").display());
@@ -285,8 +329,16 @@ fn run(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, q
     }
 }
 
-fn run_lockstep(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json: bool, _quiet: bool) -> ExitCode {
-    let Some(loaded) = load(path.as_deref()) else { return ExitCode::from(2) };
+fn run_lockstep(
+    path: Option<PathBuf>,
+    duration: Option<f64>,
+    out: PathBuf,
+    json: bool,
+    _quiet: bool,
+) -> ExitCode {
+    let Some(loaded) = load(path.as_deref()) else {
+        return ExitCode::from(2);
+    };
     if let Err(e) = std::fs::create_dir_all(&out) {
         eprintln!("skybus: {}: {e}", out.display());
         return ExitCode::from(2);
@@ -296,7 +348,13 @@ fn run_lockstep(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json
             if json {
                 outln!("{}", serde_json::to_string_pretty(&r).expect("serialises"));
             } else {
-                outln!("lockstep run `{}`: {:.1} s logical, {} releases, seed {}", r.deployment, r.duration_s, r.releases, r.seed);
+                outln!(
+                    "lockstep run `{}`: {:.1} s logical, {} releases, seed {}",
+                    r.deployment,
+                    r.duration_s,
+                    r.releases,
+                    r.seed
+                );
                 for c in &r.flight.captures {
                     outln!(
                         "bank {:.1}° → {:.1}° at {:.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
@@ -305,7 +363,11 @@ fn run_lockstep(path: Option<PathBuf>, duration: Option<f64>, out: PathBuf, json
                         c.final_error_deg
                     );
                 }
-                outln!("max |sideslip| {:.3}°; records in {}", r.flight.max_sideslip_deg, out.join("record").display());
+                outln!(
+                    "max |sideslip| {:.3}°; records in {}",
+                    r.flight.max_sideslip_deg,
+                    out.join("record").display()
+                );
             }
             ExitCode::SUCCESS
         }
@@ -323,16 +385,31 @@ fn fail(msg: impl std::fmt::Display) -> ExitCode {
 
 fn parse_list(what: &str, text: &str) -> Result<Vec<f64>, String> {
     text.split(',')
-        .map(|t| t.trim().parse::<f64>().map_err(|_| format!("{what}: `{t}` is not a number")))
+        .map(|t| {
+            t.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("{what}: `{t}` is not a number"))
+        })
         .collect()
 }
 
 fn analyze(what: AnalyzeCmd) -> ExitCode {
     use skybus::analyze;
     match what {
-        AnalyzeCmd::RollAutopilot { aircraft, bank_deg, speed, pitch_deg, bank_rate, plot, json } => {
+        AnalyzeCmd::RollAutopilot {
+            aircraft,
+            bank_deg,
+            speed,
+            pitch_deg,
+            bank_rate,
+            plot,
+            json,
+        } => {
             let (text, origin) = match &aircraft {
-                None => (config::DEFAULT_AIRCRAFT.to_string(), "<embedded>/config/aircraft/heavy-transport.toml".to_string()),
+                None => (
+                    config::DEFAULT_AIRCRAFT.to_string(),
+                    "<embedded>/config/aircraft/heavy-transport.toml".to_string(),
+                ),
                 Some(p) => match std::fs::read_to_string(p) {
                     Ok(t) => (t, p.display().to_string()),
                     Err(e) => return fail(format!("{}: {e}", p.display())),
@@ -352,8 +429,15 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
                     Ok(t) => t,
                     Err(e) => return fail(e),
                 };
-                let pts: Vec<_> = trace.iter().map(|r| (r.0, r.1, r.2, r.3, r.4, bank_deg)).collect();
-                if let Err(e) = skybus::report::plot::bank_capture(&p, &format!("{bank_deg}° bank capture, nonlinear plant"), &pts) {
+                let pts: Vec<_> = trace
+                    .iter()
+                    .map(|r| (r.0, r.1, r.2, r.3, r.4, bank_deg))
+                    .collect();
+                if let Err(e) = skybus::report::plot::bank_capture(
+                    &p,
+                    &format!("{bank_deg}° bank capture, nonlinear plant"),
+                    &pts,
+                ) {
                     return fail(e);
                 }
             }
@@ -364,7 +448,12 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        AnalyzeCmd::Stability { coeffs, order, leading, json } => {
+        AnalyzeCmd::Stability {
+            coeffs,
+            order,
+            leading,
+            json,
+        } => {
             let v = match (coeffs, order, leading) {
                 (Some(c), None, None) => match parse_list("--coeffs", &c) {
                     Ok(c) if c.len() >= 2 => skybus::algo::stability::analyze_coeffs_json(&c),
@@ -372,17 +461,21 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
                     Err(e) => return fail(e),
                 },
                 (None, Some(n), Some(l)) => match parse_list("--leading", &l) {
-                    Ok(l) if l.len() == 3 => match skybus::algo::stability::analyze_order_json(n, [l[0], l[1], l[2]]) {
-                        Ok(v) => v,
-                        Err(e) => return fail(e),
-                    },
+                    Ok(l) if l.len() == 3 => {
+                        match skybus::algo::stability::analyze_order_json(n, [l[0], l[1], l[2]]) {
+                            Ok(v) => v,
+                            Err(e) => return fail(e),
+                        }
+                    }
                     Ok(_) => return fail("--leading needs three numbers: a_{n-2},a_{n-1},a_n"),
                     Err(e) => return fail(e),
                 },
                 (None, None, None) => {
                     // The paper's own examples: n = 7 and n = 6 with leading coefficients 3, 2, 1.
-                    let a = skybus::algo::stability::analyze_order_json(7, [3.0, 2.0, 1.0]).expect("paper example");
-                    let b = skybus::algo::stability::analyze_order_json(6, [3.0, 2.0, 1.0]).expect("paper example");
+                    let a = skybus::algo::stability::analyze_order_json(7, [3.0, 2.0, 1.0])
+                        .expect("paper example");
+                    let b = skybus::algo::stability::analyze_order_json(6, [3.0, 2.0, 1.0])
+                        .expect("paper example");
                     serde_json::json!({ "examples": [a, b] })
                 }
                 _ => return fail("give either --coeffs a0,…,an or --order N --leading a,b,c"),
@@ -394,7 +487,17 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        AnalyzeCmd::SunSensor { layout, sun, noise, failed, failure_prob, trials, seed, plot, json } => {
+        AnalyzeCmd::SunSensor {
+            layout,
+            sun,
+            noise,
+            failed,
+            failure_prob,
+            trials,
+            seed,
+            plot,
+            json,
+        } => {
             use skybus::algo::sun_sensor::{analyze_json, analyze_text, DetectorLayout, McParams};
             let layout = match &layout {
                 None => DetectorLayout::paper_default(),
@@ -414,7 +517,9 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             };
             let failed: Vec<usize> = match failed.as_deref().map(|s| parse_list("--failed", s)) {
                 None => Vec::new(),
-                Some(Ok(v)) if v.iter().all(|x| *x >= 1.0 && x.fract() == 0.0) => v.iter().map(|x| *x as usize).collect(),
+                Some(Ok(v)) if v.iter().all(|x| *x >= 1.0 && x.fract() == 0.0) => {
+                    v.iter().map(|x| *x as usize).collect()
+                }
                 Some(Ok(_)) => return fail("--failed: detector numbers are 1-based integers"),
                 Some(Err(e)) => return fail(e),
             };
@@ -423,7 +528,14 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             }
             let mc = failure_prob.map(|q| McParams { q, trials, seed });
             if let Some(p) = plot {
-                if let Err(e) = skybus::analyze::sensing::plot_fig4(&p, &layout, sun, noise, trials.min(20_000), seed) {
+                if let Err(e) = skybus::analyze::sensing::plot_fig4(
+                    &p,
+                    &layout,
+                    sun,
+                    noise,
+                    trials.min(20_000),
+                    seed,
+                ) {
                     return fail(e);
                 }
             }
@@ -434,8 +546,17 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        AnalyzeCmd::Ins { input, compare, sessions, outlier_prob, seed, json } => {
-            use skybus::algo::ins_session::{analyze_compare_json, analyze_input_json, SessionParams};
+        AnalyzeCmd::Ins {
+            input,
+            compare,
+            sessions,
+            outlier_prob,
+            seed,
+            json,
+        } => {
+            use skybus::algo::ins_session::{
+                analyze_compare_json, analyze_input_json, SessionParams,
+            };
             let params = SessionParams::default();
             let v = match (input, compare) {
                 (Some(p), false) => match std::fs::read_to_string(&p) {
@@ -457,18 +578,42 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             let _ = json;
             ExitCode::SUCCESS
         }
-        AnalyzeCmd::MemsFilter { sigma, window, compensation, samples, seed, noise, sweep, frequency_response, plot, json } => {
-            use skybus::analyze::mems::{frequency_response_json, noise_ratio_json, plots, sweep_json, MemsInput};
+        AnalyzeCmd::MemsFilter {
+            sigma,
+            window,
+            compensation,
+            samples,
+            seed,
+            noise,
+            sweep,
+            frequency_response,
+            plot,
+            json,
+        } => {
+            use skybus::analyze::mems::{
+                frequency_response_json, noise_ratio_json, plots, sweep_json, MemsInput,
+            };
             let noise = match noise.parse() {
                 Ok(n) => n,
                 Err(e) => return fail(format!("--noise: {e}")),
             };
-            let input = MemsInput { sigma_deg_s: sigma, window, compensation, samples, seed, noise, ..Default::default() };
+            let input = MemsInput {
+                sigma_deg_s: sigma,
+                window,
+                compensation,
+                samples,
+                seed,
+                noise,
+                ..Default::default()
+            };
             if let Err(e) = input.validate() {
                 return fail(e);
             }
             if let Some(dir) = plot {
-                if let Err(e) = std::fs::create_dir_all(&dir).map_err(|e| e.to_string()).and_then(|()| plots(&input, &dir)) {
+                if let Err(e) = std::fs::create_dir_all(&dir)
+                    .map_err(|e| e.to_string())
+                    .and_then(|()| plots(&input, &dir))
+                {
                     return fail(e);
                 }
             }
@@ -483,7 +628,13 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
             ExitCode::SUCCESS
         }
-        AnalyzeCmd::Identification { input, noise_scale, trials, seed, json } => {
+        AnalyzeCmd::Identification {
+            input,
+            noise_scale,
+            trials,
+            seed,
+            json,
+        } => {
             use skybus::algo::identification::{analyze_json, IdentificationInput};
             let csv = match &input {
                 None => None,
@@ -492,8 +643,18 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
                     Err(e) => return fail(format!("{}: {e}", p.display())),
                 },
             };
-            let origin = input.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "simulated flight data".into());
-            let v = IdentificationInput::new(config::TU154B_LONGITUDINAL, csv, noise_scale, trials, seed).and_then(analyze_json);
+            let origin = input
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "simulated flight data".into());
+            let v = IdentificationInput::new(
+                config::TU154B_LONGITUDINAL,
+                csv,
+                noise_scale,
+                trials,
+                seed,
+            )
+            .and_then(analyze_json);
             match v {
                 Ok(v) => outln!("{}", serde_json::to_string_pretty(&v).expect("json")),
                 Err(e) => return fail(format!("{origin}: {e}")),
@@ -501,7 +662,14 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             let _ = json;
             ExitCode::SUCCESS
         }
-        AnalyzeCmd::Datalink { speed, accel, turn_rate, period, plot, json } => {
+        AnalyzeCmd::Datalink {
+            speed,
+            accel,
+            turn_rate,
+            period,
+            plot,
+            json,
+        } => {
             if let Some(p) = plot {
                 if let Err(e) = analyze::datalink::plot_error_vs_period(&p) {
                     return fail(e);
@@ -509,23 +677,43 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             }
             let v = match (speed, period) {
                 (Some(w), Some(dt)) => {
-                    if !(w.is_finite() && w >= 0.0 && dt.is_finite() && dt > 0.0 && accel.is_finite() && turn_rate.is_finite()) {
+                    if !(w.is_finite()
+                        && w >= 0.0
+                        && dt.is_finite()
+                        && dt > 0.0
+                        && accel.is_finite()
+                        && turn_rate.is_finite())
+                    {
                         return fail("--speed ≥ 0, --period > 0, finite --accel and --turn-rate");
                     }
                     analyze::datalink::case_json(w, accel, turn_rate, dt)
                 }
                 (None, None) => analyze::datalink::tables_json(),
-                _ => return fail("give both --speed and --period (or neither, for the paper's tables)"),
+                _ => {
+                    return fail(
+                        "give both --speed and --period (or neither, for the paper's tables)",
+                    )
+                }
             };
             if json {
                 outln!("{}", serde_json::to_string_pretty(&v).expect("json"));
             } else if let Some(cases) = v["cases"].as_array() {
-                outln!("{:>8} {:>8} {:>10} {:>8} {:>16} {:>16}", "W, m/s", "a, m/s²", "ω, rad/s", "ΔT, s", "const-course, m", "maneuver, m");
+                outln!(
+                    "{:>8} {:>8} {:>10} {:>8} {:>16} {:>16}",
+                    "W, m/s",
+                    "a, m/s²",
+                    "ω, rad/s",
+                    "ΔT, s",
+                    "const-course, m",
+                    "maneuver, m"
+                );
                 for c in cases {
                     outln!(
                         "{:>8} {:>8} {:>10} {:>8} {:>16.4} {:>16.4}",
-                        c["speed"].as_f64().unwrap_or(f64::NAN), c["accel"].as_f64().unwrap_or(f64::NAN),
-                        c["turn_rate"].as_f64().unwrap_or(f64::NAN), c["period"].as_f64().unwrap_or(f64::NAN),
+                        c["speed"].as_f64().unwrap_or(f64::NAN),
+                        c["accel"].as_f64().unwrap_or(f64::NAN),
+                        c["turn_rate"].as_f64().unwrap_or(f64::NAN),
+                        c["period"].as_f64().unwrap_or(f64::NAN),
                         c["constant_velocity_error_m"].as_f64().unwrap_or(f64::NAN),
                         c["maneuver_aware_error_m"].as_f64().unwrap_or(f64::NAN)
                     );
@@ -551,7 +739,11 @@ fn print_roll_summary(v: &serde_json::Value) {
         t["rudder_deg"].as_f64().unwrap_or(f64::NAN), t["aileron_deg"].as_f64().unwrap_or(f64::NAN)
     );
     for k in ["open_loop", "with_crossfeed"] {
-        outln!("{k}: coefficients {}, roots {}", v[k]["coefficients"], v[k]["roots"]);
+        outln!(
+            "{k}: coefficients {}, roots {}",
+            v[k]["coefficients"],
+            v[k]["roots"]
+        );
     }
     for k in ["roll_loop", "sideslip_loop", "full_loop"] {
         outln!("{k}: roots {}", v[k]["roots"]);
@@ -559,6 +751,9 @@ fn print_roll_summary(v: &serde_json::Value) {
     let b = &v["bank_capture"];
     outln!(
         "bank capture to {}°: overshoot {:.3}°, max |sideslip| {:.3}°, settling {} s",
-        b["target_deg"], b["overshoot_deg"].as_f64().unwrap_or(f64::NAN), b["max_sideslip_deg"].as_f64().unwrap_or(f64::NAN), b["settling_s"]
+        b["target_deg"],
+        b["overshoot_deg"].as_f64().unwrap_or(f64::NAN),
+        b["max_sideslip_deg"].as_f64().unwrap_or(f64::NAN),
+        b["settling_s"]
     );
 }

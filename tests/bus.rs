@@ -6,7 +6,11 @@ use skybus::msg::{flags, GyroSample, Header, Reject};
 
 fn sample(logical_ns: u64, rate: f64) -> GyroSample {
     GyroSample {
-        header: Header { logical_ns, origin_ns: skybus::exec::clock::monotonic_ns(), ..Default::default() },
+        header: Header {
+            logical_ns,
+            origin_ns: skybus::exec::clock::monotonic_ns(),
+            ..Default::default()
+        },
         roll_rate_rad_s: rate,
         yaw_rate_rad_s: 0.0,
     }
@@ -42,7 +46,11 @@ fn a_late_reader_gets_the_last_value_and_reads_follow_let() {
     let mut r = bus.reader::<GyroSample>("t", 1000, 32).unwrap();
     w.connect();
     let got = r.read_at(10_000);
-    assert_eq!(got.value.unwrap().header.logical_ns, 5000, "history gives the newest sample");
+    assert_eq!(
+        got.value.unwrap().header.logical_ns,
+        5000,
+        "history gives the newest sample"
+    );
     // LET: a sample valid from 7000 is invisible at 6999 and visible at 7000.
     w.publish(sample(7000, 0.07)).unwrap();
     let before = r.read_at(6999);
@@ -66,7 +74,10 @@ fn invalid_samples_are_rejected_counted_and_never_returned() {
     w.publish(sample(1000, 0.1)).unwrap();
     // The writer refuses to send a NaN ...
     match w.publish(sample(2000, f64::NAN)) {
-        Err(BusError::Refused { reject: Reject::NonFinite { field }, .. }) => assert_eq!(field, "roll_rate_rad_s"),
+        Err(BusError::Refused {
+            reject: Reject::NonFinite { field },
+            ..
+        }) => assert_eq!(field, "roll_rate_rad_s"),
         other => panic!("expected Refused, got {other:?}"),
     }
     assert_eq!(w.stats().refused, 1);
@@ -86,10 +97,17 @@ fn invalid_samples_are_rejected_counted_and_never_returned() {
     // A sample whose logical time goes backwards is a replay.
     w.publish(sample(500, 0.3)).unwrap();
     let got = r.read_at(u64::MAX / 2);
-    assert_eq!(got.value.unwrap().roll_rate_rad_s, 0.1, "only the valid sample is ever returned");
+    assert_eq!(
+        got.value.unwrap().roll_rate_rad_s,
+        0.1,
+        "only the valid sample is ever returned"
+    );
     let st = r.stats();
     assert_eq!(st.rejected, 6, "{st:?}");
-    assert!(matches!(st.last_reject, Some(Reject::LogicalTimeBackwards { .. })));
+    assert!(matches!(
+        st.last_reject,
+        Some(Reject::LogicalTimeBackwards { .. })
+    ));
     drop((w, r, bus));
     d.remove_all();
 }
@@ -103,9 +121,15 @@ fn staleness_is_the_age_of_the_newest_usable_sample() {
     w.connect();
     assert!(r.read_at(0).stale, "no value yet is stale");
     w.publish(sample(1_000_000, 0.0)).unwrap();
-    assert!(!r.read_at(2_000_000).stale, "age = one period: fresh enough");
+    assert!(
+        !r.read_at(2_000_000).stale,
+        "age = one period: fresh enough"
+    );
     let s = r.read_at(2_000_001);
-    assert!(s.stale && s.age_ns == 1_000_001, "older than one producer period: stale");
+    assert!(
+        s.stale && s.age_ns == 1_000_001,
+        "older than one producer period: stale"
+    );
     // A held output (producer's own inputs stale) counts as stale for the consumer.
     let mut held = sample(3_000_000, 0.0);
     held.header.flags = flags::HOLD;
@@ -127,7 +151,11 @@ fn overflow_drops_the_oldest_and_counts_the_gap() {
         w.publish(sample(k, 0.0)).unwrap(); // never blocks on the slow reader
     }
     let got = r.read_at(1000);
-    assert_eq!(got.value.unwrap().header.logical_ns, 100, "the newest survives");
+    assert_eq!(
+        got.value.unwrap().header.logical_ns,
+        100,
+        "the newest survives"
+    );
     let st = r.stats();
     assert_eq!(st.received, 8, "the queue kept its 8 newest");
     assert_eq!(st.dropped, 0, "the first sample seen sets the baseline");
@@ -135,7 +163,11 @@ fn overflow_drops_the_oldest_and_counts_the_gap() {
         w.publish(sample(k, 0.0)).unwrap();
     }
     r.poll();
-    assert_eq!(r.stats().dropped, 12, "20 sent, 8 kept: a gap of 12 sequence numbers");
+    assert_eq!(
+        r.stats().dropped,
+        12,
+        "20 sent, 8 kept: a gap of 12 sequence numbers"
+    );
     drop((w, r, bus));
     d.remove_all();
 }
@@ -150,7 +182,10 @@ fn domains_are_isolated_and_cleaned() {
     let _w2 = b2.writer::<GyroSample>("same.name").unwrap();
     let mut r2 = b2.reader::<GyroSample>("same.name", u64::MAX, 8).unwrap();
     w1.publish(sample(1, 0.0)).unwrap();
-    assert!(r2.read_at(10).value.is_none(), "no cross-talk between domains");
+    assert!(
+        r2.read_at(10).value.is_none(),
+        "no cross-talk between domains"
+    );
     assert!(!d1.leftovers().is_empty());
     drop((w1, _w2, r2, b1, b2));
     d1.remove_all();
@@ -175,5 +210,9 @@ fn leftovers_of_a_dead_owner_are_removed_on_the_next_start() {
     assert!(!stale.leftovers().is_empty());
     let fresh = domain();
     assert!(fresh.remove_leftovers() > 0);
-    assert!(stale.leftovers().is_empty(), "left: {:?}", stale.leftovers());
+    assert!(
+        stale.leftovers().is_empty(),
+        "left: {:?}",
+        stale.leftovers()
+    );
 }

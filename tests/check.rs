@@ -9,20 +9,35 @@ fn check_accepts_default_with_hand_computed_response_times() {
     let out = run_ok(skybus().args(["check", "--json"]));
     let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let verdict = |name: &str| {
-        s["cores"].as_array().unwrap().iter().flat_map(|c| c["tasks"].as_array().unwrap().iter()).find(|t| t["name"] == name).cloned().unwrap()
+        s["cores"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|c| c["tasks"].as_array().unwrap().iter())
+            .find(|t| t["name"] == name)
+            .cloned()
+            .unwrap()
     };
     // Core 0: filter (C=50, T=1000) above autopilot (C=200, T=10000):
     //   R_filter = 50; R_autopilot = 200 + ceil(250/1000)·50 = 250 µs.
     // Core 1: gyro (C=50, T=1000) above plant (C=100, T=1000) by name tie-break:
     //   R_gyro = 50; R_plant = 100 + ceil(150/1000)·50 = 150 µs.
-    for (name, wcrt_us, prio) in [("filter", 50, 80), ("autopilot", 250, 79), ("gyro", 50, 80), ("plant", 150, 79)] {
+    for (name, wcrt_us, prio) in [
+        ("filter", 50, 80),
+        ("autopilot", 250, 79),
+        ("gyro", 50, 80),
+        ("plant", 150, 79),
+    ] {
         let v = verdict(name);
         assert_eq!(v["wcrt_ns"], wcrt_us * 1000, "{name}: {v}");
         assert_eq!(v["priority"], prio, "{name}");
         assert_eq!(v["schedulable"], true);
     }
     let text = String::from_utf8(run_ok(skybus().arg("check")).stdout).unwrap();
-    assert!(text.contains("SCHEDULABLE") && text.contains("autopilot"), "{text}");
+    assert!(
+        text.contains("SCHEDULABLE") && text.contains("autopilot"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -35,14 +50,27 @@ fn check_and_run_refuse_an_unschedulable_deployment() {
         .replace("wcet_us = 200\ncore = 0", "wcet_us = 5000\ncore = 0");
     let cfg = write_deployment(&dir, "unsched.toml", &text);
     let check = skybus().arg("check").arg(&cfg).output().unwrap();
-    let run = skybus().args(["run", "--quiet", "--out"]).arg(&dir).arg(&cfg).output().unwrap();
+    let run = skybus()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .output()
+        .unwrap();
     for (what, out) in [("check", check), ("run", run)] {
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(1), "{what}: {err}");
-        assert!(err.contains("`autopilot`") && err.contains("at least 11000.0 µs") && err.contains("deadline 10000 µs"), "{what}: {err}");
+        assert!(
+            err.contains("`autopilot`")
+                && err.contains("at least 11000.0 µs")
+                && err.contains("deadline 10000 µs"),
+            "{what}: {err}"
+        );
         assert!(err.contains("unsched.toml"), "{what} names the file: {err}");
     }
-    assert!(!dir.join("report.json").exists(), "a refused run starts nothing");
+    assert!(
+        !dir.join("report.json").exists(),
+        "a refused run starts nothing"
+    );
 }
 
 #[test]
@@ -50,23 +78,79 @@ fn malformed_deployments_name_file_key_and_fix() {
     let dir = scratch("malformed");
     let base = default_toml();
     let cases: Vec<(&str, String, &[&str])> = vec![
-        ("unknown-key", base.replace("seed = 42", "seed = 42\nsed = 1"), &["unknown field `sed`"]),
-        ("wrong-type", base.replace("duration_s = 20.0", "duration_s = \"long\""), &["duration_s"]),
-        ("period-zero", base.replacen("period_us = 1000", "period_us = 0", 1), &["period_us", "period 0"]),
-        ("deadline", base.replacen("period_us = 1000", "period_us = 1000\ndeadline_us = 2000", 1), &["deadline_us", "> period", "fix:"]),
-        ("core", base.replacen("core = 1", "core = 7", 1), &["core", "not in cores", "fix:"]),
-        ("bad-cpu", base.replace("cores = [0, 1]", "cores = [0, 64]"), &["cores[1]", "does not exist"]),
-        ("two-writers", base.replace("outputs = { gyro = \"imu.gyro\" }", "outputs = { gyro = \"gyro.filtered\" }"), &["single-writer", "gyro.filtered"]),
-        ("no-writer", base.replace("inputs = { raw = \"imu.gyro\" }", "inputs = { raw = \"imu.raw\" }"), &["nobody writes topic `imu.raw`", "inputs.raw"]),
-        ("unwired", base.replace("inputs = { raw = \"imu.gyro\" }\n", ""), &["inputs.raw", "not wired"]),
-        ("wrong-type-topic", base.replace("inputs = { raw = \"imu.gyro\" }", "inputs = { raw = \"aircraft.state\" }"), &["carries aircraft-state", "reads gyro-sample"]),
+        (
+            "unknown-key",
+            base.replace("seed = 42", "seed = 42\nsed = 1"),
+            &["unknown field `sed`"],
+        ),
+        (
+            "wrong-type",
+            base.replace("duration_s = 20.0", "duration_s = \"long\""),
+            &["duration_s"],
+        ),
+        (
+            "period-zero",
+            base.replacen("period_us = 1000", "period_us = 0", 1),
+            &["period_us", "period 0"],
+        ),
+        (
+            "deadline",
+            base.replacen(
+                "period_us = 1000",
+                "period_us = 1000\ndeadline_us = 2000",
+                1,
+            ),
+            &["deadline_us", "> period", "fix:"],
+        ),
+        (
+            "core",
+            base.replacen("core = 1", "core = 7", 1),
+            &["core", "not in cores", "fix:"],
+        ),
+        (
+            "bad-cpu",
+            base.replace("cores = [0, 1]", "cores = [0, 64]"),
+            &["cores[1]", "does not exist"],
+        ),
+        (
+            "two-writers",
+            base.replace(
+                "outputs = { gyro = \"imu.gyro\" }",
+                "outputs = { gyro = \"gyro.filtered\" }",
+            ),
+            &["single-writer", "gyro.filtered"],
+        ),
+        (
+            "no-writer",
+            base.replace(
+                "inputs = { raw = \"imu.gyro\" }",
+                "inputs = { raw = \"imu.raw\" }",
+            ),
+            &["nobody writes topic `imu.raw`", "inputs.raw"],
+        ),
+        (
+            "unwired",
+            base.replace("inputs = { raw = \"imu.gyro\" }\n", ""),
+            &["inputs.raw", "not wired"],
+        ),
+        (
+            "wrong-type-topic",
+            base.replace(
+                "inputs = { raw = \"imu.gyro\" }",
+                "inputs = { raw = \"aircraft.state\" }",
+            ),
+            &["carries aircraft-state", "reads gyro-sample"],
+        ),
     ];
     for (name, text, needles) in cases {
         let cfg = write_deployment(&dir, &format!("{name}.toml"), &text);
         let out = skybus().arg("check").arg(&cfg).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{name}: {err}");
-        assert!(err.contains(&format!("{name}.toml")), "{name}: error names the file: {err}");
+        assert!(
+            err.contains(&format!("{name}.toml")),
+            "{name}: error names the file: {err}"
+        );
         for n in needles {
             assert!(err.contains(n), "{name}: expected `{n}` in: {err}");
         }
@@ -78,10 +162,16 @@ fn a_bad_aircraft_file_is_refused_naming_the_key() {
     let dir = scratch("bad-aircraft");
     let aircraft = skybus::config::DEFAULT_AIRCRAFT.replacen("mx_omega_x = -", "mx_omega_x = ", 1);
     std::fs::write(dir.join("plane.toml"), aircraft).unwrap();
-    let text = default_toml().replace("file = \"embedded:heavy-transport\"", "file = \"plane.toml\"");
+    let text = default_toml().replace(
+        "file = \"embedded:heavy-transport\"",
+        "file = \"plane.toml\"",
+    );
     let cfg = write_deployment(&dir, "d.toml", &text);
     let out = skybus().arg("check").arg(&cfg).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("plane.toml") && err.contains("mx_omega_x"), "{err}");
+    assert!(
+        err.contains("plane.toml") && err.contains("mx_omega_x"),
+        "{err}"
+    );
 }

@@ -9,7 +9,10 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     let dir = scratch("default-run");
     let out = run_ok(skybus().args(["run", "--quiet", "--out"]).arg(&dir));
     let table = String::from_utf8_lossy(&out.stdout);
-    assert!(table.contains("TASKS") && table.contains("gyro-to-surface"), "{table}");
+    assert!(
+        table.contains("TASKS") && table.contains("gyro-to-surface"),
+        "{table}"
+    );
     let r = report(&dir);
     // Every task ran every release of the 20 s timeline.
     for (name, releases) in [
@@ -28,7 +31,11 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
         let t = task(&r, name);
         let got = t["releases"].as_u64().unwrap();
         let lost = t["skipped"].as_u64().unwrap() + t["late_start"].as_u64().unwrap();
-        assert_eq!(got + lost, releases, "{name}: {got} run + {lost} skipped or before a late start, of {releases}");
+        assert_eq!(
+            got + lost,
+            releases,
+            "{name}: {got} run + {lost} skipped or before a late start, of {releases}"
+        );
         for key in ["jitter_us", "exec_us", "response_us"] {
             for p in ["p50", "p99", "p999", "p9999", "max"] {
                 assert!(t[key][p].as_f64().unwrap() > 0.0, "{name}.{key}.{p}");
@@ -38,14 +45,23 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     // The hard-deadline tasks miss nothing of their own. A miss is the platform's only when the
     // platform monitor (SCHED_FIFO above every task) saw the task's core stalled at that moment
     // (hypervisor steal on this shared VM); those are reported, counted apart, and printed here.
-    assert_eq!(r["platform"]["monitored"], true, "the platform monitor must run at SCHED_FIFO");
+    assert_eq!(
+        r["platform"]["monitored"], true,
+        "the platform monitor must run at SCHED_FIFO"
+    );
     for name in ["filter", "autopilot", "deck"] {
         let t = task(&r, name);
-        assert_eq!(t["own_misses"], 0, "{name} missed deadlines the platform does not explain: {t}");
+        assert_eq!(
+            t["own_misses"], 0,
+            "{name} missed deadlines the platform does not explain: {t}"
+        );
         let total = t["misses"].as_u64().unwrap();
         assert_eq!(total, t["misses_in_stalls"].as_u64().unwrap());
         if total > 0 {
-            eprintln!("note: {name}: {total} misses during platform stalls: {}", r["platform"]);
+            eprintln!(
+                "note: {name}: {total} misses during platform stalls: {}",
+                r["platform"]
+            );
         }
     }
     // Each service ran once and exited cleanly; nothing was restarted.
@@ -56,7 +72,11 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     // Did the platform take the cores away at any point? Then releases were skipped, queues may
     // have overflowed on the side that kept running, and the flight is no longer the exact
     // deterministic one (it is still flown, with holds).
-    let clean = r["tasks"].as_array().unwrap().iter().all(|t| t["misses"] == 0 && t["skipped"] == 0 && t["late_start"] == 0);
+    let clean = r["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|t| t["misses"] == 0 && t["skipped"] == 0 && t["late_start"] == 0);
     if !clean {
         eprintln!("note: platform stalls during this run: {}", r["platform"]);
     }
@@ -78,13 +98,25 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     let cap = &f["captures"][0];
     assert_eq!(cap["to_deg"], 30.0);
     let lockstep_dir = scratch("default-run-lockstep");
-    run_ok(skybus().args(["run", "--lockstep", "--out"]).arg(&lockstep_dir));
-    let ls: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(lockstep_dir.join("lockstep.json")).unwrap()).unwrap();
+    run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--out"])
+            .arg(&lockstep_dir),
+    );
+    let ls: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(lockstep_dir.join("lockstep.json")).unwrap())
+            .unwrap();
     if clean {
-        assert_eq!(cap, &ls["flight"]["captures"][0], "a miss-free run flies the lockstep flight exactly");
+        assert_eq!(
+            cap, &ls["flight"]["captures"][0],
+            "a miss-free run flies the lockstep flight exactly"
+        );
     } else {
         assert!(cap["overshoot_deg"].as_f64().unwrap() <= 0.5, "{cap}");
-        assert!(cap["final_error_deg"].as_f64().unwrap().abs() < 1.0, "{cap}");
+        assert!(
+            cap["final_error_deg"].as_f64().unwrap().abs() < 1.0,
+            "{cap}"
+        );
     }
     assert!(cap["settling_s"].as_f64().is_some(), "{cap}");
     // The stability monitor judged the flown closed loop stable and inside the domain.
@@ -92,7 +124,11 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     assert_eq!(st["verdict"], "stable", "{st}");
     assert_eq!(st["coefficients"].as_array().unwrap().len(), 7);
     // The sensing and identification services reported.
-    assert!(f["sun"]["estimates"].as_u64().unwrap() >= 150, "{}", f["sun"]);
+    assert!(
+        f["sun"]["estimates"].as_u64().unwrap() >= 150,
+        "{}",
+        f["sun"]
+    );
     assert!(f["ins"]["sessions"].as_u64().unwrap() >= 2, "{}", f["ins"]);
     assert_eq!(f["identification"]["k1_columns"], serde_json::json!([3, 4]));
     // The deck predictors over MLS: within a tenth of a metre once an update has reported the maneuver.
@@ -104,12 +140,34 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
         let bound = if clean { 0.1 } else { 2.0 };
         assert!(dl[k]["max_m"].as_f64().unwrap() < bound, "{k}: {dl}");
     }
-    for p in ["bank_capture.svg", "response_percentiles.svg", "deck_prediction_error.svg"] {
-        assert!(std::fs::read_to_string(dir.join("plots").join(p)).unwrap().contains("<svg"), "{p}");
+    for p in [
+        "bank_capture.svg",
+        "response_percentiles.svg",
+        "deck_prediction_error.svg",
+    ] {
+        assert!(
+            std::fs::read_to_string(dir.join("plots").join(p))
+                .unwrap()
+                .contains("<svg"),
+            "{p}"
+        );
     }
     // The run wrote its histograms in HdrHistogram's log format, and recorded the topics.
-    for t in ["plant", "gyro", "filter", "autopilot", "ship", "datalink", "deck", "stability", "sun", "ins", "identifier"] {
-        let log = std::fs::read_to_string(dir.join("histograms").join(format!("{t}.hlog"))).unwrap();
+    for t in [
+        "plant",
+        "gyro",
+        "filter",
+        "autopilot",
+        "ship",
+        "datalink",
+        "deck",
+        "stability",
+        "sun",
+        "ins",
+        "identifier",
+    ] {
+        let log =
+            std::fs::read_to_string(dir.join("histograms").join(format!("{t}.hlog"))).unwrap();
         assert!(log.contains("Tag=response"), "{t}.hlog");
     }
     assert!(record(&dir, "surface.cmd").len() > 1900);

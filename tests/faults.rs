@@ -28,7 +28,12 @@ kind = "out-of-range"
 count = 3
 "#;
     let cfg = write_deployment(&dir, "faults.toml", &text);
-    run_ok(skybus().args(["run", "--quiet", "--duration", "4", "--out"]).arg(&dir).arg(&cfg));
+    run_ok(
+        skybus()
+            .args(["run", "--quiet", "--duration", "4", "--out"])
+            .arg(&dir)
+            .arg(&cfg),
+    );
     let r = report(&dir);
     let gyro = topic(&r, "imu.gyro");
     assert_eq!(gyro["rejected"], 12, "{gyro}");
@@ -50,18 +55,30 @@ count = 3
     // fresh input and publishes nothing; at k0+2 and k0+3 the input is stale (older than one
     // producer period) and it holds its last good output (flag HOLD); at k0+4 it resumes.
     let filtered: std::collections::HashMap<u64, (u32, Vec<String>)> =
-        record(&dir, "gyro.filtered").into_iter().map(|(t, f, c)| (t, (f, c))).collect();
+        record(&dir, "gyro.filtered")
+            .into_iter()
+            .map(|(t, f, c)| (t, (f, c)))
+            .collect();
     let ms = |m: u64| m * 1_000_000;
     for k0 in [1000u64, 1500, 2000, 2500] {
         let last_good = &filtered[&ms(k0 + 1)];
         assert_eq!(last_good.0, 1, "normal output before the fault");
-        assert!(!filtered.contains_key(&ms(k0 + 2)), "no output at {} ms", k0 + 2);
+        assert!(
+            !filtered.contains_key(&ms(k0 + 2)),
+            "no output at {} ms",
+            k0 + 2
+        );
         for held in [k0 + 3, k0 + 4] {
             let h = &filtered[&ms(held)];
             assert_eq!(h.0, 3, "held output (VALID|HOLD) at {held} ms");
             assert_eq!(h.1, last_good.1, "a held output repeats the last good one");
         }
-        assert_eq!(filtered[&ms(k0 + 5)].0, 1, "the filter resumed at {} ms", k0 + 5);
+        assert_eq!(
+            filtered[&ms(k0 + 5)].0,
+            1,
+            "the filter resumed at {} ms",
+            k0 + 5
+        );
     }
 }
 
@@ -71,14 +88,28 @@ fn without_realtime_it_still_runs_and_says_so() {
     let dir = scratch("no-rt");
     let text = default_toml().replace("realtime = \"auto\"", "realtime = \"off\"");
     let cfg = write_deployment(&dir, "no-rt.toml", &text);
-    run_ok(skybus().args(["run", "--quiet", "--duration", "2", "--out"]).arg(&dir).arg(&cfg));
+    run_ok(
+        skybus()
+            .args(["run", "--quiet", "--duration", "2", "--out"])
+            .arg(&dir)
+            .arg(&cfg),
+    );
     let r = report(&dir);
-    assert_eq!(r["realtime"], false, "the report must say the run was not real-time");
+    assert_eq!(
+        r["realtime"], false,
+        "the report must say the run was not real-time"
+    );
     for t in r["tasks"].as_array().unwrap() {
         assert_eq!(t["realtime"], false, "{}", t["name"]);
     }
     let f = task(&r, "filter");
-    let accounted = ["releases", "skipped", "late_start"].iter().map(|k| f[k].as_u64().unwrap()).sum::<u64>();
-    assert_eq!(accounted, 2000, "every release of the 2 s timeline ran or is accounted for: {f}");
+    let accounted = ["releases", "skipped", "late_start"]
+        .iter()
+        .map(|k| f[k].as_u64().unwrap())
+        .sum::<u64>();
+    assert_eq!(
+        accounted, 2000,
+        "every release of the 2 s timeline ran or is accounted for: {f}"
+    );
     assert!(f["releases"].as_u64().unwrap() > 0, "it ran anyway");
 }

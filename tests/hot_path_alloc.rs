@@ -107,7 +107,11 @@ fn lockstep_releases_of_every_task_allocate_nothing() {
         t += tick;
     }
     let published = |tasks: &[SteppedTask]| -> u64 {
-        tasks.iter().flat_map(|t| t.task.ports()).map(|p| p.published).sum()
+        tasks
+            .iter()
+            .flat_map(|t| t.task.ports())
+            .map(|p| p.published)
+            .sum()
     };
     let sent_before = published(&tasks);
     let switches_before = voluntary_switches();
@@ -124,12 +128,27 @@ fn lockstep_releases_of_every_task_allocate_nothing() {
     let sent = published(&tasks) - sent_before;
     drop(tasks);
     domain.remove_all();
-    assert!(releases >= 31_000, "10 s of the default deployment: at least 3 × 10 000 + 1 000 releases");
-    assert_eq!(other, 0, "{other} allocations of skybus's own in {releases} releases");
-    assert!(sent >= releases, "every release publishes at least one sample ({sent} for {releases})");
-    assert_eq!(loans, sent, "one iceoryx2 loan Rc per sample sent, nothing else of that size");
+    assert!(
+        releases >= 31_000,
+        "10 s of the default deployment: at least 3 × 10 000 + 1 000 releases"
+    );
+    assert_eq!(
+        other, 0,
+        "{other} allocations of skybus's own in {releases} releases"
+    );
+    assert!(
+        sent >= releases,
+        "every release publishes at least one sample ({sent} for {releases})"
+    );
+    assert_eq!(
+        loans, sent,
+        "one iceoryx2 loan Rc per sample sent, nothing else of that size"
+    );
     // No lock, no sleep, no blocking I/O on the path: the thread never blocked in 31 000 releases.
-    assert_eq!(blocked, 0, "{blocked} voluntary context switches on the release path");
+    assert_eq!(
+        blocked, 0,
+        "{blocked} voluntary context switches on the release path"
+    );
 }
 
 /// All tasks of the deployment stepped from inside one real executor task (so the executor's
@@ -159,11 +178,17 @@ fn executor_release_loop_allocates_nothing() {
     let n = std::thread::spawn(move || {
         // Watch from 1.1 s: after the stability monitor's first analysis (its 1 Hz release at
         // 1 s), which, like any change of the autopilot's gains, allocates by design.
-        let mut task = Everything { tasks: default_tasks(&d2), watch_from: 1_100 };
+        let mut task = Everything {
+            tasks: default_tasks(&d2),
+            watch_from: 1_100,
+        };
         let run = TaskRun::unprivileged("everything", 1_000_000);
         let mut m = TaskMetrics::new("everything", Default::default());
         let now = skybus::exec::clock::monotonic_ns();
-        let tl = Timeline { epoch_ns: now + 5_000_000, end_ns: 2_300_000_000 };
+        let tl = Timeline {
+            epoch_ns: now + 5_000_000,
+            end_ns: 2_300_000_000,
+        };
         let other_before = get(&OTHER);
         let switches_before = voluntary_switches();
         run_releases(&mut task, &run, &tl, &mut m);
@@ -172,14 +197,21 @@ fn executor_release_loop_allocates_nothing() {
         watch(false);
         // The only blocking call on the executor's path is the release sleep itself: at most one
         // voluntary switch per release.
-        assert!(blocked as u64 <= m.releases + m.skipped + 1, "{blocked} blocking waits for {} releases", m.releases);
+        assert!(
+            blocked as u64 <= m.releases + m.skipped + 1,
+            "{blocked} blocking waits for {} releases",
+            m.releases
+        );
         assert!(m.releases + m.skipped >= 2_299, "{} releases", m.releases);
         other
     })
     .join()
     .unwrap();
     domain.remove_all();
-    assert_eq!(n, 0, "{n} allocations of skybus's own on the executor's release path after warm-up");
+    assert_eq!(
+        n, 0,
+        "{n} allocations of skybus's own on the executor's release path after warm-up"
+    );
 }
 
 #[test]

@@ -20,17 +20,29 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
     let pid_file = dir.join("pids").join("gyro-filter.0");
     let t0 = Instant::now();
     while !pid_file.exists() {
-        assert!(t0.elapsed() < Duration::from_secs(20), "gyro-filter never started");
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "gyro-filter never started"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_secs(3));
-    let pid: i32 = std::fs::read_to_string(&pid_file).unwrap().trim().parse().unwrap();
+    let pid: i32 = std::fs::read_to_string(&pid_file)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
     assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
     let status = child.wait().unwrap();
     assert!(status.success(), "the run must complete despite the crash");
 
     let r = report(&dir);
-    let svc = r["services"].as_array().unwrap().iter().find(|s| s["name"] == "gyro-filter").unwrap();
+    let svc = r["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "gyro-filter")
+        .unwrap();
     assert_eq!(svc["restarts"], 1, "{svc}");
     assert_eq!(svc["exits"][0], "signal 9", "{svc}");
     assert_eq!(svc["exits"][1], "exit 0", "{svc}");
@@ -47,7 +59,10 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
     // happen and the bound grows by them.
     let period = ap["period_us"].as_f64().unwrap();
     let skipped = ap["skipped"].as_f64().unwrap();
-    assert!(detect <= (2.0 + skipped) * period, "stale detected at age {detect} µs: {ap}");
+    assert!(
+        detect <= (2.0 + skipped) * period,
+        "stale detected at age {detect} µs: {ap}"
+    );
     if skipped > 0.0 {
         eprintln!("note: the autopilot skipped {skipped} releases around the kill: {ap}");
     }
@@ -56,25 +71,51 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
     // While holding it repeated its last good aileron command, then it resumed. (A platform stall
     // elsewhere in the run can make other, shorter hold episodes; each follows the same rule.)
     let cmds = record(&dir, "surface.cmd");
-    let first_hold = cmds.iter().position(|c| c.1 & 2 != 0).expect("a held command");
+    let first_hold = cmds
+        .iter()
+        .position(|c| c.1 & 2 != 0)
+        .expect("a held command");
     assert!(first_hold > 0);
     let held = cmds.iter().filter(|c| c.1 & 2 != 0).count() as u64;
-    assert_eq!(held, stale, "every stale release published one held command");
+    assert_eq!(
+        held, stale,
+        "every stale release published one held command"
+    );
     let mut last_good: Option<&Vec<String>> = None;
     for c in &cmds {
         if c.1 & 2 == 0 {
             last_good = Some(&c.2);
         } else {
-            assert_eq!(Some(&c.2), last_good, "a held command repeats the last good one (at {} ns)", c.0);
+            assert_eq!(
+                Some(&c.2),
+                last_good,
+                "a held command repeats the last good one (at {} ns)",
+                c.0
+            );
         }
     }
-    let holds: Vec<_> = cmds.iter().skip(first_hold).take_while(|c| c.1 & 2 != 0).collect();
-    let after = cmds.iter().skip(first_hold + holds.len()).filter(|c| c.1 == 1).count();
-    assert!(after > 100, "the autopilot resumed flying after the restart ({after} commands)");
+    let holds: Vec<_> = cmds
+        .iter()
+        .skip(first_hold)
+        .take_while(|c| c.1 & 2 != 0)
+        .collect();
+    let after = cmds
+        .iter()
+        .skip(first_hold + holds.len())
+        .filter(|c| c.1 == 1)
+        .count();
+    assert!(
+        after > 100,
+        "the autopilot resumed flying after the restart ({after} commands)"
+    );
     // The restarted filter publishes again.
     let filtered = record(&dir, "gyro.filtered");
     assert!(filtered.iter().any(|f| f.0 > 5_000_000_000 && f.1 == 1));
 
     // The run removed its shared memory.
-    assert!(leftovers_of(launcher).is_empty(), "left behind: {:?}", leftovers_of(launcher));
+    assert!(
+        leftovers_of(launcher).is_empty(),
+        "left behind: {:?}",
+        leftovers_of(launcher)
+    );
 }

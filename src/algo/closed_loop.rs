@@ -112,7 +112,10 @@ pub fn roll_loop_roots(coeffs: &LateralCoefficients, roll: &RollGains) -> Vec<(f
 
 /// Isolated yaw loop (43), state `[ωy, β, ∫β]`: plant (40) with `1 + Z̄^ωy` + the rudder law
 /// with γ = ωx = 0 (so the decoupling terms are inactive).
-pub fn yaw_loop_matrix(coeffs: &LateralCoefficients, sideslip: &SideslipGains) -> SMatrix<f64, 3, 3> {
+pub fn yaw_loop_matrix(
+    coeffs: &LateralCoefficients,
+    sideslip: &SideslipGains,
+) -> SMatrix<f64, 3, 3> {
     let law = |b: f64, w: f64, i: f64| sideslip.rudder_law(b, w, 0.0, 0.0, i);
     let (kw, kb, ki) = (law(0.0, 1.0, 0.0), law(1.0, 0.0, 0.0), law(0.0, 0.0, 1.0));
     let (m, z) = (coeffs.my_rudder, coeffs.z_rudder);
@@ -132,7 +135,11 @@ pub fn yaw_loop_roots(coeffs: &LateralCoefficients, sideslip: &SideslipGains) ->
 
 /// det(pI − A) by Faddeev–LeVerrier into `out` (length N + 1), highest power first.
 pub fn characteristic_polynomial<const N: usize>(a: &SMatrix<f64, N, N>, out: &mut [f64]) {
-    assert_eq!(out.len(), N + 1, "characteristic_polynomial: out must hold N + 1 coefficients");
+    assert_eq!(
+        out.len(),
+        N + 1,
+        "characteristic_polynomial: out must hold N + 1 coefficients"
+    );
     let eye = SMatrix::<f64, N, N>::identity();
     out[0] = 1.0;
     let mut m = SMatrix::<f64, N, N>::zeros();
@@ -145,7 +152,11 @@ pub fn characteristic_polynomial<const N: usize>(a: &SMatrix<f64, N, N>, out: &m
 /// Eigenvalues of a square matrix as sorted `(re, im)` pairs (module doc).
 pub fn matrix_roots<const N: usize>(a: &SMatrix<f64, N, N>) -> Vec<(f64, f64)> {
     let d = DMatrix::from_column_slice(N, N, a.as_slice());
-    let mut r: Vec<(f64, f64)> = d.complex_eigenvalues().iter().map(|z| (z.re, z.im)).collect();
+    let mut r: Vec<(f64, f64)> = d
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| (z.re, z.im))
+        .collect();
     sort_roots(&mut r);
     r
 }
@@ -224,8 +235,10 @@ mod tests {
 
     fn gains(c: &LateralCoefficients, d: Decoupling) -> (RollGains, SideslipGains) {
         (
-            RollGains::design(c, 1.0, 0.85, 3.5).unwrap(),           // (38)
-            SideslipGains::design(c, 1.5, 0.85, 2.0).unwrap().with_decoupling(d), // (47)
+            RollGains::design(c, 1.0, 0.85, 3.5).unwrap(), // (38)
+            SideslipGains::design(c, 1.5, 0.85, 2.0)
+                .unwrap()
+                .with_decoupling(d), // (47)
         )
     }
 
@@ -293,14 +306,20 @@ mod tests {
                 dim * 100.0
             );
             assert!(dre <= 0.047, "{d:?}: real parts moved {:.2} %", dre * 100.0);
-            assert!(dim <= tol_im, "{d:?}: imaginary parts moved {:.2} %", dim * 100.0);
+            assert!(
+                dim <= tol_im,
+                "{d:?}: imaginary parts moved {:.2} %",
+                dim * 100.0
+            );
             assert!(roots.iter().all(|r| r.0 < 0.0));
             // Polynomial and eigenvalues agree: p(λ) ≈ 0.
             let p = characteristic_polynomial_6(&c, &rg, &sg);
             assert_eq!(p[0], 1.0);
             for r in &roots {
                 let z = nalgebra::Complex::new(r.0, r.1);
-                let v = p.iter().fold(nalgebra::Complex::new(0.0, 0.0), |acc, &k| acc * z + k);
+                let v = p
+                    .iter()
+                    .fold(nalgebra::Complex::new(0.0, 0.0), |acc, &k| acc * z + k);
                 assert!(v.norm() < 1e-10, "p({z}) = {v}");
             }
         }
@@ -313,9 +332,15 @@ mod tests {
         let c = coeffs();
         let (rg, sg) = gains(&c, Decoupling::TurnRate);
         let a = full_loop_matrix(&c, &rg, &sg);
-        assert_eq!(a.row(0).iter().copied().collect::<Vec<_>>(), [0.0, -1.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            a.row(0).iter().copied().collect::<Vec<_>>(),
+            [0.0, -1.0, 0.0, 0.0, 0.0, 0.0]
+        );
         assert_eq!(a[(1, 2)], 1.0);
-        assert_eq!(a.row(5).iter().copied().collect::<Vec<_>>(), [0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+        assert_eq!(
+            a.row(5).iter().copied().collect::<Vec<_>>(),
+            [0.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+        );
         // (51) corrected: β row, γ column = Z̄^γ − μ k* κ (k* = Z̄^δr/M̄y^δr).
         let want = c.z_gamma - sg.mu_omega_y * sg.k_star * sg.turn_rate_gain;
         assert!((a[(4, 1)] - want).abs() < 1e-14, "{} vs {want}", a[(4, 1)]);

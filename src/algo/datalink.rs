@@ -88,7 +88,8 @@ fn d_fn(t: f64) -> f64 {
     if t.abs() < SERIES_THRESHOLD {
         // Σ_{k≥1} (−1)^{k+1} 2k/(2k+1)! θ^{2k−1} = θ/3 − θ³/30 + θ⁵/840 − θ⁷/45360 + θ⁹/3991680
         let t2 = t * t;
-        t * (1.0 / 3.0 - t2 * (1.0 / 30.0 - t2 * (1.0 / 840.0 - t2 * (1.0 / 45360.0 - t2 / 3991680.0))))
+        t * (1.0 / 3.0
+            - t2 * (1.0 / 30.0 - t2 * (1.0 / 840.0 - t2 * (1.0 / 45360.0 - t2 / 3991680.0))))
     } else {
         (t.sin() - t * t.cos()) / (t * t)
     }
@@ -150,7 +151,12 @@ pub fn constant_velocity_error(speed: f64, accel: f64, turn_rate: f64, period: f
 /// exact for this motion, so the result is zero up to rounding (≈1e-12 m); the simulator
 /// tests measure it under changing maneuvers and sea state.
 pub fn maneuver_aware_error(speed: f64, accel: f64, turn_rate: f64, period: f64) -> f64 {
-    let m0 = ShipMotion { speed_m_s: speed, accel_m_s2: accel, course_rad: 0.0, turn_rate_rad_s: turn_rate };
+    let m0 = ShipMotion {
+        speed_m_s: speed,
+        accel_m_s2: accel,
+        course_rad: 0.0,
+        turn_rate_rad_s: turn_rate,
+    };
     let (p_prev, m_prev) = propagate([0.0, 0.0], &m0, -period);
     let (p_true, _) = propagate([0.0, 0.0], &m0, period);
     let mut pred = ManeuverAwarePredictor::new(0.0);
@@ -164,7 +170,8 @@ pub fn maneuver_aware_error(speed: f64, accel: f64, turn_rate: f64, period: f64)
         accel_m_s2: None,
         turn_rate_rad_s: None,
     };
-    let ok = pred.update(&mk(-period, p_prev, &m_prev)).is_ok() && pred.update(&mk(0.0, [0.0, 0.0], &m0)).is_ok();
+    let ok = pred.update(&mk(-period, p_prev, &m_prev)).is_ok()
+        && pred.update(&mk(0.0, [0.0, 0.0], &m0)).is_ok();
     if !ok {
         return f64::NAN;
     }
@@ -186,7 +193,8 @@ pub struct PaperCase {
 /// The three cases (W m/s, a m/s², ω rad/s) of Tables 1 and 2. ω is the paper's rounded
 /// radian value (0.0087, 0.0175, 0.035 rad/s for 0.5°, 1°, 2°/s): the printed ΔR values
 /// are reproduced with these, not with the exact degree conversions.
-pub const PAPER_MOTIONS: [(f64, f64, f64); 3] = [(5.0, 0.0, 0.0087), (10.0, 0.01, 0.0175), (15.0, 0.1, 0.035)];
+pub const PAPER_MOTIONS: [(f64, f64, f64); 3] =
+    [(5.0, 0.0, 0.0087), (10.0, 0.01, 0.0175), (15.0, 0.1, 0.035)];
 
 /// Update periods of Table 1 (RSBN, 36 s) and Table 2 (MLS auxiliary data, 0.6 s).
 pub const PAPER_PERIODS: [f64; 2] = [36.0, 0.6];
@@ -242,7 +250,12 @@ pub struct Prediction {
 }
 
 impl Prediction {
-    const NONE: Prediction = Prediction { x_m: f64::NAN, y_m: f64::NAN, heave_m: f64::NAN, sigma_m: f64::INFINITY };
+    const NONE: Prediction = Prediction {
+        x_m: f64::NAN,
+        y_m: f64::NAN,
+        heave_m: f64::NAN,
+        sigma_m: f64::INFINITY,
+    };
 }
 
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -254,9 +267,18 @@ pub enum PredictorError {
     #[error("ship speed {speed_m_s} m/s outside [0, {max_m_s}] m/s")]
     SpeedOutOfRange { speed_m_s: f64, max_m_s: f64 },
     #[error("transmitted `{field}` = {value} exceeds ±{limit}")]
-    ManeuverOutOfRange { field: &'static str, value: f64, limit: f64 },
-    #[error("impossible jump: implied speed {implied_speed_m_s:.1} m/s > limit {limit_m_s:.1} m/s")]
-    ImpossibleJump { implied_speed_m_s: f64, limit_m_s: f64 },
+    ManeuverOutOfRange {
+        field: &'static str,
+        value: f64,
+        limit: f64,
+    },
+    #[error(
+        "impossible jump: implied speed {implied_speed_m_s:.1} m/s > limit {limit_m_s:.1} m/s"
+    )]
+    ImpossibleJump {
+        implied_speed_m_s: f64,
+        limit_m_s: f64,
+    },
 }
 
 /// Plausibility limits for datalink updates.
@@ -342,11 +364,18 @@ fn check_fields(u: &DatalinkUpdate, lim: &UpdateLimits) -> Result<(), PredictorE
         }
     }
     if !(0.0..=lim.max_speed_m_s).contains(&u.speed_m_s) {
-        return Err(PredictorError::SpeedOutOfRange { speed_m_s: u.speed_m_s, max_m_s: lim.max_speed_m_s });
+        return Err(PredictorError::SpeedOutOfRange {
+            speed_m_s: u.speed_m_s,
+            max_m_s: lim.max_speed_m_s,
+        });
     }
     if let Some(a) = u.accel_m_s2 {
         if a.abs() > lim.max_accel_m_s2 {
-            return Err(PredictorError::ManeuverOutOfRange { field: "accel_m_s2", value: a, limit: lim.max_accel_m_s2 });
+            return Err(PredictorError::ManeuverOutOfRange {
+                field: "accel_m_s2",
+                value: a,
+                limit: lim.max_accel_m_s2,
+            });
         }
     }
     if let Some(w) = u.turn_rate_rad_s {
@@ -362,13 +391,20 @@ fn check_fields(u: &DatalinkUpdate, lim: &UpdateLimits) -> Result<(), PredictorE
 }
 
 /// `Ok` if moving from `prev` to `u` is physically possible. Requires `u.t_s > prev.t_s`.
-fn check_jump(prev: &DatalinkUpdate, u: &DatalinkUpdate, lim: &UpdateLimits) -> Result<(), PredictorError> {
+fn check_jump(
+    prev: &DatalinkUpdate,
+    u: &DatalinkUpdate,
+    lim: &UpdateLimits,
+) -> Result<(), PredictorError> {
     let dt = u.t_s - prev.t_s;
     let dist = (u.x_m - prev.x_m).hypot(u.y_m - prev.y_m);
     let implied = dist / dt;
     let limit = lim.jump_factor * lim.max_speed_m_s + lim.jump_margin_m / dt;
     if implied > limit {
-        Err(PredictorError::ImpossibleJump { implied_speed_m_s: implied, limit_m_s: limit })
+        Err(PredictorError::ImpossibleJump {
+            implied_speed_m_s: implied,
+            limit_m_s: limit,
+        })
     } else {
         Ok(())
     }
@@ -394,7 +430,12 @@ struct Gate {
 
 impl Gate {
     fn new(limits: UpdateLimits) -> Self {
-        Gate { limits, last: None, pending: None, pending_count: 0 }
+        Gate {
+            limits,
+            last: None,
+            pending: None,
+            pending_count: 0,
+        }
     }
 
     fn accept(&mut self, u: &DatalinkUpdate) -> Result<Accepted, PredictorError> {
@@ -405,7 +446,10 @@ impl Gate {
         };
         if u.t_s <= prev.t_s {
             // (both finite: checked above)
-            return Err(PredictorError::NotMonotonic { t_s: u.t_s, last_t_s: prev.t_s });
+            return Err(PredictorError::NotMonotonic {
+                t_s: u.t_s,
+                last_t_s: prev.t_s,
+            });
         }
         match check_jump(&prev, u, &self.limits) {
             Ok(()) => {
@@ -419,9 +463,15 @@ impl Gate {
                     Some(p) if u.t_s > p.t_s => check_jump(&p, u, &self.limits).is_ok(),
                     _ => false,
                 };
-                self.pending_count = if consistent { self.pending_count + 1 } else { 1 };
+                self.pending_count = if consistent {
+                    self.pending_count + 1
+                } else {
+                    1
+                };
                 self.pending = Some(*u);
-                if self.limits.reacquire_after > 0 && self.pending_count >= self.limits.reacquire_after {
+                if self.limits.reacquire_after > 0
+                    && self.pending_count >= self.limits.reacquire_after
+                {
                     self.pending = None;
                     self.pending_count = 0;
                     self.last = Some(*u);
@@ -448,12 +498,19 @@ impl ConstantVelocityPredictor {
     pub fn new() -> Self {
         Self::with_config(
             UpdateLimits::default(),
-            SigmaModel { sigma0_m: 0.5, sigma_vel_m_s: 0.05, sigma_acc_m_s2: 0.2 },
+            SigmaModel {
+                sigma0_m: 0.5,
+                sigma_vel_m_s: 0.05,
+                sigma_acc_m_s2: 0.2,
+            },
         )
     }
 
     pub fn with_config(limits: UpdateLimits, sigma: SigmaModel) -> Self {
-        ConstantVelocityPredictor { gate: Gate::new(limits), sigma }
+        ConstantVelocityPredictor {
+            gate: Gate::new(limits),
+            sigma,
+        }
     }
 
     pub fn last_good(&self) -> Option<&DatalinkUpdate> {
@@ -513,7 +570,11 @@ impl ManeuverAwareConfig {
         ManeuverAwareConfig {
             transport_delay_s,
             limits: UpdateLimits::default(),
-            sigma: SigmaModel { sigma0_m: 0.5, sigma_vel_m_s: 0.05, sigma_acc_m_s2: 0.02 },
+            sigma: SigmaModel {
+                sigma0_m: 0.5,
+                sigma_vel_m_s: 0.05,
+                sigma_acc_m_s2: 0.02,
+            },
             max_rate_gap_s: 120.0,
             max_horizon_s: 120.0,
             heave_period_s: 9.0,
@@ -596,7 +657,8 @@ impl DeckPredictor for ManeuverAwarePredictor {
                 let usable = dt <= self.cfg.max_rate_gap_s;
                 self.accel = match u.accel_m_s2 {
                     Some(a) => a,
-                    None if usable => ((u.speed_m_s - prev.speed_m_s) / dt).clamp(-lim.max_accel_m_s2, lim.max_accel_m_s2),
+                    None if usable => ((u.speed_m_s - prev.speed_m_s) / dt)
+                        .clamp(-lim.max_accel_m_s2, lim.max_accel_m_s2),
                     None => 0.0,
                 };
                 self.turn_rate = match u.turn_rate_rad_s {
@@ -667,7 +729,12 @@ impl DeckPredictor for ManeuverAwarePredictor {
             }
             None => self.heave_mean + (u.heave_m - self.heave_mean) * (-tau / (0.25 * p)).exp(),
         };
-        Prediction { x_m: pos[0], y_m: pos[1], heave_m: heave, sigma_m: self.cfg.sigma.at(age) }
+        Prediction {
+            x_m: pos[0],
+            y_m: pos[1],
+            heave_m: heave,
+            sigma_m: self.cfg.sigma.at(age),
+        }
     }
 }
 
@@ -684,7 +751,13 @@ mod tests {
             let r = (c.constant_velocity_error_m * 1e4).round() / 1e4;
             println!(
                 "W={:>4} a={:<5} ω={:<7} T={:<4}  ΔR={:.4} (printed {:.4})  maneuver-aware {:.3e}",
-                c.speed, c.accel, c.turn_rate, c.period, c.constant_velocity_error_m, printed, c.maneuver_aware_error_m
+                c.speed,
+                c.accel,
+                c.turn_rate,
+                c.period,
+                c.constant_velocity_error_m,
+                printed,
+                c.maneuver_aware_error_m
             );
             assert!((r - printed).abs() < 1e-9, "{c:?} vs {printed}");
             assert!(c.maneuver_aware_error_m < 1e-9, "{c:?}");
@@ -710,10 +783,24 @@ mod tests {
 
     /// Fixed-step RK4 on the state (x, y, W, ψ) of eq. (3)–(4).
     fn rk4(p0: [f64; 2], m: &ShipMotion, t: f64, n: usize) -> [f64; 2] {
-        let f = |s: [f64; 4]| [s[2] * s[3].cos(), s[2] * s[3].sin(), m.accel_m_s2, m.turn_rate_rad_s];
+        let f = |s: [f64; 4]| {
+            [
+                s[2] * s[3].cos(),
+                s[2] * s[3].sin(),
+                m.accel_m_s2,
+                m.turn_rate_rad_s,
+            ]
+        };
         let h = t / n as f64;
         let mut s = [p0[0], p0[1], m.speed_m_s, m.course_rad];
-        let add = |s: [f64; 4], k: [f64; 4], c: f64| [s[0] + c * k[0], s[1] + c * k[1], s[2] + c * k[2], s[3] + c * k[3]];
+        let add = |s: [f64; 4], k: [f64; 4], c: f64| {
+            [
+                s[0] + c * k[0],
+                s[1] + c * k[1],
+                s[2] + c * k[2],
+                s[3] + c * k[3],
+            ]
+        };
         for _ in 0..n {
             let k1 = f(s);
             let k2 = f(add(s, k1, h / 2.0));
@@ -729,10 +816,30 @@ mod tests {
     #[test]
     fn closed_form_matches_rk4() {
         let motions = [
-            ShipMotion { speed_m_s: 15.0, accel_m_s2: 0.1, course_rad: 0.0, turn_rate_rad_s: 0.035 },
-            ShipMotion { speed_m_s: 10.0, accel_m_s2: -0.05, course_rad: 2.0, turn_rate_rad_s: -0.02 },
-            ShipMotion { speed_m_s: 8.0, accel_m_s2: 0.02, course_rad: 5.5, turn_rate_rad_s: 1e-7 },
-            ShipMotion { speed_m_s: 12.0, accel_m_s2: 0.3, course_rad: 1.0, turn_rate_rad_s: 0.0 },
+            ShipMotion {
+                speed_m_s: 15.0,
+                accel_m_s2: 0.1,
+                course_rad: 0.0,
+                turn_rate_rad_s: 0.035,
+            },
+            ShipMotion {
+                speed_m_s: 10.0,
+                accel_m_s2: -0.05,
+                course_rad: 2.0,
+                turn_rate_rad_s: -0.02,
+            },
+            ShipMotion {
+                speed_m_s: 8.0,
+                accel_m_s2: 0.02,
+                course_rad: 5.5,
+                turn_rate_rad_s: 1e-7,
+            },
+            ShipMotion {
+                speed_m_s: 12.0,
+                accel_m_s2: 0.3,
+                course_rad: 1.0,
+                turn_rate_rad_s: 0.0,
+            },
         ];
         for m in &motions {
             for &t in &[0.6, 36.0, 300.0, -36.0] {
@@ -753,22 +860,41 @@ mod tests {
             for &sgn in &[1.0, -1.0] {
                 let below = sgn * om_thr * (1.0 - 1e-12);
                 let above = sgn * om_thr * (1.0 + 1e-12);
-                let m = |om: f64| ShipMotion { speed_m_s: w, accel_m_s2: a, course_rad: 0.3, turn_rate_rad_s: om };
+                let m = |om: f64| ShipMotion {
+                    speed_m_s: w,
+                    accel_m_s2: a,
+                    course_rad: 0.3,
+                    turn_rate_rad_s: om,
+                };
                 let (pb, _) = propagate([0.0, 0.0], &m(below), t);
                 let (pa, _) = propagate([0.0, 0.0], &m(above), t);
                 let scale = w * t;
-                assert!((pb[0] - pa[0]).abs() < 1e-12 * scale && (pb[1] - pa[1]).abs() < 1e-12 * scale);
+                assert!(
+                    (pb[0] - pa[0]).abs() < 1e-12 * scale && (pb[1] - pa[1]).abs() < 1e-12 * scale
+                );
                 let eb = constant_velocity_error(w, a, below, t);
                 let ea = constant_velocity_error(w, a, above, t);
                 assert!((eb - ea).abs() <= 1e-10 * ea.max(1e-3), "{eb} {ea}");
             }
             // ω = 0 exactly: straight line with acceleration.
-            let m0 = ShipMotion { speed_m_s: w, accel_m_s2: a, course_rad: 0.0, turn_rate_rad_s: 0.0 };
+            let m0 = ShipMotion {
+                speed_m_s: w,
+                accel_m_s2: a,
+                course_rad: 0.0,
+                turn_rate_rad_s: 0.0,
+            };
             let (p0, _) = propagate([0.0, 0.0], &m0, t);
             assert!((p0[0] - (w * t + 0.5 * a * t * t)).abs() < 1e-9 && p0[1] == 0.0);
             assert!((constant_velocity_error(w, a, 0.0, t) - 0.5 * a * t * t).abs() < 1e-12);
             // Tiny ω: converges to the ω = 0 answer.
-            let (pt, _) = propagate([0.0, 0.0], &ShipMotion { turn_rate_rad_s: 1e-12, ..m0 }, t);
+            let (pt, _) = propagate(
+                [0.0, 0.0],
+                &ShipMotion {
+                    turn_rate_rad_s: 1e-12,
+                    ..m0
+                },
+                t,
+            );
             assert!((pt[0] - p0[0]).abs() < 1e-9 && pt[1].abs() < 1e-6);
         }
         // Series vs closed forms on both sides agree with each other at several θ.
@@ -822,7 +948,8 @@ mod tests {
         let k_period = (period / eval_dt).round() as usize;
         let k_delay = (delay / eval_dt).round() as usize;
         let mut pending: Option<DatalinkUpdate> = None;
-        let (mut s_cv, mut s_ma, mut m_cv, mut m_ma, mut h_cv, mut h_ma, mut cnt) = (0.0, 0.0, 0.0f64, 0.0f64, 0.0, 0.0, 0usize);
+        let (mut s_cv, mut s_ma, mut m_cv, mut m_ma, mut h_cv, mut h_ma, mut cnt) =
+            (0.0, 0.0, 0.0f64, 0.0f64, 0.0, 0.0, 0usize);
         for k in 0..=n {
             let tr = sim.truth();
             let t = tr.t_s;
@@ -870,21 +997,53 @@ mod tests {
     fn turning_accelerating() -> ShipParams {
         ShipParams {
             sea: SeaState::moderate(),
-            schedule: vec![ManeuverStep { at_s: 0.0, accel_m_s2: 0.01, turn_rate_deg_s: 1.0 }],
+            schedule: vec![ManeuverStep {
+                at_s: 0.0,
+                accel_m_s2: 0.01,
+                turn_rate_deg_s: 1.0,
+            }],
             ..ShipParams::steady(42, 8.0)
         }
     }
 
     #[test]
     fn rsbn_36s_maneuver_aware_is_ten_times_better() {
-        let r = run(turning_accelerating(), 36.0, 0.0, 0.0, 0.6, 72.0, 72.0 + 36.0 * 15.0, &[], false);
+        let r = run(
+            turning_accelerating(),
+            36.0,
+            0.0,
+            0.0,
+            0.6,
+            72.0,
+            72.0 + 36.0 * 15.0,
+            &[],
+            false,
+        );
         println!(
             "36 s: RMS CV {:.3} m, MA {:.3} m (ratio {:.4}); max CV {:.3} m, MA {:.3} m; heave RMS CV {:.3} m, MA {:.3} m",
             r.rms_cv, r.rms_ma, r.rms_ma / r.rms_cv, r.max_cv, r.max_ma, r.heave_rms_cv, r.heave_rms_ma
         );
-        assert!(r.rms_ma <= 0.1 * r.rms_cv, "MA {} vs CV {}", r.rms_ma, r.rms_cv);
-        let t = run(turning_accelerating(), 36.0, 0.0, 0.0, 0.6, 72.0, 72.0 + 36.0 * 15.0, &[], true);
-        println!("36 s, transmitted instantaneous a/ω: RMS MA {:.3} m", t.rms_ma);
+        assert!(
+            r.rms_ma <= 0.1 * r.rms_cv,
+            "MA {} vs CV {}",
+            r.rms_ma,
+            r.rms_cv
+        );
+        let t = run(
+            turning_accelerating(),
+            36.0,
+            0.0,
+            0.0,
+            0.6,
+            72.0,
+            72.0 + 36.0 * 15.0,
+            &[],
+            true,
+        );
+        println!(
+            "36 s, transmitted instantaneous a/ω: RMS MA {:.3} m",
+            t.rms_ma
+        );
     }
 
     #[test]
@@ -892,8 +1051,16 @@ mod tests {
         let params = ShipParams {
             sea: SeaState::moderate(),
             schedule: vec![
-                ManeuverStep { at_s: 60.0, accel_m_s2: 0.05, turn_rate_deg_s: 1.0 },
-                ManeuverStep { at_s: 180.0, accel_m_s2: -0.05, turn_rate_deg_s: -1.0 },
+                ManeuverStep {
+                    at_s: 60.0,
+                    accel_m_s2: 0.05,
+                    turn_rate_deg_s: 1.0,
+                },
+                ManeuverStep {
+                    at_s: 180.0,
+                    accel_m_s2: -0.05,
+                    turn_rate_deg_s: -1.0,
+                },
             ],
             ..ShipParams::steady(7, 10.0)
         };
@@ -908,7 +1075,10 @@ mod tests {
         assert!(r.rms_ma < r.rms_cv);
         assert!(r.heave_rms_ma < r.heave_rms_cv);
         let all = run(params, 0.6, 0.0, 0.0, 0.05, 1.2, 300.0, &[], false);
-        println!("0.6 s incl. onsets: max CV {:.4} m, MA {:.4} m", all.max_cv, all.max_ma);
+        println!(
+            "0.6 s incl. onsets: max CV {:.4} m, MA {:.4} m",
+            all.max_cv, all.max_ma
+        );
     }
 
     #[test]
@@ -917,7 +1087,10 @@ mod tests {
         let p = turning_accelerating();
         let with = run(p.clone(), 0.6, 0.3, 0.3, 0.05, 2.0, 120.0, &[], false);
         let without = run(p, 0.6, 0.3, 0.0, 0.05, 2.0, 120.0, &[], false);
-        println!("delay 0.3 s: MA RMS compensated {:.4} m, uncompensated {:.4} m, CV {:.4} m", with.rms_ma, without.rms_ma, with.rms_cv);
+        println!(
+            "delay 0.3 s: MA RMS compensated {:.4} m, uncompensated {:.4} m, CV {:.4} m",
+            with.rms_ma, without.rms_ma, with.rms_cv
+        );
         assert!(with.rms_ma < 0.2 * without.rms_ma);
         assert!(with.max_ma < 0.1);
     }
@@ -941,18 +1114,40 @@ mod tests {
         let reference = p.clone();
         let mut nan = good(1.2, 12.0);
         nan.course_rad = f64::NAN;
-        assert_eq!(p.update(&nan), Err(PredictorError::NonFinite { field: "course_rad" }));
+        assert_eq!(
+            p.update(&nan),
+            Err(PredictorError::NonFinite {
+                field: "course_rad"
+            })
+        );
         let mut inf = good(1.2, 12.0);
         inf.turn_rate_rad_s = Some(f64::INFINITY);
-        assert_eq!(p.update(&inf), Err(PredictorError::NonFinite { field: "turn_rate_rad_s" }));
-        assert!(matches!(p.update(&good(1.2, 1012.0)), Err(PredictorError::ImpossibleJump { .. })));
-        assert!(matches!(p.update(&good(0.6, 6.0)), Err(PredictorError::NotMonotonic { .. })));
+        assert_eq!(
+            p.update(&inf),
+            Err(PredictorError::NonFinite {
+                field: "turn_rate_rad_s"
+            })
+        );
+        assert!(matches!(
+            p.update(&good(1.2, 1012.0)),
+            Err(PredictorError::ImpossibleJump { .. })
+        ));
+        assert!(matches!(
+            p.update(&good(0.6, 6.0)),
+            Err(PredictorError::NotMonotonic { .. })
+        ));
         let mut fast = good(1.2, 12.0);
         fast.speed_m_s = 80.0;
-        assert!(matches!(p.update(&fast), Err(PredictorError::SpeedOutOfRange { .. })));
+        assert!(matches!(
+            p.update(&fast),
+            Err(PredictorError::SpeedOutOfRange { .. })
+        ));
         let mut turn = good(1.2, 12.0);
         turn.turn_rate_rad_s = Some(1.0);
-        assert!(matches!(p.update(&turn), Err(PredictorError::ManeuverOutOfRange { .. })));
+        assert!(matches!(
+            p.update(&turn),
+            Err(PredictorError::ManeuverOutOfRange { .. })
+        ));
         // Predictions unchanged, still from the last good update, uncertainty growing.
         for &t in &[1.2, 3.0, 10.0] {
             assert_eq!(p.predict(t), reference.predict(t));

@@ -76,7 +76,10 @@ pub enum IdError {
     #[error("record too short: {0}")]
     TooShort(String),
     #[error("not identifiable ({subsystem} subsystem): normalised S matrix singular, min eigenvalue {min_eig:e} (input not exciting enough?)")]
-    NotIdentifiable { subsystem: &'static str, min_eig: f64 },
+    NotIdentifiable {
+        subsystem: &'static str,
+        min_eig: f64,
+    },
     #[error("eigenvalue groups not separated: {0}")]
     NotSeparated(String),
     #[error("no admissible transforming matrix K: {0}")]
@@ -110,7 +113,12 @@ impl Unknowns {
         [self.u24, self.u31, self.u33, self.u34]
     }
     pub fn from_array(a: [f64; 4]) -> Self {
-        Unknowns { u24: a[0], u31: a[1], u33: a[2], u34: a[3] }
+        Unknowns {
+            u24: a[0],
+            u31: a[1],
+            u33: a[2],
+            u34: a[3],
+        }
     }
     fn to_json(self) -> Value {
         json!({"u24": self.u24, "u31": self.u31, "u33": self.u33, "u34": self.u34})
@@ -143,17 +151,23 @@ impl KnownElements {
         Vector4::from(self.b)
     }
     fn validate(&self) -> Result<()> {
-        let v = [self.a11, self.a12, self.a14, self.a21, self.b[0], self.b[1], self.b[2], self.b[3]];
+        let v = [
+            self.a11, self.a12, self.a14, self.a21, self.b[0], self.b[1], self.b[2], self.b[3],
+        ];
         if v.iter().any(|x| !x.is_finite()) {
             return Err(IdError::NonFinite("known elements / b".into()));
         }
         for (n, x) in [("a12", self.a12), ("a14", self.a14), ("a21", self.a21)] {
             if x.abs() < 1e-12 {
-                return Err(IdError::Config(format!("{n} must be nonzero (the inversion divides by it)")));
+                return Err(IdError::Config(format!(
+                    "{n} must be nonzero (the inversion divides by it)"
+                )));
             }
         }
         if self.b.iter().all(|x| *x == 0.0) {
-            return Err(IdError::Config("b is zero: the elevator does not act".into()));
+            return Err(IdError::Config(
+                "b is zero: the elevator does not act".into(),
+            ));
         }
         Ok(())
     }
@@ -205,7 +219,11 @@ fn branch(k: &KnownElements, c: &[f64; 4], u24: f64) -> Unknowns {
 }
 
 /// Closed-form inversion (quadratic in u24), root selection by `reference.u24`, Newton check.
-pub fn invert_coefficients(k: &KnownElements, c: &[f64; 4], reference: &Unknowns) -> Result<Inversion> {
+pub fn invert_coefficients(
+    k: &KnownElements,
+    c: &[f64; 4],
+    reference: &Unknowns,
+) -> Result<Inversion> {
     if c.iter().any(|x| !x.is_finite()) {
         return Err(IdError::NonFinite("characteristic coefficients".into()));
     }
@@ -229,7 +247,11 @@ pub fn invert_coefficients(k: &KnownElements, c: &[f64; 4], reference: &Unknowns
     let qq = -0.5 * (qb + qb.signum() * sq);
     let r1 = if qq != 0.0 { qc / qq } else { 0.0 };
     let r2 = qq / qa;
-    let (near, far) = if (r1 - reference.u24).abs() <= (r2 - reference.u24).abs() { (r1, r2) } else { (r2, r1) };
+    let (near, far) = if (r1 - reference.u24).abs() <= (r2 - reference.u24).abs() {
+        (r1, r2)
+    } else {
+        (r2, r1)
+    };
     let unknowns = branch(k, c, near);
     let other = branch(k, c, far);
     let numeric = newton_invert(k, c, reference);
@@ -237,12 +259,19 @@ pub fn invert_coefficients(k: &KnownElements, c: &[f64; 4], reference: &Unknowns
         Some(n) => rel_diff(&n, &unknowns),
         None => f64::NAN,
     };
-    Ok(Inversion { unknowns, other, numeric: numeric.unwrap_or(unknowns), numeric_agreement })
+    Ok(Inversion {
+        unknowns,
+        other,
+        numeric: numeric.unwrap_or(unknowns),
+        numeric_agreement,
+    })
 }
 
 fn rel_diff(a: &Unknowns, b: &Unknowns) -> f64 {
     let (a, b) = (a.to_array(), b.to_array());
-    (0..4).map(|i| (a[i] - b[i]).abs() / b[i].abs().max(1e-12)).fold(0.0, f64::max)
+    (0..4)
+        .map(|i| (a[i] - b[i]).abs() / b[i].abs().max(1e-12))
+        .fold(0.0, f64::max)
 }
 
 /// Newton on char_coeffs(u) = c from `start` (analytic Jacobian). None if it fails.
@@ -255,10 +284,22 @@ pub fn newton_invert(k: &KnownElements, c: &[f64; 4], start: &Unknowns) -> Optio
         let g = a21 * (a12 - a14);
         // columns: d/du24, d/du31, d/du33, d/du34
         let j = Matrix4::new(
-            1.0, 0.0, -1.0, 0.0, //
-            -(a11 + u.u33), 0.0, a11 - u.u24, -1.0, //
-            a11 * u.u33, -a14, a11 * u.u24 + g, a11, //
-            -a12 * u.u31, -a12 * u.u24, 0.0, a12 * a21,
+            1.0,
+            0.0,
+            -1.0,
+            0.0, //
+            -(a11 + u.u33),
+            0.0,
+            a11 - u.u24,
+            -1.0, //
+            a11 * u.u33,
+            -a14,
+            a11 * u.u24 + g,
+            a11, //
+            -a12 * u.u31,
+            -a12 * u.u24,
+            0.0,
+            a12 * a21,
         );
         let d = j.lu().solve(&r)?;
         let a = u.to_array();
@@ -296,7 +337,11 @@ pub fn eigen_groups(u: &Matrix4<f64>) -> Result<EigenGroups> {
     }
     let ev = u.complex_eigenvalues();
     let mut v: Vec<Complex<f64>> = ev.iter().cloned().collect();
-    v.sort_by(|a, b| b.norm().partial_cmp(&a.norm()).unwrap_or(std::cmp::Ordering::Equal));
+    v.sort_by(|a, b| {
+        b.norm()
+            .partial_cmp(&a.norm())
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     let scale = v[0].norm().max(1e-300);
     for p in [&v[0..2], &v[2..4]] {
         let conj = (p[0] - p[1].conj()).norm() <= 1e-7 * scale;
@@ -319,7 +364,10 @@ pub fn eigen_groups(u: &Matrix4<f64>) -> Result<EigenGroups> {
             dmin / scale, v[0].re, v[0].im.abs(), v[2].re, v[2].im.abs()
         )));
     }
-    Ok(EigenGroups { fast: (v[0].re, v[0].im.abs()), slow: (v[2].re, v[2].im.abs()) })
+    Ok(EigenGroups {
+        fast: (v[0].re, v[0].im.abs()),
+        slow: (v[2].re, v[2].im.abs()),
+    })
 }
 
 /// Δ(U) = (U − λI)(U − λ̄I) = U² − 2Re λ·U + |λ|²·I for the *other* group's pair.
@@ -353,7 +401,8 @@ pub struct Splitting {
 const PAIRS: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
 
 fn pair_admissible(d: &Matrix4<f64>, (i, j): (usize, usize)) -> bool {
-    let c = SMatrix::<f64, 4, 2>::from_columns(&[d.column(i).into_owned(), d.column(j).into_owned()]);
+    let c =
+        SMatrix::<f64, 4, 2>::from_columns(&[d.column(i).into_owned(), d.column(j).into_owned()]);
     let sv = c.singular_values();
     let smax = sv.max();
     let dn = d.norm();
@@ -429,7 +478,11 @@ pub fn split_with(
 }
 
 /// All admissible K (i<j column pairs for K1 and K2), ranked by the noise trace (least first).
-pub fn rank_splittings(u: &Matrix4<f64>, b: &Vector4<f64>, noise_var: &[f64; 4]) -> Result<Vec<Splitting>> {
+pub fn rank_splittings(
+    u: &Matrix4<f64>,
+    b: &Vector4<f64>,
+    noise_var: &[f64; 4],
+) -> Result<Vec<Splitting>> {
     let groups = eigen_groups(u)?;
     let mut out = Vec::new();
     for c1 in PAIRS {
@@ -440,9 +493,15 @@ pub fn rank_splittings(u: &Matrix4<f64>, b: &Vector4<f64>, noise_var: &[f64; 4])
         }
     }
     if out.is_empty() {
-        return Err(IdError::NoAdmissibleK("no pair of columns of Δ1(U), Δ2(U) gives an invertible K".into()));
+        return Err(IdError::NoAdmissibleK(
+            "no pair of columns of Δ1(U), Δ2(U) gives an invertible K".into(),
+        ));
     }
-    out.sort_by(|a, b| a.noise_trace.partial_cmp(&b.noise_trace).unwrap_or(std::cmp::Ordering::Equal));
+    out.sort_by(|a, b| {
+        a.noise_trace
+            .partial_cmp(&b.noise_trace)
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
     Ok(out)
 }
 
@@ -475,8 +534,14 @@ impl Record {
             return Err(IdError::TooShort(format!("{n} samples < {MIN_SAMPLES}")));
         }
         for i in 0..n {
-            if !self.t[i].is_finite() || !self.u[i].is_finite() || self.x[i].iter().any(|v| !v.is_finite()) {
-                return Err(IdError::NonFinite(format!("sample {i} (t = {})", self.t[i])));
+            if !self.t[i].is_finite()
+                || !self.u[i].is_finite()
+                || self.x[i].iter().any(|v| !v.is_finite())
+            {
+                return Err(IdError::NonFinite(format!(
+                    "sample {i} (t = {})",
+                    self.t[i]
+                )));
             }
         }
         let dt = self.dt();
@@ -486,7 +551,9 @@ impl Record {
         for i in 1..n {
             let d = self.t[i] - self.t[i - 1];
             if (d - dt).abs() > 1e-6 * dt.max(1e-9) + 1e-9 {
-                return Err(IdError::Invalid(format!("non-uniform sampling at sample {i}: dt {d} vs {dt}")));
+                return Err(IdError::Invalid(format!(
+                    "non-uniform sampling at sample {i}: dt {d} vs {dt}"
+                )));
             }
         }
         Ok(())
@@ -497,7 +564,11 @@ pub const MIN_SAMPLES: usize = 20;
 
 /// Parse `t_s,x1,x2,x3,x4,u` CSV (header required; `#` comments and blank lines skipped).
 pub fn parse_csv(text: &str) -> Result<Record> {
-    let mut rec = Record { t: vec![], x: vec![], u: vec![] };
+    let mut rec = Record {
+        t: vec![],
+        x: vec![],
+        u: vec![],
+    };
     let mut header_seen = false;
     let mut prev_t = f64::NEG_INFINITY;
     for (idx, raw) in text.lines().enumerate() {
@@ -510,23 +581,38 @@ pub fn parse_csv(text: &str) -> Result<Record> {
         if !header_seen {
             let want = ["t_s", "x1", "x2", "x3", "x4", "u"];
             if f != want {
-                return Err(IdError::Csv { line, msg: format!("header must be `t_s,x1,x2,x3,x4,u`, got `{s}`") });
+                return Err(IdError::Csv {
+                    line,
+                    msg: format!("header must be `t_s,x1,x2,x3,x4,u`, got `{s}`"),
+                });
             }
             header_seen = true;
             continue;
         }
         if f.len() != 6 {
-            return Err(IdError::Csv { line, msg: format!("expected 6 fields, got {}", f.len()) });
+            return Err(IdError::Csv {
+                line,
+                msg: format!("expected 6 fields, got {}", f.len()),
+            });
         }
         let mut v = [0.0; 6];
         for (k, fld) in f.iter().enumerate() {
-            v[k] = fld.parse::<f64>().map_err(|e| IdError::Csv { line, msg: format!("field {} `{fld}`: {e}", k + 1) })?;
+            v[k] = fld.parse::<f64>().map_err(|e| IdError::Csv {
+                line,
+                msg: format!("field {} `{fld}`: {e}", k + 1),
+            })?;
             if !v[k].is_finite() {
-                return Err(IdError::Csv { line, msg: format!("field {} is not finite (`{fld}`)", k + 1) });
+                return Err(IdError::Csv {
+                    line,
+                    msg: format!("field {} is not finite (`{fld}`)", k + 1),
+                });
             }
         }
         if v[0] <= prev_t {
-            return Err(IdError::Csv { line, msg: format!("time {} not after previous {}", v[0], prev_t) });
+            return Err(IdError::Csv {
+                line,
+                msg: format!("time {} not after previous {}", v[0], prev_t),
+            });
         }
         prev_t = v[0];
         rec.t.push(v[0]);
@@ -534,10 +620,16 @@ pub fn parse_csv(text: &str) -> Result<Record> {
         rec.u.push(v[5]);
     }
     if !header_seen {
-        return Err(IdError::Csv { line: 0, msg: "empty file (no header)".into() });
+        return Err(IdError::Csv {
+            line: 0,
+            msg: "empty file (no header)".into(),
+        });
     }
     if rec.t.len() < MIN_SAMPLES {
-        return Err(IdError::TooShort(format!("{} data rows < {MIN_SAMPLES}", rec.t.len())));
+        return Err(IdError::TooShort(format!(
+            "{} data rows < {MIN_SAMPLES}",
+            rec.t.len()
+        )));
     }
     rec.validate()?;
     Ok(rec)
@@ -547,7 +639,10 @@ pub fn record_to_csv(rec: &Record) -> String {
     let mut s = String::from("t_s,x1,x2,x3,x4,u\n");
     for i in 0..rec.t.len() {
         let x = rec.x[i];
-        s.push_str(&format!("{},{:e},{:e},{:e},{:e},{:e}\n", rec.t[i], x[0], x[1], x[2], x[3], rec.u[i]));
+        s.push_str(&format!(
+            "{},{:e},{:e},{:e},{:e},{:e}\n",
+            rec.t[i], x[0], x[1], x[2], x[3], rec.u[i]
+        ));
     }
     s
 }
@@ -595,18 +690,27 @@ pub struct SimConfig {
 
 impl SimConfig {
     fn validate(&self) -> Result<()> {
-        if !(self.dt_s > 0.0 && self.dt_s.is_finite()) || !(self.duration_s > 0.0 && self.duration_s.is_finite()) {
-            return Err(IdError::Config("dt_s and duration_s must be positive".into()));
+        if !(self.dt_s > 0.0 && self.dt_s.is_finite())
+            || !(self.duration_s > 0.0 && self.duration_s.is_finite())
+        {
+            return Err(IdError::Config(
+                "dt_s and duration_s must be positive".into(),
+            ));
         }
         if self.substeps == 0 {
             return Err(IdError::Config("substeps must be >= 1".into()));
         }
         for e in &self.excitation {
             if e.kind != "3211" && e.kind != "doublet" {
-                return Err(IdError::Config(format!("excitation kind `{}` (want \"3211\" or \"doublet\")", e.kind)));
+                return Err(IdError::Config(format!(
+                    "excitation kind `{}` (want \"3211\" or \"doublet\")",
+                    e.kind
+                )));
             }
             if !(e.step_s > 0.0) || !e.amplitude_deg.is_finite() || !e.start_s.is_finite() {
-                return Err(IdError::Config("excitation needs step_s > 0 and finite start/amplitude".into()));
+                return Err(IdError::Config(
+                    "excitation needs step_s > 0 and finite start/amplitude".into(),
+                ));
             }
         }
         Ok(())
@@ -618,7 +722,12 @@ impl SimConfig {
 
 /// RK4 step matrices for ẇ = A w + B u with u constant over the step of length h, composed
 /// `m` times: w(t+mh) = P w + Q u. (RK4 on a linear system with held input is exactly this.)
-fn rk4_discretise<const D: usize>(a: &SMatrix<f64, D, D>, bv: &SVector<f64, D>, h: f64, m: usize) -> (SMatrix<f64, D, D>, SVector<f64, D>) {
+fn rk4_discretise<const D: usize>(
+    a: &SMatrix<f64, D, D>,
+    bv: &SVector<f64, D>,
+    h: f64,
+    m: usize,
+) -> (SMatrix<f64, D, D>, SVector<f64, D>) {
     let x = a * h;
     let x2 = x * x;
     let x3 = x2 * x;
@@ -636,18 +745,34 @@ fn rk4_discretise<const D: usize>(a: &SMatrix<f64, D, D>, bv: &SVector<f64, D>, 
 }
 
 /// Simulate from trim (x = 0) with RK4 and add white measurement noise `sigma·noise_scale`.
-pub fn simulate(k: &KnownElements, truth: &Unknowns, sim: &SimConfig, sigma: &[f64; 4], noise_scale: f64, seed: u64) -> Result<Record> {
+pub fn simulate(
+    k: &KnownElements,
+    truth: &Unknowns,
+    sim: &SimConfig,
+    sigma: &[f64; 4],
+    noise_scale: f64,
+    seed: u64,
+) -> Result<Record> {
     sim.validate()?;
     let n = (sim.duration_s / sim.dt_s).round() as usize + 1;
     if n < MIN_SAMPLES {
         return Err(IdError::TooShort(format!("simulation of {n} samples")));
     }
     let u_m = k.matrix(truth);
-    let (p, q) = rk4_discretise::<4>(&u_m, &k.b_vec(), sim.dt_s / sim.substeps as f64, sim.substeps);
+    let (p, q) = rk4_discretise::<4>(
+        &u_m,
+        &k.b_vec(),
+        sim.dt_s / sim.substeps as f64,
+        sim.substeps,
+    );
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let std_n = Normal::new(0.0, 1.0).map_err(|e| IdError::Invalid(e.to_string()))?;
     let mut x = Vector4::zeros();
-    let mut rec = Record { t: Vec::with_capacity(n), x: Vec::with_capacity(n), u: Vec::with_capacity(n) };
+    let mut rec = Record {
+        t: Vec::with_capacity(n),
+        x: Vec::with_capacity(n),
+        u: Vec::with_capacity(n),
+    };
     for i in 0..n {
         let t = i as f64 * sim.dt_s;
         let u = sim.input(t);
@@ -695,7 +820,14 @@ pub struct EstimationConfig {
 
 impl Default for EstimationConfig {
     fn default() -> Self {
-        EstimationConfig { weighting: Weighting::Identity, substeps: 10, max_gauss_newton: 60, max_outer: 60, tolerance: 1e-11, min_slow_periods: 1.0 }
+        EstimationConfig {
+            weighting: Weighting::Identity,
+            substeps: 10,
+            max_gauss_newton: 60,
+            max_outer: 60,
+            tolerance: 1e-11,
+            min_slow_periods: 1.0,
+        }
     }
 }
 
@@ -729,12 +861,23 @@ fn weight(w: Weighting, cov: &Matrix2<f64>) -> Matrix2<f64> {
     match w {
         Weighting::Identity => Matrix2::identity(),
         Weighting::InverseNoise => cov.try_inverse().unwrap_or_else(Matrix2::identity),
-        Weighting::DiagInverseNoise => Matrix2::new(1.0 / cov[(0, 0)].max(1e-300), 0.0, 0.0, 1.0 / cov[(1, 1)].max(1e-300)),
+        Weighting::DiagInverseNoise => Matrix2::new(
+            1.0 / cov[(0, 0)].max(1e-300),
+            0.0,
+            0.0,
+            1.0 / cov[(1, 1)].max(1e-300),
+        ),
     }
 }
 
 /// Model response and sensitivities: returns z_k and J_k = ∂z_k/∂p for all samples.
-fn response(p: &[f64; 4], h: &Vector2<f64>, rec_u: &[f64], dt: f64, m: usize) -> (Vec<Vector2<f64>>, Vec<SMatrix<f64, 2, 4>>) {
+fn response(
+    p: &[f64; 4],
+    h: &Vector2<f64>,
+    rec_u: &[f64],
+    dt: f64,
+    m: usize,
+) -> (Vec<Vector2<f64>>, Vec<SMatrix<f64, 2, 4>>) {
     // augmented state w = (z, s_β1, s_β2, s_z01, s_z02), 10 states
     let (b1, b2) = (p[0], p[1]);
     let psi = Matrix2::new(b1, -b2, b2, b1);
@@ -743,7 +886,8 @@ fn response(p: &[f64; 4], h: &Vector2<f64>, rec_u: &[f64], dt: f64, m: usize) ->
     for blk in 0..5 {
         a.fixed_view_mut::<2, 2>(2 * blk, 2 * blk).copy_from(&psi);
     }
-    a.fixed_view_mut::<2, 2>(2, 0).copy_from(&Matrix2::identity()); // ṡ_β1 = Ψ s + z
+    a.fixed_view_mut::<2, 2>(2, 0)
+        .copy_from(&Matrix2::identity()); // ṡ_β1 = Ψ s + z
     a.fixed_view_mut::<2, 2>(4, 0).copy_from(&jm); // ṡ_β2 = Ψ s + J z
     let mut bv = SVector::<f64, 10>::zeros();
     bv[0] = h[0];
@@ -759,21 +903,32 @@ fn response(p: &[f64; 4], h: &Vector2<f64>, rec_u: &[f64], dt: f64, m: usize) ->
     let mut jac = Vec::with_capacity(n);
     for &uk in rec_u.iter() {
         z.push(Vector2::new(w[0], w[1]));
-        jac.push(SMatrix::<f64, 2, 4>::new(w[2], w[4], w[6], w[8], w[3], w[5], w[7], w[9]));
+        jac.push(SMatrix::<f64, 2, 4>::new(
+            w[2], w[4], w[6], w[8], w[3], w[5], w[7], w[9],
+        ));
         w = pd * w + qd * uk;
     }
     (z, jac)
 }
 
 fn criterion(zbar: &[Vector2<f64>], z: &[Vector2<f64>], r: &Matrix2<f64>) -> f64 {
-    zbar.iter().zip(z).map(|(a, b)| {
-        let e = a - b;
-        (e.transpose() * r * e)[(0, 0)]
-    }).sum()
+    zbar.iter()
+        .zip(z)
+        .map(|(a, b)| {
+            let e = a - b;
+            (e.transpose() * r * e)[(0, 0)]
+        })
+        .sum()
 }
 
 /// Gauss–Newton on p = (β1, β2, z0) for one subsystem, from β at the splitting.
-fn fit_subsystem(sub: usize, sp: &Splitting, rec: &Record, cfg: &EstimationConfig, start_beta: (f64, f64)) -> Result<SubsystemFit> {
+fn fit_subsystem(
+    sub: usize,
+    sp: &Splitting,
+    rec: &Record,
+    cfg: &EstimationConfig,
+    start_beta: (f64, f64),
+) -> Result<SubsystemFit> {
     let n_s = sp.n[sub];
     let zbar: Vec<Vector2<f64>> = rec.x.iter().map(|x| n_s * Vector4::from(*x)).collect();
     let r = weight(cfg.weighting, &sp.noise_cov[sub]);
@@ -794,11 +949,24 @@ fn fit_subsystem(sub: usize, sp: &Splitting, rec: &Record, cfg: &EstimationConfi
             g += jr * (zbar[k] - z[k]);
         }
         check_identifiable(&s, SUB_NAMES[sub])?;
-        let dp = s.clone().cholesky().map(|c| c.solve(&g)).or_else(|| s.lu().solve(&g)).ok_or(IdError::NotIdentifiable { subsystem: SUB_NAMES[sub], min_eig: 0.0 })?;
+        let dp = s
+            .clone()
+            .cholesky()
+            .map(|c| c.solve(&g))
+            .or_else(|| s.lu().solve(&g))
+            .ok_or(IdError::NotIdentifiable {
+                subsystem: SUB_NAMES[sub],
+                min_eig: 0.0,
+            })?;
         let mut lam = 1.0;
         let mut accepted = false;
         for _ in 0..30 {
-            let pn = [p[0] + lam * dp[0], p[1] + lam * dp[1], p[2] + lam * dp[2], p[3] + lam * dp[3]];
+            let pn = [
+                p[0] + lam * dp[0],
+                p[1] + lam * dp[1],
+                p[2] + lam * dp[2],
+                p[3] + lam * dp[3],
+            ];
             let (zn, jn) = response(&pn, &sp.h[sub], &rec.u, dt, cfg.substeps);
             let phin = criterion(&zbar, &zn, &r);
             if phin.is_finite() && phin <= phi * (1.0 + 1e-12) + 1e-300 {
@@ -824,13 +992,22 @@ fn fit_subsystem(sub: usize, sp: &Splitting, rec: &Record, cfg: &EstimationConfi
         }
     }
     if !p.iter().all(|v| v.is_finite()) {
-        return Err(IdError::NonFinite(format!("{} subsystem estimate", SUB_NAMES[sub])));
+        return Err(IdError::NonFinite(format!(
+            "{} subsystem estimate",
+            SUB_NAMES[sub]
+        )));
     }
     if !converged {
-        return Err(IdError::NoConvergence(format!("Gauss–Newton, {} subsystem, {} iterations", SUB_NAMES[sub], iterations)));
+        return Err(IdError::NoConvergence(format!(
+            "Gauss–Newton, {} subsystem, {} iterations",
+            SUB_NAMES[sub], iterations
+        )));
     }
     if p[1] <= 0.0 {
-        return Err(IdError::NotSeparated(format!("{} subsystem estimate β2 = {} is not an oscillatory pair", SUB_NAMES[sub], p[1])));
+        return Err(IdError::NotSeparated(format!(
+            "{} subsystem estimate β2 = {} is not an oscillatory pair",
+            SUB_NAMES[sub], p[1]
+        )));
     }
     // final S at the estimate
     let mut s = Matrix4::zeros();
@@ -839,13 +1016,24 @@ fn fit_subsystem(sub: usize, sp: &Splitting, rec: &Record, cfg: &EstimationConfi
     }
     check_identifiable(&s, SUB_NAMES[sub])?;
     let rms = (phi / zbar.len() as f64).sqrt();
-    Ok(SubsystemFit { beta: (p[0], p[1]), z0: [p[2], p[3]], iterations, rms_residual: rms, s, jac, r })
+    Ok(SubsystemFit {
+        beta: (p[0], p[1]),
+        z0: [p[2], p[3]],
+        iterations,
+        rms_residual: rms,
+        s,
+        jac,
+        r,
+    })
 }
 
 fn check_identifiable(s: &Matrix4<f64>, subsystem: &'static str) -> Result<()> {
     let d: Vec<f64> = (0..4).map(|i| s[(i, i)]).collect();
     if d.iter().any(|v| !(v.is_finite()) || *v <= 0.0) {
-        return Err(IdError::NotIdentifiable { subsystem, min_eig: 0.0 });
+        return Err(IdError::NotIdentifiable {
+            subsystem,
+            min_eig: 0.0,
+        });
     }
     let mut sn = *s;
     for i in 0..4 {
@@ -856,7 +1044,10 @@ fn check_identifiable(s: &Matrix4<f64>, subsystem: &'static str) -> Result<()> {
     let ev = sn.symmetric_eigenvalues();
     let min = ev.min();
     if !(min > 1e-10) {
-        return Err(IdError::NotIdentifiable { subsystem, min_eig: min });
+        return Err(IdError::NotIdentifiable {
+            subsystem,
+            min_eig: min,
+        });
     }
     Ok(())
 }
@@ -885,9 +1076,14 @@ fn choose(ranked: &[Splitting], choice: KChoice) -> Result<((usize, usize), (usi
         KChoice::Columns(a, b) => ranked
             .iter()
             .find(|s| s.k1_columns == a && s.k2_columns == b)
-            .ok_or_else(|| IdError::NoAdmissibleK(format!("K1^{:?} K2^{:?} is not admissible", a, b)))?,
+            .ok_or_else(|| {
+                IdError::NoAdmissibleK(format!("K1^{:?} K2^{:?} is not admissible", a, b))
+            })?,
     };
-    Ok(((s.k1_columns.0 - 1, s.k1_columns.1 - 1), (s.k2_columns.0 - 1, s.k2_columns.1 - 1)))
+    Ok((
+        (s.k1_columns.0 - 1, s.k1_columns.1 - 1),
+        (s.k2_columns.0 - 1, s.k2_columns.1 - 1),
+    ))
 }
 
 struct Pass {
@@ -900,17 +1096,38 @@ struct Pass {
 }
 
 /// One pass: split at `cur`, fit both subsystems, Vieta, invert (root nearest `cur.u24`).
-fn one_pass(k: &KnownElements, cur: &Unknowns, cols: ((usize, usize), (usize, usize)), rec: &Record, var: &[f64; 4], cfg: &EstimationConfig) -> Result<Pass> {
+fn one_pass(
+    k: &KnownElements,
+    cur: &Unknowns,
+    cols: ((usize, usize), (usize, usize)),
+    rec: &Record,
+    var: &[f64; 4],
+    cfg: &EstimationConfig,
+) -> Result<Pass> {
     let um = k.matrix(cur);
     let groups = eigen_groups(&um)?;
-    let sp = split_with(&um, &k.b_vec(), &groups, var, cols.0, cols.1)
-        .ok_or_else(|| IdError::NoAdmissibleK(format!("K1^{:?} K2^{:?} not admissible at the current estimate", cols.0, cols.1)))?;
+    let sp = split_with(&um, &k.b_vec(), &groups, var, cols.0, cols.1).ok_or_else(|| {
+        IdError::NoAdmissibleK(format!(
+            "K1^{:?} K2^{:?} not admissible at the current estimate",
+            cols.0, cols.1
+        ))
+    })?;
     let f0 = fit_subsystem(0, &sp, rec, cfg, sp.beta[0])?;
     let f1 = fit_subsystem(1, &sp, rec, cfg, sp.beta[1])?;
-    let eig = EigenGroups { fast: f0.beta, slow: f1.beta };
+    let eig = EigenGroups {
+        fast: f0.beta,
+        slow: f1.beta,
+    };
     let coeffs = vieta(eig.fast, eig.slow);
     let inv = invert_coefficients(k, &coeffs, cur)?;
-    Ok(Pass { unknowns: inv.unknowns, sp, fits: [f0, f1], eig, coeffs, check: inv.numeric_agreement })
+    Ok(Pass {
+        unknowns: inv.unknowns,
+        sp,
+        fits: [f0, f1],
+        eig,
+        coeffs,
+        check: inv.numeric_agreement,
+    })
 }
 
 fn unknowns_from_betas(k: &KnownElements, b: &[f64; 4], reference: &Unknowns) -> Result<Unknowns> {
@@ -922,13 +1139,27 @@ fn unknowns_from_betas(k: &KnownElements, b: &[f64; 4], reference: &Unknowns) ->
 pub const FIXED_POINT_FLOOR: f64 = 1e-7;
 
 /// Full identification: a-priori split, K choice, outer fixed-point loop, covariance.
-pub fn identify(k: &KnownElements, prior: &Unknowns, rec: &Record, sigma: &[f64; 4], choice: KChoice, cfg: &EstimationConfig) -> Result<Estimate> {
+pub fn identify(
+    k: &KnownElements,
+    prior: &Unknowns,
+    rec: &Record,
+    sigma: &[f64; 4],
+    choice: KChoice,
+    cfg: &EstimationConfig,
+) -> Result<Estimate> {
     k.validate()?;
     rec.validate()?;
-    if prior.to_array().iter().any(|v| !v.is_finite()) || sigma.iter().any(|v| !v.is_finite() || *v < 0.0) {
+    if prior.to_array().iter().any(|v| !v.is_finite())
+        || sigma.iter().any(|v| !v.is_finite() || *v < 0.0)
+    {
         return Err(IdError::NonFinite("prior or noise sigma".into()));
     }
-    let var = [sigma[0].powi(2), sigma[1].powi(2), sigma[2].powi(2), sigma[3].powi(2)];
+    let var = [
+        sigma[0].powi(2),
+        sigma[1].powi(2),
+        sigma[2].powi(2),
+        sigma[3].powi(2),
+    ];
     let var_split = var.map(|v| if v > 0.0 { v } else { 1.0 }); // ranking needs some metric
     let um0 = k.matrix(prior);
     let groups0 = eigen_groups(&um0)?;
@@ -936,11 +1167,17 @@ pub fn identify(k: &KnownElements, prior: &Unknowns, rec: &Record, sigma: &[f64;
     if rec.duration() < cfg.min_slow_periods * slow_period {
         return Err(IdError::TooShort(format!(
             "record {:.1} s < {} × slow-mode period {:.1} s",
-            rec.duration(), cfg.min_slow_periods, slow_period
+            rec.duration(),
+            cfg.min_slow_periods,
+            slow_period
         )));
     }
     if rec.dt() * groups0.fast.0.hypot(groups0.fast.1) > 1.0 {
-        return Err(IdError::Invalid(format!("sampling dt {} s too coarse for the fast mode |λ| = {:.3}", rec.dt(), groups0.fast.0.hypot(groups0.fast.1))));
+        return Err(IdError::Invalid(format!(
+            "sampling dt {} s too coarse for the fast mode |λ| = {:.3}",
+            rec.dt(),
+            groups0.fast.0.hypot(groups0.fast.1)
+        )));
     }
     let ranked = rank_splittings(&um0, &k.b_vec(), &var_split)?;
     let cols = choose(&ranked, choice)?;
@@ -949,14 +1186,18 @@ pub fn identify(k: &KnownElements, prior: &Unknowns, rec: &Record, sigma: &[f64;
     let sc = prior.to_array().map(|v| v.abs().max(1e-12));
     let resid = |r: &[f64; 4]| (0..4).map(|i| (r[i] / sc[i]).abs()).fold(0.0, f64::max);
     let mut cur = *prior;
-    let mut f = one_pass(k, &cur, cols, rec, &var_split, cfg)?.unknowns.to_array();
+    let mut f = one_pass(k, &cur, cols, rec, &var_split, cfg)?
+        .unknowns
+        .to_array();
     let mut r = sub4(&f, &cur.to_array());
     let mut rn = resid(&r);
     let mut outer = 1;
     let mut omega = 0.25;
     while rn > cfg.tolerance {
         if outer >= cfg.max_outer {
-            return Err(IdError::NoConvergence(format!("re-splitting fixed point: residual {rn:e} after {outer} steps")));
+            return Err(IdError::NoConvergence(format!(
+                "re-splitting fixed point: residual {rn:e} after {outer} steps"
+            )));
         }
         outer += 1;
         let c0 = cur.to_array();
@@ -1000,7 +1241,9 @@ pub fn identify(k: &KnownElements, prior: &Unknowns, rec: &Record, sigma: &[f64;
             if rn <= FIXED_POINT_FLOOR {
                 break; // at the rounding floor of the inner Gauss–Newton fits
             }
-            return Err(IdError::NoConvergence(format!("re-splitting fixed point: no descent at residual {rn:e}")));
+            return Err(IdError::NoConvergence(format!(
+                "re-splitting fixed point: no descent at residual {rn:e}"
+            )));
         }
     }
     let _ = f;
@@ -1026,7 +1269,14 @@ fn sub4(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
 }
 
 /// G = ∂F/∂u of one pass (central differences), data fixed.
-fn pass_jacobian(k: &KnownElements, cur: &Unknowns, cols: ((usize, usize), (usize, usize)), rec: &Record, var: &[f64; 4], cfg: &EstimationConfig) -> Result<Matrix4<f64>> {
+fn pass_jacobian(
+    k: &KnownElements,
+    cur: &Unknowns,
+    cols: ((usize, usize), (usize, usize)),
+    rec: &Record,
+    var: &[f64; 4],
+    cfg: &EstimationConfig,
+) -> Result<Matrix4<f64>> {
     let u0 = cur.to_array();
     let mut g = Matrix4::zeros();
     for j in 0..4 {
@@ -1035,8 +1285,12 @@ fn pass_jacobian(k: &KnownElements, cur: &Unknowns, cols: ((usize, usize), (usiz
         let mut umj = u0;
         upj[j] += hstep;
         umj[j] -= hstep;
-        let fp = one_pass(k, &Unknowns::from_array(upj), cols, rec, var, cfg)?.unknowns.to_array();
-        let fm = one_pass(k, &Unknowns::from_array(umj), cols, rec, var, cfg)?.unknowns.to_array();
+        let fp = one_pass(k, &Unknowns::from_array(upj), cols, rec, var, cfg)?
+            .unknowns
+            .to_array();
+        let fm = one_pass(k, &Unknowns::from_array(umj), cols, rec, var, cfg)?
+            .unknowns
+            .to_array();
         for i in 0..4 {
             g[(i, j)] = (fp[i] - fm[i]) / (2.0 * hstep);
         }
@@ -1047,21 +1301,46 @@ fn pass_jacobian(k: &KnownElements, cur: &Unknowns, cols: ((usize, usize), (usiz
 #[allow(dead_code)]
 fn rel_change(a: &Unknowns, b: &Unknowns) -> f64 {
     let (a, b) = (a.to_array(), b.to_array());
-    (0..4).map(|i| (a[i] - b[i]).abs() / (a[i].abs() + b[i].abs()).max(1e-12)).fold(0.0, f64::max)
+    (0..4)
+        .map(|i| (a[i] - b[i]).abs() / (a[i].abs() + b[i].abs()).max(1e-12))
+        .fold(0.0, f64::max)
 }
 
 /// Covariance of the fixed-point estimate:
 /// Cov_p = S⁻¹ (Σ Jᵀ R Σ R J) S⁻¹ per subsystem (cross terms via N1 D N2ᵀ), mapped through
 /// the β → u Jacobian (Vieta + inversion, numeric), then by (I − G)⁻¹ with G = ∂(one pass)/∂u.
-fn covariance(k: &KnownElements, cur: &Unknowns, fin: &Pass, cols: ((usize, usize), (usize, usize)), rec: &Record, var: &[f64; 4], cfg: &EstimationConfig) -> Result<Matrix4<f64>> {
+fn covariance(
+    k: &KnownElements,
+    cur: &Unknowns,
+    fin: &Pass,
+    cols: ((usize, usize), (usize, usize)),
+    rec: &Record,
+    var: &[f64; 4],
+    cfg: &EstimationConfig,
+) -> Result<Matrix4<f64>> {
     let sp = &fin.sp;
     // true noise covariances (with the real variances, not the ranking metric)
     let dxi = Matrix4::from_diagonal(&Vector4::from(*var));
-    let sig = [sp.n[0] * dxi * sp.n[0].transpose(), sp.n[1] * dxi * sp.n[1].transpose()];
+    let sig = [
+        sp.n[0] * dxi * sp.n[0].transpose(),
+        sp.n[1] * dxi * sp.n[1].transpose(),
+    ];
     let cross = sp.n[0] * dxi * sp.n[1].transpose();
     let sinv = [
-        fin.fits[0].s.try_inverse().ok_or(IdError::NotIdentifiable { subsystem: "fast", min_eig: 0.0 })?,
-        fin.fits[1].s.try_inverse().ok_or(IdError::NotIdentifiable { subsystem: "slow", min_eig: 0.0 })?,
+        fin.fits[0]
+            .s
+            .try_inverse()
+            .ok_or(IdError::NotIdentifiable {
+                subsystem: "fast",
+                min_eig: 0.0,
+            })?,
+        fin.fits[1]
+            .s
+            .try_inverse()
+            .ok_or(IdError::NotIdentifiable {
+                subsystem: "slow",
+                min_eig: 0.0,
+            })?,
     ];
     let mut cp = SMatrix::<f64, 8, 8>::zeros();
     for (a, b, sab) in [(0usize, 0usize, sig[0]), (1, 1, sig[1]), (0, 1, cross)] {
@@ -1073,7 +1352,8 @@ fn covariance(k: &KnownElements, cur: &Unknowns, fin: &Pass, cols: ((usize, usiz
         let blk = sinv[a] * mid * sinv[b].transpose();
         cp.fixed_view_mut::<4, 4>(4 * a, 4 * b).copy_from(&blk);
         if a != b {
-            cp.fixed_view_mut::<4, 4>(4 * b, 4 * a).copy_from(&blk.transpose());
+            cp.fixed_view_mut::<4, 4>(4 * b, 4 * a)
+                .copy_from(&blk.transpose());
         }
     }
     // β covariance (β1f, β2f, β1s, β2s)
@@ -1084,7 +1364,12 @@ fn covariance(k: &KnownElements, cur: &Unknowns, fin: &Pass, cols: ((usize, usiz
             cb[(i, j)] = cp[(idx[i], idx[j])];
         }
     }
-    let b0 = [fin.eig.fast.0, fin.eig.fast.1, fin.eig.slow.0, fin.eig.slow.1];
+    let b0 = [
+        fin.eig.fast.0,
+        fin.eig.fast.1,
+        fin.eig.slow.0,
+        fin.eig.slow.1,
+    ];
     let mut jb = Matrix4::zeros();
     for j in 0..4 {
         let hstep = 1e-6 * b0[j].abs().max(1e-8);
@@ -1100,10 +1385,17 @@ fn covariance(k: &KnownElements, cur: &Unknowns, fin: &Pass, cols: ((usize, usiz
     }
     let c1 = jb * cb * jb.transpose();
     // fixed-point correction: u* = F(u*, data) ⇒ du = (I − G)⁻¹ ∂F/∂data dξ
-    let g = pass_jacobian(k, cur, cols, rec, &var.map(|v| if v > 0.0 { v } else { 1.0 }), cfg)?;
-    let corr = (Matrix4::identity() - g)
-        .try_inverse()
-        .ok_or_else(|| IdError::NoConvergence("re-splitting fixed point is not attracting (I − G singular)".into()))?;
+    let g = pass_jacobian(
+        k,
+        cur,
+        cols,
+        rec,
+        &var.map(|v| if v > 0.0 { v } else { 1.0 }),
+        cfg,
+    )?;
+    let corr = (Matrix4::identity() - g).try_inverse().ok_or_else(|| {
+        IdError::NoConvergence("re-splitting fixed point is not attracting (I − G singular)".into())
+    })?;
     Ok(corr * c1 * corr.transpose())
 }
 
@@ -1155,15 +1447,23 @@ pub fn parse_config(text: &str) -> Result<IdentConfig> {
     c.known.validate()?;
     c.simulation.validate()?;
     if c.noise.sigma.iter().any(|s| !s.is_finite() || *s < 0.0) {
-        return Err(IdError::Config("noise.sigma must be finite and >= 0".into()));
+        return Err(IdError::Config(
+            "noise.sigma must be finite and >= 0".into(),
+        ));
     }
     for u in [&c.truth, &c.prior] {
         if u.to_array().iter().any(|v| !v.is_finite()) {
             return Err(IdError::Config("truth/prior must be finite".into()));
         }
     }
-    if c.estimation.substeps == 0 || c.estimation.max_gauss_newton == 0 || c.estimation.max_outer == 0 || !(c.estimation.tolerance > 0.0) {
-        return Err(IdError::Config("estimation: substeps, max_* >= 1, tolerance > 0".into()));
+    if c.estimation.substeps == 0
+        || c.estimation.max_gauss_newton == 0
+        || c.estimation.max_outer == 0
+        || !(c.estimation.tolerance > 0.0)
+    {
+        return Err(IdError::Config(
+            "estimation: substeps, max_* >= 1, tolerance > 0".into(),
+        ));
     }
     eigen_groups(&c.known.matrix(&c.truth))?;
     eigen_groups(&c.known.matrix(&c.prior))?;
@@ -1185,7 +1485,11 @@ pub struct McSummary {
     pub failures: usize,
 }
 
-fn summarize(cols: ((usize, usize), (usize, usize)), ests: &[Estimate], failures: usize) -> McSummary {
+fn summarize(
+    cols: ((usize, usize), (usize, usize)),
+    ests: &[Estimate],
+    failures: usize,
+) -> McSummary {
     let n = ests.len().max(1) as f64;
     let mut mean = [0.0; 4];
     let mut rep = [0.0; 4];
@@ -1204,15 +1508,38 @@ fn summarize(cols: ((usize, usize), (usize, usize)), ests: &[Estimate], failures
             std[i] += (a[i] - mean[i]).powi(2) / (n - 1.0).max(1.0);
         }
     }
-    McSummary { k1_columns: cols.0, k2_columns: cols.1, mean, std: std.map(f64::sqrt), mean_reported_std: rep, failures }
+    McSummary {
+        k1_columns: cols.0,
+        k2_columns: cols.1,
+        mean,
+        std: std.map(f64::sqrt),
+        mean_reported_std: rep,
+        failures,
+    }
 }
 
 /// Monte Carlo over seeds `seed, seed+1, …` for the given K choices on simulated data.
-pub fn monte_carlo(cfg: &IdentConfig, noise_scale: f64, trials: usize, seed: u64, choices: &[KChoice]) -> Result<Vec<McSummary>> {
+pub fn monte_carlo(
+    cfg: &IdentConfig,
+    noise_scale: f64,
+    trials: usize,
+    seed: u64,
+    choices: &[KChoice],
+) -> Result<Vec<McSummary>> {
     let sigma = cfg.noise.sigma.map(|s| s * noise_scale);
-    let mut per: Vec<(Vec<Estimate>, usize, ((usize, usize), (usize, usize)))> = choices.iter().map(|_| (vec![], 0, ((0, 0), (0, 0)))).collect();
+    let mut per: Vec<(Vec<Estimate>, usize, ((usize, usize), (usize, usize)))> = choices
+        .iter()
+        .map(|_| (vec![], 0, ((0, 0), (0, 0))))
+        .collect();
     for t in 0..trials {
-        let rec = simulate(&cfg.known, &cfg.truth, &cfg.simulation, &cfg.noise.sigma, noise_scale, seed.wrapping_add(t as u64))?;
+        let rec = simulate(
+            &cfg.known,
+            &cfg.truth,
+            &cfg.simulation,
+            &cfg.noise.sigma,
+            noise_scale,
+            seed.wrapping_add(t as u64),
+        )?;
         for (ci, ch) in choices.iter().enumerate() {
             match identify(&cfg.known, &cfg.prior, &rec, &sigma, *ch, &cfg.estimation) {
                 Ok(e) => {
@@ -1223,7 +1550,10 @@ pub fn monte_carlo(cfg: &IdentConfig, noise_scale: f64, trials: usize, seed: u64
             }
         }
     }
-    Ok(per.into_iter().map(|(e, f, c)| summarize(c, &e, f)).collect())
+    Ok(per
+        .into_iter()
+        .map(|(e, f, c)| summarize(c, &e, f))
+        .collect())
 }
 
 /// Input of `skybus analyze identification`.
@@ -1239,8 +1569,21 @@ pub struct IdentificationInput {
 }
 
 impl IdentificationInput {
-    pub fn new(config_toml: &str, csv: Option<String>, noise_scale: f64, trials: usize, seed: u64) -> Result<Self> {
-        Ok(IdentificationInput { config: parse_config(config_toml)?, csv, noise_scale, trials, seed, choice: KChoice::LeastTrace })
+    pub fn new(
+        config_toml: &str,
+        csv: Option<String>,
+        noise_scale: f64,
+        trials: usize,
+        seed: u64,
+    ) -> Result<Self> {
+        Ok(IdentificationInput {
+            config: parse_config(config_toml)?,
+            csv,
+            noise_scale,
+            trials,
+            seed,
+            choice: KChoice::LeastTrace,
+        })
     }
 }
 
@@ -1253,15 +1596,39 @@ fn cols_json(c: (usize, usize)) -> Value {
 pub fn analyze_json(input: IdentificationInput) -> Result<Value> {
     let cfg = &input.config;
     if !(input.noise_scale >= 0.0 && input.noise_scale.is_finite()) {
-        return Err(IdError::Invalid(format!("noise scale {}", input.noise_scale)));
+        return Err(IdError::Invalid(format!(
+            "noise scale {}",
+            input.noise_scale
+        )));
     }
     let sigma = cfg.noise.sigma.map(|s| s * input.noise_scale);
     let (rec, simulated) = match &input.csv {
         Some(text) => (parse_csv(text)?, false),
-        None => (simulate(&cfg.known, &cfg.truth, &cfg.simulation, &cfg.noise.sigma, input.noise_scale, input.seed)?, true),
+        None => (
+            simulate(
+                &cfg.known,
+                &cfg.truth,
+                &cfg.simulation,
+                &cfg.noise.sigma,
+                input.noise_scale,
+                input.seed,
+            )?,
+            true,
+        ),
     };
-    let est = identify(&cfg.known, &cfg.prior, &rec, &sigma, input.choice, &cfg.estimation)?;
-    let var = cfg.noise.sigma.map(|s| (s * input.noise_scale).powi(2)).map(|v| if v > 0.0 { v } else { 1.0 });
+    let est = identify(
+        &cfg.known,
+        &cfg.prior,
+        &rec,
+        &sigma,
+        input.choice,
+        &cfg.estimation,
+    )?;
+    let var = cfg
+        .noise
+        .sigma
+        .map(|s| (s * input.noise_scale).powi(2))
+        .map(|v| if v > 0.0 { v } else { 1.0 });
     let ranked = rank_splittings(&cfg.known.matrix(&cfg.prior), &cfg.known.b_vec(), &var)?;
     let alternatives: Vec<Value> = ranked
         .iter()
@@ -1277,23 +1644,48 @@ pub fn analyze_json(input: IdentificationInput) -> Result<Value> {
     out.insert("k2_columns".into(), cols_json(est.splitting.k2_columns));
     out.insert("alternatives".into(), Value::Array(alternatives));
     if input.trials > 0 {
-        out.insert("monte_carlo".into(), monte_carlo_json(cfg, &ranked, input.noise_scale, input.trials, input.seed)?);
+        out.insert(
+            "monte_carlo".into(),
+            monte_carlo_json(cfg, &ranked, input.noise_scale, input.trials, input.seed)?,
+        );
     }
     Ok(Value::Object(out))
 }
 
 /// Table 1 analogue (MC std of the new state variables' noise for every admissible K) and the
 /// estimates' MC statistics for the least- and the largest-trace K.
-fn monte_carlo_json(cfg: &IdentConfig, ranked: &[Splitting], noise_scale: f64, trials: usize, seed: u64) -> Result<Value> {
+fn monte_carlo_json(
+    cfg: &IdentConfig,
+    ranked: &[Splitting],
+    noise_scale: f64,
+    trials: usize,
+    seed: u64,
+) -> Result<Value> {
     if noise_scale == 0.0 {
-        return Err(IdError::Invalid("--trials needs a nonzero noise scale".into()));
+        return Err(IdError::Invalid(
+            "--trials needs a nonzero noise scale".into(),
+        ));
     }
     // noise in the new variables: η = Nσ ξ, sampled with the simulator's generator
     let mut acc = vec![[0.0f64; 4]; ranked.len()];
     let mut count = 0usize;
     for t in 0..trials {
-        let clean = simulate(&cfg.known, &cfg.truth, &cfg.simulation, &cfg.noise.sigma, 0.0, 0)?;
-        let noisy = simulate(&cfg.known, &cfg.truth, &cfg.simulation, &cfg.noise.sigma, noise_scale, seed.wrapping_add(t as u64))?;
+        let clean = simulate(
+            &cfg.known,
+            &cfg.truth,
+            &cfg.simulation,
+            &cfg.noise.sigma,
+            0.0,
+            0,
+        )?;
+        let noisy = simulate(
+            &cfg.known,
+            &cfg.truth,
+            &cfg.simulation,
+            &cfg.noise.sigma,
+            noise_scale,
+            seed.wrapping_add(t as u64),
+        )?;
         for k in 0..noisy.x.len() {
             let xi = Vector4::from(noisy.x[k]) - Vector4::from(clean.x[k]);
             for (si, s) in ranked.iter().enumerate() {
@@ -1307,7 +1699,9 @@ fn monte_carlo_json(cfg: &IdentConfig, ranked: &[Splitting], noise_scale: f64, t
             count += 1;
         }
     }
-    let dxi = Matrix4::from_diagonal(&Vector4::from(cfg.noise.sigma.map(|s| (s * noise_scale).powi(2))));
+    let dxi = Matrix4::from_diagonal(&Vector4::from(
+        cfg.noise.sigma.map(|s| (s * noise_scale).powi(2)),
+    ));
     let table: Vec<Value> = ranked
         .iter()
         .zip(&acc)
@@ -1321,7 +1715,13 @@ fn monte_carlo_json(cfg: &IdentConfig, ranked: &[Splitting], noise_scale: f64, t
             })
         })
         .collect();
-    let sums = monte_carlo(cfg, noise_scale, trials, seed, &[KChoice::LeastTrace, KChoice::WorstTrace])?;
+    let sums = monte_carlo(
+        cfg,
+        noise_scale,
+        trials,
+        seed,
+        &[KChoice::LeastTrace, KChoice::WorstTrace],
+    )?;
     let arr = |a: [f64; 4]| Unknowns::from_array(a).to_json();
     let est: Vec<Value> = sums
         .iter()
@@ -1333,7 +1733,9 @@ fn monte_carlo_json(cfg: &IdentConfig, ranked: &[Splitting], noise_scale: f64, t
             })
         })
         .collect();
-    Ok(json!({"trials": trials, "first_seed": seed, "new_state_sigma": table, "least_trace": est[0], "largest_trace": est[1]}))
+    Ok(
+        json!({"trials": trials, "first_seed": seed, "new_state_sigma": table, "least_trace": est[0], "largest_trace": est[1]}),
+    )
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1345,7 +1747,10 @@ mod tests {
     use super::*;
 
     fn cfg_text() -> String {
-        let p = concat!(env!("CARGO_MANIFEST_DIR"), "/config/aircraft/tu154b-longitudinal.toml");
+        let p = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/config/aircraft/tu154b-longitudinal.toml"
+        );
         std::fs::read_to_string(p).expect("config/aircraft/tu154b-longitudinal.toml")
     }
 
@@ -1365,7 +1770,10 @@ mod tests {
         let v = vieta(g.fast, g.slow);
         let a = char_coeffs(&c.known, &c.truth);
         for i in 0..4 {
-            assert!((v[i] - a[i]).abs() < 1e-10 * (1.0 + a[i].abs()), "{v:?} {a:?}");
+            assert!(
+                (v[i] - a[i]).abs() < 1e-10 * (1.0 + a[i].abs()),
+                "{v:?} {a:?}"
+            );
         }
     }
 
@@ -1377,14 +1785,30 @@ mod tests {
         let mut tested = 0;
         for _ in 0..2000 {
             let f = |r: &mut ChaCha8Rng, base: f64| base * (1.0 + 0.8 * un.sample(r));
-            let kn = KnownElements { a11: f(&mut rng, c.known.a11), a12: f(&mut rng, c.known.a12), a14: f(&mut rng, c.known.a14), a21: f(&mut rng, c.known.a21), b: c.known.b };
-            let u = Unknowns { u24: f(&mut rng, c.truth.u24), u31: f(&mut rng, c.truth.u31), u33: f(&mut rng, c.truth.u33), u34: f(&mut rng, c.truth.u34) };
+            let kn = KnownElements {
+                a11: f(&mut rng, c.known.a11),
+                a12: f(&mut rng, c.known.a12),
+                a14: f(&mut rng, c.known.a14),
+                a21: f(&mut rng, c.known.a21),
+                b: c.known.b,
+            };
+            let u = Unknowns {
+                u24: f(&mut rng, c.truth.u24),
+                u31: f(&mut rng, c.truth.u31),
+                u33: f(&mut rng, c.truth.u33),
+                u34: f(&mut rng, c.truth.u34),
+            };
             if eigen_groups(&kn.matrix(&u)).is_err() {
                 continue; // not admissible (not two separated complex pairs)
             }
             let co = char_coeffs(&kn, &u);
             let inv = invert_coefficients(&kn, &co, &u).unwrap();
-            assert!(rel(&inv.unknowns, &u) < 1e-8, "{:?} vs {:?}", inv.unknowns, u);
+            assert!(
+                rel(&inv.unknowns, &u) < 1e-8,
+                "{:?} vs {:?}",
+                inv.unknowns,
+                u
+            );
             assert!(inv.numeric_agreement < 1e-8, "numeric {:?}", inv.numeric);
             // the other root reproduces the same polynomial
             let co2 = char_coeffs(&kn, &inv.other);
@@ -1424,12 +1848,28 @@ mod tests {
     fn noise_free_round_trip() {
         let c = cfg();
         let rec = simulate(&c.known, &c.truth, &c.simulation, &c.noise.sigma, 0.0, 1).unwrap();
-        let e = identify(&c.known, &c.prior, &rec, &c.noise.sigma, KChoice::LeastTrace, &c.estimation).unwrap();
+        let e = identify(
+            &c.known,
+            &c.prior,
+            &rec,
+            &c.noise.sigma,
+            KChoice::LeastTrace,
+            &c.estimation,
+        )
+        .unwrap();
         let r = rel(&e.unknowns, &c.truth);
         assert!(r < 1e-6, "rel err {r:e}: {:?} vs {:?}", e.unknowns, c.truth);
         assert!(e.inversion_check < 1e-8);
         // also with the worst K
-        let e2 = identify(&c.known, &c.prior, &rec, &c.noise.sigma, KChoice::WorstTrace, &c.estimation).unwrap();
+        let e2 = identify(
+            &c.known,
+            &c.prior,
+            &rec,
+            &c.noise.sigma,
+            KChoice::WorstTrace,
+            &c.estimation,
+        )
+        .unwrap();
         assert!(rel(&e2.unknowns, &c.truth) < 1e-6);
     }
 
@@ -1437,23 +1877,42 @@ mod tests {
     fn monte_carlo_unbiased_and_k_comparison() {
         let c = cfg();
         let trials = 12;
-        let s = monte_carlo(&c, 1.0, trials, 1000, &[KChoice::LeastTrace, KChoice::WorstTrace]).unwrap();
+        let s = monte_carlo(
+            &c,
+            1.0,
+            trials,
+            1000,
+            &[KChoice::LeastTrace, KChoice::WorstTrace],
+        )
+        .unwrap();
         let truth = c.truth.to_array();
         for m in &s {
             assert_eq!(m.failures, 0);
             for i in 0..4 {
                 // mean within 3 standard errors of the truth
                 let se = m.std[i] / (trials as f64).sqrt();
-                assert!((m.mean[i] - truth[i]).abs() < 3.5 * se + 1e-12, "param {i}: mean {} truth {} se {}", m.mean[i], truth[i], se);
+                assert!(
+                    (m.mean[i] - truth[i]).abs() < 3.5 * se + 1e-12,
+                    "param {i}: mean {} truth {} se {}",
+                    m.mean[i],
+                    truth[i],
+                    se
+                );
                 // reported std agrees with the MC spread (loose at 12 trials; 40 trials: within 10 %)
                 let ratio = m.mean_reported_std[i] / m.std[i];
-                assert!(ratio > 0.5 && ratio < 2.0, "param {i}: reported/MC std {ratio}");
+                assert!(
+                    ratio > 0.5 && ratio < 2.0,
+                    "param {i}: reported/MC std {ratio}"
+                );
             }
         }
         // Identity weight: the estimate is invariant to K (see module docs)
         for i in 0..4 {
             let r = s[1].std[i] / s[0].std[i];
-            assert!((r - 1.0).abs() < 1e-6, "param {i}: worst/best std ratio {r}");
+            assert!(
+                (r - 1.0).abs() < 1e-6,
+                "param {i}: worst/best std ratio {r}"
+            );
         }
     }
 
@@ -1464,17 +1923,44 @@ mod tests {
         let mut sc = c.simulation.clone();
         sc.duration_s = 20.0;
         let rec = simulate(&c.known, &c.truth, &sc, &c.noise.sigma, 1.0, 3).unwrap();
-        assert!(matches!(identify(&c.known, &c.prior, &rec, &c.noise.sigma, KChoice::LeastTrace, &c.estimation), Err(IdError::TooShort(_))));
+        assert!(matches!(
+            identify(
+                &c.known,
+                &c.prior,
+                &rec,
+                &c.noise.sigma,
+                KChoice::LeastTrace,
+                &c.estimation
+            ),
+            Err(IdError::TooShort(_))
+        ));
         // no excitation: singular S
         let mut sc = c.simulation.clone();
         sc.excitation.clear();
         let rec = simulate(&c.known, &c.truth, &sc, &c.noise.sigma, 0.0, 3).unwrap();
-        let r = identify(&c.known, &c.prior, &rec, &c.noise.sigma, KChoice::LeastTrace, &c.estimation);
+        let r = identify(
+            &c.known,
+            &c.prior,
+            &rec,
+            &c.noise.sigma,
+            KChoice::LeastTrace,
+            &c.estimation,
+        );
         assert!(matches!(r, Err(IdError::NotIdentifiable { .. })), "{r:?}");
         // non-finite
         let mut rec = simulate(&c.known, &c.truth, &c.simulation, &c.noise.sigma, 1.0, 3).unwrap();
         rec.x[10][2] = f64::NAN;
-        assert!(matches!(identify(&c.known, &c.prior, &rec, &c.noise.sigma, KChoice::LeastTrace, &c.estimation), Err(IdError::NonFinite(_))));
+        assert!(matches!(
+            identify(
+                &c.known,
+                &c.prior,
+                &rec,
+                &c.noise.sigma,
+                KChoice::LeastTrace,
+                &c.estimation
+            ),
+            Err(IdError::NonFinite(_))
+        ));
         // CSV errors carry line numbers
         let e = parse_csv("t_s,x1,x2,x3,x4,u\n0,1,2,3,4,5\n0.1,1,2,inf,4,5\n").unwrap_err();
         assert!(matches!(e, IdError::Csv { line: 3, .. }), "{e}");
@@ -1507,18 +1993,48 @@ mod tests {
         let csv = record_to_csv(&rec);
         let back = parse_csv(&csv).unwrap();
         assert_eq!(back.t.len(), rec.t.len());
-        let input = IdentificationInput { config: c.clone(), csv: Some(csv), noise_scale: 1.0, trials: 0, seed: 11, choice: KChoice::LeastTrace };
+        let input = IdentificationInput {
+            config: c.clone(),
+            csv: Some(csv),
+            noise_scale: 1.0,
+            trials: 0,
+            seed: 11,
+            choice: KChoice::LeastTrace,
+        };
         let v = analyze_json(input).unwrap();
         let keys: Vec<&String> = v.as_object().unwrap().keys().collect();
         assert!(!keys.contains(&&"true".to_string()));
-        for k in ["estimated", "std", "k1_columns", "k2_columns", "alternatives"] {
+        for k in [
+            "estimated",
+            "std",
+            "k1_columns",
+            "k2_columns",
+            "alternatives",
+        ] {
             assert!(v.get(k).is_some(), "{k}");
         }
-        let input = IdentificationInput { config: c, csv: None, noise_scale: 1.0, trials: 2, seed: 5, choice: KChoice::LeastTrace };
+        let input = IdentificationInput {
+            config: c,
+            csv: None,
+            noise_scale: 1.0,
+            trials: 2,
+            seed: 5,
+            choice: KChoice::LeastTrace,
+        };
         let v = analyze_json(input).unwrap();
         let mut keys: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
         keys.sort();
-        assert_eq!(keys, ["alternatives", "estimated", "k1_columns", "k2_columns", "monte_carlo", "std", "true"]);
+        assert_eq!(
+            keys,
+            [
+                "alternatives",
+                "estimated",
+                "k1_columns",
+                "k2_columns",
+                "monte_carlo",
+                "std",
+                "true"
+            ]
+        );
     }
 }
-

@@ -64,26 +64,59 @@ pub const MAX_PASSES: usize = 10;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum InsError {
     #[error("ins parameter `{field}` = {value}: {reason}")]
-    InvalidParam { field: &'static str, value: f64, reason: &'static str },
+    InvalidParam {
+        field: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
     #[error("an INS session needs at least 3 measurements (quorum of the first three), got {got}")]
     TooFewMeasurements { got: usize },
     #[error("measurement {index}: `{field}` is not finite")]
     NonFiniteMeasurement { index: usize, field: &'static str },
     #[error("measurement {index}: time {t_s} s does not increase (previous {prev_t_s} s)")]
-    TimeNotIncreasing { index: usize, t_s: f64, prev_t_s: f64 },
+    TimeNotIncreasing {
+        index: usize,
+        t_s: f64,
+        prev_t_s: f64,
+    },
     #[error("{origin}: empty input, expected the header `t_s,beta_rad`")]
     EmptyCsv { origin: String },
     #[error("{origin}:{line}: bad header `{found}`, expected `t_s,beta_rad`")]
-    BadHeader { origin: String, line: usize, found: String },
+    BadHeader {
+        origin: String,
+        line: usize,
+        found: String,
+    },
     #[error("{origin}:{line}: expected 2 comma-separated fields `t_s,beta_rad`, found {found}")]
-    BadFieldCount { origin: String, line: usize, found: usize },
+    BadFieldCount {
+        origin: String,
+        line: usize,
+        found: usize,
+    },
     #[error("{origin}:{line}: column `{column}`: cannot parse `{text}` as a number")]
-    BadNumber { origin: String, line: usize, column: &'static str, text: String },
+    BadNumber {
+        origin: String,
+        line: usize,
+        column: &'static str,
+        text: String,
+    },
     #[error("{origin}:{line}: column `{column}`: value {text} is not finite")]
-    NonFiniteCsv { origin: String, line: usize, column: &'static str, text: String },
+    NonFiniteCsv {
+        origin: String,
+        line: usize,
+        column: &'static str,
+        text: String,
+    },
     #[error("{origin}:{line}: t_s = {t_s} does not increase (previous row {prev_t_s})")]
-    CsvTimeNotIncreasing { origin: String, line: usize, t_s: f64, prev_t_s: f64 },
-    #[error("{origin}: {rows} data row(s); an INS session needs at least 3 (quorum of the first three)")]
+    CsvTimeNotIncreasing {
+        origin: String,
+        line: usize,
+        t_s: f64,
+        prev_t_s: f64,
+    },
+    #[error(
+        "{origin}: {rows} data row(s); an INS session needs at least 3 (quorum of the first three)"
+    )]
     CsvTooFewRows { origin: String, rows: usize },
     #[error("comparison: {what}")]
     BadComparison { what: String },
@@ -123,7 +156,13 @@ pub struct SessionParams {
 
 impl Default for SessionParams {
     fn default() -> Self {
-        Self { n: 14, dt_s: 60.0, d_km: 1.0, earth_radius_km: EARTH_RADIUS_KM, passes: 1 }
+        Self {
+            n: 14,
+            dt_s: 60.0,
+            d_km: 1.0,
+            earth_radius_km: EARTH_RADIUS_KM,
+            passes: 1,
+        }
     }
 }
 
@@ -135,13 +174,25 @@ impl SessionParams {
 
     pub fn validate(&self) -> Result<(), InsError> {
         if self.n < 3 || self.n > MAX_N {
-            return Err(InsError::InvalidParam { field: "n", value: self.n as f64, reason: "must be in 3..=64" });
+            return Err(InsError::InvalidParam {
+                field: "n",
+                value: self.n as f64,
+                reason: "must be in 3..=64",
+            });
         }
         if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
-            return Err(InsError::InvalidParam { field: "dt_s", value: self.dt_s, reason: "must be finite and > 0" });
+            return Err(InsError::InvalidParam {
+                field: "dt_s",
+                value: self.dt_s,
+                reason: "must be finite and > 0",
+            });
         }
         if !(self.d_km.is_finite() && self.d_km > 0.0) {
-            return Err(InsError::InvalidParam { field: "d_km", value: self.d_km, reason: "must be finite and > 0" });
+            return Err(InsError::InvalidParam {
+                field: "d_km",
+                value: self.d_km,
+                reason: "must be finite and > 0",
+            });
         }
         if !(self.earth_radius_km.is_finite() && self.earth_radius_km > 0.0) {
             return Err(InsError::InvalidParam {
@@ -151,7 +202,11 @@ impl SessionParams {
             });
         }
         if self.passes < 1 || self.passes > MAX_PASSES {
-            return Err(InsError::InvalidParam { field: "passes", value: self.passes as f64, reason: "must be in 1..=10" });
+            return Err(InsError::InvalidParam {
+                field: "passes",
+                value: self.passes as f64,
+                reason: "must be in 1..=10",
+            });
         }
         Ok(())
     }
@@ -192,7 +247,11 @@ pub fn step_quorum(beta: &mut [f64], delta: f64) -> QuorumOutcome {
     let a23 = (beta[1] - beta[2]).abs() <= delta;
     let agree = [a12, a13, a23];
     let n_agree = agree.iter().filter(|&&a| a).count();
-    let mut out = QuorumOutcome { ok: n_agree > 0, agree, normalised: None };
+    let mut out = QuorumOutcome {
+        ok: n_agree > 0,
+        agree,
+        normalised: None,
+    };
     if n_agree == 1 {
         // the odd one out is the measurement not in the agreeing pair
         let (k, a, b) = if a12 {
@@ -250,7 +309,15 @@ pub fn step_half_sessions(t: &[f64], beta: &[f64]) -> HalfSessions {
     let beta2_cp = mean(&beta[n1..]);
     let t1_cp = mean(&t[..n1]);
     let t2_cp = mean(&t[n1..n]);
-    HalfSessions { n1, n2, beta1_cp, beta2_cp, t1_cp, t2_cp, drift_rad_s: (beta2_cp - beta1_cp) / (t2_cp - t1_cp) }
+    HalfSessions {
+        n1,
+        n2,
+        beta1_cp,
+        beta2_cp,
+        t1_cp,
+        t2_cp,
+        drift_rad_s: (beta2_cp - beta1_cp) / (t2_cp - t1_cp),
+    }
 }
 
 /// Step 2b, eq. (9): `v[i−1] = (β_i − β_{i−1})/(t_i − t_{i−1})`, `i = 1..n` (0-based),
@@ -415,20 +482,32 @@ fn check_measurements(m: &[(f64, f64)]) -> Result<(), InsError> {
     }
     for (i, &(t, b)) in m.iter().enumerate() {
         if !t.is_finite() {
-            return Err(InsError::NonFiniteMeasurement { index: i, field: "t_s" });
+            return Err(InsError::NonFiniteMeasurement {
+                index: i,
+                field: "t_s",
+            });
         }
         if !b.is_finite() {
-            return Err(InsError::NonFiniteMeasurement { index: i, field: "beta_rad" });
+            return Err(InsError::NonFiniteMeasurement {
+                index: i,
+                field: "beta_rad",
+            });
         }
         if i > 0 && t <= m[i - 1].0 {
-            return Err(InsError::TimeNotIncreasing { index: i, t_s: t, prev_t_s: m[i - 1].0 });
+            return Err(InsError::TimeNotIncreasing {
+                index: i,
+                t_s: t,
+                prev_t_s: m[i - 1].0,
+            });
         }
     }
     Ok(())
 }
 
 fn mask_indices(mask: u64, n: usize) -> Vec<usize> {
-    (0..n.min(64)).filter(|&i| mask & (1u64 << i) != 0).collect()
+    (0..n.min(64))
+        .filter(|&i| mask & (1u64 << i) != 0)
+        .collect()
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -502,7 +581,10 @@ pub struct SessionResult {
 /// `params.n` is the session length of the online [`SessionProcessor`] and the simulator, and
 /// is not required here). Formulas use the actual timestamps; for the paper's regular session
 /// they are the printed ones (with the `Δt` restored in (15) and (20)).
-pub fn process_session(params: &SessionParams, measurements: &[(f64, f64)]) -> Result<SessionResult, InsError> {
+pub fn process_session(
+    params: &SessionParams,
+    measurements: &[(f64, f64)],
+) -> Result<SessionResult, InsError> {
     params.validate()?;
     check_measurements(measurements)?;
     let n = measurements.len();
@@ -513,10 +595,18 @@ pub fn process_session(params: &SessionParams, measurements: &[(f64, f64)]) -> R
     let mut snap = Snap::default();
     let c = run_core(params, &t, &mut beta, &mut v, &mut bstar, Some(&mut snap));
     let t0 = t[0];
-    let beta_tilde: Vec<f64> = t.iter().map(|&ti| c.beta_cp_norm + c.drift * (ti - t0)).collect();
-    let beta_literal: Vec<f64> = t.iter().zip(&bstar).map(|(&ti, &b)| b + c.drift * (ti - t0)).collect();
-    let jumps_normalised: Vec<usize> =
-        (3..n).filter(|&i| snap.after_jumps[i] != snap.after_quorum[i]).collect();
+    let beta_tilde: Vec<f64> = t
+        .iter()
+        .map(|&ti| c.beta_cp_norm + c.drift * (ti - t0))
+        .collect();
+    let beta_literal: Vec<f64> = t
+        .iter()
+        .zip(&bstar)
+        .map(|(&ti, &b)| b + c.drift * (ti - t0))
+        .collect();
+    let jumps_normalised: Vec<usize> = (3..n)
+        .filter(|&i| snap.after_jumps[i] != snap.after_quorum[i])
+        .collect();
     let mut star_mask = c.mask;
     // bits of the mask set by the quorum / (6) vs by (19): recompute (19)'s from the arrays
     for (i, (a, b)) in bstar.iter().zip(&snap.beta_star).enumerate() {
@@ -551,7 +641,10 @@ pub fn process_session(params: &SessionParams, measurements: &[(f64, f64)]) -> R
         beta_rad: beta_tilde,
         rejected: mask_indices(c.mask, n),
         quorum_ok: c.quorum.ok,
-        sigma: Sigmas { drift_rad_s: c.sigma_v, beta_rad: c.sigma_beta },
+        sigma: Sigmas {
+            drift_rad_s: c.sigma_v,
+            beta_rad: c.sigma_beta,
+        },
         t_end_s: t[n - 1],
         steps,
     })
@@ -632,15 +725,29 @@ impl SessionProcessor {
     /// Adds one correction. Non-finite values and non-increasing times are refused (the
     /// buffer is unchanged). Returns the session result when the `n`-th measurement arrives;
     /// a result with a quorum is also installed as the predictor.
-    pub fn push(&mut self, t_s: f64, beta_rad: f64) -> Result<Option<SessionResultFixed>, InsError> {
+    pub fn push(
+        &mut self,
+        t_s: f64,
+        beta_rad: f64,
+    ) -> Result<Option<SessionResultFixed>, InsError> {
         if !t_s.is_finite() {
-            return Err(InsError::NonFiniteMeasurement { index: self.len, field: "t_s" });
+            return Err(InsError::NonFiniteMeasurement {
+                index: self.len,
+                field: "t_s",
+            });
         }
         if !beta_rad.is_finite() {
-            return Err(InsError::NonFiniteMeasurement { index: self.len, field: "beta_rad" });
+            return Err(InsError::NonFiniteMeasurement {
+                index: self.len,
+                field: "beta_rad",
+            });
         }
         if self.len > 0 && t_s <= self.t[self.len - 1] {
-            return Err(InsError::TimeNotIncreasing { index: self.len, t_s, prev_t_s: self.t[self.len - 1] });
+            return Err(InsError::TimeNotIncreasing {
+                index: self.len,
+                t_s,
+                prev_t_s: self.t[self.len - 1],
+            });
         }
         self.t[self.len] = t_s;
         self.beta[self.len] = beta_rad;
@@ -650,14 +757,24 @@ impl SessionProcessor {
         }
         let n = self.len;
         self.len = 0;
-        let c = run_core(&self.params, &self.t[..n], &mut self.beta[..n], &mut self.v, &mut self.bstar, None);
+        let c = run_core(
+            &self.params,
+            &self.t[..n],
+            &mut self.beta[..n],
+            &mut self.v,
+            &mut self.bstar,
+            None,
+        );
         let mut out = SessionResultFixed {
             n,
             drift_rad_s: c.drift,
             beta_rad: [0.0; MAX_N],
             rejected_mask: c.mask,
             quorum_ok: c.quorum.ok,
-            sigma: Sigmas { drift_rad_s: c.sigma_v, beta_rad: c.sigma_beta },
+            sigma: Sigmas {
+                drift_rad_s: c.sigma_v,
+                beta_rad: c.sigma_beta,
+            },
             t_end_s: self.t[n - 1],
         };
         for i in 0..n {
@@ -690,7 +807,11 @@ pub struct Predictor {
 
 impl Predictor {
     pub fn new(t_end_s: f64, beta_end_rad: f64, drift_rad_s: f64) -> Self {
-        Self { t_end_s, beta_end_rad, drift_rad_s }
+        Self {
+            t_end_s,
+            beta_end_rad,
+            drift_rad_s,
+        }
     }
     pub fn from_result(r: &SessionResult) -> Self {
         Self::new(r.t_end_s, *r.beta_rad.last().expect("n ≥ 3"), r.drift_rad_s)
@@ -738,7 +859,10 @@ impl KalmanBetaDrift {
         Self {
             cfg,
             x: [0.0, 0.0],
-            p: [[cfg.p0_beta_rad * cfg.p0_beta_rad, 0.0], [0.0, cfg.p0_drift_rad_s * cfg.p0_drift_rad_s]],
+            p: [
+                [cfg.p0_beta_rad * cfg.p0_beta_rad, 0.0],
+                [0.0, cfg.p0_drift_rad_s * cfg.p0_drift_rad_s],
+            ],
             t_last: None,
             rejected: 0,
         }
@@ -748,14 +872,24 @@ impl KalmanBetaDrift {
     /// only when gated out).
     pub fn update(&mut self, t_s: f64, z_rad: f64) -> Result<bool, InsError> {
         if !t_s.is_finite() {
-            return Err(InsError::NonFiniteMeasurement { index: 0, field: "t_s" });
+            return Err(InsError::NonFiniteMeasurement {
+                index: 0,
+                field: "t_s",
+            });
         }
         if !z_rad.is_finite() {
-            return Err(InsError::NonFiniteMeasurement { index: 0, field: "beta_rad" });
+            return Err(InsError::NonFiniteMeasurement {
+                index: 0,
+                field: "beta_rad",
+            });
         }
         if let Some(tl) = self.t_last {
             if t_s < tl {
-                return Err(InsError::TimeNotIncreasing { index: 0, t_s, prev_t_s: tl });
+                return Err(InsError::TimeNotIncreasing {
+                    index: 0,
+                    t_s,
+                    prev_t_s: tl,
+                });
             }
             let dt = t_s - tl;
             let [b, v] = self.x;
@@ -829,11 +963,11 @@ pub struct SimParams {
 impl Default for SimParams {
     fn default() -> Self {
         Self {
-            beta0_sigma_rad: 1.0e-3,     // ≈ 3.4′
-            drift_sigma_rad_s: 4.85e-7,  // ≈ 0.1 °/h
-            noise_sigma_rad: 2.0e-5,     // ≈ 4″
-            outlier_min_rad: 2.0e-4,     // ≈ 41″, above δ = 1 km / 6370 km
-            outlier_max_rad: 5.0e-3,     // ≈ 17′
+            beta0_sigma_rad: 1.0e-3,    // ≈ 3.4′
+            drift_sigma_rad_s: 4.85e-7, // ≈ 0.1 °/h
+            noise_sigma_rad: 2.0e-5,    // ≈ 4″
+            outlier_min_rad: 2.0e-4,    // ≈ 41″, above δ = 1 km / 6370 km
+            outlier_max_rad: 5.0e-3,    // ≈ 17′
         }
     }
 }
@@ -888,7 +1022,12 @@ impl SimSession {
 
 /// Simulates `params.n` measurements `β0 + v t_i + e_i` (+ a gross failure with probability
 /// `outlier_prob` per measurement).
-pub fn simulate_session(params: &SessionParams, sim: &SimParams, outlier_prob: f64, rng: &mut ChaCha8Rng) -> SimSession {
+pub fn simulate_session(
+    params: &SessionParams,
+    sim: &SimParams,
+    outlier_prob: f64,
+    rng: &mut ChaCha8Rng,
+) -> SimSession {
     let std = |s: f64| Normal::new(0.0, s).expect("σ ≥ 0");
     let beta0 = std(sim.beta0_sigma_rad).sample(rng);
     let drift = std(sim.drift_sigma_rad_s).sample(rng);
@@ -899,13 +1038,19 @@ pub fn simulate_session(params: &SessionParams, sim: &SimParams, outlier_prob: f
         let t = i as f64 * params.dt_s;
         let mut z = beta0 + drift * t + noise.sample(rng);
         if rng.gen::<f64>() < outlier_prob {
-            let a = sim.outlier_min_rad + (sim.outlier_max_rad - sim.outlier_min_rad) * rng.gen::<f64>();
+            let a = sim.outlier_min_rad
+                + (sim.outlier_max_rad - sim.outlier_min_rad) * rng.gen::<f64>();
             z += if rng.gen::<bool>() { a } else { -a };
             outliers.push(i);
         }
         measurements.push((t, z));
     }
-    SimSession { beta0_rad: beta0, drift_rad_s: drift, measurements, outliers }
+    SimSession {
+        beta0_rad: beta0,
+        drift_rad_s: drift,
+        measurements,
+        outliers,
+    }
 }
 
 /// RMS errors of one method.
@@ -940,9 +1085,21 @@ pub struct Comparison {
 }
 
 /// [`compare_with`] with the default simulator and the matched, ungated Kalman filter.
-pub fn compare(params: &SessionParams, sessions: usize, outlier_prob: f64, seed: u64) -> Result<Comparison, InsError> {
+pub fn compare(
+    params: &SessionParams,
+    sessions: usize,
+    outlier_prob: f64,
+    seed: u64,
+) -> Result<Comparison, InsError> {
     let sim = SimParams::default();
-    compare_with(params, &sim, &kalman_config_for(&sim), sessions, outlier_prob, seed)
+    compare_with(
+        params,
+        &sim,
+        &kalman_config_for(&sim),
+        sessions,
+        outlier_prob,
+        seed,
+    )
 }
 
 /// Runs `sessions` seeded sessions through [`process_session`] and [`KalmanBetaDrift`] and
@@ -959,10 +1116,14 @@ pub fn compare_with(
     params.validate()?;
     sim.validate()?;
     if sessions == 0 {
-        return Err(InsError::BadComparison { what: "--sessions must be ≥ 1".into() });
+        return Err(InsError::BadComparison {
+            what: "--sessions must be ≥ 1".into(),
+        });
     }
     if !(0.0..=1.0).contains(&outlier_prob) {
-        return Err(InsError::BadComparison { what: format!("--outlier-prob {outlier_prob} must be in [0, 1]") });
+        return Err(InsError::BadComparison {
+            what: format!("--outlier-prob {outlier_prob} must be in [0, 1]"),
+        });
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let (mut sb, mut sd, mut kb, mut kd, mut lb) = (0.0, 0.0, 0.0, 0.0, 0.0);
@@ -992,8 +1153,14 @@ pub fn compare_with(
     let rms = |x: f64| (x / m).sqrt();
     Ok(Comparison {
         rms: RmsTable {
-            session: RmsPair { beta: rms(sb), drift: rms(sd) },
-            kalman: RmsPair { beta: rms(kb), drift: rms(kd) },
+            session: RmsPair {
+                beta: rms(sb),
+                drift: rms(sd),
+            },
+            kalman: RmsPair {
+                beta: rms(kb),
+                drift: rms(kd),
+            },
         },
         sessions,
         outlier_prob,
@@ -1024,13 +1191,21 @@ pub fn read_csv(text: &str, origin: &str) -> Result<Vec<(f64, f64)>, InsError> {
         let fields: Vec<&str> = l.split(',').map(str::trim).collect();
         if !header_seen {
             if fields != ["t_s", "beta_rad"] {
-                return Err(InsError::BadHeader { origin: origin.into(), line, found: l.into() });
+                return Err(InsError::BadHeader {
+                    origin: origin.into(),
+                    line,
+                    found: l.into(),
+                });
             }
             header_seen = true;
             continue;
         }
         if fields.len() != 2 {
-            return Err(InsError::BadFieldCount { origin: origin.into(), line, found: fields.len() });
+            return Err(InsError::BadFieldCount {
+                origin: origin.into(),
+                line,
+                found: fields.len(),
+            });
         }
         let mut vals = [0.0; 2];
         for (j, (col, txt)) in ["t_s", "beta_rad"].iter().zip(&fields).enumerate() {
@@ -1041,30 +1216,49 @@ pub fn read_csv(text: &str, origin: &str) -> Result<Vec<(f64, f64)>, InsError> {
                 text: (*txt).into(),
             })?;
             if !x.is_finite() {
-                return Err(InsError::NonFiniteCsv { origin: origin.into(), line, column: col, text: (*txt).into() });
+                return Err(InsError::NonFiniteCsv {
+                    origin: origin.into(),
+                    line,
+                    column: col,
+                    text: (*txt).into(),
+                });
             }
             vals[j] = x;
         }
         if let Some(p) = prev_t {
             if vals[0] <= p {
-                return Err(InsError::CsvTimeNotIncreasing { origin: origin.into(), line, t_s: vals[0], prev_t_s: p });
+                return Err(InsError::CsvTimeNotIncreasing {
+                    origin: origin.into(),
+                    line,
+                    t_s: vals[0],
+                    prev_t_s: p,
+                });
             }
         }
         prev_t = Some(vals[0]);
         rows.push((vals[0], vals[1]));
     }
     if !header_seen {
-        return Err(InsError::EmptyCsv { origin: origin.into() });
+        return Err(InsError::EmptyCsv {
+            origin: origin.into(),
+        });
     }
     if rows.len() < 3 {
-        return Err(InsError::CsvTooFewRows { origin: origin.into(), rows: rows.len() });
+        return Err(InsError::CsvTooFewRows {
+            origin: origin.into(),
+            rows: rows.len(),
+        });
     }
     Ok(rows)
 }
 
 /// JSON for `skybus analyze ins --input FILE`: `drift_rad_s`, `beta_rad` (β̃_i, eq. 20),
 /// `rejected` (0-based indices of normalised measurements). The whole file is one session.
-pub fn analyze_input_json(params: &SessionParams, text: &str, origin: &str) -> Result<Value, InsError> {
+pub fn analyze_input_json(
+    params: &SessionParams,
+    text: &str,
+    origin: &str,
+) -> Result<Value, InsError> {
     let m = read_csv(text, origin)?;
     let r = process_session(params, &m)?;
     Ok(json!({
@@ -1076,7 +1270,12 @@ pub fn analyze_input_json(params: &SessionParams, text: &str, origin: &str) -> R
 
 /// JSON for `skybus analyze ins --compare --sessions N --outlier-prob p --seed S`:
 /// `{"rms": {"session": {"beta", "drift"}, "kalman": {"beta", "drift"}}}`.
-pub fn analyze_compare_json(params: &SessionParams, sessions: usize, outlier_prob: f64, seed: u64) -> Result<Value, InsError> {
+pub fn analyze_compare_json(
+    params: &SessionParams,
+    sessions: usize,
+    outlier_prob: f64,
+    seed: u64,
+) -> Result<Value, InsError> {
     let c = compare(params, sessions, outlier_prob, seed)?;
     Ok(json!({ "rms": c.rms }))
 }
@@ -1099,7 +1298,11 @@ mod tests {
     }
 
     fn session(betas: &[f64], dt: f64) -> Vec<(f64, f64)> {
-        betas.iter().enumerate().map(|(i, &b)| (i as f64 * dt, b)).collect()
+        betas
+            .iter()
+            .enumerate()
+            .map(|(i, &b)| (i as f64 * dt, b))
+            .collect()
     }
 
     #[test]
@@ -1109,15 +1312,24 @@ mod tests {
         let p: SessionParams = serde_json::from_str(r#"{"n":14,"dt_s":60,"d":2.0}"#).unwrap();
         assert_eq!(p.d_km, 2.0);
         assert_eq!(p.passes, 1);
-        assert!(serde_json::from_str::<SessionParams>(r#"{"n":14,"dt_s":60,"d_km":1,"extra":1}"#).is_err());
+        assert!(
+            serde_json::from_str::<SessionParams>(r#"{"n":14,"dt_s":60,"d_km":1,"extra":1}"#)
+                .is_err()
+        );
         for bad in [
             SessionParams { n: 2, ..p14() },
             SessionParams { n: 65, ..p14() },
             SessionParams { dt_s: 0.0, ..p14() },
-            SessionParams { d_km: f64::NAN, ..p14() },
+            SessionParams {
+                d_km: f64::NAN,
+                ..p14()
+            },
             SessionParams { passes: 0, ..p14() },
         ] {
-            assert!(matches!(bad.validate(), Err(InsError::InvalidParam { .. })), "{bad:?}");
+            assert!(
+                matches!(bad.validate(), Err(InsError::InvalidParam { .. })),
+                "{bad:?}"
+            );
         }
     }
 
@@ -1131,7 +1343,10 @@ mod tests {
         // one pair fails (1,3) but 2 agrees with both: accepted
         let mut b = [0.0, 0.8, 1.6];
         let q = step_quorum(&mut b, d);
-        assert_eq!((q.ok, q.normalised, q.agree), (true, None, [true, false, true]));
+        assert_eq!(
+            (q.ok, q.normalised, q.agree),
+            (true, None, [true, false, true])
+        );
         // β2 disagrees with both: normalised to mean(β1, β3) + δ = 0.1 + 1
         let mut b = [0.0, 5.0, 0.2];
         let q = step_quorum(&mut b, d);
@@ -1174,7 +1389,11 @@ mod tests {
         let h = step_half_sessions(&t, &b);
         assert_eq!((h.n1, h.n2), (7, 7));
         assert!(close(h.t2_cp - h.t1_cp, 420.0, 1e-12));
-        assert!(close(h.drift_rad_s, 2.0 * (3.0 - 1.0) / (14.0 * 60.0), 1e-12));
+        assert!(close(
+            h.drift_rad_s,
+            2.0 * (3.0 - 1.0) / (14.0 * 60.0),
+            1e-12
+        ));
         // odd n = 5: halves of 2 and 3, centroids 30 s and 180 s
         let h = step_half_sessions(&t[..5], &[0.0, 1.0, 2.0, 3.0, 4.0]);
         assert_eq!((h.n1, h.n2), (2, 3));
@@ -1212,7 +1431,9 @@ mod tests {
     fn clean_linear_session_is_exact() {
         // β = β0 + v t exactly: every step is exact, nothing is normalised
         let (b0, v) = (1e-3, 5e-7);
-        let m: Vec<(f64, f64)> = (0..14).map(|i| (i as f64 * 60.0, b0 + v * i as f64 * 60.0)).collect();
+        let m: Vec<(f64, f64)> = (0..14)
+            .map(|i| (i as f64 * 60.0, b0 + v * i as f64 * 60.0))
+            .collect();
         let r = process_session(&p14(), &m).unwrap();
         assert!(r.quorum_ok && r.rejected.is_empty());
         assert!(close(r.steps.half.drift_rad_s, v, 1e-9));
@@ -1265,7 +1486,11 @@ mod tests {
         let sig = ((13.0 * mu * mu + (12.0 * u - mu).powi(2)) / 14.0).sqrt();
         assert!(close(r.steps.sigma_beta, sig, 1e-12));
         assert_eq!(r.rejected, vec![6]);
-        assert!(close(r.steps.beta_star_normalised[6], mu + 3.0 * sig, 1e-12));
+        assert!(close(
+            r.steps.beta_star_normalised[6],
+            mu + 3.0 * sig,
+            1e-12
+        ));
         // (20): β̃_i = mean of normalised β* (+ v(t − t1), v = 0 here)
         let bcp = (13.0 * 0.0 + mu + 3.0 * sig) / 14.0;
         assert!(close(r.steps.beta_cp_normalised, bcp, 1e-12));
@@ -1290,7 +1515,14 @@ mod tests {
     fn noisy(seed: u64, n: usize, sigma: f64, v: f64) -> Vec<(f64, f64)> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let e = Normal::new(0.0, sigma).unwrap();
-        (0..n).map(|i| (i as f64 * 60.0, 3e-4 + v * i as f64 * 60.0 + e.sample(&mut rng))).collect()
+        (0..n)
+            .map(|i| {
+                (
+                    i as f64 * 60.0,
+                    3e-4 + v * i as f64 * 60.0 + e.sample(&mut rng),
+                )
+            })
+            .collect()
     }
 
     #[test]
@@ -1304,9 +1536,17 @@ mod tests {
                     let mut m = clean.clone();
                     m[k].1 += sign * 5e-3; // ≈ 32 δ: a gross astro-sight failure
                     let r = process_session(&p, &m).unwrap();
-                    assert!(r.rejected.contains(&k), "seed {seed} k {k}: {:?}", r.rejected);
+                    assert!(
+                        r.rejected.contains(&k),
+                        "seed {seed} k {k}: {:?}",
+                        r.rejected
+                    );
                     let dv = (r.drift_rad_s - rc.drift_rad_s).abs();
-                    assert!(dv <= 3.0 * rc.sigma.drift_rad_s, "seed {seed} k {k}: Δv {dv:e} vs 3σ {:e}", 3.0 * rc.sigma.drift_rad_s);
+                    assert!(
+                        dv <= 3.0 * rc.sigma.drift_rad_s,
+                        "seed {seed} k {k}: Δv {dv:e} vs 3σ {:e}",
+                        3.0 * rc.sigma.drift_rad_s
+                    );
                 }
             }
         }
@@ -1333,12 +1573,25 @@ mod tests {
         let pr = proc_.predictor().unwrap();
         assert_eq!(*pr, Predictor::from_result(&h));
         let t = 780.0 + 600.0;
-        assert!(close(pr.predict(t), h.beta_rad[13] + h.drift_rad_s * 600.0, 1e-12));
+        assert!(close(
+            pr.predict(t),
+            h.beta_rad[13] + h.drift_rad_s * 600.0,
+            1e-12
+        ));
         assert_eq!(proc_.len(), 0);
         // bad pushes refused, buffer unchanged
         proc_.push(1000.0, 0.0).unwrap();
-        assert!(matches!(proc_.push(1000.0, 0.0), Err(InsError::TimeNotIncreasing { .. })));
-        assert!(matches!(proc_.push(1060.0, f64::NAN), Err(InsError::NonFiniteMeasurement { field: "beta_rad", .. })));
+        assert!(matches!(
+            proc_.push(1000.0, 0.0),
+            Err(InsError::TimeNotIncreasing { .. })
+        ));
+        assert!(matches!(
+            proc_.push(1060.0, f64::NAN),
+            Err(InsError::NonFiniteMeasurement {
+                field: "beta_rad",
+                ..
+            })
+        ));
         assert_eq!(proc_.len(), 1);
     }
 
@@ -1359,9 +1612,15 @@ mod tests {
         let (b, v) = kf.estimate();
         assert!(close(b, 1e-3 + 5e-7 * 780.0, 1e-6), "{b}");
         assert!(close(v, 5e-7, 1e-5), "{v}");
-        assert!(matches!(kf.update(0.0, 0.0), Err(InsError::TimeNotIncreasing { .. })));
+        assert!(matches!(
+            kf.update(0.0, 0.0),
+            Err(InsError::TimeNotIncreasing { .. })
+        ));
         // gated filter ignores a gross outlier
-        let mut kg = KalmanBetaDrift::new(KalmanConfig { gate_sigma: Some(5.0), ..cfg });
+        let mut kg = KalmanBetaDrift::new(KalmanConfig {
+            gate_sigma: Some(5.0),
+            ..cfg
+        });
         for i in 0..14 {
             let t = i as f64 * 60.0;
             let z = 1e-3 + 5e-7 * t + if i == 9 { 1e-3 } else { 0.0 };
@@ -1376,7 +1635,12 @@ mod tests {
         for prob in [0.0, 0.1] {
             let c = compare(&p, 2000, prob, 42).unwrap();
             let r = c.rms;
-            for x in [r.session.beta, r.session.drift, r.kalman.beta, r.kalman.drift] {
+            for x in [
+                r.session.beta,
+                r.session.drift,
+                r.kalman.beta,
+                r.kalman.drift,
+            ] {
                 assert!(x.is_finite() && x > 0.0);
             }
             eprintln!(
@@ -1394,7 +1658,10 @@ mod tests {
             }
         }
         // deterministic
-        assert_eq!(compare(&p, 50, 0.1, 9).unwrap(), compare(&p, 50, 0.1, 9).unwrap());
+        assert_eq!(
+            compare(&p, 50, 0.1, 9).unwrap(),
+            compare(&p, 50, 0.1, 9).unwrap()
+        );
         let j = analyze_compare_json(&p, 20, 0.05, 1).unwrap();
         let keys: Vec<&String> = j.as_object().unwrap().keys().collect();
         assert_eq!(keys, ["rms"]);
@@ -1403,8 +1670,14 @@ mod tests {
                 assert!(j["rms"][m][q].as_f64().unwrap() > 0.0);
             }
         }
-        assert!(matches!(compare(&p, 0, 0.1, 1), Err(InsError::BadComparison { .. })));
-        assert!(matches!(compare(&p, 10, 1.5, 1), Err(InsError::BadComparison { .. })));
+        assert!(matches!(
+            compare(&p, 0, 0.1, 1),
+            Err(InsError::BadComparison { .. })
+        ));
+        assert!(matches!(
+            compare(&p, 10, 1.5, 1),
+            Err(InsError::BadComparison { .. })
+        ));
     }
 
     #[test]
@@ -1421,27 +1694,73 @@ mod tests {
     #[test]
     fn csv_errors_name_the_problem() {
         let e = read_csv("t_s,beta_rad\n0,1\n60,2\n", "a.csv").unwrap_err();
-        assert_eq!(e, InsError::CsvTooFewRows { origin: "a.csv".into(), rows: 2 });
+        assert_eq!(
+            e,
+            InsError::CsvTooFewRows {
+                origin: "a.csv".into(),
+                rows: 2
+            }
+        );
         assert!(e.to_string().contains("a.csv") && e.to_string().contains("at least 3"));
         let e = read_csv("t_s,beta_rad\n0,1\n60,NaN\n120,2\n", "a.csv").unwrap_err();
-        assert!(matches!(&e, InsError::NonFiniteCsv { line: 3, column: "beta_rad", .. }), "{e}");
+        assert!(
+            matches!(
+                &e,
+                InsError::NonFiniteCsv {
+                    line: 3,
+                    column: "beta_rad",
+                    ..
+                }
+            ),
+            "{e}"
+        );
         assert!(e.to_string().starts_with("a.csv:3:"));
         let e = read_csv("t_s,beta_rad\n0,1\ninf,1\n120,2\n", "a.csv").unwrap_err();
-        assert!(matches!(e, InsError::NonFiniteCsv { line: 3, column: "t_s", .. }));
+        assert!(matches!(
+            e,
+            InsError::NonFiniteCsv {
+                line: 3,
+                column: "t_s",
+                ..
+            }
+        ));
         let e = read_csv("time,beta\n0,1\n", "a.csv").unwrap_err();
         assert!(matches!(e, InsError::BadHeader { line: 1, .. }));
         let e = read_csv("t_s,beta_rad\n0,1\n60,x\n", "a.csv").unwrap_err();
-        assert!(matches!(e, InsError::BadNumber { line: 3, column: "beta_rad", .. }));
+        assert!(matches!(
+            e,
+            InsError::BadNumber {
+                line: 3,
+                column: "beta_rad",
+                ..
+            }
+        ));
         let e = read_csv("t_s,beta_rad\n0,1\n60,1,2\n", "a.csv").unwrap_err();
-        assert!(matches!(e, InsError::BadFieldCount { line: 3, found: 3, .. }));
+        assert!(matches!(
+            e,
+            InsError::BadFieldCount {
+                line: 3,
+                found: 3,
+                ..
+            }
+        ));
         let e = read_csv("t_s,beta_rad\n0,1\n0,1\n60,1\n", "a.csv").unwrap_err();
         assert!(matches!(e, InsError::CsvTimeNotIncreasing { line: 3, .. }));
-        assert!(matches!(read_csv("\n# only\n", "a.csv"), Err(InsError::EmptyCsv { .. })));
+        assert!(matches!(
+            read_csv("\n# only\n", "a.csv"),
+            Err(InsError::EmptyCsv { .. })
+        ));
         // process_session's own checks
-        assert_eq!(process_session(&p14(), &[(0.0, 0.0), (1.0, 0.0)]), Err(InsError::TooFewMeasurements { got: 2 }));
+        assert_eq!(
+            process_session(&p14(), &[(0.0, 0.0), (1.0, 0.0)]),
+            Err(InsError::TooFewMeasurements { got: 2 })
+        );
         assert!(matches!(
             process_session(&p14(), &[(0.0, 0.0), (1.0, f64::INFINITY), (2.0, 0.0)]),
-            Err(InsError::NonFiniteMeasurement { index: 1, field: "beta_rad" })
+            Err(InsError::NonFiniteMeasurement {
+                index: 1,
+                field: "beta_rad"
+            })
         ));
     }
 
@@ -1466,6 +1785,15 @@ mod tests {
         assert!(r3.steps.beta_cp_normalised.abs() < r1.steps.beta_cp_normalised.abs());
         // a 6-measurement session can never flag one sample: population z ≤ (n − 1)/√n = 2.04
         let m6 = session(&[0.0, 0.0, 0.0, 12.0 * u, 0.0, 0.0], 60.0);
-        assert!(process_session(&SessionParams { passes: 10, ..p14() }, &m6).unwrap().rejected.is_empty());
+        assert!(process_session(
+            &SessionParams {
+                passes: 10,
+                ..p14()
+            },
+            &m6
+        )
+        .unwrap()
+        .rejected
+        .is_empty());
     }
 }

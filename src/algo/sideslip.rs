@@ -465,7 +465,11 @@ mod tests {
 
     /// Full 6th-order closed loop (51), state [∫Δγ, γ, ωx, ωy, β, ∫β]: the one the stability
     /// monitor checks (`algo::closed_loop`), built from plant (15) and both laws.
-    fn full_loop(c: &LateralCoefficients, rg: &RollGains, sg: &SideslipGains) -> SMatrix<f64, 6, 6> {
+    fn full_loop(
+        c: &LateralCoefficients,
+        rg: &RollGains,
+        sg: &SideslipGains,
+    ) -> SMatrix<f64, 6, 6> {
         crate::algo::closed_loop::full_loop_matrix(c, rg, sg)
     }
 

@@ -84,7 +84,11 @@ pub enum SunError {
     #[error("{origin}: cannot parse sun-sensor layout: {message}")]
     Parse { origin: String, message: String },
     #[error("{origin}: detector {detector} (1-based): {problem}")]
-    Detector { origin: String, detector: usize, problem: String },
+    Detector {
+        origin: String,
+        detector: usize,
+        problem: String,
+    },
     #[error("{origin}: {problem}")]
     Layout { origin: String, problem: String },
     #[error("{got} signals for a layout of {expected} detectors")]
@@ -98,7 +102,11 @@ pub enum SunError {
     #[error("the {usable} usable detectors' normals do not span 3-D (all in one plane); the sun direction is not observable")]
     NotSpanning { usable: usize },
     #[error("invalid parameter {name} = {value}: {problem}")]
-    Parameter { name: &'static str, value: f64, problem: &'static str },
+    Parameter {
+        name: &'static str,
+        value: f64,
+        problem: &'static str,
+    },
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -135,21 +143,33 @@ fn trace(m: &[[f64; 3]; 3]) -> f64 {
 pub fn unit(a: [f64; 3]) -> Result<[f64; 3], SunError> {
     let n = dot(&a, &a).sqrt();
     if !n.is_finite() || n == 0.0 {
-        return Err(SunError::Parameter { name: "sun", value: n, problem: "sun vector must be finite and non-zero" });
+        return Err(SunError::Parameter {
+            name: "sun",
+            value: n,
+            problem: "sun vector must be finite and non-zero",
+        });
     }
     Ok([a[0] / n, a[1] / n, a[2] / n])
 }
 
 fn check_sigma(sigma_rel: f64) -> Result<(), SunError> {
     if !(sigma_rel.is_finite() && sigma_rel > 0.0) {
-        return Err(SunError::Parameter { name: "noise", value: sigma_rel, problem: "σ/u_m must be finite and > 0" });
+        return Err(SunError::Parameter {
+            name: "noise",
+            value: sigma_rel,
+            problem: "σ/u_m must be finite and > 0",
+        });
     }
     Ok(())
 }
 
 fn check_q(q: f64) -> Result<(), SunError> {
     if !(0.0..=1.0).contains(&q) {
-        return Err(SunError::Parameter { name: "failure-prob", value: q, problem: "must be in [0, 1]" });
+        return Err(SunError::Parameter {
+            name: "failure-prob",
+            value: q,
+            problem: "must be in [0, 1]",
+        });
     }
     Ok(())
 }
@@ -241,16 +261,23 @@ impl DetectorLayout {
     /// optional `name`, `description`, then one `[[detector]]` table per detector with
     /// `normal = [x, y, z]`. Unknown keys are errors.
     pub fn from_toml_str(text: &str, origin: &str) -> Result<Self, SunError> {
-        let file: LayoutFile = toml::from_str(text)
-            .map_err(|e| SunError::Parse { origin: origin.into(), message: e.to_string() })?;
-        Self::new(file.detector.into_iter().map(|d| d.normal).collect(), origin)
+        let file: LayoutFile = toml::from_str(text).map_err(|e| SunError::Parse {
+            origin: origin.into(),
+            message: e.to_string(),
+        })?;
+        Self::new(
+            file.detector.into_iter().map(|d| d.normal).collect(),
+            origin,
+        )
     }
 
     /// Read and parse a layout file.
     pub fn from_file(path: &Path) -> Result<Self, SunError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| SunError::Parse { origin: origin.clone(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| SunError::Parse {
+            origin: origin.clone(),
+            message: e.to_string(),
+        })?;
         Self::from_toml_str(&text, &origin)
     }
 
@@ -277,7 +304,11 @@ impl DetectorLayout {
         let f = LayoutFile {
             name: name.map(str::to_string),
             description: None,
-            detector: self.normals.iter().map(|&normal| DetectorEntry { normal }).collect(),
+            detector: self
+                .normals
+                .iter()
+                .map(|&normal| DetectorEntry { normal })
+                .collect(),
         };
         toml::to_string(&f).expect("layout serialises")
     }
@@ -342,7 +373,10 @@ pub fn indices_to_mask(idx: &[usize], n: usize) -> Result<u64, SunError> {
     let mut m = 0u64;
     for &i in idx {
         if i >= n {
-            return Err(SunError::NoSuchDetector { detector: i + 1, count: n });
+            return Err(SunError::NoSuchDetector {
+                detector: i + 1,
+                count: n,
+            });
         }
         m |= 1 << i;
     }
@@ -393,7 +427,10 @@ pub struct FdiConfig {
 
 impl Default for FdiConfig {
     fn default() -> Self {
-        FdiConfig { false_alarm: 1e-6, max_isolations: 4 }
+        FdiConfig {
+            false_alarm: 1e-6,
+            max_isolations: 4,
+        }
     }
 }
 
@@ -487,18 +524,34 @@ pub fn normal_upper_quantile(alpha: f64) -> f64 {
 
 fn inv_norm_cdf(p: f64) -> f64 {
     const A: [f64; 6] = [
-        -3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02,
-        1.38357751867269e+02, -3.066479806614716e+01, 2.506628277459239e+00,
+        -3.969683028665376e+01,
+        2.209460984245205e+02,
+        -2.759285104469687e+02,
+        1.38357751867269e+02,
+        -3.066479806614716e+01,
+        2.506628277459239e+00,
     ];
     const B: [f64; 5] = [
-        -5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02,
-        6.680131188771972e+01, -1.328068155288572e+01,
+        -5.447609879822406e+01,
+        1.615858368580409e+02,
+        -1.556989798598866e+02,
+        6.680131188771972e+01,
+        -1.328068155288572e+01,
     ];
     const C: [f64; 6] = [
-        -7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00,
-        -2.549732539343734e+00, 4.374664141464968e+00, 2.938163982698783e+00,
+        -7.784894002430293e-03,
+        -3.223964580411365e-01,
+        -2.400758277161838e+00,
+        -2.549732539343734e+00,
+        4.374664141464968e+00,
+        2.938163982698783e+00,
     ];
-    const D: [f64; 4] = [7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00, 3.754408661907416e+00];
+    const D: [f64; 4] = [
+        7.784695709041462e-03,
+        3.224671290700398e-01,
+        2.445134137142996e+00,
+        3.754408661907416e+00,
+    ];
     let p = p.clamp(1e-300, 1.0 - 1e-16);
     let tail = |q: f64| {
         (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
@@ -544,13 +597,19 @@ pub fn estimate_fixed(
 ) -> Result<FixedEstimate, SunError> {
     let n = layout.len();
     if signals.len() != n {
-        return Err(SunError::SignalCount { expected: n, got: signals.len() });
+        return Err(SunError::SignalCount {
+            expected: n,
+            got: signals.len(),
+        });
     }
     check_sigma(sigma_rel)?;
     let all = layout.all();
     if excluded_mask & !all != 0 {
         let bad = (excluded_mask & !all).trailing_zeros() as usize;
-        return Err(SunError::NoSuchDetector { detector: bad + 1, count: n });
+        return Err(SunError::NoSuchDetector {
+            detector: bad + 1,
+            count: n,
+        });
     }
     let mut dark = 0u64;
     for (i, &y) in signals.iter().enumerate() {
@@ -641,15 +700,25 @@ pub fn estimate_fdi(
 
 /// The paper's "failures not excluded" processing: eq. (1) over **all** detectors, whatever
 /// their signal; returns the unnormalised `ê_c` (allocation-free).
-pub fn estimate_not_excluded(layout: &DetectorLayout, signals: &[f64]) -> Result<[f64; 3], SunError> {
+pub fn estimate_not_excluded(
+    layout: &DetectorLayout,
+    signals: &[f64],
+) -> Result<[f64; 3], SunError> {
     if signals.len() != layout.len() {
-        return Err(SunError::SignalCount { expected: layout.len(), got: signals.len() });
+        return Err(SunError::SignalCount {
+            expected: layout.len(),
+            got: signals.len(),
+        });
     }
     Ok(a3(&solve(layout, signals, layout.all())?.raw))
 }
 
 /// Eq. (2): `R_C = σ_rel² E_Σ⁻¹` over `mask`.
-pub fn covariance(layout: &DetectorLayout, mask: u64, sigma_rel: f64) -> Result<[[f64; 3]; 3], SunError> {
+pub fn covariance(
+    layout: &DetectorLayout,
+    mask: u64,
+    sigma_rel: f64,
+) -> Result<[[f64; 3]; 3], SunError> {
     let usable = mask.count_ones() as usize;
     if usable < 3 {
         return Err(SunError::TooFewDetectors { usable });
@@ -677,7 +746,9 @@ pub fn failure_model(
     check_q(q)?;
     check_sigma(sigma_rel)?;
     let e_c = unit(e_c)?;
-    let inv = spd_inverse(&layout.gram(layout.all())).ok_or(SunError::NotSpanning { usable: layout.len() })?;
+    let inv = spd_inverse(&layout.gram(layout.all())).ok_or(SunError::NotSpanning {
+        usable: layout.len(),
+    })?;
     let mut sa = Vector3::zeros();
     let mut saa = Matrix3::zeros();
     for n in &layout.normals {
@@ -691,7 +762,12 @@ pub fn failure_model(
 }
 
 /// Eq. (6): `R_C1Σ = b bᵀ + R_C1` and the rms angle error (7), `√tr R_C1Σ`.
-pub fn failure_model_rms(layout: &DetectorLayout, e_c: [f64; 3], q: f64, sigma_rel: f64) -> Result<([[f64; 3]; 3], f64), SunError> {
+pub fn failure_model_rms(
+    layout: &DetectorLayout,
+    e_c: [f64; 3],
+    q: f64,
+    sigma_rel: f64,
+) -> Result<([[f64; 3]; 3], f64), SunError> {
     let (b, r) = failure_model(layout, e_c, q, sigma_rel)?;
     let m = v3(b) * v3(b).transpose() + Matrix3::from_fn(|i, j| r[i][j]);
     let m = rows(&m);
@@ -790,7 +866,11 @@ pub fn monte_carlo(
     check_q(q)?;
     check_sigma(sigma_rel)?;
     if trials == 0 {
-        return Err(SunError::Parameter { name: "trials", value: 0.0, problem: "must be ≥ 1" });
+        return Err(SunError::Parameter {
+            name: "trials",
+            value: 0.0,
+            problem: "must be ≥ 1",
+        });
     }
     let e_c = unit(e_c)?;
     let n = layout.len();
@@ -828,16 +908,28 @@ pub fn monte_carlo(
     }
     let t = trials as f64;
     let mean = sum_b / t;
-    let cov = if trials > 1 { (sum_bb - mean * mean.transpose() * t) / (t - 1.0) } else { Matrix3::zeros() };
+    let cov = if trials > 1 {
+        (sum_bb - mean * mean.transpose() * t) / (t - 1.0)
+    } else {
+        Matrix3::zeros()
+    };
     let okf = ok as f64;
     Ok(MonteCarlo {
         trials,
         not_excluded_rms_rad: (sum_ne / t).sqrt(),
-        excluded_rms_rad: if ok > 0 { (sum_ex / okf).sqrt() } else { f64::NAN },
+        excluded_rms_rad: if ok > 0 {
+            (sum_ex / okf).sqrt()
+        } else {
+            f64::NAN
+        },
         mean_bias: a3(&mean),
         not_excluded_covariance: rows(&cov),
         not_excluded_angle_rms_rad: (sum_na / t).sqrt(),
-        excluded_angle_rms_rad: if ok > 0 { (sum_ea / okf).sqrt() } else { f64::NAN },
+        excluded_angle_rms_rad: if ok > 0 {
+            (sum_ea / okf).sqrt()
+        } else {
+            f64::NAN
+        },
         excluded_unavailable: bad,
     })
 }
@@ -870,10 +962,22 @@ pub fn fig4_curve(
         .enumerate()
         .map(|(k, &q)| {
             let (_, model_ne) = failure_model_rms(layout, e_c, q, sigma_rel)?;
-            let model_ex = excluded_model_rms(layout, e_c, q, sigma_rel, thr)?.map_or(f64::NAN, |m| m.0);
+            let model_ex =
+                excluded_model_rms(layout, e_c, q, sigma_rel, thr)?.map_or(f64::NAN, |m| m.0);
             let (a, b, c) = if trials > 0 {
-                let mc = monte_carlo(layout, e_c, sigma_rel, q, trials, seed.wrapping_add(k as u64))?;
-                (mc.not_excluded_rms_rad, mc.excluded_rms_rad, mc.not_excluded_angle_rms_rad)
+                let mc = monte_carlo(
+                    layout,
+                    e_c,
+                    sigma_rel,
+                    q,
+                    trials,
+                    seed.wrapping_add(k as u64),
+                )?;
+                (
+                    mc.not_excluded_rms_rad,
+                    mc.excluded_rms_rad,
+                    mc.not_excluded_angle_rms_rad,
+                )
             } else {
                 (f64::NAN, f64::NAN, f64::NAN)
             };
@@ -930,7 +1034,10 @@ pub fn analyze_json(
     let mut failed = 0u64;
     for &d in failed_1based {
         if d == 0 || d > n {
-            return Err(SunError::NoSuchDetector { detector: d, count: n });
+            return Err(SunError::NoSuchDetector {
+                detector: d,
+                count: n,
+            });
         }
         failed |= 1 << (d - 1);
     }
@@ -982,11 +1089,19 @@ pub fn analyze_json(
 pub fn analyze_text(v: &Value) -> String {
     let mut s = String::new();
     let f = |x: &Value| x.as_f64().map_or("n/a".to_string(), |x| format!("{x:.4e}"));
-    s += &format!("sun {}  noise σ/u_m {}  failed {}  used {}\n", v["sun"], v["noise_rel"], v["failed"], v["used"]);
+    s += &format!(
+        "sun {}  noise σ/u_m {}  failed {}  used {}\n",
+        v["sun"], v["noise_rel"], v["failed"], v["used"]
+    );
     s += "covariance\n";
     if let Some(rows) = v["covariance"].as_array() {
         for r in rows {
-            let r: Vec<String> = r.as_array().into_iter().flatten().map(|x| format!("{:>12}", f(x))).collect();
+            let r: Vec<String> = r
+                .as_array()
+                .into_iter()
+                .flatten()
+                .map(|x| format!("{:>12}", f(x)))
+                .collect();
             s += &format!("  [{}]\n", r.join(" "));
         }
     }
@@ -1086,7 +1201,12 @@ mod tests {
                 if skip.contains(&(i, j)) {
                     continue;
                 }
-                assert!(printed(r[i][j], p[i][j]), "({i},{j}): {:e} vs printed {:e}", r[i][j], p[i][j]);
+                assert!(
+                    printed(r[i][j], p[i][j]),
+                    "({i},{j}): {:e} vs printed {:e}",
+                    r[i][j],
+                    p[i][j]
+                );
             }
         }
     }
@@ -1096,7 +1216,11 @@ mod tests {
         // Detectors 4 and 11 (1-based): the only pair out of 78 that reproduces all nine printed
         // entries (brute-force search in docs/sun-sensor.md).
         let l = DetectorLayout::paper_default();
-        let p = [[4.3e-7, -4.2e-8, 3.3e-8], [-4.2e-8, 1.7e-7, 6.9e-9], [3.3e-8, 6.9e-9, 3.8e-7]];
+        let p = [
+            [4.3e-7, -4.2e-8, 3.3e-8],
+            [-4.2e-8, 1.7e-7, 6.9e-9],
+            [3.3e-8, 6.9e-9, 3.8e-7],
+        ];
         let r = covariance(&l, l.all() & !mask_1b(&[4, 11]), SIG).unwrap();
         check_printed(&r, &p, &[]);
         // and it is the unique pair
@@ -1125,7 +1249,11 @@ mod tests {
         // Failed 2,3,4,5,6,11,12,13 (survivors 1, 7, 8, 9, 10): best of all 1287 sets, 8 of the
         // 9 printed entries; the printed R_yy = 4.6e-7 is 4.42e-7 here (misprint, see docs).
         let l = DetectorLayout::paper_default();
-        let p = [[8.7e-7, -9.6e-8, 1.1e-7], [-9.6e-8, 4.6e-7, -1.7e-7], [1.1e-7, -1.7e-7, 8.4e-7]];
+        let p = [
+            [8.7e-7, -9.6e-8, 1.1e-7],
+            [-9.6e-8, 4.6e-7, -1.7e-7],
+            [1.1e-7, -1.7e-7, 8.4e-7],
+        ];
         let failed = mask_1b(&[2, 3, 4, 5, 6, 11, 12, 13]);
         let r = covariance(&l, l.all() & !failed, SIG).unwrap();
         check_printed(&r, &p, &[(1, 1)]);
@@ -1137,7 +1265,10 @@ mod tests {
                 continue;
             }
             if let Ok(r) = covariance(&l, l.all() & !f, SIG) {
-                let k = (0..3).flat_map(|i| (0..3).map(move |j| (i, j))).filter(|&(i, j)| printed(r[i][j], p[i][j])).count();
+                let k = (0..3)
+                    .flat_map(|i| (0..3).map(move |j| (i, j)))
+                    .filter(|&(i, j)| printed(r[i][j], p[i][j]))
+                    .count();
                 best_other = best_other.max(k);
             }
         }
@@ -1184,15 +1315,35 @@ mod tests {
             let (_, rms) = failure_model_rms(&l, PAPER_SUN, q, SIG).unwrap();
             for k in 0..3 {
                 let se = (r[k][k] / trials as f64).sqrt();
-                assert!((mc.mean_bias[k] - b[k]).abs() < 4.0 * se, "q={q} k={k}: {} vs {}", mc.mean_bias[k], b[k]);
-                assert!((mc.not_excluded_covariance[k][k] / r[k][k] - 1.0).abs() < 0.05, "q={q} R[{k}{k}]");
+                assert!(
+                    (mc.mean_bias[k] - b[k]).abs() < 4.0 * se,
+                    "q={q} k={k}: {} vs {}",
+                    mc.mean_bias[k],
+                    b[k]
+                );
+                assert!(
+                    (mc.not_excluded_covariance[k][k] / r[k][k] - 1.0).abs() < 0.05,
+                    "q={q} R[{k}{k}]"
+                );
             }
-            assert!((mc.not_excluded_rms_rad / rms - 1.0).abs() < 0.02, "{} vs {rms}", mc.not_excluded_rms_rad);
-            let (ex, p_bad) = excluded_model_rms(&l, PAPER_SUN, q, SIG, default_threshold(SIG)).unwrap().unwrap();
-            assert!((mc.excluded_rms_rad / ex - 1.0).abs() < 0.02, "{} vs {ex}", mc.excluded_rms_rad);
+            assert!(
+                (mc.not_excluded_rms_rad / rms - 1.0).abs() < 0.02,
+                "{} vs {rms}",
+                mc.not_excluded_rms_rad
+            );
+            let (ex, p_bad) = excluded_model_rms(&l, PAPER_SUN, q, SIG, default_threshold(SIG))
+                .unwrap()
+                .unwrap();
+            assert!(
+                (mc.excluded_rms_rad / ex - 1.0).abs() < 0.02,
+                "{} vs {ex}",
+                mc.excluded_rms_rad
+            );
             assert!(p_bad < 1e-4);
             // exclusion brings the error back to the no-failure level (paper's conclusion)
-            assert!(mc.excluded_rms_rad < 1.2 * 1e-3 * (1.0 / 3.0 + 1.0 / 7.0 + 1.0 / 3.0f64).sqrt());
+            assert!(
+                mc.excluded_rms_rad < 1.2 * 1e-3 * (1.0 / 3.0 + 1.0 / 7.0 + 1.0 / 3.0f64).sqrt()
+            );
             assert!(mc.not_excluded_rms_rad > 50.0 * mc.excluded_rms_rad);
         }
         // deterministic with the seed
@@ -1220,7 +1371,12 @@ mod tests {
             assert!(err < 5.0 * 1e-3, "{err}");
             // eq. (7) error: the stuck detector costs ≥ 40 σ/‖·‖ before isolation
             let d7 = |r: &[f64; 3]| (v3(*r) - v3(sun())).norm();
-            assert!(d7(&plain.raw) > 3.0 * d7(&e.raw), "{} vs {}", d7(&plain.raw), d7(&e.raw));
+            assert!(
+                d7(&plain.raw) > 3.0 * d7(&e.raw),
+                "{} vs {}",
+                d7(&plain.raw),
+                d7(&e.raw)
+            );
         }
     }
 
@@ -1262,7 +1418,15 @@ mod tests {
         let mut y = vec![0.0; 13];
         for _ in 0..2000 {
             simulate_signals_into(&l, sun(), SIG, 0, &mut rng, &mut y);
-            let e = estimate_fdi(&l, &y, default_threshold(SIG), &[], SIG, &FdiConfig::default()).unwrap();
+            let e = estimate_fdi(
+                &l,
+                &y,
+                default_threshold(SIG),
+                &[],
+                SIG,
+                &FdiConfig::default(),
+            )
+            .unwrap();
             assert!(e.isolated.is_empty() && e.consistent);
         }
     }
@@ -1295,27 +1459,51 @@ mod tests {
         let e = DetectorLayout::from_toml_str(zero, "bad.toml").unwrap_err();
         assert!(matches!(e, SunError::Detector { detector: 3, .. }), "{e}");
         let msg = e.to_string();
-        assert!(msg.contains("bad.toml") && msg.contains("detector 3") && msg.contains("zero"), "{msg}");
+        assert!(
+            msg.contains("bad.toml") && msg.contains("detector 3") && msg.contains("zero"),
+            "{msg}"
+        );
 
         let nan = "[[detector]]\nnormal = [nan, 1.0, 0.0]\n[[detector]]\nnormal = [1.0, 0.0, 0.0]\n[[detector]]\nnormal = [0.0, 0.0, 1.0]\n";
-        let msg = DetectorLayout::from_toml_str(nan, "nan.toml").unwrap_err().to_string();
-        assert!(msg.contains("detector 1") && msg.contains("not finite"), "{msg}");
+        let msg = DetectorLayout::from_toml_str(nan, "nan.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("detector 1") && msg.contains("not finite"),
+            "{msg}"
+        );
 
-        let two = "[[detector]]\nnormal = [0.0, 1.0, 0.0]\n[[detector]]\nnormal = [1.0, 0.0, 0.0]\n";
-        let msg = DetectorLayout::from_toml_str(two, "two.toml").unwrap_err().to_string();
-        assert!(msg.contains("2 detectors") && msg.contains("at least 3"), "{msg}");
+        let two =
+            "[[detector]]\nnormal = [0.0, 1.0, 0.0]\n[[detector]]\nnormal = [1.0, 0.0, 0.0]\n";
+        let msg = DetectorLayout::from_toml_str(two, "two.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("2 detectors") && msg.contains("at least 3"),
+            "{msg}"
+        );
 
         let flat = "[[detector]]\nnormal = [0.0, 1.0, 0.0]\n[[detector]]\nnormal = [1.0, 0.0, 0.0]\n[[detector]]\nnormal = [1.0, 1.0, 0.0]\n";
-        let msg = DetectorLayout::from_toml_str(flat, "flat.toml").unwrap_err().to_string();
+        let msg = DetectorLayout::from_toml_str(flat, "flat.toml")
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("span 3-D"), "{msg}");
 
         let unknown = "[[detector]]\nnormal = [0.0, 1.0, 0.0]\ngain = 2.0\n";
-        let msg = DetectorLayout::from_toml_str(unknown, "u.toml").unwrap_err().to_string();
+        let msg = DetectorLayout::from_toml_str(unknown, "u.toml")
+            .unwrap_err()
+            .to_string();
         assert!(msg.contains("u.toml") && msg.contains("gain"), "{msg}");
 
         let short = "[[detector]]\nnormal = [0.0, 1.0]\n";
-        assert!(matches!(DetectorLayout::from_toml_str(short, "s.toml"), Err(SunError::Parse { .. })));
-        assert!(DetectorLayout::from_toml_str("name = \"x\"\n", "m.toml").unwrap_err().to_string().contains("detector"));
+        assert!(matches!(
+            DetectorLayout::from_toml_str(short, "s.toml"),
+            Err(SunError::Parse { .. })
+        ));
+        assert!(DetectorLayout::from_toml_str("name = \"x\"\n", "m.toml")
+            .unwrap_err()
+            .to_string()
+            .contains("detector"));
     }
 
     #[test]
@@ -1336,18 +1524,44 @@ mod tests {
         let e = analyze_json(&l, PAPER_SUN, SIG, &failed, None).unwrap_err();
         assert!(matches!(e, SunError::NotSpanning { usable: 3 }), "{e}");
         // bad detector numbers, bad signals
-        assert!(matches!(analyze_json(&l, PAPER_SUN, SIG, &[14], None), Err(SunError::NoSuchDetector { detector: 14, count: 13 })));
-        assert!(matches!(analyze_json(&l, PAPER_SUN, SIG, &[0], None), Err(SunError::NoSuchDetector { detector: 0, .. })));
-        assert!(matches!(estimate(&l, &y[..5], 0.0, &[], SIG), Err(SunError::SignalCount { .. })));
+        assert!(matches!(
+            analyze_json(&l, PAPER_SUN, SIG, &[14], None),
+            Err(SunError::NoSuchDetector {
+                detector: 14,
+                count: 13
+            })
+        ));
+        assert!(matches!(
+            analyze_json(&l, PAPER_SUN, SIG, &[0], None),
+            Err(SunError::NoSuchDetector { detector: 0, .. })
+        ));
+        assert!(matches!(
+            estimate(&l, &y[..5], 0.0, &[], SIG),
+            Err(SunError::SignalCount { .. })
+        ));
         y[4] = f64::NAN;
-        assert_eq!(estimate(&l, &y, 0.0, &[], SIG).unwrap_err(), SunError::NonFiniteSignal { detector: 5 });
+        assert_eq!(
+            estimate(&l, &y, 0.0, &[], SIG).unwrap_err(),
+            SunError::NonFiniteSignal { detector: 5 }
+        );
         assert!(analyze_json(&l, [0.0; 3], SIG, &[], None).is_err());
     }
 
     #[test]
     fn analyze_json_keys() {
         let l = DetectorLayout::paper_default();
-        let v = analyze_json(&l, PAPER_SUN, SIG, &[4, 11], Some(McParams { q: 0.1, trials: 2000, seed: 3 })).unwrap();
+        let v = analyze_json(
+            &l,
+            PAPER_SUN,
+            SIG,
+            &[4, 11],
+            Some(McParams {
+                q: 0.1,
+                trials: 2000,
+                seed: 3,
+            }),
+        )
+        .unwrap();
         let c = v["covariance"].as_array().unwrap();
         assert_eq!(c.len(), 3);
         assert!(printed(c[0][0].as_f64().unwrap(), 4.3e-7));
@@ -1361,7 +1575,12 @@ mod tests {
         assert!(analyze_text(&v).contains("rms_angle_error_rad"));
         let v0 = analyze_json(&l, PAPER_SUN, SIG, &[], None).unwrap();
         assert!(v0.get("monte_carlo").is_none());
-        assert!((v0["rms_angle_error_rad"].as_f64().unwrap() - 1e-3 * (2.0 / 3.0 + 1.0 / 7.0f64).sqrt()).abs() < 1e-12);
+        assert!(
+            (v0["rms_angle_error_rad"].as_f64().unwrap()
+                - 1e-3 * (2.0 / 3.0 + 1.0 / 7.0f64).sqrt())
+            .abs()
+                < 1e-12
+        );
     }
 
     #[test]

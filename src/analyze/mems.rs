@@ -111,7 +111,9 @@ impl FromStr for NoiseKind {
             "white" => Ok(NoiseKind::White),
             "flicker" => Ok(NoiseKind::Flicker),
             "mixed" => Ok(NoiseKind::Mixed),
-            other => Err(format!("noise must be white, flicker or mixed, got {other:?}")),
+            other => Err(format!(
+                "noise must be white, flicker or mixed, got {other:?}"
+            )),
         }
     }
 }
@@ -170,13 +172,22 @@ impl MemsInput {
     /// Checks the input; the `*_json` functions return `{"error": msg}` when this fails.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.sigma_deg_s.is_finite() && self.sigma_deg_s > 0.0) {
-            return Err(format!("sigma must be finite and > 0 °/s, got {}", self.sigma_deg_s));
+            return Err(format!(
+                "sigma must be finite and > 0 °/s, got {}",
+                self.sigma_deg_s
+            ));
         }
         if !(self.compensation.is_finite() && self.compensation >= 0.0) {
-            return Err(format!("compensation must be finite and ≥ 0, got {}", self.compensation));
+            return Err(format!(
+                "compensation must be finite and ≥ 0, got {}",
+                self.compensation
+            ));
         }
         if !(self.sample_rate_hz.is_finite() && self.sample_rate_hz > 0.0) {
-            return Err(format!("sample rate must be finite and > 0 Hz, got {}", self.sample_rate_hz));
+            return Err(format!(
+                "sample rate must be finite and > 0 Hz, got {}",
+                self.sample_rate_hz
+            ));
         }
         // Constructing the filters checks the window (1 ..= 1024) and T.
         FixedCompensationFilter::new(self.window, self.delta_sigma()).map_err(|e| e.to_string())?;
@@ -266,7 +277,10 @@ fn sweep_curve(input: &MemsInput, noise: &[f64], window: usize) -> Vec<(f64, f64
 }
 
 fn optimum(curve: &[(f64, f64)]) -> (f64, f64) {
-    *curve.iter().min_by(|a, b| a.1.total_cmp(&b.1)).expect("non-empty")
+    *curve
+        .iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .expect("non-empty")
 }
 
 fn error_json(e: String) -> Value {
@@ -280,8 +294,16 @@ pub fn noise_ratio_json(input: &MemsInput) -> Value {
     }
     let noise = noise_series(input);
     let skip = input.warmup_samples();
-    let fixed = noise_ratio(&mut input.fixed(input.window, input.delta_sigma()), &noise, skip);
-    let first = noise_ratio(&mut input.first_order_with(input.first_order_time_constant_s), &noise, skip);
+    let fixed = noise_ratio(
+        &mut input.fixed(input.window, input.delta_sigma()),
+        &noise,
+        skip,
+    );
+    let first = noise_ratio(
+        &mut input.first_order_with(input.first_order_time_constant_s),
+        &noise,
+        skip,
+    );
     json!({
         "noise_ratio": { "fixed_compensation": fixed, "first_order": first },
         "input": input.json(),
@@ -405,7 +427,14 @@ pub enum CrossingModel {
 /// Mean lag (degrees) of the output's upward zero crossing behind the input's, one per
 /// period: the last upward crossing within ±¼ period of the input's (NaN if none in any
 /// period).
-fn zero_crossing_lag(x: &[f64], y: &[f64], period: f64, start: usize, len: usize, model: CrossingModel) -> f64 {
+fn zero_crossing_lag(
+    x: &[f64],
+    y: &[f64],
+    period: f64,
+    start: usize,
+    len: usize,
+    model: CrossingModel,
+) -> f64 {
     let mut lags = Vec::new();
     let mut k = (start as f64 / period).ceil() as usize;
     loop {
@@ -504,7 +533,13 @@ pub fn sine_response(
 /// for a causal N-sample mean at (f, f_s): the moving mean is below zero at the output's
 /// crossing, −A·sin(φ − ψ) > 0 with ψ = (N−1)πf/f_s, A = sin(Nπf/f_s)/(N sin(πf/f_s))
 /// (docs/mems-filter.md §3.2). Outside the regime the lag is 0 instead.
-pub fn arcsin_prediction(delta: f64, omega: f64, window: usize, freq_hz: f64, fs: f64) -> Option<(f64, bool)> {
+pub fn arcsin_prediction(
+    delta: f64,
+    omega: f64,
+    window: usize,
+    freq_hz: f64,
+    fs: f64,
+) -> Option<(f64, bool)> {
     if delta > omega {
         return None;
     }
@@ -512,7 +547,11 @@ pub fn arcsin_prediction(delta: f64, omega: f64, window: usize, freq_hz: f64, fs
     let x = PI * freq_hz / fs;
     let n = window as f64;
     let psi = (n - 1.0) * x;
-    let a = if window == 1 { 1.0 } else { (n * x).sin() / (n * x.sin()) };
+    let a = if window == 1 {
+        1.0
+    } else {
+        (n * x).sin() / (n * x.sin())
+    };
     Some((phi.to_degrees(), -a * (phi - psi).sin() > 0.0))
 }
 
@@ -546,7 +585,14 @@ fn table_rows(input: &MemsInput) -> Vec<Row> {
             rows.push(Row {
                 freq,
                 omega,
-                fixed: sine_response(&mut fixed, omega, freq, fs, warm, CrossingModel::HeldCorrection),
+                fixed: sine_response(
+                    &mut fixed,
+                    omega,
+                    freq,
+                    fs,
+                    warm,
+                    CrossingModel::HeldCorrection,
+                ),
                 first: sine_response(&mut first, omega, freq, fs, warm, CrossingModel::Smooth),
                 analytic: (analytic.0, analytic.1.to_degrees()),
                 arcsin: arcsin_prediction(input.delta_sigma(), omega, input.window, freq, fs),
@@ -572,7 +618,8 @@ pub fn frequency_response_json(input: &MemsInput) -> Value {
             fixed["paper_amplitude_ratio"] = json!(PAPER_TABLE1[fi][ai]);
             let mut first = r.first.json();
             first["paper_amplitude_ratio"] = json!(PAPER_TABLE2[fi][ai]);
-            first["analytic"] = json!({ "amplitude_ratio": r.analytic.0, "phase_lag_deg": r.analytic.1 });
+            first["analytic"] =
+                json!({ "amplitude_ratio": r.analytic.0, "phase_lag_deg": r.analytic.1 });
             json!({
                 "frequency_hz": r.freq,
                 "amplitude_deg_s": r.omega,
@@ -587,8 +634,16 @@ pub fn frequency_response_json(input: &MemsInput) -> Value {
     // Table 3.
     let noise = noise_series(input);
     let skip = input.warmup_samples();
-    let nr_fixed = noise_ratio(&mut input.fixed(input.window, input.delta_sigma()), &noise, skip);
-    let nr_first = noise_ratio(&mut input.first_order_with(input.first_order_time_constant_s), &noise, skip);
+    let nr_fixed = noise_ratio(
+        &mut input.fixed(input.window, input.delta_sigma()),
+        &noise,
+        skip,
+    );
+    let nr_first = noise_ratio(
+        &mut input.first_order_with(input.first_order_time_constant_s),
+        &noise,
+        skip,
+    );
     let at = |f: f64| rows.iter().filter(move |r| r.freq == f);
     let lag5: Vec<Value> = at(5.0)
         .map(|r| json!({ "amplitude_deg_s": r.omega, "phase_lag_deg": finite_or_null(r.fixed.phase_lag_deg),
@@ -601,7 +656,11 @@ pub fn frequency_response_json(input: &MemsInput) -> Value {
     let first40 = at(40.0).next().expect("40 Hz row").first;
     let t18 = time_constant_for_lag(ADMISSIBLE_LAG_DEG, 5.0, fs);
     let f18 = input.first_order_with(t18);
-    let nr18 = noise_ratio(&mut input.first_order_with(t18), &noise, input.window.max((30.0 * t18 * fs).ceil() as usize));
+    let nr18 = noise_ratio(
+        &mut input.first_order_with(t18),
+        &noise,
+        input.window.max((30.0 * t18 * fs).ceil() as usize),
+    );
     let table3 = json!({
         "noise_ratio": {
             "fixed_compensation": nr_fixed,
@@ -656,14 +715,24 @@ fn plot_fig3(input: &MemsInput, path: &Path) -> Result<(), String> {
         windows.push(input.window);
         windows.sort();
     }
-    let curves: Vec<(usize, Vec<(f64, f64)>)> =
-        windows.iter().map(|&n| (n, sweep_curve(input, &noise, n))).collect();
-    let ymax = curves.iter().flat_map(|c| c.1.iter().map(|p| p.1)).fold(1.0f64, f64::max) * 1.02;
+    let curves: Vec<(usize, Vec<(f64, f64)>)> = windows
+        .iter()
+        .map(|&n| (n, sweep_curve(input, &noise, n)))
+        .collect();
+    let ymax = curves
+        .iter()
+        .flat_map(|c| c.1.iter().map(|p| p.1))
+        .fold(1.0f64, f64::max)
+        * 1.02;
     let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let mut chart = ChartBuilder::on(&root)
         .caption(
-            format!("Fig. 3: noise suppression vs compensation ({} noise, σ = {} °/s)", input.noise.as_str(), input.sigma_deg_s),
+            format!(
+                "Fig. 3: noise suppression vs compensation ({} noise, σ = {} °/s)",
+                input.noise.as_str(),
+                input.sigma_deg_s
+            ),
             ("sans-serif", 20),
         )
         .margin(12)
@@ -682,7 +751,10 @@ fn plot_fig3(input: &MemsInput, path: &Path) -> Result<(), String> {
         let width = if *n == input.window { 3 } else { 1 };
         let (k, r) = optimum(curve);
         chart
-            .draw_series(LineSeries::new(curve.iter().copied(), c.stroke_width(width)))
+            .draw_series(LineSeries::new(
+                curve.iter().copied(),
+                c.stroke_width(width),
+            ))
             .map_err(|e| e.to_string())?
             .label(format!("N = {n} (optimum {r:.3} at Δσ = {k:.1}σ)"))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
@@ -699,30 +771,77 @@ fn plot_fig3(input: &MemsInput, path: &Path) -> Result<(), String> {
 fn plot_fig5(input: &MemsInput, path: &Path) -> Result<(), String> {
     let fs = input.sample_rate_hz;
     let warm = input.warmup_samples();
-    let freqs: Vec<f64> = (0..=32).map(|i| 10f64.powf(i as f64 * 40f64.log10() / 32.0)).collect(); // 1 … 40 Hz
+    let freqs: Vec<f64> = (0..=32)
+        .map(|i| 10f64.powf(i as f64 * 40f64.log10() / 32.0))
+        .collect(); // 1 … 40 Hz
     let mut lag_series = Vec::new();
     let mut amp_series = Vec::new();
     for &omega in &PAPER_AMPLITUDES_DEG_S {
         let resp: Vec<(f64, SineResponse)> = freqs
             .iter()
-            .map(|&f| (f, sine_response(&mut input.fixed(input.window, input.delta_sigma()), omega, f, fs, warm, CrossingModel::HeldCorrection)))
+            .map(|&f| {
+                (
+                    f,
+                    sine_response(
+                        &mut input.fixed(input.window, input.delta_sigma()),
+                        omega,
+                        f,
+                        fs,
+                        warm,
+                        CrossingModel::HeldCorrection,
+                    ),
+                )
+            })
             .collect();
         let label = format!("fixed compensation, Ω = {omega} °/s");
-        lag_series.push((label.clone(), resp.iter().map(|(f, r)| (*f, r.phase_lag_deg.max(1e-3))).collect::<Vec<_>>()));
-        amp_series.push((label, resp.iter().map(|(f, r)| (*f, r.amplitude_ratio)).collect::<Vec<_>>()));
+        lag_series.push((
+            label.clone(),
+            resp.iter()
+                .map(|(f, r)| (*f, r.phase_lag_deg.max(1e-3)))
+                .collect::<Vec<_>>(),
+        ));
+        amp_series.push((
+            label,
+            resp.iter()
+                .map(|(f, r)| (*f, r.amplitude_ratio))
+                .collect::<Vec<_>>(),
+        ));
     }
     let fo = input.first_order_with(input.first_order_time_constant_s);
-    let label = format!("two-link, T = {:.1} ms (analytic)", input.first_order_time_constant_s * 1e3);
-    lag_series.push((label.clone(), freqs.iter().map(|&f| (f, fo.frequency_response(f, fs).1.to_degrees())).collect()));
-    amp_series.push((label, freqs.iter().map(|&f| (f, fo.frequency_response(f, fs).0)).collect()));
+    let label = format!(
+        "two-link, T = {:.1} ms (analytic)",
+        input.first_order_time_constant_s * 1e3
+    );
+    lag_series.push((
+        label.clone(),
+        freqs
+            .iter()
+            .map(|&f| (f, fo.frequency_response(f, fs).1.to_degrees()))
+            .collect(),
+    ));
+    amp_series.push((
+        label,
+        freqs
+            .iter()
+            .map(|&f| (f, fo.frequency_response(f, fs).0))
+            .collect(),
+    ));
 
     let root = SVGBackend::new(path, (1000, 900)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (top, bottom) = root.split_vertically(480);
-    let ymax = lag_series.iter().flat_map(|s| s.1.iter().map(|p| p.1)).fold(1.0f64, f64::max) * 1.5;
+    let ymax = lag_series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|p| p.1))
+        .fold(1.0f64, f64::max)
+        * 1.5;
     let mut chart = ChartBuilder::on(&top)
         .caption(
-            format!("Fig. 5: phase lag, fixed compensation (N = {}, Δσ = {:.2} °/s) vs two-link", input.window, input.delta_sigma()),
+            format!(
+                "Fig. 5: phase lag, fixed compensation (N = {}, Δσ = {:.2} °/s) vs two-link",
+                input.window,
+                input.delta_sigma()
+            ),
             ("sans-serif", 20),
         )
         .margin(12)
@@ -748,7 +867,8 @@ fn plot_fig5(input: &MemsInput, path: &Path) -> Result<(), String> {
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
     }
     for (i, &omega) in PAPER_AMPLITUDES_DEG_S.iter().enumerate() {
-        if let Some((phi, _)) = arcsin_prediction(input.delta_sigma(), omega, input.window, 1.0, fs) {
+        if let Some((phi, _)) = arcsin_prediction(input.delta_sigma(), omega, input.window, 1.0, fs)
+        {
             let c = COLORS[i % COLORS.len()];
             chart
                 .draw_series(LineSeries::new([(1.0, phi), (40.0, phi)], c.mix(0.35)))
@@ -756,7 +876,10 @@ fn plot_fig5(input: &MemsInput, path: &Path) -> Result<(), String> {
         }
     }
     chart
-        .draw_series(LineSeries::new([(1.0, ADMISSIBLE_LAG_DEG), (40.0, ADMISSIBLE_LAG_DEG)], BLACK.mix(0.3)))
+        .draw_series(LineSeries::new(
+            [(1.0, ADMISSIBLE_LAG_DEG), (40.0, ADMISSIBLE_LAG_DEG)],
+            BLACK.mix(0.3),
+        ))
         .map_err(|e| e.to_string())?
         .label("18° admissible lag (Fig. 6); faint lines: arcsin(Δσ/Ω)")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.3)));
@@ -768,9 +891,16 @@ fn plot_fig5(input: &MemsInput, path: &Path) -> Result<(), String> {
         .draw()
         .map_err(|e| e.to_string())?;
 
-    let ymin = amp_series.iter().flat_map(|s| s.1.iter().map(|p| p.1)).fold(1.0f64, f64::min) - 0.02;
+    let ymin = amp_series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|p| p.1))
+        .fold(1.0f64, f64::min)
+        - 0.02;
     let mut chart = ChartBuilder::on(&bottom)
-        .caption("amplitude ratio (fundamental) Ω_out / Ω_in", ("sans-serif", 18))
+        .caption(
+            "amplitude ratio (fundamental) Ω_out / Ω_in",
+            ("sans-serif", 18),
+        )
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -809,7 +939,11 @@ mod tests {
     use crate::algo::mems_filter::three_way_rule;
 
     fn small(noise: NoiseKind) -> MemsInput {
-        MemsInput { samples: 100_000, noise, ..MemsInput::default() }
+        MemsInput {
+            samples: 100_000,
+            noise,
+            ..MemsInput::default()
+        }
     }
 
     #[test]
@@ -820,13 +954,34 @@ mod tests {
         assert!("pink".parse::<NoiseKind>().is_err());
         assert!(MemsInput::default().validate().is_ok());
         for bad in [
-            MemsInput { window: 0, ..MemsInput::default() },
-            MemsInput { window: 5000, ..MemsInput::default() },
-            MemsInput { sigma_deg_s: -1.0, ..MemsInput::default() },
-            MemsInput { compensation: f64::NAN, ..MemsInput::default() },
-            MemsInput { samples: 10, ..MemsInput::default() },
-            MemsInput { sample_rate_hz: 0.0, ..MemsInput::default() },
-            MemsInput { first_order_time_constant_s: -1.0, ..MemsInput::default() },
+            MemsInput {
+                window: 0,
+                ..MemsInput::default()
+            },
+            MemsInput {
+                window: 5000,
+                ..MemsInput::default()
+            },
+            MemsInput {
+                sigma_deg_s: -1.0,
+                ..MemsInput::default()
+            },
+            MemsInput {
+                compensation: f64::NAN,
+                ..MemsInput::default()
+            },
+            MemsInput {
+                samples: 10,
+                ..MemsInput::default()
+            },
+            MemsInput {
+                sample_rate_hz: 0.0,
+                ..MemsInput::default()
+            },
+            MemsInput {
+                first_order_time_constant_s: -1.0,
+                ..MemsInput::default()
+            },
         ] {
             assert!(bad.validate().is_err(), "{bad:?}");
             assert!(noise_ratio_json(&bad)["error"].is_string());
@@ -851,7 +1006,9 @@ mod tests {
         assert_eq!(got, expected);
         // A staircase and a square wave checked against the pure rule with a brute-force mean.
         let stair: Vec<f64> = (0..60).map(|i| (i / 7) as f64 * 0.3 - 1.0).collect();
-        let square: Vec<f64> = (0..60).map(|i| if (i / 5) % 2 == 0 { 1.0 } else { -1.5 }).collect();
+        let square: Vec<f64> = (0..60)
+            .map(|i| if (i / 5) % 2 == 0 { 1.0 } else { -1.5 })
+            .collect();
         for seq in [stair, square] {
             for (n, d) in [(3usize, 0.2), (8, 0.5)] {
                 let mut f = FixedCompensationFilter::new(n, d).unwrap();
@@ -885,7 +1042,9 @@ mod tests {
         for p in sweep {
             assert!(p["compensation"].is_number() && p["noise_ratio"].is_number());
         }
-        assert!(s["optimum"]["compensation"].is_number() && s["optimum"]["noise_ratio"].is_number());
+        assert!(
+            s["optimum"]["compensation"].is_number() && s["optimum"]["noise_ratio"].is_number()
+        );
 
         let f = frequency_response_json(&input);
         let rows = f["frequency_response"].as_array().unwrap();
@@ -899,8 +1058,15 @@ mod tests {
             assert!(r["arcsin_prediction_deg"].is_number());
         }
         let t3 = &f["table3"];
-        for k in ["noise_ratio", "phase_lag_at_5hz_deg", "amplitude_ratio_at_40hz"] {
-            assert!(t3[k]["fixed_compensation"].is_number() || t3[k]["fixed_compensation"].is_array(), "{k}");
+        for k in [
+            "noise_ratio",
+            "phase_lag_at_5hz_deg",
+            "amplitude_ratio_at_40hz",
+        ] {
+            assert!(
+                t3[k]["fixed_compensation"].is_number() || t3[k]["fixed_compensation"].is_array(),
+                "{k}"
+            );
             assert!(t3[k]["first_order"].is_number(), "{k}");
             assert!(t3[k]["paper"].is_object(), "{k}");
         }
@@ -919,18 +1085,35 @@ mod tests {
                 .as_array()
                 .unwrap()
                 .iter()
-                .map(|p| (p["compensation"].as_f64().unwrap(), p["noise_ratio"].as_f64().unwrap()))
+                .map(|p| {
+                    (
+                        p["compensation"].as_f64().unwrap(),
+                        p["noise_ratio"].as_f64().unwrap(),
+                    )
+                })
                 .collect();
-            let (k, r) = (s["optimum"]["compensation"].as_f64().unwrap(), s["optimum"]["noise_ratio"].as_f64().unwrap());
+            let (k, r) = (
+                s["optimum"]["compensation"].as_f64().unwrap(),
+                s["optimum"]["noise_ratio"].as_f64().unwrap(),
+            );
             eprintln!(
                 "{kind:?}: optimum k = {k:.1}, ratio {r:.4}; curve {:?}",
-                sweep.iter().map(|p| (p.1 * 1000.0).round() / 1000.0).collect::<Vec<_>>()
+                sweep
+                    .iter()
+                    .map(|p| (p.1 * 1000.0).round() / 1000.0)
+                    .collect::<Vec<_>>()
             );
             let first = sweep[0].1;
             let last = sweep.last().unwrap().1;
             assert!((first - 1.0).abs() < 1e-12, "Δσ = 0 is the identity");
-            assert!(k > 0.05 && k < SWEEP_MAX_K - 0.05, "optimum must be interior: {k}");
-            assert!(r < first - 0.05 && r < last - 0.05, "{kind:?}: {r} vs ends {first}, {last}");
+            assert!(
+                k > 0.05 && k < SWEEP_MAX_K - 0.05,
+                "optimum must be interior: {k}"
+            );
+            assert!(
+                r < first - 0.05 && r < last - 0.05,
+                "{kind:?}: {r} vs ends {first}, {last}"
+            );
             if kind == NoiseKind::White {
                 // Known-mean theory: optimum d* ≈ 0.88σ, ratio 0.583 (docs §3.1).
                 assert!((0.6..=1.1).contains(&k), "{k}");
@@ -946,7 +1129,11 @@ mod tests {
     #[test]
     fn phase_lag_follows_arcsin() {
         for (k, window) in [(1.0, 65usize), (2.0, 65), (1.0, 17)] {
-            let input = MemsInput { compensation: k, window, ..MemsInput::default() };
+            let input = MemsInput {
+                compensation: k,
+                window,
+                ..MemsInput::default()
+            };
             let rows = table_rows(&input);
             let mut checked = 0;
             for r in &rows {
@@ -966,7 +1153,15 @@ mod tests {
             }
             eprintln!(
                 "k={k} N={window}: {checked}/21 rows in regime; lags {:?}",
-                rows.iter().map(|r| format!("{}Hz/{}: {:.4}° (φ {:.4}°)", r.freq, r.omega, r.fixed.phase_lag_deg, r.arcsin.unwrap().0)).collect::<Vec<_>>()
+                rows.iter()
+                    .map(|r| format!(
+                        "{}Hz/{}: {:.4}° (φ {:.4}°)",
+                        r.freq,
+                        r.omega,
+                        r.fixed.phase_lag_deg,
+                        r.arcsin.unwrap().0
+                    ))
+                    .collect::<Vec<_>>()
             );
             assert!(checked >= 18);
         }
@@ -977,15 +1172,37 @@ mod tests {
     #[test]
     fn first_order_matches_analytic_transfer_function() {
         for t in [PAPER_TIME_CONSTANT_S, 10.3e-3, 50e-3] {
-            let input = MemsInput { first_order_time_constant_s: t, ..MemsInput::default() };
+            let input = MemsInput {
+                first_order_time_constant_s: t,
+                ..MemsInput::default()
+            };
             for &f in &PAPER_FREQUENCIES_HZ {
                 let mut fo = input.first_order_with(t);
                 let (mag, lag) = fo.frequency_response(f, 1000.0);
-                let r = sine_response(&mut fo, 120.0, f, 1000.0, input.warmup_samples(), CrossingModel::Smooth);
+                let r = sine_response(
+                    &mut fo,
+                    120.0,
+                    f,
+                    1000.0,
+                    input.warmup_samples(),
+                    CrossingModel::Smooth,
+                );
                 assert_eq!(r.phase_lag_deg, r.sampled_phase_lag_deg);
-                assert!((r.amplitude_ratio - mag).abs() < 1e-9, "T={t} f={f}: {} vs {mag}", r.amplitude_ratio);
-                assert!((r.fundamental_phase_lag_deg - lag.to_degrees()).abs() < 1e-7, "T={t} f={f}");
-                assert!((r.phase_lag_deg - lag.to_degrees()).abs() < 1e-3, "T={t} f={f}: zc {} vs {}", r.phase_lag_deg, lag.to_degrees());
+                assert!(
+                    (r.amplitude_ratio - mag).abs() < 1e-9,
+                    "T={t} f={f}: {} vs {mag}",
+                    r.amplitude_ratio
+                );
+                assert!(
+                    (r.fundamental_phase_lag_deg - lag.to_degrees()).abs() < 1e-7,
+                    "T={t} f={f}"
+                );
+                assert!(
+                    (r.phase_lag_deg - lag.to_degrees()).abs() < 1e-3,
+                    "T={t} f={f}: zc {} vs {}",
+                    r.phase_lag_deg,
+                    lag.to_degrees()
+                );
                 // The continuous 1/(Tp+1) is the small-θ limit (within 2 % of |H| to 10 Hz).
                 let cont = 1.0 / (1.0 + (2.0 * PI * f * t).powi(2)).sqrt();
                 if f <= 10.0 {
@@ -1009,15 +1226,26 @@ mod tests {
         let input = small(NoiseKind::White);
         let f = frequency_response_json(&input);
         let t3 = &f["table3"];
-        let a40 = t3["amplitude_ratio_at_40hz"]["first_order"].as_f64().unwrap();
+        let a40 = t3["amplitude_ratio_at_40hz"]["first_order"]
+            .as_f64()
+            .unwrap();
         let nr = t3["noise_ratio"]["first_order"].as_f64().unwrap();
         assert!((a40 - 0.7728).abs() < 0.005, "{a40}");
         assert!((nr - 0.38).abs() < 0.02, "{nr}");
-        let t18 = t3["first_order_at_admissible_lag"]["time_constant_s"].as_f64().unwrap();
-        let lag18 = t3["first_order_at_admissible_lag"]["phase_lag_at_5hz_deg"].as_f64().unwrap();
-        assert!((lag18 - 18.0).abs() < 1e-9 && (0.0100..0.0108).contains(&t18), "{t18} {lag18}");
+        let t18 = t3["first_order_at_admissible_lag"]["time_constant_s"]
+            .as_f64()
+            .unwrap();
+        let lag18 = t3["first_order_at_admissible_lag"]["phase_lag_at_5hz_deg"]
+            .as_f64()
+            .unwrap();
+        assert!(
+            (lag18 - 18.0).abs() < 1e-9 && (0.0100..0.0108).contains(&t18),
+            "{t18} {lag18}"
+        );
         // Fixed compensation: lag < 1° at 5 Hz for Ω = 120, 240 (Table 3 "<1"), not for 6 °/s.
-        let lags = t3["phase_lag_at_5hz_deg"]["fixed_compensation"].as_array().unwrap();
+        let lags = t3["phase_lag_at_5hz_deg"]["fixed_compensation"]
+            .as_array()
+            .unwrap();
         assert!(lags[0]["phase_lag_deg"].as_f64().unwrap() > 1.0);
         assert!(lags[1]["phase_lag_deg"].as_f64().unwrap() < 1.0);
         assert!(lags[2]["phase_lag_deg"].as_f64().unwrap() < 1.0);
@@ -1040,10 +1268,16 @@ mod tests {
     #[test]
     fn default_numbers() {
         for kind in [NoiseKind::White, NoiseKind::Mixed, NoiseKind::Flicker] {
-            let input = MemsInput { noise: kind, ..MemsInput::default() };
+            let input = MemsInput {
+                noise: kind,
+                ..MemsInput::default()
+            };
             let v = noise_ratio_json(&input);
             let s = sweep_json(&input);
-            let (fc, fo) = (v["noise_ratio"]["fixed_compensation"].as_f64().unwrap(), v["noise_ratio"]["first_order"].as_f64().unwrap());
+            let (fc, fo) = (
+                v["noise_ratio"]["fixed_compensation"].as_f64().unwrap(),
+                v["noise_ratio"]["first_order"].as_f64().unwrap(),
+            );
             eprintln!(
                 "{kind:?}: fixed {fc:.4}, first-order {fo:.4}; optimum k = {:.1} → {:.4}",
                 s["optimum"]["compensation"].as_f64().unwrap(),
@@ -1056,11 +1290,20 @@ mod tests {
     #[test]
     fn plots_are_written() {
         let dir = std::env::temp_dir().join(format!("skybus-mems-plots-{}", std::process::id()));
-        let input = MemsInput { samples: 50_000, ..MemsInput::default() };
+        let input = MemsInput {
+            samples: 50_000,
+            ..MemsInput::default()
+        };
         plots(&input, &dir).unwrap();
-        for name in ["fig3_noise_vs_compensation.svg", "fig5_frequency_response.svg"] {
+        for name in [
+            "fig3_noise_vs_compensation.svg",
+            "fig5_frequency_response.svg",
+        ] {
             let s = std::fs::read_to_string(dir.join(name)).unwrap();
-            assert!(s.starts_with("<svg") && s.contains("polyline") && s.len() > 2000, "{name}");
+            assert!(
+                s.starts_with("<svg") && s.contains("polyline") && s.len() > 2000,
+                "{name}"
+            );
         }
         if std::env::var_os("SKYBUS_KEEP_PLOTS").is_none() {
             std::fs::remove_dir_all(&dir).ok();

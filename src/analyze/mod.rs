@@ -1,4 +1,4 @@
-pub mod roll;
 pub mod datalink;
 pub mod mems;
+pub mod roll;
 pub mod sensing;

@@ -28,9 +28,7 @@
 
 use serde_json::{json, Value};
 
-use crate::algo::closed_loop::{
-    eigenvalues, matrix_roots, roll_loop_roots, yaw_loop_roots,
-};
+use crate::algo::closed_loop::{eigenvalues, matrix_roots, roll_loop_roots, yaw_loop_roots};
 use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
 use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoop};
 use crate::sim::aircraft::{AircraftFile, FlightCondition, LinearLateralModel, SurfaceLimits};
@@ -116,9 +114,19 @@ fn setup(input: &RollAnalysisInput) -> Result<Setup, String> {
             Err(format!("roll analysis: `{name}` = {v} {why}"))
         }
     };
-    check("bank_deg", input.bank_deg, input.bank_deg.abs() <= 80.0, "must lie in [-80, 80]")?;
+    check(
+        "bank_deg",
+        input.bank_deg,
+        input.bank_deg.abs() <= 80.0,
+        "must lie in [-80, 80]",
+    )?;
     check("speed", input.speed, input.speed > 0.0, "must be positive")?;
-    check("pitch_deg", input.pitch_deg, input.pitch_deg.abs() <= 60.0, "must lie in [-60, 60]")?;
+    check(
+        "pitch_deg",
+        input.pitch_deg,
+        input.pitch_deg.abs() <= 60.0,
+        "must lie in [-60, 60]",
+    )?;
     check(
         "bank_command_rate_deg_s",
         input.bank_command_rate_deg_s,
@@ -196,7 +204,9 @@ pub fn analyze_roll(input: &RollAnalysisInput) -> Result<Value, String> {
     let plant = LinearLateralModel::from_coefficients(&c);
     let capture = bank_capture(input)?;
     let mut full_gains = roll_gains_json(&s.roll);
-    if let (Value::Object(m), Value::Object(y)) = (&mut full_gains, sideslip_gains_json(&s.sideslip)) {
+    if let (Value::Object(m), Value::Object(y)) =
+        (&mut full_gains, sideslip_gains_json(&s.sideslip))
+    {
         m.extend(y);
         m.insert("ff_roll_rate".into(), json!(s.sideslip.ff_roll_rate));
         m.insert("ff_yaw_rate".into(), json!(s.sideslip.ff_yaw_rate));
@@ -307,8 +317,20 @@ fn run(
             tick,
         );
         for j in 0..PLANT_STEPS_PER_TICK {
-            applied[0] = actuate(applied[0], da, l.aileron_max_rad, l.aileron_rate_max_rad_s, PLANT_DT);
-            applied[1] = actuate(applied[1], dr, l.rudder_max_rad, l.rudder_rate_max_rad_s, PLANT_DT);
+            applied[0] = actuate(
+                applied[0],
+                da,
+                l.aileron_max_rad,
+                l.aileron_rate_max_rad_s,
+                PLANT_DT,
+            );
+            applied[1] = actuate(
+                applied[1],
+                dr,
+                l.rudder_max_rad,
+                l.rudder_rate_max_rad_s,
+                PLANT_DT,
+            );
             let t = (k * PLANT_STEPS_PER_TICK + j) as f64 * PLANT_DT;
             let u = [applied[0], applied[1] + disturbance(t)];
             sim.model.step_rk4(&mut x, u, PLANT_DT);
@@ -358,9 +380,7 @@ pub type TraceRow = (f64, f64, f64, f64, f64);
 
 /// The same capture as [`bank_capture`], sampled at every autopilot tick (100 Hz):
 /// `(t_s, bank_deg, sideslip_deg, aileron_deg, rudder_deg)` (applied surfaces), for a plot.
-pub fn bank_capture_trace(
-    input: &RollAnalysisInput,
-) -> Result<Vec<TraceRow>, String> {
+pub fn bank_capture_trace(input: &RollAnalysisInput) -> Result<Vec<TraceRow>, String> {
     let mut s = sim(input)?;
     let n = (CAPTURE_SECONDS / PLANT_DT).round() as usize;
     let mut out = Vec::with_capacity(n / PLANT_STEPS_PER_TICK + 1);
@@ -441,7 +461,10 @@ mod tests {
     use super::*;
 
     fn input() -> RollAnalysisInput {
-        RollAnalysisInput::new(crate::config::DEFAULT_AIRCRAFT, "config/aircraft/heavy-transport.toml")
+        RollAnalysisInput::new(
+            crate::config::DEFAULT_AIRCRAFT,
+            "config/aircraft/heavy-transport.toml",
+        )
     }
 
     fn sig3(x: f64) -> f64 {
@@ -458,7 +481,8 @@ mod tests {
         for k in path {
             v = &v[*k];
         }
-        v.as_f64().unwrap_or_else(|| panic!("{path:?} is not a number: {v}"))
+        v.as_f64()
+            .unwrap_or_else(|| panic!("{path:?} is not a number: {v}"))
     }
 
     #[test]
@@ -467,7 +491,12 @@ mod tests {
         println!("{}", serde_json::to_string_pretty(&v).unwrap());
         let keys: Vec<_> = v.as_object().unwrap().keys().cloned().collect();
         let mut want = vec![
-            "trim", "open_loop", "with_crossfeed", "roll_loop", "sideslip_loop", "full_loop",
+            "trim",
+            "open_loop",
+            "with_crossfeed",
+            "roll_loop",
+            "sideslip_loop",
+            "full_loop",
             "bank_capture",
         ];
         want.sort();
@@ -478,11 +507,31 @@ mod tests {
         tk.sort();
         assert_eq!(
             tk,
-            ["aileron_deg", "n_z0", "omega_x0_deg_s", "omega_y0_deg_s", "omega_z0_deg_s", "rudder_deg"]
+            [
+                "aileron_deg",
+                "n_z0",
+                "omega_x0_deg_s",
+                "omega_y0_deg_s",
+                "omega_z0_deg_s",
+                "rudder_deg"
+            ]
         );
-        let mut bk: Vec<_> = v["bank_capture"].as_object().unwrap().keys().cloned().collect();
+        let mut bk: Vec<_> = v["bank_capture"]
+            .as_object()
+            .unwrap()
+            .keys()
+            .cloned()
+            .collect();
         bk.sort();
-        assert_eq!(bk, ["max_sideslip_deg", "overshoot_deg", "settling_s", "target_deg"]);
+        assert_eq!(
+            bk,
+            [
+                "max_sideslip_deg",
+                "overshoot_deg",
+                "settling_s",
+                "target_deg"
+            ]
+        );
         for k in ["open_loop", "with_crossfeed"] {
             let mut kk: Vec<_> = v[k].as_object().unwrap().keys().cloned().collect();
             kk.sort();
@@ -492,7 +541,11 @@ mod tests {
             let mut kk: Vec<_> = v[k].as_object().unwrap().keys().cloned().collect();
             kk.sort();
             assert_eq!(kk, ["gains", "roots"]);
-            assert!(v[k]["gains"].as_object().unwrap().values().all(|g| g.is_f64()));
+            assert!(v[k]["gains"]
+                .as_object()
+                .unwrap()
+                .values()
+                .all(|g| g.is_f64()));
         }
 
         // Trim example: 30°, 100 m/s, 8°.
@@ -515,7 +568,10 @@ mod tests {
                 .collect();
             assert_eq!(got.len(), 5);
             for (g, w) in got.iter().zip(want) {
-                assert!((sig3(*g) - w).abs() <= 1e-9 * w.abs().max(1.0), "{k}: {got:?}");
+                assert!(
+                    (sig3(*g) - w).abs() <= 1e-9 * w.abs().max(1.0),
+                    "{k}: {got:?}"
+                );
             }
             assert_eq!(v[k]["roots"].as_array().unwrap().len(), 4);
         }
@@ -573,10 +629,17 @@ mod tests {
         s.limits.aileron_rate_max_rad_s = f64::INFINITY;
         s.limits.rudder_rate_max_rad_s = f64::INFINITY;
         let (mut over, mut beta) = (0.0f64, 0.0f64);
-        run(&mut s, 30f64.to_radians(), 0.0, CAPTURE_SECONDS, |_| 0.0, |_, x, _| {
-            over = over.max(x.bank_rad.to_degrees() - 30.0);
-            beta = beta.max(x.sideslip_rad.abs().to_degrees());
-        });
+        run(
+            &mut s,
+            30f64.to_radians(),
+            0.0,
+            CAPTURE_SECONDS,
+            |_| 0.0,
+            |_, x, _| {
+                over = over.max(x.bank_rad.to_degrees() - 30.0);
+                beta = beta.max(x.sideslip_rad.abs().to_degrees());
+            },
+        );
         println!("step, rate-limited actuators: {step:?}");
         println!("step, no actuator rate limit: overshoot {over:.4}°, max |β| {beta:.4}°");
         assert!(step.overshoot_deg > 0.2 && step.max_sideslip_deg <= 0.5);
@@ -606,9 +669,17 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_rejected_with_their_name() {
-        let e = analyze_roll(&RollAnalysisInput { speed: -1.0, ..input() }).unwrap_err();
+        let e = analyze_roll(&RollAnalysisInput {
+            speed: -1.0,
+            ..input()
+        })
+        .unwrap_err();
         assert!(e.contains("speed"), "{e}");
-        let e = analyze_roll(&RollAnalysisInput { t_gamma: 0.0, ..input() }).unwrap_err();
+        let e = analyze_roll(&RollAnalysisInput {
+            t_gamma: 0.0,
+            ..input()
+        })
+        .unwrap_err();
         assert!(e.contains("t_gamma"), "{e}");
         let e = analyze_roll(&RollAnalysisInput {
             aircraft_toml: "x = 1".into(),

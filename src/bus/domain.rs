@@ -35,7 +35,10 @@ impl Domain {
         static COUNTER: AtomicU32 = AtomicU32::new(0);
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
         let nonce = (crate::exec::clock::monotonic_ns() / 1000) % 0xFFFF_FF;
-        Self::with_prefix(&format!("{PREFIX_HEAD}{}x{nonce:x}{n}_", std::process::id()))
+        Self::with_prefix(&format!(
+            "{PREFIX_HEAD}{}x{nonce:x}{n}_",
+            std::process::id()
+        ))
     }
 
     /// Joins the domain with the given prefix (a service process joining its launcher's run).
@@ -44,7 +47,10 @@ impl Domain {
             toml::from_str(ICEORYX2_TOML).map_err(|e| DomainError::Config(e.to_string()))?;
         config.global.prefix = FileName::new(prefix.as_bytes())
             .map_err(|_| DomainError::Prefix(prefix.to_string()))?;
-        Ok(Self { prefix: prefix.to_string(), config })
+        Ok(Self {
+            prefix: prefix.to_string(),
+            config,
+        })
     }
 
     /// Writes this domain's iceoryx2 config to `path` and makes it the process's global iceoryx2
@@ -53,7 +59,8 @@ impl Domain {
     /// default domain, and warn.
     pub fn install_global(&self, path: &Path) -> Result<(), DomainError> {
         let text = toml::to_string(&self.config).map_err(|e| DomainError::Config(e.to_string()))?;
-        std::fs::write(path, text).map_err(|e| DomainError::Config(format!("{}: {e}", path.display())))?;
+        std::fs::write(path, text)
+            .map_err(|e| DomainError::Config(format!("{}: {e}", path.display())))?;
         Self::use_global(path)
     }
 
@@ -62,7 +69,8 @@ impl Domain {
     pub fn use_global(path: &Path) -> Result<(), DomainError> {
         let fp = iceoryx2::prelude::FilePath::new(path.display().to_string().as_bytes())
             .map_err(|_| DomainError::Config(format!("{} is not a valid path", path.display())))?;
-        Config::setup_global_config_from_file(&fp).map_err(|e| DomainError::Config(format!("{e:?}")))?;
+        Config::setup_global_config_from_file(&fp)
+            .map_err(|e| DomainError::Config(format!("{e:?}")))?;
         Ok(())
     }
 
@@ -131,7 +139,9 @@ fn process_alive(pid: u32) -> bool {
 }
 
 fn collect_with_prefix(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in entries.flatten() {
         let path = e.path();
         let name = e.file_name();
@@ -147,7 +157,11 @@ fn collect_with_prefix(dir: &Path, prefix: &str, out: &mut Vec<PathBuf>) {
 fn remove_paths(paths: Vec<PathBuf>) -> usize {
     let mut n = 0;
     for p in paths {
-        let ok = if p.is_dir() { std::fs::remove_dir_all(&p).is_ok() } else { std::fs::remove_file(&p).is_ok() };
+        let ok = if p.is_dir() {
+            std::fs::remove_dir_all(&p).is_ok()
+        } else {
+            std::fs::remove_file(&p).is_ok()
+        };
         n += ok as usize;
     }
     n
@@ -169,6 +183,8 @@ mod tests {
         let a = Domain::new_for_this_process().unwrap();
         let b = Domain::new_for_this_process().unwrap();
         assert_ne!(a.prefix(), b.prefix());
-        assert!(a.prefix().starts_with(&format!("skybus{}x", std::process::id())));
+        assert!(a
+            .prefix()
+            .starts_with(&format!("skybus{}x", std::process::id())));
     }
 }

@@ -60,7 +60,11 @@ pub enum BusError {
     #[error("topic `{topic}` already has a writer; skybus topics are single-writer")]
     SecondWriter { topic: String },
     #[error("topic `{topic}`: cannot create the {port}: {reason}")]
-    Port { topic: String, port: &'static str, reason: String },
+    Port {
+        topic: String,
+        port: &'static str,
+        reason: String,
+    },
     #[error("topic `{topic}`: send failed: {reason}")]
     Send { topic: String, reason: String },
     #[error("topic `{topic}`: refused to send an invalid sample: {reject}")]
@@ -87,7 +91,10 @@ impl Bus {
             .config(domain.config())
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| BusError::Node { node: node_name.into(), reason: format!("{e:?}") })?;
+            .map_err(|e| BusError::Node {
+                node: node_name.into(),
+                reason: format!("{e:?}"),
+            })?;
         // A restarted writer must not find its dead predecessor's port still registered.
         let _ = node.try_cleanup_dead_nodes();
         Ok(Self { node })
@@ -96,7 +103,10 @@ impl Bus {
     fn service<T: Message>(
         &self,
         topic: &str,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, BusError> {
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        BusError,
+    > {
         let name = ServiceName::new(&format!("skybus/{topic}")).map_err(|e| BusError::BadName {
             topic: topic.into(),
             reason: format!("{e:?}"),
@@ -111,7 +121,10 @@ impl Bus {
             .subscriber_max_buffer_size(qos::MAX_BUFFER)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| BusError::Service { topic: topic.into(), reason: format!("{e:?}") })
+            .map_err(|e| BusError::Service {
+                topic: topic.into(),
+                reason: format!("{e:?}"),
+            })
     }
 
     /// The single writer of `topic`.
@@ -119,9 +132,15 @@ impl Bus {
         let service = self.service::<T>(topic)?;
         let publisher = service.publisher_builder().create().map_err(|e| match e {
             iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                BusError::SecondWriter { topic: topic.into() }
+                BusError::SecondWriter {
+                    topic: topic.into(),
+                }
             }
-            other => BusError::Port { topic: topic.into(), port: "writer", reason: format!("{other:?}") },
+            other => BusError::Port {
+                topic: topic.into(),
+                port: "writer",
+                reason: format!("{other:?}"),
+            },
         })?;
         Ok(Writer {
             topic: topic.to_string(),
@@ -146,7 +165,11 @@ impl Bus {
             .buffer_size(buffer.min(qos::MAX_BUFFER))
             .history_request(qos::HISTORY)
             .create()
-            .map_err(|e| BusError::Port { topic: topic.into(), port: "reader", reason: format!("{e:?}") })?;
+            .map_err(|e| BusError::Port {
+                topic: topic.into(),
+                port: "reader",
+                reason: format!("{e:?}"),
+            })?;
         Ok(Reader {
             topic: topic.to_string(),
             subscriber,
@@ -195,7 +218,10 @@ impl<T: Message> Writer<T> {
         h.flags |= flags::VALID;
         if let Err(reject) = msg.validate() {
             self.stats.refused += 1;
-            return Err(BusError::Refused { topic: self.topic.clone(), reject });
+            return Err(BusError::Refused {
+                topic: self.topic.clone(),
+                reject,
+            });
         }
         self.send_unchecked(msg)
     }
@@ -211,14 +237,15 @@ impl<T: Message> Writer<T> {
     }
 
     fn send_unchecked(&mut self, msg: T) -> Result<(), BusError> {
-        let sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| BusError::Send { topic: self.topic.clone(), reason: format!("{e:?}") })?;
+        let sample = self.publisher.loan_uninit().map_err(|e| BusError::Send {
+            topic: self.topic.clone(),
+            reason: format!("{e:?}"),
+        })?;
         let sample = sample.write_payload(msg);
-        sample
-            .send()
-            .map_err(|e| BusError::Send { topic: self.topic.clone(), reason: format!("{e:?}") })?;
+        sample.send().map_err(|e| BusError::Send {
+            topic: self.topic.clone(),
+            reason: format!("{e:?}"),
+        })?;
         self.seq += 1;
         self.stats.published += 1;
         Ok(())
@@ -304,16 +331,19 @@ impl<T: Message> Reader<T> {
         let h = *msg.header();
         // Sequence gaps are drops (queue overflow); a reset means the writer restarted.
         match self.last_seq {
-            Some(prev) if h.seq > prev + 1 && self.subsampling => self.stats.overwritten += h.seq - prev - 1,
+            Some(prev) if h.seq > prev + 1 && self.subsampling => {
+                self.stats.overwritten += h.seq - prev - 1
+            }
             Some(prev) if h.seq > prev + 1 => self.stats.dropped += h.seq - prev - 1,
             Some(prev) if h.seq <= prev => self.stats.writer_restarts += 1,
             _ => {}
         }
         self.last_seq = Some(h.seq);
         let verdict = msg.validate().and_then(|()| match self.last_logical {
-            Some(prev) if h.logical_ns <= prev => {
-                Err(Reject::LogicalTimeBackwards { previous_ns: prev, logical_ns: h.logical_ns })
-            }
+            Some(prev) if h.logical_ns <= prev => Err(Reject::LogicalTimeBackwards {
+                previous_ns: prev,
+                logical_ns: h.logical_ns,
+            }),
             _ => Ok(()),
         });
         if let Err(reject) = verdict {
@@ -352,7 +382,11 @@ impl<T: Message> Reader<T> {
                     let now = monotonic_ns();
                     self.e2e.record(now.saturating_sub(h.origin_ns));
                 }
-                (age, age > self.stale_after_ns || h.flags & flags::HOLD != 0, fresh)
+                (
+                    age,
+                    age > self.stale_after_ns || h.flags & flags::HOLD != 0,
+                    fresh,
+                )
             }
         };
         if stale {
@@ -365,7 +399,12 @@ impl<T: Message> Reader<T> {
             }
         }
         self.was_stale = stale;
-        Input { value: best, age_ns, stale, fresh }
+        Input {
+            value: best,
+            age_ns,
+            stale,
+            fresh,
+        }
     }
 
     pub fn stats(&self) -> ReaderStats {

@@ -202,7 +202,11 @@ fn default_flicker() -> f64 {
 
 impl Default for ImuSettings {
     fn default() -> Self {
-        Self { white_sigma_deg_s: default_white(), flicker_sigma_deg_s: default_flicker(), bias_deg_s: 0.0 }
+        Self {
+            white_sigma_deg_s: default_white(),
+            flicker_sigma_deg_s: default_flicker(),
+            bias_deg_s: 0.0,
+        }
     }
 }
 
@@ -351,7 +355,12 @@ fn default_ship_speed() -> f64 {
 
 impl Default for ShipSettings {
     fn default() -> Self {
-        Self { speed_m_s: default_ship_speed(), course_deg: 0.0, sea_state: SeaStateKind::Moderate, maneuvers: Vec::new() }
+        Self {
+            speed_m_s: default_ship_speed(),
+            course_deg: 0.0,
+            sea_state: SeaStateKind::Moderate,
+            maneuvers: Vec::new(),
+        }
     }
 }
 
@@ -485,7 +494,13 @@ fn default_sun_rate() -> f64 {
 
 impl Default for SunSensorSettings {
     fn default() -> Self {
-        Self { layout: None, noise: default_sun_noise(), sun: default_sun_dir(), rotation_deg_s: default_sun_rate(), failures: Vec::new() }
+        Self {
+            layout: None,
+            noise: default_sun_noise(),
+            sun: default_sun_dir(),
+            rotation_deg_s: default_sun_rate(),
+            failures: Vec::new(),
+        }
     }
 }
 
@@ -548,7 +563,13 @@ fn default_ins_outliers() -> f64 {
 
 impl Default for InsSettings {
     fn default() -> Self {
-        Self { n: default_ins_n(), dt_s: default_ins_dt(), d_km: default_ins_d(), noise_rad: default_ins_noise(), outlier_probability: default_ins_outliers() }
+        Self {
+            n: default_ins_n(),
+            dt_s: default_ins_dt(),
+            d_km: default_ins_d(),
+            noise_rad: default_ins_noise(),
+            outlier_probability: default_ins_outliers(),
+        }
     }
 }
 
@@ -658,15 +679,20 @@ pub struct TopicInfo {
 impl Deployment {
     /// Parses and validates deployment text; `origin` names the file in errors.
     pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
-        let d: Deployment = toml::from_str(text)
-            .map_err(|e| ConfigError::Parse { file: origin.into(), message: e.to_string() })?;
+        let d: Deployment = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            file: origin.into(),
+            message: e.to_string(),
+        })?;
         d.validate(origin)?;
         Ok(d)
     }
 
     /// The deployment's flight condition: straight flight at its speed and pitch, the aircraft
     /// file's air density.
-    pub fn flight_condition(&self, file: &crate::sim::aircraft::AircraftFile) -> crate::sim::aircraft::FlightCondition {
+    pub fn flight_condition(
+        &self,
+        file: &crate::sim::aircraft::AircraftFile,
+    ) -> crate::sim::aircraft::FlightCondition {
         let mut cond = file.flight_condition();
         cond.speed_m_s = self.aircraft.speed_m_s;
         cond.pitch_rad = self.aircraft.pitch_deg.to_radians();
@@ -680,11 +706,18 @@ impl Deployment {
 
     /// Every task with its service, in file order.
     pub fn tasks(&self) -> impl Iterator<Item = (&ServiceSpec, &TaskSpec)> {
-        self.services.iter().flat_map(|s| s.tasks.iter().map(move |t| (s, t)))
+        self.services
+            .iter()
+            .flat_map(|s| s.tasks.iter().map(move |t| (s, t)))
     }
 
     pub fn find_task(&self, service: &str, task: &str) -> Option<&TaskSpec> {
-        self.services.iter().find(|s| s.name == service)?.tasks.iter().find(|t| t.name == task)
+        self.services
+            .iter()
+            .find(|s| s.name == service)?
+            .tasks
+            .iter()
+            .find(|t| t.name == task)
     }
 
     /// The topic table (writer, readers, type). Only valid after [`Deployment::validate`].
@@ -725,22 +758,37 @@ impl Deployment {
             fix: fix.into(),
         };
         if self.name.trim().is_empty() {
-            return Err(bad("name".into(), "is empty".into(), "give the deployment a name"));
+            return Err(bad(
+                "name".into(),
+                "is empty".into(),
+                "give the deployment a name",
+            ));
         }
         if self.cores.is_empty() {
-            return Err(bad("cores".into(), "is empty".into(), "list the CPU ids to use, e.g. cores = [0, 1]"));
+            return Err(bad(
+                "cores".into(),
+                "is empty".into(),
+                "list the CPU ids to use, e.g. cores = [0, 1]",
+            ));
         }
         let online = online_cpus();
         for (i, &c) in self.cores.iter().enumerate() {
             if c >= online {
                 return Err(bad(
                     format!("cores[{i}]"),
-                    format!("CPU {c} does not exist (this machine has CPUs 0..{})", online - 1),
+                    format!(
+                        "CPU {c} does not exist (this machine has CPUs 0..{})",
+                        online - 1
+                    ),
                     "use CPU ids below the number of online CPUs",
                 ));
             }
             if self.cores[..i].contains(&c) {
-                return Err(bad(format!("cores[{i}]"), format!("CPU {c} listed twice"), "list each CPU once"));
+                return Err(bad(
+                    format!("cores[{i}]"),
+                    format!("CPU {c} listed twice"),
+                    "list each CPU once",
+                ));
             }
         }
         if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 86_400.0) {
@@ -751,63 +799,135 @@ impl Deployment {
             ));
         }
         if self.base_tick_us == 0 {
-            return Err(bad("base_tick_us".into(), "is 0".into(), "use a positive tick, e.g. 100"));
+            return Err(bad(
+                "base_tick_us".into(),
+                "is 0".into(),
+                "use a positive tick, e.g. 100",
+            ));
         }
         let e = &self.exec;
-        if !(1..=99).contains(&e.priority_lowest) || !(1..=99).contains(&e.priority_highest) || e.priority_lowest > e.priority_highest {
+        if !(1..=99).contains(&e.priority_lowest)
+            || !(1..=99).contains(&e.priority_highest)
+            || e.priority_lowest > e.priority_highest
+        {
             return Err(bad(
                 "exec.priority_highest".into(),
-                format!("band {}..{} is not a SCHED_FIFO band", e.priority_highest, e.priority_lowest),
+                format!(
+                    "band {}..{} is not a SCHED_FIFO band",
+                    e.priority_highest, e.priority_lowest
+                ),
                 "use 1 ≤ priority_lowest ≤ priority_highest ≤ 99",
             ));
         }
         if !(100..=10_000).contains(&e.start_delay_ms) {
-            return Err(bad("exec.start_delay_ms".into(), format!("{} ms", e.start_delay_ms), "use 100..10000 ms (services warm up 50 ms before the epoch)"));
+            return Err(bad(
+                "exec.start_delay_ms".into(),
+                format!("{} ms", e.start_delay_ms),
+                "use 100..10000 ms (services warm up 50 ms before the epoch)",
+            ));
         }
         if e.spin_margin_us > 1000 {
-            return Err(bad("exec.spin_margin_us".into(), format!("{} µs of spinning per release", e.spin_margin_us), "use at most 1000 µs"));
+            return Err(bad(
+                "exec.spin_margin_us".into(),
+                format!("{} µs of spinning per release", e.spin_margin_us),
+                "use at most 1000 µs",
+            ));
         }
         let ac = &self.aircraft;
         if !(ac.speed_m_s.is_finite() && ac.speed_m_s > 30.0 && ac.speed_m_s < 400.0) {
-            return Err(bad("aircraft.speed_m_s".into(), format!("{} m/s is not a flight speed", ac.speed_m_s), "use 30..400 m/s"));
+            return Err(bad(
+                "aircraft.speed_m_s".into(),
+                format!("{} m/s is not a flight speed", ac.speed_m_s),
+                "use 30..400 m/s",
+            ));
         }
         if !(ac.pitch_deg.is_finite() && ac.pitch_deg.abs() < 30.0) {
-            return Err(bad("aircraft.pitch_deg".into(), format!("{}", ac.pitch_deg), "use |pitch| < 30°"));
+            return Err(bad(
+                "aircraft.pitch_deg".into(),
+                format!("{}", ac.pitch_deg),
+                "use |pitch| < 30°",
+            ));
         }
         for (i, b) in self.scenario.bank_steps.iter().enumerate() {
             if !(b.at_s.is_finite() && b.at_s >= 0.0) {
-                return Err(bad(format!("scenario.bank_step[{i}].at_s"), format!("{}", b.at_s), "use a time ≥ 0 s"));
+                return Err(bad(
+                    format!("scenario.bank_step[{i}].at_s"),
+                    format!("{}", b.at_s),
+                    "use a time ≥ 0 s",
+                ));
             }
             if !(b.bank_deg.is_finite() && b.bank_deg.abs() <= 60.0) {
-                return Err(bad(format!("scenario.bank_step[{i}].bank_deg"), format!("{}° is beyond ±60°", b.bank_deg), "command |bank| ≤ 60°"));
+                return Err(bad(
+                    format!("scenario.bank_step[{i}].bank_deg"),
+                    format!("{}° is beyond ±60°", b.bank_deg),
+                    "command |bank| ≤ 60°",
+                ));
             }
             if i > 0 && b.at_s < self.scenario.bank_steps[i - 1].at_s {
-                return Err(bad(format!("scenario.bank_step[{i}].at_s"), "steps are not in time order".into(), "sort the bank steps by at_s"));
+                return Err(bad(
+                    format!("scenario.bank_step[{i}].at_s"),
+                    "steps are not in time order".into(),
+                    "sort the bank steps by at_s",
+                ));
             }
         }
         for (i, f) in self.scenario.faults.iter().enumerate() {
             if !(f.at_s.is_finite() && f.at_s >= 0.0) || f.count == 0 {
-                return Err(bad(format!("scenario.fault[{i}]"), "at_s must be ≥ 0 and count ≥ 1".into(), "fix at_s/count"));
+                return Err(bad(
+                    format!("scenario.fault[{i}]"),
+                    "at_s must be ≥ 0 and count ≥ 1".into(),
+                    "fix at_s/count",
+                ));
             }
         }
         let imu = &self.imu;
-        for (k, v) in [("imu.white_sigma_deg_s", imu.white_sigma_deg_s), ("imu.flicker_sigma_deg_s", imu.flicker_sigma_deg_s)] {
+        for (k, v) in [
+            ("imu.white_sigma_deg_s", imu.white_sigma_deg_s),
+            ("imu.flicker_sigma_deg_s", imu.flicker_sigma_deg_s),
+        ] {
             if !(v.is_finite() && (0.0..=50.0).contains(&v)) {
-                return Err(bad(k.into(), format!("{v}"), "use a σ between 0 and 50 °/s"));
+                return Err(bad(
+                    k.into(),
+                    format!("{v}"),
+                    "use a σ between 0 and 50 °/s",
+                ));
             }
         }
         if !(imu.bias_deg_s.is_finite() && imu.bias_deg_s.abs() <= 50.0) {
-            return Err(bad("imu.bias_deg_s".into(), format!("{}", imu.bias_deg_s), "use |bias| ≤ 50 °/s"));
+            return Err(bad(
+                "imu.bias_deg_s".into(),
+                format!("{}", imu.bias_deg_s),
+                "use |bias| ≤ 50 °/s",
+            ));
         }
         let gf = &self.gyro_filter;
         if gf.window == 0 || gf.window > 1024 {
-            return Err(bad("gyro_filter.window".into(), format!("{}", gf.window), "use a window of 1..1024 samples"));
+            return Err(bad(
+                "gyro_filter.window".into(),
+                format!("{}", gf.window),
+                "use a window of 1..1024 samples",
+            ));
         }
-        if !(gf.compensation_k.is_finite() && gf.compensation_k >= 0.0 && gf.sigma_deg_s.is_finite() && gf.sigma_deg_s >= 0.0) {
-            return Err(bad("gyro_filter.compensation_k".into(), "k and σ must be finite and ≥ 0".into(), "e.g. compensation_k = 1.0, sigma_deg_s = 0.46"));
+        if !(gf.compensation_k.is_finite()
+            && gf.compensation_k >= 0.0
+            && gf.sigma_deg_s.is_finite()
+            && gf.sigma_deg_s >= 0.0)
+        {
+            return Err(bad(
+                "gyro_filter.compensation_k".into(),
+                "k and σ must be finite and ≥ 0".into(),
+                "e.g. compensation_k = 1.0, sigma_deg_s = 0.46",
+            ));
         }
-        if !(gf.first_order_time_constant_s.is_finite() && gf.first_order_time_constant_s > 0.0 && gf.first_order_time_constant_s < 10.0) {
-            return Err(bad("gyro_filter.first_order_time_constant_s".into(), format!("{}", gf.first_order_time_constant_s), "use 0 < T < 10 s"));
+        if !(gf.first_order_time_constant_s.is_finite()
+            && gf.first_order_time_constant_s > 0.0
+            && gf.first_order_time_constant_s < 10.0)
+        {
+            return Err(bad(
+                "gyro_filter.first_order_time_constant_s".into(),
+                format!("{}", gf.first_order_time_constant_s),
+                "use 0 < T < 10 s",
+            ));
         }
         let ra = &self.roll_autopilot;
         for (k, v) in [
@@ -819,128 +939,324 @@ impl Deployment {
             ("roll_autopilot.t_beta_integral_s", ra.t_beta_integral_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(bad(k.into(), format!("{v} is not positive"), "desired dynamics need positive time constants and damping"));
+                return Err(bad(
+                    k.into(),
+                    format!("{v} is not positive"),
+                    "desired dynamics need positive time constants and damping",
+                ));
             }
         }
 
         if !(ra.bank_command_rate_deg_s.is_finite() && ra.bank_command_rate_deg_s >= 0.0) {
-            return Err(bad("roll_autopilot.bank_command_rate_deg_s".into(), format!("{}", ra.bank_command_rate_deg_s), "use 0 (steps) or a positive slew rate in °/s"));
+            return Err(bad(
+                "roll_autopilot.bank_command_rate_deg_s".into(),
+                format!("{}", ra.bank_command_rate_deg_s),
+                "use 0 (steps) or a positive slew rate in °/s",
+            ));
         }
         let sh = &self.ship;
-        if !(sh.speed_m_s.is_finite() && (0.0..=30.0).contains(&sh.speed_m_s)) || !sh.course_deg.is_finite() {
-            return Err(bad("ship.speed_m_s".into(), format!("{} m/s", sh.speed_m_s), "use 0..30 m/s and a finite course"));
+        if !(sh.speed_m_s.is_finite() && (0.0..=30.0).contains(&sh.speed_m_s))
+            || !sh.course_deg.is_finite()
+        {
+            return Err(bad(
+                "ship.speed_m_s".into(),
+                format!("{} m/s", sh.speed_m_s),
+                "use 0..30 m/s and a finite course",
+            ));
         }
         for (i, m) in sh.maneuvers.iter().enumerate() {
-            if !(m.at_s.is_finite() && m.at_s >= 0.0 && m.accel_m_s2.abs() <= 1.0 && m.turn_rate_deg_s.abs() <= 5.0) {
-                return Err(bad(format!("ship.maneuver[{i}]"), format!("{m:?}"), "at_s ≥ 0, |accel| ≤ 1 m/s², |turn rate| ≤ 5 °/s"));
+            if !(m.at_s.is_finite()
+                && m.at_s >= 0.0
+                && m.accel_m_s2.abs() <= 1.0
+                && m.turn_rate_deg_s.abs() <= 5.0)
+            {
+                return Err(bad(
+                    format!("ship.maneuver[{i}]"),
+                    format!("{m:?}"),
+                    "at_s ≥ 0, |accel| ≤ 1 m/s², |turn rate| ≤ 5 °/s",
+                ));
             }
             if i > 0 && m.at_s < sh.maneuvers[i - 1].at_s {
-                return Err(bad(format!("ship.maneuver[{i}].at_s"), "not in time order".into(), "sort the maneuvers by at_s"));
+                return Err(bad(
+                    format!("ship.maneuver[{i}].at_s"),
+                    "not in time order".into(),
+                    "sort the maneuvers by at_s",
+                ));
             }
         }
         let dl = &self.datalink;
-        for (k, v) in [("datalink.position_lsb_m", dl.position_lsb_m), ("datalink.speed_lsb_m_s", dl.speed_lsb_m_s), ("datalink.course_lsb_deg", dl.course_lsb_deg), ("datalink.heave_lsb_m", dl.heave_lsb_m)] {
+        for (k, v) in [
+            ("datalink.position_lsb_m", dl.position_lsb_m),
+            ("datalink.speed_lsb_m_s", dl.speed_lsb_m_s),
+            ("datalink.course_lsb_deg", dl.course_lsb_deg),
+            ("datalink.heave_lsb_m", dl.heave_lsb_m),
+        ] {
             if !(v.is_finite() && v > 0.0 && v < 100.0) {
-                return Err(bad(k.into(), format!("{v}"), "use a positive least significant bit"));
+                return Err(bad(
+                    k.into(),
+                    format!("{v}"),
+                    "use a positive least significant bit",
+                ));
             }
         }
         if !(0.0..1.0).contains(&dl.drop_probability) {
-            return Err(bad("datalink.drop_probability".into(), format!("{}", dl.drop_probability), "use 0 ≤ p < 1"));
+            return Err(bad(
+                "datalink.drop_probability".into(),
+                format!("{}", dl.drop_probability),
+                "use 0 ≤ p < 1",
+            ));
         }
         let ss = &self.sun_sensor;
-        if !(ss.noise.is_finite() && ss.noise > 0.0 && ss.noise < 0.1) || !ss.rotation_deg_s.is_finite() {
-            return Err(bad("sun_sensor.noise".into(), format!("{}", ss.noise), "use 0 < σ/u_m < 0.1 and a finite rotation"));
+        if !(ss.noise.is_finite() && ss.noise > 0.0 && ss.noise < 0.1)
+            || !ss.rotation_deg_s.is_finite()
+        {
+            return Err(bad(
+                "sun_sensor.noise".into(),
+                format!("{}", ss.noise),
+                "use 0 < σ/u_m < 0.1 and a finite rotation",
+            ));
         }
         let norm = ss.sun.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !(norm.is_finite() && norm > 1e-9) {
-            return Err(bad("sun_sensor.sun".into(), format!("{:?} is not a direction", ss.sun), "give a non-zero x, y, z"));
+            return Err(bad(
+                "sun_sensor.sun".into(),
+                format!("{:?} is not a direction", ss.sun),
+                "give a non-zero x, y, z",
+            ));
         }
         for (i, f) in ss.failures.iter().enumerate() {
             if !(f.at_s.is_finite() && f.at_s >= 0.0) || f.detector == 0 || f.detector > 64 {
-                return Err(bad(format!("sun_sensor.failure[{i}]"), format!("{f:?}"), "at_s ≥ 0 and a detector number of the layout (1-based)"));
+                return Err(bad(
+                    format!("sun_sensor.failure[{i}]"),
+                    format!("{f:?}"),
+                    "at_s ≥ 0 and a detector number of the layout (1-based)",
+                ));
             }
         }
         let ins = &self.ins;
-        if !(3..=64).contains(&ins.n) || !(ins.dt_s.is_finite() && ins.dt_s > 0.0) || !(ins.d_km.is_finite() && ins.d_km > 0.0) {
-            return Err(bad("ins".into(), format!("n = {}, dt_s = {}, d_km = {}", ins.n, ins.dt_s, ins.d_km), "use 3 ≤ n ≤ 64 and positive dt_s, d_km"));
+        if !(3..=64).contains(&ins.n)
+            || !(ins.dt_s.is_finite() && ins.dt_s > 0.0)
+            || !(ins.d_km.is_finite() && ins.d_km > 0.0)
+        {
+            return Err(bad(
+                "ins".into(),
+                format!("n = {}, dt_s = {}, d_km = {}", ins.n, ins.dt_s, ins.d_km),
+                "use 3 ≤ n ≤ 64 and positive dt_s, d_km",
+            ));
         }
-        if !(ins.noise_rad.is_finite() && ins.noise_rad > 0.0) || !(0.0..1.0).contains(&ins.outlier_probability) {
-            return Err(bad("ins.noise_rad".into(), format!("{} / {}", ins.noise_rad, ins.outlier_probability), "positive noise and 0 ≤ outlier_probability < 1"));
+        if !(ins.noise_rad.is_finite() && ins.noise_rad > 0.0)
+            || !(0.0..1.0).contains(&ins.outlier_probability)
+        {
+            return Err(bad(
+                "ins.noise_rad".into(),
+                format!("{} / {}", ins.noise_rad, ins.outlier_probability),
+                "positive noise and 0 ≤ outlier_probability < 1",
+            ));
         }
         if let Some(s) = self.identification.noise_scale {
             if !(s.is_finite() && s >= 0.0) {
-                return Err(bad("identification.noise_scale".into(), format!("{s}"), "use a scale ≥ 0"));
+                return Err(bad(
+                    "identification.noise_scale".into(),
+                    format!("{s}"),
+                    "use a scale ≥ 0",
+                ));
             }
         }
         // Services and tasks.
         if self.services.is_empty() {
-            return Err(bad("service".into(), "no services".into(), "add at least one [[service]]"));
+            return Err(bad(
+                "service".into(),
+                "no services".into(),
+                "add at least one [[service]]",
+            ));
         }
         let mut task_names = HashMap::new();
         for (si, s) in self.services.iter().enumerate() {
             let sk = format!("service[{si}] ({})", s.name);
-            if s.name.is_empty() || !s.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-                return Err(bad(format!("{sk}.name"), format!("`{}` is not a name", s.name), "use letters, digits, '-' and '_'"));
+            if s.name.is_empty()
+                || !s
+                    .name
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                return Err(bad(
+                    format!("{sk}.name"),
+                    format!("`{}` is not a name", s.name),
+                    "use letters, digits, '-' and '_'",
+                ));
             }
             if self.services[..si].iter().any(|o| o.name == s.name) {
-                return Err(bad(format!("{sk}.name"), "duplicate service name".into(), "give every service its own name"));
+                return Err(bad(
+                    format!("{sk}.name"),
+                    "duplicate service name".into(),
+                    "give every service its own name",
+                ));
             }
             if s.tasks.is_empty() {
-                return Err(bad(format!("{sk}.task"), "service has no tasks".into(), "add a [[service.task]]"));
+                return Err(bad(
+                    format!("{sk}.task"),
+                    "service has no tasks".into(),
+                    "add a [[service.task]]",
+                ));
             }
             let binary = s.tasks[0].kind.binary();
             for (ti, t) in s.tasks.iter().enumerate() {
                 let tk = format!("{sk}.task[{ti}] ({})", t.name);
-                if t.name.is_empty() || !t.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') {
-                    return Err(bad(format!("{tk}.name"), format!("`{}` is not a name", t.name), "use letters, digits, '-' and '_'"));
+                if t.name.is_empty()
+                    || !t
+                        .name
+                        .chars()
+                        .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+                {
+                    return Err(bad(
+                        format!("{tk}.name"),
+                        format!("`{}` is not a name", t.name),
+                        "use letters, digits, '-' and '_'",
+                    ));
                 }
                 if let Some(prev) = task_names.insert(t.name.clone(), s.name.clone()) {
-                    return Err(bad(format!("{tk}.name"), format!("task name already used in service `{prev}`"), "task names are unique in a deployment"));
+                    return Err(bad(
+                        format!("{tk}.name"),
+                        format!("task name already used in service `{prev}`"),
+                        "task names are unique in a deployment",
+                    ));
                 }
                 if t.kind.binary() != binary {
-                    return Err(bad(format!("{tk}.kind"), format!("kind `{}` runs in binary `{}`, but this service runs `{binary}`", t.kind.name(), t.kind.binary()), "put tasks of different kinds in different services"));
+                    return Err(bad(
+                        format!("{tk}.kind"),
+                        format!(
+                            "kind `{}` runs in binary `{}`, but this service runs `{binary}`",
+                            t.kind.name(),
+                            t.kind.binary()
+                        ),
+                        "put tasks of different kinds in different services",
+                    ));
                 }
                 if t.period_us == 0 {
-                    return Err(bad(format!("{tk}.period_us"), "period 0".into(), "use a positive period"));
+                    return Err(bad(
+                        format!("{tk}.period_us"),
+                        "period 0".into(),
+                        "use a positive period",
+                    ));
                 }
                 if t.period_us % self.base_tick_us != 0 || t.offset_us % self.base_tick_us != 0 {
-                    return Err(bad(format!("{tk}.period_us"), format!("period {} µs / offset {} µs are not multiples of base_tick_us = {}", t.period_us, t.offset_us, self.base_tick_us), "make periods and offsets multiples of the base tick"));
+                    return Err(bad(
+                        format!("{tk}.period_us"),
+                        format!(
+                            "period {} µs / offset {} µs are not multiples of base_tick_us = {}",
+                            t.period_us, t.offset_us, self.base_tick_us
+                        ),
+                        "make periods and offsets multiples of the base tick",
+                    ));
                 }
                 let d = t.deadline_us();
                 if d == 0 {
-                    return Err(bad(format!("{tk}.deadline_us"), "deadline 0".into(), "use a positive deadline"));
+                    return Err(bad(
+                        format!("{tk}.deadline_us"),
+                        "deadline 0".into(),
+                        "use a positive deadline",
+                    ));
                 }
                 if d > t.period_us {
                     return Err(bad(format!("{tk}.deadline_us"), format!("deadline {d} µs > period {} µs", t.period_us), "skybus uses constrained deadlines (deadline ≤ period); lengthen the period or shorten the deadline"));
                 }
                 if t.wcet_us == 0 || t.wcet_us > d {
-                    return Err(bad(format!("{tk}.wcet_us"), format!("WCET budget {} µs is 0 or exceeds the deadline {d} µs", t.wcet_us), "give a measured WCET budget ≤ deadline"));
+                    return Err(bad(
+                        format!("{tk}.wcet_us"),
+                        format!(
+                            "WCET budget {} µs is 0 or exceeds the deadline {d} µs",
+                            t.wcet_us
+                        ),
+                        "give a measured WCET budget ≤ deadline",
+                    ));
                 }
                 if t.offset_us >= t.period_us {
-                    return Err(bad(format!("{tk}.offset_us"), format!("offset {} µs ≥ period {} µs", t.offset_us, t.period_us), "use an offset smaller than the period"));
+                    return Err(bad(
+                        format!("{tk}.offset_us"),
+                        format!("offset {} µs ≥ period {} µs", t.offset_us, t.period_us),
+                        "use an offset smaller than the period",
+                    ));
                 }
-                if t.kind == TaskKind::ShipDatalink && t.period_us != self.datalink.channel.period_us() {
-                    return Err(bad(format!("{tk}.period_us"), format!("{} µs, but the {:?} channel updates every {} µs", t.period_us, self.datalink.channel, self.datalink.channel.period_us()), "set the datalink task's period to its channel's update period"));
+                if t.kind == TaskKind::ShipDatalink
+                    && t.period_us != self.datalink.channel.period_us()
+                {
+                    return Err(bad(
+                        format!("{tk}.period_us"),
+                        format!(
+                            "{} µs, but the {:?} channel updates every {} µs",
+                            t.period_us,
+                            self.datalink.channel,
+                            self.datalink.channel.period_us()
+                        ),
+                        "set the datalink task's period to its channel's update period",
+                    ));
                 }
                 if let Some(c) = t.core {
                     if !self.cores.contains(&c) {
-                        return Err(bad(format!("{tk}.core"), format!("core {c} is not in cores = {:?}", self.cores), "pin to one of the deployment's cores or omit `core`"));
+                        return Err(bad(
+                            format!("{tk}.core"),
+                            format!("core {c} is not in cores = {:?}", self.cores),
+                            "pin to one of the deployment's cores or omit `core`",
+                        ));
                     }
                 }
                 for p in t.kind.ports() {
-                    let map = if p.dir == PortDir::In { &t.inputs } else { &t.outputs };
-                    let table = if p.dir == PortDir::In { "inputs" } else { "outputs" };
+                    let map = if p.dir == PortDir::In {
+                        &t.inputs
+                    } else {
+                        &t.outputs
+                    };
+                    let table = if p.dir == PortDir::In {
+                        "inputs"
+                    } else {
+                        "outputs"
+                    };
                     match map.get(p.name) {
-                        None => return Err(bad(format!("{tk}.{table}.{}", p.name), format!("port `{}` ({}) of kind `{}` is not wired", p.name, p.msg, t.kind.name()), "map it to a topic name")),
-                        Some(topic) if !valid_topic(topic) => return Err(bad(format!("{tk}.{table}.{}", p.name), format!("`{topic}` is not a topic name"), "use letters, digits, '.', '-' and '_'")),
+                        None => {
+                            return Err(bad(
+                                format!("{tk}.{table}.{}", p.name),
+                                format!(
+                                    "port `{}` ({}) of kind `{}` is not wired",
+                                    p.name,
+                                    p.msg,
+                                    t.kind.name()
+                                ),
+                                "map it to a topic name",
+                            ))
+                        }
+                        Some(topic) if !valid_topic(topic) => {
+                            return Err(bad(
+                                format!("{tk}.{table}.{}", p.name),
+                                format!("`{topic}` is not a topic name"),
+                                "use letters, digits, '.', '-' and '_'",
+                            ))
+                        }
                         _ => {}
                     }
                 }
-                for (map, table, dir) in [(&t.inputs, "inputs", PortDir::In), (&t.outputs, "outputs", PortDir::Out)] {
+                for (map, table, dir) in [
+                    (&t.inputs, "inputs", PortDir::In),
+                    (&t.outputs, "outputs", PortDir::Out),
+                ] {
                     for port in map.keys() {
-                        if !t.kind.ports().iter().any(|p| p.name == port && p.dir == dir) {
-                            let known: Vec<_> = t.kind.ports().iter().filter(|p| p.dir == dir).map(|p| p.name).collect();
-                            return Err(bad(format!("{tk}.{table}.{port}"), format!("kind `{}` has no {table} port `{port}`", t.kind.name()), &format!("its {table} ports are {known:?}")));
+                        if !t
+                            .kind
+                            .ports()
+                            .iter()
+                            .any(|p| p.name == port && p.dir == dir)
+                        {
+                            let known: Vec<_> = t
+                                .kind
+                                .ports()
+                                .iter()
+                                .filter(|p| p.dir == dir)
+                                .map(|p| p.name)
+                                .collect();
+                            return Err(bad(
+                                format!("{tk}.{table}.{port}"),
+                                format!("kind `{}` has no {table} port `{port}`", t.kind.name()),
+                                &format!("its {table} ports are {known:?}"),
+                            ));
                         }
                     }
                 }
@@ -969,17 +1285,29 @@ impl Deployment {
         }
         for (i, c) in self.chains.iter().enumerate() {
             if c.topics.is_empty() {
-                return Err(bad(format!("chain[{i}].topics"), "empty chain".into(), "list the topics from sensor to actuator"));
+                return Err(bad(
+                    format!("chain[{i}].topics"),
+                    "empty chain".into(),
+                    "list the topics from sensor to actuator",
+                ));
             }
             for topic in &c.topics {
                 if !writers.contains_key(topic.as_str()) {
-                    return Err(bad(format!("chain[{i}] ({}).topics", c.name), format!("unknown topic `{topic}`"), "use topics the deployment writes"));
+                    return Err(bad(
+                        format!("chain[{i}] ({}).topics", c.name),
+                        format!("unknown topic `{topic}`"),
+                        "use topics the deployment writes",
+                    ));
                 }
             }
         }
         for (i, topic) in self.record.topics.iter().enumerate() {
             if !writers.contains_key(topic.as_str()) {
-                return Err(bad(format!("record.topics[{i}]"), format!("unknown topic `{topic}`"), "record only topics the deployment writes"));
+                return Err(bad(
+                    format!("record.topics[{i}]"),
+                    format!("unknown topic `{topic}`"),
+                    "record only topics the deployment writes",
+                ));
             }
         }
         Ok(())
@@ -987,11 +1315,18 @@ impl Deployment {
 }
 
 fn valid_topic(t: &str) -> bool {
-    !t.is_empty() && t.len() <= 64 && t.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'))
+    !t.is_empty()
+        && t.len() <= 64
+        && t.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_'))
 }
 
 /// Number of CPUs the machine has online.
 pub fn online_cpus() -> usize {
     let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
-    if n < 1 { 1 } else { n as usize }
+    if n < 1 {
+        1
+    } else {
+        n as usize
+    }
 }

@@ -53,9 +53,18 @@ impl TaskKind {
     pub fn ports(self) -> &'static [PortSpec] {
         use MsgKind::*;
         use PortDir::*;
-        const AIRCRAFT: &[PortSpec] = &[port("surfaces", In, SurfaceCommand), port("state", Out, AircraftState)];
-        const IMU: &[PortSpec] = &[port("truth", In, AircraftState), port("gyro", Out, GyroSample)];
-        const FILTER: &[PortSpec] = &[port("raw", In, GyroSample), port("filtered", Out, FilteredRate)];
+        const AIRCRAFT: &[PortSpec] = &[
+            port("surfaces", In, SurfaceCommand),
+            port("state", Out, AircraftState),
+        ];
+        const IMU: &[PortSpec] = &[
+            port("truth", In, AircraftState),
+            port("gyro", Out, GyroSample),
+        ];
+        const FILTER: &[PortSpec] = &[
+            port("raw", In, GyroSample),
+            port("filtered", Out, FilteredRate),
+        ];
         const AUTOPILOT: &[PortSpec] = &[
             port("rates", In, FilteredRate),
             port("attitude", In, AircraftState),
@@ -63,9 +72,18 @@ impl TaskKind {
             port("gains", Out, AutopilotGains),
         ];
         const SHIP: &[PortSpec] = &[port("state", Out, ShipState)];
-        const DATALINK: &[PortSpec] = &[port("truth", In, ShipState), port("link", Out, DatalinkMessage)];
-        const PREDICTOR: &[PortSpec] = &[port("link", In, DatalinkMessage), port("prediction", Out, DeckPrediction)];
-        const MONITOR: &[PortSpec] = &[port("gains", In, AutopilotGains), port("verdict", Out, StabilityVerdict)];
+        const DATALINK: &[PortSpec] = &[
+            port("truth", In, ShipState),
+            port("link", Out, DatalinkMessage),
+        ];
+        const PREDICTOR: &[PortSpec] = &[
+            port("link", In, DatalinkMessage),
+            port("prediction", Out, DeckPrediction),
+        ];
+        const MONITOR: &[PortSpec] = &[
+            port("gains", In, AutopilotGains),
+            port("verdict", Out, StabilityVerdict),
+        ];
         const SUN: &[PortSpec] = &[port("estimate", Out, SunEstimate)];
         const INS: &[PortSpec] = &[port("correction", Out, InsCorrection)];
         const IDENT: &[PortSpec] = &[port("estimate", Out, IdentificationEstimate)];

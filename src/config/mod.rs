@@ -17,7 +17,8 @@ pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../config/default.toml");
 /// The embedded default aircraft.
 pub const DEFAULT_AIRCRAFT: &str = include_str!("../../config/aircraft/heavy-transport.toml");
 /// The embedded Tu-154B-like longitudinal model for `analyze identification`.
-pub const TU154B_LONGITUDINAL: &str = include_str!("../../config/aircraft/tu154b-longitudinal.toml");
+pub const TU154B_LONGITUDINAL: &str =
+    include_str!("../../config/aircraft/tu154b-longitudinal.toml");
 /// Name under which the embedded default deployment reports itself in errors.
 pub const DEFAULT_ORIGIN: &str = "<embedded>/config/default.toml";
 
@@ -29,7 +30,12 @@ pub enum ConfigError {
     #[error("{file}: {message}")]
     Parse { file: String, message: String },
     #[error("{file}: key `{key}`: {problem}; fix: {fix}")]
-    Invalid { file: String, key: String, problem: String, fix: String },
+    Invalid {
+        file: String,
+        key: String,
+        problem: String,
+        fix: String,
+    },
 }
 
 /// A deployment with the files it refers to resolved and validated.
@@ -53,31 +59,52 @@ pub const IDENTIFICATION_INPUT_FILE: &str = "identification.input";
 pub fn load_default() -> Result<LoadedDeployment, ConfigError> {
     let d = Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN)?;
     let aircraft_origin = "<embedded>/config/aircraft/heavy-transport.toml".to_string();
-    finish(d, DEFAULT_ORIGIN.into(), DEFAULT_AIRCRAFT.into(), aircraft_origin, Default::default())
+    finish(
+        d,
+        DEFAULT_ORIGIN.into(),
+        DEFAULT_AIRCRAFT.into(),
+        aircraft_origin,
+        Default::default(),
+    )
 }
 
 /// Loads a deployment file; its aircraft path is relative to the deployment file.
 pub fn load_file(path: &Path) -> Result<LoadedDeployment, ConfigError> {
     let origin = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ConfigError::Read { file: origin.clone(), reason: e.to_string() })?;
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+        file: origin.clone(),
+        reason: e.to_string(),
+    })?;
     let d = Deployment::parse(&text, &origin)?;
     let (aircraft_toml, aircraft_origin) = if d.aircraft.file == EMBEDDED_AIRCRAFT {
-        (DEFAULT_AIRCRAFT.to_string(), "<embedded>/config/aircraft/heavy-transport.toml".to_string())
+        (
+            DEFAULT_AIRCRAFT.to_string(),
+            "<embedded>/config/aircraft/heavy-transport.toml".to_string(),
+        )
     } else {
-        let base = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+        let base = path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
         let ap = base.join(&d.aircraft.file);
         let t = std::fs::read_to_string(&ap).map_err(|e| ConfigError::Invalid {
             file: origin.clone(),
             key: "aircraft.file".into(),
             problem: format!("cannot read `{}`: {e}", ap.display()),
-            fix: "give a path relative to the deployment file, or \"embedded:heavy-transport\"".into(),
+            fix: "give a path relative to the deployment file, or \"embedded:heavy-transport\""
+                .into(),
         })?;
         (t, ap.display().to_string())
     };
-    let base = path.parent().map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from("."));
+    let base = path
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
     let mut files = std::collections::BTreeMap::new();
-    for (key, rel) in [(SUN_LAYOUT_FILE, d.sun_sensor.layout.clone()), (IDENTIFICATION_INPUT_FILE, d.identification.input.clone())] {
+    for (key, rel) in [
+        (SUN_LAYOUT_FILE, d.sun_sensor.layout.clone()),
+        (IDENTIFICATION_INPUT_FILE, d.identification.input.clone()),
+    ] {
         let Some(rel) = rel else { continue };
         let p = base.join(&rel);
         let text = std::fs::read_to_string(&p).map_err(|e| ConfigError::Invalid {
@@ -107,16 +134,34 @@ fn finish(
     files: std::collections::BTreeMap<String, (String, String)>,
 ) -> Result<LoadedDeployment, ConfigError> {
     // The aircraft file must parse and be physically sensible before anything starts.
-    crate::sim::aircraft::AircraftFile::from_toml_str(&aircraft_toml, &aircraft_origin)
-        .map_err(|e| ConfigError::Parse { file: aircraft_origin.clone(), message: e.to_string() })?;
+    crate::sim::aircraft::AircraftFile::from_toml_str(&aircraft_toml, &aircraft_origin).map_err(
+        |e| ConfigError::Parse {
+            file: aircraft_origin.clone(),
+            message: e.to_string(),
+        },
+    )?;
     // So must a sun-sensor layout and an identification record.
     if let Some((o, t)) = files.get(SUN_LAYOUT_FILE) {
-        crate::algo::sun_sensor::DetectorLayout::from_toml_str(t, o).map_err(|e| ConfigError::Parse { file: o.clone(), message: e.to_string() })?;
+        crate::algo::sun_sensor::DetectorLayout::from_toml_str(t, o).map_err(|e| {
+            ConfigError::Parse {
+                file: o.clone(),
+                message: e.to_string(),
+            }
+        })?;
     }
     if let Some((o, t)) = files.get(IDENTIFICATION_INPUT_FILE) {
-        crate::algo::identification::parse_csv(t).map_err(|e| ConfigError::Parse { file: o.clone(), message: e.to_string() })?;
+        crate::algo::identification::parse_csv(t).map_err(|e| ConfigError::Parse {
+            file: o.clone(),
+            message: e.to_string(),
+        })?;
     }
-    Ok(LoadedDeployment { origin, deployment, aircraft_toml, aircraft_origin, files })
+    Ok(LoadedDeployment {
+        origin,
+        deployment,
+        aircraft_toml,
+        aircraft_origin,
+        files,
+    })
 }
 
 #[cfg(test)]

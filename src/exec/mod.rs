@@ -142,7 +142,12 @@ pub const MISS_LOG: usize = 256;
 
 impl TaskMetrics {
     pub fn new(name: &str, rt: RtStatus) -> Self {
-        Self { name: name.to_string(), rt, miss_log: Vec::with_capacity(MISS_LOG), ..Default::default() }
+        Self {
+            name: name.to_string(),
+            rt,
+            miss_log: Vec::with_capacity(MISS_LOG),
+            ..Default::default()
+        }
     }
 }
 
@@ -161,7 +166,11 @@ fn first_release_index(run: &TaskRun, tl: &Timeline, now: u64) -> u64 {
 pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut TaskMetrics) {
     // A restarted task joins at a release at least 1 ms ahead, after connecting.
     let mut k = first_release_index(run, tl, monotonic_ns() + 1_000_000);
-    m.late_start = k.min(tl.end_ns.saturating_sub(run.offset_ns).div_ceil(run.period_ns));
+    m.late_start = k.min(
+        tl.end_ns
+            .saturating_sub(run.offset_ns)
+            .div_ceil(run.period_ns),
+    );
     if m.late_start > 0 {
         // The releases it never ran break determinism from the start of the timeline.
         m.first_miss_ns.get_or_insert(run.offset_ns);
@@ -174,7 +183,12 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         let release = tl.epoch_ns + t;
         wait_for_release(release, run.spin_margin_ns);
         let start = monotonic_ns();
-        task.step(&Release { index: k, logical_ns: t, valid_from_ns: t + run.deadline_ns, period_ns: run.period_ns });
+        task.step(&Release {
+            index: k,
+            logical_ns: t,
+            valid_from_ns: t + run.deadline_ns,
+            period_ns: run.period_ns,
+        });
         let end = monotonic_ns();
         let response = end - release;
         m.releases += 1;
@@ -206,15 +220,24 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
 /// Applies affinity and SCHED_FIFO for the calling thread, degrading (with one warning) where
 /// the machine forbids them.
 pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
-    let mut st = RtStatus { memory_locked: run.memory_locked, ..Default::default() };
+    let mut st = RtStatus {
+        memory_locked: run.memory_locked,
+        ..Default::default()
+    };
     if run.try_realtime {
         st.pinned = rt::pin_to_core(run.core);
         if !st.pinned {
-            rt::warn_once(&format!("cannot pin task `{}` to CPU {}", run.name, run.core));
+            rt::warn_once(&format!(
+                "cannot pin task `{}` to CPU {}",
+                run.name, run.core
+            ));
         }
         match rt::set_fifo(run.priority) {
             Ok(()) => st.fifo = true,
-            Err(e) => rt::warn_once(&format!("cannot use SCHED_FIFO priority {} for task `{}` ({e})", run.priority, run.name)),
+            Err(e) => rt::warn_once(&format!(
+                "cannot use SCHED_FIFO priority {} for task `{}` ({e})",
+                run.priority, run.name
+            )),
         }
         if run.require_realtime && !st.realtime() {
             return Err(format!(
@@ -273,7 +296,9 @@ impl Executor {
                         }
                     };
                     let _ = ready_tx.send(Ok(()));
-                    let tl = start_rx.recv().map_err(|_| "executor dropped before start".to_string())?;
+                    let tl = start_rx
+                        .recv()
+                        .map_err(|_| "executor dropped before start".to_string())?;
                     task.connect();
                     clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
                     task.warm_up();
@@ -283,7 +308,11 @@ impl Executor {
                     Ok(TaskOutcome {
                         metrics,
                         ports: task.ports(),
-                        counters: task.counters().into_iter().map(|(k, v)| (k.to_string(), v)).collect(),
+                        counters: task
+                            .counters()
+                            .into_iter()
+                            .map(|(k, v)| (k.to_string(), v))
+                            .collect(),
                     })
                 })
                 .map_err(|e| format!("cannot spawn task thread: {e}"))?;
@@ -316,7 +345,10 @@ impl Executor {
         drop(self.starts);
         self.handles
             .into_iter()
-            .map(|h| h.join().unwrap_or_else(|_| Err("task thread panicked".into())))
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("task thread panicked".into()))
+            })
             .collect()
     }
 }
@@ -336,14 +368,20 @@ mod tests {
     }
 
     fn run(period_ns: u64, offset_ns: u64) -> TaskRun {
-        TaskRun { offset_ns, ..TaskRun::unprivileged("t", period_ns) }
+        TaskRun {
+            offset_ns,
+            ..TaskRun::unprivileged("t", period_ns)
+        }
     }
 
     #[test]
     fn releases_follow_the_logical_timeline() {
         let r = run(2_000_000, 500_000);
         let epoch = monotonic_ns() + 2_000_000;
-        let tl = Timeline { epoch_ns: epoch, end_ns: 20_000_000 };
+        let tl = Timeline {
+            epoch_ns: epoch,
+            end_ns: 20_000_000,
+        };
         let mut task = Count(0, Vec::with_capacity(16));
         let mut m = TaskMetrics::default();
         run_releases(&mut task, &r, &tl, &mut m);
@@ -360,7 +398,10 @@ mod tests {
     fn a_late_joiner_starts_at_a_future_release() {
         let r = run(1_000_000, 0);
         let now = monotonic_ns();
-        let tl = Timeline { epoch_ns: now - 10_500_000, end_ns: u64::MAX };
+        let tl = Timeline {
+            epoch_ns: now - 10_500_000,
+            end_ns: u64::MAX,
+        };
         let k = first_release_index(&r, &tl, now);
         assert_eq!(k, 11);
         assert!(tl.epoch_ns + k * r.period_ns >= now);

@@ -68,7 +68,11 @@ impl PlatformMonitor {
                             sleep_until(next);
                             let now = monotonic_ns();
                             if now > next + STALL_THRESHOLD_NS && stalls.len() < MAX_STALLS {
-                                stalls.push(Stall { core, start_ns: next, end_ns: now });
+                                stalls.push(Stall {
+                                    core,
+                                    start_ns: next,
+                                    end_ns: now,
+                                });
                             }
                             next += PERIOD_NS;
                             if now >= next {
@@ -81,18 +85,26 @@ impl PlatformMonitor {
                 (core, h)
             })
             .collect();
-        Self { stop, threads, steal_before }
+        Self {
+            stop,
+            threads,
+            steal_before,
+        }
     }
 
     pub fn finish(self) -> PlatformObservation {
         self.stop.store(true, Ordering::Relaxed);
-        let mut obs = PlatformObservation { realtime: true, ..Default::default() };
+        let mut obs = PlatformObservation {
+            realtime: true,
+            ..Default::default()
+        };
         for ((core, h), before) in self.threads.into_iter().zip(self.steal_before) {
             let (stalls, fifo) = h.join().unwrap_or_default();
             obs.realtime &= fifo;
             obs.stalls.extend(stalls);
             let ticks = steal_ticks(core).saturating_sub(before);
-            obs.steal_ms.push((core, ticks as f64 * 1000.0 / clock_ticks_per_s()));
+            obs.steal_ms
+                .push((core, ticks as f64 * 1000.0 / clock_ticks_per_s()));
         }
         obs.stalls.sort_by_key(|s| s.start_ns);
         obs
@@ -102,18 +114,26 @@ impl PlatformMonitor {
 impl PlatformObservation {
     /// Does a stall on `core` overlap the interval [from, to] (CLOCK_MONOTONIC ns)?
     pub fn overlaps(&self, core: usize, from: u64, to: u64) -> bool {
-        self.stalls.iter().any(|s| s.core == core && s.start_ns <= to && s.end_ns >= from)
+        self.stalls
+            .iter()
+            .any(|s| s.core == core && s.start_ns <= to && s.end_ns >= from)
     }
 }
 
 fn clock_ticks_per_s() -> f64 {
     let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    if t > 0 { t as f64 } else { 100.0 }
+    if t > 0 {
+        t as f64
+    } else {
+        100.0
+    }
 }
 
 /// The `steal` column of `/proc/stat` for one CPU, in clock ticks.
 fn steal_ticks(core: usize) -> u64 {
-    let Ok(text) = std::fs::read_to_string("/proc/stat") else { return 0 };
+    let Ok(text) = std::fs::read_to_string("/proc/stat") else {
+        return 0;
+    };
     let key = format!("cpu{core} ");
     text.lines()
         .find(|l| l.starts_with(&key))
@@ -129,14 +149,21 @@ mod tests {
     #[test]
     fn overlap_is_per_core_and_inclusive() {
         let obs = PlatformObservation {
-            stalls: vec![Stall { core: 1, start_ns: 100, end_ns: 200 }],
+            stalls: vec![Stall {
+                core: 1,
+                start_ns: 100,
+                end_ns: 200,
+            }],
             realtime: true,
             steal_ms: vec![],
         };
         assert!(obs.overlaps(1, 150, 300));
         assert!(obs.overlaps(1, 0, 100));
         assert!(!obs.overlaps(1, 201, 300));
-        assert!(!obs.overlaps(0, 150, 300), "a stall on another core does not explain a miss");
+        assert!(
+            !obs.overlaps(0, 150, 300),
+            "a stall on another core does not explain a miss"
+        );
     }
 
     #[test]
@@ -145,6 +172,9 @@ mod tests {
         std::thread::sleep(std::time::Duration::from_millis(30));
         let obs = m.finish();
         assert_eq!(obs.steal_ms.len(), 1);
-        assert!(obs.stalls.iter().all(|s| s.end_ns > s.start_ns + STALL_THRESHOLD_NS));
+        assert!(obs
+            .stalls
+            .iter()
+            .all(|s| s.end_ns > s.start_ns + STALL_THRESHOLD_NS));
     }
 }

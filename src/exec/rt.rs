@@ -38,7 +38,9 @@ pub fn lock_memory() -> Result<(), std::io::Error> {
 
 /// SCHED_FIFO at `priority` for the calling thread.
 pub fn set_fifo(priority: i32) -> Result<(), std::io::Error> {
-    let param = libc::sched_param { sched_priority: priority };
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
     // SAFETY: valid param; 0 = calling thread.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
         Ok(())

@@ -42,7 +42,9 @@ pub struct SteppedTask {
 pub fn build_all(plan: &Plan, domain: &Domain) -> Result<Vec<SteppedTask>, String> {
     let mut out = Vec::new();
     for (s, t) in plan.deployment.tasks() {
-        let a = plan.assignment(&s.name, &t.name).ok_or("missing assignment")?;
+        let a = plan
+            .assignment(&s.name, &t.name)
+            .ok_or("missing assignment")?;
         let node = format!("lockstep.{}.{}", s.name, t.name);
         out.push(SteppedTask {
             name: t.name.clone(),
@@ -69,7 +71,12 @@ pub fn step_tick(tasks: &mut [SteppedTask], t: u64) -> u64 {
     for st in tasks.iter_mut() {
         if t >= st.offset_ns && (t - st.offset_ns) % st.period_ns == 0 {
             let index = (t - st.offset_ns) / st.period_ns;
-            st.task.step(&Release { index, logical_ns: t, valid_from_ns: t + st.deadline_ns, period_ns: st.period_ns });
+            st.task.step(&Release {
+                index,
+                logical_ns: t,
+                valid_from_ns: t + st.deadline_ns,
+                period_ns: st.period_ns,
+            });
             n += 1;
         }
     }
@@ -91,11 +98,18 @@ pub fn plan_for(loaded: &LoadedDeployment, domain: &Domain) -> Result<Plan, Refu
 }
 
 /// Flies `loaded` in lockstep, recording its `[record]` topics to `out/record/`.
-pub fn run(loaded: &LoadedDeployment, duration_s: Option<f64>, out: &Path) -> Result<LockstepReport, String> {
+pub fn run(
+    loaded: &LoadedDeployment,
+    duration_s: Option<f64>,
+    out: &Path,
+) -> Result<LockstepReport, String> {
     let mut loaded = loaded.clone();
     if let Some(d) = duration_s {
         loaded.deployment.duration_s = d;
-        loaded.deployment.validate(&loaded.origin).map_err(|e| e.to_string())?;
+        loaded
+            .deployment
+            .validate(&loaded.origin)
+            .map_err(|e| e.to_string())?;
     }
     let domain = Domain::new_for_this_process().map_err(|e| e.to_string())?;
     domain.remove_leftovers();
@@ -103,7 +117,12 @@ pub fn run(loaded: &LoadedDeployment, duration_s: Option<f64>, out: &Path) -> Re
         let plan = plan_for(&loaded, &domain).map_err(|e| e.to_string())?;
         let d = &plan.deployment;
         let topics = d.topics();
-        let record: Vec<_> = d.record.topics.iter().map(|t| (t.clone(), topics[t].msg)).collect();
+        let record: Vec<_> = d
+            .record
+            .topics
+            .iter()
+            .map(|t| (t.clone(), topics[t].msg))
+            .collect();
         let mut rec = Recording::default();
         let mut taps = Taps::open(&domain, "lockstep.recorder", &record, &out.join("record"))?;
         let mut tasks = build_all(&plan, &domain)?;
@@ -120,8 +139,15 @@ pub fn run(loaded: &LoadedDeployment, duration_s: Option<f64>, out: &Path) -> Re
         taps.finish(&mut rec);
         let plots = out.join("plots");
         std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
-        crate::report::plot::bank_capture(&plots.join("bank_capture.svg"), &format!("{} (lockstep): flown trajectory", d.name), &rec.trajectory(4000))?;
-        crate::report::plot::prediction_error(&plots.join("deck_prediction_error.svg"), &rec.prediction_errors())?;
+        crate::report::plot::bank_capture(
+            &plots.join("bank_capture.svg"),
+            &format!("{} (lockstep): flown trajectory", d.name),
+            &rec.trajectory(4000),
+        )?;
+        crate::report::plot::prediction_error(
+            &plots.join("deck_prediction_error.svg"),
+            &rec.prediction_errors(),
+        )?;
         Ok(LockstepReport {
             mode: "lockstep".into(),
             deployment: d.name.clone(),
@@ -134,7 +160,10 @@ pub fn run(loaded: &LoadedDeployment, duration_s: Option<f64>, out: &Path) -> Re
     })();
     domain.remove_all();
     let r = result?;
-    std::fs::write(out.join("lockstep.json"), serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?)
-        .map_err(|e| e.to_string())?;
+    std::fs::write(
+        out.join("lockstep.json"),
+        serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
     Ok(r)
 }

@@ -44,7 +44,6 @@ pub struct RunOptions {
 }
 
 struct Running {
-
     incarnation: u32,
     child: Child,
     stdin: Option<ChildStdin>,
@@ -98,9 +97,17 @@ fn spawn_service(
     });
     let pid_dir = Path::new(&plan.run_dir).join("pids");
     let _ = std::fs::create_dir_all(&pid_dir);
-    let _ = std::fs::write(pid_dir.join(format!("{}.{incarnation}", spec.name)), child.id().to_string());
+    let _ = std::fs::write(
+        pid_dir.join(format!("{}.{incarnation}", spec.name)),
+        child.id().to_string(),
+    );
     let stdin = child.stdin.take();
-    Ok(Running { incarnation, child, stdin, started: false })
+    Ok(Running {
+        incarnation,
+        child,
+        stdin,
+        started: false,
+    })
 }
 
 fn send_start(r: &mut Running, epoch: u64, end: u64) {
@@ -128,7 +135,9 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     let mut deployment = loaded.deployment.clone();
     if let Some(d) = opts.duration_s {
         deployment.duration_s = d;
-        deployment.validate(&loaded.origin).map_err(|e| LaunchError::Io(e.to_string()))?;
+        deployment
+            .validate(&loaded.origin)
+            .map_err(|e| LaunchError::Io(e.to_string()))?;
     }
     let schedule = admit(loaded)?;
     // SAFETY: the handler only stores to an atomic.
@@ -159,20 +168,37 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         run_dir: run_dir.display().to_string(),
         assignments: assignments(&schedule),
     };
-    domain.install_global(&run_dir.join("iceoryx2.toml")).map_err(|e| LaunchError::Io(e.to_string()))?;
+    domain
+        .install_global(&run_dir.join("iceoryx2.toml"))
+        .map_err(|e| LaunchError::Io(e.to_string()))?;
     let plan_path = run_dir.join("plan.json");
-    std::fs::write(&plan_path, serde_json::to_string_pretty(&plan).expect("plan serialises"))
-        .map_err(io("writing plan.json"))?;
+    std::fs::write(
+        &plan_path,
+        serde_json::to_string_pretty(&plan).expect("plan serialises"),
+    )
+    .map_err(io("writing plan.json"))?;
 
     let topics = deployment.topics();
-    let record: Vec<_> = deployment.record.topics.iter().map(|t| (t.clone(), topics[t].msg)).collect();
-    let recorder = recorder::Recorder::start(&domain, record, &run_dir.join("record")).map_err(LaunchError::Io)?;
+    let record: Vec<_> = deployment
+        .record
+        .topics
+        .iter()
+        .map(|t| (t.clone(), topics[t].msg))
+        .collect();
+    let recorder = recorder::Recorder::start(&domain, record, &run_dir.join("record"))
+        .map_err(LaunchError::Io)?;
 
-    let keep_awake = deployment.exec.keep_awake.then(|| crate::exec::rt::KeepAwake::start(&deployment.cores));
+    let keep_awake = deployment
+        .exec
+        .keep_awake
+        .then(|| crate::exec::rt::KeepAwake::start(&deployment.cores));
     let monitor = crate::exec::monitor::PlatformMonitor::start(&deployment.cores);
     let result = supervise(&plan, &plan_path, opts);
     let platform = monitor.finish();
-    let _ = std::fs::write(run_dir.join("platform.json"), serde_json::to_string(&platform).unwrap_or_default());
+    let _ = std::fs::write(
+        run_dir.join("platform.json"),
+        serde_json::to_string(&platform).unwrap_or_default(),
+    );
     drop(keep_awake);
     let recording = recorder.finish();
     let outcome = match result {
@@ -226,14 +252,26 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutc
                 if let Ok(Some(st)) = r.child.try_wait() {
                     let reason = describe(st);
                     stop_all(&mut running);
-                    return Err(LaunchError::NotReady { service: d.services[i].name.clone(), reason });
+                    return Err(LaunchError::NotReady {
+                        service: d.services[i].name.clone(),
+                        reason,
+                    });
                 }
             }
         }
         if monotonic_ns() > ready_deadline || STOP.load(Ordering::Relaxed) {
-            let who = d.services.iter().zip(&ready).find(|(_, &r)| !r).map(|(s, _)| s.name.clone()).unwrap_or_default();
+            let who = d
+                .services
+                .iter()
+                .zip(&ready)
+                .find(|(_, &r)| !r)
+                .map(|(s, _)| s.name.clone())
+                .unwrap_or_default();
             stop_all(&mut running);
-            return Err(LaunchError::NotReady { service: who, reason: "timed out (20 s) or interrupted".into() });
+            return Err(LaunchError::NotReady {
+                service: who,
+                reason: "timed out (20 s) or interrupted".into(),
+            });
         }
     }
     let end_ns = d.duration_ns();
@@ -245,8 +283,10 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutc
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new((end_ns / 1_000_000) as u64);
         b.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} flying [{bar:40}] {pos}/{len} ms logical {msg}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{spinner} flying [{bar:40}] {pos}/{len} ms logical {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         Some(b)
     } else {
@@ -280,8 +320,12 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutc
             }
         }
         for i in 0..n {
-            let Some(r) = running[i].as_mut() else { continue };
-            let Ok(Some(st)) = r.child.try_wait() else { continue };
+            let Some(r) = running[i].as_mut() else {
+                continue;
+            };
+            let Ok(Some(st)) = r.child.try_wait() else {
+                continue;
+            };
             exits[i].push(describe(st));
             running[i] = None;
             let spec = &d.services[i];
@@ -301,8 +345,18 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutc
             if now >= at {
                 pending.remove(k);
                 restarts[i] += 1;
-                eprintln!("skybus: restarting service `{}` (restart {})", d.services[i].name, restarts[i]);
-                running[i] = Some(spawn_service(&bin_dir, plan_path, plan, i, restarts[i], &tx)?);
+                eprintln!(
+                    "skybus: restarting service `{}` (restart {})",
+                    d.services[i].name, restarts[i]
+                );
+                running[i] = Some(spawn_service(
+                    &bin_dir,
+                    plan_path,
+                    plan,
+                    i,
+                    restarts[i],
+                    &tx,
+                )?);
             } else {
                 k += 1;
             }
@@ -326,7 +380,11 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutc
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    Ok(RunOutcome { exits, restarts, epoch_ns: epoch })
+    Ok(RunOutcome {
+        exits,
+        restarts,
+        epoch_ns: epoch,
+    })
 }
 
 /// SIGTERM every service, give them 2 s, then SIGKILL; always reaps (a zombie would look alive

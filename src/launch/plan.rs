@@ -2,7 +2,7 @@
 //! `DIR/plan.json` and read by every service at start-up.
 
 use crate::config::{Deployment, LoadedDeployment};
-use crate::sched::{analyse, PriorityRange, Schedule, SchedError, TaskSpec as SchedTask};
+use crate::sched::{analyse, PriorityRange, SchedError, Schedule, TaskSpec as SchedTask};
 use serde::{Deserialize, Serialize};
 
 /// Where and at what priority one task runs.
@@ -30,7 +30,9 @@ pub struct Plan {
 
 impl Plan {
     pub fn assignment(&self, service: &str, task: &str) -> Option<&Assignment> {
-        self.assignments.iter().find(|a| a.service == service && a.task == task)
+        self.assignments
+            .iter()
+            .find(|a| a.service == service && a.task == task)
     }
 }
 
@@ -46,10 +48,18 @@ pub fn schedule(d: &Deployment) -> Result<Schedule, SchedError> {
             deadline_ns: t.deadline_us() * 1000,
             wcet_ns: t.wcet_us * 1000,
             offset_ns: t.offset_us * 1000,
-            core: t.core.map(|cpu| d.cores.iter().position(|&c| c == cpu).expect("validated core")),
+            core: t.core.map(|cpu| {
+                d.cores
+                    .iter()
+                    .position(|&c| c == cpu)
+                    .expect("validated core")
+            }),
         })
         .collect();
-    let prio = PriorityRange { highest: d.exec.priority_highest, lowest: d.exec.priority_lowest };
+    let prio = PriorityRange {
+        highest: d.exec.priority_highest,
+        lowest: d.exec.priority_lowest,
+    };
     let mut s = analyse(&tasks, d.cores.len(), prio)?;
     for c in &mut s.cores {
         c.core = d.cores[c.core];
@@ -89,13 +99,27 @@ priority {priority}); lower the WCET budgets, lengthen periods, or move tasks to
 /// dynamics cannot be realised on its aircraft.
 pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
     let d = &loaded.deployment;
-    if d.tasks().any(|(_, t)| t.kind == crate::config::TaskKind::RollAutopilot) {
-        let file = crate::sim::aircraft::AircraftFile::from_toml_str(&loaded.aircraft_toml, &loaded.aircraft_origin)
-            .map_err(|e| RefusalError::Design { file: loaded.aircraft_origin.clone(), message: e.to_string() })?;
+    if d.tasks()
+        .any(|(_, t)| t.kind == crate::config::TaskKind::RollAutopilot)
+    {
+        let file = crate::sim::aircraft::AircraftFile::from_toml_str(
+            &loaded.aircraft_toml,
+            &loaded.aircraft_origin,
+        )
+        .map_err(|e| RefusalError::Design {
+            file: loaded.aircraft_origin.clone(),
+            message: e.to_string(),
+        })?;
         crate::tasks::autopilot_design(&file, &d.flight_condition(&file), &d.roll_autopilot)
-            .map_err(|e| RefusalError::Design { file: loaded.origin.clone(), message: e.to_string() })?;
+            .map_err(|e| RefusalError::Design {
+                file: loaded.origin.clone(),
+                message: e.to_string(),
+            })?;
     }
-    let s = schedule(&loaded.deployment).map_err(|source| RefusalError::Sched { file: loaded.origin.clone(), source })?;
+    let s = schedule(&loaded.deployment).map_err(|source| RefusalError::Sched {
+        file: loaded.origin.clone(),
+        source,
+    })?;
     if let Some(t) = s.first_failure() {
         let response_us = match t.wcrt_ns {
             Some(r) => format!("{:.1}", r as f64 / 1000.0),
@@ -119,6 +143,11 @@ pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
 /// The per-task assignments of an admitted schedule.
 pub fn assignments(s: &Schedule) -> Vec<Assignment> {
     s.tasks()
-        .map(|t| Assignment { service: t.service.clone(), task: t.name.clone(), core: t.core, priority: t.priority })
+        .map(|t| Assignment {
+            service: t.service.clone(),
+            task: t.name.clone(),
+            core: t.core,
+            priority: t.priority,
+        })
         .collect()
 }

@@ -6,8 +6,9 @@
 
 use crate::bus::{qos, Bus, Domain, Reader};
 use crate::msg::{
-    flags, AircraftState, AutopilotGains, DatalinkMessage, DeckPrediction, FilteredRate, GyroSample, Message, MsgKind,
-    IdentificationEstimate, InsCorrection, ShipState, StabilityVerdict, SunEstimate, SurfaceCommand,
+    flags, AircraftState, AutopilotGains, DatalinkMessage, DeckPrediction, FilteredRate,
+    GyroSample, IdentificationEstimate, InsCorrection, Message, MsgKind, ShipState,
+    StabilityVerdict, SunEstimate, SurfaceCommand,
 };
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -59,12 +60,21 @@ struct Tap<T: Message> {
 
 impl<T: Message> TopicTap for Tap<T> {
     fn poll(&mut self, rec: &mut Recording) {
-        let Self { reader, out, rows, line } = self;
+        let Self {
+            reader,
+            out,
+            rows,
+            line,
+        } = self;
         reader.poll_with(|m| {
             let h = m.header();
             line.clear();
             use std::fmt::Write as _;
-            let _ = write!(line, "{},{},{},{},{}", h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns);
+            let _ = write!(
+                line,
+                "{},{},{},{},{}",
+                h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns
+            );
             m.write_csv(line);
             line.push('\n');
             let _ = out.write_all(line.as_bytes());
@@ -84,15 +94,19 @@ impl<T: Message> TopicTap for Tap<T> {
 fn observe<T: Message>(m: &T, rec: &mut Recording) {
     let any = m as &dyn std::any::Any;
     if let Some(s) = any.downcast_ref::<AircraftState>() {
-        rec.attitude.push((s.header.logical_ns, s.bank_rad, s.sideslip_rad));
-        rec.surfaces.push((s.header.logical_ns, s.aileron_rad, s.rudder_rad));
+        rec.attitude
+            .push((s.header.logical_ns, s.bank_rad, s.sideslip_rad));
+        rec.surfaces
+            .push((s.header.logical_ns, s.aileron_rad, s.rudder_rad));
     } else if let Some(c) = any.downcast_ref::<SurfaceCommand>() {
-        rec.bank_commands.push((c.header.logical_ns, c.bank_cmd_rad));
+        rec.bank_commands
+            .push((c.header.logical_ns, c.bank_cmd_rad));
         if c.header.flags & flags::HOLD != 0 {
             rec.held_commands += 1;
         }
     } else if let Some(sh) = any.downcast_ref::<ShipState>() {
-        rec.ship.push(((sh.t_s * 1000.0).round() as u64, sh.x_m, sh.y_m, sh.heave_m));
+        rec.ship
+            .push(((sh.t_s * 1000.0).round() as u64, sh.x_m, sh.y_m, sh.heave_m));
     } else if let Some(p) = any.downcast_ref::<DeckPrediction>() {
         rec.predictions.push((
             (p.t_s * 1000.0).round() as u64,
@@ -109,7 +123,12 @@ fn observe<T: Message>(m: &T, rec: &mut Recording) {
         rec.sun.push((dot.clamp(-1.0, 1.0).acos(), e.isolated_mask));
     } else if let Some(c) = any.downcast_ref::<InsCorrection>() {
         if c.mode > 0 {
-            rec.ins.push((c.mode, c.beta_rad - c.true_beta_rad, c.rejected_mask, c.sessions));
+            rec.ins.push((
+                c.mode,
+                c.beta_rad - c.true_beta_rad,
+                c.rejected_mask,
+                c.sessions,
+            ));
         }
     } else if let Some(e) = any.downcast_ref::<IdentificationEstimate>() {
         rec.last_identification = Some(*e);
@@ -119,16 +138,26 @@ fn observe<T: Message>(m: &T, rec: &mut Recording) {
 }
 
 fn tap<T: Message>(bus: &Bus, topic: &str, dir: &Path) -> Result<Box<dyn TopicTap>, String> {
-    let reader = bus.reader::<T>(topic, u64::MAX, qos::MAX_BUFFER).map_err(|e| e.to_string())?;
+    let reader = bus
+        .reader::<T>(topic, u64::MAX, qos::MAX_BUFFER)
+        .map_err(|e| e.to_string())?;
     let path = dir.join(format!("{topic}.csv"));
-    let mut out = BufWriter::with_capacity(1 << 22, File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?);
+    let mut out = BufWriter::with_capacity(
+        1 << 22,
+        File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
+    );
     let mut header = String::from("logical_ns,seq,flags,origin_ns,publish_ns");
     for f in T::CSV_FIELDS {
         header.push(',');
         header.push_str(f);
     }
     writeln!(out, "{header}").map_err(|e| e.to_string())?;
-    Ok(Box::new(Tap { reader, out, rows: 0, line: String::with_capacity(256) }))
+    Ok(Box::new(Tap {
+        reader,
+        out,
+        rows: 0,
+        line: String::with_capacity(256),
+    }))
 }
 
 /// Taps on a set of topics, polled by whoever owns them (the recorder thread, or the lockstep
@@ -139,7 +168,12 @@ pub struct Taps {
 }
 
 impl Taps {
-    pub fn open(domain: &Domain, node: &str, topics: &[(String, MsgKind)], dir: &Path) -> Result<Self, String> {
+    pub fn open(
+        domain: &Domain,
+        node: &str,
+        topics: &[(String, MsgKind)],
+        dir: &Path,
+    ) -> Result<Self, String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
         let mut taps = Vec::new();
@@ -185,7 +219,11 @@ pub struct Recorder {
 impl Recorder {
     /// Starts recording `topics` (name, type); returns once every reader exists, so nothing
     /// published after this call is missed.
-    pub fn start(domain: &Domain, topics: Vec<(String, MsgKind)>, dir: &Path) -> Result<Self, String> {
+    pub fn start(
+        domain: &Domain,
+        topics: Vec<(String, MsgKind)>,
+        dir: &Path,
+    ) -> Result<Self, String> {
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel::<Result<(), String>>();
         let domain = domain.clone();
@@ -213,7 +251,8 @@ impl Recorder {
                 rec
             })
             .map_err(|e| e.to_string())?;
-        rx.recv().map_err(|_| "recorder thread died".to_string())??;
+        rx.recv()
+            .map_err(|_| "recorder thread died".to_string())??;
         Ok(Self { stop, handle })
     }
 
@@ -230,13 +269,22 @@ impl Recording {
         let mut cmd_i = 0;
         let mut cmd = 0.0;
         let mut out = Vec::with_capacity(self.attitude.len() / step + 1);
-        for (i, (&(t, bank, beta), &(_, ail, rud))) in self.attitude.iter().zip(&self.surfaces).enumerate() {
+        for (i, (&(t, bank, beta), &(_, ail, rud))) in
+            self.attitude.iter().zip(&self.surfaces).enumerate()
+        {
             while cmd_i < self.bank_commands.len() && self.bank_commands[cmd_i].0 <= t {
                 cmd = self.bank_commands[cmd_i].1;
                 cmd_i += 1;
             }
             if i % step == 0 {
-                out.push((t as f64 * 1e-9, bank.to_degrees(), beta.to_degrees(), ail.to_degrees(), rud.to_degrees(), cmd.to_degrees()));
+                out.push((
+                    t as f64 * 1e-9,
+                    bank.to_degrees(),
+                    beta.to_degrees(),
+                    ail.to_degrees(),
+                    rud.to_degrees(),
+                    cmd.to_degrees(),
+                ));
             }
         }
         out
@@ -246,12 +294,17 @@ impl Recording {
 impl Recording {
     /// (t s, constant-velocity error m, maneuver-aware error m) at every prediction with truth.
     pub fn prediction_errors(&self) -> Vec<(f64, f64, f64)> {
-        let truth: std::collections::HashMap<u64, (f64, f64)> = self.ship.iter().map(|s| (s.0, (s.1, s.2))).collect();
+        let truth: std::collections::HashMap<u64, (f64, f64)> =
+            self.ship.iter().map(|s| (s.0, (s.1, s.2))).collect();
         self.predictions
             .iter()
             .filter_map(|p| {
                 let &(x, y) = truth.get(&p.0)?;
-                Some((p.0 as f64 * 1e-3, (p.1 - x).hypot(p.2 - y), (p.3 - x).hypot(p.4 - y)))
+                Some((
+                    p.0 as f64 * 1e-3,
+                    (p.1 - x).hypot(p.2 - y),
+                    (p.3 - x).hypot(p.4 - y),
+                ))
             })
             .collect()
     }

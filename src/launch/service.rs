@@ -47,7 +47,12 @@ fn parse_args() -> Result<Args, String> {
         match a.as_str() {
             "--plan" => plan = it.next(),
             "--service" => service = it.next(),
-            "--incarnation" => incarnation = it.next().and_then(|v| v.parse().ok()).ok_or("bad --incarnation")?,
+            "--incarnation" => {
+                incarnation = it
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .ok_or("bad --incarnation")?
+            }
             other => return Err(format!("unknown argument `{other}`")),
         }
     }
@@ -96,11 +101,17 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         }
     }
     let domain = Domain::with_prefix(&plan.domain_prefix).map_err(|e| e.to_string())?;
-    Domain::use_global(&std::path::Path::new(&plan.run_dir).join("iceoryx2.toml")).map_err(|e| e.to_string())?;
+    Domain::use_global(&std::path::Path::new(&plan.run_dir).join("iceoryx2.toml"))
+        .map_err(|e| e.to_string())?;
     let mut tasks: Vec<(TaskRun, TaskFactory)> = Vec::new();
     for t in &spec.tasks {
         if t.kind != kind {
-            return Err(format!("task `{}` has kind `{}`, but this binary runs `{}`", t.name, t.kind.name(), kind.name()));
+            return Err(format!(
+                "task `{}` has kind `{}`, but this binary runs `{}`",
+                t.name,
+                t.kind.name(),
+                kind.name()
+            ));
         }
         let a = plan
             .assignment(&spec.name, &t.name)
@@ -121,7 +132,8 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         let task_c = t.clone();
         let domain_c = domain.clone();
         let node = format!("{}.{}.{}", spec.name, t.name, args.incarnation);
-        let factory: TaskFactory = Box::new(move || crate::tasks::build(&plan_c, &task_c, &domain_c, &node));
+        let factory: TaskFactory =
+            Box::new(move || crate::tasks::build(&plan_c, &task_c, &domain_c, &node));
         tasks.push((run, factory));
     }
     let exec = Executor::spawn(tasks)?;
@@ -130,7 +142,10 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
 
     let stdin = std::io::stdin();
     let mut line = String::new();
-    stdin.lock().read_line(&mut line).map_err(|e| e.to_string())?;
+    stdin
+        .lock()
+        .read_line(&mut line)
+        .map_err(|e| e.to_string())?;
     let mut parts = line.split_whitespace();
     let tl = match (parts.next(), parts.next(), parts.next()) {
         (Some("START"), Some(e), Some(end)) => Timeline {
@@ -139,9 +154,15 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         },
         _ => {
             STOP.store(true, Ordering::Relaxed);
-            exec.start(Timeline { epoch_ns: 0, end_ns: 0 });
+            exec.start(Timeline {
+                epoch_ns: 0,
+                end_ns: 0,
+            });
             exec.join();
-            return Err(format!("expected `START <epoch> <end>` on stdin, got `{}`", line.trim()));
+            return Err(format!(
+                "expected `START <epoch> <end>` on stdin, got `{}`",
+                line.trim()
+            ));
         }
     };
     // The launcher closing our stdin (or saying STOP) stops the run: no orphaned services.
@@ -163,7 +184,11 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
     // exiting (unmapping shared memory, removing its node) while a peer's release is running
     // costs that release up to a millisecond on a non-preemptible kernel.
     if !STOP.load(Ordering::Relaxed) {
-        crate::exec::clock::sleep_until(tl.epoch_ns.saturating_add(tl.end_ns).saturating_add(TEARDOWN_GRACE_NS));
+        crate::exec::clock::sleep_until(
+            tl.epoch_ns
+                .saturating_add(tl.end_ns)
+                .saturating_add(TEARDOWN_GRACE_NS),
+        );
     }
 
     let mut metrics = ServiceMetrics {
@@ -175,7 +200,9 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
     };
     for o in outcomes {
         match o {
-            Ok(o) => metrics.tasks.push(TaskRecord::new(&o.metrics, o.ports, o.counters)),
+            Ok(o) => metrics
+                .tasks
+                .push(TaskRecord::new(&o.metrics, o.ports, o.counters)),
             Err(e) => metrics.failures.push(e),
         }
     }

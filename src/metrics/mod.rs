@@ -25,7 +25,8 @@ impl Default for LatencyHistogram {
 
 impl LatencyHistogram {
     pub fn new() -> Self {
-        let mut h = Histogram::new_with_bounds(1, HIGHEST_NS, SIGFIG).expect("static bounds are valid");
+        let mut h =
+            Histogram::new_with_bounds(1, HIGHEST_NS, SIGFIG).expect("static bounds are valid");
         h.auto(false);
         Self { h }
     }
@@ -77,15 +78,20 @@ impl LatencyHistogram {
     pub fn to_base64(&self) -> String {
         use base64::Engine as _;
         let mut buf = Vec::new();
-        V2DeflateSerializer::new().serialize(&self.h, &mut buf).expect("in-memory serialisation");
+        V2DeflateSerializer::new()
+            .serialize(&self.h, &mut buf)
+            .expect("in-memory serialisation");
         base64::engine::general_purpose::STANDARD.encode(buf)
     }
 
     pub fn from_base64(s: &str) -> Result<Self, String> {
         use base64::Engine as _;
-        let bytes = base64::engine::general_purpose::STANDARD.decode(s).map_err(|e| e.to_string())?;
-        let h: Histogram<u64> =
-            Deserializer::new().deserialize(&mut bytes.as_slice()).map_err(|e| format!("{e:?}"))?;
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(s)
+            .map_err(|e| e.to_string())?;
+        let h: Histogram<u64> = Deserializer::new()
+            .deserialize(&mut bytes.as_slice())
+            .map_err(|e| format!("{e:?}"))?;
         let mut out = Self::new();
         out.h.add(&h).map_err(|e| format!("{e:?}"))?;
         Ok(out)

@@ -48,7 +48,11 @@ pub enum Reject {
     /// A field is NaN or infinite.
     NonFinite { field: &'static str },
     /// A field is finite but outside its physical range.
-    OutOfRange { field: &'static str, value: f64, limit: f64 },
+    OutOfRange {
+        field: &'static str,
+        value: f64,
+        limit: f64,
+    },
     /// The header's flags have unknown bits or lack [`flags::VALID`].
     BadFlags { flags: u32 },
     /// The sample claims to derive from a sensor reading after it was sent.
@@ -63,15 +67,28 @@ impl fmt::Display for Reject {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Reject::NonFinite { field } => write!(f, "field `{field}` is not finite"),
-            Reject::OutOfRange { field, value, limit } => {
+            Reject::OutOfRange {
+                field,
+                value,
+                limit,
+            } => {
                 write!(f, "field `{field}` = {value} is outside ±{limit}")
             }
             Reject::BadFlags { flags } => write!(f, "header flags {flags:#x} are not valid"),
-            Reject::OriginAfterPublish { origin_ns, publish_ns } => {
+            Reject::OriginAfterPublish {
+                origin_ns,
+                publish_ns,
+            } => {
                 write!(f, "origin {origin_ns} ns is after publish {publish_ns} ns")
             }
-            Reject::LogicalTimeBackwards { previous_ns, logical_ns } => {
-                write!(f, "logical time {logical_ns} ns is not after {previous_ns} ns")
+            Reject::LogicalTimeBackwards {
+                previous_ns,
+                logical_ns,
+            } => {
+                write!(
+                    f,
+                    "logical time {logical_ns} ns is not after {previous_ns} ns"
+                )
             }
             Reject::Inconsistent { what } => write!(f, "inconsistent: {what}"),
         }
@@ -85,7 +102,11 @@ pub fn check_range(field: &'static str, value: f64, limit: f64) -> Result<(), Re
         return Err(Reject::NonFinite { field });
     }
     if value.abs() > limit {
-        return Err(Reject::OutOfRange { field, value, limit });
+        return Err(Reject::OutOfRange {
+            field,
+            value,
+            limit,
+        });
     }
     Ok(())
 }
@@ -110,7 +131,10 @@ pub trait Message: Copy + Default + fmt::Debug + ZeroCopySend + Send + 'static {
             return Err(Reject::BadFlags { flags: h.flags });
         }
         if h.origin_ns > h.publish_ns {
-            return Err(Reject::OriginAfterPublish { origin_ns: h.origin_ns, publish_ns: h.publish_ns });
+            return Err(Reject::OriginAfterPublish {
+                origin_ns: h.origin_ns,
+                publish_ns: h.publish_ns,
+            });
         }
         self.validate_payload()
     }
@@ -194,14 +218,33 @@ pub struct AircraftState {
 
 impl Message for AircraftState {
     const KIND: MsgKind = MsgKind::AircraftState;
-    const CSV_FIELDS: &'static [&'static str] =
-        &["bank_rad", "roll_rate_rad_s", "yaw_rate_rad_s", "sideslip_rad", "aileron_rad", "rudder_rad", "sim_time_s"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "bank_rad",
+        "roll_rate_rad_s",
+        "yaw_rate_rad_s",
+        "sideslip_rad",
+        "aileron_rad",
+        "rudder_rad",
+        "sim_time_s",
+    ];
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         check_range("bank_rad", self.bank_rad, limits::ANGLE_RAD)?;
-        check_range("roll_rate_rad_s", self.roll_rate_rad_s, limits::BODY_RATE_RAD_S)?;
-        check_range("yaw_rate_rad_s", self.yaw_rate_rad_s, limits::BODY_RATE_RAD_S)?;
+        check_range(
+            "roll_rate_rad_s",
+            self.roll_rate_rad_s,
+            limits::BODY_RATE_RAD_S,
+        )?;
+        check_range(
+            "yaw_rate_rad_s",
+            self.yaw_rate_rad_s,
+            limits::BODY_RATE_RAD_S,
+        )?;
         check_range("sideslip_rad", self.sideslip_rad, limits::SIDESLIP_RAD)?;
         check_range("aileron_rad", self.aileron_rad, limits::SURFACE_RAD)?;
         check_range("rudder_rad", self.rudder_rad, limits::SURFACE_RAD)?;
@@ -209,8 +252,16 @@ impl Message for AircraftState {
         Ok(())
     }
     fn write_csv(&self, out: &mut String) {
-        csv_cells!(out, self.bank_rad, self.roll_rate_rad_s, self.yaw_rate_rad_s, self.sideslip_rad,
-            self.aileron_rad, self.rudder_rad, self.sim_time_s);
+        csv_cells!(
+            out,
+            self.bank_rad,
+            self.roll_rate_rad_s,
+            self.yaw_rate_rad_s,
+            self.sideslip_rad,
+            self.aileron_rad,
+            self.rudder_rad,
+            self.sim_time_s
+        );
     }
 }
 
@@ -227,11 +278,23 @@ pub struct GyroSample {
 impl Message for GyroSample {
     const KIND: MsgKind = MsgKind::GyroSample;
     const CSV_FIELDS: &'static [&'static str] = &["roll_rate_rad_s", "yaw_rate_rad_s"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
-        check_range("roll_rate_rad_s", self.roll_rate_rad_s, limits::BODY_RATE_RAD_S)?;
-        check_range("yaw_rate_rad_s", self.yaw_rate_rad_s, limits::BODY_RATE_RAD_S)
+        check_range(
+            "roll_rate_rad_s",
+            self.roll_rate_rad_s,
+            limits::BODY_RATE_RAD_S,
+        )?;
+        check_range(
+            "yaw_rate_rad_s",
+            self.yaw_rate_rad_s,
+            limits::BODY_RATE_RAD_S,
+        )
     }
     fn write_csv(&self, out: &mut String) {
         csv_cells!(out, self.roll_rate_rad_s, self.yaw_rate_rad_s);
@@ -251,11 +314,23 @@ pub struct FilteredRate {
 impl Message for FilteredRate {
     const KIND: MsgKind = MsgKind::FilteredRate;
     const CSV_FIELDS: &'static [&'static str] = &["roll_rate_rad_s", "yaw_rate_rad_s"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
-        check_range("roll_rate_rad_s", self.roll_rate_rad_s, limits::BODY_RATE_RAD_S)?;
-        check_range("yaw_rate_rad_s", self.yaw_rate_rad_s, limits::BODY_RATE_RAD_S)
+        check_range(
+            "roll_rate_rad_s",
+            self.roll_rate_rad_s,
+            limits::BODY_RATE_RAD_S,
+        )?;
+        check_range(
+            "yaw_rate_rad_s",
+            self.yaw_rate_rad_s,
+            limits::BODY_RATE_RAD_S,
+        )
     }
     fn write_csv(&self, out: &mut String) {
         csv_cells!(out, self.roll_rate_rad_s, self.yaw_rate_rad_s);
@@ -279,8 +354,12 @@ pub struct SurfaceCommand {
 impl Message for SurfaceCommand {
     const KIND: MsgKind = MsgKind::SurfaceCommand;
     const CSV_FIELDS: &'static [&'static str] = &["aileron_rad", "rudder_rad", "bank_cmd_rad"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         check_range("aileron_rad", self.aileron_rad, limits::SURFACE_RAD)?;
         check_range("rudder_rad", self.rudder_rad, limits::SURFACE_RAD)?;
@@ -324,37 +403,90 @@ pub struct AutopilotGains {
 impl Message for AutopilotGains {
     const KIND: MsgKind = MsgKind::AutopilotGains;
     const CSV_FIELDS: &'static [&'static str] = &[
-        "speed_m_s", "pitch_rad", "t_gamma_s", "xi_gamma", "t_integral_s", "t_beta_s", "xi_beta", "t_beta_integral_s",
-        "sideslip_mode", "k_omega_x", "k_error", "k_bank", "k_integral", "mu_omega_y", "eta_beta", "eta_beta_int",
+        "speed_m_s",
+        "pitch_rad",
+        "t_gamma_s",
+        "xi_gamma",
+        "t_integral_s",
+        "t_beta_s",
+        "xi_beta",
+        "t_beta_integral_s",
+        "sideslip_mode",
+        "k_omega_x",
+        "k_error",
+        "k_bank",
+        "k_integral",
+        "mu_omega_y",
+        "eta_beta",
+        "eta_beta_int",
     ];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         check_range("speed_m_s", self.speed_m_s, 400.0)?;
         if self.speed_m_s <= 0.0 {
-            return Err(Reject::Inconsistent { what: "speed must be positive" });
+            return Err(Reject::Inconsistent {
+                what: "speed must be positive",
+            });
         }
         check_range("pitch_rad", self.pitch_rad, 1.0)?;
-        for (f, v) in [("t_gamma_s", self.t_gamma_s), ("xi_gamma", self.xi_gamma), ("t_integral_s", self.t_integral_s),
-                       ("t_beta_s", self.t_beta_s), ("xi_beta", self.xi_beta), ("t_beta_integral_s", self.t_beta_integral_s)] {
+        for (f, v) in [
+            ("t_gamma_s", self.t_gamma_s),
+            ("xi_gamma", self.xi_gamma),
+            ("t_integral_s", self.t_integral_s),
+            ("t_beta_s", self.t_beta_s),
+            ("xi_beta", self.xi_beta),
+            ("t_beta_integral_s", self.t_beta_integral_s),
+        ] {
             check_range(f, v, 1.0e3)?;
             if v <= 0.0 {
-                return Err(Reject::Inconsistent { what: "desired dynamics must be positive" });
+                return Err(Reject::Inconsistent {
+                    what: "desired dynamics must be positive",
+                });
             }
         }
         if self.sideslip_mode > 3 {
-            return Err(Reject::Inconsistent { what: "unknown sideslip mode" });
+            return Err(Reject::Inconsistent {
+                what: "unknown sideslip mode",
+            });
         }
-        for (f, v) in [("k_omega_x", self.k_omega_x), ("k_error", self.k_error), ("k_bank", self.k_bank), ("k_integral", self.k_integral),
-                       ("mu_omega_y", self.mu_omega_y), ("eta_beta", self.eta_beta), ("eta_beta_int", self.eta_beta_int)] {
+        for (f, v) in [
+            ("k_omega_x", self.k_omega_x),
+            ("k_error", self.k_error),
+            ("k_bank", self.k_bank),
+            ("k_integral", self.k_integral),
+            ("mu_omega_y", self.mu_omega_y),
+            ("eta_beta", self.eta_beta),
+            ("eta_beta_int", self.eta_beta_int),
+        ] {
             check_range(f, v, 1.0e4)?;
         }
         Ok(())
     }
     fn write_csv(&self, out: &mut String) {
-        csv_cells!(out, self.speed_m_s, self.pitch_rad, self.t_gamma_s, self.xi_gamma, self.t_integral_s, self.t_beta_s,
-            self.xi_beta, self.t_beta_integral_s, self.sideslip_mode, self.k_omega_x, self.k_error, self.k_bank,
-            self.k_integral, self.mu_omega_y, self.eta_beta, self.eta_beta_int);
+        csv_cells!(
+            out,
+            self.speed_m_s,
+            self.pitch_rad,
+            self.t_gamma_s,
+            self.xi_gamma,
+            self.t_integral_s,
+            self.t_beta_s,
+            self.xi_beta,
+            self.t_beta_integral_s,
+            self.sideslip_mode,
+            self.k_omega_x,
+            self.k_error,
+            self.k_bank,
+            self.k_integral,
+            self.mu_omega_y,
+            self.eta_beta,
+            self.eta_beta_int
+        );
     }
 }
 
@@ -381,15 +513,26 @@ pub struct StabilityVerdict {
 impl Message for StabilityVerdict {
     const KIND: MsgKind = MsgKind::StabilityVerdict;
     const CSV_FIELDS: &'static [&'static str] = &["stable", "order", "margin", "domain_ratio"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         if self.stable > 1 || self.order as usize > 6 {
-            return Err(Reject::Inconsistent { what: "stable must be 0/1 and order ≤ 6" });
+            return Err(Reject::Inconsistent {
+                what: "stable must be 0/1 and order ≤ 6",
+            });
         }
         check_range("margin", self.margin, 1.0e6)?;
         check_range("domain_ratio", self.domain_ratio, 1.0e12)?;
-        for v in self.coefficients.iter().chain(&self.roots_re).chain(&self.roots_im) {
+        for v in self
+            .coefficients
+            .iter()
+            .chain(&self.roots_re)
+            .chain(&self.roots_im)
+        {
             check_range("coefficients/roots", *v, 1.0e12)?;
         }
         Ok(())
@@ -430,10 +573,22 @@ pub struct ShipState {
 
 impl Message for ShipState {
     const KIND: MsgKind = MsgKind::ShipState;
-    const CSV_FIELDS: &'static [&'static str] =
-        &["t_s", "x_m", "y_m", "speed_m_s", "course_rad", "turn_rate_rad_s", "accel_m_s2", "heave_m"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "t_s",
+        "x_m",
+        "y_m",
+        "speed_m_s",
+        "course_rad",
+        "turn_rate_rad_s",
+        "accel_m_s2",
+        "heave_m",
+    ];
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         use ship_limits::*;
         check_range("t_s", self.t_s, TIME_S)?;
@@ -446,7 +601,17 @@ impl Message for ShipState {
         check_range("heave_m", self.heave_m, HEAVE_M)
     }
     fn write_csv(&self, out: &mut String) {
-        csv_cells!(out, self.t_s, self.x_m, self.y_m, self.speed_m_s, self.course_rad, self.turn_rate_rad_s, self.accel_m_s2, self.heave_m);
+        csv_cells!(
+            out,
+            self.t_s,
+            self.x_m,
+            self.y_m,
+            self.speed_m_s,
+            self.course_rad,
+            self.turn_rate_rad_s,
+            self.accel_m_s2,
+            self.heave_m
+        );
     }
 }
 
@@ -472,10 +637,23 @@ pub struct DatalinkMessage {
 
 impl Message for DatalinkMessage {
     const KIND: MsgKind = MsgKind::DatalinkMessage;
-    const CSV_FIELDS: &'static [&'static str] =
-        &["measured_t_s", "x_m", "y_m", "speed_m_s", "course_rad", "heave_m", "accel_m_s2", "turn_rate_rad_s", "has_maneuver"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "measured_t_s",
+        "x_m",
+        "y_m",
+        "speed_m_s",
+        "course_rad",
+        "heave_m",
+        "accel_m_s2",
+        "turn_rate_rad_s",
+        "has_maneuver",
+    ];
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         use ship_limits::*;
         check_range("measured_t_s", self.measured_t_s, TIME_S)?;
@@ -487,13 +665,25 @@ impl Message for DatalinkMessage {
         check_range("accel_m_s2", self.accel_m_s2, ACCEL_M_S2)?;
         check_range("turn_rate_rad_s", self.turn_rate_rad_s, TURN_RATE_RAD_S)?;
         if self.has_maneuver > 1 {
-            return Err(Reject::Inconsistent { what: "has_maneuver must be 0 or 1" });
+            return Err(Reject::Inconsistent {
+                what: "has_maneuver must be 0 or 1",
+            });
         }
         Ok(())
     }
     fn write_csv(&self, out: &mut String) {
-        csv_cells!(out, self.measured_t_s, self.x_m, self.y_m, self.speed_m_s, self.course_rad, self.heave_m,
-            self.accel_m_s2, self.turn_rate_rad_s, self.has_maneuver);
+        csv_cells!(
+            out,
+            self.measured_t_s,
+            self.x_m,
+            self.y_m,
+            self.speed_m_s,
+            self.course_rad,
+            self.heave_m,
+            self.accel_m_s2,
+            self.turn_rate_rad_s,
+            self.has_maneuver
+        );
     }
 }
 
@@ -525,30 +715,65 @@ pub struct DeckPrediction {
 impl Message for DeckPrediction {
     const KIND: MsgKind = MsgKind::DeckPrediction;
     const CSV_FIELDS: &'static [&'static str] = &[
-        "t_s", "cv_x_m", "cv_y_m", "cv_sigma_m", "ma_x_m", "ma_y_m", "ma_sigma_m", "heave_m", "update_age_s", "link_stale",
+        "t_s",
+        "cv_x_m",
+        "cv_y_m",
+        "cv_sigma_m",
+        "ma_x_m",
+        "ma_y_m",
+        "ma_sigma_m",
+        "heave_m",
+        "update_age_s",
+        "link_stale",
         "rejected_updates",
     ];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         use ship_limits::*;
         check_range("t_s", self.t_s, TIME_S)?;
-        for (f, v) in [("cv_x_m", self.cv_x_m), ("cv_y_m", self.cv_y_m), ("ma_x_m", self.ma_x_m), ("ma_y_m", self.ma_y_m)] {
+        for (f, v) in [
+            ("cv_x_m", self.cv_x_m),
+            ("cv_y_m", self.cv_y_m),
+            ("ma_x_m", self.ma_x_m),
+            ("ma_y_m", self.ma_y_m),
+        ] {
             check_range(f, v, POSITION_M * 2.0)?;
         }
-        for (f, v) in [("cv_sigma_m", self.cv_sigma_m), ("ma_sigma_m", self.ma_sigma_m)] {
+        for (f, v) in [
+            ("cv_sigma_m", self.cv_sigma_m),
+            ("ma_sigma_m", self.ma_sigma_m),
+        ] {
             check_range(f, v, POSITION_M * 2.0)?;
         }
         check_range("heave_m", self.heave_m, HEAVE_M)?;
         check_range("update_age_s", self.update_age_s, TIME_S)?;
         if self.link_stale > 1 {
-            return Err(Reject::Inconsistent { what: "link_stale must be 0 or 1" });
+            return Err(Reject::Inconsistent {
+                what: "link_stale must be 0 or 1",
+            });
         }
         Ok(())
     }
     fn write_csv(&self, out: &mut String) {
-        csv_cells!(out, self.t_s, self.cv_x_m, self.cv_y_m, self.cv_sigma_m, self.ma_x_m, self.ma_y_m, self.ma_sigma_m,
-            self.heave_m, self.update_age_s, self.link_stale, self.rejected_updates);
+        csv_cells!(
+            out,
+            self.t_s,
+            self.cv_x_m,
+            self.cv_y_m,
+            self.cv_sigma_m,
+            self.ma_x_m,
+            self.ma_y_m,
+            self.ma_sigma_m,
+            self.heave_m,
+            self.update_age_s,
+            self.link_stale,
+            self.rejected_updates
+        );
     }
 }
 
@@ -576,10 +801,25 @@ pub struct SunEstimate {
 
 impl Message for SunEstimate {
     const KIND: MsgKind = MsgKind::SunEstimate;
-    const CSV_FIELDS: &'static [&'static str] =
-        &["dx", "dy", "dz", "used_mask", "excluded_mask", "isolated_mask", "residual_rms", "consistent", "tx", "ty", "tz"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "dx",
+        "dy",
+        "dz",
+        "used_mask",
+        "excluded_mask",
+        "isolated_mask",
+        "residual_rms",
+        "consistent",
+        "tx",
+        "ty",
+        "tz",
+    ];
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         for v in self.direction.iter().chain(&self.true_direction) {
             check_range("direction", *v, 1.0 + 1e-6)?;
@@ -589,14 +829,29 @@ impl Message for SunEstimate {
         }
         check_range("residual_rms", self.residual_rms, 10.0)?;
         if self.consistent > 1 {
-            return Err(Reject::Inconsistent { what: "consistent must be 0 or 1" });
+            return Err(Reject::Inconsistent {
+                what: "consistent must be 0 or 1",
+            });
         }
         Ok(())
     }
     fn write_csv(&self, out: &mut String) {
         let d = self.direction;
         let t = self.true_direction;
-        csv_cells!(out, d[0], d[1], d[2], self.used_mask, self.excluded_mask, self.isolated_mask, self.residual_rms, self.consistent, t[0], t[1], t[2]);
+        csv_cells!(
+            out,
+            d[0],
+            d[1],
+            d[2],
+            self.used_mask,
+            self.excluded_mask,
+            self.isolated_mask,
+            self.residual_rms,
+            self.consistent,
+            t[0],
+            t[1],
+            t[2]
+        );
     }
 }
 
@@ -626,10 +881,22 @@ pub struct InsCorrection {
 
 impl Message for InsCorrection {
     const KIND: MsgKind = MsgKind::InsCorrection;
-    const CSV_FIELDS: &'static [&'static str] =
-        &["t_s", "measured_beta_rad", "beta_rad", "drift_rad_s", "mode", "sessions", "rejected_mask", "true_beta_rad"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "t_s",
+        "measured_beta_rad",
+        "beta_rad",
+        "drift_rad_s",
+        "mode",
+        "sessions",
+        "rejected_mask",
+        "true_beta_rad",
+    ];
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         check_range("t_s", self.t_s, 1.0e9)?;
         check_range("measured_beta_rad", self.measured_beta_rad, 1.0)?;
@@ -637,13 +904,24 @@ impl Message for InsCorrection {
         check_range("drift_rad_s", self.drift_rad_s, 1.0e-2)?;
         check_range("true_beta_rad", self.true_beta_rad, 1.0)?;
         if self.mode > 2 {
-            return Err(Reject::Inconsistent { what: "mode must be 0, 1 or 2" });
+            return Err(Reject::Inconsistent {
+                what: "mode must be 0, 1 or 2",
+            });
         }
         Ok(())
     }
     fn write_csv(&self, out: &mut String) {
-        csv_cells!(out, self.t_s, self.measured_beta_rad, self.beta_rad, self.drift_rad_s, self.mode, self.sessions,
-            self.rejected_mask, self.true_beta_rad);
+        csv_cells!(
+            out,
+            self.t_s,
+            self.measured_beta_rad,
+            self.beta_rad,
+            self.drift_rad_s,
+            self.mode,
+            self.sessions,
+            self.rejected_mask,
+            self.true_beta_rad
+        );
     }
 }
 
@@ -668,22 +946,54 @@ pub struct IdentificationEstimate {
 
 impl Message for IdentificationEstimate {
     const KIND: MsgKind = MsgKind::IdentificationEstimate;
-    const CSV_FIELDS: &'static [&'static str] =
-        &["u24", "u31", "u33", "u34", "std_u24", "std_u31", "std_u33", "std_u34", "has_truth"];
-    fn header(&self) -> &Header { &self.header }
-    fn header_mut(&mut self) -> &mut Header { &mut self.header }
+    const CSV_FIELDS: &'static [&'static str] = &[
+        "u24",
+        "u31",
+        "u33",
+        "u34",
+        "std_u24",
+        "std_u31",
+        "std_u33",
+        "std_u34",
+        "has_truth",
+    ];
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
     fn validate_payload(&self) -> Result<(), Reject> {
         for v in self.estimate.iter().chain(&self.std).chain(&self.truth) {
             check_range("estimate/std/truth", *v, 1.0e6)?;
         }
-        if self.has_truth > 1 || self.k1_columns.iter().chain(&self.k2_columns).any(|&c| c == 0 || c > 4) {
-            return Err(Reject::Inconsistent { what: "has_truth 0/1 and column numbers 1..4" });
+        if self.has_truth > 1
+            || self
+                .k1_columns
+                .iter()
+                .chain(&self.k2_columns)
+                .any(|&c| c == 0 || c > 4)
+        {
+            return Err(Reject::Inconsistent {
+                what: "has_truth 0/1 and column numbers 1..4",
+            });
         }
         Ok(())
     }
     fn write_csv(&self, out: &mut String) {
         let (e, s) = (self.estimate, self.std);
-        csv_cells!(out, e[0], e[1], e[2], e[3], s[0], s[1], s[2], s[3], self.has_truth);
+        csv_cells!(
+            out,
+            e[0],
+            e[1],
+            e[2],
+            e[3],
+            s[0],
+            s[1],
+            s[2],
+            s[3],
+            self.has_truth
+        );
     }
 }
 
@@ -701,7 +1011,12 @@ mod tests {
         let mut g = valid(GyroSample::default());
         assert!(g.validate().is_ok());
         g.roll_rate_rad_s = f64::NAN;
-        assert_eq!(g.validate(), Err(Reject::NonFinite { field: "roll_rate_rad_s" }));
+        assert_eq!(
+            g.validate(),
+            Err(Reject::NonFinite {
+                field: "roll_rate_rad_s"
+            })
+        );
         g.roll_rate_rad_s = f64::INFINITY;
         assert!(matches!(g.validate(), Err(Reject::NonFinite { .. })));
         g.roll_rate_rad_s = f64::NEG_INFINITY;
@@ -713,13 +1028,19 @@ mod tests {
     #[test]
     fn header_sanity() {
         let mut s = SurfaceCommand::default();
-        assert!(matches!(s.validate(), Err(Reject::BadFlags { .. })), "flags 0 lacks VALID");
+        assert!(
+            matches!(s.validate(), Err(Reject::BadFlags { .. })),
+            "flags 0 lacks VALID"
+        );
         s.header.flags = flags::VALID | 0x80;
         assert!(matches!(s.validate(), Err(Reject::BadFlags { .. })));
         s.header.flags = flags::VALID;
         s.header.origin_ns = 10;
         s.header.publish_ns = 5;
-        assert!(matches!(s.validate(), Err(Reject::OriginAfterPublish { .. })));
+        assert!(matches!(
+            s.validate(),
+            Err(Reject::OriginAfterPublish { .. })
+        ));
     }
 
     #[test]
@@ -735,7 +1056,13 @@ mod tests {
         g.roll_rate_rad_s = 0.1 + 0.2;
         let mut s = String::new();
         g.write_csv(&mut s);
-        let v: f64 = s.trim_start_matches(',').split(',').next().unwrap().parse().unwrap();
+        let v: f64 = s
+            .trim_start_matches(',')
+            .split(',')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
         assert_eq!(v.to_bits(), g.roll_rate_rad_s.to_bits());
     }
 }

@@ -3,8 +3,8 @@
 use super::*;
 use crate::exec::monitor::{PlatformObservation, STALL_THRESHOLD_NS};
 use crate::launch::plan::Plan;
-use crate::launch::RunOutcome;
 use crate::launch::recorder::Recording;
+use crate::launch::RunOutcome;
 use crate::sched::Schedule;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -12,12 +12,15 @@ use std::path::Path;
 fn read_metrics(run_dir: &Path) -> Result<Vec<ServiceMetrics>, String> {
     let dir = run_dir.join("metrics");
     let mut out = Vec::new();
-    let Ok(entries) = std::fs::read_dir(&dir) else { return Ok(out) };
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Ok(out);
+    };
     let mut paths: Vec<_> = entries.flatten().map(|e| e.path()).collect();
     paths.sort();
     for p in paths {
         let text = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-        let m: ServiceMetrics = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+        let m: ServiceMetrics =
+            serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
         out.push(m);
     }
     Ok(out)
@@ -49,8 +52,15 @@ pub fn build(
         realtime &= !records.is_empty() && records.iter().all(|r| r.rt.realtime());
         let v = schedule.verdict(&t.name);
         let core = v.map(|v| v.core).unwrap_or(0);
-        let in_stalls = m.miss_log.iter().filter(|(from, to)| platform.overlaps(core, *from, *to)).count() as u64;
-        let max_stale = ports.iter().map(|p| p.max_stale_detect_us).fold(0.0, f64::max);
+        let in_stalls = m
+            .miss_log
+            .iter()
+            .filter(|(from, to)| platform.overlaps(core, *from, *to))
+            .count() as u64;
+        let max_stale = ports
+            .iter()
+            .map(|p| p.max_stale_detect_us)
+            .fold(0.0, f64::max);
         tasks.push(TaskReport {
             name: t.name.clone(),
             service: s.name.clone(),
@@ -81,10 +91,19 @@ pub fn build(
     }
     let mut topics: BTreeMap<String, TopicReport> = BTreeMap::new();
     for (name, info) in d.topics() {
-        topics.insert(name.clone(), TopicReport { name, readers: info.readers.len(), ..Default::default() });
+        topics.insert(
+            name.clone(),
+            TopicReport {
+                name,
+                readers: info.readers.len(),
+                ..Default::default()
+            },
+        );
     }
     for (_, p) in &all_ports {
-        let Some(t) = topics.get_mut(&p.topic) else { continue };
+        let Some(t) = topics.get_mut(&p.topic) else {
+            continue;
+        };
         t.published += p.published;
         t.refused += p.refused;
         t.received += p.received;
@@ -98,12 +117,23 @@ pub fn build(
         .map(|c| {
             let last = c.topics.last().cloned().unwrap_or_default();
             let mut h = LatencyHistogram::new();
-            for (_, p) in all_ports.iter().filter(|(_, p)| p.dir == "in" && p.topic == last) {
-                if let Some(x) = p.e2e_hdr.as_deref().and_then(|b| LatencyHistogram::from_base64(b).ok()) {
+            for (_, p) in all_ports
+                .iter()
+                .filter(|(_, p)| p.dir == "in" && p.topic == last)
+            {
+                if let Some(x) = p
+                    .e2e_hdr
+                    .as_deref()
+                    .and_then(|b| LatencyHistogram::from_base64(b).ok())
+                {
                     h.merge(&x);
                 }
             }
-            ChainReport { name: c.name.clone(), topics: c.topics.clone(), e2e_us: h.summary_us() }
+            ChainReport {
+                name: c.name.clone(),
+                topics: c.topics.clone(),
+                e2e_us: h.summary_us(),
+            }
         })
         .collect();
     let services = d
@@ -132,11 +162,21 @@ pub fn build(
     })
 }
 
-fn platform_report(d: &crate::config::Deployment, outcome: &RunOutcome, p: &PlatformObservation) -> PlatformReport {
+fn platform_report(
+    d: &crate::config::Deployment,
+    outcome: &RunOutcome,
+    p: &PlatformObservation,
+) -> PlatformReport {
     let mut worst: Vec<_> = p
         .stalls
         .iter()
-        .map(|s| (s.core, (s.start_ns as f64 - outcome.epoch_ns as f64) * 1e-9, (s.end_ns - s.start_ns) as f64 / 1000.0))
+        .map(|s| {
+            (
+                s.core,
+                (s.start_ns as f64 - outcome.epoch_ns as f64) * 1e-9,
+                (s.end_ns - s.start_ns) as f64 / 1000.0,
+            )
+        })
         .collect();
     worst.sort_by(|a, b| b.2.total_cmp(&a.2));
     worst.truncate(20);
@@ -163,7 +203,10 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
             continue;
         }
         let t0 = (st.at_s * 1e9) as u64;
-        let t1 = steps.get(i + 1).map(|n| (n.at_s * 1e9) as u64).unwrap_or(u64::MAX);
+        let t1 = steps
+            .get(i + 1)
+            .map(|n| (n.at_s * 1e9) as u64)
+            .unwrap_or(u64::MAX);
         let seg: Vec<_> = att.iter().filter(|(t, _, _)| *t >= t0 && *t < t1).collect();
         if seg.is_empty() {
             continue;
@@ -184,8 +227,18 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
             Some(t) if t < end_t => Some((t - t0) as f64 / 1e9),
             _ => None,
         };
-        let final_error_deg = seg.last().map(|s| s.1.to_degrees() - st.bank_deg).unwrap_or(0.0);
-        captures.push(BankCapture { at_s: st.at_s, from_deg: from, to_deg: st.bank_deg, overshoot_deg: overshoot.max(0.0), settling_s, final_error_deg });
+        let final_error_deg = seg
+            .last()
+            .map(|s| s.1.to_degrees() - st.bank_deg)
+            .unwrap_or(0.0);
+        captures.push(BankCapture {
+            at_s: st.at_s,
+            from_deg: from,
+            to_deg: st.bank_deg,
+            overshoot_deg: overshoot.max(0.0),
+            settling_s,
+            final_error_deg,
+        });
     }
     FlightReport {
         identification: rec.last_identification.map(|e| IdentificationScore {
@@ -202,7 +255,10 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
                 estimates: rec.sun.len() as u64,
                 rms_angle_error_rad: (rec.sun.iter().map(|s| s.0 * s.0).sum::<f64>() / n).sqrt(),
                 max_angle_error_rad: rec.sun.iter().map(|s| s.0).fold(0.0, f64::max),
-                isolated_detectors: (0..64).filter(|i| iso >> i & 1 == 1).map(|i| i + 1).collect(),
+                isolated_detectors: (0..64)
+                    .filter(|i| iso >> i & 1 == 1)
+                    .map(|i| i + 1)
+                    .collect(),
             }
         }),
         ins: (!rec.ins.is_empty()).then(|| {
@@ -228,11 +284,16 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
             margin: v.margin,
             domain_ratio: v.domain_ratio,
             coefficients: v.coefficients[..=v.order as usize].to_vec(),
-            roots: (0..v.order as usize).map(|i| [v.roots_re[i], v.roots_im[i]]).collect(),
+            roots: (0..v.order as usize)
+                .map(|i| [v.roots_re[i], v.roots_im[i]])
+                .collect(),
             at_s: v.header.logical_ns as f64 * 1e-9,
         }),
         bank_overshoot_deg: captures.iter().map(|c| c.overshoot_deg).fold(0.0, f64::max),
-        max_sideslip_deg: att.iter().map(|a| a.2.to_degrees().abs()).fold(0.0, f64::max),
+        max_sideslip_deg: att
+            .iter()
+            .map(|a| a.2.to_degrees().abs())
+            .fold(0.0, f64::max),
         captures,
         held_commands: rec.held_commands,
         samples: att.len() as u64,
@@ -244,23 +305,34 @@ pub fn datalink_score(d: &crate::config::Deployment, rec: &Recording) -> Option<
     if rec.predictions.is_empty() || rec.ship.is_empty() {
         return None;
     }
-    let link = d.tasks().find(|(_, t)| t.kind == crate::config::TaskKind::ShipDatalink).map(|(_, t)| t.clone());
+    let link = d
+        .tasks()
+        .find(|(_, t)| t.kind == crate::config::TaskKind::ShipDatalink)
+        .map(|(_, t)| t.clone());
     let period_s = d.datalink.channel.period_us() as f64 * 1e-6;
-    let delay_s = link.as_ref().map(|t| t.deadline_us() as f64 * 1e-6).unwrap_or(0.0);
-    let truth: std::collections::HashMap<u64, (f64, f64, f64)> = rec.ship.iter().map(|s| (s.0, (s.1, s.2, s.3))).collect();
+    let delay_s = link
+        .as_ref()
+        .map(|t| t.deadline_us() as f64 * 1e-6)
+        .unwrap_or(0.0);
+    let truth: std::collections::HashMap<u64, (f64, f64, f64)> =
+        rec.ship.iter().map(|s| (s.0, (s.1, s.2, s.3))).collect();
     let changes: Vec<f64> = d.ship.maneuvers.iter().map(|m| m.at_s).collect();
     let mut acc = [(0.0f64, 0.0f64, 0u64); 4]; // cv, ma, cv steady, ma steady: (sum sq, max, n)
     let mut heave = (0.0, 0u64);
     let mut stale = 0;
     let mut n = 0;
     for p in &rec.predictions {
-        let Some(&(x, y, h)) = truth.get(&p.0) else { continue };
+        let Some(&(x, y, h)) = truth.get(&p.0) else {
+            continue;
+        };
         n += 1;
         stale += p.6 as u64;
         let t = p.0 as f64 * 1e-3;
         // Information-free time: from a maneuver change until the first update that reports it
         // arrives. No predictor can know about a maneuver before that.
-        let steady = !changes.iter().any(|&c| t >= c && t < (c / period_s).ceil() * period_s + delay_s);
+        let steady = !changes
+            .iter()
+            .any(|&c| t >= c && t < (c / period_s).ceil() * period_s + delay_s);
         let ecv = ((p.1 - x).powi(2) + (p.2 - y).powi(2)).sqrt();
         let ema = ((p.3 - x).powi(2) + (p.4 - y).powi(2)).sqrt();
         for (i, e) in [(0, ecv), (1, ema)] {
@@ -278,7 +350,11 @@ pub fn datalink_score(d: &crate::config::Deployment, rec: &Recording) -> Option<
         heave.1 += 1;
     }
     let err = |k: usize| PredictionError {
-        rms_m: if acc[k].2 > 0 { (acc[k].0 / acc[k].2 as f64).sqrt() } else { 0.0 },
+        rms_m: if acc[k].2 > 0 {
+            (acc[k].0 / acc[k].2 as f64).sqrt()
+        } else {
+            0.0
+        },
         max_m: acc[k].1,
         samples: acc[k].2,
     };
@@ -290,7 +366,11 @@ pub fn datalink_score(d: &crate::config::Deployment, rec: &Recording) -> Option<
         maneuver_aware: err(1),
         constant_velocity_steady: err(2),
         maneuver_aware_steady: err(3),
-        heave_rms_m: if heave.1 > 0 { (heave.0 / heave.1 as f64).sqrt() } else { 0.0 },
+        heave_rms_m: if heave.1 > 0 {
+            (heave.0 / heave.1 as f64).sqrt()
+        } else {
+            0.0
+        },
         predictions: n,
         stale_predictions: stale,
         rejected_updates: rec.predictions.last().map(|p| p.7).unwrap_or(0),
@@ -306,14 +386,31 @@ pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result
     let merged = write_hlogs(plan, run_dir)?;
     let plots = run_dir.join("plots");
     std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
-    super::plot::bank_capture(&plots.join("bank_capture.svg"), &format!("{}: flown trajectory", r.deployment), &rec.trajectory(4000))?;
-    super::plot::prediction_error(&plots.join("deck_prediction_error.svg"), &rec.prediction_errors())?;
-    let curves: Vec<(String, &LatencyHistogram)> = merged.iter().map(|(n, m)| (n.clone(), &m.response)).collect();
-    super::plot::percentiles(&plots.join("response_percentiles.svg"), "task response time (release → end)", &curves)
+    super::plot::bank_capture(
+        &plots.join("bank_capture.svg"),
+        &format!("{}: flown trajectory", r.deployment),
+        &rec.trajectory(4000),
+    )?;
+    super::plot::prediction_error(
+        &plots.join("deck_prediction_error.svg"),
+        &rec.prediction_errors(),
+    )?;
+    let curves: Vec<(String, &LatencyHistogram)> = merged
+        .iter()
+        .map(|(n, m)| (n.clone(), &m.response))
+        .collect();
+    super::plot::percentiles(
+        &plots.join("response_percentiles.svg"),
+        "task response time (release → end)",
+        &curves,
+    )
 }
 
 /// Writes one interval log per task; returns each task's merged metrics.
-fn write_hlogs(plan: &Plan, run_dir: &Path) -> Result<Vec<(String, crate::exec::TaskMetrics)>, String> {
+fn write_hlogs(
+    plan: &Plan,
+    run_dir: &Path,
+) -> Result<Vec<(String, crate::exec::TaskMetrics)>, String> {
     use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
     use hdrhistogram::serialization::V2DeflateSerializer;
     let dir = run_dir.join("histograms");
@@ -332,11 +429,18 @@ fn write_hlogs(plan: &Plan, run_dir: &Path) -> Result<Vec<(String, crate::exec::
         let mut ser = V2DeflateSerializer::new();
         {
             let mut w = IntervalLogWriterBuilder::new()
-                .add_comment(&format!("skybus task {} (service {}), values in ns", t.name, s.name))
+                .add_comment(&format!(
+                    "skybus task {} (service {}), values in ns",
+                    t.name, s.name
+                ))
                 .begin_log_with(&mut buf, &mut ser)
                 .map_err(|e| e.to_string())?;
             let dur = std::time::Duration::from_secs_f64(plan.deployment.duration_s);
-            for (tag, h) in [("jitter", &m.jitter), ("exec", &m.exec), ("response", &m.response)] {
+            for (tag, h) in [
+                ("jitter", &m.jitter),
+                ("exec", &m.exec),
+                ("response", &m.response),
+            ] {
                 w.write_histogram(h.inner(), std::time::Duration::ZERO, dur, Tag::new(tag))
                     .map_err(|e| format!("{e:?}"))?;
             }

@@ -38,7 +38,13 @@ pub struct PortReport {
 impl PortReport {
     pub fn of_writer<T: Message>(w: &Writer<T>) -> Self {
         let s = w.stats();
-        Self { topic: w.topic().into(), dir: "out".into(), published: s.published, refused: s.refused, ..Default::default() }
+        Self {
+            topic: w.topic().into(),
+            dir: "out".into(),
+            published: s.published,
+            refused: s.refused,
+            ..Default::default()
+        }
     }
 
     pub fn of_reader<T: Message>(r: &Reader<T>) -> Self {
@@ -340,7 +346,11 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
         };
         rt_all &= r.rt.realtime();
         m.rt = r.rt;
-        for (hdr, h) in [(&r.jitter_hdr, &mut m.jitter), (&r.exec_hdr, &mut m.exec), (&r.response_hdr, &mut m.response)] {
+        for (hdr, h) in [
+            (&r.jitter_hdr, &mut m.jitter),
+            (&r.exec_hdr, &mut m.exec),
+            (&r.response_hdr, &mut m.response),
+        ] {
             if let Ok(x) = LatencyHistogram::from_base64(hdr) {
                 h.merge(&x);
             }
@@ -351,7 +361,10 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
             }
         }
         for p in &r.ports {
-            match ports.iter_mut().find(|q| q.topic == p.topic && q.dir == p.dir) {
+            match ports
+                .iter_mut()
+                .find(|q| q.topic == p.topic && q.dir == p.dir)
+            {
                 None => ports.push(p.clone()),
                 Some(q) => {
                     q.published += p.published;
@@ -365,7 +378,10 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
                     q.stale_episodes += p.stale_episodes;
                     q.max_stale_detect_us = q.max_stale_detect_us.max(p.max_stale_detect_us);
                     if let (Some(a), Some(b)) = (&q.e2e_hdr, &p.e2e_hdr) {
-                        if let (Ok(mut x), Ok(y)) = (LatencyHistogram::from_base64(a), LatencyHistogram::from_base64(b)) {
+                        if let (Ok(mut x), Ok(y)) = (
+                            LatencyHistogram::from_base64(a),
+                            LatencyHistogram::from_base64(b),
+                        ) {
                             x.merge(&y);
                             q.e2e_hdr = Some(x.to_base64());
                         }

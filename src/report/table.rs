@@ -19,7 +19,10 @@ pub fn print_table(r: &Report) -> String {
         "resp50", "resp99", "r99.9", "r99.99", "respmax", "jit50", "jit99.9", "jitmax", "exec99"
     );
     for t in &r.tasks {
-        let wcrt = t.wcrt_us.map(|v| format!("{v:.0}")).unwrap_or_else(|| "-".into());
+        let wcrt = t
+            .wcrt_us
+            .map(|v| format!("{v:.0}"))
+            .unwrap_or_else(|| "-".into());
         let _ = writeln!(
             s,
             "{:<16} {:<15} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>7} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
@@ -52,23 +55,46 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
     let _ = writeln!(
         s,
         "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
-        "topic", "published", "refused", "received", "rejected", "dropped", "overwritten", "readers"
+        "topic",
+        "published",
+        "refused",
+        "received",
+        "rejected",
+        "dropped",
+        "overwritten",
+        "readers"
     );
     for t in &r.topics {
         let _ = writeln!(
             s,
             "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
-            t.name, t.published, t.refused, t.received, t.rejected, t.dropped, t.overwritten, t.readers
+            t.name,
+            t.published,
+            t.refused,
+            t.received,
+            t.rejected,
+            t.dropped,
+            t.overwritten,
+            t.readers
         );
     }
     let _ = writeln!(s, "\nSERVICES");
     for sv in &r.services {
-        let _ = writeln!(s, "{:<16} restarts {:>2}   exits: {}", sv.name, sv.restarts, sv.exits.join(", "));
+        let _ = writeln!(
+            s,
+            "{:<16} restarts {:>2}   exits: {}",
+            sv.name,
+            sv.restarts,
+            sv.exits.join(", ")
+        );
     }
     let f = &r.flight;
     let _ = writeln!(s, "\nFLIGHT");
     for c in &f.captures {
-        let settle = c.settling_s.map(|v| format!("{v:.2} s")).unwrap_or_else(|| "never".into());
+        let settle = c
+            .settling_s
+            .map(|v| format!("{v:.2} s"))
+            .unwrap_or_else(|| "never".into());
         let _ = writeln!(
             s,
             "bank {:>6.1}° → {:>6.1}° at {:>5.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
@@ -108,7 +134,9 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
             "identifier: u24, u31, u33, u34 = {:?} ± {:?}{}; splitting K1 {:?}, K2 {:?}",
             id.estimated.map(|v| (v * 1e4).round() / 1e4),
             id.std.map(|v| (v * 1e4).round() / 1e4),
-            id.truth.map(|t| format!(" (true {t:?})")).unwrap_or_default(),
+            id.truth
+                .map(|t| format!(" (true {t:?})"))
+                .unwrap_or_default(),
             id.k1_columns,
             id.k2_columns
         );

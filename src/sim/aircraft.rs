@@ -627,7 +627,11 @@ pub fn characteristic_polynomial_4(a: &SMatrix<f64, 4, 4>) -> [f64; 5] {
 /// The embedded heavy transport (`config/aircraft/heavy-transport.toml`), for tests.
 #[cfg(test)]
 pub(crate) fn test_aircraft() -> AircraftFile {
-    AircraftFile::from_toml_str(crate::config::DEFAULT_AIRCRAFT, "config/aircraft/heavy-transport.toml").unwrap()
+    AircraftFile::from_toml_str(
+        crate::config::DEFAULT_AIRCRAFT,
+        "config/aircraft/heavy-transport.toml",
+    )
+    .unwrap()
 }
 
 #[cfg(test)]

@@ -51,8 +51,7 @@
 //!   paper's: ψ > 0 to the left, so a right turn has ψ̇ = −g tgγ/V.
 
 use crate::sim::aircraft::{
-    turn_trim, AircraftFile, FlightCondition, LateralCoefficients, LateralState,
-    STANDARD_GRAVITY,
+    turn_trim, AircraftFile, FlightCondition, LateralCoefficients, LateralState, STANDARD_GRAVITY,
 };
 
 /// How the (constant, by the paper's assumption) longitudinal motion is closed.
@@ -295,8 +294,7 @@ impl NonlinearLateralModel {
             + c.mx_rudder * dr;
         let wy_dot = c.my_beta * beta + c.my_omega_x * wx + c.my_omega_y * wy + c.my_rudder * dr;
         let side = c.z_beta * beta + c.z_omega_y * wy + c.z_rudder * dr; // (g/V)·n_z
-        let beta_dot =
-            wy + side * cb + self.g_over_v * ((st - self.n_x) * sb + ct * sg * cb);
+        let beta_dot = wy + side * cb + self.g_over_v * ((st - self.n_x) * sb + ct * sg * cb);
         let psi_dot = yaw_in_plane / ct;
         let th_dot = match self.pitch_channel {
             PitchChannel::Free => wy * sg + wz * cg,
@@ -383,7 +381,9 @@ mod tests {
         let model = NonlinearLateralModel::new(&file, &file.flight_condition());
         for ch in [PitchChannel::Held, PitchChannel::Frozen, PitchChannel::Free] {
             let rel = compare(&model.with_pitch_channel(ch), 0.5);
-            println!("0.5° aileron pulse, straight flight, {ch:?}: relative errors γ ωx ωy β = {rel:?}");
+            println!(
+                "0.5° aileron pulse, straight flight, {ch:?}: relative errors γ ωx ωy β = {rel:?}"
+            );
             for e in rel {
                 assert!(e < 0.02, "{e}");
             }
@@ -409,7 +409,10 @@ mod tests {
         c.gamma_omega_y = STANDARD_GRAVITY / 100.0 * th.sin() * g.sin() * g.cos();
         let lin = LinearLateralModel::from_coefficients(&c);
         let r = *model.reference();
-        let (mut xn, mut xl) = (NonlinearLateralModel::trim_state(&r), LateralState::default());
+        let (mut xn, mut xl) = (
+            NonlinearLateralModel::trim_state(&r),
+            LateralState::default(),
+        );
         let (mut err, mut peak) = (0.0f64, 0.0f64);
         for k in 0..10_000 {
             let da = if k < 1000 { 0.5f64.to_radians() } else { 0.0 };

@@ -149,13 +149,17 @@ impl ShipParams {
 pub enum ShipSimError {
     #[error("ship parameter `{0}` is not finite")]
     NonFinite(&'static str),
-    #[error("speed limits must satisfy 0 ≤ min ≤ speed0 ≤ max (min {min}, speed0 {speed0}, max {max})")]
+    #[error(
+        "speed limits must satisfy 0 ≤ min ≤ speed0 ≤ max (min {min}, speed0 {speed0}, max {max})"
+    )]
     SpeedLimits { min: f64, speed0: f64, max: f64 },
     #[error("max_substep_s must be > 0, got {0}")]
     Substep(f64),
     #[error("sea-state periods must be > 0 and jitters in [0, 1)")]
     SeaState,
-    #[error("maneuver schedule must be sorted by at_s (entry {0} is earlier than its predecessor)")]
+    #[error(
+        "maneuver schedule must be sorted by at_s (entry {0} is earlier than its predecessor)"
+    )]
     Unsorted(usize),
 }
 
@@ -302,8 +306,17 @@ impl ShipSim {
             sea.course_osc_period_s,
             &sea,
         );
-        let surge = draw_sine(&mut rng, sea.speed_fluct_amp_m_s, sea.speed_fluct_period_s, &sea);
-        let mut heave = [Sine { amp: 0.0, omega: 0.0, phase: 0.0 }; HEAVE_COMPONENTS];
+        let surge = draw_sine(
+            &mut rng,
+            sea.speed_fluct_amp_m_s,
+            sea.speed_fluct_period_s,
+            &sea,
+        );
+        let mut heave = [Sine {
+            amp: 0.0,
+            omega: 0.0,
+            phase: 0.0,
+        }; HEAVE_COMPONENTS];
         for (i, h) in heave.iter_mut().enumerate() {
             *h = draw_sine(&mut rng, sea.heave_amp_m[i], sea.heave_period_s[i], &sea);
         }
@@ -349,7 +362,9 @@ impl ShipSim {
     /// Acceleration actually applied to the base speed (zero while pinned at a limit).
     fn effective_accel(&self) -> f64 {
         let (lo, hi) = (self.params.min_speed_m_s, self.params.max_speed_m_s);
-        if (self.base_speed <= lo && self.accel_cmd < 0.0) || (self.base_speed >= hi && self.accel_cmd > 0.0) {
+        if (self.base_speed <= lo && self.accel_cmd < 0.0)
+            || (self.base_speed >= hi && self.accel_cmd > 0.0)
+        {
             0.0
         } else {
             self.accel_cmd
@@ -390,10 +405,15 @@ impl ShipSim {
             let (vx1, vy1) = self.velocity(t0 + h, a);
             self.x += h / 6.0 * (vx0 + 4.0 * vxm + vx1);
             self.y += h / 6.0 * (vy0 + 4.0 * vym + vy1);
-            self.base_speed = (self.base_speed + a * h).clamp(self.params.min_speed_m_s, self.params.max_speed_m_s);
+            self.base_speed = (self.base_speed + a * h)
+                .clamp(self.params.min_speed_m_s, self.params.max_speed_m_s);
             self.base_course = (self.base_course + self.turn_cmd * h).rem_euclid(TAU);
             // Land exactly on the event / end time when it is the one that limited h.
-            self.t = if t_end - (t0 + h) <= 1e-12 { t_end } else { t0 + h };
+            self.t = if t_end - (t0 + h) <= 1e-12 {
+                t_end
+            } else {
+                t0 + h
+            };
             if let Some(s) = self.params.schedule.get(self.next_step) {
                 if (s.at_s - self.t).abs() <= 1e-12 {
                     self.t = self.t.max(s.at_s);
@@ -429,8 +449,16 @@ mod tests {
         ShipParams {
             sea: SeaState::moderate(),
             schedule: vec![
-                ManeuverStep { at_s: 10.0, accel_m_s2: 0.05, turn_rate_deg_s: 1.0 },
-                ManeuverStep { at_s: 60.0, accel_m_s2: -0.02, turn_rate_deg_s: -0.5 },
+                ManeuverStep {
+                    at_s: 10.0,
+                    accel_m_s2: 0.05,
+                    turn_rate_deg_s: 1.0,
+                },
+                ManeuverStep {
+                    at_s: 60.0,
+                    accel_m_s2: -0.02,
+                    turn_rate_deg_s: -0.5,
+                },
             ],
             ..ShipParams::steady(seed, 10.0)
         }
@@ -458,7 +486,11 @@ mod tests {
         // Calm sea, constant a and ω from t = 0: the truth is the paper's eq. (5)–(6).
         let mut p = ShipParams::steady(1, 8.0);
         p.course0_deg = 30.0;
-        p.schedule = vec![ManeuverStep { at_s: 0.0, accel_m_s2: 0.05, turn_rate_deg_s: 1.5 }];
+        p.schedule = vec![ManeuverStep {
+            at_s: 0.0,
+            accel_m_s2: 0.05,
+            turn_rate_deg_s: 1.5,
+        }];
         let mut sim = ShipSim::new(p).unwrap();
         for _ in 0..120 {
             sim.step(0.5);
@@ -472,7 +504,10 @@ mod tests {
         };
         let (pos, m1) = propagate([0.0, 0.0], &m, 60.0);
         assert!((tr.t_s - 60.0).abs() < 1e-9);
-        assert!((tr.x_m - pos[0]).abs() < 1e-6 && (tr.y_m - pos[1]).abs() < 1e-6, "{tr:?} {pos:?}");
+        assert!(
+            (tr.x_m - pos[0]).abs() < 1e-6 && (tr.y_m - pos[1]).abs() < 1e-6,
+            "{tr:?} {pos:?}"
+        );
         assert!((tr.speed - m1.speed_m_s).abs() < 1e-9);
         assert!((tr.course - m1.course_rad).abs() < 1e-9);
         assert!((tr.turn_rate - 1.5f64.to_radians()).abs() < 1e-12);
@@ -483,14 +518,22 @@ mod tests {
     fn schedule_applies_at_exact_time_and_speed_clamps() {
         let mut p = ShipParams::steady(1, 10.0);
         p.max_speed_m_s = 12.0;
-        p.schedule = vec![ManeuverStep { at_s: 1.03, accel_m_s2: 1.0, turn_rate_deg_s: 0.0 }];
+        p.schedule = vec![ManeuverStep {
+            at_s: 1.03,
+            accel_m_s2: 1.0,
+            turn_rate_deg_s: 0.0,
+        }];
         let mut sim = ShipSim::new(p).unwrap();
         sim.step(1.0);
         assert_eq!(sim.truth().accel, 0.0);
         sim.step(0.1); // event at 1.03 inside this step
         let tr = sim.truth();
         assert!((tr.speed - (10.0 + 0.07)).abs() < 1e-12, "{}", tr.speed);
-        assert!((tr.x_m - (11.0 + 0.5 * 0.07 * 0.07)).abs() < 1e-9, "{}", tr.x_m);
+        assert!(
+            (tr.x_m - (11.0 + 0.5 * 0.07 * 0.07)).abs() < 1e-9,
+            "{}",
+            tr.x_m
+        );
         for _ in 0..100 {
             sim.step(0.1);
         }
@@ -503,16 +546,30 @@ mod tests {
     fn invalid_params_rejected() {
         let mut p = ShipParams::steady(1, 10.0);
         p.schedule = vec![
-            ManeuverStep { at_s: 5.0, accel_m_s2: 0.0, turn_rate_deg_s: 0.0 },
-            ManeuverStep { at_s: 4.0, accel_m_s2: 0.0, turn_rate_deg_s: 0.0 },
+            ManeuverStep {
+                at_s: 5.0,
+                accel_m_s2: 0.0,
+                turn_rate_deg_s: 0.0,
+            },
+            ManeuverStep {
+                at_s: 4.0,
+                accel_m_s2: 0.0,
+                turn_rate_deg_s: 0.0,
+            },
         ];
         assert_eq!(ShipSim::new(p).unwrap_err(), ShipSimError::Unsorted(1));
         let mut p = ShipParams::steady(1, 40.0);
         p.max_speed_m_s = 32.0;
-        assert!(matches!(ShipSim::new(p), Err(ShipSimError::SpeedLimits { .. })));
+        assert!(matches!(
+            ShipSim::new(p),
+            Err(ShipSimError::SpeedLimits { .. })
+        ));
         let mut p = ShipParams::steady(1, 10.0);
         p.x0_m = f64::NAN;
-        assert_eq!(ShipSim::new(p).unwrap_err(), ShipSimError::NonFinite("x0_m"));
+        assert_eq!(
+            ShipSim::new(p).unwrap_err(),
+            ShipSimError::NonFinite("x0_m")
+        );
     }
 
     #[test]
@@ -523,7 +580,8 @@ mod tests {
         let a = sim.truth();
         sim.step(1e-3);
         let b = sim.truth();
-        let dpsi = (b.course - a.course + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
+        let dpsi =
+            (b.course - a.course + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
         assert!((dpsi / 1e-3 - a.turn_rate).abs() < 1e-4);
         assert!(((b.speed - a.speed) / 1e-3 - a.accel).abs() < 1e-4);
         assert!(a.heave_m.abs() < 2.0);

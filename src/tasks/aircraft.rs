@@ -47,7 +47,12 @@ impl AircraftTask {
     fn state_msg(&self, logical_ns: u64, extra_flags: u32) -> AircraftState {
         let now = monotonic_ns();
         AircraftState {
-            header: Header { logical_ns, origin_ns: now, flags: extra_flags, ..Default::default() },
+            header: Header {
+                logical_ns,
+                origin_ns: now,
+                flags: extra_flags,
+                ..Default::default()
+            },
             bank_rad: self.x.bank_rad,
             roll_rate_rad_s: self.x.roll_rate_rad_s,
             yaw_rate_rad_s: self.x.yaw_rate_rad_s,
@@ -86,8 +91,20 @@ impl Task for AircraftTask {
         }
         let dt = r.period_ns as f64 * 1e-9;
         let l = &self.limits;
-        self.applied[0] = Self::actuate(self.applied[0], self.commanded[0], l.aileron_max_rad, l.aileron_rate_max_rad_s, dt);
-        self.applied[1] = Self::actuate(self.applied[1], self.commanded[1], l.rudder_max_rad, l.rudder_rate_max_rad_s, dt);
+        self.applied[0] = Self::actuate(
+            self.applied[0],
+            self.commanded[0],
+            l.aileron_max_rad,
+            l.aileron_rate_max_rad_s,
+            dt,
+        );
+        self.applied[1] = Self::actuate(
+            self.applied[1],
+            self.commanded[1],
+            l.rudder_max_rad,
+            l.rudder_rate_max_rad_s,
+            dt,
+        );
         self.model.step_rk4(&mut self.x, self.applied, dt);
         self.sim_time_s = (r.index + 1) as f64 * dt;
         let msg = self.state_msg(r.valid_from_ns, 0);
@@ -95,7 +112,10 @@ impl Task for AircraftTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.surfaces), PortReport::of_writer(&self.state_out)]
+        vec![
+            PortReport::of_reader(&self.surfaces),
+            PortReport::of_writer(&self.state_out),
+        ]
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {

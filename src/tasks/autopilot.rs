@@ -6,13 +6,13 @@
 use super::{BuildCtx, InputHealth};
 use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
 use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoop};
-use crate::config::{DecouplingMode, RollAutopilotSettings};
-use crate::sim::aircraft::{AircraftFile, FlightCondition, LateralCoefficients};
 use crate::bus::{Reader, Writer};
 use crate::config::BankStep;
+use crate::config::{DecouplingMode, RollAutopilotSettings};
 use crate::exec::{Release, Task};
 use crate::msg::{flags, AircraftState, AutopilotGains, FilteredRate, Header, SurfaceCommand};
 use crate::report::PortReport;
+use crate::sim::aircraft::{AircraftFile, FlightCondition, LateralCoefficients};
 
 pub struct AutopilotTask {
     rates: Reader<FilteredRate>,
@@ -58,12 +58,16 @@ pub fn design(
         "t_beta_int" => "t_beta_integral_s",
         _ => "t_gamma_s",
     };
-    let roll = RollGains::design(&c, s.t_gamma_s, s.xi_gamma, s.t_integral_s).map_err(|e| DesignError {
-        field: match &e {
-            crate::algo::roll_autopilot::RollDesignError::NotPositive { name, .. } => field_of(name),
-            _ => "t_gamma_s",
-        },
-        problem: e.to_string(),
+    let roll = RollGains::design(&c, s.t_gamma_s, s.xi_gamma, s.t_integral_s).map_err(|e| {
+        DesignError {
+            field: match &e {
+                crate::algo::roll_autopilot::RollDesignError::NotPositive { name, .. } => {
+                    field_of(name)
+                }
+                _ => "t_gamma_s",
+            },
+            problem: e.to_string(),
+        }
     })?;
     let surface = file.surface_limits();
     // The law limits deflection only: the rate limit is the actuator's (the plant's). A law
@@ -95,7 +99,9 @@ pub fn design(
         let y = SideslipGains::design(&c, s.t_beta_s, s.xi_beta, s.t_beta_integral_s)
             .map_err(|e| DesignError {
                 field: match &e {
-                    crate::algo::sideslip::SideslipDesignError::NotPositive { name, .. } => field_of(name),
+                    crate::algo::sideslip::SideslipDesignError::NotPositive { name, .. } => {
+                        field_of(name)
+                    }
                     _ => "t_beta_s",
                 },
                 problem: e.to_string(),
@@ -109,9 +115,15 @@ pub fn design(
         gains.mu_omega_y = y.mu_omega_y;
         gains.eta_beta = y.eta_beta;
         gains.eta_beta_int = y.eta_beta_int;
-        law = law.with_sideslip(SideslipLoop::new(y, RudderLimits::deflection(surface.rudder_max_rad)));
+        law = law.with_sideslip(SideslipLoop::new(
+            y,
+            RudderLimits::deflection(surface.rudder_max_rad),
+        ));
     }
-    let verdict = super::monitor::analyse(file, &gains).map_err(|e| DesignError { field: "t_gamma_s", problem: e })?;
+    let verdict = super::monitor::analyse(file, &gains).map_err(|e| DesignError {
+        field: "t_gamma_s",
+        problem: e,
+    })?;
     if verdict.margin <= 0.0 {
         return Err(DesignError {
             field: if s.sideslip_loop { "t_beta_s" } else { "sideslip_loop" },
@@ -127,7 +139,12 @@ pub fn design(
 impl AutopilotTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
         let d = &ctx.plan.deployment;
-        let (law, gains) = design(&ctx.aircraft()?, &ctx.flight_condition()?, &d.roll_autopilot).map_err(|e| e.to_string())?;
+        let (law, gains) = design(
+            &ctx.aircraft()?,
+            &ctx.flight_condition()?,
+            &d.roll_autopilot,
+        )
+        .map_err(|e| e.to_string())?;
         let s = &d.roll_autopilot;
         Ok(Self {
             rates: ctx.reader("rates")?,
@@ -147,7 +164,12 @@ impl AutopilotTask {
     /// The scenario's bank target at logical time `t_ns`, rad.
     fn bank_target(&self, t_ns: u64) -> f64 {
         let t = t_ns as f64 * 1e-9;
-        self.steps.iter().rev().find(|s| s.at_s <= t).map(|s| s.bank_deg.to_radians()).unwrap_or(0.0)
+        self.steps
+            .iter()
+            .rev()
+            .find(|s| s.at_s <= t)
+            .map(|s| s.bank_deg.to_radians())
+            .unwrap_or(0.0)
     }
 
     /// The bank command: the target, slewed at most `bank_rate` per second.
@@ -188,11 +210,19 @@ impl Task for AutopilotTask {
             }
             return;
         }
-        let (Some(w), Some(a)) = (rates.value, att.value) else { return };
+        let (Some(w), Some(a)) = (rates.value, att.value) else {
+            return;
+        };
         let dt = r.period_ns as f64 * 1e-9;
         let bank_cmd = self.bank_command(r.logical_ns, dt);
-        let (aileron, rudder) =
-            self.law.step_full(bank_cmd, a.bank_rad, w.roll_rate_rad_s, w.yaw_rate_rad_s, a.sideslip_rad, dt);
+        let (aileron, rudder) = self.law.step_full(
+            bank_cmd,
+            a.bank_rad,
+            w.roll_rate_rad_s,
+            w.yaw_rate_rad_s,
+            a.sideslip_rad,
+            dt,
+        );
         let msg = SurfaceCommand {
             header: Header {
                 logical_ns: r.valid_from_ns,
@@ -207,7 +237,11 @@ impl Task for AutopilotTask {
             self.last = Some(msg);
         }
         let mut g = self.gains;
-        g.header = Header { logical_ns: r.valid_from_ns, origin_ns: msg.header.origin_ns, ..Default::default() };
+        g.header = Header {
+            logical_ns: r.valid_from_ns,
+            origin_ns: msg.header.origin_ns,
+            ..Default::default()
+        };
         let _ = self.gains_out.publish(g);
     }
 

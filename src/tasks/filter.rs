@@ -3,8 +3,8 @@
 
 use super::{BuildCtx, InputHealth};
 use crate::algo::mems_filter::{FirstOrderFilter, FixedCompensationFilter, RateFilter};
-use crate::config::FilterKind;
 use crate::bus::{Reader, Writer};
+use crate::config::FilterKind;
 use crate::exec::{Release, Task};
 use crate::msg::{flags, FilteredRate, GyroSample, Header};
 use crate::report::PortReport;
@@ -26,8 +26,12 @@ impl GyroFilterTask {
         let mk = || -> Result<Box<dyn RateFilter + Send>, String> {
             Ok(match s.filter {
                 FilterKind::FixedCompensation => Box::new(
-                    FixedCompensationFilter::with_relative(s.window, s.compensation_k, s.sigma_deg_s.to_radians())
-                        .map_err(|e| format!("gyro_filter: {e}"))?,
+                    FixedCompensationFilter::with_relative(
+                        s.window,
+                        s.compensation_k,
+                        s.sigma_deg_s.to_radians(),
+                    )
+                    .map_err(|e| format!("gyro_filter: {e}"))?,
                 ),
                 FilterKind::FirstOrder => Box::new(
                     FirstOrderFilter::from_time_constant(s.first_order_time_constant_s, rate_hz)
@@ -72,7 +76,11 @@ impl Task for GyroFilterTask {
             return;
         }
         let msg = FilteredRate {
-            header: Header { logical_ns: r.valid_from_ns, origin_ns: g.header.origin_ns, ..Default::default() },
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: g.header.origin_ns,
+                ..Default::default()
+            },
             roll_rate_rad_s: self.roll.step(g.roll_rate_rad_s),
             yaw_rate_rad_s: self.yaw.step(g.yaw_rate_rad_s),
         };
@@ -82,7 +90,10 @@ impl Task for GyroFilterTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.raw), PortReport::of_writer(&self.out)]
+        vec![
+            PortReport::of_reader(&self.raw),
+            PortReport::of_writer(&self.out),
+        ]
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {

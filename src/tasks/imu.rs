@@ -35,7 +35,8 @@ impl ImuTask {
             truth: ctx.reader("truth")?,
             gyro_out: ctx.writer("gyro")?,
             roll_noise: GyroNoise::new(params, seed).map_err(|e| format!("imu: {e}"))?,
-            yaw_noise: GyroNoise::new(params, seed.wrapping_add(1)).map_err(|e| format!("imu: {e}"))?,
+            yaw_noise: GyroNoise::new(params, seed.wrapping_add(1))
+                .map_err(|e| format!("imu: {e}"))?,
             faults: ctx.plan.deployment.scenario.faults.clone(),
             health: InputHealth::default(),
             injected: 0,
@@ -70,7 +71,11 @@ impl Task for ImuTask {
             return; // a sensor without truth has nothing to say; consumers go stale
         }
         let mut g = GyroSample {
-            header: Header { logical_ns: r.valid_from_ns, origin_ns: monotonic_ns(), ..Default::default() },
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: monotonic_ns(),
+                ..Default::default()
+            },
             roll_rate_rad_s: t.roll_rate_rad_s + n_roll,
             yaw_rate_rad_s: t.yaw_rate_rad_s + n_yaw,
         };
@@ -90,7 +95,10 @@ impl Task for ImuTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.truth), PortReport::of_writer(&self.gyro_out)]
+        vec![
+            PortReport::of_reader(&self.truth),
+            PortReport::of_writer(&self.gyro_out),
+        ]
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {

@@ -30,7 +30,12 @@ pub use sensing::{IdentifierTask, InsCorrectorTask, SunSensorTask};
 pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
 /// Builds the task `spec` of the plan, opening its ports on `domain` as node `node`.
-pub fn build(plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str) -> Result<Box<dyn Task>, String> {
+pub fn build(
+    plan: &Plan,
+    spec: &TaskSpec,
+    domain: &Domain,
+    node: &str,
+) -> Result<Box<dyn Task>, String> {
     let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
     let ctx = BuildCtx { plan, spec, bus };
     use crate::config::TaskKind::*;
@@ -78,12 +83,17 @@ impl BuildCtx<'_> {
     }
 
     pub fn writer<T: Message>(&self, port: &str) -> Result<crate::bus::Writer<T>, String> {
-        self.bus.writer::<T>(&self.spec.outputs[port]).map_err(|e| e.to_string())
+        self.bus
+            .writer::<T>(&self.spec.outputs[port])
+            .map_err(|e| e.to_string())
     }
 
     pub fn aircraft(&self) -> Result<crate::sim::aircraft::AircraftFile, String> {
-        crate::sim::aircraft::AircraftFile::from_toml_str(&self.plan.aircraft_toml, &self.plan.aircraft_origin)
-            .map_err(|e| e.to_string())
+        crate::sim::aircraft::AircraftFile::from_toml_str(
+            &self.plan.aircraft_toml,
+            &self.plan.aircraft_origin,
+        )
+        .map_err(|e| e.to_string())
     }
 
     /// The deployment's flight condition: straight flight at its speed and pitch, the file's
@@ -94,7 +104,10 @@ impl BuildCtx<'_> {
 
     /// The aircraft's bar coefficients at the deployment's flight condition.
     pub fn coefficients(&self) -> Result<crate::sim::aircraft::LateralCoefficients, String> {
-        Ok(crate::sim::aircraft::LateralCoefficients::at(&self.aircraft()?, &self.flight_condition()?))
+        Ok(crate::sim::aircraft::LateralCoefficients::at(
+            &self.aircraft()?,
+            &self.flight_condition()?,
+        ))
     }
 }
 
@@ -125,6 +138,9 @@ impl InputHealth {
     }
 
     pub fn counters(&self) -> Vec<(&'static str, u64)> {
-        vec![("stale_releases", self.stale_releases), ("held_outputs", self.held_outputs)]
+        vec![
+            ("stale_releases", self.stale_releases),
+            ("held_outputs", self.held_outputs),
+        ]
     }
 }

@@ -34,7 +34,8 @@ pub fn analyse(aircraft: &AircraftFile, g: &AutopilotGains) -> Result<StabilityV
     cond.pitch_rad = g.pitch_rad;
     cond.bank_rad = 0.0;
     let c = LateralCoefficients::at(aircraft, &cond);
-    let mut roll = RollGains::design(&c, g.t_gamma_s, g.xi_gamma, g.t_integral_s).map_err(|e| e.to_string())?;
+    let mut roll = RollGains::design(&c, g.t_gamma_s, g.xi_gamma, g.t_integral_s)
+        .map_err(|e| e.to_string())?;
     // Check the gains actually flown, not a fresh design.
     roll.k_omega_x = g.k_omega_x;
     roll.k_error = g.k_error;
@@ -64,7 +65,10 @@ pub fn analyse(aircraft: &AircraftFile, g: &AutopilotGains) -> Result<StabilityV
     if g.sideslip_mode == 0 {
         // Without the rudder loop its integrator state is disconnected: drop its root at 0 and
         // the factor λ it puts into the polynomial; the aircraft's loop is 5th order.
-        if let Some(i) = roots.iter().position(|r| r.0.abs() < 1e-9 && r.1.abs() < 1e-9) {
+        if let Some(i) = roots
+            .iter()
+            .position(|r| r.0.abs() < 1e-9 && r.1.abs() < 1e-9)
+        {
             roots.remove(i);
         }
         poly = [0.0, poly[0], poly[1], poly[2], poly[3], poly[4], poly[5]];
@@ -95,7 +99,11 @@ pub fn analyse(aircraft: &AircraftFile, g: &AutopilotGains) -> Result<StabilityV
             c[..=n].copy_from_slice(&poly[6 - n..]);
             c
         },
-        domain_ratio: if domain_ratio.is_finite() { domain_ratio } else { 1.0e12 },
+        domain_ratio: if domain_ratio.is_finite() {
+            domain_ratio
+        } else {
+            1.0e12
+        },
         ..Default::default()
     };
     for (i, r) in roots.iter().take(6).enumerate() {
@@ -143,7 +151,11 @@ impl Task for StabilityMonitorTask {
             }
         }
         let Some(mut v) = self.verdict else { return };
-        v.header = Header { logical_ns: r.valid_from_ns, origin_ns: input.value.map(|g| g.header.origin_ns).unwrap_or(0), ..Default::default() };
+        v.header = Header {
+            logical_ns: r.valid_from_ns,
+            origin_ns: input.value.map(|g| g.header.origin_ns).unwrap_or(0),
+            ..Default::default()
+        };
         if input.stale {
             v.header.flags = crate::msg::flags::HOLD;
         }
@@ -151,7 +163,10 @@ impl Task for StabilityMonitorTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.gains), PortReport::of_writer(&self.out)]
+        vec![
+            PortReport::of_reader(&self.gains),
+            PortReport::of_writer(&self.out),
+        ]
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {

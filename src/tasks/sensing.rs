@@ -6,7 +6,10 @@
 
 use super::BuildCtx;
 use crate::algo::ins_session::{Predictor, SessionParams, SessionProcessor};
-use crate::algo::sun_sensor::{default_threshold, estimate_fixed, simulate_signals_into, DetectorLayout, FdiConfig, MAX_DETECTORS};
+use crate::algo::sun_sensor::{
+    default_threshold, estimate_fixed, simulate_signals_into, DetectorLayout, FdiConfig,
+    MAX_DETECTORS,
+};
 use crate::bus::Writer;
 use crate::config::{SunFailure, SunFailureKind};
 use crate::exec::clock::monotonic_ns;
@@ -38,7 +41,9 @@ impl SunSensorTask {
         Ok(Self {
             out: ctx.writer("estimate")?,
             layout: match ctx.plan.files.get(crate::config::SUN_LAYOUT_FILE) {
-                Some((origin, text)) => DetectorLayout::from_toml_str(text, origin).map_err(|e| e.to_string())?,
+                Some((origin, text)) => {
+                    DetectorLayout::from_toml_str(text, origin).map_err(|e| e.to_string())?
+                }
                 None => DetectorLayout::paper_default(),
             },
             sun0: [s.sun[0] / n, s.sun[1] / n, s.sun[2] / n],
@@ -70,11 +75,26 @@ impl Task for SunSensorTask {
         let truth = self.sun_at(t);
         let n = self.layout.len();
         let mut dark_mask = 0u64;
-        for f in self.failures.iter().filter(|f| f.at_s <= t && f.kind == SunFailureKind::Dark && f.detector <= n) {
+        for f in self
+            .failures
+            .iter()
+            .filter(|f| f.at_s <= t && f.kind == SunFailureKind::Dark && f.detector <= n)
+        {
             dark_mask |= 1 << (f.detector - 1);
         }
-        simulate_signals_into(&self.layout, truth, self.noise, dark_mask, &mut self.rng, &mut self.signals[..n]);
-        for f in self.failures.iter().filter(|f| f.at_s <= t && f.detector <= n) {
+        simulate_signals_into(
+            &self.layout,
+            truth,
+            self.noise,
+            dark_mask,
+            &mut self.rng,
+            &mut self.signals[..n],
+        );
+        for f in self
+            .failures
+            .iter()
+            .filter(|f| f.at_s <= t && f.detector <= n)
+        {
             let i = f.detector - 1;
             match f.kind {
                 SunFailureKind::Dark => {}
@@ -83,7 +103,14 @@ impl Task for SunSensorTask {
             }
         }
         let thr = default_threshold(self.noise);
-        let Ok(e) = estimate_fixed(&self.layout, &self.signals[..n], thr, 0, self.noise, Some(&self.fdi)) else {
+        let Ok(e) = estimate_fixed(
+            &self.layout,
+            &self.signals[..n],
+            thr,
+            0,
+            self.noise,
+            Some(&self.fdi),
+        ) else {
             self.errors += 1; // fewer than three usable detectors: nothing to publish
             return;
         };
@@ -94,7 +121,11 @@ impl Task for SunSensorTask {
             }
         }
         let msg = SunEstimate {
-            header: Header { logical_ns: r.valid_from_ns, origin_ns: monotonic_ns(), ..Default::default() },
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: monotonic_ns(),
+                ..Default::default()
+            },
             direction: e.direction,
             covariance: cov,
             used_mask: e.used,
@@ -135,11 +166,20 @@ impl InsCorrectorTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
         let d = &ctx.plan.deployment;
         let s = &d.ins;
-        let params = SessionParams { n: s.n, dt_s: s.dt_s, d_km: s.d_km, ..Default::default() };
+        let params = SessionParams {
+            n: s.n,
+            dt_s: s.dt_s,
+            d_km: s.d_km,
+            ..Default::default()
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(d.seed.wrapping_add(0x1A5));
         // The simulated INS error: an initial misalignment and a constant drift.
-        let beta0 = Normal::new(0.0, 1.0e-3).map_err(|e| e.to_string())?.sample(&mut rng);
-        let drift = Normal::new(0.0, 4.85e-7).map_err(|e| e.to_string())?.sample(&mut rng);
+        let beta0 = Normal::new(0.0, 1.0e-3)
+            .map_err(|e| e.to_string())?
+            .sample(&mut rng);
+        let drift = Normal::new(0.0, 4.85e-7)
+            .map_err(|e| e.to_string())?
+            .sample(&mut rng);
         Ok(Self {
             out: ctx.writer("correction")?,
             proc: SessionProcessor::new(params).map_err(|e| format!("ins: {e}"))?,
@@ -184,7 +224,11 @@ impl Task for InsCorrectorTask {
             None => (z, 0.0),
         };
         let msg = InsCorrection {
-            header: Header { logical_ns: r.valid_from_ns, origin_ns: monotonic_ns(), ..Default::default() },
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: monotonic_ns(),
+                ..Default::default()
+            },
             t_s: t,
             measured_beta_rad: z,
             beta_rad: beta,
@@ -221,7 +265,11 @@ pub struct IdentifierTask {
 impl IdentifierTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
         let d = &ctx.plan.deployment;
-        let csv = ctx.plan.files.get(crate::config::IDENTIFICATION_INPUT_FILE).map(|(_, t)| t.clone());
+        let csv = ctx
+            .plan
+            .files
+            .get(crate::config::IDENTIFICATION_INPUT_FILE)
+            .map(|(_, t)| t.clone());
         let input = crate::algo::identification::IdentificationInput::new(
             crate::config::TU154B_LONGITUDINAL,
             csv,
@@ -230,21 +278,33 @@ impl IdentifierTask {
             d.seed,
         )
         .map_err(|e| format!("identifier: {e}"))?;
-        Ok(Self { out: ctx.writer("estimate")?, input: Some(input), estimate: None, failure: None })
+        Ok(Self {
+            out: ctx.writer("estimate")?,
+            input: Some(input),
+            estimate: None,
+            failure: None,
+        })
     }
 
-    fn identify(input: crate::algo::identification::IdentificationInput) -> Result<IdentificationEstimate, String> {
+    fn identify(
+        input: crate::algo::identification::IdentificationInput,
+    ) -> Result<IdentificationEstimate, String> {
         let v = crate::algo::identification::analyze_json(input).map_err(|e| e.to_string())?;
         let four = |key: &str| -> Result<[f64; 4], String> {
             let mut o = [0.0; 4];
             for (i, k) in ["u24", "u31", "u33", "u34"].iter().enumerate() {
-                o[i] = v[key][k].as_f64().ok_or_else(|| format!("identifier: no `{key}.{k}`"))?;
+                o[i] = v[key][k]
+                    .as_f64()
+                    .ok_or_else(|| format!("identifier: no `{key}.{k}`"))?;
             }
             Ok(o)
         };
         let cols = |key: &str| -> [u32; 2] {
             let c = &v[key];
-            [c[0].as_u64().unwrap_or(1) as u32, c[1].as_u64().unwrap_or(2) as u32]
+            [
+                c[0].as_u64().unwrap_or(1) as u32,
+                c[1].as_u64().unwrap_or(2) as u32,
+            ]
         };
         let truth = four("true").ok();
         Ok(IdentificationEstimate {
@@ -272,7 +332,11 @@ impl Task for IdentifierTask {
             }
         }
         let Some(mut e) = self.estimate else { return };
-        e.header = Header { logical_ns: r.valid_from_ns, origin_ns: monotonic_ns(), ..Default::default() };
+        e.header = Header {
+            logical_ns: r.valid_from_ns,
+            origin_ns: monotonic_ns(),
+            ..Default::default()
+        };
         let _ = self.out.publish(e);
     }
 

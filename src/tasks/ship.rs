@@ -2,7 +2,9 @@
 //! the aircraft's deck-position predictors.
 
 use super::{BuildCtx, InputHealth};
-use crate::algo::datalink::{ConstantVelocityPredictor, DatalinkUpdate, DeckPredictor, ManeuverAwarePredictor};
+use crate::algo::datalink::{
+    ConstantVelocityPredictor, DatalinkUpdate, DeckPredictor, ManeuverAwarePredictor,
+};
 use crate::bus::{Reader, Writer};
 use crate::config::{DatalinkFault, DatalinkFaultKind, DatalinkSettings, SeaStateKind};
 use crate::exec::clock::monotonic_ns;
@@ -29,13 +31,21 @@ impl ShipTask {
             SeaStateKind::Moderate => SeaState::moderate(),
         };
         p.schedule = d.ship.maneuvers.clone();
-        Ok(Self { out: ctx.writer("state")?, sim: ShipSim::new(p).map_err(|e| format!("ship: {e}"))? })
+        Ok(Self {
+            out: ctx.writer("state")?,
+            sim: ShipSim::new(p).map_err(|e| format!("ship: {e}"))?,
+        })
     }
 
     fn state(&self, logical_ns: u64, extra: u32) -> ShipState {
         let t = self.sim.truth();
         ShipState {
-            header: Header { logical_ns, origin_ns: monotonic_ns(), flags: extra, ..Default::default() },
+            header: Header {
+                logical_ns,
+                origin_ns: monotonic_ns(),
+                flags: extra,
+                ..Default::default()
+            },
             t_s: t.t_s,
             x_m: t.x_m,
             y_m: t.y_m,
@@ -131,15 +141,27 @@ impl Task for DatalinkTask {
         }
         let c = &self.cfg;
         let mut m = DatalinkMessage {
-            header: Header { logical_ns: r.valid_from_ns, origin_ns: s.header.origin_ns, ..Default::default() },
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: s.header.origin_ns,
+                ..Default::default()
+            },
             measured_t_s: s.t_s,
             x_m: quantise(s.x_m, c.position_lsb_m),
             y_m: quantise(s.y_m, c.position_lsb_m),
             speed_m_s: quantise(s.speed_m_s, c.speed_lsb_m_s),
             course_rad: quantise(s.course_rad.to_degrees(), c.course_lsb_deg).to_radians(),
             heave_m: quantise(s.heave_m, c.heave_lsb_m),
-            accel_m_s2: if c.transmit_maneuver { s.accel_m_s2 } else { 0.0 },
-            turn_rate_rad_s: if c.transmit_maneuver { s.turn_rate_rad_s } else { 0.0 },
+            accel_m_s2: if c.transmit_maneuver {
+                s.accel_m_s2
+            } else {
+                0.0
+            },
+            turn_rate_rad_s: if c.transmit_maneuver {
+                s.turn_rate_rad_s
+            } else {
+                0.0
+            },
             has_maneuver: c.transmit_maneuver as u32,
             reserved: 0,
         };
@@ -162,7 +184,10 @@ impl Task for DatalinkTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.truth), PortReport::of_writer(&self.out)]
+        vec![
+            PortReport::of_reader(&self.truth),
+            PortReport::of_writer(&self.out),
+        ]
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
@@ -188,9 +213,18 @@ pub struct DeckPredictorTask {
 impl DeckPredictorTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
         let topic = &ctx.spec.inputs["link"];
-        let producer_us = ctx.plan.deployment.topics().get(topic).map(|t| t.writer_period_us).ok_or("link topic has no writer")?;
+        let producer_us = ctx
+            .plan
+            .deployment
+            .topics()
+            .get(topic)
+            .map(|t| t.writer_period_us)
+            .ok_or("link topic has no writer")?;
         // A link is stale after three missed channel periods (the rule).
-        let link = ctx.bus.reader::<DatalinkMessage>(topic, 3 * producer_us * 1000, crate::bus::qos::TASK_BUFFER).map_err(|e| e.to_string())?;
+        let link = ctx
+            .bus
+            .reader::<DatalinkMessage>(topic, 3 * producer_us * 1000, crate::bus::qos::TASK_BUFFER)
+            .map_err(|e| e.to_string())?;
         Ok(Self {
             link,
             out: ctx.writer("prediction")?,
@@ -236,14 +270,20 @@ impl Task for DeckPredictorTask {
                 self.last_good_t_s = Some(u.t_s);
             }
         }
-        let Some(last) = self.last_good_t_s else { return };
+        let Some(last) = self.last_good_t_s else {
+            return;
+        };
         let t = r.logical_ns as f64 * 1e-9;
         let (p, q) = (self.cv.predict(t), self.ma.predict(t));
         if input.stale {
             self.stale_releases += 1;
         }
         let msg = DeckPrediction {
-            header: Header { logical_ns: r.valid_from_ns, origin_ns: input.value.map(|m| m.header.origin_ns).unwrap_or(0), ..Default::default() },
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: input.value.map(|m| m.header.origin_ns).unwrap_or(0),
+                ..Default::default()
+            },
             t_s: t,
             cv_x_m: p.x_m,
             cv_y_m: p.y_m,
@@ -260,10 +300,16 @@ impl Task for DeckPredictorTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.link), PortReport::of_writer(&self.out)]
+        vec![
+            PortReport::of_reader(&self.link),
+            PortReport::of_writer(&self.out),
+        ]
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
-        vec![("stale_releases", self.stale_releases), ("rejected_updates", self.rejected as u64)]
+        vec![
+            ("stale_releases", self.stale_releases),
+            ("rejected_updates", self.rejected as u64),
+        ]
     }
 }

@@ -15,7 +15,8 @@ pub fn skybus() -> Command {
 
 /// A fresh scratch directory under the target dir.
 pub fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
+    let d =
+        PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -54,11 +55,21 @@ pub fn report(dir: &Path) -> serde_json::Value {
 }
 
 pub fn task<'a>(r: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
-    r["tasks"].as_array().unwrap().iter().find(|t| t["name"] == name).unwrap_or_else(|| panic!("task {name}"))
+    r["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == name)
+        .unwrap_or_else(|| panic!("task {name}"))
 }
 
 pub fn topic<'a>(r: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
-    r["topics"].as_array().unwrap().iter().find(|t| t["name"] == name).unwrap_or_else(|| panic!("topic {name}"))
+    r["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == name)
+        .unwrap_or_else(|| panic!("topic {name}"))
 }
 
 /// Rows of a recorded topic: (logical_ns, flags, payload cells as text).
@@ -68,7 +79,11 @@ pub fn record(dir: &Path, topic: &str) -> Vec<(u64, u32, Vec<String>)> {
         .skip(1)
         .map(|l| {
             let c: Vec<&str> = l.split(',').collect();
-            (c[0].parse().unwrap(), c[2].parse().unwrap(), c[5..].iter().map(|s| s.to_string()).collect())
+            (
+                c[0].parse().unwrap(),
+                c[2].parse().unwrap(),
+                c[5..].iter().map(|s| s.to_string()).collect(),
+            )
         })
         .collect()
 }
