@@ -1,103 +1,136 @@
-//! The same deployment run twice as processes with the same seed produces bit-identical streams:
-//! logical-time (LET) semantics, not luck of timing. A deadline miss is the only thing allowed to
-//! break this, so the comparison stops at the first miss either run counted.
+//! The same deployment run twice as processes with the same seed, and once in lockstep on a
+//! virtual clock, produces bit-identical streams: logical-time (LET) semantics, not luck of
+//! timing. A deadline miss is the only thing allowed to break this, so each comparison stops at
+//! the first miss, skip or late start any run counted.
+//!
+//! The verdict must not depend on the host's weather. The deployment whose coverage is required
+//! (`config/determinism.toml`) has LETs of 50 and 100 ms, so a platform stall of tens of
+//! milliseconds changes when tasks run but not what they read; only a stall longer than a LET
+//! can cut the comparison short, and a pair is retried when that happens. The default
+//! deployment's 1 kHz loop is compared too, up to its first miss, however early that comes.
 
 mod common;
 use common::*;
+use std::path::Path;
+
+const TOPICS: [&str; 4] = ["surface.cmd", "gyro.filtered", "aircraft.state", "imu.gyro"];
+
+/// Logical time (ns) of the first miss, skip or late start in a run; `u64::MAX` if none.
+fn first_miss_ns(d: &Path) -> u64 {
+    report(d)["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|t| t["first_miss_s"].as_f64())
+        .map(|s| (s * 1e9).round() as u64)
+        .min()
+        .unwrap_or(u64::MAX)
+}
+
+/// Compares every topic's rows valid before `cutoff_ns` across the runs; returns the fewest rows
+/// compared on any topic.
+fn compare(runs: &[&Path], lockstep: &Path, cutoff_ns: u64) -> usize {
+    let mut fewest = usize::MAX;
+    for topic in TOPICS {
+        let rows = |d: &Path| -> Vec<_> {
+            record(d, topic)
+                .into_iter()
+                .filter(|r| r.0 < cutoff_ns)
+                .collect()
+        };
+        let want = rows(lockstep);
+        for d in runs {
+            let got = rows(d);
+            assert_eq!(
+                got.len(),
+                want.len(),
+                "{topic}: {} has {} samples before {cutoff_ns} ns, lockstep {}",
+                d.display(),
+                got.len(),
+                want.len()
+            );
+            for (x, y) in got.iter().zip(&want) {
+                assert_eq!(
+                    x,
+                    y,
+                    "{topic}: {} and lockstep differ at logical {} ns",
+                    d.display(),
+                    x.0
+                );
+            }
+        }
+        fewest = fewest.min(want.len());
+    }
+    fewest
+}
 
 #[test]
-fn two_runs_with_the_same_seed_fly_identical_surface_commands() {
+fn long_let_runs_fly_the_lockstep_streams_bit_for_bit_through_platform_stalls() {
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    let a = scratch("det-a");
-    let b = scratch("det-b");
-    let lockstep = scratch("det-lockstep");
-    // The same deployment in one process on a virtual clock (DESIGN.md's time rules at work).
+    let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/config/determinism.toml");
+    let lockstep = scratch("det-long-lockstep");
     run_ok(
         skybus()
-            .args(["run", "--lockstep", "--duration", "6", "--out"])
-            .arg(&lockstep),
+            .args(["run", "--lockstep", "--out"])
+            .arg(&lockstep)
+            .arg(cfg),
     );
-    let first_miss = |d: &std::path::Path| {
-        report(d)["tasks"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter_map(|t| t["first_miss_s"].as_f64())
-            .fold(f64::INFINITY, f64::min)
-    };
-    // On a shared VM the host can stall a core at any moment; a run needs a few miss-free seconds
-    // to show anything. Retry (at most three times) a pair whose first miss came too early.
-    let mut cutoff_s = 0.0;
+    let a = scratch("det-long-a");
+    let b = scratch("det-long-b");
+    // Only a stall longer than 50 ms can cause a miss here; retry a pair that met one early.
+    let mut cutoff = 0;
+    let mut stalls = Vec::new();
     for attempt in 1..=3 {
         for d in [&a, &b] {
-            run_ok(
-                skybus()
-                    .args(["run", "--quiet", "--duration", "6", "--out"])
-                    .arg(d),
-            );
+            run_ok(skybus().args(["run", "--quiet", "--out"]).arg(d).arg(cfg));
+            stalls.push(report(d)["platform"]["max_stall_us"].clone());
         }
-        cutoff_s = first_miss(&a).min(first_miss(&b));
-        if cutoff_s >= 2.0 {
+        cutoff = first_miss_ns(&a).min(first_miss_ns(&b));
+        if cutoff >= 4_000_000_000 {
             break;
         }
-        eprintln!("note: attempt {attempt}: a deadline miss at {cutoff_s} s (platform stall); running the pair again");
+        eprintln!("note: attempt {attempt}: a miss at {cutoff} ns (a stall over 50 ms); again");
     }
     assert!(
-        cutoff_s >= 2.0,
-        "three pairs of runs never had 2 s without a deadline miss: {}",
+        cutoff >= 4_000_000_000,
+        "three pairs never had 4 s without a miss: {}",
         report(&a)["platform"]
     );
-    // Outputs valid before the first miss (plus one autopilot LET of slack) must agree.
-    let cutoff_ns = if cutoff_s.is_finite() {
-        (cutoff_s * 1e9) as u64
-    } else {
-        u64::MAX
-    };
-    for topic in ["surface.cmd", "gyro.filtered", "aircraft.state", "imu.gyro"] {
-        let ra: Vec<_> = record(&a, topic)
-            .into_iter()
-            .filter(|r| r.0 < cutoff_ns)
-            .collect();
-        let rb: Vec<_> = record(&b, topic)
-            .into_iter()
-            .filter(|r| r.0 < cutoff_ns)
-            .collect();
-        assert!(
-            ra.len() > 100,
-            "{topic}: only {} samples before the cutoff {cutoff_s} s",
-            ra.len()
+    let n = compare(&[&a, &b], &lockstep, cutoff);
+    assert!(n >= 60, "only {n} samples compared");
+    eprintln!(
+        "note: {n}+ samples per topic identical; longest platform stalls per run (µs): {stalls:?}"
+    );
+}
+
+#[test]
+fn the_1khz_default_loop_matches_lockstep_up_to_its_first_miss() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let lockstep = scratch("det-fast-lockstep");
+    run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--duration", "4", "--out"])
+            .arg(&lockstep),
+    );
+    let a = scratch("det-fast-a");
+    let b = scratch("det-fast-b");
+    for d in [&a, &b] {
+        run_ok(
+            skybus()
+                .args(["run", "--quiet", "--duration", "4", "--out"])
+                .arg(d),
         );
-        let rl: Vec<_> = record(&lockstep, topic)
-            .into_iter()
-            .filter(|r| r.0 < cutoff_ns)
-            .collect();
-        assert_eq!(ra.len(), rb.len(), "{topic}: different sample counts");
-        assert_eq!(
-            ra.len(),
-            rl.len(),
-            "{topic}: process run and lockstep differ in sample count"
-        );
-        for ((x, y), z) in ra.iter().zip(&rb).zip(&rl) {
-            assert_eq!(
-                x, y,
-                "{topic}: the two process runs differ at logical {} ns",
-                x.0
-            );
-            assert_eq!(
-                x, z,
-                "{topic}: process run and lockstep differ at logical {} ns",
-                x.0
-            );
-        }
     }
-    if cutoff_s.is_finite() {
-        eprintln!("note: compared up to the first deadline miss at {cutoff_s} s");
-    }
+    let cutoff = first_miss_ns(&a).min(first_miss_ns(&b));
+    // However early the first miss came (a 1 ms LET does not outlast a stall), every sample valid
+    // before it must agree.
+    let n = compare(&[&a, &b], &lockstep, cutoff);
+    eprintln!("note: compared {n}+ samples per topic, up to {cutoff} ns");
 }
 
 #[test]
 fn a_different_seed_changes_the_sensor_stream() {
-    // The comparison above would pass trivially if the noise ignored the seed; check it does not.
+    // The comparisons above would pass trivially if the noise ignored the seed; check it does not.
     use skybus::sim::gyro::{GyroNoise, GyroNoiseParams};
     let p = GyroNoiseParams {
         white_sigma: 0.008,

@@ -54,11 +54,19 @@ count = 3
     // k0..k0+2 (valid from k0+1 .. k0+3 ms) never reach the filter. Its release at k0+1 has no
     // fresh input and publishes nothing; at k0+2 and k0+3 the input is stale (older than one
     // producer period) and it holds its last good output (flag HOLD); at k0+4 it resumes.
-    let filtered: std::collections::HashMap<u64, (u32, Vec<String>)> =
-        record(&dir, "gyro.filtered")
-            .into_iter()
-            .map(|(t, f, c)| (t, (f, c)))
-            .collect();
+    // Release by release this is the timeline's doing, so it is checked on the lockstep run of
+    // the same deployment: a platform stall in the process run may add holds of its own.
+    let ls = scratch("faults-lockstep");
+    run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--duration", "4", "--out"])
+            .arg(&ls)
+            .arg(&cfg),
+    );
+    let filtered: std::collections::HashMap<u64, (u32, Vec<String>)> = record(&ls, "gyro.filtered")
+        .into_iter()
+        .map(|(t, f, c)| (t, (f, c)))
+        .collect();
     let ms = |m: u64| m * 1_000_000;
     for k0 in [1000u64, 1500, 2000, 2500] {
         let last_good = &filtered[&ms(k0 + 1)];

@@ -186,7 +186,7 @@ fn executor_release_loop_allocates_nothing() {
         let mut m = TaskMetrics::new("everything", Default::default());
         let now = skybus::exec::clock::monotonic_ns();
         let tl = Timeline {
-            epoch_ns: now + 5_000_000,
+            epoch_ns: now + 50_000_000,
             end_ns: 2_300_000_000,
         };
         let other_before = get(&OTHER);
@@ -202,7 +202,11 @@ fn executor_release_loop_allocates_nothing() {
             "{blocked} blocking waits for {} releases",
             m.releases
         );
-        assert!(m.releases + m.skipped >= 2_299, "{} releases", m.releases);
+        assert_eq!(
+            m.releases + m.skipped + m.late_start,
+            2_300,
+            "every release ran or is accounted for"
+        );
         other
     })
     .join()

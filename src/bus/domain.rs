@@ -1,5 +1,10 @@
 //! An isolated iceoryx2 domain per deployment run: its own file prefix, cleaned when the run ends
 //! and, if the run was killed, on the next start.
+//!
+//! Every user's domains live under a root directory of their own ([`user_root`]): iceoryx2's
+//! default `/tmp/iceoryx2/` is created owner-only by whoever runs first, after which every other
+//! user's node creation fails. The shared-memory files themselves (`/dev/shm/<prefix>…`) are
+//! owner-only and carry the run's prefix, so two users' runs never meet.
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::{FileName, SemanticString};
@@ -18,6 +23,62 @@ pub enum DomainError {
     Config(String),
     #[error("domain prefix `{0}` is not a valid iceoryx2 file name")]
     Prefix(String),
+    #[error("iceoryx2 root directory {path}: {reason}")]
+    Root { path: String, reason: String },
+}
+
+/// The directory this user's skybus domains keep their iceoryx2 node and service files in:
+/// `$XDG_RUNTIME_DIR/skybus/` when that is a directory of ours, else `/tmp/skybus-<uid>/`.
+/// `SKYBUS_IPC_ROOT` overrides both (tests, or a box that mounts a dedicated tmpfs).
+pub fn user_root() -> PathBuf {
+    if let Ok(p) = std::env::var("SKYBUS_IPC_ROOT") {
+        return PathBuf::from(p);
+    }
+    // SAFETY: getuid cannot fail.
+    let uid = unsafe { libc::getuid() };
+    if let Ok(xdg) = std::env::var("XDG_RUNTIME_DIR") {
+        use std::os::unix::fs::MetadataExt;
+        let xdg = PathBuf::from(xdg);
+        // A runtime dir inherited from another user (`runuser` keeps the environment) is not ours.
+        if std::fs::metadata(&xdg).is_ok_and(|m| m.is_dir() && m.uid() == uid) {
+            return xdg.join("skybus");
+        }
+    }
+    PathBuf::from(format!("/tmp/skybus-{uid}"))
+}
+
+/// Creates `dir` owner-only (0700) if needed and checks that it is ours and nobody else's to
+/// write: a directory planted by another user in /tmp must not receive our shared-memory bookkeeping.
+fn ensure_private_dir(dir: &Path) -> Result<(), DomainError> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    let err = |reason: String| DomainError::Root {
+        path: dir.display().to_string(),
+        reason,
+    };
+    if !dir.exists() {
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(dir)
+            .map_err(|e| err(format!("cannot create it: {e}")))?;
+    }
+    let meta = std::fs::symlink_metadata(dir).map_err(|e| err(e.to_string()))?;
+    // SAFETY: getuid cannot fail.
+    let uid = unsafe { libc::getuid() };
+    if !meta.is_dir() {
+        return Err(err("exists and is not a directory".into()));
+    }
+    if meta.uid() != uid {
+        return Err(err(format!(
+            "belongs to uid {}, not to us (uid {uid}); remove it or set SKYBUS_IPC_ROOT",
+            meta.uid()
+        )));
+    }
+    if meta.mode() & 0o022 != 0 {
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
+            .map_err(|e| err(format!("is writable by others and cannot be fixed: {e}")))?;
+    }
+    Ok(())
 }
 
 /// One isolated iceoryx2 domain.
@@ -47,6 +108,16 @@ impl Domain {
             toml::from_str(ICEORYX2_TOML).map_err(|e| DomainError::Config(e.to_string()))?;
         config.global.prefix = FileName::new(prefix.as_bytes())
             .map_err(|_| DomainError::Prefix(prefix.to_string()))?;
+        let root = user_root();
+        ensure_private_dir(&root)?;
+        // iceoryx2 joins the root path and its subdirectories by string concatenation.
+        let root_text = format!("{}/", root.display().to_string().trim_end_matches('/'));
+        let root_path =
+            iceoryx2::prelude::Path::new(root_text.as_bytes()).map_err(|_| DomainError::Root {
+                path: root_text.clone(),
+                reason: "not a valid iceoryx2 path".into(),
+            })?;
+        config.global.set_root_path(&root_path);
         Ok(Self {
             prefix: prefix.to_string(),
             config,
@@ -84,8 +155,7 @@ impl Domain {
 
     /// The directories where iceoryx2 puts this domain's files.
     fn resource_dirs(&self) -> Vec<PathBuf> {
-        let root = PathBuf::from(self.config.global.root_path().to_string());
-        vec![PathBuf::from("/dev/shm"), root]
+        vec![PathBuf::from("/dev/shm"), self.root()]
     }
 
     /// Every file or directory of this domain that still exists.
@@ -98,8 +168,51 @@ impl Domain {
     }
 
     /// Removes every resource of this domain. Only call when no process of the domain runs.
+    /// Also removes the empty per-node directories iceoryx2 leaves behind under the root.
     pub fn remove_all(&self) -> usize {
-        remove_paths(self.leftovers())
+        let leftovers = self.leftovers();
+        let nodes = self.root().join("nodes");
+        // A node's directory (`nodes/<node id>/`) holds files with our prefix; once they are gone
+        // the directory is ours to remove.
+        let parents: Vec<PathBuf> = leftovers
+            .iter()
+            .filter_map(|p| p.parent())
+            .filter(|d| d.parent() == Some(nodes.as_path()))
+            .map(Path::to_path_buf)
+            .collect();
+        let n = remove_paths(leftovers);
+        for d in parents {
+            let _ = std::fs::remove_dir(d);
+        }
+        self.remove_empty_node_dirs();
+        n
+    }
+
+    /// iceoryx2 keeps one directory per node under `<root>/nodes/`, named by the node's id, and
+    /// does not always remove it when the node goes. An empty one older than a few seconds
+    /// belongs to no live node (a node being created fills its directory at once).
+    fn remove_empty_node_dirs(&self) {
+        let root = PathBuf::from(self.config.global.root_path().to_string());
+        let Ok(entries) = std::fs::read_dir(root.join("nodes")) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let old = e
+                .metadata()
+                .and_then(|m| m.modified())
+                .ok()
+                .and_then(|t| t.elapsed().ok())
+                .is_some_and(|age| age.as_secs() >= 5);
+            if old && e.file_type().is_ok_and(|t| t.is_dir()) {
+                // Fails, harmlessly, when the directory is not empty.
+                let _ = std::fs::remove_dir(e.path());
+            }
+        }
+    }
+
+    /// The iceoryx2 root directory of this domain.
+    pub fn root(&self) -> PathBuf {
+        PathBuf::from(self.config.global.root_path().to_string())
     }
 
     /// Removes the resources of every skybus domain whose owning launcher is dead (a run that was
@@ -118,7 +231,9 @@ impl Domain {
                 }
             }
         }
-        remove_paths(dead)
+        let n = remove_paths(dead);
+        self.remove_empty_node_dirs();
+        n
     }
 }
 

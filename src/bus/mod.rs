@@ -24,7 +24,7 @@
 mod domain;
 mod stats;
 
-pub use domain::{Domain, DomainError};
+pub use domain::{user_root, Domain, DomainError};
 pub use stats::{ReaderStats, WriterStats};
 
 use crate::exec::clock::monotonic_ns;

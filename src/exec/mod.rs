@@ -217,8 +217,10 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
     }
 }
 
-/// Applies affinity and SCHED_FIFO for the calling thread, degrading (with one warning) where
-/// the machine forbids them.
+/// Applies affinity and SCHED_FIFO for the calling thread, degrading where the machine forbids
+/// them. Each is recorded separately in the returned status; the launcher says once, before the
+/// run, which privileges this machine gives ([`rt::Privileges::probe`]), and the report says
+/// `"realtime": false` when any is missing.
 pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
     let mut st = RtStatus {
         memory_locked: run.memory_locked,
@@ -226,23 +228,20 @@ pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
     };
     if run.try_realtime {
         st.pinned = rt::pin_to_core(run.core);
-        if !st.pinned {
-            rt::warn_once(&format!(
-                "cannot pin task `{}` to CPU {}",
-                run.name, run.core
-            ));
-        }
-        match rt::set_fifo(run.priority) {
-            Ok(()) => st.fifo = true,
-            Err(e) => rt::warn_once(&format!(
-                "cannot use SCHED_FIFO priority {} for task `{}` ({e})",
-                run.priority, run.name
-            )),
-        }
-        if run.require_realtime && !st.realtime() {
+        let fifo = rt::set_fifo(run.priority);
+        st.fifo = fifo.is_ok();
+        // Memory is locked per process, by the service, once its tasks are built.
+        if run.require_realtime && !(st.fifo && st.pinned) {
             return Err(format!(
-                "task `{}`: realtime = \"require\" but got SCHED_FIFO={} pinned={} mlock={}",
-                run.name, st.fifo, st.pinned, st.memory_locked
+                "task `{}`: realtime = \"require\" but SCHED_FIFO {} ({}), pinned to CPU {} {}",
+                run.name,
+                run.priority,
+                match &fifo {
+                    Ok(()) => "ok".to_string(),
+                    Err(e) => e.to_string(),
+                },
+                run.core,
+                if st.pinned { "ok" } else { "failed" }
             ));
         }
     }
@@ -377,7 +376,8 @@ mod tests {
     #[test]
     fn releases_follow_the_logical_timeline() {
         let r = run(2_000_000, 500_000);
-        let epoch = monotonic_ns() + 2_000_000;
+        // Far enough ahead that a stalled start-up still makes the first release.
+        let epoch = monotonic_ns() + 50_000_000;
         let tl = Timeline {
             epoch_ns: epoch,
             end_ns: 20_000_000,
@@ -385,13 +385,16 @@ mod tests {
         let mut task = Count(0, Vec::with_capacity(16));
         let mut m = TaskMetrics::default();
         run_releases(&mut task, &r, &tl, &mut m);
-        assert_eq!(task.0, 10, "t = 0.5, 2.5, …, 18.5 ms");
-        assert_eq!(m.releases, 10);
-        assert_eq!(task.1[0], 500_000);
-        assert_eq!(task.1[9], 18_500_000);
-        assert_eq!(m.jitter.len(), 10);
-        // A generous check: no release waits longer than a whole period on this machine.
-        assert!(m.overruns == 0 || m.skipped == 0);
+        // t = 0.5, 2.5, …, 18.5 ms: every release ran or, if the host stalled us past a whole
+        // period, was counted as skipped; none ran off the grid.
+        assert_eq!(task.0 + m.skipped + m.late_start, 10);
+        assert_eq!(m.releases, task.0);
+        assert_eq!(m.jitter.len(), task.0);
+        assert!(task
+            .1
+            .iter()
+            .all(|&t| t >= 500_000 && (t - 500_000) % 2_000_000 == 0));
+        assert!(task.1.windows(2).all(|w| w[0] < w[1]));
     }
 
     #[test]

@@ -17,22 +17,138 @@ impl RtStatus {
     }
 }
 
-static WARNED: AtomicBool = AtomicBool::new(false);
+/// How much of a process's memory is locked against paging.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum MemoryLock {
+    /// Nothing: the limit is too small, or locking is off.
+    #[default]
+    None,
+    /// Everything mapped once the tasks were built (stacks, ports, peers' segments); later
+    /// mappings are not locked. What a finite `RLIMIT_MEMLOCK` allows.
+    Current,
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)`: every page, now and later.
+    All,
+}
 
-/// Prints `msg` once per process: a deployment without privilege says so, clearly, one time.
-pub fn warn_once(msg: &str) {
-    if !WARNED.swap(true, Ordering::Relaxed) {
-        eprintln!("skybus: warning: {msg}; running without real-time guarantees (report: \"realtime\": false)");
+/// `RLIMIT_MEMLOCK` (soft) in bytes; `None` = unlimited.
+pub fn memlock_limit() -> Option<u64> {
+    let mut r = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: valid out-pointer.
+    if unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut r) } != 0
+        || r.rlim_cur == libc::RLIM_INFINITY
+    {
+        None
+    } else {
+        Some(r.rlim_cur as u64)
     }
 }
 
-/// `mlockall(MCL_CURRENT | MCL_FUTURE)`: no page fault on a hot path after start-up.
-pub fn lock_memory() -> Result<(), std::io::Error> {
+/// Does the calling process hold capability `bit` in its effective set (`/proc/self/status`)?
+pub fn has_capability(bit: u32) -> bool {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("CapEff:"))
+                .and_then(|v| u64::from_str_radix(v.trim(), 16).ok())
+        })
+        .is_some_and(|caps| caps & (1u64 << bit) != 0)
+}
+
+/// `CAP_IPC_LOCK`: locking ignores `RLIMIT_MEMLOCK`.
+const CAP_IPC_LOCK: u32 = 14;
+
+/// May this process lock all of its memory, now and in future? Only then is `MCL_FUTURE` safe:
+/// under a finite limit it makes every later mapping (a thread stack, a peer's segment) that
+/// would cross the limit fail with EAGAIN.
+pub fn can_lock_all() -> bool {
+    memlock_limit().is_none() || has_capability(CAP_IPC_LOCK)
+}
+
+/// `mlockall(MCL_CURRENT | MCL_FUTURE)`: no page fault on a hot path after start-up. Call only
+/// when [`can_lock_all`].
+pub fn lock_all() -> Result<MemoryLock, std::io::Error> {
     // SAFETY: plain syscall.
     if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
-        Ok(())
+        Ok(MemoryLock::All)
     } else {
         Err(std::io::Error::last_os_error())
+    }
+}
+
+/// `mlockall(MCL_CURRENT)` once everything is mapped: locks what exists if it fits the limit,
+/// and leaves nothing half-locked when it does not.
+pub fn lock_current() -> Result<MemoryLock, std::io::Error> {
+    // SAFETY: plain syscalls.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT) } == 0 {
+        Ok(MemoryLock::Current)
+    } else {
+        let e = std::io::Error::last_os_error();
+        unsafe { libc::munlockall() };
+        Err(e)
+    }
+}
+
+/// What this process may do, probed once (the launcher prints it before a run).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Privileges {
+    /// SCHED_FIFO at the deployment's highest priority worked on a probe thread.
+    pub sched_fifo: bool,
+    /// Pinning a probe thread to a deployment core worked.
+    pub affinity: bool,
+    /// `RLIMIT_MEMLOCK` in bytes, `None` = unlimited.
+    pub memlock_limit_bytes: Option<u64>,
+    /// `CAP_IPC_LOCK` (locking ignores the limit).
+    pub cap_ipc_lock: bool,
+    /// Why something is missing, one line each.
+    pub notes: Vec<String>,
+}
+
+impl Privileges {
+    /// Probes SCHED_FIFO at `priority` and affinity to `core` on a short-lived thread.
+    pub fn probe(priority: i32, core: usize) -> Self {
+        let (fifo, pinned) = std::thread::spawn(move || (set_fifo(priority), pin_to_core(core)))
+            .join()
+            .unwrap_or((Err(std::io::Error::other("probe thread failed")), false));
+        let mut notes = Vec::new();
+        if let Err(e) = &fifo {
+            notes.push(format!(
+                "no SCHED_FIFO ({e}): needs root, CAP_SYS_NICE or RLIMIT_RTPRIO >= {priority}"
+            ));
+        }
+        if !pinned {
+            notes.push(format!("cannot pin threads to CPU {core}"));
+        }
+        let limit = memlock_limit();
+        let cap = has_capability(CAP_IPC_LOCK);
+        if let (Some(l), false) = (limit, cap) {
+            notes.push(format!(
+                "RLIMIT_MEMLOCK is {} KiB and no CAP_IPC_LOCK: services lock their memory once built if it fits, else not at all",
+                l / 1024
+            ));
+        }
+        Self {
+            sched_fifo: fifo.is_ok(),
+            affinity: pinned,
+            memlock_limit_bytes: limit,
+            cap_ipc_lock: cap,
+            notes,
+        }
     }
 }
 

@@ -140,6 +140,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             .map_err(|e| LaunchError::Io(e.to_string()))?;
     }
     let schedule = admit(loaded)?;
+    let privileges = probe_privileges(&deployment);
     // SAFETY: the handler only stores to an atomic.
     unsafe {
         libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
@@ -208,11 +209,41 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             return Err(e);
         }
     };
-    let report = report::build::build(&plan, &schedule, &run_dir, &outcome, &recording, &platform)
-        .map_err(LaunchError::Io)?;
+    let report = report::build::build(
+        &plan,
+        &schedule,
+        &run_dir,
+        &outcome,
+        &recording,
+        &platform,
+        &privileges,
+    )
+    .map_err(LaunchError::Io)?;
     report::build::write(&report, &plan, &run_dir, &recording).map_err(LaunchError::Io)?;
     domain.remove_all();
     Ok(report)
+}
+
+/// Probes what real-time privileges this process has and says, once, what is missing.
+fn probe_privileges(d: &crate::config::Deployment) -> crate::exec::rt::Privileges {
+    use crate::config::RealtimeMode;
+    if d.exec.realtime == RealtimeMode::Off {
+        return crate::exec::rt::Privileges {
+            notes: vec!["realtime = \"off\" in the deployment".into()],
+            ..Default::default()
+        };
+    }
+    let p = crate::exec::rt::Privileges::probe(
+        d.exec.priority_highest as i32,
+        d.cores.first().copied().unwrap_or(0),
+    );
+    if !p.notes.is_empty() {
+        eprintln!(
+            "skybus: warning: {}; running without real-time guarantees (report: \"realtime\": false)",
+            p.notes.join("; ")
+        );
+    }
+    p
 }
 
 /// How the services ended.

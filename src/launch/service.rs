@@ -88,16 +88,15 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         .clone();
     let try_rt = d.exec.realtime != crate::config::RealtimeMode::Off;
     let require_rt = d.exec.realtime == crate::config::RealtimeMode::Require;
-    let mut locked = false;
-    if try_rt && d.exec.lock_memory {
-        match rt::lock_memory() {
-            Ok(()) => locked = true,
-            Err(e) => {
-                if require_rt {
-                    return Err(format!("realtime = \"require\" but mlockall failed: {e}"));
-                }
-                rt::warn_once(&format!("mlockall failed ({e})"));
-            }
+    // Lock everything up front only where no limit applies: under a finite RLIMIT_MEMLOCK,
+    // MCL_FUTURE would make the task threads' stacks and the peers' segments fail to map.
+    let want_lock = try_rt && d.exec.lock_memory;
+    let mut lock = rt::MemoryLock::None;
+    let mut lock_error = None;
+    if want_lock && rt::can_lock_all() {
+        match rt::lock_all() {
+            Ok(l) => lock = l,
+            Err(e) => lock_error = Some(e.to_string()),
         }
     }
     let domain = Domain::with_prefix(&plan.domain_prefix).map_err(|e| e.to_string())?;
@@ -126,7 +125,7 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
             spin_margin_ns: d.exec.spin_margin_us * 1000,
             try_realtime: try_rt,
             require_realtime: require_rt,
-            memory_locked: locked,
+            memory_locked: lock == rt::MemoryLock::All,
         };
         let plan_c = plan.clone();
         let task_c = t.clone();
@@ -137,6 +136,30 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         tasks.push((run, factory));
     }
     let exec = Executor::spawn(tasks)?;
+    if want_lock && lock == rt::MemoryLock::None {
+        // Everything is mapped now (stacks, ports, peers' segments): lock it if it fits.
+        match rt::lock_current() {
+            Ok(l) => lock = l,
+            Err(e) => {
+                lock_error.get_or_insert(format!(
+                    "{e} (RLIMIT_MEMLOCK {} KiB)",
+                    rt::memlock_limit().map_or(u64::MAX, |l| l / 1024)
+                ));
+            }
+        }
+    }
+    if require_rt && want_lock && lock == rt::MemoryLock::None {
+        STOP.store(true, Ordering::Relaxed);
+        exec.start(Timeline {
+            epoch_ns: 0,
+            end_ns: 0,
+        });
+        exec.join();
+        return Err(format!(
+            "realtime = \"require\" but memory could not be locked: {}",
+            lock_error.unwrap_or_default()
+        ));
+    }
     println!("READY");
     let _ = std::io::stdout().flush();
 
@@ -197,12 +220,17 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         pid: std::process::id(),
         tasks: Vec::new(),
         failures: Vec::new(),
+        memory_lock: lock,
+        memory_lock_error: lock_error,
     };
     for o in outcomes {
         match o {
-            Ok(o) => metrics
-                .tasks
-                .push(TaskRecord::new(&o.metrics, o.ports, o.counters)),
+            Ok(mut o) => {
+                o.metrics.rt.memory_locked = lock != rt::MemoryLock::None;
+                metrics
+                    .tasks
+                    .push(TaskRecord::new(&o.metrics, o.ports, o.counters))
+            }
             Err(e) => metrics.failures.push(e),
         }
     }

@@ -34,6 +34,7 @@ pub fn build(
     outcome: &RunOutcome,
     rec: &Recording,
     platform: &PlatformObservation,
+    privileges: &crate::exec::rt::Privileges,
 ) -> Result<Report, String> {
     let (exits, restarts) = (&outcome.exits, &outcome.restarts);
     let d = &plan.deployment;
@@ -147,9 +148,31 @@ pub fn build(
             incarnations_reported: metrics.iter().filter(|m| m.service == s.name).count() as u32,
         })
         .collect();
+    let all_records = || metrics.iter().flat_map(|m| m.tasks.iter());
+    let mut notes = privileges.notes.clone();
+    for m in &metrics {
+        if let Some(e) = &m.memory_lock_error {
+            let line = format!("memory not locked: {e}");
+            if !notes.contains(&line) {
+                notes.push(line);
+            }
+        }
+    }
+    let privileges = PrivilegeReport {
+        sched_fifo: !metrics.is_empty() && all_records().all(|r| r.rt.fifo),
+        affinity: !metrics.is_empty() && all_records().all(|r| r.rt.pinned),
+        memory_lock: metrics
+            .iter()
+            .map(|m| m.memory_lock)
+            .min()
+            .unwrap_or_default(),
+        memlock_limit_bytes: privileges.memlock_limit_bytes,
+        notes,
+    };
     Ok(Report {
         deployment: d.name.clone(),
         realtime,
+        privileges,
         cores: d.cores.clone(),
         duration_s: d.duration_s,
         seed: d.seed,

@@ -117,6 +117,11 @@ pub struct ServiceMetrics {
     pub tasks: Vec<TaskRecord>,
     /// Task threads that failed (build error, panic).
     pub failures: Vec<String>,
+    /// How much of the process's memory was locked, and why not more.
+    #[serde(default)]
+    pub memory_lock: crate::exec::rt::MemoryLock,
+    #[serde(default)]
+    pub memory_lock_error: Option<String>,
 }
 
 /// The run report (`DIR/report.json`); the shape DESIGN.md gives.
@@ -124,6 +129,8 @@ pub struct ServiceMetrics {
 pub struct Report {
     pub deployment: String,
     pub realtime: bool,
+    /// Which real-time privileges the run had, each on its own.
+    pub privileges: PrivilegeReport,
     pub cores: Vec<usize>,
     pub duration_s: f64,
     pub seed: u64,
@@ -133,6 +140,21 @@ pub struct Report {
     pub services: Vec<ServiceReport>,
     pub platform: PlatformReport,
     pub flight: FlightReport,
+}
+
+/// The real-time privileges a run had: each degrades on its own.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct PrivilegeReport {
+    /// Every task thread got SCHED_FIFO.
+    pub sched_fifo: bool,
+    /// Every task thread was pinned to its core.
+    pub affinity: bool,
+    /// The least any service process locked: "all", "current" or "none".
+    pub memory_lock: crate::exec::rt::MemoryLock,
+    /// `RLIMIT_MEMLOCK` of the launcher, bytes (null = unlimited).
+    pub memlock_limit_bytes: Option<u64>,
+    /// What the launcher's probe found missing, and what services could not lock.
+    pub notes: Vec<String>,
 }
 
 /// What the platform monitor saw on the deployment's cores.

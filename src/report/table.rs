@@ -11,6 +11,21 @@ pub fn print_table(r: &Report) -> String {
         "skybus run `{}`: {:.1} s, cores {:?}, seed {}, realtime: {}",
         r.deployment, r.duration_s, r.cores, r.seed, r.realtime
     );
+    if !r.realtime {
+        let p = &r.privileges;
+        let yes = |b: bool| if b { "yes" } else { "no" };
+        let _ = writeln!(
+            s,
+            "privileges: SCHED_FIFO {}, affinity {}, memory lock {:?}{}",
+            yes(p.sched_fifo),
+            yes(p.affinity),
+            p.memory_lock,
+            p.notes
+                .iter()
+                .map(|n| format!("\n  - {n}"))
+                .collect::<String>()
+        );
+    }
     let _ = writeln!(s, "\nTASKS (times in µs)");
     let _ = writeln!(
         s,

@@ -104,6 +104,6 @@ pub fn leftovers_of(pid: u32) -> Vec<PathBuf> {
         }
     }
     walk(Path::new("/dev/shm"), &head, &mut found);
-    walk(Path::new("/tmp/iceoryx2"), &head, &mut found);
+    walk(&skybus::bus::user_root(), &head, &mut found);
     found
 }
