@@ -166,11 +166,12 @@ fn first_release_index(run: &TaskRun, tl: &Timeline, now: u64) -> u64 {
 pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut TaskMetrics) {
     // A restarted task joins at a release at least 1 ms ahead, after connecting.
     let mut k = first_release_index(run, tl, monotonic_ns() + 1_000_000);
-    m.late_start = k.min(
-        tl.end_ns
-            .saturating_sub(run.offset_ns)
-            .div_ceil(run.period_ns),
-    );
+    // Releases of the whole timeline: nothing is counted past its end.
+    let total = tl
+        .end_ns
+        .saturating_sub(run.offset_ns)
+        .div_ceil(run.period_ns);
+    m.late_start = k.min(total);
     if m.late_start > 0 {
         // The releases it never ran break determinism from the start of the timeline.
         m.first_miss_ns.get_or_insert(run.offset_ns);
@@ -209,7 +210,8 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         // Do not try to catch up a backlog: resume at the next release that is still ahead.
         let next = tl.epoch_ns + run.offset_ns + k * run.period_ns;
         if end > next + run.period_ns {
-            let behind = (end - next) / run.period_ns;
+            // Only releases that the timeline still has count as skipped.
+            let behind = ((end - next) / run.period_ns).min(total.saturating_sub(k));
             k += behind;
             m.skipped += behind;
             m.first_miss_ns.get_or_insert(t);
@@ -395,6 +397,28 @@ mod tests {
             .iter()
             .all(|&t| t >= 500_000 && (t - 500_000) % 2_000_000 == 0));
         assert!(task.1.windows(2).all(|w| w[0] < w[1]));
+    }
+
+    /// A release that overruns far past the logical end skips only the releases the timeline
+    /// still had (a stall of the host must not count releases that never existed).
+    struct Stall;
+    impl Task for Stall {
+        fn step(&mut self, _: &Release) {
+            std::thread::sleep(std::time::Duration::from_millis(30));
+        }
+    }
+
+    #[test]
+    fn skipped_releases_stop_at_the_logical_end() {
+        let r = run(2_000_000, 0);
+        let tl = Timeline {
+            epoch_ns: monotonic_ns() + 50_000_000,
+            end_ns: 10_000_000,
+        };
+        let mut m = TaskMetrics::default();
+        run_releases(&mut Stall, &r, &tl, &mut m);
+        assert_eq!(m.releases + m.skipped + m.late_start, 5, "{m:?}");
+        assert!(m.releases >= 1 && m.misses >= 1);
     }
 
     #[test]
