@@ -28,7 +28,8 @@ fn sun_sensor_service_excludes_the_dark_detector_and_isolates_the_stuck_one() {
     assert!(sun["rms_angle_error_rad"].as_f64().unwrap() < 2e-3, "{sun}");
     // After 8 s detector 4 is dark: excluded (bit 3), never used.
     for (t, _, cells) in record(&dir, "sun.estimate") {
-        let excluded: u64 = cells[4].parse().unwrap();
+        // Columns: direction[0..3], covariance[0..9], used_mask, excluded_mask, …
+        let excluded: u64 = cells[13].parse().unwrap();
         if t > 8_200_000_000 {
             assert!(excluded & (1 << 3) != 0, "dark detector 4 excluded at {t}");
         }

@@ -147,9 +147,9 @@ fn tap<T: Message>(bus: &Bus, topic: &str, dir: &Path) -> Result<Box<dyn TopicTa
         File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
     );
     let mut header = String::from("logical_ns,seq,flags,origin_ns,publish_ns");
-    for f in T::CSV_FIELDS {
+    for f in crate::msg::MessageLayout::csv_columns::<T>() {
         header.push(',');
-        header.push_str(f);
+        header.push_str(&f);
     }
     writeln!(out, "{header}").map_err(|e| e.to_string())?;
     Ok(Box::new(Tap {

@@ -1,0 +1,281 @@
+//! The field layout every message carries: names, byte offsets and scalar types. It is what lets
+//! the recorder, `--describe`, `connect.json` and foreign-language participants handle any topic
+//! without knowing its Rust type.
+
+use super::Reject;
+use core::fmt;
+use serde::Serialize;
+
+/// The scalar types a message field may have (alone or as a fixed-size array).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scalar {
+    U8,
+    U16,
+    U32,
+    U64,
+    I8,
+    I16,
+    I32,
+    I64,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    pub const ALL: [Scalar; 10] = [
+        Scalar::U8,
+        Scalar::U16,
+        Scalar::U32,
+        Scalar::U64,
+        Scalar::I8,
+        Scalar::I16,
+        Scalar::I32,
+        Scalar::I64,
+        Scalar::F32,
+        Scalar::F64,
+    ];
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            Scalar::U8 => "u8",
+            Scalar::U16 => "u16",
+            Scalar::U32 => "u32",
+            Scalar::U64 => "u64",
+            Scalar::I8 => "i8",
+            Scalar::I16 => "i16",
+            Scalar::I32 => "i32",
+            Scalar::I64 => "i64",
+            Scalar::F32 => "f32",
+            Scalar::F64 => "f64",
+        }
+    }
+
+    pub const fn size(self) -> usize {
+        match self {
+            Scalar::U8 | Scalar::I8 => 1,
+            Scalar::U16 | Scalar::I16 => 2,
+            Scalar::U32 | Scalar::I32 | Scalar::F32 => 4,
+            Scalar::U64 | Scalar::I64 | Scalar::F64 => 8,
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+}
+
+/// A field's type: a scalar, or a fixed-size array of one (`len > 1` or `array`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldType {
+    pub scalar: Scalar,
+    /// Number of elements; 1 for a plain scalar.
+    pub len: usize,
+    pub array: bool,
+}
+
+impl FieldType {
+    pub const fn size(&self) -> usize {
+        self.scalar.size() * self.len
+    }
+
+    /// Parses `f64` or `f64[3]`.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s.split_once('[') {
+            None => Scalar::parse(s).map(|scalar| Self {
+                scalar,
+                len: 1,
+                array: false,
+            }),
+            Some((head, rest)) => {
+                let len: usize = rest.strip_suffix(']')?.parse().ok()?;
+                Some(Self {
+                    scalar: Scalar::parse(head)?,
+                    len,
+                    array: true,
+                })
+            }
+        }
+    }
+}
+
+impl fmt::Display for FieldType {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.array {
+            write!(f, "{}[{}]", self.scalar.name(), self.len)
+        } else {
+            f.write_str(self.scalar.name())
+        }
+    }
+}
+
+impl Serialize for FieldType {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// One field of a message, as declared (header fields are added by [`MessageLayout::of`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FieldLayout {
+    pub name: &'static str,
+    /// Byte offset within the message.
+    pub offset: usize,
+    pub ty: FieldType,
+}
+
+/// A field in a [`MessageLayout`]: flattened name (`header.seq`), offset and type.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct LayoutField {
+    pub name: String,
+    pub offset: usize,
+    #[serde(rename = "type")]
+    pub ty: FieldType,
+}
+
+/// Everything a foreign process needs to read or write a message: its iceoryx2 type name, size,
+/// alignment and every field, header included.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct MessageLayout {
+    pub type_name: String,
+    pub size: usize,
+    pub align: usize,
+    pub fields: Vec<LayoutField>,
+}
+
+impl MessageLayout {
+    pub fn of<T: super::Message>() -> Self {
+        let header = super::Header::FIELDS.iter().map(|f| LayoutField {
+            name: format!("header.{}", f.name),
+            offset: f.offset,
+            ty: f.ty,
+        });
+        let payload = T::FIELDS.iter().map(|f| LayoutField {
+            name: f.name.to_string(),
+            offset: f.offset,
+            ty: f.ty,
+        });
+        Self {
+            type_name: T::TYPE_NAME.to_string(),
+            size: core::mem::size_of::<T>(),
+            align: core::mem::align_of::<T>(),
+            fields: header.chain(payload).collect(),
+        }
+    }
+
+    /// Why two layouts of one type name are not the same wire format, if they are not.
+    pub fn mismatch(&self, other: &MessageLayout) -> Option<String> {
+        if self.type_name != other.type_name {
+            return Some(format!(
+                "type `{}` is not `{}`",
+                self.type_name, other.type_name
+            ));
+        }
+        if (self.size, self.align) != (other.size, other.align) {
+            return Some(format!(
+                "`{}` is {} bytes aligned to {} on one side and {} bytes aligned to {} on the other",
+                self.type_name, self.size, self.align, other.size, other.align
+            ));
+        }
+        for (a, b) in self.fields.iter().zip(&other.fields) {
+            if a != b {
+                return Some(format!(
+                    "`{}` field `{}` ({} at {}) differs from `{}` ({} at {})",
+                    self.type_name, a.name, a.ty, a.offset, b.name, b.ty, b.offset
+                ));
+            }
+        }
+        if self.fields.len() != other.fields.len() {
+            return Some(format!(
+                "`{}` has {} fields on one side and {} on the other",
+                self.type_name,
+                self.fields.len(),
+                other.fields.len()
+            ));
+        }
+        None
+    }
+
+    /// CSV column names of the payload (header excluded): arrays give one column per element.
+    pub fn csv_columns<T: super::Message>() -> Vec<String> {
+        let mut out = Vec::new();
+        for f in T::FIELDS {
+            if f.ty.array {
+                out.extend((0..f.ty.len).map(|i| format!("{}[{i}]", f.name)));
+            } else {
+                out.push(f.name.to_string());
+            }
+        }
+        out
+    }
+}
+
+/// A type a message field may have. Implemented for the ten scalars and arrays of them.
+pub trait Field: Copy {
+    const TYPE: FieldType;
+    /// Appends `,value` per element; f64 in shortest round-trip form (equal text = equal bits).
+    fn write_csv(&self, out: &mut String);
+    /// Finite and |value| ≤ `limit`, per element.
+    fn check(&self, name: &'static str, limit: f64) -> Result<(), Reject>;
+}
+
+macro_rules! scalar_field {
+    ($($t:ty => $s:ident),*) => {$(
+        impl Field for $t {
+            const TYPE: FieldType = FieldType { scalar: Scalar::$s, len: 1, array: false };
+            #[inline]
+            fn write_csv(&self, out: &mut String) {
+                use core::fmt::Write as _;
+                let _ = write!(out, ",{}", self);
+            }
+            #[inline]
+            fn check(&self, name: &'static str, limit: f64) -> Result<(), Reject> {
+                super::check_range(name, *self as f64, limit)
+            }
+        }
+    )*};
+}
+scalar_field!(u8 => U8, u16 => U16, u32 => U32, u64 => U64, i8 => I8, i16 => I16, i32 => I32,
+    i64 => I64, f32 => F32, f64 => F64);
+
+impl<T: Field, const N: usize> Field for [T; N] {
+    const TYPE: FieldType = FieldType {
+        scalar: T::TYPE.scalar,
+        len: N,
+        array: true,
+    };
+    #[inline]
+    fn write_csv(&self, out: &mut String) {
+        for v in self {
+            v.write_csv(out);
+        }
+    }
+    #[inline]
+    fn check(&self, name: &'static str, limit: f64) -> Result<(), Reject> {
+        self.iter().try_for_each(|v| v.check(name, limit))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn field_types_print_and_parse() {
+        for s in [
+            "u8", "u16", "u32", "u64", "i8", "i16", "i32", "i64", "f32", "f64", "f64[3]", "u32[2]",
+        ] {
+            assert_eq!(FieldType::parse(s).unwrap().to_string(), s);
+        }
+        assert_eq!(<[f64; 9] as Field>::TYPE.size(), 72);
+        for bad in ["f128", "f64[", "f64[x]", "", "[3]"] {
+            assert!(FieldType::parse(bad).is_none(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn integer_ranges_are_checked_too() {
+        assert!(3u32.check("mode", 2.0).is_err());
+        assert!(2u32.check("mode", 2.0).is_ok());
+        assert!([1.0f64, f64::NAN].check("v", 10.0).is_err());
+    }
+}
