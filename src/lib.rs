@@ -11,6 +11,8 @@
 //! - [`exec`] — SCHED_FIFO task threads, absolute releases, per-release histograms;
 //! - [`sched`] — priority assignment, Liu–Layland, exact response-time analysis, partitioning;
 //! - [`config`] — deployments (strict TOML) and their validation;
+//! - [`component`] — the public service API: a registry of task kinds with typed ports, for any
+//!   crate's service binary;
 //! - [`launch`] — spawning, supervising and stopping service processes; the service runtime;
 //! - [`report`] — report.json, the deadline table, HdrHistogram logs;
 //! - [`tasks`] — the bus glue of each task kind;
@@ -20,6 +22,7 @@
 pub mod algo;
 pub mod analyze;
 pub mod bus;
+pub mod component;
 pub mod config;
 pub mod exec;
 pub mod launch;

@@ -29,8 +29,9 @@ use std::process::ExitCode;
 
 /// Zero-copy shared-memory real-time middleware for avionics.
 ///
-/// Without a subcommand, runs the embedded default deployment (heavy-transport roll loop, four
-/// service processes on two cores) and prints the deadline table.
+/// Without a subcommand, runs the embedded default deployment (a heavy transport's roll loop, a
+/// ship datalink and the sensing services: eleven service processes on two cores) and prints
+/// the deadline table.
 #[derive(Parser)]
 #[command(name = "skybus", version, about)]
 struct Cli {

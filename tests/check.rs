@@ -139,7 +139,10 @@ fn malformed_deployments_name_file_key_and_fix() {
                 "inputs = { raw = \"imu.gyro\" }",
                 "inputs = { raw = \"aircraft.state\" }",
             ),
-            &["carries aircraft-state", "reads gyro-sample"],
+            &[
+                "carries `skybus.AircraftState.v1`",
+                "reads `skybus.GyroSample.v1`",
+            ],
         ),
     ];
     for (name, text, needles) in cases {

@@ -48,6 +48,11 @@ pub mod qos {
     pub const RING: usize = 32;
 }
 
+/// The iceoryx2 service name of a topic (what a foreign participant opens).
+pub fn service_name(topic: &str) -> String {
+    format!("skybus/{topic}")
+}
+
 /// Errors of the bus.
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
@@ -107,7 +112,7 @@ impl Bus {
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
         BusError,
     > {
-        let name = ServiceName::new(&format!("skybus/{topic}")).map_err(|e| BusError::BadName {
+        let name = ServiceName::new(&service_name(topic)).map_err(|e| BusError::BadName {
             topic: topic.into(),
             reason: format!("{e:?}"),
         })?;

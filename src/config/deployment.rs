@@ -1,8 +1,8 @@
 //! The deployment file's schema and its validation.
 
-use super::kinds::{PortDir, TaskKind};
+use super::catalog::Catalog;
 use super::ConfigError;
-use crate::msg::MsgKind;
+use crate::msg::{MessageLayout, MsgKind};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 
@@ -597,6 +597,10 @@ pub struct ServiceSpec {
     pub max_restarts: u32,
     #[serde(default = "default_backoff")]
     pub backoff_ms: u64,
+    /// The binary that runs this service: a path relative to the deployment file, a bare name
+    /// found beside `skybus`, or (omitted) `skybus-<kind of its first task>`.
+    #[serde(default)]
+    pub binary: Option<String>,
     #[serde(rename = "task")]
     pub tasks: Vec<TaskSpec>,
 }
@@ -622,7 +626,8 @@ pub enum RestartPolicy {
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
     pub name: String,
-    pub kind: TaskKind,
+    /// A kind from the deployment's catalog (built-in, or described by the service's binary).
+    pub kind: String,
     pub period_us: u64,
     /// Relative deadline = logical execution time: outputs become visible at release + deadline.
     /// Defaults to the period.
@@ -640,6 +645,9 @@ pub struct TaskSpec {
     pub inputs: BTreeMap<String, String>,
     #[serde(default)]
     pub outputs: BTreeMap<String, String>,
+    /// Parameters for the task's kind (`[service.task.params]`), handed to its constructor.
+    #[serde(default)]
+    pub params: Option<toml::Table>,
 }
 
 impl TaskSpec {
@@ -669,7 +677,10 @@ pub struct RecordSpec {
 #[derive(Debug, Clone)]
 pub struct TopicInfo {
     pub name: String,
-    pub msg: MsgKind,
+    /// The message type: its type name and layout.
+    pub layout: MessageLayout,
+    /// The built-in message kind of that type, if it is one (recording, flight scoring).
+    pub msg: Option<MsgKind>,
     /// (service, task) of the writer.
     pub writer: (String, String),
     pub writer_period_us: u64,
@@ -720,17 +731,26 @@ impl Deployment {
             .find(|t| t.name == task)
     }
 
-    /// The topic table (writer, readers, type). Only valid after [`Deployment::validate`].
-    pub fn topics(&self) -> BTreeMap<String, TopicInfo> {
+    /// The topic table (writer, readers, type). Only valid after [`Deployment::validate_wiring`]
+    /// with the same catalog.
+    pub fn topics(&self, catalog: &Catalog) -> BTreeMap<String, TopicInfo> {
         let mut topics = BTreeMap::new();
+        let ports = |t: &TaskSpec| {
+            catalog
+                .kinds
+                .get(&t.kind)
+                .map(|k| k.ports.clone())
+                .unwrap_or_default()
+        };
         for (s, t) in self.tasks() {
-            for p in t.kind.ports().iter().filter(|p| p.dir == PortDir::Out) {
-                if let Some(topic) = t.outputs.get(p.name) {
+            for p in ports(t).iter().filter(|p| !p.is_input()) {
+                if let Some(topic) = t.outputs.get(&p.name) {
                     topics.insert(
                         topic.clone(),
                         TopicInfo {
                             name: topic.clone(),
-                            msg: p.msg,
+                            layout: p.layout.clone(),
+                            msg: MsgKind::from_type_name(&p.layout.type_name),
                             writer: (s.name.clone(), t.name.clone()),
                             writer_period_us: t.period_us,
                             readers: Vec::new(),
@@ -740,8 +760,8 @@ impl Deployment {
             }
         }
         for (s, t) in self.tasks() {
-            for topic in t.inputs.values() {
-                if let Some(info) = topics.get_mut(topic) {
+            for p in ports(t).iter().filter(|p| p.is_input()) {
+                if let Some(info) = t.inputs.get(&p.name).and_then(|tp| topics.get_mut(tp)) {
                     info.readers.push((s.name.clone(), t.name.clone()));
                 }
             }
@@ -1099,7 +1119,6 @@ impl Deployment {
                     "add a [[service.task]]",
                 ));
             }
-            let binary = s.tasks[0].kind.binary();
             for (ti, t) in s.tasks.iter().enumerate() {
                 let tk = format!("{sk}.task[{ti}] ({})", t.name);
                 if t.name.is_empty()
@@ -1119,17 +1138,6 @@ impl Deployment {
                         format!("{tk}.name"),
                         format!("task name already used in service `{prev}`"),
                         "task names are unique in a deployment",
-                    ));
-                }
-                if t.kind.binary() != binary {
-                    return Err(bad(
-                        format!("{tk}.kind"),
-                        format!(
-                            "kind `{}` runs in binary `{}`, but this service runs `{binary}`",
-                            t.kind.name(),
-                            t.kind.binary()
-                        ),
-                        "put tasks of different kinds in different services",
                     ));
                 }
                 if t.period_us == 0 {
@@ -1177,9 +1185,7 @@ impl Deployment {
                         "use an offset smaller than the period",
                     ));
                 }
-                if t.kind == TaskKind::ShipDatalink
-                    && t.period_us != self.datalink.channel.period_us()
-                {
+                if t.kind == "ship-datalink" && t.period_us != self.datalink.channel.period_us() {
                     return Err(bad(
                         format!("{tk}.period_us"),
                         format!(
@@ -1200,26 +1206,57 @@ impl Deployment {
                         ));
                     }
                 }
-                for p in t.kind.ports() {
-                    let map = if p.dir == PortDir::In {
-                        &t.inputs
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the wiring against the catalog of kinds: every task's kind is one its service's
+    /// binary provides, every port is wired and no unknown one is, topics have one writer each,
+    /// and every reader's message type is its writer's (type name and layout).
+    pub fn validate_wiring(&self, file: &str, catalog: &Catalog) -> Result<(), ConfigError> {
+        let bad = |key: String, problem: String, fix: &str| ConfigError::Invalid {
+            file: file.into(),
+            key,
+            problem,
+            fix: fix.into(),
+        };
+        for (si, s) in self.services.iter().enumerate() {
+            let sk = format!("service[{si}] ({})", s.name);
+            let binary = catalog.binaries.get(&s.name).cloned().unwrap_or_default();
+            let provided = catalog.provides.get(&binary);
+            for (ti, t) in s.tasks.iter().enumerate() {
+                let tk = format!("{sk}.task[{ti}] ({})", t.name);
+                let Some(kind) = catalog.kinds.get(&t.kind) else {
+                    let known: Vec<_> = catalog.kinds.keys().collect();
+                    return Err(bad(
+                        format!("{tk}.kind"),
+                        format!("unknown kind `{}`", t.kind),
+                        &format!("use a kind of the flight bundle or of a binary named by `binary = \"PATH\"` on the service; known kinds: {known:?}"),
+                    ));
+                };
+                if let Some(p) = provided {
+                    if !p.contains(&t.kind) {
+                        return Err(bad(
+                            format!("{tk}.kind"),
+                            format!("binary `{binary}` of this service does not run kind `{}` (it runs {p:?})", t.kind),
+                            "put tasks of other kinds in a service of their own binary",
+                        ));
+                    }
+                }
+                for p in &kind.ports {
+                    let (map, table) = if p.is_input() {
+                        (&t.inputs, "inputs")
                     } else {
-                        &t.outputs
+                        (&t.outputs, "outputs")
                     };
-                    let table = if p.dir == PortDir::In {
-                        "inputs"
-                    } else {
-                        "outputs"
-                    };
-                    match map.get(p.name) {
+                    match map.get(&p.name) {
                         None => {
                             return Err(bad(
                                 format!("{tk}.{table}.{}", p.name),
                                 format!(
                                     "port `{}` ({}) of kind `{}` is not wired",
-                                    p.name,
-                                    p.msg,
-                                    t.kind.name()
+                                    p.name, p.layout.type_name, t.kind
                                 ),
                                 "map it to a topic name",
                             ))
@@ -1234,27 +1271,24 @@ impl Deployment {
                         _ => {}
                     }
                 }
-                for (map, table, dir) in [
-                    (&t.inputs, "inputs", PortDir::In),
-                    (&t.outputs, "outputs", PortDir::Out),
-                ] {
+                for (map, table, input) in
+                    [(&t.inputs, "inputs", true), (&t.outputs, "outputs", false)]
+                {
                     for port in map.keys() {
-                        if !t
-                            .kind
-                            .ports()
+                        if !kind
+                            .ports
                             .iter()
-                            .any(|p| p.name == port && p.dir == dir)
+                            .any(|p| &p.name == port && p.is_input() == input)
                         {
-                            let known: Vec<_> = t
-                                .kind
-                                .ports()
+                            let known: Vec<_> = kind
+                                .ports
                                 .iter()
-                                .filter(|p| p.dir == dir)
-                                .map(|p| p.name)
+                                .filter(|p| p.is_input() == input)
+                                .map(|p| p.name.as_str())
                                 .collect();
                             return Err(bad(
                                 format!("{tk}.{table}.{port}"),
-                                format!("kind `{}` has no {table} port `{port}`", t.kind.name()),
+                                format!("kind `{}` has no {table} port `{port}`", t.kind),
                                 &format!("its {table} ports are {known:?}"),
                             ));
                         }
@@ -1263,23 +1297,44 @@ impl Deployment {
             }
         }
         // Topics: one writer each, every read topic written, types agree.
-        let mut writers: HashMap<&str, (String, MsgKind)> = HashMap::new();
+        let side = |s: &ServiceSpec, t: &TaskSpec| {
+            format!(
+                "{}/{} (binary {})",
+                s.name,
+                t.name,
+                catalog
+                    .binaries
+                    .get(&s.name)
+                    .map(String::as_str)
+                    .unwrap_or("?")
+            )
+        };
+        let mut writers: HashMap<&str, (String, &MessageLayout)> = HashMap::new();
         for (s, t) in self.tasks() {
-            for p in t.kind.ports().iter().filter(|p| p.dir == PortDir::Out) {
-                let topic = &t.outputs[p.name];
+            for p in catalog.kinds[&t.kind]
+                .ports
+                .iter()
+                .filter(|p| !p.is_input())
+            {
+                let topic = &t.outputs[&p.name];
                 if let Some((other, _)) = writers.get(topic.as_str()) {
                     return Err(bad(format!("service {}.task {}.outputs.{}", s.name, t.name, p.name), format!("topic `{topic}` already has a writer ({other}); topics are single-writer"), "give this output its own topic"));
                 }
-                writers.insert(topic, (format!("{}/{}", s.name, t.name), p.msg));
+                writers.insert(topic, (side(s, t), &p.layout));
             }
         }
         for (s, t) in self.tasks() {
-            for p in t.kind.ports().iter().filter(|p| p.dir == PortDir::In) {
-                let topic = &t.inputs[p.name];
+            for p in catalog.kinds[&t.kind].ports.iter().filter(|p| p.is_input()) {
+                let topic = &t.inputs[&p.name];
+                let key = format!("service {}.task {}.inputs.{}", s.name, t.name, p.name);
                 match writers.get(topic.as_str()) {
-                    None => return Err(bad(format!("service {}.task {}.inputs.{}", s.name, t.name, p.name), format!("nobody writes topic `{topic}`"), "wire it to a topic some task outputs, or add that task")),
-                    Some((w, kind)) if *kind != p.msg => return Err(bad(format!("service {}.task {}.inputs.{}", s.name, t.name, p.name), format!("topic `{topic}` carries {kind} (written by {w}) but this port reads {}", p.msg), "wire the port to a topic of its type")),
-                    _ => {}
+                    None => return Err(bad(key, format!("nobody writes topic `{topic}`"), "wire it to a topic some task outputs, or add that task")),
+                    Some((w, layout)) if layout.type_name != p.layout.type_name => return Err(bad(key, format!("topic `{topic}` carries `{}` (written by {w}) but this port of {} reads `{}`", layout.type_name, side(s, t), p.layout.type_name), "wire the port to a topic of its type")),
+                    Some((w, layout)) => {
+                        if let Some(why) = layout.mismatch(&p.layout) {
+                            return Err(bad(key, format!("topic `{topic}`: the writer {w} and the reader {} disagree on the layout: {why}", side(s, t)), "rebuild both sides against the same message definition, or bump the type's version"));
+                        }
+                    }
                 }
             }
         }
@@ -1302,12 +1357,22 @@ impl Deployment {
             }
         }
         for (i, topic) in self.record.topics.iter().enumerate() {
-            if !writers.contains_key(topic.as_str()) {
-                return Err(bad(
-                    format!("record.topics[{i}]"),
-                    format!("unknown topic `{topic}`"),
-                    "record only topics the deployment writes",
-                ));
+            match writers.get(topic.as_str()) {
+                None => {
+                    return Err(bad(
+                        format!("record.topics[{i}]"),
+                        format!("unknown topic `{topic}`"),
+                        "record only topics the deployment writes",
+                    ))
+                }
+                Some((_, layout)) if MsgKind::from_type_name(&layout.type_name).is_none() => {
+                    return Err(bad(
+                        format!("record.topics[{i}]"),
+                        format!("topic `{topic}` carries `{}`, which the CSV recorder cannot decode yet", layout.type_name),
+                        "record topics of the flight bundle's message types; a foreign reader can take any topic through connect.json",
+                    ))
+                }
+                _ => {}
             }
         }
         Ok(())

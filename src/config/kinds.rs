@@ -1,5 +1,5 @@
-//! The task kinds skybus ships and the ports each one has. A deployment wires these ports to
-//! topics; validation checks the wiring against this table before anything starts.
+//! The task kinds the flight bundle ships and the ports each one has. They enter the deployment's
+//! [`Catalog`](super::catalog::Catalog) beside the kinds any other service binary describes.
 
 use crate::msg::MsgKind;
 use serde::{Deserialize, Serialize};
@@ -49,6 +49,26 @@ const fn port(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
 }
 
 impl TaskKind {
+    /// Every kind of the flight bundle.
+    pub const ALL: [TaskKind; 11] = [
+        TaskKind::Aircraft,
+        TaskKind::Imu,
+        TaskKind::GyroFilter,
+        TaskKind::RollAutopilot,
+        TaskKind::Ship,
+        TaskKind::ShipDatalink,
+        TaskKind::DeckPredictor,
+        TaskKind::StabilityMonitor,
+        TaskKind::SunSensor,
+        TaskKind::InsCorrector,
+        TaskKind::Identifier,
+    ];
+
+    /// The built-in kind of this name, if it is one.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     /// The ports of this kind.
     pub fn ports(self) -> &'static [PortSpec] {
         use MsgKind::*;

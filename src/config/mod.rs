@@ -4,9 +4,11 @@
 //! Parsing is strict (`deny_unknown_fields`); every error names the file, the key and the fix.
 //! The default deployment (`config/default.toml`) and its aircraft are compiled into the binary.
 
+pub mod catalog;
 mod deployment;
 mod kinds;
 
+pub use catalog::{Catalog, KindInfo, Manifest, PortInfo};
 pub use deployment::*;
 pub use kinds::{PortDir, PortSpec, TaskKind};
 
@@ -49,6 +51,8 @@ pub struct LoadedDeployment {
     /// Other files the deployment names (sun-sensor layout, identification record), by key,
     /// as (origin, text): read once at load, handed to the services in the plan.
     pub files: std::collections::BTreeMap<String, (String, String)>,
+    /// The kinds the deployment can use and the binary of every service.
+    pub catalog: Catalog,
 }
 
 /// Keys of [`LoadedDeployment::files`].
@@ -61,6 +65,7 @@ pub fn load_default() -> Result<LoadedDeployment, ConfigError> {
     let aircraft_origin = "<embedded>/config/aircraft/heavy-transport.toml".to_string();
     finish(
         d,
+        Path::new("."),
         DEFAULT_ORIGIN.into(),
         DEFAULT_AIRCRAFT.into(),
         aircraft_origin,
@@ -115,7 +120,7 @@ pub fn load_file(path: &Path) -> Result<LoadedDeployment, ConfigError> {
         })?;
         files.insert(key.to_string(), (p.display().to_string(), text));
     }
-    finish(d, origin, aircraft_toml, aircraft_origin, files)
+    finish(d, &base, origin, aircraft_toml, aircraft_origin, files)
 }
 
 /// `None` → the embedded default; `Some(path)` → that file.
@@ -126,8 +131,62 @@ pub fn load(path: Option<&Path>) -> Result<LoadedDeployment, ConfigError> {
     }
 }
 
+/// The catalog of a deployment: the flight bundle's kinds, plus the manifest of every service
+/// binary that is not one of the bundle's (asked with `--describe`).
+pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog, ConfigError> {
+    let mut c = Catalog::builtin();
+    let builtin = Catalog::builtin();
+    for (i, s) in d.services.iter().enumerate() {
+        let first = s.tasks.first().map(|t| t.kind.as_str()).unwrap_or("");
+        let path = catalog::resolve_binary(s.binary.as_deref(), first, base);
+        let bare = path
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        let is_bundle = s.binary.as_deref().is_none_or(|b| !b.contains('/'))
+            && builtin.provides.contains_key(&bare);
+        let key = if is_bundle {
+            bare
+        } else {
+            path.display().to_string()
+        };
+        if !is_bundle && !c.provides.contains_key(&key) {
+            let m = catalog::describe(&path).map_err(|e| ConfigError::Invalid {
+                file: origin.into(),
+                key: format!("service[{i}] ({}).binary", s.name),
+                problem: e,
+                fix: "name a skybus service binary (one that answers --describe), relative to the deployment file or beside skybus".into(),
+            })?;
+            for k in m.kinds {
+                if let Some(prev) = c.kinds.get(&k.name) {
+                    if prev != &k {
+                        return Err(ConfigError::Invalid {
+                            file: origin.into(),
+                            key: format!("service[{i}] ({}).binary", s.name),
+                            problem: format!(
+                                "`{}` describes kind `{}` differently from another binary",
+                                path.display(),
+                                k.name
+                            ),
+                            fix: "give kinds of different binaries different names".into(),
+                        });
+                    }
+                }
+                c.provides
+                    .entry(key.clone())
+                    .or_default()
+                    .push(k.name.clone());
+                c.kinds.insert(k.name.clone(), k);
+            }
+        }
+        c.binaries.insert(s.name.clone(), key);
+    }
+    Ok(c)
+}
+
 fn finish(
     deployment: Deployment,
+    base: &Path,
     origin: String,
     aircraft_toml: String,
     aircraft_origin: String,
@@ -155,12 +214,15 @@ fn finish(
             message: e.to_string(),
         })?;
     }
+    let catalog = catalog_for(&deployment, base, &origin)?;
+    deployment.validate_wiring(&origin, &catalog)?;
     Ok(LoadedDeployment {
         origin,
         deployment,
         aircraft_toml,
         aircraft_origin,
         files,
+        catalog,
     })
 }
 

@@ -91,6 +91,7 @@ pub fn plan_for(loaded: &LoadedDeployment, domain: &Domain) -> Result<Plan, Refu
         aircraft_toml: loaded.aircraft_toml.clone(),
         aircraft_origin: loaded.aircraft_origin.clone(),
         files: loaded.files.clone(),
+        catalog: loaded.catalog.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: String::new(),
         assignments: assignments(&schedule),
@@ -103,6 +104,18 @@ pub fn run(
     duration_s: Option<f64>,
     out: &Path,
 ) -> Result<LockstepReport, String> {
+    // One process on a virtual clock can build only the kinds compiled into it.
+    for (s, t) in loaded.deployment.tasks() {
+        if crate::config::TaskKind::from_name(&t.kind).is_none() {
+            return Err(format!(
+                "--lockstep runs every task in this one process and can build only the flight bundle's kinds; task `{}` of service `{}` is kind `{}` from `{}`: run the deployment without --lockstep",
+                t.name,
+                s.name,
+                t.kind,
+                loaded.catalog.binaries.get(&s.name).map(String::as_str).unwrap_or("?")
+            ));
+        }
+    }
     let mut loaded = loaded.clone();
     if let Some(d) = duration_s {
         loaded.deployment.duration_s = d;
@@ -116,12 +129,12 @@ pub fn run(
     let result = (|| -> Result<LockstepReport, String> {
         let plan = plan_for(&loaded, &domain).map_err(|e| e.to_string())?;
         let d = &plan.deployment;
-        let topics = d.topics();
+        let topics = d.topics(&plan.catalog);
         let record: Vec<_> = d
             .record
             .topics
             .iter()
-            .map(|t| (t.clone(), topics[t].msg))
+            .filter_map(|t| Some((t.clone(), topics[t].msg?)))
             .collect();
         let mut rec = Recording::default();
         let mut taps = Taps::open(&domain, "lockstep.recorder", &record, &out.join("record"))?;

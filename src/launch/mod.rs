@@ -3,6 +3,7 @@
 //! backoff), forwards Ctrl-C, stops them cleanly, records topics, merges every process's
 //! histograms into the report and removes the domain's shared memory.
 
+pub mod connect;
 pub mod lockstep;
 pub mod plan;
 pub mod recorder;
@@ -75,7 +76,17 @@ fn spawn_service(
     lines: &mpsc::Sender<(usize, u32, String)>,
 ) -> Result<Running, LaunchError> {
     let spec = &plan.deployment.services[idx];
-    let binary = bin_dir.join(spec.tasks[0].kind.binary());
+    let key = plan
+        .catalog
+        .binaries
+        .get(&spec.name)
+        .ok_or_else(|| LaunchError::Io(format!("no binary for service `{}`", spec.name)))?;
+    // A bare name is one of the flight bundle's binaries, beside skybus; else a resolved path.
+    let binary = if key.contains('/') {
+        PathBuf::from(key)
+    } else {
+        bin_dir.join(key)
+    };
     let mut child = Command::new(&binary)
         .arg("--plan")
         .arg(plan_path)
@@ -165,6 +176,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         aircraft_toml: loaded.aircraft_toml.clone(),
         aircraft_origin: loaded.aircraft_origin.clone(),
         files: loaded.files.clone(),
+        catalog: loaded.catalog.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: run_dir.display().to_string(),
         assignments: assignments(&schedule),
@@ -172,6 +184,13 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     domain
         .install_global(&run_dir.join("iceoryx2.toml"))
         .map_err(|e| LaunchError::Io(e.to_string()))?;
+    let connect =
+        connect::Connect::new(&deployment, &loaded.catalog, &run_dir.join("iceoryx2.toml"));
+    std::fs::write(
+        run_dir.join("connect.json"),
+        serde_json::to_string_pretty(&connect).expect("connect.json serialises"),
+    )
+    .map_err(io("writing connect.json"))?;
     let plan_path = run_dir.join("plan.json");
     std::fs::write(
         &plan_path,
@@ -179,12 +198,13 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     )
     .map_err(io("writing plan.json"))?;
 
-    let topics = deployment.topics();
+    let topics = deployment.topics(&loaded.catalog);
+    // Validation admits only topics of message types the recorder decodes.
     let record: Vec<_> = deployment
         .record
         .topics
         .iter()
-        .map(|t| (t.clone(), topics[t].msg))
+        .filter_map(|t| Some((t.clone(), topics[t].msg?)))
         .collect();
     let recorder = recorder::Recorder::start(&domain, record, &run_dir.join("record"))
         .map_err(LaunchError::Io)?;

@@ -23,6 +23,8 @@ pub struct Plan {
     /// Auxiliary files by key (see `config::LoadedDeployment::files`): (origin, text).
     #[serde(default)]
     pub files: std::collections::BTreeMap<String, (String, String)>,
+    /// Every kind's ports and every service's binary.
+    pub catalog: crate::config::Catalog,
     pub domain_prefix: String,
     pub run_dir: String,
     pub assignments: Vec<Assignment>,
@@ -99,9 +101,7 @@ priority {priority}); lower the WCET budgets, lengthen periods, or move tasks to
 /// dynamics cannot be realised on its aircraft.
 pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
     let d = &loaded.deployment;
-    if d.tasks()
-        .any(|(_, t)| t.kind == crate::config::TaskKind::RollAutopilot)
-    {
+    if d.tasks().any(|(_, t)| t.kind == "roll-autopilot") {
         let file = crate::sim::aircraft::AircraftFile::from_toml_str(
             &loaded.aircraft_toml,
             &loaded.aircraft_origin,

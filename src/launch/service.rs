@@ -1,6 +1,8 @@
 //! The service side of the launch protocol. Every service binary's `main` is one call to
 //! [`service_main`]:
 //!
+//! 0. `--describe` instead prints the binary's manifest (its kinds, ports and message layouts,
+//!    [`super::manifest::Manifest`]) and exits;
 //! 1. read `--plan FILE --service NAME --incarnation N`, load the plan;
 //! 2. lock memory, spawn one executor thread per task (each builds its ports), print `READY`;
 //! 3. read `START <epoch_ns> <end_ns>` from stdin, release the tasks on that timeline;
@@ -9,7 +11,7 @@
 
 use super::plan::Plan;
 use crate::bus::Domain;
-use crate::config::TaskKind;
+use crate::config::{Manifest, TaskKind, TaskSpec};
 use crate::exec::{rt, Executor, TaskFactory, TaskRun, Timeline, STOP};
 use crate::report::{ServiceMetrics, TaskRecord};
 use std::io::{BufRead, Write};
@@ -65,16 +67,46 @@ fn parse_args() -> Result<Args, String> {
 
 /// Runs one service process of kind `kind` (see the module docs).
 pub fn service_main(kind: TaskKind) -> ExitCode {
-    match run_service(kind) {
+    run(
+        &Manifest::of_builtin(&[kind]),
+        std::sync::Arc::new(crate::tasks::build),
+    )
+}
+
+/// Builds one task of the plan inside its thread: (plan, task, domain, iceoryx2 node name).
+pub type TaskBuilder = std::sync::Arc<
+    dyn Fn(&Plan, &TaskSpec, &Domain, &str) -> Result<Box<dyn crate::exec::Task>, String>
+        + Send
+        + Sync,
+>;
+
+/// The `main` of any service binary: answers `--describe` with `manifest`, or runs the service
+/// the launcher names, building each of its tasks with `build`.
+pub fn run(manifest: &Manifest, build: TaskBuilder) -> ExitCode {
+    let me = std::env::args()
+        .next()
+        .map(|a| {
+            std::path::Path::new(&a)
+                .file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or(a)
+        })
+        .unwrap_or_else(|| "service".into());
+    if std::env::args().skip(1).any(|a| a == "--describe") {
+        // A closed pipe (`… --describe | head`) is the reader's choice, not an error.
+        let _ = writeln!(std::io::stdout(), "{}", manifest.to_json());
+        return ExitCode::SUCCESS;
+    }
+    match run_service(manifest, build) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("skybus {}: error: {e}", kind.binary());
+            eprintln!("{me}: error: {e}");
             ExitCode::from(2)
         }
     }
 }
 
-fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
+fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, String> {
     install_stop_handlers();
     let args = parse_args()?;
     let text = std::fs::read_to_string(&args.plan).map_err(|e| format!("{}: {e}", args.plan))?;
@@ -104,12 +136,11 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         .map_err(|e| e.to_string())?;
     let mut tasks: Vec<(TaskRun, TaskFactory)> = Vec::new();
     for t in &spec.tasks {
-        if t.kind != kind {
+        if !manifest.kinds.iter().any(|k| k.name == t.kind) {
+            let runs: Vec<_> = manifest.kinds.iter().map(|k| k.name.as_str()).collect();
             return Err(format!(
-                "task `{}` has kind `{}`, but this binary runs `{}`",
-                t.name,
-                t.kind.name(),
-                kind.name()
+                "task `{}` has kind `{}`, but this binary runs {runs:?}",
+                t.name, t.kind
             ));
         }
         let a = plan
@@ -131,8 +162,8 @@ fn run_service(kind: TaskKind) -> Result<ExitCode, String> {
         let task_c = t.clone();
         let domain_c = domain.clone();
         let node = format!("{}.{}.{}", spec.name, t.name, args.incarnation);
-        let factory: TaskFactory =
-            Box::new(move || crate::tasks::build(&plan_c, &task_c, &domain_c, &node));
+        let build = build.clone();
+        let factory: TaskFactory = Box::new(move || build(&plan_c, &task_c, &domain_c, &node));
         tasks.push((run, factory));
     }
     let exec = Executor::spawn(tasks)?;

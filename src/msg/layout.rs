@@ -4,7 +4,7 @@
 
 use super::Reject;
 use core::fmt;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The scalar types a message field may have (alone or as a fixed-size array).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -114,6 +114,17 @@ impl Serialize for FieldType {
     }
 }
 
+impl<'de> Deserialize<'de> for FieldType {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        Self::parse(&s).ok_or_else(|| {
+            serde::de::Error::custom(format!(
+                "`{s}` is not a field type (u8…u64, i8…i64, f32, f64, or an array such as f64[3])"
+            ))
+        })
+    }
+}
+
 /// One field of a message, as declared (header fields are added by [`MessageLayout::of`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct FieldLayout {
@@ -124,7 +135,8 @@ pub struct FieldLayout {
 }
 
 /// A field in a [`MessageLayout`]: flattened name (`header.seq`), offset and type.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct LayoutField {
     pub name: String,
     pub offset: usize,
@@ -134,7 +146,7 @@ pub struct LayoutField {
 
 /// Everything a foreign process needs to read or write a message: its iceoryx2 type name, size,
 /// alignment and every field, header included.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MessageLayout {
     pub type_name: String,
     pub size: usize,
@@ -193,6 +205,31 @@ impl MessageLayout {
             ));
         }
         None
+    }
+
+    /// Fields lie inside the message, in order, without overlap, and the size is a multiple of
+    /// the alignment.
+    pub fn check(&self) -> Result<(), String> {
+        if self.type_name.is_empty() {
+            return Err("empty type_name".into());
+        }
+        if self.align == 0 || !self.align.is_power_of_two() || self.size % self.align != 0 {
+            return Err(format!(
+                "`{}`: size {} and align {} are not a valid layout",
+                self.type_name, self.size, self.align
+            ));
+        }
+        let mut end = 0;
+        for f in &self.fields {
+            if f.offset < end || f.offset + f.ty.size() > self.size {
+                return Err(format!(
+                    "`{}`: field `{}` at offset {} overlaps another or lies outside the {} bytes",
+                    self.type_name, f.name, f.offset, self.size
+                ));
+            }
+            end = f.offset + f.ty.size();
+        }
+        Ok(())
     }
 
     /// CSV column names of the payload (header excluded): arrays give one column per element.

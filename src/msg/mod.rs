@@ -233,6 +233,26 @@ impl fmt::Display for MsgKind {
 }
 
 impl MsgKind {
+    pub const ALL: [MsgKind; 12] = [
+        MsgKind::AircraftState,
+        MsgKind::GyroSample,
+        MsgKind::FilteredRate,
+        MsgKind::SurfaceCommand,
+        MsgKind::AutopilotGains,
+        MsgKind::StabilityVerdict,
+        MsgKind::ShipState,
+        MsgKind::DatalinkMessage,
+        MsgKind::DeckPrediction,
+        MsgKind::SunEstimate,
+        MsgKind::InsCorrection,
+        MsgKind::IdentificationEstimate,
+    ];
+
+    /// The built-in message of this iceoryx2 type name, if it is one.
+    pub fn from_type_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.layout().type_name == name)
+    }
+
     /// The layout of the message type this kind names.
     pub fn layout(self) -> MessageLayout {
         match self {

@@ -91,7 +91,7 @@ pub fn build(
         }
     }
     let mut topics: BTreeMap<String, TopicReport> = BTreeMap::new();
-    for (name, info) in d.topics() {
+    for (name, info) in d.topics(&plan.catalog) {
         topics.insert(
             name.clone(),
             TopicReport {
@@ -330,7 +330,7 @@ pub fn datalink_score(d: &crate::config::Deployment, rec: &Recording) -> Option<
     }
     let link = d
         .tasks()
-        .find(|(_, t)| t.kind == crate::config::TaskKind::ShipDatalink)
+        .find(|(_, t)| t.kind == "ship-datalink")
         .map(|(_, t)| t.clone());
     let period_s = d.datalink.channel.period_us() as f64 * 1e-6;
     let delay_s = link

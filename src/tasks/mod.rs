@@ -39,7 +39,9 @@ pub fn build(
     let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
     let ctx = BuildCtx { plan, spec, bus };
     use crate::config::TaskKind::*;
-    Ok(match spec.kind {
+    let kind = crate::config::TaskKind::from_name(&spec.kind)
+        .ok_or_else(|| format!("kind `{}` is not one of the flight bundle's", spec.kind))?;
+    Ok(match kind {
         Aircraft => Box::new(AircraftTask::new(ctx)?),
         Imu => Box::new(ImuTask::new(ctx)?),
         GyroFilter => Box::new(GyroFilterTask::new(ctx)?),
@@ -64,28 +66,21 @@ pub struct BuildCtx<'a> {
 impl BuildCtx<'_> {
     /// Reader of input port `port`, stale when older than its producer's period.
     pub fn reader<T: Message>(&self, port: &str) -> Result<Reader<T>, String> {
-        let topic = &self.spec.inputs[port];
-        let producer = self
-            .plan
-            .deployment
-            .topics()
-            .get(topic)
-            .map(|t| t.writer_period_us)
-            .ok_or_else(|| format!("topic `{topic}` has no writer"))?;
-        let mut r = self
-            .bus
-            .reader::<T>(topic, producer * 1000, crate::bus::qos::TASK_BUFFER)
-            .map_err(|e| e.to_string())?;
-        // A reader slower than its producer samples it: more than a queue's worth of samples
-        // between two releases is expected, not a loss.
-        r.set_subsampling(self.spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
-        Ok(r)
+        let topic = self
+            .spec
+            .inputs
+            .get(port)
+            .ok_or_else(|| format!("input port `{port}` is not wired in the plan"))?;
+        crate::component::open_reader(self.plan, self.spec, &self.bus, topic)
     }
 
     pub fn writer<T: Message>(&self, port: &str) -> Result<crate::bus::Writer<T>, String> {
-        self.bus
-            .writer::<T>(&self.spec.outputs[port])
-            .map_err(|e| e.to_string())
+        let topic = self
+            .spec
+            .outputs
+            .get(port)
+            .ok_or_else(|| format!("output port `{port}` is not wired in the plan"))?;
+        self.bus.writer::<T>(topic).map_err(|e| e.to_string())
     }
 
     pub fn aircraft(&self) -> Result<crate::sim::aircraft::AircraftFile, String> {

@@ -216,7 +216,7 @@ impl DeckPredictorTask {
         let producer_us = ctx
             .plan
             .deployment
-            .topics()
+            .topics(&ctx.plan.catalog)
             .get(topic)
             .map(|t| t.writer_period_us)
             .ok_or("link topic has no writer")?;

@@ -1,0 +1,235 @@
+//! The public service API: how any crate puts its own periodic tasks on the bus.
+//!
+//! A service binary hands skybus a [`Registry`] of the task kinds it provides. Each [`Kind`]
+//! declares its typed ports and a constructor; the constructor gets a [`Context`] that opens
+//! those ports (checked against the declaration) and reads the task's `[service.task.params]`.
+//! The task itself is an [`exec::Task`](crate::exec::Task): `step` once per release.
+//!
+//! ```no_run
+//! use skybus::component::{Context, Kind, Registry};
+//! use skybus::exec::{Release, Task};
+//! use skybus::msg::{AircraftState, SurfaceCommand};
+//!
+//! struct Echo { input: skybus::bus::Reader<AircraftState>, out: skybus::bus::Writer<SurfaceCommand> }
+//! impl Task for Echo {
+//!     fn step(&mut self, r: &Release) { let _ = self.input.read_at(r.logical_ns); }
+//! }
+//! fn main() -> std::process::ExitCode {
+//!     Registry::new()
+//!         .kind(Kind::new("echo", |ctx: &mut Context| Ok(Echo { input: ctx.reader("state")?, out: ctx.writer("cmd")? }))
+//!             .input::<AircraftState>("state")
+//!             .output::<SurfaceCommand>("cmd"))
+//!         .main()
+//! }
+//! ```
+//!
+//! The binary then answers `--describe` with its manifest, and a deployment runs it with
+//! `[[service]] binary = "PATH"`: `check` and `run` treat it exactly like a built-in.
+
+use crate::bus::{Bus, Domain, Reader, Writer};
+use crate::config::{KindInfo, Manifest, PortInfo, TaskSpec};
+use crate::exec::Task;
+use crate::launch::plan::Plan;
+use crate::msg::{Message, MessageLayout};
+use std::process::ExitCode;
+use std::sync::Arc;
+
+type Constructor = Box<dyn Fn(&mut Context) -> Result<Box<dyn Task>, String> + Send + Sync>;
+
+/// One task kind a binary provides: its name, typed ports and constructor.
+pub struct Kind {
+    info: KindInfo,
+    build: Constructor,
+}
+
+impl Kind {
+    /// A kind named `name` (as in `kind = "…"` in a deployment) built by `build`.
+    pub fn new<T, F>(name: &str, build: F) -> Self
+    where
+        T: Task + 'static,
+        F: Fn(&mut Context) -> Result<T, String> + Send + Sync + 'static,
+    {
+        Self {
+            info: KindInfo {
+                name: name.to_string(),
+                ports: Vec::new(),
+            },
+            build: Box::new(move |ctx| Ok(Box::new(build(ctx)?) as Box<dyn Task>)),
+        }
+    }
+
+    /// An input port reading messages of type `M`.
+    pub fn input<M: Message>(self, port: &str) -> Self {
+        self.port("in", port, M::layout())
+    }
+
+    /// An output port writing messages of type `M`.
+    pub fn output<M: Message>(self, port: &str) -> Self {
+        self.port("out", port, M::layout())
+    }
+
+    fn port(mut self, dir: &str, name: &str, layout: MessageLayout) -> Self {
+        assert!(
+            self.info.port(name).is_none(),
+            "kind `{}` declares port `{name}` twice",
+            self.info.name
+        );
+        self.info.ports.push(PortInfo {
+            name: name.to_string(),
+            dir: dir.to_string(),
+            layout,
+        });
+        self
+    }
+}
+
+/// The task kinds one service binary provides.
+#[derive(Default)]
+pub struct Registry {
+    kinds: Vec<Kind>,
+}
+
+impl Registry {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn kind(mut self, k: Kind) -> Self {
+        assert!(
+            self.kinds.iter().all(|o| o.info.name != k.info.name),
+            "kind `{}` registered twice",
+            k.info.name
+        );
+        self.kinds.push(k);
+        self
+    }
+
+    /// What `--describe` prints.
+    pub fn manifest(&self) -> Manifest {
+        Manifest {
+            kinds: self.kinds.iter().map(|k| k.info.clone()).collect(),
+        }
+    }
+
+    /// The binary's `main`: `--describe`, or run the service the launcher names.
+    pub fn main(self) -> ExitCode {
+        let manifest = self.manifest();
+        let me = Arc::new(self);
+        crate::launch::service::run(
+            &manifest,
+            Arc::new(move |plan, spec, domain, node| me.build(plan, spec, domain, node)),
+        )
+    }
+
+    fn build(
+        &self,
+        plan: &Plan,
+        spec: &TaskSpec,
+        domain: &Domain,
+        node: &str,
+    ) -> Result<Box<dyn Task>, String> {
+        let kind = self
+            .kinds
+            .iter()
+            .find(|k| k.info.name == spec.kind)
+            .ok_or_else(|| format!("this binary has no kind `{}`", spec.kind))?;
+        let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
+        let mut ctx = Context {
+            plan,
+            spec,
+            bus,
+            info: &kind.info,
+        };
+        (kind.build)(&mut ctx).map_err(|e| format!("task `{}` ({}): {e}", spec.name, spec.kind))
+    }
+}
+
+/// What a kind's constructor gets: its task's configuration and its ports.
+pub struct Context<'a> {
+    plan: &'a Plan,
+    spec: &'a TaskSpec,
+    bus: Bus,
+    info: &'a KindInfo,
+}
+
+impl Context<'_> {
+    /// The task as the deployment declares it (name, period, deadline, wiring).
+    pub fn spec(&self) -> &TaskSpec {
+        self.spec
+    }
+
+    /// The deployment's seed: seed every simulator from it (and the task name) for determinism.
+    pub fn seed(&self) -> u64 {
+        self.plan.deployment.seed
+    }
+
+    /// The task's `[service.task.params]`, deserialized (missing keys take `P`'s serde defaults).
+    pub fn params<P: serde::de::DeserializeOwned>(&self) -> Result<P, String> {
+        let table = self.spec.params.clone().unwrap_or_default();
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| format!("params: {e}"))
+    }
+
+    fn declared(&self, port: &str, input: bool, type_name: &str) -> Result<&str, String> {
+        let p = self
+            .info
+            .port(port)
+            .filter(|p| p.is_input() == input)
+            .ok_or_else(|| {
+                format!(
+                    "kind `{}` declares no {} port `{port}`",
+                    self.info.name,
+                    if input { "input" } else { "output" }
+                )
+            })?;
+        if p.layout.type_name != type_name {
+            return Err(format!(
+                "port `{port}` is declared as `{}` but opened as `{type_name}`",
+                p.layout.type_name
+            ));
+        }
+        let map = if input {
+            &self.spec.inputs
+        } else {
+            &self.spec.outputs
+        };
+        map.get(port)
+            .map(String::as_str)
+            .ok_or_else(|| format!("port `{port}` is not wired in the plan"))
+    }
+
+    /// Reader of input port `port`: LET reads, validated, stale when older than its
+    /// producer's period.
+    pub fn reader<M: Message>(&mut self, port: &str) -> Result<Reader<M>, String> {
+        let topic = self.declared(port, true, M::TYPE_NAME)?.to_string();
+        open_reader(self.plan, self.spec, &self.bus, &topic)
+    }
+
+    /// The single writer of output port `port`.
+    pub fn writer<M: Message>(&mut self, port: &str) -> Result<Writer<M>, String> {
+        let topic = self.declared(port, false, M::TYPE_NAME)?.to_string();
+        self.bus.writer::<M>(&topic).map_err(|e| e.to_string())
+    }
+}
+
+/// A task's reader of `topic`, stale when older than the producer's period; a reader slower
+/// than its producer samples it (more than a queue's worth between releases is not a loss).
+pub fn open_reader<M: Message>(
+    plan: &Plan,
+    spec: &TaskSpec,
+    bus: &Bus,
+    topic: &str,
+) -> Result<Reader<M>, String> {
+    let producer = plan
+        .deployment
+        .topics(&plan.catalog)
+        .get(topic)
+        .map(|t| t.writer_period_us)
+        .ok_or_else(|| format!("topic `{topic}` has no writer"))?;
+    let mut r = bus
+        .reader::<M>(topic, producer * 1000, crate::bus::qos::TASK_BUFFER)
+        .map_err(|e| e.to_string())?;
+    r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
+    Ok(r)
+}

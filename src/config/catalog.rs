@@ -1,0 +1,178 @@
+//! The task kinds a deployment may use, with their ports and the exact message layout of each
+//! port: the kinds the flight bundle's binaries provide, plus whatever every other service
+//! binary says about itself when asked `BINARY --describe`.
+//!
+//! Wiring is checked against this catalog, so a user's binary built from another crate is held
+//! to the same rules as a built-in one: every port wired, one writer per topic, and a reader's
+//! message type the writer's (same type name and same layout, or an error naming both sides).
+
+use super::kinds::{PortDir, TaskKind};
+use crate::msg::MessageLayout;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// One port of a kind.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PortInfo {
+    pub name: String,
+    /// "in" or "out".
+    pub dir: String,
+    #[serde(flatten)]
+    pub layout: MessageLayout,
+}
+
+impl PortInfo {
+    pub fn is_input(&self) -> bool {
+        self.dir == "in"
+    }
+}
+
+/// One task kind: which binary runs it and its ports.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct KindInfo {
+    pub name: String,
+    pub ports: Vec<PortInfo>,
+}
+
+impl KindInfo {
+    pub fn port(&self, name: &str) -> Option<&PortInfo> {
+        self.ports.iter().find(|p| p.name == name)
+    }
+}
+
+/// What `BINARY --describe` prints: one JSON object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub kinds: Vec<KindInfo>,
+}
+
+impl Manifest {
+    /// The manifest of a binary that runs the built-in `kinds`.
+    pub fn of_builtin(kinds: &[TaskKind]) -> Self {
+        Self {
+            kinds: kinds.iter().map(|k| builtin_kind(*k)).collect(),
+        }
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("manifest serialises")
+    }
+
+    /// Reads a manifest, checking that every layout is self-consistent (fields inside the
+    /// message, sizes that add up): a foreign binary's word is not taken on trust.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let m: Manifest = serde_json::from_str(text).map_err(|e| format!("not a manifest: {e}"))?;
+        for k in &m.kinds {
+            if k.name.is_empty() {
+                return Err("a kind has an empty name".into());
+            }
+            for p in &k.ports {
+                if p.dir != "in" && p.dir != "out" {
+                    return Err(format!(
+                        "kind `{}` port `{}`: dir `{}` is not \"in\" or \"out\"",
+                        k.name, p.name, p.dir
+                    ));
+                }
+                p.layout
+                    .check()
+                    .map_err(|e| format!("kind `{}` port `{}`: {e}", k.name, p.name))?;
+            }
+        }
+        Ok(m)
+    }
+}
+
+fn builtin_kind(k: TaskKind) -> KindInfo {
+    KindInfo {
+        name: k.name().to_string(),
+        ports: k
+            .ports()
+            .iter()
+            .map(|p| PortInfo {
+                name: p.name.to_string(),
+                dir: match p.dir {
+                    PortDir::In => "in",
+                    PortDir::Out => "out",
+                }
+                .into(),
+                layout: p.msg.layout(),
+            })
+            .collect(),
+    }
+}
+
+/// Every kind a deployment can use, and the binary each service runs.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Catalog {
+    /// Kind name → ports.
+    pub kinds: BTreeMap<String, KindInfo>,
+    /// Service name → the binary that runs it (resolved path).
+    pub binaries: BTreeMap<String, String>,
+    /// Binary path → the kinds it said it runs.
+    pub provides: BTreeMap<String, Vec<String>>,
+}
+
+/// Default directory of the service binaries: beside the running executable (cargo puts all
+/// of a package's binaries in one directory), or `SKYBUS_BIN_DIR`.
+pub fn default_bin_dir() -> PathBuf {
+    if let Ok(d) = std::env::var("SKYBUS_BIN_DIR") {
+        return PathBuf::from(d);
+    }
+    std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+/// The binary a `[[service]]` runs: `binary = "PATH"` relative to the deployment file when it
+/// names a directory, a bare name beside the `skybus` binary, or by default `skybus-<kind>`.
+pub fn resolve_binary(binary: Option<&str>, first_kind: &str, base: &Path) -> PathBuf {
+    match binary {
+        Some(b) if b.contains('/') => {
+            let p = Path::new(b);
+            if p.is_absolute() {
+                p.to_path_buf()
+            } else {
+                base.join(p)
+            }
+        }
+        Some(b) => default_bin_dir().join(b),
+        None => default_bin_dir().join(format!("skybus-{first_kind}")),
+    }
+}
+
+/// Asks `binary --describe` for its manifest.
+pub fn describe(binary: &Path) -> Result<Manifest, String> {
+    let out = std::process::Command::new(binary)
+        .arg("--describe")
+        .stdin(std::process::Stdio::null())
+        .output()
+        .map_err(|e| format!("cannot run `{} --describe`: {e}", binary.display()))?;
+    if !out.status.success() {
+        return Err(format!(
+            "`{} --describe` failed ({}): {}",
+            binary.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        ));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    Manifest::parse(text.trim()).map_err(|e| format!("`{} --describe`: {e}", binary.display()))
+}
+
+impl Catalog {
+    /// The kinds of the flight bundle, known without running anything.
+    pub fn builtin() -> Self {
+        let mut c = Catalog::default();
+        for k in TaskKind::ALL {
+            c.kinds.insert(k.name().to_string(), builtin_kind(k));
+            c.provides
+                .entry(k.binary().to_string())
+                .or_default()
+                .push(k.name().to_string());
+        }
+        c
+    }
+}

@@ -1,0 +1,248 @@
+//! The open component model, tested with services written outside skybus: the crates under
+//! `examples/`, built here by cargo against the skybus library by path, as a user would.
+//!
+//! - `examples/yaw-damper` defines its own message type and task kind; its binary describes
+//!   itself, `check` wires it like a built-in, `run` flies it, restarts it after a kill and
+//!   reports it.
+//! - `examples/bad-yaw-reader` declares the same type name with another layout: `check` refuses
+//!   the wiring across the two crates, naming both sides.
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// Builds an example crate (once per test binary) and returns its binary. A target directory of
+/// its own: the outer `cargo test` holds the lock on `target/` while tests run.
+fn example(name: &str) -> PathBuf {
+    static BUILT: OnceLock<std::sync::Mutex<()>> = OnceLock::new();
+    let _one = BUILT
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    let target = Path::new(ROOT).join("target").join("examples");
+    let bin = target.join("release").join(name);
+    let out = std::process::Command::new(env!("CARGO"))
+        .args(["build", "--release", "--quiet", "--manifest-path"])
+        .arg(
+            Path::new(ROOT)
+                .join("examples")
+                .join(name)
+                .join("Cargo.toml"),
+        )
+        .env("CARGO_TARGET_DIR", &target)
+        .output()
+        .expect("run cargo");
+    assert!(
+        out.status.success(),
+        "building examples/{name} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(bin.exists(), "{} was not built", bin.display());
+    bin
+}
+
+/// The example deployment with its binary path pointing at the test-built binary.
+fn example_deployment(dir: &Path, damper: &Path, extra: &str) -> PathBuf {
+    let text = std::fs::read_to_string(Path::new(ROOT).join("examples/yaw-damper/yaw-damper.toml"))
+        .unwrap()
+        .replace(
+            "binary = \"target/release/yaw-damper\"",
+            &format!("binary = \"{}\"", damper.display()),
+        );
+    write_deployment(dir, "yaw.toml", &(text + extra))
+}
+
+#[test]
+fn a_binary_from_another_crate_describes_itself() {
+    let bin = example("yaw-damper");
+    let out = std::process::Command::new(&bin)
+        .arg("--describe")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let m: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let kinds = m["kinds"].as_array().unwrap();
+    assert_eq!(kinds.len(), 1);
+    assert_eq!(kinds[0]["name"], "yaw-damper");
+    let ports = kinds[0]["ports"].as_array().unwrap();
+    let state = ports.iter().find(|p| p["name"] == "state").unwrap();
+    assert_eq!(state["dir"], "in");
+    assert_eq!(state["type_name"], "skybus.AircraftState.v1");
+    let cmd = ports.iter().find(|p| p["name"] == "command").unwrap();
+    assert_eq!(cmd["dir"], "out");
+    assert_eq!(cmd["type_name"], "example.YawDamperCommand.v1");
+    // Header (40 bytes) then two f64: what a C or Python reader would lay out by hand.
+    assert_eq!(
+        (cmd["size"].as_u64(), cmd["align"].as_u64()),
+        (Some(56), Some(8))
+    );
+    let fields: Vec<(String, u64, String)> = cmd["fields"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            (
+                f["name"].as_str().unwrap().to_string(),
+                f["offset"].as_u64().unwrap(),
+                f["type"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    assert_eq!(fields[0], ("header.seq".into(), 0, "u64".into()));
+    assert_eq!(fields[4], ("header.flags".into(), 32, "u32".into()));
+    assert_eq!(fields[6], ("rudder_rad".into(), 40, "f64".into()));
+    assert_eq!(
+        fields[7],
+        ("washed_yaw_rate_rad_s".into(), 48, "f64".into())
+    );
+}
+
+#[test]
+fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let damper = example("yaw-damper");
+    let dir = scratch("component-run");
+    let cfg = example_deployment(&dir, &damper, "");
+    // check: the user's task is in the schedule with a rate-monotonic priority and its RTA.
+    let out = run_ok(skybus().args(["check", "--json"]).arg(&cfg));
+    let check: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let text = check.to_string();
+    assert!(text.contains("\"damper\""), "{text}");
+    // Lockstep builds tasks in one process: it refuses a user's kind with the reason.
+    let out = skybus()
+        .args(["run", "--lockstep", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--lockstep") && err.contains("yaw-damper"),
+        "{err}"
+    );
+    // run, with the user's service killed at about 2 s.
+    let mut child = skybus()
+        .args(["run", "--quiet", "--duration", "5", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid_file = dir.join("pids").join("yaw-damper.0");
+    let t0 = Instant::now();
+    while !pid_file.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "yaw-damper never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let pid: i32 = std::fs::read_to_string(&pid_file)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    assert!(
+        child.wait().unwrap().success(),
+        "the run completes despite the kill"
+    );
+
+    let r = report(&dir);
+    let svc = r["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "yaw-damper")
+        .unwrap();
+    assert_eq!(svc["restarts"], 1, "{svc}");
+    assert_eq!(svc["exits"][0], "signal 9", "{svc}");
+    assert_eq!(svc["exits"][1], "exit 0", "{svc}");
+    // Its task is in the deadline table with histograms, like any other.
+    let t = task(&r, "damper");
+    assert_eq!(t["service"], "yaw-damper");
+    assert!(t["priority"].as_i64().unwrap() > 0, "{t}");
+    assert!(t["wcrt_us"].as_f64().unwrap() > 0.0, "{t}");
+    assert!(t["releases"].as_u64().unwrap() > 100, "{t}");
+    assert!(t["response_us"]["p99"].as_f64().unwrap() > 0.0, "{t}");
+    // Its own topic has statistics; nothing it wrote was refused or rejected.
+    let y = topic(&r, "yaw.damper");
+    assert!(y["published"].as_u64().unwrap() > 100, "{y}");
+    assert_eq!(y["refused"], 0, "{y}");
+    // The built-in flight was not disturbed.
+    for name in ["filter", "autopilot"] {
+        assert_eq!(task(&r, name)["own_misses"], 0, "{name}");
+    }
+    // A foreign process could have joined: connect.json describes the user's topic.
+    let connect: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("connect.json")).unwrap()).unwrap();
+    assert_eq!(
+        connect["topics"]["yaw.damper"]["type_name"],
+        "example.YawDamperCommand.v1"
+    );
+    assert_eq!(
+        connect["topics"]["yaw.damper"]["writer"],
+        "yaw-damper/damper"
+    );
+}
+
+#[test]
+fn a_layout_mismatch_across_two_crates_is_refused_naming_both_sides() {
+    let damper = example("yaw-damper");
+    let bad = example("bad-yaw-reader");
+    let dir = scratch("component-mismatch");
+    let cfg = example_deployment(
+        &dir,
+        &damper,
+        &format!(
+            r#"
+[[service]]
+name = "stale-reader"
+binary = "{}"
+[[service.task]]
+name = "stale"
+kind = "stale-yaw-reader"
+period_us = 10000
+wcet_us = 100
+core = 0
+inputs = {{ command = "yaw.damper" }}
+"#,
+            bad.display()
+        ),
+    );
+    let out = skybus().arg("check").arg(&cfg).output().unwrap();
+    assert!(!out.status.success(), "a layout mismatch must be refused");
+    let err = String::from_utf8_lossy(&out.stderr);
+    for needle in [
+        "yaw.damper",
+        "example.YawDamperCommand.v1",
+        "yaw-damper/damper",
+        "stale-reader/stale",
+        "bad-yaw-reader",
+        "layout",
+    ] {
+        assert!(err.contains(needle), "missing `{needle}` in: {err}");
+    }
+    // A binary that is not a skybus service is refused with the reason, not run.
+    let not_a_service = write_deployment(
+        &dir,
+        "not-a-service.toml",
+        &std::fs::read_to_string(&cfg).unwrap().replace(
+            &format!("binary = \"{}\"", bad.display()),
+            "binary = \"/bin/false\"",
+        ),
+    );
+    let out = skybus().arg("check").arg(&not_a_service).output().unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--describe") && err.contains("/bin/false"),
+        "{err}"
+    );
+}

@@ -1,0 +1,114 @@
+//! A participant nobody here wrote: the iceoryx2 Python binding (PyPI `iceoryx2` 0.10), with no
+//! hand-written shared-memory code, joins a running deployment knowing only `DIR/connect.json`
+//! and reads a topic live. What it decodes must be, bit for bit, what the deployment recorded.
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+/// The Python with the iceoryx2 binding: `SKYBUS_PYTHON`, else `.venv/bin/python` (which
+/// `.ci/run` creates; made here if missing).
+fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("SKYBUS_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let venv = Path::new(ROOT).join(".venv");
+    let py = venv.join("bin").join("python");
+    let has_binding = |py: &Path| {
+        std::process::Command::new(py)
+            .args(["-c", "import iceoryx2"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !has_binding(&py) {
+        let ok = std::process::Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(&venv)
+            .status()
+            .is_ok_and(|s| s.success())
+            && std::process::Command::new(&py)
+                .args(["-m", "pip", "install", "--quiet", "iceoryx2==0.10.0"])
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(
+            ok,
+            "cannot set up {} with pip install iceoryx2==0.10.0",
+            venv.display()
+        );
+    }
+    py
+}
+
+#[test]
+fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
+    let py = python();
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("foreign-read");
+    let mut run = skybus()
+        .args(["run", "--quiet", "--duration", "4", "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // connect.json exists as soon as the domain does, before the services fly.
+    let connect = dir.join("connect.json");
+    let t0 = Instant::now();
+    while !dir.join("pids").join("aircraft.0").exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the run never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        connect.exists(),
+        "connect.json is written before the services start"
+    );
+    let out = std::process::Command::new(&py)
+        .arg(Path::new(ROOT).join("tests/python/read_topic.py"))
+        .arg(&connect)
+        .args(["aircraft.state", "2.0"])
+        .output()
+        .unwrap();
+    assert!(run.wait().unwrap().success());
+    assert!(
+        out.status.success(),
+        "python reader failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(got["type_name"], "skybus.AircraftState.v1");
+    let n = got["received"].as_u64().unwrap();
+    assert!(n > 100, "only {n} samples in 2 s of a 1 kHz topic: {got}");
+    assert_eq!(got["logical_time_increasing"], true);
+    // The last sample Python decoded is, field for field, a row the recorder wrote.
+    let last = &got["last"];
+    assert_eq!(last["header.flags"], 1, "VALID");
+    let logical = last["header.logical_ns"].as_u64().unwrap();
+    let row = record(&dir, "aircraft.state")
+        .into_iter()
+        .find(|r| r.0 == logical)
+        .expect("the sample Python read was recorded");
+    let names = [
+        "bank_rad",
+        "roll_rate_rad_s",
+        "yaw_rate_rad_s",
+        "sideslip_rad",
+        "aileron_rad",
+        "rudder_rad",
+        "sim_time_s",
+    ];
+    for (i, name) in names.iter().enumerate() {
+        let recorded: f64 = row.2[i].parse().unwrap();
+        let decoded = last[format!("{name}#bits")].as_u64().unwrap();
+        assert_eq!(
+            decoded,
+            recorded.to_bits(),
+            "{name} at logical {logical}: Python {}, recorded {recorded}",
+            last[*name]
+        );
+    }
+}
