@@ -112,3 +112,87 @@ fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
         );
     }
 }
+
+#[test]
+fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
+    let py = python();
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("foreign-command");
+    let cfg = Path::new(ROOT).join("config/operator-console.toml");
+    // An external participant cannot follow a virtual clock: lockstep says so.
+    let out = skybus()
+        .args(["run", "--lockstep", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("external participants"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut run = skybus()
+        .args(["run", "--quiet", "--duration", "12", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !dir.join("connect.json").exists() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no connect.json");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // The console: one NaN, one 80° command, then 20° at 20 Hz for 7 s; then it goes quiet.
+    let out = std::process::Command::new(&py)
+        .arg(Path::new(ROOT).join("tests/python/command_bank.py"))
+        .arg(dir.join("connect.json"))
+        .args(["bank.command", "20", "7"])
+        .current_dir(Path::new(ROOT).join("tests/python"))
+        .output()
+        .unwrap();
+    assert!(run.wait().unwrap().success());
+    assert!(
+        out.status.success(),
+        "python console failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sent: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = report(&dir);
+    // Both bad commands were rejected and counted; every good one was received.
+    let t = topic(&r, "bank.command");
+    assert_eq!(t["rejected"], 2, "{t}");
+    assert!(
+        t["received"].as_u64().unwrap() >= sent["good_sent"].as_u64().unwrap(),
+        "{t} {sent}"
+    );
+    // The autopilot flew the console's command, never a rejected one: its bank command (slewed)
+    // reaches 20° and never exceeds it, and the aircraft banks to within 1° of it and stays
+    // there after the console went quiet (the last valid command is held).
+    let target = 20f64.to_radians();
+    let cmds = record(&dir, "surface.cmd");
+    let bank_cmd: Vec<f64> = cmds.iter().map(|c| c.2[2].parse().unwrap()).collect();
+    assert!(bank_cmd
+        .iter()
+        .all(|b| b.is_finite() && *b <= target + 1e-12));
+    assert!(
+        bank_cmd.iter().any(|b| (b - target).abs() < 1e-12),
+        "the command never reached 20°"
+    );
+    assert!((bank_cmd.last().unwrap() - target).abs() < 1e-12);
+    let states = record(&dir, "aircraft.state");
+    let final_bank: f64 = states.last().unwrap().2[0].parse().unwrap();
+    assert!(
+        (final_bank - target).abs() < 1f64.to_radians(),
+        "final bank {}°",
+        final_bank.to_degrees()
+    );
+    // connect.json names the console as the topic's writer.
+    let connect: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("connect.json")).unwrap()).unwrap();
+    assert_eq!(
+        connect["topics"]["bank.command"]["writer"],
+        "external/console"
+    );
+}

@@ -188,6 +188,8 @@ impl Bus {
             stale_after_ns,
             was_stale: false,
             subsampling: false,
+            stamp_on_receipt: false,
+            read_time_ns: 0,
             stats: ReaderStats::default(),
             e2e: LatencyHistogram::new(),
         })
@@ -289,6 +291,11 @@ pub struct Reader<T: Message> {
     stale_after_ns: u64,
     was_stale: bool,
     subsampling: bool,
+    /// The topic is written by a foreign participant that cannot know the logical timeline:
+    /// samples are stamped with the logical time of the release that first sees them.
+    stamp_on_receipt: bool,
+    /// Logical time of the current `read_at` (what `stamp_on_receipt` stamps).
+    read_time_ns: u64,
     stats: ReaderStats,
     e2e: LatencyHistogram,
 }
@@ -302,6 +309,13 @@ impl<T: Message> Reader<T> {
     /// sequence gaps then count as `overwritten`, not `dropped`.
     pub fn set_subsampling(&mut self, yes: bool) {
         self.subsampling = yes;
+    }
+
+    /// Declares that a foreign participant writes this topic, as a gateway would: it fills the
+    /// payload, and each sample is stamped VALID at the logical time of the release that first
+    /// sees it. Payload validation is unchanged; logical time cannot go backwards by construction.
+    pub fn set_stamp_on_receipt(&mut self, yes: bool) {
+        self.stamp_on_receipt = yes;
     }
 
     /// Drains the iceoryx2 queue: validates each sample, counts rejects and gaps, and keeps the
@@ -331,8 +345,16 @@ impl<T: Message> Reader<T> {
         }
     }
 
-    fn accept(&mut self, msg: T) -> bool {
+    fn accept(&mut self, mut msg: T) -> bool {
         self.stats.received += 1;
+        if self.stamp_on_receipt {
+            let h = msg.header_mut();
+            h.logical_ns = self.read_time_ns;
+            h.flags = flags::VALID;
+            // The foreign clock is not ours: a sample is as old as the release that saw it.
+            h.origin_ns = monotonic_ns();
+            h.publish_ns = h.origin_ns;
+        }
         let h = *msg.header();
         // Sequence gaps are drops (queue overflow); a reset means the writer restarted.
         match self.last_seq {
@@ -345,10 +367,12 @@ impl<T: Message> Reader<T> {
         }
         self.last_seq = Some(h.seq);
         let verdict = msg.validate().and_then(|()| match self.last_logical {
-            Some(prev) if h.logical_ns <= prev => Err(Reject::LogicalTimeBackwards {
-                previous_ns: prev,
-                logical_ns: h.logical_ns,
-            }),
+            Some(prev) if h.logical_ns <= prev && !self.stamp_on_receipt => {
+                Err(Reject::LogicalTimeBackwards {
+                    previous_ns: prev,
+                    logical_ns: h.logical_ns,
+                })
+            }
             _ => Ok(()),
         });
         if let Err(reject) = verdict {
@@ -365,6 +389,7 @@ impl<T: Message> Reader<T> {
 
     /// The newest accepted sample valid at logical time `t` (ns since epoch), after polling.
     pub fn read_at(&mut self, t: u64) -> Input<T> {
+        self.read_time_ns = t;
         self.poll();
         let mut best: Option<T> = None;
         for i in 0..self.ring_len {

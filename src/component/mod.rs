@@ -77,6 +77,7 @@ impl Kind {
         self.info.ports.push(PortInfo {
             name: name.to_string(),
             dir: dir.to_string(),
+            optional: false,
             layout,
         });
         self
@@ -221,15 +222,19 @@ pub fn open_reader<M: Message>(
     bus: &Bus,
     topic: &str,
 ) -> Result<Reader<M>, String> {
-    let producer = plan
-        .deployment
-        .topics(&plan.catalog)
+    let topics = plan.deployment.topics(&plan.catalog);
+    let info = topics
         .get(topic)
-        .map(|t| t.writer_period_us)
         .ok_or_else(|| format!("topic `{topic}` has no writer"))?;
+    let producer = info.writer_period_us;
     let mut r = bus
         .reader::<M>(topic, producer * 1000, crate::bus::qos::TASK_BUFFER)
         .map_err(|e| e.to_string())?;
-    r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
+    if info.external {
+        // A foreign writer's samples are stamped at the release that sees them.
+        r.set_stamp_on_receipt(true);
+    } else {
+        r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
+    }
     Ok(r)
 }

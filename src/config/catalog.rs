@@ -18,6 +18,9 @@ pub struct PortInfo {
     pub name: String,
     /// "in" or "out".
     pub dir: String,
+    /// May be left unwired.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub optional: bool,
     #[serde(flatten)]
     pub layout: MessageLayout,
 }
@@ -97,6 +100,7 @@ fn builtin_kind(k: TaskKind) -> KindInfo {
                     PortDir::Out => "out",
                 }
                 .into(),
+                optional: p.optional,
                 layout: p.msg.layout(),
             })
             .collect(),
@@ -163,6 +167,19 @@ pub fn describe(binary: &Path) -> Result<Manifest, String> {
 }
 
 impl Catalog {
+    /// The layout of message type `type_name`: a built-in message, or one a kind's port uses.
+    pub fn layout_of(&self, type_name: &str) -> Option<MessageLayout> {
+        crate::msg::MsgKind::from_type_name(type_name)
+            .map(|k| k.layout())
+            .or_else(|| {
+                self.kinds
+                    .values()
+                    .flat_map(|k| k.ports.iter())
+                    .find(|p| p.layout.type_name == type_name)
+                    .map(|p| p.layout.clone())
+            })
+    }
+
     /// The kinds of the flight bundle, known without running anything.
     pub fn builtin() -> Self {
         let mut c = Catalog::default();

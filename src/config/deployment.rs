@@ -47,6 +47,9 @@ pub struct Deployment {
     pub identification: IdentificationSettings,
     #[serde(rename = "service")]
     pub services: Vec<ServiceSpec>,
+    /// Participants skybus does not start (a Python console, a C tool): what they write and read.
+    #[serde(rename = "external", default)]
+    pub externals: Vec<ExternalSpec>,
     #[serde(rename = "chain", default)]
     pub chains: Vec<ChainSpec>,
     #[serde(default)]
@@ -656,6 +659,28 @@ impl TaskSpec {
     }
 }
 
+/// A participant that joins the running deployment through `connect.json` (not launched, not
+/// lockstepped). Its written topics obey the single-writer rule like any task's; since it
+/// cannot know the logical timeline, its samples are stamped where they are consumed.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExternalSpec {
+    pub name: String,
+    /// Topic → message type name (`skybus.BankCommand.v1`, or a type some binary declares).
+    #[serde(default)]
+    pub writes: BTreeMap<String, String>,
+    /// Topics it reads (checked to exist).
+    #[serde(default)]
+    pub reads: Vec<String>,
+    /// A written topic is stale when no sample arrived for this long (its consumers hold).
+    #[serde(default = "default_external_stale_ms")]
+    pub stale_after_ms: u64,
+}
+
+fn default_external_stale_ms() -> u64 {
+    1000
+}
+
 /// An end-to-end chain: latency from the first topic's sensor origin to the consumption of the
 /// last topic's samples.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -681,8 +706,10 @@ pub struct TopicInfo {
     pub layout: MessageLayout,
     /// The built-in message kind of that type, if it is one (recording, flight scoring).
     pub msg: Option<MsgKind>,
-    /// (service, task) of the writer.
+    /// (service, task) of the writer; ("external", name) for a foreign participant.
     pub writer: (String, String),
+    /// Written by an external participant: consumers stamp its samples on receipt.
+    pub external: bool,
     pub writer_period_us: u64,
     pub readers: Vec<(String, String)>,
 }
@@ -752,7 +779,27 @@ impl Deployment {
                             layout: p.layout.clone(),
                             msg: MsgKind::from_type_name(&p.layout.type_name),
                             writer: (s.name.clone(), t.name.clone()),
+                            external: false,
                             writer_period_us: t.period_us,
+                            readers: Vec::new(),
+                        },
+                    );
+                }
+            }
+        }
+        for e in &self.externals {
+            for (topic, type_name) in &e.writes {
+                if let Some(layout) = catalog.layout_of(type_name) {
+                    topics.insert(
+                        topic.clone(),
+                        TopicInfo {
+                            name: topic.clone(),
+                            msg: MsgKind::from_type_name(type_name),
+                            layout,
+                            writer: ("external".into(), e.name.clone()),
+                            external: true,
+                            // The stale threshold its readers use.
+                            writer_period_us: e.stale_after_ms * 1000,
                             readers: Vec::new(),
                         },
                     );
@@ -1251,6 +1298,7 @@ impl Deployment {
                         (&t.outputs, "outputs")
                     };
                     match map.get(&p.name) {
+                        None if p.optional => {}
                         None => {
                             return Err(bad(
                                 format!("{tk}.{table}.{}", p.name),
@@ -1309,7 +1357,50 @@ impl Deployment {
                     .unwrap_or("?")
             )
         };
+        let mut external_layouts = Vec::new();
+        for (i, e) in self.externals.iter().enumerate() {
+            let ek = format!("external[{i}] ({})", e.name);
+            if e.name.is_empty() || self.externals[..i].iter().any(|o| o.name == e.name) {
+                return Err(bad(
+                    format!("{ek}.name"),
+                    "empty or duplicate name".into(),
+                    "give every external participant its own name",
+                ));
+            }
+            if e.stale_after_ms == 0 {
+                return Err(bad(
+                    format!("{ek}.stale_after_ms"),
+                    "0".into(),
+                    "give the time after which its topics count as stale",
+                ));
+            }
+            for (topic, type_name) in &e.writes {
+                if !valid_topic(topic) {
+                    return Err(bad(
+                        format!("{ek}.writes"),
+                        format!("`{topic}` is not a topic name"),
+                        "use letters, digits, '.', '-' and '_'",
+                    ));
+                }
+                let Some(layout) = catalog.layout_of(type_name) else {
+                    return Err(bad(format!("{ek}.writes.{topic}"), format!("unknown message type `{type_name}`"), "use a type name of the flight bundle (e.g. skybus.BankCommand.v1) or one a service binary declares"));
+                };
+                external_layouts.push((topic.as_str(), format!("external `{}`", e.name), layout));
+            }
+        }
         let mut writers: HashMap<&str, (String, &MessageLayout)> = HashMap::new();
+        for (topic, who, layout) in &external_layouts {
+            if let Some((other, _)) = writers.get(topic) {
+                return Err(bad(
+                    format!("external {who}.writes.{topic}"),
+                    format!(
+                        "topic `{topic}` already has a writer ({other}); topics are single-writer"
+                    ),
+                    "give it its own topic",
+                ));
+            }
+            writers.insert(topic, (who.clone(), layout));
+        }
         for (s, t) in self.tasks() {
             for p in catalog.kinds[&t.kind]
                 .ports
@@ -1325,7 +1416,9 @@ impl Deployment {
         }
         for (s, t) in self.tasks() {
             for p in catalog.kinds[&t.kind].ports.iter().filter(|p| p.is_input()) {
-                let topic = &t.inputs[&p.name];
+                let Some(topic) = t.inputs.get(&p.name) else {
+                    continue; // an optional port left unwired
+                };
                 let key = format!("service {}.task {}.inputs.{}", s.name, t.name, p.name);
                 match writers.get(topic.as_str()) {
                     None => return Err(bad(key, format!("nobody writes topic `{topic}`"), "wire it to a topic some task outputs, or add that task")),
@@ -1356,7 +1449,21 @@ impl Deployment {
                 }
             }
         }
+        for (i, e) in self.externals.iter().enumerate() {
+            for topic in &e.reads {
+                if !writers.contains_key(topic.as_str()) {
+                    return Err(bad(
+                        format!("external[{i}] ({}).reads", e.name),
+                        format!("nobody writes topic `{topic}`"),
+                        "read topics the deployment writes",
+                    ));
+                }
+            }
+        }
         for (i, topic) in self.record.topics.iter().enumerate() {
+            if external_layouts.iter().any(|(t, _, _)| t == topic) {
+                return Err(bad(format!("record.topics[{i}]"), format!("topic `{topic}` is written by an external participant: its samples have no logical time until a task consumes them"), "record the consuming task's output instead"));
+            }
             match writers.get(topic.as_str()) {
                 None => {
                     return Err(bad(

@@ -42,10 +42,26 @@ pub struct PortSpec {
     pub name: &'static str,
     pub dir: PortDir,
     pub msg: MsgKind,
+    /// May be left unwired (the task then does without it).
+    pub optional: bool,
 }
 
 const fn port(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
-    PortSpec { name, dir, msg }
+    PortSpec {
+        name,
+        dir,
+        msg,
+        optional: false,
+    }
+}
+
+const fn optional(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
+    PortSpec {
+        name,
+        dir,
+        msg,
+        optional: true,
+    }
 }
 
 impl TaskKind {
@@ -88,6 +104,8 @@ impl TaskKind {
         const AUTOPILOT: &[PortSpec] = &[
             port("rates", In, FilteredRate),
             port("attitude", In, AircraftState),
+            // Wired: the bank target comes from this topic instead of the scenario.
+            optional("bank", In, BankCommand),
             port("surfaces", Out, SurfaceCommand),
             port("gains", Out, AutopilotGains),
         ];

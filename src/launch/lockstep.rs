@@ -104,6 +104,17 @@ pub fn run(
     duration_s: Option<f64>,
     out: &Path,
 ) -> Result<LockstepReport, String> {
+    if !loaded.deployment.externals.is_empty() {
+        let names: Vec<_> = loaded
+            .deployment
+            .externals
+            .iter()
+            .map(|e| e.name.as_str())
+            .collect();
+        return Err(format!(
+            "--lockstep cannot run this deployment: external participants {names:?} are not started by skybus and cannot follow a virtual clock; run it without --lockstep"
+        ));
+    }
     // One process on a virtual clock can build only the kinds compiled into it.
     for (s, t) in loaded.deployment.tasks() {
         if crate::config::TaskKind::from_name(&t.kind).is_none() {

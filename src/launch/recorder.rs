@@ -6,8 +6,8 @@
 
 use crate::bus::{qos, Bus, Domain, Reader};
 use crate::msg::{
-    flags, AircraftState, AutopilotGains, DatalinkMessage, DeckPrediction, FilteredRate,
-    GyroSample, IdentificationEstimate, InsCorrection, Message, MsgKind, ShipState,
+    flags, AircraftState, AutopilotGains, BankCommand, DatalinkMessage, DeckPrediction,
+    FilteredRate, GyroSample, IdentificationEstimate, InsCorrection, Message, MsgKind, ShipState,
     StabilityVerdict, SunEstimate, SurfaceCommand,
 };
 use std::fs::File;
@@ -183,6 +183,7 @@ impl Taps {
                 MsgKind::GyroSample => tap::<GyroSample>(&bus, topic, dir)?,
                 MsgKind::FilteredRate => tap::<FilteredRate>(&bus, topic, dir)?,
                 MsgKind::SurfaceCommand => tap::<SurfaceCommand>(&bus, topic, dir)?,
+                MsgKind::BankCommand => tap::<BankCommand>(&bus, topic, dir)?,
                 MsgKind::AutopilotGains => tap::<AutopilotGains>(&bus, topic, dir)?,
                 MsgKind::StabilityVerdict => tap::<StabilityVerdict>(&bus, topic, dir)?,
                 MsgKind::ShipState => tap::<ShipState>(&bus, topic, dir)?,

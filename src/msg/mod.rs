@@ -202,6 +202,7 @@ pub enum MsgKind {
     GyroSample,
     FilteredRate,
     SurfaceCommand,
+    BankCommand,
     AutopilotGains,
     StabilityVerdict,
     ShipState,
@@ -219,6 +220,7 @@ impl fmt::Display for MsgKind {
             MsgKind::GyroSample => "gyro-sample",
             MsgKind::FilteredRate => "filtered-rate",
             MsgKind::SurfaceCommand => "surface-command",
+            MsgKind::BankCommand => "bank-command",
             MsgKind::AutopilotGains => "autopilot-gains",
             MsgKind::StabilityVerdict => "stability-verdict",
             MsgKind::ShipState => "ship-state",
@@ -233,11 +235,12 @@ impl fmt::Display for MsgKind {
 }
 
 impl MsgKind {
-    pub const ALL: [MsgKind; 12] = [
+    pub const ALL: [MsgKind; 13] = [
         MsgKind::AircraftState,
         MsgKind::GyroSample,
         MsgKind::FilteredRate,
         MsgKind::SurfaceCommand,
+        MsgKind::BankCommand,
         MsgKind::AutopilotGains,
         MsgKind::StabilityVerdict,
         MsgKind::ShipState,
@@ -260,6 +263,7 @@ impl MsgKind {
             MsgKind::GyroSample => GyroSample::layout(),
             MsgKind::FilteredRate => FilteredRate::layout(),
             MsgKind::SurfaceCommand => SurfaceCommand::layout(),
+            MsgKind::BankCommand => BankCommand::layout(),
             MsgKind::AutopilotGains => AutopilotGains::layout(),
             MsgKind::StabilityVerdict => StabilityVerdict::layout(),
             MsgKind::ShipState => ShipState::layout(),
@@ -330,6 +334,16 @@ message! {
         pub rudder_rad: f64 = limits::SURFACE_RAD,
         /// The bank angle the autopilot is flying to, rad (for scoring and display).
         pub bank_cmd_rad: f64 = limits::ANGLE_RAD,
+    }
+}
+
+message! {
+    #[type_name("skybus.BankCommand.v1")]
+    /// A bank-angle command for the roll autopilot, e.g. from an operator console outside
+    /// skybus. Within ±60°: a heavy transport's autopilot does not bank further.
+    pub struct BankCommand {
+        /// Commanded bank angle γ, rad (right wing down positive).
+        pub bank_rad: f64 = 60.0f64.to_radians(),
     }
 }
 
@@ -584,20 +598,7 @@ mod tests {
 
     #[test]
     fn layouts_give_every_byte_a_field() {
-        for kind in [
-            MsgKind::AircraftState,
-            MsgKind::GyroSample,
-            MsgKind::FilteredRate,
-            MsgKind::SurfaceCommand,
-            MsgKind::AutopilotGains,
-            MsgKind::StabilityVerdict,
-            MsgKind::ShipState,
-            MsgKind::DatalinkMessage,
-            MsgKind::DeckPrediction,
-            MsgKind::SunEstimate,
-            MsgKind::InsCorrection,
-            MsgKind::IdentificationEstimate,
-        ] {
+        for kind in MsgKind::ALL {
             let l = kind.layout();
             assert!(l.type_name.starts_with("skybus.") && l.type_name.ends_with(".v1"));
             // Fields tile the struct: each starts where the previous ended, none overlap, and

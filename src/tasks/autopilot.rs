@@ -10,7 +10,9 @@ use crate::bus::{Reader, Writer};
 use crate::config::BankStep;
 use crate::config::{DecouplingMode, RollAutopilotSettings};
 use crate::exec::{Release, Task};
-use crate::msg::{flags, AircraftState, AutopilotGains, FilteredRate, Header, SurfaceCommand};
+use crate::msg::{
+    flags, AircraftState, AutopilotGains, BankCommand, FilteredRate, Header, SurfaceCommand,
+};
 use crate::report::PortReport;
 use crate::sim::aircraft::{AircraftFile, FlightCondition, LateralCoefficients};
 
@@ -23,6 +25,10 @@ pub struct AutopilotTask {
     gains: AutopilotGains,
     law: RollAutopilot,
     steps: Vec<BankStep>,
+    /// The `bank` input, when wired: the bank target comes from it instead of the scenario.
+    bank_in: Option<Reader<BankCommand>>,
+    /// The last valid bank target from `bank_in`, rad: held while the source is stale.
+    commanded: f64,
     last: Option<SurfaceCommand>,
     health: InputHealth,
     /// Slewed bank command, rad, and its slew limit, rad/s (0 = none).
@@ -154,6 +160,12 @@ impl AutopilotTask {
             gains,
             law,
             steps: ctx.plan.deployment.scenario.bank_steps.clone(),
+            bank_in: if ctx.spec.inputs.contains_key("bank") {
+                Some(ctx.reader("bank")?)
+            } else {
+                None
+            },
+            commanded: 0.0,
             last: None,
             health: InputHealth::default(),
             bank_cmd: 0.0,
@@ -161,8 +173,17 @@ impl AutopilotTask {
         })
     }
 
-    /// The scenario's bank target at logical time `t_ns`, rad.
-    fn bank_target(&self, t_ns: u64) -> f64 {
+    /// The bank target at logical time `t_ns`, rad: the `bank` input's last valid command when
+    /// it is wired (wings level until the first; the last one held while the source is quiet),
+    /// else the scenario's.
+    fn bank_target(&mut self, t_ns: u64) -> f64 {
+        if let Some(r) = self.bank_in.as_mut() {
+            let input = r.read_at(t_ns);
+            if let (Some(b), false) = (input.value, input.stale) {
+                self.commanded = b.bank_rad;
+            }
+            return self.commanded;
+        }
         let t = t_ns as f64 * 1e-9;
         self.steps
             .iter()
@@ -252,6 +273,9 @@ impl Task for AutopilotTask {
             PortReport::of_writer(&self.out),
             PortReport::of_writer(&self.gains_out),
         ]
+        .into_iter()
+        .chain(self.bank_in.as_ref().map(PortReport::of_reader))
+        .collect()
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
