@@ -280,6 +280,16 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
             loaded.origin
         );
         out!("{schedule}");
+        for (s, t) in loaded.deployment.tasks().filter(|(_, t)| t.is_background()) {
+            outln!(
+                "background: {} (service {}) on CPU {}: SCHED_OTHER nice 10, period {} µs, deadline {} µs, not in the analysis",
+                t.name,
+                s.name,
+                t.core.unwrap_or(loaded.deployment.cores[0]),
+                t.period_us,
+                t.deadline_us()
+            );
+        }
     }
     match plan::admit(&loaded) {
         Ok(_) => ExitCode::SUCCESS,

@@ -38,6 +38,22 @@ fn check_accepts_default_with_hand_computed_response_times() {
         text.contains("SCHEDULABLE") && text.contains("autopilot"),
         "{text}"
     );
+    // The identifier's batch and the stability re-analysis are background tasks: outside the
+    // analysis (their 1.5 s and 2 ms budgets delay no real-time task), listed as such.
+    let analysed: Vec<_> = s["cores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|c| c["tasks"].as_array().unwrap().iter())
+        .map(|t| t["name"].as_str().unwrap().to_string())
+        .collect();
+    for bg in ["identifier", "stability"] {
+        assert!(!analysed.contains(&bg.to_string()), "{bg} is in the RTA");
+        assert!(text.contains(&format!("background: {bg} ")), "{text}");
+    }
+    // The INS corrector is now the lowest real-time task on core 0:
+    // R = 500 + 50·⌈R/1000⌉ + 200·⌈R/10000⌉ + 300·⌈R/20000⌉ = 1100 µs.
+    assert_eq!(verdict("ins")["wcrt_ns"], 1_100_000);
 }
 
 #[test]

@@ -112,19 +112,6 @@ fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
     let check: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let text = check.to_string();
     assert!(text.contains("\"damper\""), "{text}");
-    // Lockstep builds tasks in one process: it refuses a user's kind with the reason.
-    let out = skybus()
-        .args(["run", "--lockstep", "--out"])
-        .arg(&dir)
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("--lockstep") && err.contains("yaw-damper"),
-        "{err}"
-    );
     // run, with the user's service killed at about 2 s.
     let mut child = skybus()
         .args(["run", "--quiet", "--duration", "5", "--out"])
@@ -245,4 +232,50 @@ inputs = {{ command = "yaw.damper" }}
         err.contains("--describe") && err.contains("/bin/false"),
         "{err}"
     );
+}
+
+#[test]
+fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let damper = example("yaw-damper");
+    let dir = scratch("component-lockstep");
+    let with = example_deployment(&dir, &damper, "");
+    // The same flight loop without the damper, which nothing reads: in one process.
+    let text = std::fs::read_to_string(&with).unwrap();
+    let (a, b) = (
+        text.find("[[service]]\nname = \"yaw-damper\"").unwrap(),
+        text.find("[[chain]]").unwrap(),
+    );
+    let without = write_deployment(
+        &dir,
+        "without.toml",
+        &format!("{}{}", &text[..a], &text[b..]),
+    );
+    let procs = dir.join("processes");
+    let inproc = dir.join("in-process");
+    let out = run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--json", "--duration", "4", "--out"])
+            .arg(&procs)
+            .arg(&with),
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["mode"], "lockstep-processes");
+    // 4 s: plant, imu, filter at 1 kHz, autopilot and damper at 100 Hz.
+    assert_eq!(r["releases"], 3 * 4000 + 2 * 400);
+    run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--duration", "4", "--out"])
+            .arg(&inproc)
+            .arg(&without),
+    );
+    // Bit for bit the same flight (seq and the header's wall-clock stamps aside).
+    for topic in ["aircraft.state", "surface.cmd"] {
+        let (x, y) = (record(&procs, topic), record(&inproc, topic));
+        assert!(x.len() >= 390, "{topic}: {}", x.len());
+        assert_eq!(
+            x, y,
+            "{topic}: process lockstep differs from in-process lockstep"
+        );
+    }
 }

@@ -42,6 +42,14 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
             }
         }
     }
+    // Long computations run as background tasks, never at SCHED_FIFO.
+    for name in ["identifier", "stability"] {
+        let t = task(&r, name);
+        assert_eq!(t["class"], "background", "{t}");
+        assert_eq!(t["priority"], 0, "{t}");
+        assert!(t["wcrt_us"].is_null(), "not in the analysis: {t}");
+    }
+    assert_eq!(task(&r, "autopilot")["class"], "periodic");
     // The hard-deadline tasks miss nothing of their own. A miss is the platform's only when the
     // platform monitor (SCHED_FIFO above every task) saw the task's core stalled at that moment
     // (hypervisor steal on this shared VM); those are reported, counted apart, and printed here.

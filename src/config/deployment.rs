@@ -648,12 +648,33 @@ pub struct TaskSpec {
     pub inputs: BTreeMap<String, String>,
     #[serde(default)]
     pub outputs: BTreeMap<String, String>,
+    /// `periodic` (SCHED_FIFO, in the response-time analysis) or `background` (SCHED_OTHER at
+    /// low priority, outside the analysis: long computations that must never hold a core).
+    #[serde(default)]
+    pub class: TaskClass,
     /// Parameters for the task's kind (`[service.task.params]`), handed to its constructor.
     #[serde(default)]
     pub params: Option<toml::Table>,
 }
 
+/// A task's scheduling class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskClass {
+    /// Released at SCHED_FIFO with a rate-monotonic priority; its WCET is in the analysis.
+    #[default]
+    Periodic,
+    /// Released on its period at SCHED_OTHER (nice 10): it takes whatever the periodic tasks
+    /// leave, never delays them, and is not in the analysis. Its outputs still carry
+    /// release + deadline, so a background task that finishes late is a counted miss.
+    Background,
+}
+
 impl TaskSpec {
+    pub fn is_background(&self) -> bool {
+        self.class == TaskClass::Background
+    }
+
     pub fn deadline_us(&self) -> u64 {
         self.deadline_us.unwrap_or(self.period_us)
     }

@@ -94,6 +94,8 @@ pub struct TaskRun {
     pub require_realtime: bool,
     /// The process has locked its memory.
     pub memory_locked: bool,
+    /// A background task: SCHED_OTHER at nice 10 instead of SCHED_FIFO.
+    pub background: bool,
 }
 
 impl TaskRun {
@@ -111,6 +113,7 @@ impl TaskRun {
             try_realtime: false,
             require_realtime: false,
             memory_locked: false,
+            background: false,
         }
     }
 }
@@ -228,7 +231,13 @@ pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
         memory_locked: run.memory_locked,
         ..Default::default()
     };
-    if run.try_realtime {
+    if run.background {
+        // Never at real-time priority: it takes only what the periodic tasks leave.
+        if run.try_realtime {
+            st.pinned = rt::pin_to_core(run.core);
+        }
+        rt::set_background();
+    } else if run.try_realtime {
         st.pinned = rt::pin_to_core(run.core);
         let fifo = rt::set_fifo(run.priority);
         st.fifo = fifo.is_ok();
@@ -258,13 +267,50 @@ pub struct TaskOutcome {
     pub counters: Vec<(String, u64)>,
 }
 
+/// How a built task thread runs.
+pub enum Go {
+    /// Released on the timeline, in real time.
+    Timeline(Timeline),
+    /// Stepped on a virtual clock, one release at a time, each acknowledged on `done` (as is
+    /// the connection before the first): lockstep across processes.
+    Stepped {
+        steps: mpsc::Receiver<Release>,
+        done: mpsc::Sender<()>,
+    },
+}
+
 /// A factory that builds a task inside its thread.
 pub type TaskFactory = Box<dyn FnOnce() -> Result<Box<dyn Task>, String> + Send>;
 
 /// The task threads of one process, between "built" and "finished".
 pub struct Executor {
-    starts: Vec<mpsc::Sender<Timeline>>,
+    starts: Vec<mpsc::Sender<Go>>,
     handles: Vec<std::thread::JoinHandle<Result<TaskOutcome, String>>>,
+}
+
+/// The step channels of an executor in lockstep: one release per task thread at a time.
+pub struct Stepper {
+    steps: Vec<mpsc::Sender<Release>>,
+    done: mpsc::Receiver<()>,
+}
+
+impl Stepper {
+    /// Steps task `i` through `release`; wait with [`Stepper::wait`].
+    pub fn step(&self, i: usize, release: Release) -> Result<(), String> {
+        self.steps[i]
+            .send(release)
+            .map_err(|_| "a task thread has ended".to_string())
+    }
+
+    /// Waits for `n` acknowledgements (steps or connections).
+    pub fn wait(&self, n: usize) -> Result<(), String> {
+        for _ in 0..n {
+            self.done
+                .recv()
+                .map_err(|_| "a task thread died".to_string())?;
+        }
+        Ok(())
+    }
 }
 
 impl Executor {
@@ -276,7 +322,7 @@ impl Executor {
         let mut handles = Vec::new();
         let n = tasks.len();
         for (run, factory) in tasks {
-            let (start_tx, start_rx) = mpsc::channel::<Timeline>();
+            let (start_tx, start_rx) = mpsc::channel::<Go>();
             let ready_tx = ready_tx.clone();
             let h = std::thread::Builder::new()
                 .name(run.name.clone())
@@ -297,14 +343,29 @@ impl Executor {
                         }
                     };
                     let _ = ready_tx.send(Ok(()));
-                    let tl = start_rx
+                    let go = start_rx
                         .recv()
                         .map_err(|_| "executor dropped before start".to_string())?;
-                    task.connect();
-                    clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
-                    task.warm_up();
                     let mut metrics = TaskMetrics::new(&run.name, rt);
-                    run_releases(task.as_mut(), &run, &tl, &mut metrics);
+                    match go {
+                        Go::Timeline(tl) => {
+                            task.connect();
+                            clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
+                            task.warm_up();
+                            run_releases(task.as_mut(), &run, &tl, &mut metrics);
+                        }
+                        Go::Stepped { steps, done } => {
+                            task.connect();
+                            let _ = done.send(());
+                            for r in steps {
+                                let start = monotonic_ns();
+                                task.step(&r);
+                                metrics.exec.record(monotonic_ns() - start);
+                                metrics.releases += 1;
+                                let _ = done.send(());
+                            }
+                        }
+                    }
                     rt::set_normal();
                     Ok(TaskOutcome {
                         metrics,
@@ -337,8 +398,25 @@ impl Executor {
     /// Releases every task on the timeline.
     pub fn start(&self, tl: Timeline) {
         for s in &self.starts {
-            let _ = s.send(tl);
+            let _ = s.send(Go::Timeline(tl));
         }
+    }
+
+    /// Puts every task thread in lockstep and waits until each has connected its writers.
+    pub fn stepped(&self) -> Result<Stepper, String> {
+        let (done_tx, done) = mpsc::channel();
+        let mut steps = Vec::new();
+        for s in &self.starts {
+            let (tx, rx) = mpsc::channel();
+            let _ = s.send(Go::Stepped {
+                steps: rx,
+                done: done_tx.clone(),
+            });
+            steps.push(tx);
+        }
+        let stepper = Stepper { steps, done };
+        stepper.wait(self.starts.len())?;
+        Ok(stepper)
     }
 
     /// Waits for every task thread.

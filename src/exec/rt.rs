@@ -173,6 +173,16 @@ pub fn set_normal() {
     unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
 }
 
+/// SCHED_OTHER at nice 10 for the calling thread (a background task).
+pub fn set_background() {
+    set_normal();
+    // SAFETY: plain syscalls on the calling thread (gettid names it for setpriority).
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
+}
+
 /// Pins the calling thread to CPU `core`.
 pub fn pin_to_core(core: usize) -> bool {
     core_affinity::set_for_current(core_affinity::CoreId { id: core })

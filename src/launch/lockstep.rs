@@ -94,7 +94,7 @@ pub fn plan_for(loaded: &LoadedDeployment, domain: &Domain) -> Result<Plan, Refu
         catalog: loaded.catalog.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: String::new(),
-        assignments: assignments(&schedule),
+        assignments: assignments(&schedule, &loaded.deployment),
     })
 }
 
@@ -115,18 +115,6 @@ pub fn run(
             "--lockstep cannot run this deployment: external participants {names:?} are not started by skybus and cannot follow a virtual clock; run it without --lockstep"
         ));
     }
-    // One process on a virtual clock can build only the kinds compiled into it.
-    for (s, t) in loaded.deployment.tasks() {
-        if crate::config::TaskKind::from_name(&t.kind).is_none() {
-            return Err(format!(
-                "--lockstep runs every task in this one process and can build only the flight bundle's kinds; task `{}` of service `{}` is kind `{}` from `{}`: run the deployment without --lockstep",
-                t.name,
-                s.name,
-                t.kind,
-                loaded.catalog.binaries.get(&s.name).map(String::as_str).unwrap_or("?")
-            ));
-        }
-    }
     let mut loaded = loaded.clone();
     if let Some(d) = duration_s {
         loaded.deployment.duration_s = d;
@@ -135,9 +123,18 @@ pub fn run(
             .validate(&loaded.origin)
             .map_err(|e| e.to_string())?;
     }
+    // One process can build only the kinds compiled into it; any other binary's tasks are
+    // stepped in their own processes, on the launcher's virtual clock.
+    let in_process = loaded
+        .deployment
+        .tasks()
+        .all(|(_, t)| crate::config::TaskKind::from_name(&t.kind).is_some());
     let domain = Domain::new_for_this_process().map_err(|e| e.to_string())?;
     domain.remove_leftovers();
     let result = (|| -> Result<LockstepReport, String> {
+        if !in_process {
+            return across_processes(&loaded, &domain, out);
+        }
         let plan = plan_for(&loaded, &domain).map_err(|e| e.to_string())?;
         let d = &plan.deployment;
         let topics = d.topics(&plan.catalog);
@@ -160,6 +157,28 @@ pub fn run(
             t += tick;
         }
         drop(tasks);
+        finish(d, "lockstep", releases, rec, taps, out)
+    })();
+    domain.remove_all();
+    let r = result?;
+    std::fs::write(
+        out.join("lockstep.json"),
+        serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
+    Ok(r)
+}
+
+/// Plots and the report of a finished lockstep run.
+fn finish(
+    d: &crate::config::Deployment,
+    mode: &str,
+    releases: u64,
+    mut rec: Recording,
+    taps: Taps,
+    out: &Path,
+) -> Result<LockstepReport, String> {
+    {
         taps.finish(&mut rec);
         let plots = out.join("plots");
         std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
@@ -173,7 +192,7 @@ pub fn run(
             &rec.prediction_errors(),
         )?;
         Ok(LockstepReport {
-            mode: "lockstep".into(),
+            mode: mode.into(),
             deployment: d.name.clone(),
             duration_s: d.duration_s,
             seed: d.seed,
@@ -181,13 +200,124 @@ pub fn run(
             flight: build::flight(d, &rec),
             recorded: rec.rows.clone(),
         })
-    })();
-    domain.remove_all();
-    let r = result?;
+    }
+}
+
+/// Lockstep with every service in its own process: the launcher owns the virtual clock. At
+/// each tick with a release it tells every service with a task due `STEP t` and waits until all
+/// answer `DONE t`, then the recorder polls. Since every output is valid only from t + its LET,
+/// the services step concurrently and the streams are those of the in-process lockstep.
+fn across_processes(
+    loaded: &LoadedDeployment,
+    domain: &Domain,
+    out: &Path,
+) -> Result<LockstepReport, String> {
+    use std::io::Write;
+    use std::time::Duration;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let run_dir = std::fs::canonicalize(out).map_err(|e| e.to_string())?;
+    let mut plan = plan_for(loaded, domain).map_err(|e| e.to_string())?;
+    plan.run_dir = run_dir.display().to_string();
+    domain
+        .install_global(&run_dir.join("iceoryx2.toml"))
+        .map_err(|e| e.to_string())?;
+    let plan_path = run_dir.join("plan.json");
     std::fs::write(
-        out.join("lockstep.json"),
-        serde_json::to_string_pretty(&r).map_err(|e| e.to_string())?,
+        &plan_path,
+        serde_json::to_string_pretty(&plan).map_err(|e| e.to_string())?,
     )
     .map_err(|e| e.to_string())?;
-    Ok(r)
+    let d = &plan.deployment;
+    let topics = d.topics(&plan.catalog);
+    let record: Vec<_> = d
+        .record
+        .topics
+        .iter()
+        .filter_map(|t| Some((t.clone(), topics[t].msg?)))
+        .collect();
+    let mut rec = Recording::default();
+    let mut taps = Taps::open(domain, "lockstep.recorder", &record, &out.join("record"))?;
+    let bin_dir = crate::config::catalog::default_bin_dir();
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, u32, String)>();
+    let mut running = Vec::new();
+    for i in 0..d.services.len() {
+        running.push(Some(
+            super::spawn_service(&bin_dir, &plan_path, &plan, i, 0, &tx)
+                .map_err(|e| e.to_string())?,
+        ));
+    }
+    // Waits until every service in `who` has said `word`.
+    let wait_for = |who: &[usize],
+                    word: &str,
+                    running: &mut Vec<Option<super::Running>>|
+     -> Result<(), String> {
+        let mut pending: Vec<usize> = who.to_vec();
+        while !pending.is_empty() {
+            match rx.recv_timeout(Duration::from_secs(60)) {
+                Ok((i, _, line)) if line.trim() == word => pending.retain(|&p| p != i),
+                Ok(_) => {}
+                Err(_) => {
+                    super::stop_all(running);
+                    let names: Vec<_> = pending
+                        .iter()
+                        .map(|&i| d.services[i].name.as_str())
+                        .collect();
+                    return Err(format!(
+                        "lockstep: {names:?} did not answer `{word}` (crashed or hung)"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    };
+    let all: Vec<usize> = (0..d.services.len()).collect();
+    let say = |running: &mut Vec<Option<super::Running>>, i: usize, text: &str| {
+        if let Some(s) = running[i].as_mut().and_then(|r| r.stdin.as_mut()) {
+            let _ = writeln!(s, "{text}");
+            let _ = s.flush();
+        }
+    };
+    let result = (|| -> Result<u64, String> {
+        wait_for(&all, "READY", &mut running)?;
+        for &i in &all {
+            say(&mut running, i, "LOCKSTEP");
+        }
+        wait_for(&all, "CONNECTED", &mut running)?;
+        let due = |i: usize, t: u64| {
+            d.services[i]
+                .tasks
+                .iter()
+                .filter(|k| {
+                    let (o, p) = (k.offset_us * 1000, k.period_us * 1000);
+                    t >= o && (t - o) % p == 0
+                })
+                .count() as u64
+        };
+        let (tick, end) = (d.base_tick_us * 1000, d.duration_ns());
+        let mut releases = 0;
+        let mut t = 0;
+        while t < end {
+            let now: Vec<usize> = all.iter().copied().filter(|&i| due(i, t) > 0).collect();
+            if !now.is_empty() {
+                for &i in &now {
+                    say(&mut running, i, &format!("STEP {t}"));
+                    releases += due(i, t);
+                }
+                wait_for(&now, &format!("DONE {t}"), &mut running)?;
+                taps.poll(&mut rec);
+            }
+            t += tick;
+        }
+        for &i in &all {
+            say(&mut running, i, "END");
+        }
+        for r in running.iter_mut().flatten() {
+            r.stdin = None;
+            let _ = r.child.wait();
+        }
+        Ok(releases)
+    })();
+    super::stop_all(&mut running);
+    let releases = result?;
+    finish(d, "lockstep-processes", releases, rec, taps, out)
 }

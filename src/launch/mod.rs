@@ -44,10 +44,10 @@ pub struct RunOptions {
     pub progress: bool,
 }
 
-struct Running {
+pub(crate) struct Running {
     incarnation: u32,
-    child: Child,
-    stdin: Option<ChildStdin>,
+    pub(crate) child: Child,
+    pub(crate) stdin: Option<ChildStdin>,
     started: bool,
 }
 
@@ -67,7 +67,7 @@ fn io<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> LaunchError + '_ {
     move |e| LaunchError::Io(format!("{what}: {e}"))
 }
 
-fn spawn_service(
+pub(crate) fn spawn_service(
     bin_dir: &Path,
     plan_path: &Path,
     plan: &Plan,
@@ -179,7 +179,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         catalog: loaded.catalog.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: run_dir.display().to_string(),
-        assignments: assignments(&schedule),
+        assignments: assignments(&schedule, &loaded.deployment),
     };
     domain
         .install_global(&run_dir.join("iceoryx2.toml"))
@@ -440,7 +440,7 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutc
 
 /// SIGTERM every service, give them 2 s, then SIGKILL; always reaps (a zombie would look alive
 /// to iceoryx2).
-fn stop_all(running: &mut [Option<Running>]) {
+pub(crate) fn stop_all(running: &mut [Option<Running>]) {
     for r in running.iter_mut().flatten() {
         unsafe { libc::kill(r.child.id() as i32, libc::SIGTERM) };
         r.stdin = None;

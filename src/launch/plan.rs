@@ -43,6 +43,7 @@ impl Plan {
 pub fn schedule(d: &Deployment) -> Result<Schedule, SchedError> {
     let tasks: Vec<SchedTask> = d
         .tasks()
+        .filter(|(_, t)| !t.is_background())
         .map(|(s, t)| SchedTask {
             name: t.name.clone(),
             service: s.name.clone(),
@@ -141,13 +142,22 @@ pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
 }
 
 /// The per-task assignments of an admitted schedule.
-pub fn assignments(s: &Schedule) -> Vec<Assignment> {
-    s.tasks()
-        .map(|t| Assignment {
-            service: t.service.clone(),
+/// Background tasks run at SCHED_OTHER: priority 0, on their core (or the first one).
+pub fn assignments(s: &Schedule, d: &Deployment) -> Vec<Assignment> {
+    let periodic = s.tasks().map(|t| Assignment {
+        service: t.service.clone(),
+        task: t.name.clone(),
+        core: t.core,
+        priority: t.priority,
+    });
+    let background = d
+        .tasks()
+        .filter(|(_, t)| t.is_background())
+        .map(|(s, t)| Assignment {
+            service: s.name.clone(),
             task: t.name.clone(),
-            core: t.core,
-            priority: t.priority,
-        })
-        .collect()
+            core: t.core.unwrap_or(d.cores[0]),
+            priority: 0,
+        });
+    periodic.chain(background).collect()
 }

@@ -18,6 +18,65 @@ use std::io::{BufRead, Write};
 use std::process::ExitCode;
 use std::sync::atomic::Ordering;
 
+/// Lockstep across processes: the launcher owns the virtual clock. It says `STEP <t>`; the
+/// service steps every task released at logical t (concurrently: LET makes their order
+/// irrelevant), waits for all of them and answers `DONE <t>`. `END` or a closed stdin ends it.
+fn run_stepped(exec: Executor, runs: &[TaskRun]) -> Result<ExitCode, String> {
+    let stepper = exec.stepped()?;
+    let mut out = std::io::stdout();
+    let say = |out: &mut std::io::Stdout, s: &str| -> Result<(), String> {
+        writeln!(out, "{s}")
+            .and_then(|()| out.flush())
+            .map_err(|e| e.to_string())
+    };
+    say(&mut out, "CONNECTED")?;
+    let stdin = std::io::stdin();
+    let mut line = String::new();
+    loop {
+        line.clear();
+        if stdin
+            .lock()
+            .read_line(&mut line)
+            .map_err(|e| e.to_string())?
+            == 0
+        {
+            break;
+        }
+        let mut parts = line.split_whitespace();
+        match (parts.next(), parts.next()) {
+            (Some("STEP"), Some(t)) => {
+                let t: u64 = t
+                    .parse()
+                    .map_err(|_| format!("bad STEP `{}`", line.trim()))?;
+                let mut n = 0;
+                for (i, r) in runs.iter().enumerate() {
+                    if t >= r.offset_ns && (t - r.offset_ns) % r.period_ns == 0 {
+                        stepper.step(
+                            i,
+                            crate::exec::Release {
+                                index: (t - r.offset_ns) / r.period_ns,
+                                logical_ns: t,
+                                valid_from_ns: t + r.deadline_ns,
+                                period_ns: r.period_ns,
+                            },
+                        )?;
+                        n += 1;
+                    }
+                }
+                stepper.wait(n)?;
+                say(&mut out, &format!("DONE {t}"))?;
+            }
+            (Some("END"), _) => break,
+            _ => return Err(format!("lockstep: unexpected `{}`", line.trim())),
+        }
+    }
+    drop(stepper);
+    for o in exec.join() {
+        o?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// How long after the logical end a service waits before tearing down.
 const TEARDOWN_GRACE_NS: u64 = 20_000_000;
 
@@ -157,6 +216,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
             try_realtime: try_rt,
             require_realtime: require_rt,
             memory_locked: lock == rt::MemoryLock::All,
+            background: t.is_background(),
         };
         let plan_c = plan.clone();
         let task_c = t.clone();
@@ -166,6 +226,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         let factory: TaskFactory = Box::new(move || build(&plan_c, &task_c, &domain_c, &node));
         tasks.push((run, factory));
     }
+    let runs: Vec<TaskRun> = tasks.iter().map(|(r, _)| r.clone()).collect();
     let exec = Executor::spawn(tasks)?;
     if want_lock && lock == rt::MemoryLock::None {
         // Everything is mapped now (stacks, ports, peers' segments): lock it if it fits.
@@ -200,6 +261,9 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         .lock()
         .read_line(&mut line)
         .map_err(|e| e.to_string())?;
+    if line.trim() == "LOCKSTEP" {
+        return run_stepped(exec, &runs);
+    }
     let mut parts = line.split_whitespace();
     let tl = match (parts.next(), parts.next(), parts.next()) {
         (Some("START"), Some(e), Some(end)) => Timeline {

@@ -50,9 +50,19 @@ pub fn build(
             .filter(|r| r.name == t.name)
             .collect();
         let (m, ports, stale) = merge_task(&records);
-        realtime &= !records.is_empty() && records.iter().all(|r| r.rt.realtime());
+        // A background task is never at SCHED_FIFO, by design: it is real-time-safe when it
+        // is pinned and its process locked.
+        let task_rt = |r: &TaskRecord| {
+            if t.is_background() {
+                r.rt.pinned && r.rt.memory_locked
+            } else {
+                r.rt.realtime()
+            }
+        };
+        realtime &= !records.is_empty() && records.iter().all(|r| task_rt(r));
         let v = schedule.verdict(&t.name);
-        let core = v.map(|v| v.core).unwrap_or(0);
+        let a = plan.assignment(&s.name, &t.name);
+        let core = a.map(|a| a.core).unwrap_or(0);
         let in_stalls = m
             .miss_log
             .iter()
@@ -65,8 +75,9 @@ pub fn build(
         tasks.push(TaskReport {
             name: t.name.clone(),
             service: s.name.clone(),
-            core: v.map(|v| v.core).unwrap_or(0),
-            priority: v.map(|v| v.priority).unwrap_or(0),
+            core,
+            priority: a.map(|a| a.priority).unwrap_or(0),
+            class: t.class,
             period_us: t.period_us as f64,
             deadline_us: t.deadline_us() as f64,
             wcet_us: t.wcet_us as f64,
@@ -80,7 +91,7 @@ pub fn build(
             late_start: m.late_start,
             first_miss_s: m.first_miss_ns.map(|t| t as f64 * 1e-9),
             stale_releases: stale,
-            realtime: records.iter().all(|r| r.rt.realtime()),
+            realtime: records.iter().all(|r| task_rt(r)),
             jitter_us: m.jitter.summary_us(),
             exec_us: m.exec.summary_us(),
             response_us: m.response.summary_us(),
@@ -159,7 +170,13 @@ pub fn build(
         }
     }
     let privileges = PrivilegeReport {
-        sched_fifo: !metrics.is_empty() && all_records().all(|r| r.rt.fifo),
+        sched_fifo: !metrics.is_empty()
+            && all_records()
+                .filter(|r| {
+                    !d.tasks()
+                        .any(|(_, t)| t.name == r.name && t.is_background())
+                })
+                .all(|r| r.rt.fifo),
         affinity: !metrics.is_empty() && all_records().all(|r| r.rt.pinned),
         memory_lock: metrics
             .iter()

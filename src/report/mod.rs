@@ -179,7 +179,10 @@ pub struct TaskReport {
     pub name: String,
     pub service: String,
     pub core: usize,
+    /// SCHED_FIFO priority; 0 for a background task (SCHED_OTHER).
     pub priority: i32,
+    #[serde(default)]
+    pub class: crate::config::TaskClass,
     pub period_us: f64,
     pub deadline_us: f64,
     pub wcet_us: f64,

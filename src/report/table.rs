@@ -41,7 +41,7 @@ pub fn print_table(r: &Report) -> String {
         let _ = writeln!(
             s,
             "{:<16} {:<15} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>7} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
-            t.name, t.service, t.core, t.priority, t.period_us, t.deadline_us, t.wcet_us, wcrt, t.releases,
+            t.name, t.service, t.core, if t.class == crate::config::TaskClass::Background { "bg".to_string() } else { t.priority.to_string() }, t.period_us, t.deadline_us, t.wcet_us, wcrt, t.releases,
             format!("{}/{}", t.own_misses, t.misses),
             t.stale_releases, t.response_us.p50, t.response_us.p99, t.response_us.p999, t.response_us.p9999,
             t.response_us.max, t.jitter_us.p50, t.jitter_us.p999, t.jitter_us.max, t.exec_us.p99
