@@ -8,6 +8,7 @@
 //! Layout (one concern per module; see `docs/DESIGN.md`):
 //! - [`msg`] — `#[repr(C)]` payloads with one [`msg::Header`], and their validation;
 //! - [`bus`] — single-writer topics, latest-value LET reads, stale detection, isolated domains;
+//! - [`time`] — CLOCK_MONOTONIC reads and absolute sleeps (below the bus and the executor);
 //! - [`exec`] — SCHED_FIFO task threads, absolute releases, per-release histograms;
 //! - [`sched`] — priority assignment, Liu–Layland, exact response-time analysis, partitioning;
 //! - [`config`] — deployments (strict TOML) and their validation;
@@ -32,3 +33,4 @@ pub mod report;
 pub mod sched;
 pub mod sim;
 pub mod tasks;
+pub mod time;

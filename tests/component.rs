@@ -11,7 +11,7 @@ mod common;
 use common::*;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
@@ -120,22 +120,7 @@ fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let pid_file = dir.join("pids").join("yaw-damper.0");
-    let t0 = Instant::now();
-    while !pid_file.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "yaw-damper never started"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_secs(2));
-    let pid: i32 = std::fs::read_to_string(&pid_file)
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    kill_after(&dir, "yaw-damper", 0, Duration::from_secs(2));
     assert!(
         child.wait().unwrap().success(),
         "the run completes despite the kill"

@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[test]
 fn killed_filter_is_restarted_and_autopilot_holds() {
@@ -17,22 +17,7 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
         .unwrap();
     let launcher = child.id();
     // Wait for the filter's first incarnation, let it fly 3 s, then kill it hard.
-    let pid_file = dir.join("pids").join("gyro-filter.0");
-    let t0 = Instant::now();
-    while !pid_file.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "gyro-filter never started"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_secs(3));
-    let pid: i32 = std::fs::read_to_string(&pid_file)
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    kill_after(&dir, "gyro-filter", 0, Duration::from_secs(3));
     let status = child.wait().unwrap();
     assert!(status.success(), "the run must complete despite the crash");
 

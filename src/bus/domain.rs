@@ -95,7 +95,7 @@ impl Domain {
         use std::sync::atomic::{AtomicU32, Ordering};
         static COUNTER: AtomicU32 = AtomicU32::new(0);
         let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let nonce = (crate::exec::clock::monotonic_ns() / 1000) % 0xFFFF_FF;
+        let nonce = (crate::time::monotonic_ns() / 1000) % 0xFFFF_FF;
         Self::with_prefix(&format!(
             "{PREFIX_HEAD}{}x{nonce:x}{n}_",
             std::process::id()

@@ -24,12 +24,14 @@
 mod domain;
 mod stats;
 
+mod port_report;
 pub use domain::{user_root, Domain, DomainError};
+pub use port_report::PortReport;
 pub use stats::{ReaderStats, WriterStats};
 
-use crate::exec::clock::monotonic_ns;
 use crate::metrics::LatencyHistogram;
 use crate::msg::{flags, Message, Reject};
+use crate::time::monotonic_ns;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 

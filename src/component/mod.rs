@@ -27,9 +27,9 @@
 //! `[[service]] binary = "PATH"`: `check` and `run` treat it exactly like a built-in.
 
 use crate::bus::{Bus, Domain, Reader, Writer};
+use crate::config::Plan;
 use crate::config::{KindInfo, Manifest, PortInfo, TaskSpec};
 use crate::exec::Task;
-use crate::launch::plan::Plan;
 use crate::msg::{Message, MessageLayout};
 use std::process::ExitCode;
 use std::sync::Arc;

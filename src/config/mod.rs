@@ -7,10 +7,12 @@
 pub mod catalog;
 mod deployment;
 mod kinds;
+mod plan;
 
 pub use catalog::{Catalog, KindInfo, Manifest, PortInfo};
 pub use deployment::*;
 pub use kinds::{PortDir, PortSpec, TaskKind};
+pub use plan::{Assignment, Plan};
 
 use std::path::{Path, PathBuf};
 

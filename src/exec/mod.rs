@@ -19,7 +19,8 @@
 //! (end − release) go into histograms; response > deadline counts a miss, response > period an
 //! overrun; releases that would start more than a period late are skipped and counted.
 
-pub mod clock;
+/// The clock lives below the bus and the executor, which both use it ([`crate::time`]).
+pub use crate::time as clock;
 pub mod monitor;
 pub mod rt;
 
@@ -67,7 +68,7 @@ pub trait Task {
     /// One release. Must not allocate, lock or block.
     fn step(&mut self, release: &Release);
     /// Port counters and histograms, at the end of the run.
-    fn ports(&self) -> Vec<crate::report::PortReport> {
+    fn ports(&self) -> Vec<crate::bus::PortReport> {
         Vec::new()
     }
     /// Task-specific counters for the report (e.g. stale releases, held outputs).
@@ -263,7 +264,7 @@ pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
 /// Result of one task thread.
 pub struct TaskOutcome {
     pub metrics: TaskMetrics,
-    pub ports: Vec<crate::report::PortReport>,
+    pub ports: Vec<crate::bus::PortReport>,
     pub counters: Vec<(String, u64)>,
 }
 

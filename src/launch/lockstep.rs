@@ -6,12 +6,13 @@
 //! produce exactly the same streams as this; `tests/determinism.rs` checks that. Lockstep is
 //! also how a test counts allocations on the real task path, and a fast way to fly a scenario.
 
+use super::collect;
 use super::plan::{admit, assignments, Plan, RefusalError};
 use super::recorder::{Recording, Taps};
 use crate::bus::Domain;
 use crate::config::LoadedDeployment;
 use crate::exec::{Release, Task};
-use crate::report::{build, FlightReport};
+use crate::report::FlightReport;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -137,15 +138,13 @@ pub fn run(
         }
         let plan = plan_for(&loaded, &domain).map_err(|e| e.to_string())?;
         let d = &plan.deployment;
-        let topics = d.topics(&plan.catalog);
-        let record: Vec<_> = d
-            .record
-            .topics
-            .iter()
-            .filter_map(|t| Some((t.clone(), topics[t].msg?)))
-            .collect();
         let mut rec = Recording::default();
-        let mut taps = Taps::open(&domain, "lockstep.recorder", &record, &out.join("record"))?;
+        let mut taps = Taps::open(
+            &domain,
+            "lockstep.recorder",
+            &recorded_topics(&plan),
+            &out.join("record"),
+        )?;
         let mut tasks = build_all(&plan, &domain)?;
         let tick = d.base_tick_us * 1000;
         let end = d.duration_ns();
@@ -167,6 +166,17 @@ pub fn run(
     )
     .map_err(|e| e.to_string())?;
     Ok(r)
+}
+
+/// The `[record]` topics with their message kinds (validation admits only decodable ones).
+pub fn recorded_topics(plan: &Plan) -> Vec<(String, crate::msg::MsgKind)> {
+    let topics = plan.deployment.topics(&plan.catalog);
+    plan.deployment
+        .record
+        .topics
+        .iter()
+        .filter_map(|t| Some((t.clone(), topics[t].msg?)))
+        .collect()
 }
 
 /// Plots and the report of a finished lockstep run.
@@ -197,7 +207,7 @@ fn finish(
             duration_s: d.duration_s,
             seed: d.seed,
             releases,
-            flight: build::flight(d, &rec),
+            flight: collect::flight(d, &rec),
             recorded: rec.rows.clone(),
         })
     }
@@ -228,15 +238,13 @@ fn across_processes(
     )
     .map_err(|e| e.to_string())?;
     let d = &plan.deployment;
-    let topics = d.topics(&plan.catalog);
-    let record: Vec<_> = d
-        .record
-        .topics
-        .iter()
-        .filter_map(|t| Some((t.clone(), topics[t].msg?)))
-        .collect();
     let mut rec = Recording::default();
-    let mut taps = Taps::open(domain, "lockstep.recorder", &record, &out.join("record"))?;
+    let mut taps = Taps::open(
+        domain,
+        "lockstep.recorder",
+        &recorded_topics(&plan),
+        &out.join("record"),
+    )?;
     let bin_dir = crate::config::catalog::default_bin_dir();
     let (tx, rx) = std::sync::mpsc::channel::<(usize, u32, String)>();
     let mut running = Vec::new();

@@ -3,6 +3,7 @@
 //! backoff), forwards Ctrl-C, stops them cleanly, records topics, merges every process's
 //! histograms into the report and removes the domain's shared memory.
 
+pub mod collect;
 pub mod connect;
 pub mod lockstep;
 pub mod plan;
@@ -13,7 +14,7 @@ use crate::bus::Domain;
 use crate::config::{LoadedDeployment, RestartPolicy};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::STOP;
-use crate::report::{self, Report};
+use crate::report::Report;
 use plan::{admit, assignments, Plan, RefusalError};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::process::ExitStatusExt;
@@ -51,17 +52,7 @@ pub(crate) struct Running {
     started: bool,
 }
 
-/// Default directory of the service binaries: beside the running executable (cargo puts all
-/// of a package's binaries in one directory), or `SKYBUS_BIN_DIR`.
-pub fn default_bin_dir() -> PathBuf {
-    if let Ok(d) = std::env::var("SKYBUS_BIN_DIR") {
-        return PathBuf::from(d);
-    }
-    std::env::current_exe()
-        .ok()
-        .and_then(|p| p.parent().map(Path::to_path_buf))
-        .unwrap_or_else(|| PathBuf::from("."))
-}
+pub use crate::config::catalog::default_bin_dir;
 
 fn io<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> LaunchError + '_ {
     move |e| LaunchError::Io(format!("{what}: {e}"))
@@ -198,14 +189,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     )
     .map_err(io("writing plan.json"))?;
 
-    let topics = deployment.topics(&loaded.catalog);
-    // Validation admits only topics of message types the recorder decodes.
-    let record: Vec<_> = deployment
-        .record
-        .topics
-        .iter()
-        .filter_map(|t| Some((t.clone(), topics[t].msg?)))
-        .collect();
+    let record = lockstep::recorded_topics(&plan);
     let recorder = recorder::Recorder::start(&domain, record, &run_dir.join("record"))
         .map_err(LaunchError::Io)?;
 
@@ -229,7 +213,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             return Err(e);
         }
     };
-    let report = report::build::build(
+    let report = collect::build(
         &plan,
         &schedule,
         &run_dir,
@@ -239,7 +223,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         &privileges,
     )
     .map_err(LaunchError::Io)?;
-    report::build::write(&report, &plan, &run_dir, &recording).map_err(LaunchError::Io)?;
+    collect::write(&report, &plan, &run_dir, &recording).map_err(LaunchError::Io)?;
     domain.remove_all();
     Ok(report)
 }

@@ -1,42 +1,9 @@
-//! The plan: everything a service process needs to join a run, written by the launcher as
-//! `DIR/plan.json` and read by every service at start-up.
+//! Admission and the plan: the schedulability analysis of a deployment, the refusal of what
+//! cannot meet its deadlines, and the per-task assignments that go into the [`Plan`].
 
+pub use crate::config::{Assignment, Plan};
 use crate::config::{Deployment, LoadedDeployment};
 use crate::sched::{analyse, PriorityRange, SchedError, Schedule, TaskSpec as SchedTask};
-use serde::{Deserialize, Serialize};
-
-/// Where and at what priority one task runs.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Assignment {
-    pub service: String,
-    pub task: String,
-    /// CPU id.
-    pub core: usize,
-    pub priority: i32,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct Plan {
-    pub deployment: Deployment,
-    pub aircraft_toml: String,
-    pub aircraft_origin: String,
-    /// Auxiliary files by key (see `config::LoadedDeployment::files`): (origin, text).
-    #[serde(default)]
-    pub files: std::collections::BTreeMap<String, (String, String)>,
-    /// Every kind's ports and every service's binary.
-    pub catalog: crate::config::Catalog,
-    pub domain_prefix: String,
-    pub run_dir: String,
-    pub assignments: Vec<Assignment>,
-}
-
-impl Plan {
-    pub fn assignment(&self, service: &str, task: &str) -> Option<&Assignment> {
-        self.assignments
-            .iter()
-            .find(|a| a.service == service && a.task == task)
-    }
-}
 
 /// Runs the schedulability analysis of a deployment over its cores and maps the analysis' core
 /// indices back to CPU ids.

@@ -1,70 +1,15 @@
 //! What a run produced: every service's per-incarnation metrics file, the merged
 //! `report.json`, the printed deadline table and the HdrHistogram logs.
 
-pub mod build;
 pub mod plot;
 mod table;
 
 pub use table::print_table;
 
-use crate::bus::{Reader, ReaderStats, Writer};
+pub use crate::bus::PortReport;
 use crate::exec::{RtStatus, TaskMetrics};
 use crate::metrics::{LatencyHistogram, Percentiles};
-use crate::msg::Message;
 use serde::{Deserialize, Serialize};
-
-/// Counters of one port of a task, as written by the service.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct PortReport {
-    pub topic: String,
-    /// "in" or "out".
-    pub dir: String,
-    pub published: u64,
-    pub refused: u64,
-    pub received: u64,
-    pub rejected: u64,
-    pub dropped: u64,
-    #[serde(default)]
-    pub overwritten: u64,
-    pub writer_restarts: u64,
-    pub stale_reads: u64,
-    pub stale_episodes: u64,
-    pub max_stale_detect_us: f64,
-    /// End-to-end latency (sensor origin → consumption) of samples this reader consumed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub e2e_hdr: Option<String>,
-}
-
-impl PortReport {
-    pub fn of_writer<T: Message>(w: &Writer<T>) -> Self {
-        let s = w.stats();
-        Self {
-            topic: w.topic().into(),
-            dir: "out".into(),
-            published: s.published,
-            refused: s.refused,
-            ..Default::default()
-        }
-    }
-
-    pub fn of_reader<T: Message>(r: &Reader<T>) -> Self {
-        let s: ReaderStats = r.stats();
-        Self {
-            topic: r.topic().into(),
-            dir: "in".into(),
-            received: s.received,
-            rejected: s.rejected,
-            dropped: s.dropped,
-            overwritten: s.overwritten,
-            writer_restarts: s.writer_restarts,
-            stale_reads: s.stale_reads,
-            stale_episodes: s.stale_episodes,
-            max_stale_detect_us: s.max_stale_detect_ns as f64 / 1000.0,
-            e2e_hdr: Some(r.e2e().to_base64()),
-            ..Default::default()
-        }
-    }
-}
 
 /// One task's metrics as a service writes them at exit.
 #[derive(Debug, Clone, Serialize, Deserialize)]

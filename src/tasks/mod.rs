@@ -15,9 +15,9 @@ mod sensing;
 mod ship;
 
 use crate::bus::{Bus, Domain, Reader};
+use crate::config::Plan;
 use crate::config::TaskSpec;
 use crate::exec::Task;
-use crate::launch::plan::Plan;
 use crate::msg::Message;
 
 pub use aircraft::AircraftTask;

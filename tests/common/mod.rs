@@ -88,6 +88,28 @@ pub fn record(dir: &Path, topic: &str) -> Vec<(u64, u32, Vec<String>)> {
         .collect()
 }
 
+/// Waits (at most 30 s) until the run in `dir` has started incarnation `n` of `service`, then
+/// sleeps `fly` and kills that incarnation with SIGKILL; returns its pid.
+pub fn kill_after(dir: &Path, service: &str, n: u32, fly: std::time::Duration) -> i32 {
+    let pid_file = dir.join("pids").join(format!("{service}.{n}"));
+    let t0 = std::time::Instant::now();
+    while !pid_file.exists() {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(30),
+            "{service} never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(fly);
+    let pid: i32 = std::fs::read_to_string(&pid_file)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    pid
+}
+
 /// Shared-memory files of any skybus domain owned by `pid` (the launcher).
 pub fn leftovers_of(pid: u32) -> Vec<PathBuf> {
     let head = format!("skybus{pid}x");

@@ -1,10 +1,12 @@
-//! Merging the services' metrics files into the run report, and writing it out.
+//! Collecting a finished run into its report: merging the services' metrics files, the
+//! recording and the platform monitor's observations, and writing it all out.
 
-use super::*;
+use super::plan::Plan;
+use super::recorder::Recording;
+use super::RunOutcome;
 use crate::exec::monitor::{PlatformObservation, STALL_THRESHOLD_NS};
-use crate::launch::plan::Plan;
-use crate::launch::recorder::Recording;
-use crate::launch::RunOutcome;
+use crate::metrics::LatencyHistogram;
+use crate::report::*;
 use crate::sched::Schedule;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -426,12 +428,12 @@ pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result
     let merged = write_hlogs(plan, run_dir)?;
     let plots = run_dir.join("plots");
     std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
-    super::plot::bank_capture(
+    crate::report::plot::bank_capture(
         &plots.join("bank_capture.svg"),
         &format!("{}: flown trajectory", r.deployment),
         &rec.trajectory(4000),
     )?;
-    super::plot::prediction_error(
+    crate::report::plot::prediction_error(
         &plots.join("deck_prediction_error.svg"),
         &rec.prediction_errors(),
     )?;
@@ -439,7 +441,7 @@ pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result
         .iter()
         .map(|(n, m)| (n.clone(), &m.response))
         .collect();
-    super::plot::percentiles(
+    crate::report::plot::percentiles(
         &plots.join("response_percentiles.svg"),
         "task response time (release → end)",
         &curves,
