@@ -1,5 +1,5 @@
 //! Identification of the longitudinal dynamics by modal splitting — Kasyanov & Efremov,
-//! "Identification of aircraft longitudinal dynamics by splitting" (seed 000, SEEDS.md row 7).
+//! "Identification of aircraft longitudinal dynamics by splitting" (`docs/papers.md`, row 7).
 //!
 //! Pure library: model, splitting (eq. 3–8), choice of the transforming matrix K by the trace
 //! of the transformed noise covariance, Gauss–Newton estimation of each 2-state subsystem with
