@@ -399,7 +399,9 @@ fn parse_list(what: &str, text: &str) -> Result<Vec<f64>, String> {
         .map(|t| {
             t.trim()
                 .parse::<f64>()
-                .map_err(|_| format!("{what}: `{t}` is not a number"))
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("{what}: `{t}` is not a finite number"))
         })
         .collect()
 }
@@ -467,6 +469,9 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
         } => {
             let v = match (coeffs, order, leading) {
                 (Some(c), None, None) => match parse_list("--coeffs", &c) {
+                    Ok(c) if c[0] == 0.0 => {
+                        return fail("--coeffs: a0, the leading coefficient, must not be 0")
+                    }
                     Ok(c) if c.len() >= 2 => skybus::algo::stability::analyze_coeffs_json(&c),
                     Ok(_) => return fail("--coeffs needs at least a0,a1"),
                     Err(e) => return fail(e),

@@ -226,3 +226,23 @@ fn datalink_reproduces_tables_1_and_2() {
     );
     assert!(dir.join("err.svg").exists());
 }
+
+#[test]
+fn stability_refuses_coefficients_that_are_not_a_polynomial() {
+    for (coeffs, needle) in [
+        ("1,nan,2", "not a finite number"),
+        ("1,inf,2", "not a finite number"),
+        ("0,0,0", "leading coefficient"),
+        ("0,1,2", "leading coefficient"),
+        ("1,x,2", "not a finite number"),
+    ] {
+        let out = skybus()
+            .args(["analyze", "stability", "--coeffs", coeffs, "--json"])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{coeffs} was accepted");
+        assert!(out.stdout.is_empty(), "{coeffs}: a verdict was printed");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{coeffs}: {err}");
+    }
+}

@@ -212,7 +212,11 @@ pub struct DeckPredictorTask {
 
 impl DeckPredictorTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
-        let topic = &ctx.spec.inputs["link"];
+        let topic = ctx
+            .spec
+            .inputs
+            .get("link")
+            .ok_or("input port `link` is not wired in the plan")?;
         let producer_us = ctx
             .plan
             .deployment
