@@ -137,7 +137,6 @@ pub fn load(path: Option<&Path>) -> Result<LoadedDeployment, ConfigError> {
 /// binary that is not one of the bundle's (asked with `--describe`).
 pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog, ConfigError> {
     let mut c = Catalog::builtin();
-    let builtin = Catalog::builtin();
     for (i, s) in d.services.iter().enumerate() {
         let first = s.tasks.first().map(|t| t.kind.as_str()).unwrap_or("");
         let path = catalog::resolve_binary(s.binary.as_deref(), first, base);
@@ -146,7 +145,7 @@ pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog,
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_default();
         let is_bundle = s.binary.as_deref().is_none_or(|b| !b.contains('/'))
-            && builtin.provides.contains_key(&bare);
+            && TaskKind::ALL.iter().any(|k| k.binary() == bare);
         let key = if is_bundle {
             bare
         } else {

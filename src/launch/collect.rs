@@ -45,12 +45,7 @@ pub fn build(
     let mut all_ports: Vec<(String, PortReport)> = Vec::new(); // (task, port)
     let mut realtime = true;
     for (s, t) in d.tasks() {
-        let records: Vec<&TaskRecord> = metrics
-            .iter()
-            .filter(|m| m.service == s.name)
-            .flat_map(|m| m.tasks.iter())
-            .filter(|r| r.name == t.name)
-            .collect();
+        let records = records_of(&metrics, &s.name, &t.name);
         let (m, ports, stale) = merge_task(&records);
         // A background task is never at SCHED_FIFO, by design: it is real-time-safe when it
         // is pinned and its process locked.
@@ -426,17 +421,7 @@ pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result
     std::fs::write(run_dir.join("report.json"), json).map_err(|e| e.to_string())?;
     std::fs::write(run_dir.join("report.txt"), print_table(r)).map_err(|e| e.to_string())?;
     let merged = write_hlogs(plan, run_dir)?;
-    let plots = run_dir.join("plots");
-    std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
-    crate::report::plot::bank_capture(
-        &plots.join("bank_capture.svg"),
-        &format!("{}: flown trajectory", r.deployment),
-        &rec.trajectory(4000),
-    )?;
-    crate::report::plot::prediction_error(
-        &plots.join("deck_prediction_error.svg"),
-        &rec.prediction_errors(),
-    )?;
+    let plots = flight_plots(run_dir, &r.deployment, rec)?;
     let curves: Vec<(String, &LatencyHistogram)> = merged
         .iter()
         .map(|(n, m)| (n.clone(), &m.response))
@@ -446,6 +431,37 @@ pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result
         "task response time (release → end)",
         &curves,
     )
+}
+
+/// Writes `DIR/plots/` with the bank-capture trajectory and the deck-prediction error of a
+/// recording; returns the plots directory.
+pub fn flight_plots(
+    run_dir: &Path,
+    title: &str,
+    rec: &Recording,
+) -> Result<std::path::PathBuf, String> {
+    let plots = run_dir.join("plots");
+    std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
+    crate::report::plot::bank_capture(
+        &plots.join("bank_capture.svg"),
+        &format!("{title}: flown trajectory"),
+        &rec.trajectory(4000),
+    )?;
+    crate::report::plot::prediction_error(
+        &plots.join("deck_prediction_error.svg"),
+        &rec.prediction_errors(),
+    )?;
+    Ok(plots)
+}
+
+/// Every incarnation's record of task `task` of service `service`.
+fn records_of<'a>(metrics: &'a [ServiceMetrics], service: &str, task: &str) -> Vec<&'a TaskRecord> {
+    metrics
+        .iter()
+        .filter(|m| m.service == service)
+        .flat_map(|m| m.tasks.iter())
+        .filter(|r| r.name == task)
+        .collect()
 }
 
 /// Writes one interval log per task; returns each task's merged metrics.
@@ -460,12 +476,7 @@ fn write_hlogs(
     let metrics = read_metrics(run_dir)?;
     let mut merged = Vec::new();
     for (s, t) in plan.deployment.tasks() {
-        let records: Vec<&TaskRecord> = metrics
-            .iter()
-            .filter(|m| m.service == s.name)
-            .flat_map(|m| m.tasks.iter())
-            .filter(|r| r.name == t.name)
-            .collect();
+        let records = records_of(&metrics, &s.name, &t.name);
         let (m, _, _) = merge_task(&records);
         let mut buf = Vec::new();
         let mut ser = V2DeflateSerializer::new();

@@ -188,29 +188,17 @@ fn finish(
     taps: Taps,
     out: &Path,
 ) -> Result<LockstepReport, String> {
-    {
-        taps.finish(&mut rec);
-        let plots = out.join("plots");
-        std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
-        crate::report::plot::bank_capture(
-            &plots.join("bank_capture.svg"),
-            &format!("{} (lockstep): flown trajectory", d.name),
-            &rec.trajectory(4000),
-        )?;
-        crate::report::plot::prediction_error(
-            &plots.join("deck_prediction_error.svg"),
-            &rec.prediction_errors(),
-        )?;
-        Ok(LockstepReport {
-            mode: mode.into(),
-            deployment: d.name.clone(),
-            duration_s: d.duration_s,
-            seed: d.seed,
-            releases,
-            flight: collect::flight(d, &rec),
-            recorded: rec.rows.clone(),
-        })
-    }
+    taps.finish(&mut rec);
+    collect::flight_plots(out, &format!("{} ({mode})", d.name), &rec)?;
+    Ok(LockstepReport {
+        mode: mode.into(),
+        deployment: d.name.clone(),
+        duration_s: d.duration_s,
+        seed: d.seed,
+        releases,
+        flight: collect::flight(d, &rec),
+        recorded: rec.rows.clone(),
+    })
 }
 
 /// Lockstep with every service in its own process: the launcher owns the virtual clock. At

@@ -77,6 +77,17 @@ fn run_stepped(exec: Executor, runs: &[TaskRun]) -> Result<ExitCode, String> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Stops built task threads that will never fly (a start-up refusal): release them on an empty
+/// timeline with STOP set, and reap them.
+fn abort(exec: Executor) {
+    STOP.store(true, Ordering::Relaxed);
+    exec.start(Timeline {
+        epoch_ns: 0,
+        end_ns: 0,
+    });
+    exec.join();
+}
+
 /// How long after the logical end a service waits before tearing down.
 const TEARDOWN_GRACE_NS: u64 = 20_000_000;
 
@@ -241,12 +252,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         }
     }
     if require_rt && want_lock && lock == rt::MemoryLock::None {
-        STOP.store(true, Ordering::Relaxed);
-        exec.start(Timeline {
-            epoch_ns: 0,
-            end_ns: 0,
-        });
-        exec.join();
+        abort(exec);
         return Err(format!(
             "realtime = \"require\" but memory could not be locked: {}",
             lock_error.unwrap_or_default()
@@ -271,12 +277,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
             end_ns: end.parse().map_err(|_| "bad START end")?,
         },
         _ => {
-            STOP.store(true, Ordering::Relaxed);
-            exec.start(Timeline {
-                epoch_ns: 0,
-                end_ns: 0,
-            });
-            exec.join();
+            abort(exec);
             return Err(format!(
                 "expected `START <epoch> <end>` on stdin, got `{}`",
                 line.trim()
