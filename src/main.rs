@@ -61,6 +61,9 @@ enum Cmd {
         /// streams a miss-free real run must reproduce bit for bit.
         #[arg(long)]
         lockstep: bool,
+        /// Write the MCAP recording here (default: DIR/record.mcap).
+        #[arg(long, value_name = "FILE.mcap")]
+        record: Option<PathBuf>,
     },
     /// Compute what the seed papers compute, for your inputs or (without them) the papers' own examples.
     Analyze {
@@ -227,6 +230,7 @@ fn main() -> ExitCode {
         json: false,
         quiet: false,
         lockstep: false,
+        record: None,
     });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
@@ -236,9 +240,10 @@ fn main() -> ExitCode {
             duration,
             out,
             json,
-            quiet,
+            quiet: _,
             lockstep: true,
-        } => run_lockstep(config, duration, out, json, quiet),
+            record,
+        } => run_lockstep(config, duration, out, record, json),
         Cmd::Run {
             config,
             duration,
@@ -246,7 +251,8 @@ fn main() -> ExitCode {
             json,
             quiet,
             lockstep: false,
-        } => run(config, duration, out, json, quiet),
+            record,
+        } => run(config, duration, out, record, json, quiet),
     }
 }
 
@@ -304,6 +310,7 @@ fn run(
     path: Option<PathBuf>,
     duration: Option<f64>,
     out: PathBuf,
+    record: Option<PathBuf>,
     json: bool,
     quiet: bool,
 ) -> ExitCode {
@@ -315,6 +322,7 @@ fn run(
         duration_s: duration,
         bin_dir: None,
         progress: !quiet && !json,
+        record,
     };
     match launch::run(&loaded, &opts) {
         Ok(report) => {
@@ -344,8 +352,8 @@ fn run_lockstep(
     path: Option<PathBuf>,
     duration: Option<f64>,
     out: PathBuf,
+    record: Option<PathBuf>,
     json: bool,
-    _quiet: bool,
 ) -> ExitCode {
     let Some(loaded) = load(path.as_deref()) else {
         return ExitCode::from(2);
@@ -354,7 +362,7 @@ fn run_lockstep(
         eprintln!("skybus: {}: {e}", out.display());
         return ExitCode::from(2);
     }
-    match launch::lockstep::run(&loaded, duration, &out) {
+    match launch::lockstep::run(&loaded, duration, &out, record.as_deref()) {
         Ok(r) => {
             if json {
                 outln!("{}", serde_json::to_string_pretty(&r).expect("serialises"));

@@ -216,3 +216,68 @@ fn leftovers_of_a_dead_owner_are_removed_on_the_next_start() {
         stale.leftovers()
     );
 }
+
+/// Raw ports (the recorder's and gateways') exchange the very bytes typed ports do, in both
+/// directions, and keep the single-writer rule and validation.
+#[test]
+fn raw_ports_speak_to_typed_ports_both_ways() {
+    use skybus::msg::Message;
+    let d = domain();
+    let bus = Bus::open(&d, "raw").unwrap();
+    let layout = GyroSample::layout();
+    // Typed writer -> raw reader: the bytes are the struct.
+    let mut raw_r = bus.raw_reader("imu.gyro", &layout, 32).unwrap();
+    let mut w = bus.writer::<GyroSample>("imu.gyro").unwrap();
+    w.connect();
+    w.publish(sample(1000, 0.25)).unwrap();
+    let mut got = Vec::new();
+    raw_r.poll_with(|h, bytes| got.push((*h, bytes.to_vec())));
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].0.logical_ns, 1000);
+    let m: GyroSample = unsafe { std::ptr::read_unaligned(got[0].1.as_ptr() as *const GyroSample) };
+    assert_eq!(m.roll_rate_rad_s, 0.25);
+    // A second writer, raw or typed, is refused.
+    assert!(matches!(
+        bus.raw_writer("imu.gyro", &layout),
+        Err(BusError::SecondWriter { .. })
+    ));
+    drop(w);
+
+    // Raw writer -> typed reader: accepted and validated as any sample.
+    let mut typed_r = bus.reader::<GyroSample>("gyro.raw", u64::MAX, 32).unwrap();
+    let mut raw_w = bus.raw_writer("gyro.raw", &layout).unwrap();
+    raw_w.connect();
+    let mut msg = sample(2000, -0.5);
+    let bytes = unsafe {
+        std::slice::from_raw_parts_mut(
+            &mut msg as *mut GyroSample as *mut u8,
+            std::mem::size_of::<GyroSample>(),
+        )
+    };
+    raw_w.publish(bytes).unwrap();
+    let r = typed_r.read_at(5000);
+    let v = r.value.expect("the raw writer's sample arrives");
+    assert_eq!((v.header.logical_ns, v.header.seq), (2000, 0));
+    assert_eq!(v.roll_rate_rad_s, -0.5);
+    assert_eq!(v.header.flags & flags::VALID, flags::VALID);
+    // A non-finite field is refused before it is sent, and the wrong size too.
+    msg.roll_rate_rad_s = f64::NAN;
+    let bytes = unsafe {
+        std::slice::from_raw_parts_mut(
+            &mut msg as *mut GyroSample as *mut u8,
+            std::mem::size_of::<GyroSample>(),
+        )
+    };
+    match raw_w.publish(bytes) {
+        Err(BusError::Refused { reject, .. }) => {
+            assert_eq!(reject, Reject::NonFinite { field: "roll_rate_rad_s" })
+        }
+        other => panic!("expected Refused, got {other:?}"),
+    }
+    assert!(raw_w.publish(&mut [0u8; 8]).is_err());
+    assert_eq!(raw_w.stats().published, 1);
+    assert_eq!(raw_w.stats().refused, 2);
+    assert!(typed_r.read_at(9000).value.unwrap().header.logical_ns == 2000);
+    drop((raw_r, raw_w, typed_r, bus));
+    d.remove_all();
+}

@@ -162,6 +162,47 @@ fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
         connect["topics"]["yaw.damper"]["writer"],
         "yaw-damper/damper"
     );
+    // The recorder wrote the user's type from its layout: CSV columns by field name, and an MCAP
+    // channel that independent readers (the `mcap` and `jsonschema` packages) decode to the same
+    // values, as many as the report says were recorded.
+    let csv = std::fs::read_to_string(dir.join("record/yaw.damper.csv")).unwrap();
+    assert!(
+        csv.starts_with(
+            "logical_ns,seq,flags,origin_ns,publish_ns,rudder_rad,washed_yaw_rate_rad_s\n"
+        ),
+        "{}",
+        csv.lines().next().unwrap_or("")
+    );
+    let rows = csv.lines().count() as u64 - 1;
+    assert!(rows > 100, "{rows} rows of yaw.damper");
+    let out = std::process::Command::new(python())
+        .arg(Path::new(ROOT).join("tests/python/read_mcap.py"))
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "read_mcap.py failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let y = &m["topics"]["yaw.damper"];
+    assert_eq!(y["type_name"], "example.YawDamperCommand.v1", "{m}");
+    assert_eq!(y["messages"], rows, "{m}");
+    assert_eq!(y["csv_rows"], rows, "{m}");
+    assert_eq!(y["schema_title"], "example.YawDamperCommand.v1", "{m}");
+    let recorded = r["recording"]["topics"].as_array().unwrap();
+    assert_eq!(recorded.len(), 3, "{}", r["recording"]);
+    assert_eq!(r["recording"]["complete"], true);
+    for t in ["aircraft.state", "surface.cmd", "yaw.damper"] {
+        let e = recorded.iter().find(|e| e["topic"] == t).unwrap();
+        assert_eq!(m["topics"][t]["messages"], e["messages"], "{t}: {m}");
+        assert_eq!(m["topics"][t]["type_name"], e["type_name"], "{t}: {m}");
+        assert_eq!(e["lost"], 0, "{t}");
+        assert_eq!(m["topics"][t]["mismatches"], 0, "{t}: {m}");
+        assert_eq!(m["topics"][t]["invalid"], 0, "{t}: {m}");
+        assert!(m["topics"][t]["messages"].as_u64().unwrap() > 100, "{t}: {m}");
+    }
 }
 
 #[test]
@@ -234,7 +275,7 @@ fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
     let without = write_deployment(
         &dir,
         "without.toml",
-        &format!("{}{}", &text[..a], &text[b..]),
+        &format!("{}{}", &text[..a], &text[b..]).replace(", \"yaw.damper\"]", "]"),
     );
     let procs = dir.join("processes");
     let inproc = dir.join("in-process");
@@ -254,6 +295,8 @@ fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
             .arg(&inproc)
             .arg(&without),
     );
+    // The user's topic was recorded in lockstep too, at every one of its releases.
+    assert_eq!(record(&procs, "yaw.damper").len(), 400);
     // Bit for bit the same flight (seq and the header's wall-clock stamps aside).
     for topic in ["aircraft.state", "surface.cmd"] {
         let (x, y) = (record(&procs, topic), record(&inproc, topic));

@@ -4,43 +4,10 @@
 
 mod common;
 use common::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-/// The Python with the iceoryx2 binding: `SKYBUS_PYTHON`, else `.venv/bin/python` (which
-/// `.ci/run` creates; made here if missing).
-fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("SKYBUS_PYTHON") {
-        return PathBuf::from(p);
-    }
-    let venv = Path::new(ROOT).join(".venv");
-    let py = venv.join("bin").join("python");
-    let has_binding = |py: &Path| {
-        std::process::Command::new(py)
-            .args(["-c", "import iceoryx2"])
-            .output()
-            .is_ok_and(|o| o.status.success())
-    };
-    if !has_binding(&py) {
-        let ok = std::process::Command::new("python3")
-            .args(["-m", "venv"])
-            .arg(&venv)
-            .status()
-            .is_ok_and(|s| s.success())
-            && std::process::Command::new(&py)
-                .args(["-m", "pip", "install", "--quiet", "iceoryx2==0.10.0"])
-                .status()
-                .is_ok_and(|s| s.success());
-        assert!(
-            ok,
-            "cannot set up {} with pip install iceoryx2==0.10.0",
-            venv.display()
-        );
-    }
-    py
-}
 
 #[test]
 fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {

@@ -25,8 +25,10 @@ mod domain;
 mod stats;
 
 mod port_report;
+mod raw;
 pub use domain::{user_root, Domain, DomainError};
 pub use port_report::PortReport;
+pub use raw::{header_of, layout_value, RawReader, RawWriter};
 pub use stats::{ReaderStats, WriterStats};
 
 use crate::metrics::LatencyHistogram;
@@ -82,7 +84,7 @@ pub enum BusError {
 ///
 /// iceoryx2's `ipc` ports are single-threaded, so every task thread opens its own `Bus`.
 pub struct Bus {
-    node: Node<ipc::Service>,
+    pub(crate) node: Node<ipc::Service>,
 }
 
 impl Bus {

@@ -1493,14 +1493,7 @@ impl Deployment {
                         "record only topics the deployment writes",
                     ))
                 }
-                Some((_, layout)) if MsgKind::from_type_name(&layout.type_name).is_none() => {
-                    return Err(bad(
-                        format!("record.topics[{i}]"),
-                        format!("topic `{topic}` carries `{}`, which the CSV recorder cannot decode yet", layout.type_name),
-                        "record topics of the flight bundle's message types; a foreign reader can take any topic through connect.json",
-                    ))
-                }
-                _ => {}
+                Some(_) => {}
             }
         }
         Ok(())

@@ -2,7 +2,7 @@
 //! recording and the platform monitor's observations, and writing it all out.
 
 use super::plan::Plan;
-use super::recorder::Recording;
+use super::flight_record::Recording;
 use super::RunOutcome;
 use crate::exec::monitor::{PlatformObservation, STALL_THRESHOLD_NS};
 use crate::metrics::LatencyHistogram;
@@ -195,6 +195,7 @@ pub fn build(
         topics: topics.into_values().collect(),
         services,
         platform: platform_report(d, outcome, platform),
+        recording: Default::default(),
         flight: flight(d, rec),
     })
 }

@@ -8,7 +8,8 @@
 
 use super::collect;
 use super::plan::{admit, assignments, Plan, RefusalError};
-use super::recorder::{Recording, Taps};
+use super::flight_record::Recording;
+use super::recorder::Taps;
 use crate::bus::Domain;
 use crate::config::LoadedDeployment;
 use crate::exec::{Release, Task};
@@ -25,8 +26,8 @@ pub struct LockstepReport {
     pub seed: u64,
     pub releases: u64,
     pub flight: FlightReport,
-    /// (topic, rows recorded).
-    pub recorded: Vec<(String, u64)>,
+    /// What the recorder kept.
+    pub recording: crate::report::RecordingReport,
 }
 
 /// One task with its timing, as the lockstep loop sees it.
@@ -104,7 +105,9 @@ pub fn run(
     loaded: &LoadedDeployment,
     duration_s: Option<f64>,
     out: &Path,
+    record: Option<&Path>,
 ) -> Result<LockstepReport, String> {
+    let mcap = record.map_or_else(|| out.join("record.mcap"), Path::to_path_buf);
     if !loaded.deployment.externals.is_empty() {
         let names: Vec<_> = loaded
             .deployment
@@ -134,7 +137,7 @@ pub fn run(
     domain.remove_leftovers();
     let result = (|| -> Result<LockstepReport, String> {
         if !in_process {
-            return across_processes(&loaded, &domain, out);
+            return across_processes(&loaded, &domain, out, &mcap);
         }
         let plan = plan_for(&loaded, &domain).map_err(|e| e.to_string())?;
         let d = &plan.deployment;
@@ -144,6 +147,7 @@ pub fn run(
             "lockstep.recorder",
             &recorded_topics(&plan),
             &out.join("record"),
+            &mcap,
         )?;
         let mut tasks = build_all(&plan, &domain)?;
         let tick = d.base_tick_us * 1000;
@@ -168,14 +172,14 @@ pub fn run(
     Ok(r)
 }
 
-/// The `[record]` topics with their message kinds (validation admits only decodable ones).
-pub fn recorded_topics(plan: &Plan) -> Vec<(String, crate::msg::MsgKind)> {
+/// The `[record]` topics with their layouts.
+pub fn recorded_topics(plan: &Plan) -> Vec<(String, crate::msg::MessageLayout)> {
     let topics = plan.deployment.topics(&plan.catalog);
     plan.deployment
         .record
         .topics
         .iter()
-        .filter_map(|t| Some((t.clone(), topics[t].msg?)))
+        .map(|t| (t.clone(), topics[t].layout.clone()))
         .collect()
 }
 
@@ -188,7 +192,10 @@ fn finish(
     taps: Taps,
     out: &Path,
 ) -> Result<LockstepReport, String> {
-    taps.finish(&mut rec);
+    let recording = taps.finish(&mut rec);
+    if let Some(e) = &recording.error {
+        return Err(format!("the recording is incomplete: {e}"));
+    }
     collect::flight_plots(out, &format!("{} ({mode})", d.name), &rec)?;
     Ok(LockstepReport {
         mode: mode.into(),
@@ -197,7 +204,7 @@ fn finish(
         seed: d.seed,
         releases,
         flight: collect::flight(d, &rec),
-        recorded: rec.rows.clone(),
+        recording,
     })
 }
 
@@ -209,6 +216,7 @@ fn across_processes(
     loaded: &LoadedDeployment,
     domain: &Domain,
     out: &Path,
+    mcap: &Path,
 ) -> Result<LockstepReport, String> {
     use std::io::Write;
     use std::time::Duration;
@@ -232,6 +240,7 @@ fn across_processes(
         "lockstep.recorder",
         &recorded_topics(&plan),
         &out.join("record"),
+        mcap,
     )?;
     let bin_dir = crate::config::catalog::default_bin_dir();
     let (tx, rx) = std::sync::mpsc::channel::<(usize, u32, String)>();

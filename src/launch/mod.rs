@@ -7,6 +7,7 @@ pub mod collect;
 pub mod connect;
 pub mod lockstep;
 pub mod plan;
+pub mod flight_record;
 pub mod recorder;
 pub mod service;
 
@@ -43,6 +44,8 @@ pub struct RunOptions {
     /// Where the service binaries are (default: next to the current executable).
     pub bin_dir: Option<PathBuf>,
     pub progress: bool,
+    /// The MCAP recording's path (default: `out_dir/record.mcap`).
+    pub record: Option<PathBuf>,
 }
 
 pub(crate) struct Running {
@@ -190,8 +193,17 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     .map_err(io("writing plan.json"))?;
 
     let record = lockstep::recorded_topics(&plan);
-    let recorder = recorder::Recorder::start(&domain, record, &run_dir.join("record"))
-        .map_err(LaunchError::Io)?;
+    let recorder = recorder::Recorder::start(
+        &domain,
+        record,
+        &run_dir.join("record"),
+        &opts
+            .record
+            .clone()
+            .unwrap_or_else(|| run_dir.join("record.mcap")),
+        flight_record::Recording::default(),
+    )
+    .map_err(LaunchError::Io)?;
 
     let keep_awake = deployment
         .exec
@@ -205,7 +217,10 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         serde_json::to_string(&platform).unwrap_or_default(),
     );
     drop(keep_awake);
-    let recording = recorder.finish();
+    let (recording, recorded) = recorder.finish();
+    if let Some(e) = &recorded.error {
+        eprintln!("skybus: warning: the recording is incomplete: {e}");
+    }
     let outcome = match result {
         Ok(v) => v,
         Err(e) => {
@@ -213,7 +228,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             return Err(e);
         }
     };
-    let report = collect::build(
+    let mut report = collect::build(
         &plan,
         &schedule,
         &run_dir,
@@ -223,6 +238,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         &privileges,
     )
     .map_err(LaunchError::Io)?;
+    report.recording = recorded;
     collect::write(&report, &plan, &run_dir, &recording).map_err(LaunchError::Io)?;
     domain.remove_all();
     Ok(report)

@@ -1,15 +1,22 @@
-//! Records topics of a running deployment to CSV (`DIR/record/<topic>.csv`) from the launcher
-//! process, off the real-time path, and keeps what the flight scoring needs.
+//! Records topics of a running deployment from the launcher process, off the real-time path, by
+//! their [`MessageLayout`] alone — built-in and user message types alike:
 //!
-//! Columns: `logical_ns,seq,flags,origin_ns,publish_ns,<payload fields>`; f64 in shortest
-//! round-trip form, so equal text is equal bits (the determinism test compares these files).
+//! * `DIR/record/<topic>.csv`: `logical_ns,seq,flags,origin_ns,publish_ns,<payload fields>`
+//!   (arrays one column per element), f64 in shortest round-trip form, so equal text is equal
+//!   bits (the determinism tests compare these files);
+//! * an MCAP file (`DIR/record.mcap` unless `run --record FILE` says otherwise): every sample,
+//!   one channel per topic, for tools that read MCAP (Foxglove, the `mcap` CLI and libraries)
+//!   and for replay. A channel's schema is the JSON Schema of the topic's layout, which also
+//!   carries the layout itself ([`crate::msg::LAYOUT_KEYWORD`]); a message is its JSON, header
+//!   included, in shortest round-trip numbers, so it gives back the exact bits. `log_time` is
+//!   the sample's logical time, `publish_time` its CLOCK_MONOTONIC send time.
+//!
+//! Whoever needs the values (the flight scoring) implements [`Observer`] and sees every sample.
 
-use crate::bus::{qos, Bus, Domain, Reader};
-use crate::msg::{
-    flags, AircraftState, AutopilotGains, BankCommand, DatalinkMessage, DeckPrediction,
-    FilteredRate, GyroSample, IdentificationEstimate, InsCorrection, Message, MsgKind, ShipState,
-    StabilityVerdict, SunEstimate, SurfaceCommand,
-};
+use crate::bus::{qos, Bus, Domain, RawReader};
+use crate::msg::MessageLayout;
+use crate::report::{RecordedTopic, RecordingReport};
+use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -17,239 +24,247 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc};
 use std::thread::JoinHandle;
 
-/// What the recorder kept for scoring.
-#[derive(Debug, Default, Clone)]
-pub struct Recording {
-    /// (logical_ns, bank_rad, sideslip_rad) of every aircraft state.
-    pub attitude: Vec<(u64, f64, f64)>,
-    /// (logical_ns, aileron_rad, rudder_rad) applied, every aircraft state.
-    pub surfaces: Vec<(u64, f64, f64)>,
-    /// (logical_ns, bank command rad) of every surface command.
-    pub bank_commands: Vec<(u64, f64)>,
-    /// Surface commands flagged HOLD.
-    pub held_commands: u64,
-    /// Rows written per topic.
-    pub rows: Vec<(String, u64)>,
-    /// Ship truth by time: (t_ms, x, y, heave).
-    pub ship: Vec<(u64, f64, f64, f64)>,
-    /// Deck predictions: (t_ms, cv_x, cv_y, ma_x, ma_y, heave, stale, rejected updates).
-    pub predictions: Vec<(u64, f64, f64, f64, f64, f64, bool, u32)>,
-    /// Sun estimates: (angle error rad, isolated mask).
-    pub sun: Vec<(f64, u64)>,
-    /// INS outputs with an estimate: (mode, β error rad, rejected mask, sessions).
-    pub ins: Vec<(u32, f64, u64, u32)>,
-    /// The last identification estimate seen.
-    pub last_identification: Option<IdentificationEstimate>,
-    /// The last stability verdict seen.
-    pub last_verdict: Option<StabilityVerdict>,
-    /// Samples the recorder's own readers lost or rejected (should be 0).
-    pub lost: u64,
+/// Schema encoding of the MCAP channels (MCAP's well-known name for JSON Schema).
+pub const MCAP_SCHEMA_ENCODING: &str = "jsonschema";
+/// Message encoding of the MCAP channels.
+pub const MCAP_MESSAGE_ENCODING: &str = "json";
+
+/// Sees every recorded sample, in arrival order per topic.
+pub trait Observer {
+    /// One sample of `topic`, whose type is `type_name`.
+    fn observe(&mut self, topic: &str, type_name: &str, bytes: &[u8]);
 }
 
-trait TopicTap {
-    fn poll(&mut self, rec: &mut Recording);
-    fn finish(&mut self, rec: &mut Recording);
+/// An observer that keeps nothing.
+impl Observer for () {
+    fn observe(&mut self, _: &str, _: &str, _: &[u8]) {}
 }
 
-struct Tap<T: Message> {
-    reader: Reader<T>,
-    out: BufWriter<File>,
+struct Tap {
+    reader: RawReader,
+    topic: String,
+    layout: MessageLayout,
+    csv: BufWriter<File>,
+    channel: u16,
     rows: u64,
     line: String,
+    json: String,
 }
 
-impl<T: Message> TopicTap for Tap<T> {
-    fn poll(&mut self, rec: &mut Recording) {
-        let Self {
-            reader,
-            out,
-            rows,
-            line,
-        } = self;
-        reader.poll_with(|m| {
-            let h = m.header();
-            line.clear();
-            use std::fmt::Write as _;
-            let _ = write!(
-                line,
-                "{},{},{},{},{}",
-                h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns
-            );
-            m.write_csv(line);
-            line.push('\n');
-            let _ = out.write_all(line.as_bytes());
-            *rows += 1;
-            observe(m, rec);
-        });
-    }
-    fn finish(&mut self, rec: &mut Recording) {
-        let _ = self.out.flush();
-        let s = self.reader.stats();
-        rec.lost += s.dropped + s.rejected;
-        rec.rows.push((self.reader.topic().to_string(), self.rows));
-    }
-}
-
-/// Type-directed scoring hooks (aircraft attitude, held commands).
-fn observe<T: Message>(m: &T, rec: &mut Recording) {
-    let any = m as &dyn std::any::Any;
-    if let Some(s) = any.downcast_ref::<AircraftState>() {
-        rec.attitude
-            .push((s.header.logical_ns, s.bank_rad, s.sideslip_rad));
-        rec.surfaces
-            .push((s.header.logical_ns, s.aileron_rad, s.rudder_rad));
-    } else if let Some(c) = any.downcast_ref::<SurfaceCommand>() {
-        rec.bank_commands
-            .push((c.header.logical_ns, c.bank_cmd_rad));
-        if c.header.flags & flags::HOLD != 0 {
-            rec.held_commands += 1;
-        }
-    } else if let Some(sh) = any.downcast_ref::<ShipState>() {
-        rec.ship
-            .push(((sh.t_s * 1000.0).round() as u64, sh.x_m, sh.y_m, sh.heave_m));
-    } else if let Some(p) = any.downcast_ref::<DeckPrediction>() {
-        rec.predictions.push((
-            (p.t_s * 1000.0).round() as u64,
-            p.cv_x_m,
-            p.cv_y_m,
-            p.ma_x_m,
-            p.ma_y_m,
-            p.heave_m,
-            p.link_stale == 1,
-            p.rejected_updates,
-        ));
-    } else if let Some(e) = any.downcast_ref::<SunEstimate>() {
-        let dot: f64 = (0..3).map(|i| e.direction[i] * e.true_direction[i]).sum();
-        rec.sun.push((dot.clamp(-1.0, 1.0).acos(), e.isolated_mask));
-    } else if let Some(c) = any.downcast_ref::<InsCorrection>() {
-        if c.mode > 0 {
-            rec.ins.push((
-                c.mode,
-                c.beta_rad - c.true_beta_rad,
-                c.rejected_mask,
-                c.sessions,
-            ));
-        }
-    } else if let Some(e) = any.downcast_ref::<IdentificationEstimate>() {
-        rec.last_identification = Some(*e);
-    } else if let Some(v) = any.downcast_ref::<StabilityVerdict>() {
-        rec.last_verdict = Some(*v);
-    }
-}
-
-fn tap<T: Message>(bus: &Bus, topic: &str, dir: &Path) -> Result<Box<dyn TopicTap>, String> {
-    let reader = bus
-        .reader::<T>(topic, u64::MAX, qos::MAX_BUFFER)
-        .map_err(|e| e.to_string())?;
-    let path = dir.join(format!("{topic}.csv"));
-    let mut out = BufWriter::with_capacity(
-        1 << 22,
-        File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
-    );
-    let mut header = String::from("logical_ns,seq,flags,origin_ns,publish_ns");
-    for f in crate::msg::MessageLayout::csv_columns::<T>() {
-        header.push(',');
-        header.push_str(&f);
-    }
-    writeln!(out, "{header}").map_err(|e| e.to_string())?;
-    Ok(Box::new(Tap {
-        reader,
-        out,
-        rows: 0,
-        line: String::with_capacity(256),
-    }))
-}
+type Mcap = mcap::Writer<BufWriter<File>>;
 
 /// Taps on a set of topics, polled by whoever owns them (the recorder thread, or the lockstep
 /// runner after every tick).
 pub struct Taps {
     _bus: Bus,
-    taps: Vec<Box<dyn TopicTap>>,
+    taps: Vec<Tap>,
+    mcap: Option<Mcap>,
+    mcap_path: String,
+    mcap_error: Option<String>,
+}
+
+fn open_tap(
+    bus: &Bus,
+    mcap: &mut Mcap,
+    topic: &str,
+    layout: &MessageLayout,
+    dir: &Path,
+) -> Result<Tap, String> {
+    let reader = bus
+        .raw_reader(topic, layout, qos::MAX_BUFFER)
+        .map_err(|e| e.to_string())?;
+    let path = dir.join(format!("{topic}.csv"));
+    let mut csv = BufWriter::with_capacity(
+        1 << 22,
+        File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
+    );
+    let mut header = String::from("logical_ns,seq,flags,origin_ns,publish_ns");
+    for c in layout.payload_columns() {
+        header.push(',');
+        header.push_str(&c);
+    }
+    writeln!(csv, "{header}").map_err(|e| format!("{}: {e}", path.display()))?;
+    let schema = mcap
+        .add_schema(
+            &layout.type_name,
+            MCAP_SCHEMA_ENCODING,
+            layout.json_schema().to_string().as_bytes(),
+        )
+        .map_err(|e| format!("record.mcap: {e}"))?;
+    let metadata = BTreeMap::from([
+        ("service_name".to_string(), crate::bus::service_name(topic)),
+        ("type_name".to_string(), layout.type_name.clone()),
+    ]);
+    let channel = mcap
+        .add_channel(schema, topic, MCAP_MESSAGE_ENCODING, &metadata)
+        .map_err(|e| format!("record.mcap: {e}"))?;
+    Ok(Tap {
+        reader,
+        topic: topic.to_string(),
+        layout: layout.clone(),
+        csv,
+        channel,
+        rows: 0,
+        line: String::with_capacity(256),
+        json: String::with_capacity(512),
+    })
 }
 
 impl Taps {
+    /// Opens a reader per topic, `DIR/<topic>.csv` for each, and the MCAP file `mcap_path`.
     pub fn open(
         domain: &Domain,
         node: &str,
-        topics: &[(String, MsgKind)],
+        topics: &[(String, MessageLayout)],
         dir: &Path,
+        mcap_path: &Path,
     ) -> Result<Self, String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
+        let file =
+            File::create(&mcap_path).map_err(|e| format!("{}: {e}", mcap_path.display()))?;
+        let mut mcap = mcap::WriteOptions::new()
+            .compression(None)
+            .profile("skybus")
+            .create(BufWriter::with_capacity(1 << 22, file))
+            .map_err(|e| format!("{}: {e}", mcap_path.display()))?;
         let mut taps = Vec::new();
-        for (topic, kind) in topics {
-            taps.push(match kind {
-                MsgKind::AircraftState => tap::<AircraftState>(&bus, topic, dir)?,
-                MsgKind::GyroSample => tap::<GyroSample>(&bus, topic, dir)?,
-                MsgKind::FilteredRate => tap::<FilteredRate>(&bus, topic, dir)?,
-                MsgKind::SurfaceCommand => tap::<SurfaceCommand>(&bus, topic, dir)?,
-                MsgKind::BankCommand => tap::<BankCommand>(&bus, topic, dir)?,
-                MsgKind::AutopilotGains => tap::<AutopilotGains>(&bus, topic, dir)?,
-                MsgKind::StabilityVerdict => tap::<StabilityVerdict>(&bus, topic, dir)?,
-                MsgKind::ShipState => tap::<ShipState>(&bus, topic, dir)?,
-                MsgKind::DatalinkMessage => tap::<DatalinkMessage>(&bus, topic, dir)?,
-                MsgKind::DeckPrediction => tap::<DeckPrediction>(&bus, topic, dir)?,
-                MsgKind::SunEstimate => tap::<SunEstimate>(&bus, topic, dir)?,
-                MsgKind::InsCorrection => tap::<InsCorrection>(&bus, topic, dir)?,
-                MsgKind::IdentificationEstimate => tap::<IdentificationEstimate>(&bus, topic, dir)?,
+        for (topic, layout) in topics {
+            taps.push(open_tap(&bus, &mut mcap, topic, layout, dir)?);
+        }
+        Ok(Self {
+            _bus: bus,
+            taps,
+            mcap: Some(mcap),
+            mcap_path: mcap_path.display().to_string(),
+            mcap_error: None,
+        })
+    }
+
+    pub fn poll(&mut self, obs: &mut dyn Observer) {
+        let Self {
+            taps,
+            mcap,
+            mcap_error,
+            ..
+        } = self;
+        for tap in taps.iter_mut() {
+            let Tap {
+                reader,
+                topic,
+                layout,
+                csv,
+                channel,
+                rows,
+                line,
+                json,
+            } = tap;
+            reader.poll_with(|h, bytes| {
+                use std::fmt::Write as _;
+                line.clear();
+                let _ = write!(
+                    line,
+                    "{},{},{},{},{}",
+                    h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns
+                );
+                layout.write_csv_payload(bytes, line);
+                line.push('\n');
+                let _ = csv.write_all(line.as_bytes());
+                if let Some(w) = mcap.as_mut() {
+                    json.clear();
+                    layout.write_json(bytes, json);
+                    let header = mcap::records::MessageHeader {
+                        channel_id: *channel,
+                        sequence: h.seq as u32,
+                        log_time: h.logical_ns,
+                        publish_time: h.publish_ns,
+                    };
+                    if let Err(e) = w.write_to_known_channel(&header, json.as_bytes()) {
+                        mcap_error.get_or_insert_with(|| e.to_string());
+                    }
+                }
+                *rows += 1;
+                obs.observe(topic, &layout.type_name, bytes);
             });
         }
-        Ok(Self { _bus: bus, taps })
     }
 
-    pub fn poll(&mut self, rec: &mut Recording) {
+    /// Drains, flushes and closes every file, and says what was kept.
+    pub fn finish(mut self, obs: &mut dyn Observer) -> RecordingReport {
+        self.poll(obs);
+        let mut topics = Vec::new();
+        let mut error = self.mcap_error.take().map(|e| format!("{}: {e}", self.mcap_path));
         for t in self.taps.iter_mut() {
-            t.poll(rec);
+            if let Err(e) = t.csv.flush() {
+                error.get_or_insert_with(|| format!("{}.csv: {e}", t.topic));
+            }
+            let s = t.reader.stats();
+            topics.push(RecordedTopic {
+                topic: t.topic.clone(),
+                type_name: t.layout.type_name.clone(),
+                messages: t.rows,
+                lost: s.dropped + s.rejected + s.receive_errors,
+            });
         }
-    }
-
-    pub fn finish(mut self, rec: &mut Recording) {
-        self.poll(rec);
-        for t in self.taps.iter_mut() {
-            t.finish(rec);
+        if let Some(mut w) = self.mcap.take() {
+            if let Err(e) = w.finish() {
+                error.get_or_insert_with(|| format!("{}: {e}", self.mcap_path));
+            }
+        }
+        RecordingReport {
+            mcap: self.mcap_path.clone(),
+            complete: error.is_none(),
+            error,
+            topics,
         }
     }
 }
 
-/// A running recorder thread.
-pub struct Recorder {
+/// A running recorder thread, feeding an observer of type `O`.
+pub struct Recorder<O: Observer + Send + 'static> {
     stop: Arc<AtomicBool>,
-    handle: JoinHandle<Recording>,
+    handle: JoinHandle<(O, RecordingReport)>,
 }
 
-impl Recorder {
-    /// Starts recording `topics` (name, type); returns once every reader exists, so nothing
+impl<O: Observer + Send + 'static> Recorder<O> {
+    /// Starts recording `topics` (name, layout); returns once every reader exists, so nothing
     /// published after this call is missed.
     pub fn start(
         domain: &Domain,
-        topics: Vec<(String, MsgKind)>,
+        topics: Vec<(String, MessageLayout)>,
         dir: &Path,
+        mcap_path: &Path,
+        mut obs: O,
     ) -> Result<Self, String> {
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel::<Result<(), String>>();
         let domain = domain.clone();
         let dir = dir.to_path_buf();
+        let mcap_path = mcap_path.to_path_buf();
         let stop_c = stop.clone();
         let handle = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || {
-                let mut rec = Recording::default();
-                let mut taps = match Taps::open(&domain, "launcher.recorder", &topics, &dir) {
+                let mut taps = match Taps::open(&domain, "launcher.recorder", &topics, &dir, &mcap_path) {
                     Ok(t) => {
                         let _ = tx.send(Ok(()));
                         t
                     }
                     Err(e) => {
-                        let _ = tx.send(Err(e));
-                        return rec;
+                        let _ = tx.send(Err(e.clone()));
+                        let failed = RecordingReport {
+                            error: Some(e),
+                            ..Default::default()
+                        };
+                        return (obs, failed);
                     }
                 };
                 while !stop_c.load(Ordering::Relaxed) {
-                    taps.poll(&mut rec);
+                    taps.poll(&mut obs);
                     std::thread::sleep(std::time::Duration::from_millis(2));
                 }
-                taps.finish(&mut rec);
-                rec
+                let done = taps.finish(&mut obs);
+                (obs, done)
             })
             .map_err(|e| e.to_string())?;
         rx.recv()
@@ -257,56 +272,11 @@ impl Recorder {
         Ok(Self { stop, handle })
     }
 
-    pub fn finish(self) -> Recording {
+    /// Stops, and gives back the observer and what was kept.
+    pub fn finish(self) -> (O, RecordingReport) {
         self.stop.store(true, Ordering::Relaxed);
-        self.handle.join().unwrap_or_default()
-    }
-}
-
-impl Recording {
-    /// The flown trajectory for plotting, decimated to about `max_points`.
-    pub fn trajectory(&self, max_points: usize) -> Vec<crate::report::plot::TrajectoryPoint> {
-        let step = (self.attitude.len() / max_points.max(1)).max(1);
-        let mut cmd_i = 0;
-        let mut cmd = 0.0;
-        let mut out = Vec::with_capacity(self.attitude.len() / step + 1);
-        for (i, (&(t, bank, beta), &(_, ail, rud))) in
-            self.attitude.iter().zip(&self.surfaces).enumerate()
-        {
-            while cmd_i < self.bank_commands.len() && self.bank_commands[cmd_i].0 <= t {
-                cmd = self.bank_commands[cmd_i].1;
-                cmd_i += 1;
-            }
-            if i % step == 0 {
-                out.push((
-                    t as f64 * 1e-9,
-                    bank.to_degrees(),
-                    beta.to_degrees(),
-                    ail.to_degrees(),
-                    rud.to_degrees(),
-                    cmd.to_degrees(),
-                ));
-            }
-        }
-        out
-    }
-}
-
-impl Recording {
-    /// (t s, constant-velocity error m, maneuver-aware error m) at every prediction with truth.
-    pub fn prediction_errors(&self) -> Vec<(f64, f64, f64)> {
-        let truth: std::collections::HashMap<u64, (f64, f64)> =
-            self.ship.iter().map(|s| (s.0, (s.1, s.2))).collect();
-        self.predictions
-            .iter()
-            .filter_map(|p| {
-                let &(x, y) = truth.get(&p.0)?;
-                Some((
-                    p.0 as f64 * 1e-3,
-                    (p.1 - x).hypot(p.2 - y),
-                    (p.3 - x).hypot(p.4 - y),
-                ))
-            })
-            .collect()
+        self.handle
+            .join()
+            .unwrap_or_else(|_| panic!("the recorder thread panicked"))
     }
 }

@@ -246,6 +246,50 @@ impl MessageLayout {
     }
 }
 
+impl MessageLayout {
+    /// CSV column names of the payload (fields not under `header.`): arrays give one column per
+    /// element. Equal to [`MessageLayout::csv_columns`] of the type the layout describes.
+    pub fn payload_columns(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for f in self.fields.iter().filter(|f| !f.name.starts_with("header.")) {
+            if f.ty.array {
+                out.extend((0..f.ty.len).map(|i| format!("{}[{i}]", f.name)));
+            } else {
+                out.push(f.name.clone());
+            }
+        }
+        out
+    }
+
+    /// Appends `,value` for every payload element of `bytes` (a whole message of this layout),
+    /// exactly as the typed [`Message::write_csv`](super::Message::write_csv) writes it.
+    pub fn write_csv_payload(&self, bytes: &[u8], out: &mut String) {
+        for f in self.fields.iter().filter(|f| !f.name.starts_with("header.")) {
+            for i in 0..f.ty.len {
+                write_scalar(bytes, f.offset + i * f.ty.scalar.size(), f.ty.scalar, out);
+            }
+        }
+    }
+}
+
+/// Appends `,value` of the scalar at `offset` (native byte order), formatted as its own type.
+fn write_scalar(bytes: &[u8], offset: usize, s: Scalar, out: &mut String) {
+    use core::fmt::Write as _;
+    let b = &bytes[offset..offset + s.size()];
+    let _ = match s {
+        Scalar::U8 => write!(out, ",{}", b[0]),
+        Scalar::I8 => write!(out, ",{}", b[0] as i8),
+        Scalar::U16 => write!(out, ",{}", u16::from_ne_bytes([b[0], b[1]])),
+        Scalar::I16 => write!(out, ",{}", i16::from_ne_bytes([b[0], b[1]])),
+        Scalar::U32 => write!(out, ",{}", u32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::I32 => write!(out, ",{}", i32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::F32 => write!(out, ",{}", f32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::U64 => write!(out, ",{}", u64::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::I64 => write!(out, ",{}", i64::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::F64 => write!(out, ",{}", f64::from_ne_bytes(b.try_into().unwrap())),
+    };
+}
+
 /// A type a message field may have. Implemented for the ten scalars and arrays of them.
 pub trait Field: Copy {
     const TYPE: FieldType;
@@ -295,6 +339,47 @@ impl<T: Field, const N: usize> Field for [T; N] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    crate::message! {
+        #[type_name("test.Mixed.v1")]
+        /// Every scalar kind, and an array.
+        pub struct Mixed {
+            pub a: f64,
+            pub b: [f32; 3],
+            pub c: i16,
+            pub d: u8,
+            pub e: i8,
+            pub f: u32,
+            pub g: i64,
+        }
+    }
+
+    #[test]
+    fn bytes_decode_to_the_typed_csv() {
+        use crate::msg::Message;
+        let m = Mixed {
+            a: 0.1 + 0.2,
+            b: [1.5e-7, -3.0, f32::MAX],
+            c: -12345,
+            d: 250,
+            e: -100,
+            f: 4_000_000_000,
+            g: i64::MIN,
+            ..Default::default()
+        };
+        let layout = Mixed::layout();
+        layout.check().unwrap();
+        assert_eq!(layout.payload_columns(), MessageLayout::csv_columns::<Mixed>());
+        // SAFETY: Mixed is plain old data; its padding bytes are zero (Default, then fields).
+        let bytes = unsafe {
+            core::slice::from_raw_parts(&m as *const Mixed as *const u8, core::mem::size_of::<Mixed>())
+        };
+        let (mut typed, mut raw) = (String::new(), String::new());
+        m.write_csv(&mut typed);
+        layout.write_csv_payload(bytes, &mut raw);
+        assert_eq!(raw, typed);
+        assert!(raw.starts_with(",0.30000000000000004,"), "{raw}");
+    }
 
     #[test]
     fn field_types_print_and_parse() {

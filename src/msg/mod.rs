@@ -7,11 +7,13 @@
 //! Every payload implements [`Message::validate`]: the bus calls it on every received sample, and
 //! before sending, so that a NaN or an out-of-range value is rejected and counted, never flown.
 
+mod json;
 mod layout;
 #[macro_use]
 mod macros;
 
 pub use iceoryx2::prelude::ZeroCopySend;
+pub use json::LAYOUT_KEYWORD;
 pub use layout::{Field, FieldLayout, FieldType, LayoutField, MessageLayout, Scalar};
 
 use core::fmt;

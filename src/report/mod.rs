@@ -84,7 +84,32 @@ pub struct Report {
     pub topics: Vec<TopicReport>,
     pub services: Vec<ServiceReport>,
     pub platform: PlatformReport,
+    /// What the recorder kept (`[record]` topics), and what it could not.
+    #[serde(default)]
+    pub recording: RecordingReport,
     pub flight: FlightReport,
+}
+
+/// The recorder's account of a run: where the files are, and per topic what was kept.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct RecordingReport {
+    /// The MCAP file.
+    pub mcap: String,
+    /// Every file was completed (an I/O error is in `error`).
+    pub complete: bool,
+    pub error: Option<String>,
+    pub topics: Vec<RecordedTopic>,
+}
+
+/// One recorded topic.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct RecordedTopic {
+    pub topic: String,
+    pub type_name: String,
+    /// Samples written (one CSV row and one MCAP message each).
+    pub messages: u64,
+    /// Samples the recorder's reader lost (queue overflow) or rejected: not in the files.
+    pub lost: u64,
 }
 
 /// The real-time privileges a run had: each degrades on its own.

@@ -103,6 +103,21 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
             sv.exits.join(", ")
         );
     }
+    let rc = &r.recording;
+    if !rc.topics.is_empty() || rc.error.is_some() {
+        let messages: u64 = rc.topics.iter().map(|t| t.messages).sum();
+        let lost: u64 = rc.topics.iter().map(|t| t.lost).sum();
+        let _ = writeln!(
+            s,
+            "\nRECORDING {} topics, {messages} messages, {lost} lost → {}{}",
+            rc.topics.len(),
+            rc.mcap,
+            rc.error
+                .as_ref()
+                .map(|e| format!("  INCOMPLETE: {e}"))
+                .unwrap_or_default()
+        );
+    }
     let f = &r.flight;
     let _ = writeln!(s, "\nFLIGHT");
     for c in &f.captures {

@@ -129,3 +129,45 @@ pub fn leftovers_of(pid: u32) -> Vec<PathBuf> {
     walk(&skybus::bus::user_root(), &head, &mut found);
     found
 }
+
+/// Python packages the tests use as participants and readers nobody here wrote (`.ci/run`
+/// installs the same ones).
+pub const PYTHON_PACKAGES: [&str; 3] = ["iceoryx2==0.10.0", "mcap==1.6.0", "jsonschema==4.23.0"];
+
+/// The Python with [`PYTHON_PACKAGES`]: `SKYBUS_PYTHON`, else `.venv/bin/python` (which
+/// `.ci/run` creates; made here if missing).
+#[allow(dead_code)]
+pub fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("SKYBUS_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let venv = root.join(".venv");
+    let py = venv.join("bin").join("python");
+    let ready = |py: &Path| {
+        Command::new(py)
+            .args(["-c", "import iceoryx2, mcap, jsonschema"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    if !ready(&py) {
+        let ok = (py.exists()
+            || Command::new("python3")
+                .args(["-m", "venv"])
+                .arg(&venv)
+                .status()
+                .is_ok_and(|s| s.success()))
+            && Command::new(&py)
+                .args(["-m", "pip", "install", "--quiet"])
+                .args(PYTHON_PACKAGES)
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(
+            ok,
+            "cannot set up {} with pip install {}",
+            venv.display(),
+            PYTHON_PACKAGES.join(" ")
+        );
+    }
+    py
+}

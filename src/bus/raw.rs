@@ -1,0 +1,382 @@
+//! Untyped topic ports: a topic opened by its [`MessageLayout`] alone, for infrastructure that
+//! cannot know a user's Rust types at compile time — the recorder, gateways, replay.
+//!
+//! The bytes are exactly what a typed port sends (iceoryx2's custom-payload path, the one its own
+//! language bindings use), so a raw reader sees a typed writer's samples and a typed reader
+//! accepts a raw writer's. Every skybus message begins with its [`Header`], which is how these
+//! ports stamp and read sequence numbers and logical time without knowing the payload.
+
+use super::{qos, service_name, BusError, ReaderStats, WriterStats};
+use crate::msg::{flags, Header, MessageLayout, Scalar};
+use crate::time::monotonic_ns;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::service::marker::{CustomHeaderMarker, CustomPayloadMarker};
+use iceoryx2::service::static_config::message_type_details::{TypeDetail, TypeVariant};
+
+type RawFactory<H> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    ipc::Service,
+    [CustomPayloadMarker],
+    H,
+>;
+
+fn payload_detail(topic: &str, layout: &MessageLayout) -> Result<TypeDetail, BusError> {
+    if layout.size < core::mem::size_of::<Header>() {
+        return Err(BusError::Service {
+            topic: topic.into(),
+            reason: format!(
+                "`{}` is {} bytes, smaller than the {}-byte header every message starts with",
+                layout.type_name,
+                layout.size,
+                core::mem::size_of::<Header>()
+            ),
+        });
+    }
+    TypeDetail::__internal_new_from_parts(
+        TypeVariant::FixedSize,
+        &layout.type_name,
+        layout.size,
+        layout.align,
+    )
+    .map_err(|e| BusError::Service {
+        topic: topic.into(),
+        reason: format!("type name `{}`: {e:?}", layout.type_name),
+    })
+}
+
+fn name(topic: &str) -> Result<ServiceName, BusError> {
+    ServiceName::new(&service_name(topic)).map_err(|e| BusError::BadName {
+        topic: topic.into(),
+        reason: format!("{e:?}"),
+    })
+}
+
+/// Reads the header at the start of a message's bytes.
+pub fn header_of(bytes: &[u8]) -> Header {
+    assert!(bytes.len() >= core::mem::size_of::<Header>());
+    // SAFETY: length checked; Header is plain old data; read_unaligned needs no alignment.
+    unsafe { core::ptr::read_unaligned(bytes.as_ptr() as *const Header) }
+}
+
+fn write_header(bytes: &mut [u8], h: &Header) {
+    assert!(bytes.len() >= core::mem::size_of::<Header>());
+    // SAFETY: as above.
+    unsafe { core::ptr::write_unaligned(bytes.as_mut_ptr() as *mut Header, *h) }
+}
+
+/// A reader of any topic, delivering each sample's header and bytes. It validates the header
+/// (flags, origin before publish) and that every float field is finite; range limits belong to
+/// the typed readers that know them.
+pub struct RawReader {
+    topic: String,
+    layout: MessageLayout,
+    names: Vec<&'static str>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [CustomPayloadMarker], ()>,
+    _service: RawFactory<()>,
+    last_seq: Option<u64>,
+    stats: ReaderStats,
+}
+
+impl super::Bus {
+    fn raw_service(
+        &self,
+        topic: &str,
+        layout: &MessageLayout,
+    ) -> Result<RawFactory<()>, BusError> {
+        let detail = payload_detail(topic, layout)?;
+        // SAFETY: `detail` describes the fixed-size message every port of this topic exchanges;
+        // iceoryx2 refuses to open the service if an existing one says otherwise.
+        unsafe {
+            self.node
+                .service_builder(&name(topic)?)
+                .publish_subscribe::<[CustomPayloadMarker]>()
+                .__internal_set_payload_type_details(&detail)
+        }
+        .max_publishers(1)
+        .max_subscribers(qos::MAX_SUBSCRIBERS)
+        .max_nodes(qos::MAX_NODES)
+        .history_size(qos::HISTORY)
+        .subscriber_max_buffer_size(qos::MAX_BUFFER)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| BusError::Service {
+            topic: topic.into(),
+            reason: format!("{e:?}"),
+        })
+    }
+
+    /// A reader of `topic`, whose messages have `layout`.
+    pub fn raw_reader(
+        &self,
+        topic: &str,
+        layout: &MessageLayout,
+        buffer: usize,
+    ) -> Result<RawReader, BusError> {
+        let service = self.raw_service(topic, layout)?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer.min(qos::MAX_BUFFER))
+            .history_request(qos::HISTORY)
+            .create()
+            .map_err(|e| BusError::Port {
+                topic: topic.into(),
+                port: "raw reader",
+                reason: format!("{e:?}"),
+            })?;
+        Ok(RawReader {
+            topic: topic.into(),
+            layout: layout.clone(),
+            names: static_names(layout),
+            subscriber,
+            _service: service,
+            last_seq: None,
+            stats: ReaderStats::default(),
+        })
+    }
+
+    /// The single writer of `topic`, whose messages have `layout`.
+    pub fn raw_writer(&self, topic: &str, layout: &MessageLayout) -> Result<RawWriter, BusError> {
+        let detail = payload_detail(topic, layout)?;
+        let unit = TypeDetail::new::<()>(TypeVariant::FixedSize);
+        // SAFETY: as in `raw_service`; the user header is declared as the `()` every typed port
+        // uses, so typed and raw ports open the same service.
+        let service = unsafe {
+            self.node
+                .service_builder(&name(topic)?)
+                .publish_subscribe::<[CustomPayloadMarker]>()
+                .user_header::<CustomHeaderMarker>()
+                .__internal_set_user_header_type_details(&unit)
+                .__internal_set_payload_type_details(&detail)
+        }
+        .max_publishers(1)
+        .max_subscribers(qos::MAX_SUBSCRIBERS)
+        .max_nodes(qos::MAX_NODES)
+        .history_size(qos::HISTORY)
+        .subscriber_max_buffer_size(qos::MAX_BUFFER)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| BusError::Service {
+            topic: topic.into(),
+            reason: format!("{e:?}"),
+        })?;
+        let publisher = service.publisher_builder().create().map_err(|e| match e {
+            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                BusError::SecondWriter {
+                    topic: topic.into(),
+                }
+            }
+            other => BusError::Port {
+                topic: topic.into(),
+                port: "raw writer",
+                reason: format!("{other:?}"),
+            },
+        })?;
+        Ok(RawWriter {
+            topic: topic.into(),
+            layout: layout.clone(),
+            names: static_names(layout),
+            publisher,
+            _service: service,
+            seq: 0,
+            stats: WriterStats::default(),
+        })
+    }
+}
+
+/// Why a message's bytes are not fit to fly, judged from its layout alone.
+fn check_bytes(
+    layout: &MessageLayout,
+    names: &[&'static str],
+    bytes: &[u8],
+) -> Result<(), crate::msg::Reject> {
+    let h = header_of(bytes);
+    if h.flags & !flags::KNOWN != 0 || h.flags & flags::VALID == 0 {
+        return Err(crate::msg::Reject::BadFlags { flags: h.flags });
+    }
+    if h.origin_ns > h.publish_ns {
+        return Err(crate::msg::Reject::OriginAfterPublish {
+            origin_ns: h.origin_ns,
+            publish_ns: h.publish_ns,
+        });
+    }
+    for (f, name) in layout.fields.iter().zip(names) {
+        if !matches!(f.ty.scalar, Scalar::F32 | Scalar::F64) {
+            continue;
+        }
+        for i in 0..f.ty.len {
+            let v = layout_value(bytes, f.offset + i * f.ty.scalar.size(), f.ty.scalar);
+            if !v.is_finite() {
+                return Err(crate::msg::Reject::NonFinite { field: name });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `Reject` names fields with `&'static str`, and a layout's names are owned: a raw port interns
+/// its layout's names once, when it is created (never on the hot path).
+fn static_names(layout: &MessageLayout) -> Vec<&'static str> {
+    layout
+        .fields
+        .iter()
+        .map(|f| &*Box::leak(f.name.clone().into_boxed_str()))
+        .collect()
+}
+
+/// The value of one scalar at `offset` (native byte order, as the bus carries it).
+pub fn layout_value(bytes: &[u8], offset: usize, s: Scalar) -> f64 {
+    let b = &bytes[offset..offset + s.size()];
+    match s {
+        Scalar::U8 => b[0] as f64,
+        Scalar::I8 => b[0] as i8 as f64,
+        Scalar::U16 => u16::from_ne_bytes([b[0], b[1]]) as f64,
+        Scalar::I16 => i16::from_ne_bytes([b[0], b[1]]) as f64,
+        Scalar::U32 => u32::from_ne_bytes(b.try_into().unwrap()) as f64,
+        Scalar::I32 => i32::from_ne_bytes(b.try_into().unwrap()) as f64,
+        Scalar::F32 => f32::from_ne_bytes(b.try_into().unwrap()) as f64,
+        Scalar::U64 => u64::from_ne_bytes(b.try_into().unwrap()) as f64,
+        Scalar::I64 => i64::from_ne_bytes(b.try_into().unwrap()) as f64,
+        Scalar::F64 => f64::from_ne_bytes(b.try_into().unwrap()),
+    }
+}
+
+impl RawReader {
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    pub fn layout(&self) -> &MessageLayout {
+        &self.layout
+    }
+
+    /// Drains the queue, calling `f` with each accepted sample's header and bytes in arrival
+    /// order. Samples whose header or float fields are invalid are counted, never delivered.
+    pub fn poll_with(&mut self, mut f: impl FnMut(&Header, &[u8])) {
+        loop {
+            let sample = match self.subscriber.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(_) => {
+                    self.stats.receive_errors += 1;
+                    break;
+                }
+            };
+            let payload = sample.payload();
+            // SAFETY: a custom payload is a byte slice of the message's size.
+            let bytes = unsafe {
+                core::slice::from_raw_parts(payload.as_ptr() as *const u8, payload.len())
+            };
+            self.stats.received += 1;
+            if bytes.len() != self.layout.size {
+                self.stats.rejected += 1;
+                continue;
+            }
+            let h = header_of(bytes);
+            match self.last_seq {
+                Some(prev) if h.seq > prev + 1 => self.stats.dropped += h.seq - prev - 1,
+                Some(prev) if h.seq <= prev => self.stats.writer_restarts += 1,
+                _ => {}
+            }
+            self.last_seq = Some(h.seq);
+            if let Err(reject) = check_bytes(&self.layout, &self.names, bytes) {
+                self.stats.rejected += 1;
+                self.stats.last_reject = Some(reject);
+                continue;
+            }
+            f(&h, bytes);
+        }
+    }
+
+    pub fn stats(&self) -> ReaderStats {
+        self.stats
+    }
+}
+
+/// The single writer of a topic, sending bytes laid out as its [`MessageLayout`] says.
+pub struct RawWriter {
+    topic: String,
+    layout: MessageLayout,
+    names: Vec<&'static str>,
+    publisher: iceoryx2::port::publisher::Publisher<
+        ipc::Service,
+        [CustomPayloadMarker],
+        CustomHeaderMarker,
+    >,
+    _service: RawFactory<CustomHeaderMarker>,
+    seq: u64,
+    stats: WriterStats,
+}
+
+impl RawWriter {
+    pub fn topic(&self) -> &str {
+        &self.topic
+    }
+
+    pub fn layout(&self) -> &MessageLayout {
+        &self.layout
+    }
+
+    /// See [`super::Writer::connect`].
+    pub fn connect(&self) {
+        let _ = self.publisher.update_connections();
+    }
+
+    /// Stamps the header in `bytes` (seq, publish time, VALID), checks it as a raw reader would
+    /// and sends a copy. The caller sets `logical_ns` and `origin_ns`.
+    pub fn publish(&mut self, bytes: &mut [u8]) -> Result<(), BusError> {
+        if bytes.len() != self.layout.size {
+            self.stats.refused += 1;
+            return Err(BusError::Send {
+                topic: self.topic.clone(),
+                reason: format!(
+                    "{} bytes given for `{}` of {} bytes",
+                    bytes.len(),
+                    self.layout.type_name,
+                    self.layout.size
+                ),
+            });
+        }
+        let mut h = header_of(bytes);
+        h.seq = self.seq;
+        h.publish_ns = monotonic_ns();
+        h.flags |= flags::VALID;
+        write_header(bytes, &h);
+        if let Err(reject) = check_bytes(&self.layout, &self.names, bytes) {
+            self.stats.refused += 1;
+            return Err(BusError::Refused {
+                topic: self.topic.clone(),
+                reject,
+            });
+        }
+        // SAFETY: one element of the fixed-size payload type, as the service declares.
+        let mut sample = unsafe { self.publisher.loan_custom_payload(1) }.map_err(|e| {
+            BusError::Send {
+                topic: self.topic.clone(),
+                reason: format!("{e:?}"),
+            }
+        })?;
+        let dst = sample.payload_mut();
+        assert_eq!(dst.len(), bytes.len());
+        // SAFETY: `dst` is `bytes.len()` bytes of loaned shared memory.
+        unsafe {
+            core::ptr::copy_nonoverlapping(
+                bytes.as_ptr(),
+                dst.as_mut_ptr() as *mut u8,
+                bytes.len(),
+            );
+        }
+        // SAFETY: every byte was written above.
+        let sample = unsafe { sample.assume_init() };
+        sample.send().map_err(|e| BusError::Send {
+            topic: self.topic.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        self.seq += 1;
+        self.stats.published += 1;
+        Ok(())
+    }
+
+    pub fn stats(&self) -> WriterStats {
+        self.stats
+    }
+}

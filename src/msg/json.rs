@@ -1,0 +1,216 @@
+//! A message as JSON, from its layout alone: the JSON Schema of a layout and the JSON text of
+//! one message's bytes. This is what MCAP tools and Foxglove decode (`jsonschema` schemas,
+//! `json` messages). Dotted field names nest (`header.seq` → `{"header": {"seq": …}}`), arrays are
+//! JSON arrays, and numbers are written in shortest round-trip form, so the JSON gives back the
+//! exact bits (f32 fields too: the nearest f32 to the printed decimal is the original).
+
+use super::{MessageLayout, Scalar};
+use serde_json::{json, Map, Value};
+
+/// Key under which the schema carries the layout itself (JSON Schema ignores unknown keywords),
+/// so a reader can rebuild the C struct — replay does.
+pub const LAYOUT_KEYWORD: &str = "skybus_layout";
+
+impl MessageLayout {
+    /// The JSON Schema (draft 2020-12) of this layout's JSON messages.
+    pub fn json_schema(&self) -> Value {
+        let mut root = Map::new();
+        for f in &self.fields {
+            let leaf = match (f.ty.array, f.ty.scalar) {
+                (false, s) => scalar_schema(s),
+                (true, s) => json!({
+                    "type": "array",
+                    "items": scalar_schema(s),
+                    "minItems": f.ty.len,
+                    "maxItems": f.ty.len,
+                }),
+            };
+            insert(&mut root, &f.name, leaf);
+        }
+        let mut schema = object_schema(root);
+        let o = schema.as_object_mut().expect("an object");
+        o.insert(
+            "$schema".into(),
+            json!("https://json-schema.org/draft/2020-12/schema"),
+        );
+        o.insert("title".into(), json!(self.type_name));
+        o.insert(
+            LAYOUT_KEYWORD.into(),
+            serde_json::to_value(self).expect("a layout serialises"),
+        );
+        schema
+    }
+
+    /// Appends one message's bytes as JSON text (non-finite floats as `null`).
+    pub fn write_json(&self, bytes: &[u8], out: &mut String) {
+        out.push('{');
+        let mut open: Option<&str> = None;
+        let mut first = true;
+        for f in &self.fields {
+            let (group, leaf) = match f.name.split_once('.') {
+                Some((g, l)) => (Some(g), l),
+                None => (None, f.name.as_str()),
+            };
+            if open != group {
+                if open.is_some() {
+                    out.push('}');
+                    first = false;
+                }
+                if let Some(g) = group {
+                    if !first {
+                        out.push(',');
+                    }
+                    push_key(out, g);
+                    out.push('{');
+                    first = true;
+                }
+                open = group;
+            }
+            if !first {
+                out.push(',');
+            }
+            first = false;
+            push_key(out, leaf);
+            if f.ty.array {
+                out.push('[');
+            }
+            for i in 0..f.ty.len {
+                if i > 0 {
+                    out.push(',');
+                }
+                push_value(bytes, f.offset + i * f.ty.scalar.size(), f.ty.scalar, out);
+            }
+            if f.ty.array {
+                out.push(']');
+            }
+        }
+        if open.is_some() {
+            out.push('}');
+        }
+        out.push('}');
+    }
+}
+
+fn scalar_schema(s: Scalar) -> Value {
+    match s {
+        Scalar::F32 | Scalar::F64 => json!({"type": "number"}),
+        _ => json!({"type": "integer"}),
+    }
+}
+
+fn object_schema(properties: Map<String, Value>) -> Value {
+    let required: Vec<&String> = properties.keys().collect();
+    json!({"type": "object", "properties": properties, "required": required})
+}
+
+/// Inserts `leaf` under a dotted `name`, making the intermediate object schemas.
+fn insert(root: &mut Map<String, Value>, name: &str, leaf: Value) {
+    match name.split_once('.') {
+        None => {
+            root.insert(name.to_string(), leaf);
+        }
+        Some((head, rest)) => {
+            let entry = root
+                .entry(head.to_string())
+                .or_insert_with(|| object_schema(Map::new()));
+            let props = entry["properties"]
+                .as_object_mut()
+                .expect("an object schema");
+            insert(props, rest, leaf);
+            let required: Vec<Value> = props.keys().map(|k| json!(k)).collect();
+            entry["required"] = Value::Array(required);
+        }
+    }
+}
+
+fn push_key(out: &mut String, key: &str) {
+    // Field names are Rust identifiers: no character needs escaping.
+    out.push('"');
+    out.push_str(key);
+    out.push_str("\":");
+}
+
+fn push_value(bytes: &[u8], offset: usize, s: Scalar, out: &mut String) {
+    use core::fmt::Write as _;
+    let b = &bytes[offset..offset + s.size()];
+    let _ = match s {
+        Scalar::U8 => write!(out, "{}", b[0]),
+        Scalar::I8 => write!(out, "{}", b[0] as i8),
+        Scalar::U16 => write!(out, "{}", u16::from_ne_bytes([b[0], b[1]])),
+        Scalar::I16 => write!(out, "{}", i16::from_ne_bytes([b[0], b[1]])),
+        Scalar::U32 => write!(out, "{}", u32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::I32 => write!(out, "{}", i32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::U64 => write!(out, "{}", u64::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::I64 => write!(out, "{}", i64::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::F32 => {
+            let v = f32::from_ne_bytes(b.try_into().unwrap());
+            float(out, v.is_finite(), |o| write!(o, "{v}"))
+        }
+        Scalar::F64 => {
+            let v = f64::from_ne_bytes(b.try_into().unwrap());
+            float(out, v.is_finite(), |o| write!(o, "{v}"))
+        }
+    };
+}
+
+/// A float as JSON: `null` when not finite, and always with a fraction, so that readers take it
+/// as a float (`-0` would read back as the integer 0 and lose its sign).
+fn float(
+    out: &mut String,
+    finite: bool,
+    write: impl FnOnce(&mut String) -> core::fmt::Result,
+) -> core::fmt::Result {
+    if !finite {
+        out.push_str("null");
+        return Ok(());
+    }
+    let start = out.len();
+    write(out)?;
+    if !out[start..].contains(['.', 'e', 'E']) {
+        out.push_str(".0");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::msg::{Message, SunEstimate};
+
+    #[test]
+    fn json_nests_the_header_and_gives_back_the_bits() {
+        let mut m = SunEstimate::default();
+        m.header.seq = u64::MAX;
+        m.header.flags = 1;
+        m.direction = [0.1 + 0.2, -0.0, 1e-300];
+        let layout = SunEstimate::layout();
+        // SAFETY: plain old data.
+        let bytes = unsafe {
+            core::slice::from_raw_parts(
+                &m as *const SunEstimate as *const u8,
+                core::mem::size_of::<SunEstimate>(),
+            )
+        };
+        let mut text = String::new();
+        layout.write_json(bytes, &mut text);
+        let v: serde_json::Value = serde_json::from_str(&text).expect("valid JSON");
+        assert_eq!(v["header"]["seq"].as_u64(), Some(u64::MAX));
+        assert_eq!(v["header"]["flags"], 1);
+        let d: Vec<f64> = v["direction"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(d[0].to_bits(), (0.1f64 + 0.2).to_bits());
+        assert_eq!(d[1].to_bits(), (-0.0f64).to_bits());
+        assert_eq!(d[2], 1e-300);
+        // Every field of the layout is in the schema, and the schema carries the layout.
+        let s = layout.json_schema();
+        assert_eq!(s["title"], SunEstimate::TYPE_NAME);
+        assert_eq!(s["properties"]["header"]["properties"]["seq"]["type"], "integer");
+        assert_eq!(s["properties"]["direction"]["maxItems"], 3);
+        let back: crate::msg::MessageLayout =
+            serde_json::from_value(s[super::LAYOUT_KEYWORD].clone()).unwrap();
+        assert_eq!(back, layout);
+    }
+}
