@@ -14,6 +14,8 @@
 //! - [`config`] — deployments (strict TOML) and their validation;
 //! - [`component`] — the public service API: a registry of task kinds with typed ports, for any
 //!   crate's service binary;
+//! - [`gateway`] — task kinds that map topics to the outside world (UDP datagrams), on the
+//!   public service API;
 //! - [`launch`] — spawning, supervising and stopping service processes; the service runtime;
 //! - [`report`] — report.json, the deadline table, HdrHistogram logs;
 //! - [`tasks`] — the bus glue of each task kind;
@@ -26,6 +28,7 @@ pub mod bus;
 pub mod component;
 pub mod config;
 pub mod exec;
+pub mod gateway;
 pub mod launch;
 pub mod metrics;
 pub mod msg;

@@ -5,7 +5,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-const MODULES: [&str; 14] = [
+const MODULES: [&str; 15] = [
     "msg",
     "time",
     "bus",
@@ -17,6 +17,7 @@ const MODULES: [&str; 14] = [
     "report",
     "component",
     "tasks",
+    "gateway",
     "algo",
     "sim",
     "analyze",

@@ -28,7 +28,7 @@ mod port_report;
 mod raw;
 pub use domain::{user_root, Domain, DomainError};
 pub use port_report::PortReport;
-pub use raw::{header_of, layout_value, RawReader, RawWriter};
+pub use raw::{header_of, layout_value, RawInput, RawReader, RawWriter};
 pub use stats::{ReaderStats, WriterStats};
 
 use crate::metrics::LatencyHistogram;

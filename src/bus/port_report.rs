@@ -28,6 +28,34 @@ pub struct PortReport {
 }
 
 impl PortReport {
+    pub fn of_raw_writer(w: &super::RawWriter) -> Self {
+        let s = w.stats();
+        Self {
+            topic: w.topic().into(),
+            dir: "out".into(),
+            published: s.published,
+            refused: s.refused,
+            ..Default::default()
+        }
+    }
+
+    pub fn of_raw_reader(r: &super::RawReader) -> Self {
+        let s: ReaderStats = r.stats();
+        Self {
+            topic: r.topic().into(),
+            dir: "in".into(),
+            received: s.received,
+            rejected: s.rejected,
+            dropped: s.dropped,
+            overwritten: s.overwritten,
+            writer_restarts: s.writer_restarts,
+            stale_reads: s.stale_reads,
+            stale_episodes: s.stale_episodes,
+            max_stale_detect_us: s.max_stale_detect_ns as f64 / 1000.0,
+            ..Default::default()
+        }
+    }
+
     pub fn of_writer<T: Message>(w: &Writer<T>) -> Self {
         let s = w.stats();
         Self {

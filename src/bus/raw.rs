@@ -74,7 +74,26 @@ pub struct RawReader {
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, [CustomPayloadMarker], ()>,
     _service: RawFactory<()>,
     last_seq: Option<u64>,
+    last_logical: Option<u64>,
+    /// Accepted samples for LET reads: `qos::RING` messages of the layout's size, and headers.
+    ring: Vec<u8>,
+    ring_headers: [Header; qos::RING],
+    ring_len: usize,
+    ring_head: usize,
+    consumed: Option<(u64, u64)>,
+    stale_after_ns: u64,
+    was_stale: bool,
     stats: ReaderStats,
+}
+
+/// What a task sees of a raw input at its release (see [`super::Input`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RawInput<'a> {
+    /// The newest accepted sample with `logical_ns ≤ t`: header and bytes.
+    pub value: Option<(Header, &'a [u8])>,
+    pub age_ns: u64,
+    pub stale: bool,
+    pub fresh: bool,
 }
 
 impl super::Bus {
@@ -130,6 +149,14 @@ impl super::Bus {
             subscriber,
             _service: service,
             last_seq: None,
+            last_logical: None,
+            ring: vec![0; qos::RING * layout.size],
+            ring_headers: [Header::default(); qos::RING],
+            ring_len: 0,
+            ring_head: 0,
+            consumed: None,
+            stale_after_ns: u64::MAX,
+            was_stale: false,
             stats: ReaderStats::default(),
         })
     }
@@ -249,8 +276,61 @@ impl RawReader {
         &self.layout
     }
 
+    /// The input counts as stale when its newest usable sample is older than this.
+    pub fn set_stale_after(&mut self, ns: u64) {
+        self.stale_after_ns = ns;
+    }
+
+    /// Drains the queue into the LET ring (no allocation).
+    pub fn poll(&mut self) {
+        self.poll_with(|_, _| {});
+    }
+
+    /// The newest accepted sample valid at logical time `t`, after polling.
+    pub fn read_at(&mut self, t: u64) -> RawInput<'_> {
+        self.poll();
+        let size = self.layout.size;
+        let found = (0..self.ring_len)
+            .map(|i| (self.ring_head + qos::RING - 1 - i) % qos::RING)
+            .find(|&idx| self.ring_headers[idx].logical_ns <= t);
+        let (value, age_ns, stale, fresh) = match found {
+            None => (None, u64::MAX, true, false),
+            Some(idx) => {
+                let h = self.ring_headers[idx];
+                let key = (h.seq, h.logical_ns);
+                let fresh = self.consumed != Some(key);
+                self.consumed = Some(key);
+                let age = t - h.logical_ns;
+                let stale = age > self.stale_after_ns || h.flags & flags::HOLD != 0;
+                (
+                    Some((h, &self.ring[idx * size..(idx + 1) * size])),
+                    age,
+                    stale,
+                    fresh,
+                )
+            }
+        };
+        if stale {
+            self.stats.stale_reads += 1;
+            if !self.was_stale {
+                self.stats.stale_episodes += 1;
+                if age_ns != u64::MAX {
+                    self.stats.max_stale_detect_ns = self.stats.max_stale_detect_ns.max(age_ns);
+                }
+            }
+        }
+        self.was_stale = stale;
+        RawInput {
+            value,
+            age_ns,
+            stale,
+            fresh,
+        }
+    }
+
     /// Drains the queue, calling `f` with each accepted sample's header and bytes in arrival
-    /// order. Samples whose header or float fields are invalid are counted, never delivered.
+    /// order (and keeping it for [`RawReader::read_at`]). Samples whose header or float fields
+    /// are invalid, or whose logical time does not move forward, are counted, never delivered.
     pub fn poll_with(&mut self, mut f: impl FnMut(&Header, &[u8])) {
         loop {
             let sample = match self.subscriber.receive() {
@@ -278,11 +358,28 @@ impl RawReader {
                 _ => {}
             }
             self.last_seq = Some(h.seq);
-            if let Err(reject) = check_bytes(&self.layout, &self.names, bytes) {
+            let verdict =
+                check_bytes(&self.layout, &self.names, bytes).and_then(|()| match self.last_logical {
+                    Some(prev) if h.logical_ns <= prev => {
+                        Err(crate::msg::Reject::LogicalTimeBackwards {
+                            previous_ns: prev,
+                            logical_ns: h.logical_ns,
+                        })
+                    }
+                    _ => Ok(()),
+                });
+            if let Err(reject) = verdict {
                 self.stats.rejected += 1;
                 self.stats.last_reject = Some(reject);
                 continue;
             }
+            self.last_logical = Some(h.logical_ns);
+            let size = self.layout.size;
+            let at = self.ring_head * size;
+            self.ring[at..at + size].copy_from_slice(bytes);
+            self.ring_headers[self.ring_head] = h;
+            self.ring_head = (self.ring_head + 1) % qos::RING;
+            self.ring_len = (self.ring_len + 1).min(qos::RING);
             f(&h, bytes);
         }
     }

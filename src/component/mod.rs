@@ -26,7 +26,7 @@
 //! The binary then answers `--describe` with its manifest, and a deployment runs it with
 //! `[[service]] binary = "PATH"`: `check` and `run` treat it exactly like a built-in.
 
-use crate::bus::{Bus, Domain, Reader, Writer};
+use crate::bus::{Bus, Domain, RawReader, RawWriter, Reader, Writer};
 use crate::config::Plan;
 use crate::config::{KindInfo, Manifest, PortInfo, TaskSpec};
 use crate::exec::Task;
@@ -53,9 +53,18 @@ impl Kind {
             info: KindInfo {
                 name: name.to_string(),
                 ports: Vec::new(),
+                declared_ports: false,
             },
             build: Box::new(move |ctx| Ok(Box::new(build(ctx)?) as Box<dyn Task>)),
         }
+    }
+
+    /// The kind's ports are declared by each task: every wired input and output, typed by
+    /// `params.ports.<port>.type` (see [`Catalog::ports_of`](crate::config::Catalog::ports_of)).
+    /// Its constructor opens them with [`Context::raw_reader`] and [`Context::raw_writer`].
+    pub fn declared_ports(mut self) -> Self {
+        self.info.declared_ports = true;
+        self
     }
 
     /// An input port reading messages of type `M`.
@@ -78,6 +87,7 @@ impl Kind {
             name: name.to_string(),
             dir: dir.to_string(),
             optional: false,
+            stale_after_us: None,
             layout,
         });
         self
@@ -135,11 +145,17 @@ impl Registry {
             .find(|k| k.info.name == spec.kind)
             .ok_or_else(|| format!("this binary has no kind `{}`", spec.kind))?;
         let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
+        let ports = if kind.info.declared_ports {
+            plan.catalog.ports_of(spec)?
+        } else {
+            kind.info.ports.clone()
+        };
         let mut ctx = Context {
             plan,
             spec,
             bus,
             info: &kind.info,
+            ports,
         };
         (kind.build)(&mut ctx).map_err(|e| format!("task `{}` ({}): {e}", spec.name, spec.kind))
     }
@@ -151,6 +167,7 @@ pub struct Context<'a> {
     spec: &'a TaskSpec,
     bus: Bus,
     info: &'a KindInfo,
+    ports: Vec<PortInfo>,
 }
 
 impl Context<'_> {
@@ -172,10 +189,16 @@ impl Context<'_> {
             .map_err(|e| format!("params: {e}"))
     }
 
+    /// The task's ports as wired: the kind's, or those the task declares.
+    pub fn ports(&self) -> &[PortInfo] {
+        &self.ports
+    }
+
     fn declared(&self, port: &str, input: bool, type_name: &str) -> Result<&str, String> {
         let p = self
-            .info
-            .port(port)
+            .ports
+            .iter()
+            .find(|p| p.name == port)
             .filter(|p| p.is_input() == input)
             .ok_or_else(|| {
                 format!(
@@ -211,6 +234,48 @@ impl Context<'_> {
     pub fn writer<M: Message>(&mut self, port: &str) -> Result<Writer<M>, String> {
         let topic = self.declared(port, false, M::TYPE_NAME)?.to_string();
         self.bus.writer::<M>(&topic).map_err(|e| e.to_string())
+    }
+
+    fn port_info(&self, port: &str, input: bool) -> Result<PortInfo, String> {
+        let p = self
+            .ports
+            .iter()
+            .find(|p| p.name == port && p.is_input() == input)
+            .cloned()
+            .ok_or_else(|| {
+                format!(
+                    "task `{}` has no {} port `{port}`",
+                    self.spec.name,
+                    if input { "input" } else { "output" }
+                )
+            })?;
+        Ok(p)
+    }
+
+    /// Untyped reader of input port `port` (LET reads of bytes by the port's layout), stale
+    /// when older than its producer's period.
+    pub fn raw_reader(&mut self, port: &str) -> Result<RawReader, String> {
+        let p = self.port_info(port, true)?;
+        let topic = &self.spec.inputs[port];
+        let topics = self.plan.deployment.topics(&self.plan.catalog);
+        let info = topics
+            .get(topic)
+            .ok_or_else(|| format!("topic `{topic}` has no writer"))?;
+        let mut r = self
+            .bus
+            .raw_reader(topic, &p.layout, crate::bus::qos::TASK_BUFFER)
+            .map_err(|e| e.to_string())?;
+        r.set_stale_after(info.writer_period_us * 1000);
+        Ok(r)
+    }
+
+    /// Untyped single writer of output port `port`.
+    pub fn raw_writer(&mut self, port: &str) -> Result<RawWriter, String> {
+        let p = self.port_info(port, false)?;
+        let topic = &self.spec.outputs[port];
+        self.bus
+            .raw_writer(topic, &p.layout)
+            .map_err(|e| e.to_string())
     }
 }
 

@@ -21,6 +21,10 @@ pub struct PortInfo {
     /// May be left unwired.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub optional: bool,
+    /// For an output: how old its newest sample may be before readers count it stale, when
+    /// that is not the task's period (a gateway's device sends at its own rate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stale_after_us: Option<u64>,
     #[serde(flatten)]
     pub layout: MessageLayout,
 }
@@ -36,6 +40,10 @@ impl PortInfo {
 pub struct KindInfo {
     pub name: String,
     pub ports: Vec<PortInfo>,
+    /// The kind's ports are whatever each task wires, each typed by the task's
+    /// `params.ports.<port>.type` (a gateway's: it carries any message type).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub declared_ports: bool,
 }
 
 impl KindInfo {
@@ -89,6 +97,7 @@ impl Manifest {
 
 fn builtin_kind(k: TaskKind) -> KindInfo {
     KindInfo {
+        declared_ports: false,
         name: k.name().to_string(),
         ports: k
             .ports()
@@ -101,6 +110,7 @@ fn builtin_kind(k: TaskKind) -> KindInfo {
                 }
                 .into(),
                 optional: p.optional,
+                stale_after_us: None,
                 layout: p.msg.layout(),
             })
             .collect(),
@@ -178,6 +188,64 @@ impl Catalog {
                     .find(|p| p.layout.type_name == type_name)
                     .map(|p| p.layout.clone())
             })
+    }
+
+    /// The ports of task `t`: its kind's, or for a kind with declared ports, one per wired
+    /// input and output, typed by `params.ports.<port>.type`.
+    pub fn ports_of(&self, t: &super::TaskSpec) -> Result<Vec<PortInfo>, String> {
+        let kind = self
+            .kinds
+            .get(&t.kind)
+            .ok_or_else(|| format!("unknown kind `{}`", t.kind))?;
+        if !kind.declared_ports {
+            return Ok(kind.ports.clone());
+        }
+        let declared = t
+            .params
+            .as_ref()
+            .and_then(|p| p.get("ports"))
+            .and_then(|p| p.as_table());
+        let mut out = Vec::new();
+        for (map, dir) in [(&t.inputs, "in"), (&t.outputs, "out")] {
+            for port in map.keys() {
+                let key = format!("params.ports.{port}.type");
+                let type_name = declared
+                    .and_then(|d| d.get(port))
+                    .and_then(|p| p.get("type"))
+                    .and_then(|v| v.as_str())
+                    .ok_or_else(|| format!("`{key}` is missing: name the message type this port carries"))?;
+                let layout = self.layout_of(type_name).ok_or_else(|| {
+                    format!("`{key}`: unknown message type `{type_name}` (a type of the flight bundle or of a port some service binary describes)")
+                })?;
+                let stale_after_us = match declared
+                    .and_then(|d| d.get(port))
+                    .and_then(|p| p.get("stale_after_ms"))
+                {
+                    None => None,
+                    Some(v) => match v.as_integer().or_else(|| v.as_float().map(|f| f as i64)) {
+                        Some(ms) if ms > 0 && dir == "out" => Some(ms as u64 * 1000),
+                        _ => {
+                            return Err(format!("`params.ports.{port}.stale_after_ms` must be a positive number of milliseconds on an output port"))
+                        }
+                    },
+                };
+                out.push(PortInfo {
+                    name: port.clone(),
+                    dir: dir.into(),
+                    optional: false,
+                    stale_after_us,
+                    layout,
+                });
+            }
+        }
+        if let Some(d) = declared {
+            for port in d.keys() {
+                if !t.inputs.contains_key(port) && !t.outputs.contains_key(port) {
+                    return Err(format!("`params.ports.{port}` describes a port that is not wired in `inputs` or `outputs`"));
+                }
+            }
+        }
+        Ok(out)
     }
 
     /// The kinds of the flight bundle, known without running anything.

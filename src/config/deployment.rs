@@ -26,6 +26,8 @@ pub struct Deployment {
     pub base_tick_us: u64,
     #[serde(default)]
     pub exec: ExecSettings,
+    /// The aircraft the flight bundle's kinds fly (default: the embedded heavy transport).
+    #[serde(default)]
     pub aircraft: AircraftRef,
     #[serde(default)]
     pub scenario: Scenario,
@@ -140,6 +142,16 @@ pub struct AircraftRef {
 
 fn default_speed() -> f64 {
     100.0
+}
+
+impl Default for AircraftRef {
+    fn default() -> Self {
+        Self {
+            file: super::EMBEDDED_AIRCRAFT.into(),
+            speed_m_s: default_speed(),
+            pitch_deg: 0.0,
+        }
+    }
 }
 
 /// What the simulated flight does.
@@ -783,13 +795,7 @@ impl Deployment {
     /// with the same catalog.
     pub fn topics(&self, catalog: &Catalog) -> BTreeMap<String, TopicInfo> {
         let mut topics = BTreeMap::new();
-        let ports = |t: &TaskSpec| {
-            catalog
-                .kinds
-                .get(&t.kind)
-                .map(|k| k.ports.clone())
-                .unwrap_or_default()
-        };
+        let ports = |t: &TaskSpec| catalog.ports_of(t).unwrap_or_default();
         for (s, t) in self.tasks() {
             for p in ports(t).iter().filter(|p| !p.is_input()) {
                 if let Some(topic) = t.outputs.get(&p.name) {
@@ -801,7 +807,7 @@ impl Deployment {
                             msg: MsgKind::from_type_name(&p.layout.type_name),
                             writer: (s.name.clone(), t.name.clone()),
                             external: false,
-                            writer_period_us: t.period_us,
+                            writer_period_us: p.stale_after_us.unwrap_or(t.period_us),
                             readers: Vec::new(),
                         },
                     );
@@ -1295,7 +1301,7 @@ impl Deployment {
             let provided = catalog.provides.get(&binary);
             for (ti, t) in s.tasks.iter().enumerate() {
                 let tk = format!("{sk}.task[{ti}] ({})", t.name);
-                let Some(kind) = catalog.kinds.get(&t.kind) else {
+                if !catalog.kinds.contains_key(&t.kind) {
                     let known: Vec<_> = catalog.kinds.keys().collect();
                     return Err(bad(
                         format!("{tk}.kind"),
@@ -1312,7 +1318,14 @@ impl Deployment {
                         ));
                     }
                 }
-                for p in &kind.ports {
+                let ports = catalog.ports_of(t).map_err(|e| {
+                    bad(
+                        format!("{tk}.params"),
+                        e,
+                        &format!("kind `{}` carries the types its task declares", t.kind),
+                    )
+                })?;
+                for p in &ports {
                     let (map, table) = if p.is_input() {
                         (&t.inputs, "inputs")
                     } else {
@@ -1344,13 +1357,11 @@ impl Deployment {
                     [(&t.inputs, "inputs", true), (&t.outputs, "outputs", false)]
                 {
                     for port in map.keys() {
-                        if !kind
-                            .ports
+                        if !ports
                             .iter()
                             .any(|p| &p.name == port && p.is_input() == input)
                         {
-                            let known: Vec<_> = kind
-                                .ports
+                            let known: Vec<_> = ports
                                 .iter()
                                 .filter(|p| p.is_input() == input)
                                 .map(|p| p.name.as_str())
@@ -1409,7 +1420,7 @@ impl Deployment {
                 external_layouts.push((topic.as_str(), format!("external `{}`", e.name), layout));
             }
         }
-        let mut writers: HashMap<&str, (String, &MessageLayout)> = HashMap::new();
+        let mut writers: HashMap<&str, (String, MessageLayout)> = HashMap::new();
         for (topic, who, layout) in &external_layouts {
             if let Some((other, _)) = writers.get(topic) {
                 return Err(bad(
@@ -1420,23 +1431,29 @@ impl Deployment {
                     "give it its own topic",
                 ));
             }
-            writers.insert(topic, (who.clone(), layout));
+            writers.insert(topic, (who.clone(), layout.clone()));
         }
         for (s, t) in self.tasks() {
-            for p in catalog.kinds[&t.kind]
-                .ports
-                .iter()
+            for p in catalog
+                .ports_of(t)
+                .unwrap_or_default()
+                .into_iter()
                 .filter(|p| !p.is_input())
             {
                 let topic = &t.outputs[&p.name];
                 if let Some((other, _)) = writers.get(topic.as_str()) {
                     return Err(bad(format!("service {}.task {}.outputs.{}", s.name, t.name, p.name), format!("topic `{topic}` already has a writer ({other}); topics are single-writer"), "give this output its own topic"));
                 }
-                writers.insert(topic, (side(s, t), &p.layout));
+                writers.insert(topic, (side(s, t), p.layout));
             }
         }
         for (s, t) in self.tasks() {
-            for p in catalog.kinds[&t.kind].ports.iter().filter(|p| p.is_input()) {
+            for p in catalog
+                .ports_of(t)
+                .unwrap_or_default()
+                .into_iter()
+                .filter(|p| p.is_input())
+            {
                 let Some(topic) = t.inputs.get(&p.name) else {
                     continue; // an optional port left unwired
                 };

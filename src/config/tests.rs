@@ -40,6 +40,7 @@ fn port(name: &str, dir: &str, layout: MessageLayout) -> PortInfo {
         name: name.into(),
         dir: dir.into(),
         optional: false,
+        stale_after_us: None,
         layout,
     }
 }
@@ -128,6 +129,7 @@ fn a_user_kind_must_agree_on_layout_not_only_on_type_name() {
     let user = KindInfo {
         name: "user-kind".into(),
         ports: vec![port("state", "in", stale)],
+        declared_ports: false,
     };
     let e = wire(&(default_text() + USER_SERVICE), &[user]).unwrap_err();
     assert!(
@@ -141,6 +143,7 @@ fn a_user_kind_must_agree_on_layout_not_only_on_type_name() {
     let good = KindInfo {
         name: "user-kind".into(),
         ports: vec![port("state", "in", crate::msg::AircraftState::layout())],
+        declared_ports: false,
     };
     wire(&(default_text() + USER_SERVICE), &[good]).unwrap();
 }
@@ -190,5 +193,62 @@ fn manifests_are_parsed_strictly() {
         &good.replacen("\"kinds\"", "\"kinds\":[],\"extra\"", 1),
     ] {
         assert!(Manifest::parse(bad).is_err(), "accepted: {bad}");
+    }
+}
+
+#[test]
+fn declared_ports_take_their_types_from_the_task() {
+    let gw = KindInfo {
+        name: "gw".into(),
+        ports: vec![],
+        declared_ports: true,
+    };
+    let service = |state_type: &str, out_params: &str| {
+        format!(
+            r#"
+[[service]]
+name = "gw"
+[[service.task]]
+name = "g"
+kind = "gw"
+period_us = 10000
+wcet_us = 100
+core = 1
+inputs = {{ state = "aircraft.state" }}
+outputs = {{ echo = "echo.gyro" }}
+[service.task.params.ports.state]
+type = "{state_type}"
+[service.task.params.ports.echo]
+{out_params}
+"#
+        )
+    };
+    let good = service(
+        "skybus.AircraftState.v1",
+        "type = \"skybus.GyroSample.v1\"\nstale_after_ms = 40",
+    );
+    let d = wire(&(default_text() + &good), &[gw.clone()]).unwrap();
+    let mut c = Catalog::builtin();
+    c.kinds.insert("gw".into(), gw.clone());
+    let topics = d.topics(&c);
+    assert_eq!(topics["echo.gyro"].layout.type_name, "skybus.GyroSample.v1");
+    assert_eq!(topics["echo.gyro"].writer_period_us, 40_000, "stale_after_ms");
+    assert!(topics["aircraft.state"]
+        .readers
+        .contains(&("gw".into(), "g".into())));
+    // A port without a type, a type nobody knows, a type the topic does not carry.
+    for (text, needle) in [
+        (service("skybus.AircraftState.v1", ""), "params.ports.echo.type"),
+        (
+            service("skybus.AircraftState.v1", "type = \"no.Such.v1\""),
+            "unknown message type `no.Such.v1`",
+        ),
+        (
+            service("skybus.GyroSample.v1", "type = \"skybus.GyroSample.v1\""),
+            "carries `skybus.AircraftState.v1`",
+        ),
+    ] {
+        let e = wire(&(default_text() + &text), &[gw.clone()]).unwrap_err();
+        assert!(e.contains(needle) && e.contains("t.toml"), "{needle}: {e}");
     }
 }

@@ -75,6 +75,10 @@ pub trait Task {
     fn counters(&self) -> Vec<(&'static str, u64)> {
         Vec::new()
     }
+    /// Task-specific latency histograms for the report (e.g. a gateway's receive → publish).
+    fn histograms(&self) -> Vec<(String, crate::metrics::LatencyHistogram)> {
+        Vec::new()
+    }
 }
 
 /// How one task thread is run.
@@ -266,6 +270,7 @@ pub struct TaskOutcome {
     pub metrics: TaskMetrics,
     pub ports: Vec<crate::bus::PortReport>,
     pub counters: Vec<(String, u64)>,
+    pub histograms: Vec<(String, crate::metrics::LatencyHistogram)>,
 }
 
 /// How a built task thread runs.
@@ -376,6 +381,7 @@ impl Executor {
                             .into_iter()
                             .map(|(k, v)| (k.to_string(), v))
                             .collect(),
+                        histograms: task.histograms(),
                     })
                 })
                 .map_err(|e| format!("cannot spawn task thread: {e}"))?;

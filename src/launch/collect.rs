@@ -47,6 +47,7 @@ pub fn build(
     for (s, t) in d.tasks() {
         let records = records_of(&metrics, &s.name, &t.name);
         let (m, ports, stale) = merge_task(&records);
+        let (counters, histograms) = crate::report::task_extras(&records);
         // A background task is never at SCHED_FIFO, by design: it is real-time-safe when it
         // is pinned and its process locked.
         let task_rt = |r: &TaskRecord| {
@@ -93,6 +94,8 @@ pub fn build(
             exec_us: m.exec.summary_us(),
             response_us: m.response.summary_us(),
             max_stale_detect_us: max_stale,
+            counters,
+            histograms,
         });
         for p in ports {
             all_ports.push((t.name.clone(), p));

@@ -323,9 +323,13 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         match o {
             Ok(mut o) => {
                 o.metrics.rt.memory_locked = lock != rt::MemoryLock::None;
-                metrics
-                    .tasks
-                    .push(TaskRecord::new(&o.metrics, o.ports, o.counters))
+                let mut record = TaskRecord::new(&o.metrics, o.ports, o.counters);
+                record.histograms = o
+                    .histograms
+                    .iter()
+                    .map(|(k, h)| (k.clone(), h.to_base64()))
+                    .collect();
+                metrics.tasks.push(record)
             }
             Err(e) => metrics.failures.push(e),
         }

@@ -30,6 +30,9 @@ pub struct TaskRecord {
     pub response_hdr: String,
     pub ports: Vec<PortReport>,
     pub counters: Vec<(String, u64)>,
+    /// Task-specific histograms (name, HdrHistogram V2 base64), ns.
+    #[serde(default)]
+    pub histograms: Vec<(String, String)>,
 }
 
 impl TaskRecord {
@@ -49,8 +52,32 @@ impl TaskRecord {
             response_hdr: m.response.to_base64(),
             ports,
             counters,
+            histograms: Vec::new(),
         }
     }
+}
+
+/// A task's own counters summed, and its own histograms merged, over its incarnations.
+pub fn task_extras(
+    records: &[&TaskRecord],
+) -> (
+    std::collections::BTreeMap<String, u64>,
+    std::collections::BTreeMap<String, Percentiles>,
+) {
+    let mut counters = std::collections::BTreeMap::new();
+    let mut hists: std::collections::BTreeMap<String, LatencyHistogram> = Default::default();
+    for r in records {
+        for (k, v) in &r.counters {
+            *counters.entry(k.clone()).or_insert(0) += v;
+        }
+        for (k, b64) in &r.histograms {
+            if let Ok(h) = LatencyHistogram::from_base64(b64) {
+                hists.entry(k.clone()).or_default().merge(&h);
+            }
+        }
+    }
+    let summaries = hists.into_iter().map(|(k, h)| (k, h.summary_us())).collect();
+    (counters, summaries)
 }
 
 /// What one incarnation of one service wrote (`DIR/metrics/<service>.<incarnation>.json`).
@@ -179,6 +206,12 @@ pub struct TaskReport {
     pub response_us: Percentiles,
     /// Largest age of an input at the moment it was detected stale, µs.
     pub max_stale_detect_us: f64,
+    /// The task's own counters (a gateway's datagrams by fate, a task's held outputs…).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub counters: std::collections::BTreeMap<String, u64>,
+    /// The task's own latency histograms, µs.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub histograms: std::collections::BTreeMap<String, Percentiles>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -118,7 +118,33 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
                 .unwrap_or_default()
         );
     }
+    if r.tasks.iter().any(|t| !t.counters.is_empty() || !t.histograms.is_empty()) {
+        let _ = writeln!(s, "\nTASK COUNTERS (nonzero) and histograms (µs)");
+        for t in &r.tasks {
+            let nonzero: Vec<String> = t
+                .counters
+                .iter()
+                .filter(|(_, v)| **v > 0)
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect();
+            if !nonzero.is_empty() {
+                let _ = writeln!(s, "{:<16} {}", t.name, nonzero.join(", "));
+            }
+            for (k, h) in &t.histograms {
+                let _ = writeln!(
+                    s,
+                    "{:<16} {k}: p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} ({} samples)",
+                    t.name, h.p50, h.p99, h.p999, h.max, h.count
+                );
+            }
+        }
+    }
     let f = &r.flight;
+    if f.samples == 0 && f.captures.is_empty() && f.datalink.is_none() && f.sun.is_none()
+        && f.ins.is_none() && f.identification.is_none() && f.stability.is_none()
+    {
+        return s; // no flight in this deployment
+    }
     let _ = writeln!(s, "\nFLIGHT");
     for c in &f.captures {
         let settle = c
