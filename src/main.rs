@@ -70,12 +70,48 @@ enum Cmd {
         #[command(subcommand)]
         what: AnalyzeCmd,
     },
+    /// Feed a recording's inputs back into a deployment on the lockstep clock and check that
+    /// every other recorded topic comes out bit for bit the same (exit 1 at the first difference).
+    Replay {
+        /// The recording (`run --out DIR` writes DIR/record.mcap).
+        recording: PathBuf,
+        /// Deployment file (default: the embedded config/default.toml).
+        config: Option<PathBuf>,
+        /// Topics to feed from the recording, comma-separated (default: the first topic of
+        /// every [[chain]] and the outputs of tasks that read nothing).
+        #[arg(long, value_delimiter = ',')]
+        inputs: Option<Vec<String>>,
+        /// Output directory for replay.json and the recomputed topics.
+        #[arg(long, default_value = "skybus-replay")]
+        out: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Convert a recording for other tools.
+    Export {
+        #[command(subcommand)]
+        what: ExportCmd,
+    },
     /// Validate a deployment and print its schedulability analysis.
     Check {
         /// Deployment file (default: the embedded config/default.toml).
         config: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum ExportCmd {
+    /// One CSV per topic (the columns `run` writes under record/).
+    Csv {
+        /// The recording.
+        recording: PathBuf,
+        /// Topics to export (default: all).
+        topics: Vec<String>,
+        /// Output directory.
+        #[arg(long, default_value = ".")]
+        out: PathBuf,
     },
 }
 
@@ -234,6 +270,21 @@ fn main() -> ExitCode {
     });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
+        Cmd::Replay {
+            recording,
+            config,
+            inputs,
+            out,
+            json,
+        } => replay(recording, config, inputs, out, json),
+        Cmd::Export {
+            what:
+                ExportCmd::Csv {
+                    recording,
+                    topics,
+                    out,
+                },
+        } => export_csv(recording, topics, out),
         Cmd::Analyze { what } => analyze(what),
         Cmd::Run {
             config,
@@ -254,6 +305,91 @@ fn main() -> ExitCode {
             record,
         } => run(config, duration, out, record, json, quiet),
     }
+}
+
+fn replay(
+    recording: PathBuf,
+    config: Option<PathBuf>,
+    inputs: Option<Vec<String>>,
+    out: PathBuf,
+    json: bool,
+) -> ExitCode {
+    let Some(loaded) = load(config.as_deref()) else {
+        return ExitCode::from(2);
+    };
+    match launch::replay::replay(&loaded, &recording, inputs, &out) {
+        Ok(r) => {
+            if json {
+                outln!("{}", serde_json::to_string_pretty(&r).expect("serialises"));
+            } else {
+                let n: u64 = r.compared.iter().map(|(_, n)| n).sum();
+                outln!(
+                    "replay of {} into `{}`: fed {:?}, recomputed {:?}",
+                    r.recording,
+                    r.deployment,
+                    r.inputs,
+                    r.compared.iter().map(|(t, _)| t).collect::<Vec<_>>()
+                );
+                match &r.first_difference {
+                    None => outln!("identical: {n} samples, bit for bit"),
+                    Some(d) => outln!(
+                        "DIFFERENT: `{}` at logical {:.6} s (sample {}), field `{}`: recorded {}, replayed {}",
+                        d.topic, d.logical_s, d.index, d.field, d.recorded, d.replayed
+                    ),
+                }
+            }
+            if r.identical {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn export_csv(recording: PathBuf, topics: Vec<String>, out: PathBuf) -> ExitCode {
+    let streams = match launch::mcap_file::read(&recording) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    for t in &topics {
+        if !streams.contains_key(t) {
+            eprintln!(
+                "skybus: {}: no topic `{t}` (it has {:?})",
+                recording.display(),
+                streams.keys().collect::<Vec<_>>()
+            );
+            return ExitCode::from(2);
+        }
+    }
+    if let Err(e) = std::fs::create_dir_all(&out) {
+        eprintln!("skybus: {}: {e}", out.display());
+        return ExitCode::from(2);
+    }
+    for (topic, s) in &streams {
+        if !topics.is_empty() && !topics.contains(topic) {
+            continue;
+        }
+        let mut text = launch::recorder::csv_header(&s.layout);
+        text.push('\n');
+        for (_, bytes) in &s.samples {
+            launch::recorder::csv_row(&s.layout, bytes, &mut text);
+        }
+        let path = out.join(format!("{topic}.csv"));
+        if let Err(e) = std::fs::write(&path, text) {
+            eprintln!("skybus: {}: {e}", path.display());
+            return ExitCode::from(2);
+        }
+        outln!("{}: {} rows", path.display(), s.samples.len());
+    }
+    ExitCode::SUCCESS
 }
 
 /// Loads a deployment (None = the embedded default), printing why it cannot be loaded.

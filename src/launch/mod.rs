@@ -8,7 +8,9 @@ pub mod connect;
 pub mod lockstep;
 pub mod plan;
 pub mod flight_record;
+pub mod mcap_file;
 pub mod recorder;
+pub mod replay;
 pub mod service;
 
 use crate::bus::Domain;

@@ -78,12 +78,7 @@ fn open_tap(
         1 << 22,
         File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?,
     );
-    let mut header = String::from("logical_ns,seq,flags,origin_ns,publish_ns");
-    for c in layout.payload_columns() {
-        header.push(',');
-        header.push_str(&c);
-    }
-    writeln!(csv, "{header}").map_err(|e| format!("{}: {e}", path.display()))?;
+    writeln!(csv, "{}", csv_header(layout)).map_err(|e| format!("{}: {e}", path.display()))?;
     let schema = mcap
         .add_schema(
             &layout.type_name,
@@ -108,6 +103,29 @@ fn open_tap(
         line: String::with_capacity(256),
         json: String::with_capacity(512),
     })
+}
+
+/// The CSV header line of a topic of `layout` (no newline).
+pub fn csv_header(layout: &MessageLayout) -> String {
+    let mut header = String::from("logical_ns,seq,flags,origin_ns,publish_ns");
+    for c in layout.payload_columns() {
+        header.push(',');
+        header.push_str(&c);
+    }
+    header
+}
+
+/// Appends the CSV line (with its newline) of one message's bytes.
+pub fn csv_row(layout: &MessageLayout, bytes: &[u8], line: &mut String) {
+    use std::fmt::Write as _;
+    let h = crate::bus::header_of(bytes);
+    let _ = write!(
+        line,
+        "{},{},{},{},{}",
+        h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns
+    );
+    layout.write_csv_payload(bytes, line);
+    line.push('\n');
 }
 
 impl Taps {
@@ -160,15 +178,8 @@ impl Taps {
                 json,
             } = tap;
             reader.poll_with(|h, bytes| {
-                use std::fmt::Write as _;
                 line.clear();
-                let _ = write!(
-                    line,
-                    "{},{},{},{},{}",
-                    h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns
-                );
-                layout.write_csv_payload(bytes, line);
-                line.push('\n');
+                csv_row(layout, bytes, line);
                 let _ = csv.write_all(line.as_bytes());
                 if let Some(w) = mcap.as_mut() {
                     json.clear();

@@ -91,6 +91,74 @@ impl MessageLayout {
     }
 }
 
+impl MessageLayout {
+    /// The inverse of [`MessageLayout::write_json`]: fills `out` (a whole message of this layout,
+    /// zeroed first) from one JSON message. Every field must be present, with the right type
+    /// and in range of its scalar type; numbers parse exactly (shortest round-trip text gives
+    /// back the bits).
+    pub fn bytes_from_json(&self, msg: &Value, out: &mut [u8]) -> Result<(), String> {
+        if out.len() != self.size {
+            return Err(format!("{} bytes for `{}` of {}", out.len(), self.type_name, self.size));
+        }
+        out.fill(0);
+        for f in &self.fields {
+            let mut v = msg;
+            for part in f.name.split('.') {
+                v = v
+                    .get(part)
+                    .ok_or_else(|| format!("`{}`: field `{}` is missing", self.type_name, f.name))?;
+            }
+            let values: Vec<&Value> = if f.ty.array {
+                let a = v
+                    .as_array()
+                    .filter(|a| a.len() == f.ty.len)
+                    .ok_or_else(|| format!("`{}`: field `{}` is not an array of {}", self.type_name, f.name, f.ty.len))?;
+                a.iter().collect()
+            } else {
+                vec![v]
+            };
+            for (i, v) in values.into_iter().enumerate() {
+                let at = f.offset + i * f.ty.scalar.size();
+                put_json(v, f.ty.scalar, &mut out[at..at + f.ty.scalar.size()])
+                    .map_err(|why| format!("`{}`: field `{}`: {why}", self.type_name, f.name))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn put_json(v: &Value, s: Scalar, out: &mut [u8]) -> Result<(), String> {
+    fn int<T: TryFrom<i128>>(v: &Value) -> Result<T, String> {
+        let n: i128 = if let Some(u) = v.as_u64() {
+            u as i128
+        } else if let Some(i) = v.as_i64() {
+            i as i128
+        } else {
+            return Err(format!("`{v}` is not an integer"));
+        };
+        T::try_from(n).map_err(|_| format!("{n} is out of range"))
+    }
+    let float = |v: &Value| -> Result<f64, String> {
+        match v {
+            Value::Null => Ok(f64::NAN),
+            _ => v.as_f64().ok_or_else(|| format!("`{v}` is not a number")),
+        }
+    };
+    match s {
+        Scalar::U8 => out.copy_from_slice(&int::<u8>(v)?.to_ne_bytes()),
+        Scalar::I8 => out.copy_from_slice(&int::<i8>(v)?.to_ne_bytes()),
+        Scalar::U16 => out.copy_from_slice(&int::<u16>(v)?.to_ne_bytes()),
+        Scalar::I16 => out.copy_from_slice(&int::<i16>(v)?.to_ne_bytes()),
+        Scalar::U32 => out.copy_from_slice(&int::<u32>(v)?.to_ne_bytes()),
+        Scalar::I32 => out.copy_from_slice(&int::<i32>(v)?.to_ne_bytes()),
+        Scalar::U64 => out.copy_from_slice(&int::<u64>(v)?.to_ne_bytes()),
+        Scalar::I64 => out.copy_from_slice(&int::<i64>(v)?.to_ne_bytes()),
+        Scalar::F32 => out.copy_from_slice(&(float(v)? as f32).to_ne_bytes()),
+        Scalar::F64 => out.copy_from_slice(&float(v)?.to_ne_bytes()),
+    }
+    Ok(())
+}
+
 fn scalar_schema(s: Scalar) -> Value {
     match s {
         Scalar::F32 | Scalar::F64 => json!({"type": "number"}),
@@ -212,5 +280,13 @@ mod tests {
         let back: crate::msg::MessageLayout =
             serde_json::from_value(s[super::LAYOUT_KEYWORD].clone()).unwrap();
         assert_eq!(back, layout);
+        // And the JSON gives back the very bytes.
+        let mut again = vec![0u8; layout.size];
+        layout.bytes_from_json(&v, &mut again).unwrap();
+        assert_eq!(again, bytes);
+        let mut missing = v.clone();
+        missing["header"].as_object_mut().unwrap().remove("seq");
+        let e = layout.bytes_from_json(&missing, &mut again).unwrap_err();
+        assert!(e.contains("header.seq"), "{e}");
     }
 }
