@@ -87,6 +87,11 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Aircraft files: derive one from a third-party flight dynamics model.
+    Aircraft {
+        #[command(subcommand)]
+        what: AircraftCmd,
+    },
     /// Convert a recording for other tools.
     Export {
         #[command(subcommand)]
@@ -98,6 +103,24 @@ enum Cmd {
         config: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum AircraftCmd {
+    /// Trim a JSBSim model (its Python package), linearize it with JSBSim's FGLinearization and
+    /// write the lateral model as a skybus aircraft file (checked as any aircraft file is).
+    FromJsbsim {
+        /// A JSBSim aircraft, e.g. 737, A320, C130.
+        #[arg(long)]
+        model: String,
+        #[arg(long, default_value_t = 20000.0)]
+        altitude_ft: f64,
+        /// Calibrated airspeed, kt.
+        #[arg(long, default_value_t = 280.0)]
+        speed_kts: f64,
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -277,6 +300,15 @@ fn main() -> ExitCode {
             out,
             json,
         } => replay(recording, config, inputs, out, json),
+        Cmd::Aircraft {
+            what:
+                AircraftCmd::FromJsbsim {
+                    model,
+                    altitude_ft,
+                    speed_kts,
+                    out,
+                },
+        } => from_jsbsim(&model, altitude_ft, speed_kts, &out),
         Cmd::Export {
             what:
                 ExportCmd::Csv {
@@ -349,6 +381,50 @@ fn replay(
             ExitCode::from(2)
         }
     }
+}
+
+fn from_jsbsim(model: &str, altitude_ft: f64, speed_kts: f64, out: &std::path::Path) -> ExitCode {
+    use skybus::sim::{aircraft::AircraftFile, jsbsim};
+    let python = jsbsim::python();
+    let text = match jsbsim::linearize(&python, model, altitude_ft, speed_kts)
+        .and_then(|l| jsbsim::aircraft_file(&l))
+    {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let file = match AircraftFile::from_toml_str(&text, &out.display().to_string()) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("skybus: JSBSim's `{model}` does not make a valid lateral model here: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if let Err(e) = std::fs::write(out, &text) {
+        eprintln!("skybus: {}: {e}", out.display());
+        return ExitCode::from(2);
+    }
+    let c = file.coefficients();
+    let p = skybus::sim::aircraft::LinearLateralModel::from_coefficients(&c).characteristic_polynomial();
+    outln!(
+        "{}: {} — true airspeed {:.1} m/s, pitch {:.2}°; Mx^wx {:.4}, Mx^b {:.4}, My^b {:.4}, My^wy {:.4}, Z^b {:.4}; open loop p^4 + {:.4} p^3 + {:.4} p^2 + {:.4} p + {:.5}",
+        out.display(),
+        file.meta.description,
+        file.flight.speed_m_s,
+        file.flight.pitch_deg,
+        c.mx_omega_x,
+        c.mx_beta,
+        c.my_beta,
+        c.my_omega_y,
+        c.z_beta,
+        p[1],
+        p[2],
+        p[3],
+        p[4]
+    );
+    ExitCode::SUCCESS
 }
 
 fn export_csv(recording: PathBuf, topics: Vec<String>, out: PathBuf) -> ExitCode {

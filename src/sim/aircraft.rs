@@ -81,6 +81,9 @@ pub enum AircraftError {
 pub struct AircraftMeta {
     pub name: String,
     pub description: String,
+    /// Where the data came from, e.g. `jsbsim:737:20000ft:280kt` for a derived file.
+    #[serde(default)]
+    pub source: Option<String>,
 }
 
 /// Reference flight condition at which the file's linear model is evaluated.

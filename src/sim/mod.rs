@@ -2,5 +2,6 @@
 
 pub mod aircraft;
 pub mod gyro;
+pub mod jsbsim;
 pub mod lateral_nonlinear;
 pub mod ship;

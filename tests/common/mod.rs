@@ -132,7 +132,12 @@ pub fn leftovers_of(pid: u32) -> Vec<PathBuf> {
 
 /// Python packages the tests use as participants and readers nobody here wrote (`.ci/run`
 /// installs the same ones).
-pub const PYTHON_PACKAGES: [&str; 3] = ["iceoryx2==0.10.0", "mcap==1.6.0", "jsonschema==4.23.0"];
+pub const PYTHON_PACKAGES: [&str; 4] = [
+    "iceoryx2==0.10.0",
+    "mcap==1.6.0",
+    "jsonschema==4.23.0",
+    "jsbsim==1.3.3",
+];
 
 /// The Python with [`PYTHON_PACKAGES`]: `SKYBUS_PYTHON`, else `.venv/bin/python` (which
 /// `.ci/run` creates; made here if missing).
@@ -146,7 +151,7 @@ pub fn python() -> PathBuf {
     let py = venv.join("bin").join("python");
     let ready = |py: &Path| {
         Command::new(py)
-            .args(["-c", "import iceoryx2, mcap, jsonschema"])
+            .args(["-c", "import iceoryx2, mcap, jsonschema, jsbsim"])
             .output()
             .is_ok_and(|o| o.status.success())
     };

@@ -1,0 +1,78 @@
+//! A flight dynamics model nobody here wrote: JSBSim (its Python package, 1.3.3). `skybus
+//! aircraft from-jsbsim` trims an airliner, takes JSBSim's own linearization and writes an
+//! aircraft file; the file must pass the same physical-sign checks as the shipped one, and the
+//! roll paper's design for it must capture a 30° bank on skybus's nonlinear lateral plant.
+
+mod common;
+use common::*;
+use std::path::Path;
+
+fn derive(dir: &Path, model: &str, extra: &[&str]) -> std::process::Output {
+    skybus()
+        .env("SKYBUS_PYTHON", python())
+        .args(["aircraft", "from-jsbsim", "--model", model, "--out"])
+        .arg(dir.join(format!("{model}.toml")))
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn jsbsim_airliners_become_aircraft_files_the_papers_design_flies() {
+    let dir = scratch("jsbsim-derive");
+    for model in ["737", "A320", "787-8"] {
+        let out = derive(&dir, model, &[]);
+        assert!(
+            out.status.success(),
+            "{model}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let path = dir.join(format!("{model}.toml"));
+        let text = std::fs::read_to_string(&path).unwrap();
+        // The file says where it came from, and is an aircraft file like any other.
+        assert!(text.contains(&format!("source = \"jsbsim:{model}:20000ft:280kt\"")));
+        let file = skybus::sim::aircraft::AircraftFile::from_toml_str(&text, model).unwrap();
+        // 280 kt is calibrated: the true airspeed at 20 000 ft is about √(ρ0/ρ) times more.
+        let tas = 280.0 * 0.514444 * (1.225 / file.flight.air_density_kg_m3).sqrt();
+        let v = file.flight.speed_m_s;
+        assert!((v - tas).abs() < 0.04 * tas, "{model}: V {v} m/s, expected about {tas}");
+        // The paper's design at the file's own flight condition: a 30° capture on the
+        // nonlinear plant, within the figures the rig must meet.
+        let out = run_ok(
+            skybus()
+                .args(["analyze", "roll-autopilot", "--json", "--aircraft"])
+                .arg(&path)
+                .args(["--speed", &file.flight.speed_m_s.to_string()])
+                .args(["--pitch-deg", &file.flight.pitch_deg.to_string()]),
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let c = &v["bank_capture"];
+        assert!(c["overshoot_deg"].as_f64().unwrap() < 2.0, "{model}: {c}");
+        assert!(c["max_sideslip_deg"].as_f64().unwrap() < 1.0, "{model}: {c}");
+        assert!(c["settling_s"].as_f64().is_some(), "{model} settles: {c}");
+    }
+}
+
+#[test]
+fn a_model_that_cannot_trim_or_a_python_without_jsbsim_is_refused_clearly() {
+    let dir = scratch("jsbsim-refuse");
+    // The C-130 cannot fly 280 kt at 20 000 ft.
+    let out = derive(&dir, "C130", &[]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot trim `C130`"), "{err}");
+    assert!(!dir.join("C130.toml").exists(), "nothing written");
+    // A Python without the jsbsim package: the error says how to install it.
+    let fake = dir.join("python-without-jsbsim");
+    std::fs::write(&fake, "#!/bin/sh\nexit 1\n").unwrap();
+    std::process::Command::new("chmod").arg("+x").arg(&fake).status().unwrap();
+    let out = skybus()
+        .env("SKYBUS_PYTHON", &fake)
+        .args(["aircraft", "from-jsbsim", "--model", "737", "--out"])
+        .arg(dir.join("x.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("pip install jsbsim==1.3.3"), "{err}");
+}
