@@ -64,6 +64,10 @@ enum Cmd {
         /// Write the MCAP recording here (default: DIR/record.mcap).
         #[arg(long, value_name = "FILE.mcap")]
         record: Option<PathBuf>,
+        /// Fly this aircraft file instead of the deployment's (its flight condition too), e.g.
+        /// one from `skybus aircraft from-jsbsim`.
+        #[arg(long, value_name = "FILE.toml")]
+        aircraft: Option<PathBuf>,
     },
     /// Compute what the seed papers compute, for your inputs or (without them) the papers' own examples.
     Analyze {
@@ -290,6 +294,7 @@ fn main() -> ExitCode {
         quiet: false,
         lockstep: false,
         record: None,
+        aircraft: None,
     });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
@@ -326,7 +331,8 @@ fn main() -> ExitCode {
             quiet: _,
             lockstep: true,
             record,
-        } => run_lockstep(config, duration, out, record, json),
+            aircraft,
+        } => run_lockstep(config, aircraft, duration, out, record, json),
         Cmd::Run {
             config,
             duration,
@@ -335,7 +341,8 @@ fn main() -> ExitCode {
             quiet,
             lockstep: false,
             record,
-        } => run(config, duration, out, record, json, quiet),
+            aircraft,
+        } => run(config, aircraft, duration, out, record, json, quiet),
     }
 }
 
@@ -385,7 +392,7 @@ fn replay(
 
 fn from_jsbsim(model: &str, altitude_ft: f64, speed_kts: f64, out: &std::path::Path) -> ExitCode {
     use skybus::sim::{aircraft::AircraftFile, jsbsim};
-    let python = jsbsim::python();
+    let python = launch::helper::python();
     let text = match jsbsim::linearize(&python, model, altitude_ft, speed_kts)
         .and_then(|l| jsbsim::aircraft_file(&l))
     {
@@ -468,6 +475,21 @@ fn export_csv(recording: PathBuf, topics: Vec<String>, out: PathBuf) -> ExitCode
     ExitCode::SUCCESS
 }
 
+/// Loads a deployment, flying `aircraft` instead of its own when given.
+fn load_with(
+    path: Option<&std::path::Path>,
+    aircraft: Option<&std::path::Path>,
+) -> Option<config::LoadedDeployment> {
+    let loaded = load(path)?;
+    match aircraft {
+        None => Some(loaded),
+        Some(a) => loaded
+            .with_aircraft(a)
+            .map_err(|e| eprintln!("skybus: {e}"))
+            .ok(),
+    }
+}
+
 /// Loads a deployment (None = the embedded default), printing why it cannot be loaded.
 fn load(path: Option<&std::path::Path>) -> Option<config::LoadedDeployment> {
     config::load(path)
@@ -520,13 +542,14 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
 
 fn run(
     path: Option<PathBuf>,
+    aircraft: Option<PathBuf>,
     duration: Option<f64>,
     out: PathBuf,
     record: Option<PathBuf>,
     json: bool,
     quiet: bool,
 ) -> ExitCode {
-    let Some(loaded) = load(path.as_deref()) else {
+    let Some(loaded) = load_with(path.as_deref(), aircraft.as_deref()) else {
         return ExitCode::from(2);
     };
     let opts = RunOptions {
@@ -562,12 +585,13 @@ fn run(
 
 fn run_lockstep(
     path: Option<PathBuf>,
+    aircraft: Option<PathBuf>,
     duration: Option<f64>,
     out: PathBuf,
     record: Option<PathBuf>,
     json: bool,
 ) -> ExitCode {
-    let Some(loaded) = load(path.as_deref()) else {
+    let Some(loaded) = load_with(path.as_deref(), aircraft.as_deref()) else {
         return ExitCode::from(2);
     };
     if let Err(e) = std::fs::create_dir_all(&out) {

@@ -76,3 +76,77 @@ fn a_model_that_cannot_trim_or_a_python_without_jsbsim_is_refused_clearly() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("pip install jsbsim==1.3.3"), "{err}");
 }
+
+fn free_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// `config/hil-jsbsim.toml` with its own ports, flying `aircraft` (or the shipped 737 file).
+fn fly_rig(dir: &Path, aircraft: Option<&Path>) -> serde_json::Value {
+    let (a, b) = (free_port(), free_port());
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("config/hil-jsbsim.toml"))
+        .unwrap()
+        .replace("127.0.0.1:47101", &format!("127.0.0.1:{a}"))
+        .replace("127.0.0.1:47102", &format!("127.0.0.1:{b}"));
+    // Beside the shipped one, so its relative paths (aircraft file, bridge) still hold.
+    let cfg = root.join("config").join(format!("hil-test-{}.toml", std::process::id()));
+    std::fs::write(&cfg, text).unwrap();
+    let mut cmd = skybus();
+    cmd.env("SKYBUS_PYTHON", python())
+        .args(["run", "--quiet", "--out"])
+        .arg(dir)
+        .arg(&cfg);
+    if let Some(f) = aircraft {
+        cmd.arg("--aircraft").arg(f);
+    }
+    let out = cmd.output().unwrap();
+    let _ = std::fs::remove_file(&cfg);
+    assert!(
+        out.status.success(),
+        "the rig failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    report(dir)
+}
+
+fn assert_capture_figures(r: &serde_json::Value, what: &str) {
+    let f = &r["flight"];
+    let caps = f["captures"].as_array().unwrap();
+    assert_eq!(caps.len(), 2, "{what}: {f}");
+    for c in caps {
+        assert!(c["overshoot_deg"].as_f64().unwrap() < 2.0, "{what}: {c}");
+        assert!(c["final_error_deg"].as_f64().unwrap().abs() < 0.5, "{what}: {c}");
+        assert!(c["settling_s"].as_f64().is_some(), "{what}: {c}");
+    }
+    assert!(f["max_sideslip_deg"].as_f64().unwrap() < 1.0, "{what}: {f}");
+    for t in ["filter", "autopilot"] {
+        assert_eq!(task(r, t)["own_misses"], 0, "{what}: {t}");
+    }
+    // JSBSim was the plant: every state came through the gateway, none was refused.
+    let gw = &task(r, "udp")["counters"];
+    assert!(gw["state.accepted"].as_u64().unwrap() > 1000, "{what}: {gw}");
+    for k in ["state.short", "state.long", "state.non_finite", "state.out_of_range"] {
+        assert_eq!(gw[k], 0, "{what}: {k} {gw}");
+    }
+    let h = &r["helpers"][0];
+    assert_eq!(h["name"], "jsbsim");
+    assert_eq!(h["restarts"], 0, "{what}: {h}");
+}
+
+#[test]
+fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("jsbsim-rig");
+    let r = fly_rig(&dir.join("737"), None);
+    assert_capture_figures(&r, "737");
+    // Any airliner JSBSim trims: derive the A320 and fly the same rig on it.
+    let out = derive(&dir, "A320", &[]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")));
+    assert_capture_figures(&r, "A320");
+}

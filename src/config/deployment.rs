@@ -52,6 +52,10 @@ pub struct Deployment {
     /// Participants skybus does not start (a Python console, a C tool): what they write and read.
     #[serde(rename = "external", default)]
     pub externals: Vec<ExternalSpec>,
+    /// Processes the launcher starts, supervises and stops beside the services (a simulator
+    /// bridge, a device emulator): not tasks, not scheduled, not on the bus.
+    #[serde(rename = "helper", default)]
+    pub helpers: Vec<HelperSpec>,
     #[serde(rename = "chain", default)]
     pub chains: Vec<ChainSpec>,
     #[serde(default)]
@@ -723,6 +727,31 @@ pub struct ChainSpec {
     pub topics: Vec<String>,
 }
 
+/// A helper process: `command` is run as is, after replacing `{python}` (the Python with the
+/// project's packages), `{dir}` (the deployment file's directory), `{aircraft}` (the aircraft
+/// file) and `{out}` (the run directory) in each argument.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HelperSpec {
+    pub name: String,
+    pub command: Vec<String>,
+    #[serde(default = "never")]
+    pub restart: RestartPolicy,
+    /// The services start only once the helper has printed a line starting with this.
+    #[serde(default)]
+    pub ready: Option<String>,
+    #[serde(default = "default_ready_timeout")]
+    pub ready_timeout_ms: u64,
+}
+
+fn never() -> RestartPolicy {
+    RestartPolicy::Never
+}
+
+fn default_ready_timeout() -> u64 {
+    30_000
+}
+
 /// Topics the launcher records to `DIR/record/<topic>.csv`.
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -864,6 +893,15 @@ impl Deployment {
                 "is empty".into(),
                 "list the CPU ids to use, e.g. cores = [0, 1]",
             ));
+        }
+        for (i, h) in self.helpers.iter().enumerate() {
+            let hk = format!("helper[{i}] ({})", h.name);
+            if h.name.trim().is_empty() || self.helpers[..i].iter().any(|o| o.name == h.name) {
+                return Err(bad(format!("{hk}.name"), "empty or duplicate name".into(), "give every helper its own name"));
+            }
+            if h.command.is_empty() || h.command[0].trim().is_empty() {
+                return Err(bad(format!("{hk}.command"), "is empty".into(), "give the program and its arguments, e.g. [\"{python}\", \"bridge.py\"]"));
+            }
         }
         let online = online_cpus();
         for (i, &c) in self.cores.iter().enumerate() {

@@ -185,6 +185,33 @@ pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog,
     Ok(c)
 }
 
+impl LoadedDeployment {
+    /// The deployment flying another aircraft file (`run --aircraft FILE`): the file is checked
+    /// as any aircraft file is, and the deployment's flight condition becomes the file's own.
+    pub fn with_aircraft(mut self, path: &Path) -> Result<Self, ConfigError> {
+        let origin = std::fs::canonicalize(path)
+            .unwrap_or_else(|_| path.to_path_buf())
+            .display()
+            .to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
+            file: origin.clone(),
+            reason: e.to_string(),
+        })?;
+        let file = crate::sim::aircraft::AircraftFile::from_toml_str(&text, &origin).map_err(|e| {
+            ConfigError::Parse {
+                file: origin.clone(),
+                message: e.to_string(),
+            }
+        })?;
+        self.deployment.aircraft.file = origin.clone();
+        self.deployment.aircraft.speed_m_s = file.flight.speed_m_s;
+        self.deployment.aircraft.pitch_deg = file.flight.pitch_deg;
+        self.aircraft_toml = text;
+        self.aircraft_origin = origin;
+        Ok(self)
+    }
+}
+
 fn finish(
     deployment: Deployment,
     base: &Path,

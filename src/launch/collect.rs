@@ -199,6 +199,7 @@ pub fn build(
         services,
         platform: platform_report(d, outcome, platform),
         recording: Default::default(),
+        helpers: Vec::new(),
         flight: flight(d, rec),
     })
 }

@@ -108,6 +108,12 @@ pub fn run(
     record: Option<&Path>,
 ) -> Result<LockstepReport, String> {
     let mcap = record.map_or_else(|| out.join("record.mcap"), Path::to_path_buf);
+    if let Some(h) = loaded.deployment.helpers.first() {
+        return Err(format!(
+            "--lockstep cannot step helper `{}`: it is a process of its own that runs in real time; fly this deployment with `run`",
+            h.name
+        ));
+    }
     if !loaded.deployment.externals.is_empty() {
         let names: Vec<_> = loaded
             .deployment

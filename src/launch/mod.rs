@@ -8,6 +8,7 @@ pub mod connect;
 pub mod lockstep;
 pub mod plan;
 pub mod flight_record;
+pub mod helper;
 pub mod mcap_file;
 pub mod recorder;
 pub mod replay;
@@ -211,8 +212,28 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         .exec
         .keep_awake
         .then(|| crate::exec::rt::KeepAwake::start(&deployment.cores));
+    let helpers = match helper::Helpers::start(
+        &deployment.helpers,
+        &helper::Substitutions {
+            dir: std::path::Path::new(&loaded.origin)
+                .parent()
+                .and_then(|p| std::fs::canonicalize(if p.as_os_str().is_empty() { Path::new(".") } else { p }).ok())
+                .unwrap_or_else(|| PathBuf::from(".")),
+            aircraft: loaded.aircraft_origin.clone(),
+            out: run_dir.clone(),
+        },
+    ) {
+        Ok(h) => h,
+        Err(e) => {
+            drop(keep_awake);
+            let _ = recorder.finish();
+            domain.remove_all();
+            return Err(LaunchError::Io(e));
+        }
+    };
     let monitor = crate::exec::monitor::PlatformMonitor::start(&deployment.cores);
     let result = supervise(&plan, &plan_path, opts);
+    let helper_reports = helpers.stop();
     let platform = monitor.finish();
     let _ = std::fs::write(
         run_dir.join("platform.json"),
@@ -241,6 +262,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     )
     .map_err(LaunchError::Io)?;
     report.recording = recorded;
+    report.helpers = helper_reports;
     collect::write(&report, &plan, &run_dir, &recording).map_err(LaunchError::Io)?;
     domain.remove_all();
     Ok(report)

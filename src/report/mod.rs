@@ -110,11 +110,23 @@ pub struct Report {
     pub chains: Vec<ChainReport>,
     pub topics: Vec<TopicReport>,
     pub services: Vec<ServiceReport>,
+    /// The `[[helper]]` processes: restarts and exits.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub helpers: Vec<HelperReport>,
     pub platform: PlatformReport,
     /// What the recorder kept (`[record]` topics), and what it could not.
     #[serde(default)]
     pub recording: RecordingReport,
     pub flight: FlightReport,
+}
+
+/// A helper process's account (`[[helper]]`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct HelperReport {
+    pub name: String,
+    pub restarts: u32,
+    /// Exit status of each incarnation ("exit 0", "signal 15", "killed").
+    pub exits: Vec<String>,
 }
 
 /// The recorder's account of a run: where the files are, and per topic what was kept.

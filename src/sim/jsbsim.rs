@@ -51,22 +51,6 @@ pub struct Linearization {
 /// The derivation script, shipped inside the binary so it works from any directory.
 pub const DERIVE_PY: &str = include_str!("../../tools/jsbsim/derive.py");
 
-/// The Python that runs JSBSim: `SKYBUS_PYTHON`, else `.venv/bin/python` in the current
-/// directory if it exists, else `python3`.
-pub fn python() -> std::path::PathBuf {
-    if let Ok(p) = std::env::var("SKYBUS_PYTHON") {
-        return p.into();
-    }
-    let venv = std::path::Path::new(".venv/bin/python");
-    if venv.exists() {
-        // Absolute, but not through its symlink: the venv's python is what has the packages.
-        if let Ok(cwd) = std::env::current_dir() {
-            return cwd.join(venv);
-        }
-    }
-    "python3".into()
-}
-
 /// Trims and linearizes JSBSim's `model` with `python`, by the shipped script. Says how to
 /// install JSBSim when that Python does not have it.
 pub fn linearize(

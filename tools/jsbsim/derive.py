@@ -34,7 +34,10 @@ def fdm_at(model, altitude_ft, speed_kts):
 
 
 def surface_limit(model, altitude_ft, speed_kts, cmd, pos):
-    """Full deflection (rad) and its rate (rad/s) of a surface: step its command to 1, watch."""
+    """Full deflection (rad) and its rate (rad/s) of a surface, from the FCS's answer to a
+    command step to 1: the deflection one step later (the same scale the linearization's
+    input matrix is per unit of command; later steps would mix in the aircraft's own motion
+    through feedback such as the 737's yaw damper), and the fastest change over 3 s."""
     fdm = fdm_at(model, altitude_ft, speed_kts)
     dt = fdm.get_delta_t()
     start = fdm[pos]
@@ -43,9 +46,9 @@ def surface_limit(model, altitude_ft, speed_kts, cmd, pos):
     for _ in range(int(3.0 / dt)):
         fdm.run()
         trace.append(fdm[pos])
-    full = trace[-1] - start
     rates = [abs(b - a) / dt for a, b in zip([start] + trace[:-1], trace)]
-    return abs(full), max(rates)
+    full = max(abs(x - start) for x in trace[: max(1, int(0.05 / dt))])
+    return full, max(rates)
 
 
 def main():
