@@ -45,6 +45,8 @@ pub fn schedule(d: &Deployment) -> Result<Schedule, SchedError> {
 pub enum RefusalError {
     #[error("{file}: deployment refused: {message}; fix: choose desired dynamics (time constants, damping) the aircraft can realise")]
     Design { file: String, message: String },
+    #[error("{file}: deployment refused: {message}; fix: command banks and a slew rate this aircraft can fly")]
+    BankCommand { file: String, message: String },
     #[error("{file}: schedule: {source}")]
     Sched { file: String, source: SchedError },
     #[error(
@@ -83,6 +85,16 @@ pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
                 file: loaded.origin.clone(),
                 message: e.to_string(),
             })?;
+        crate::tasks::check_bank_commands(
+            &file,
+            &d.flight_condition(&file),
+            &d.scenario.bank_steps,
+            d.roll_autopilot.bank_command_rate_deg_s,
+        )
+        .map_err(|message| RefusalError::BankCommand {
+            file: loaded.origin.clone(),
+            message,
+        })?;
     }
     let s = schedule(&loaded.deployment).map_err(|source| RefusalError::Sched {
         file: loaded.origin.clone(),

@@ -45,6 +45,61 @@ pub struct DesignError {
     pub problem: String,
 }
 
+/// The load factor a transport-category aircraft is designed for (CS/FAR 25.337: 2.5 g).
+pub const MAX_LOAD_FACTOR: f64 = 2.5;
+
+/// Whether `file` can fly every commanded bank at `cond`, before anything flies it: the steady
+/// turn's load factor 1/cos γ within [`MAX_LOAD_FACTOR`], its aileron and rudder trim, eq. (9)
+/// at the turn rates of eq. (6), within 90 % of the surfaces' travel, and the command's slew rate
+/// at most half the roll rate that full aileron holds against roll damping
+/// (|M̄x^δa·δa_max / M̄x^ωx|). The error names the deployment key and the numbers.
+pub fn check_bank_commands(
+    file: &AircraftFile,
+    cond: &FlightCondition,
+    steps: &[BankStep],
+    slew_deg_s: f64,
+) -> Result<(), String> {
+    let c = LateralCoefficients::at(file, cond);
+    let lim = file.surface_limits();
+    for (i, s) in steps.iter().enumerate() {
+        let key = format!("scenario.bank_step[{i}].bank_deg");
+        let bank = s.bank_deg.to_radians();
+        let n = 1.0 / bank.cos();
+        if n > MAX_LOAD_FACTOR {
+            return Err(format!("key `{key}`: a steady {}° turn needs {n:.2} g, beyond the {MAX_LOAD_FACTOR} g the aircraft is built for", s.bank_deg));
+        }
+        let (wy, _, wx) = crate::sim::aircraft::turn_trim(
+            crate::sim::aircraft::STANDARD_GRAVITY,
+            cond.speed_m_s,
+            cond.pitch_rad,
+            bank,
+            0.0,
+        );
+        let (da, dr) = c.control_trim(wy, wx);
+        for (what, trim, max) in [
+            ("aileron", da, lim.aileron_max_rad),
+            ("rudder", dr, lim.rudder_max_rad),
+        ] {
+            if trim.abs() > 0.9 * max {
+                return Err(format!(
+                    "key `{key}`: a steady {}° turn needs {:.2}° of {what}, beyond 90 % of the {:.2}° the aircraft has",
+                    s.bank_deg,
+                    trim.to_degrees(),
+                    max.to_degrees()
+                ));
+            }
+        }
+    }
+    let p_max = (c.mx_aileron * lim.aileron_max_rad / c.mx_omega_x).abs();
+    if slew_deg_s > 0.0 && slew_deg_s.to_radians() > 0.5 * p_max {
+        return Err(format!(
+            "key `roll_autopilot.bank_command_rate_deg_s`: {slew_deg_s}°/s is more than half the {:.1}°/s roll rate full aileron gives this aircraft",
+            p_max.to_degrees()
+        ));
+    }
+    Ok(())
+}
+
 /// Designs the autopilot from the aircraft and the desired dynamics: the PID-P roll law
 /// (28, 34, 36) and, when enabled, the zero-sideslip rudder loop (45, 46) — and checks that the
 /// resulting full closed loop (51) is stable. Used by the task at start-up and by admission
