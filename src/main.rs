@@ -254,6 +254,10 @@ enum AnalyzeCmd {
         /// Recorded data, CSV t_s,x1,x2,x3,x4,u (default: simulated flight data).
         #[arg(long)]
         input: Option<PathBuf>,
+        /// The model: known elements, prior and reference of the unknowns, noise (default: the
+        /// embedded Tu-154B-like file, config/aircraft/tu154b-longitudinal.toml).
+        #[arg(long)]
+        model: Option<PathBuf>,
         #[arg(long = "noise-scale", default_value_t = 1.0)]
         noise_scale: f64,
         #[arg(long, default_value_t = 0)]
@@ -890,6 +894,7 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
         }
         AnalyzeCmd::Identification {
             input,
+            model,
             noise_scale,
             trials,
             seed,
@@ -907,8 +912,15 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
                 .as_ref()
                 .map(|p| p.display().to_string())
                 .unwrap_or_else(|| "simulated flight data".into());
+            let model_text = match &model {
+                None => config::TU154B_LONGITUDINAL.to_string(),
+                Some(p) => match std::fs::read_to_string(p) {
+                    Ok(t) => t,
+                    Err(e) => return fail(format!("{}: {e}", p.display())),
+                },
+            };
             let v = IdentificationInput::new(
-                config::TU154B_LONGITUDINAL,
+                &model_text,
                 csv,
                 noise_scale,
                 trials,
