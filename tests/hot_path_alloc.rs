@@ -229,3 +229,89 @@ fn the_counter_does_count() {
     drop(v);
     assert_eq!(n, 1);
 }
+
+/// The udp-gateway's release — drain the socket with `recvmsg`, decode each datagram by its
+/// declared layout, publish through a raw port, and send the consumer's output back — allocates
+/// nothing of skybus's own and never blocks, with the gyro filter consuming what it publishes.
+#[test]
+fn udp_gateway_releases_allocate_nothing_and_never_block() {
+    // The gateway binary (for the catalog's --describe) is beside the skybus binary.
+    std::env::set_var(
+        "SKYBUS_BIN_DIR",
+        std::path::Path::new(env!("CARGO_BIN_EXE_skybus")).parent().unwrap(),
+    );
+    let port = |s: &std::net::UdpSocket| s.local_addr().unwrap().port();
+    let device = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let back = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    back.set_nonblocking(true).unwrap();
+    let listen = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let listen_port = port(&listen);
+    drop(listen);
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/udp-gyro.toml"))
+        .unwrap()
+        .replace("127.0.0.1:47001", &format!("127.0.0.1:{listen_port}"))
+        .replace("127.0.0.1:47002", &format!("127.0.0.1:{}", port(&back)));
+    let dir = std::env::temp_dir().join(format!("skybus-hot-gw-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cfg = dir.join("udp-gyro.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let loaded = skybus::config::load_file(&cfg).unwrap();
+    let domain = Domain::new_for_this_process().unwrap();
+    let plan = plan_for(&loaded, &domain).unwrap();
+    let registry = skybus::component::Registry::new().kind(skybus::gateway::udp::kind());
+    let (gw_spec, filter_spec) = (
+        plan.deployment.find_task("io", "udp").unwrap().clone(),
+        plan.deployment.find_task("gyro-filter", "filter").unwrap().clone(),
+    );
+    let mut gw = registry.build(&plan, &gw_spec, &domain, "hot.gw").unwrap();
+    let mut filter = skybus::tasks::build(&plan, &filter_spec, &domain, "hot.filter").unwrap();
+    gw.connect();
+    filter.connect();
+    gw.warm_up();
+    filter.warm_up();
+    let to = ("127.0.0.1", listen_port);
+    let datagram = [10.0f32.to_be_bytes(), (-2.0f32).to_be_bytes()].concat();
+    let mut buf = [0u8; 64];
+    let mut step = |k: u64, gw: &mut Box<dyn Task>, filter: &mut Box<dyn Task>| {
+        let r = Release {
+            index: k,
+            logical_ns: k * 1_000_000,
+            valid_from_ns: (k + 1) * 1_000_000,
+            period_ns: 1_000_000,
+        };
+        gw.step(&r);
+        filter.step(&r);
+    };
+    // Warm up: the first datagrams, the first publications, the peers' segments mapped.
+    for k in 0..200 {
+        device.send_to(&datagram, to).unwrap();
+        step(k, &mut gw, &mut filter);
+        while back.recv(&mut buf).is_ok() {}
+    }
+    let sent = |t: &Box<dyn Task>| t.ports().iter().map(|p| p.published).sum::<u64>();
+    let (gw_before, filter_before) = (sent(&gw), sent(&filter));
+    let mut returned = 0;
+    let switches_before = voluntary_switches();
+    let (loans_before, other_before) = (get(&ALLOCS), get(&OTHER));
+    for k in 200..2_200 {
+        device.send_to(&datagram, to).unwrap();
+        watch(true);
+        step(k, &mut gw, &mut filter);
+        watch(false);
+        while back.recv(&mut buf).is_ok() {
+            returned += 1;
+        }
+    }
+    let (loans, other) = (get(&ALLOCS) - loans_before, get(&OTHER) - other_before);
+    let blocked = voluntary_switches() - switches_before;
+    let published = (sent(&gw) - gw_before) + (sent(&filter) - filter_before);
+    let counters: std::collections::BTreeMap<&str, u64> = gw.counters().into_iter().collect();
+    drop((gw, filter));
+    domain.remove_all();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(counters["gyro.accepted"] >= 2_150, "{counters:?}");
+    assert!(returned >= 1_900, "{returned} filtered samples came back");
+    assert_eq!(other, 0, "{other} allocations of skybus's own in 2 000 gateway releases");
+    assert_eq!(loans, published, "one iceoryx2 loan Rc per sample published, nothing else");
+    assert_eq!(blocked, 0, "{blocked} voluntary context switches on the gateway's path");
+}

@@ -132,7 +132,10 @@ impl Registry {
         )
     }
 
-    fn build(
+    /// Builds the task `spec` of `plan` with this registry's constructor for its kind, on a bus
+    /// node of its own: what the service runtime does per task, for in-process stepping and
+    /// tests.
+    pub fn build(
         &self,
         plan: &Plan,
         spec: &TaskSpec,
