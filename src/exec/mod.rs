@@ -21,6 +21,7 @@
 
 /// The clock lives below the bus and the executor, which both use it ([`crate::time`]).
 pub use crate::time as clock;
+pub mod host;
 pub mod monitor;
 pub mod rt;
 

@@ -230,6 +230,7 @@ fn platform_report(
         max_stall_us: worst.first().map(|w| w.2).unwrap_or(0.0),
         worst_stalls: worst,
         steal_ms: p.steal_ms.clone(),
+        host: crate::exec::host::HostFacts::probe(),
         keep_awake: d.exec.keep_awake,
     }
 }

@@ -181,6 +181,9 @@ pub struct PlatformReport {
     /// Hypervisor steal time per core during the run, ms.
     pub steal_ms: Vec<(usize, f64)>,
     pub keep_awake: bool,
+    /// What the box is: preemption model, RT throttling, limits, governors (`skybus doctor`).
+    #[serde(default)]
+    pub host: crate::exec::host::HostFacts,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -55,6 +55,19 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
         crate::exec::monitor::MONITOR_PRIORITY, p.stall_threshold_us, p.stall_count, p.max_stall_us,
         p.steal_ms.iter().map(|(c, ms)| format!("cpu{c} {ms:.0}")).collect::<Vec<_>>(), p.keep_awake
     );
+    let h = &p.host;
+    if !h.kernel.is_empty() {
+        let _ = writeln!(
+            s,
+            "  host: kernel {}, preemption {}{}, rt runtime {}/{} µs, THP {} (`skybus doctor` says what to change)",
+            h.kernel,
+            h.preemption,
+            if h.preempt_dynamic { " (PREEMPT_DYNAMIC)" } else { "" },
+            h.rt_runtime_us,
+            h.rt_period_us,
+            h.transparent_hugepages
+        );
+    }
     if !r.chains.is_empty() {
         let _ = writeln!(s, "\nCHAINS end-to-end (sensor origin → consumption), µs");
         for c in &r.chains {
