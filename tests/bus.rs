@@ -281,3 +281,32 @@ fn raw_ports_speak_to_typed_ports_both_ways() {
     drop((raw_r, raw_w, typed_r, bus));
     d.remove_all();
 }
+
+/// A rejected sample never displaces an accepted one, even when the reader's ring is full.
+#[test]
+fn a_rejected_sample_evicts_nothing_from_a_full_ring() {
+    let d = domain();
+    let bus = Bus::open(&d, "ring").unwrap();
+    let mut w = bus.writer::<GyroSample>("t").unwrap();
+    let mut r = bus.reader::<GyroSample>("t", u64::MAX, 256).unwrap();
+    w.connect();
+    // Fill the ring (and more) with valid samples at logical 1000 … 40 000.
+    for k in 1..=40u64 {
+        w.publish(sample(k * 1000, 0.01)).unwrap();
+    }
+    r.poll();
+    // Then a burst of bad samples, all later in logical time.
+    for k in 41..=80u64 {
+        let _ = w.publish_unvalidated(sample(k * 1000, f64::NAN));
+    }
+    let got = r.read_at(u64::MAX);
+    let v = got.value.expect("the newest valid sample is still there");
+    assert_eq!(v.header.logical_ns, 40_000);
+    assert!(v.roll_rate_rad_s.is_finite());
+    assert_eq!(r.stats().rejected, 40);
+    // The oldest sample the ring still holds is valid too.
+    let old = r.read_at(40_000 - (skybus::bus::qos::RING as u64 - 1) * 1000);
+    assert!(old.value.unwrap().roll_rate_rad_s.is_finite());
+    drop((w, r, bus));
+    d.remove_all();
+}

@@ -52,6 +52,9 @@ pub mod qos {
     pub const RING: usize = 32;
 }
 
+/// A reader's ring storage: `qos::RING` samples plus the receiving slot.
+const SLOTS: usize = qos::RING + 1;
+
 /// The iceoryx2 service name of a topic (what a foreign participant opens).
 pub fn service_name(topic: &str) -> String {
     format!("skybus/{topic}")
@@ -183,7 +186,7 @@ impl Bus {
             topic: topic.to_string(),
             subscriber,
             _service: service,
-            ring: [T::default(); qos::RING],
+            ring: [T::default(); SLOTS],
             ring_len: 0,
             ring_head: 0,
             last_logical: None,
@@ -286,7 +289,9 @@ pub struct Reader<T: Message> {
     topic: String,
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
     _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-    ring: [T; qos::RING],
+    /// `qos::RING` accepted samples before `ring_head`, and the slot at `ring_head`, where the
+    /// next sample is received and checked before it counts (so a rejected one evicts nothing).
+    ring: [T; SLOTS],
     ring_len: usize,
     ring_head: usize,
     last_logical: Option<u64>,
@@ -341,25 +346,32 @@ impl<T: Message> Reader<T> {
                     break;
                 }
             };
-            let msg: T = *sample.payload();
+            // One copy, straight into the ring slot; it becomes a sample only if accepted.
+            let slot = self.ring_head;
+            self.ring[slot] = *sample.payload();
             drop(sample);
-            if self.accept(msg) {
-                f(&msg);
+            if self.accept(slot) {
+                f(&self.ring[slot]);
             }
         }
     }
 
-    fn accept(&mut self, mut msg: T) -> bool {
+    /// Validates the sample in ring slot `slot` and, if it is fit, makes it the newest.
+    fn accept(&mut self, slot: usize) -> bool {
         self.stats.received += 1;
-        if self.stamp_on_receipt {
+        let stamp = self.stamp_on_receipt;
+        let read_time = self.read_time_ns;
+        let msg = &mut self.ring[slot];
+        if stamp {
             let h = msg.header_mut();
-            h.logical_ns = self.read_time_ns;
+            h.logical_ns = read_time;
             h.flags = flags::VALID;
             // The foreign clock is not ours: a sample is as old as the release that saw it.
             h.origin_ns = monotonic_ns();
             h.publish_ns = h.origin_ns;
         }
         let h = *msg.header();
+        let verdict = msg.validate();
         // Sequence gaps are drops (queue overflow); a reset means the writer restarted.
         match self.last_seq {
             Some(prev) if h.seq > prev + 1 && self.subsampling => {
@@ -370,7 +382,7 @@ impl<T: Message> Reader<T> {
             _ => {}
         }
         self.last_seq = Some(h.seq);
-        let verdict = msg.validate().and_then(|()| match self.last_logical {
+        let verdict = verdict.and_then(|()| match self.last_logical {
             Some(prev) if h.logical_ns <= prev && !self.stamp_on_receipt => {
                 Err(Reject::LogicalTimeBackwards {
                     previous_ns: prev,
@@ -385,8 +397,7 @@ impl<T: Message> Reader<T> {
             return false;
         }
         self.last_logical = Some(h.logical_ns);
-        self.ring[self.ring_head] = msg;
-        self.ring_head = (self.ring_head + 1) % qos::RING;
+        self.ring_head = (self.ring_head + 1) % SLOTS;
         self.ring_len = (self.ring_len + 1).min(qos::RING);
         true
     }
@@ -395,15 +406,11 @@ impl<T: Message> Reader<T> {
     pub fn read_at(&mut self, t: u64) -> Input<T> {
         self.read_time_ns = t;
         self.poll();
-        let mut best: Option<T> = None;
-        for i in 0..self.ring_len {
-            let idx = (self.ring_head + qos::RING - 1 - i) % qos::RING;
-            let m = self.ring[idx];
-            if m.header().logical_ns <= t {
-                best = Some(m);
-                break;
-            }
-        }
+        // Scan by reference; copy only the sample returned.
+        let best: Option<T> = (0..self.ring_len)
+            .map(|i| (self.ring_head + SLOTS - 1 - i) % SLOTS)
+            .find(|&idx| self.ring[idx].header().logical_ns <= t)
+            .map(|idx| self.ring[idx]);
         let (age_ns, stale, fresh) = match best {
             None => (u64::MAX, true, false),
             Some(m) => {

@@ -1,0 +1,449 @@
+//! One-way latency between two processes on two cores, skybus against what a user would
+//! otherwise pick, in one run: a skybus topic (the full path: validation, LET ring, statistics),
+//! raw iceoryx2 polled, iceoryx2 with event wake-up, a Unix-domain datagram socket (blocking and
+//! busy-polling), UDP on loopback, and crossbeam between two threads as the in-process floor.
+//! Payloads of 64 B and 4 KiB, back to back (a message every 20 µs) and paced at 1 kHz with
+//! the receiver idle between messages.
+//!
+//! The sender (this process, CPU 0) stamps CLOCK_MONOTONIC into each message; the receiver (a
+//! child process, CPU 1; a thread for crossbeam) records `receive − send`. Both sides run at
+//! SCHED_FIFO 50 when permitted. Each configuration runs in two rounds interleaved with all the
+//! others, so the host's weather falls on all of them alike; ratios come from the same run.
+//!
+//! `cargo bench --bench ipc [-- --quick] [-- --json]`
+
+use iceoryx2::prelude::*;
+use skybus::bus::{qos, Bus, Domain};
+use skybus::metrics::LatencyHistogram;
+use skybus::time::monotonic_ns;
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::net::UnixDatagram;
+use std::process::{Command, Stdio};
+
+skybus::message! {
+    #[type_name("bench.Small.v1")]
+    /// 64 bytes on the wire.
+    pub struct Small {
+        pub sent_ns: u64,
+        pub pad: [u8; 16],
+    }
+}
+
+skybus::message! {
+    #[type_name("bench.Large.v1")]
+    /// 4 KiB on the wire (the padding nested so that it has a `Default`).
+    pub struct Large {
+        pub sent_ns: u64,
+        pub pad: [[u64; 23]; 22],
+    }
+}
+
+const TRANSPORTS: [&str; 7] = [
+    "skybus",
+    "iceoryx2-poll",
+    "iceoryx2-event",
+    "uds-blocking",
+    "uds-busy-poll",
+    "udp-loopback",
+    "crossbeam-threads",
+];
+const WARMUP: u64 = 200;
+const STOP: u64 = u64::MAX;
+
+trait Msg: skybus::msg::Message + Send + 'static {
+    const BYTES: usize;
+    fn with(sent_ns: u64, logical: u64) -> Self;
+    fn sent(&self) -> u64;
+}
+impl Msg for Small {
+    const BYTES: usize = 64;
+    fn with(sent_ns: u64, logical: u64) -> Self {
+        let mut m = Self { sent_ns, ..Default::default() };
+        m.header.logical_ns = logical;
+        m
+    }
+    fn sent(&self) -> u64 {
+        self.sent_ns
+    }
+}
+impl Msg for Large {
+    const BYTES: usize = 4096;
+    fn with(sent_ns: u64, logical: u64) -> Self {
+        let mut m = Self { sent_ns, ..Default::default() };
+        m.header.logical_ns = logical;
+        m
+    }
+    fn sent(&self) -> u64 {
+        self.sent_ns
+    }
+}
+const _: () = assert!(core::mem::size_of::<Small>() == 64 && core::mem::size_of::<Large>() == 4096);
+
+fn realtime(core: usize) {
+    skybus::exec::rt::pin_to_core(core);
+    let _ = skybus::exec::rt::set_fifo(50);
+}
+
+fn bytes_of<M: Msg>(m: &M) -> &[u8] {
+    // SAFETY: plain old data.
+    unsafe { std::slice::from_raw_parts(m as *const M as *const u8, M::BYTES) }
+}
+
+fn sent_of(bytes: &[u8]) -> u64 {
+    // The send stamp follows the 40-byte header in both message types.
+    u64::from_ne_bytes(bytes[40..48].try_into().unwrap())
+}
+
+/// Records `now − sent` after the warm-up, until the stop mark.
+struct Rec {
+    h: LatencyHistogram,
+    n: u64,
+}
+impl Rec {
+    fn new() -> Self {
+        Self { h: LatencyHistogram::new(), n: 0 }
+    }
+    /// false at the stop mark.
+    fn take(&mut self, sent: u64) -> bool {
+        if sent == STOP {
+            return false;
+        }
+        let now = monotonic_ns();
+        self.n += 1;
+        if self.n > WARMUP {
+            self.h.record(now.saturating_sub(sent));
+        }
+        true
+    }
+}
+
+fn node(domain: &Domain) -> Node<ipc::Service> {
+    NodeBuilder::new()
+        .config(domain.config())
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap()
+}
+
+fn raw_service<M: Msg>(
+    node: &Node<ipc::Service>,
+) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, M, ()> {
+    node.service_builder(&ServiceName::new(&format!("bench/raw{}", M::BYTES)).unwrap())
+        .publish_subscribe::<M>()
+        .subscriber_max_buffer_size(qos::MAX_BUFFER)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .unwrap()
+}
+
+fn event_service(
+    node: &Node<ipc::Service>,
+) -> iceoryx2::service::port_factory::event::PortFactory<ipc::Service> {
+    node.service_builder(&ServiceName::new("bench/event").unwrap())
+        .event()
+        .open_or_create()
+        .unwrap()
+}
+
+fn ready(extra: &str) {
+    println!("READY {extra}");
+    std::io::stdout().flush().unwrap();
+}
+
+fn child<M: Msg>(transport: &str, prefix: &str, sock: &str) -> LatencyHistogram {
+    realtime(1);
+    let mut rec = Rec::new();
+    match transport {
+        "skybus" => {
+            let domain = Domain::with_prefix(prefix).unwrap();
+            let bus = Bus::open(&domain, "bench.rx").unwrap();
+            let mut r = bus.reader::<M>("bench.topic", u64::MAX, qos::MAX_BUFFER).unwrap();
+            ready("");
+            let mut go = true;
+            while go {
+                r.poll_with(|m| go &= rec.take(m.sent()));
+            }
+        }
+        "iceoryx2-poll" | "iceoryx2-event" => {
+            let domain = Domain::with_prefix(prefix).unwrap();
+            let n = node(&domain);
+            let svc = raw_service::<M>(&n);
+            let sub = svc.subscriber_builder().buffer_size(qos::MAX_BUFFER).create().unwrap();
+            let ev = event_service(&n);
+            let listener = ev.listener_builder().create().unwrap();
+            ready("");
+            let event = transport == "iceoryx2-event";
+            let mut go = true;
+            while go {
+                if event {
+                    let _ = listener.blocking_wait(|_| {});
+                }
+                while let Ok(Some(s)) = sub.receive() {
+                    go &= rec.take(s.payload().sent());
+                }
+            }
+        }
+        "uds-blocking" | "uds-busy-poll" => {
+            let s = UnixDatagram::bind(sock).unwrap();
+            let spin = transport == "uds-busy-poll";
+            s.set_nonblocking(spin).unwrap();
+            ready("");
+            let mut buf = vec![0u8; M::BYTES];
+            loop {
+                match s.recv(&mut buf) {
+                    Ok(_) => {
+                        if !rec.take(sent_of(&buf)) {
+                            break;
+                        }
+                    }
+                    Err(_) if spin => {}
+                    Err(e) => panic!("{e}"),
+                }
+            }
+            let _ = std::fs::remove_file(sock);
+        }
+        "udp-loopback" => {
+            let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            ready(&s.local_addr().unwrap().port().to_string());
+            let mut buf = vec![0u8; M::BYTES];
+            loop {
+                let _ = s.recv(&mut buf).unwrap();
+                if !rec.take(sent_of(&buf)) {
+                    break;
+                }
+            }
+        }
+        other => panic!("no transport {other}"),
+    }
+    rec.h
+}
+
+/// The sending side of one transport: `send(sent_ns, logical)`.
+type Sender = Box<dyn FnMut(u64, u64)>;
+
+fn sender<M: Msg>(transport: &str, domain: &Domain, sock: &str, port: &str) -> (Sender, Box<dyn std::any::Any>) {
+    match transport {
+        "skybus" => {
+            let bus = Bus::open(domain, "bench.tx").unwrap();
+            let mut w = bus.writer::<M>("bench.topic").unwrap();
+            w.connect();
+            (
+                Box::new(move |sent, logical| {
+                    let mut m = M::with(sent, logical);
+                    if sent != STOP {
+                        m.header_mut().origin_ns = sent;
+                    }
+                    w.publish(m).unwrap();
+                }),
+                Box::new(bus),
+            )
+        }
+        "iceoryx2-poll" | "iceoryx2-event" => {
+            use iceoryx2::port::update_connections::UpdateConnections;
+            let n = node(domain);
+            let svc = raw_service::<M>(&n);
+            let p = svc.publisher_builder().create().unwrap();
+            let _ = p.update_connections();
+            let ev = event_service(&n);
+            let notifier = ev.notifier_builder().create().unwrap();
+            let event = transport == "iceoryx2-event";
+            (
+                Box::new(move |sent, logical| {
+                    p.send_copy(M::with(sent, logical)).unwrap();
+                    if event {
+                        let _ = notifier.notify();
+                    }
+                }),
+                Box::new((svc, ev, n)),
+            )
+        }
+        "uds-blocking" | "uds-busy-poll" => {
+            let s = UnixDatagram::unbound().unwrap();
+            let to = sock.to_string();
+            (
+                Box::new(move |sent, logical| {
+                    let m = M::with(sent, logical);
+                    s.send_to(bytes_of(&m), &to).unwrap();
+                }),
+                Box::new(()),
+            )
+        }
+        "udp-loopback" => {
+            let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            let to = format!("127.0.0.1:{port}");
+            (
+                Box::new(move |sent, logical| {
+                    let m = M::with(sent, logical);
+                    s.send_to(bytes_of(&m), &to).unwrap();
+                }),
+                Box::new(()),
+            )
+        }
+        other => panic!("no transport {other}"),
+    }
+}
+
+/// Waits for `t` (paced: absolute sleep; back to back: spin).
+fn wait_until(t: u64, paced: bool) {
+    if paced {
+        skybus::time::sleep_until(t);
+    } else {
+        while monotonic_ns() < t {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogram {
+    let gap = if paced { 1_000_000 } else { 20_000 };
+    if transport == "crossbeam-threads" {
+        let (tx, rx) = crossbeam_channel::bounded::<M>(1024);
+        let h = std::thread::spawn(move || {
+            realtime(1);
+            let mut rec = Rec::new();
+            loop {
+                match rx.try_recv() {
+                    Ok(m) => {
+                        if !rec.take(m.sent()) {
+                            break;
+                        }
+                    }
+                    Err(crossbeam_channel::TryRecvError::Empty) => std::hint::spin_loop(),
+                    Err(_) => break,
+                }
+            }
+            rec.h
+        });
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let mut t = monotonic_ns() + 1_000_000;
+        for k in 0..samples + WARMUP {
+            wait_until(t, paced);
+            tx.send(M::with(monotonic_ns(), k + 1)).unwrap();
+            t += gap;
+        }
+        tx.send(M::with(STOP, samples + WARMUP + 1)).unwrap();
+        return h.join().unwrap();
+    }
+    let domain = Domain::new_for_this_process().unwrap();
+    let sock = format!("/tmp/skybus-bench-ipc-{}.sock", std::process::id());
+    let _ = std::fs::remove_file(&sock);
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args(["--child", transport, &M::BYTES.to_string(), domain.prefix(), &sock])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let hello = lines.next().unwrap().unwrap();
+    let port = hello.strip_prefix("READY").expect("READY").trim().to_string();
+    let (mut send, keep) = sender::<M>(transport, &domain, &sock, &port);
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    let mut t = monotonic_ns() + 1_000_000;
+    for k in 0..samples + WARMUP {
+        wait_until(t, paced);
+        send(monotonic_ns(), k + 1);
+        t += gap;
+    }
+    std::thread::sleep(std::time::Duration::from_millis(5));
+    send(STOP, samples + WARMUP + 1);
+    let line = lines.next().unwrap().unwrap();
+    let _ = child.wait();
+    drop(send);
+    drop(keep);
+    domain.remove_all();
+    LatencyHistogram::from_base64(line.trim()).unwrap()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if let Some(i) = args.iter().position(|a| a == "--child") {
+        let (transport, bytes, prefix, sock) = (&args[i + 1], &args[i + 2], &args[i + 3], &args[i + 4]);
+        let h = if bytes == "64" {
+            child::<Small>(transport, prefix, sock)
+        } else {
+            child::<Large>(transport, prefix, sock)
+        };
+        println!("{}", h.to_base64());
+        return;
+    }
+    let quick = args.iter().any(|a| a == "--quick");
+    let json = args.iter().any(|a| a == "--json");
+    let (paced_n, b2b_n, rounds) = if quick { (250, 2_500, 2) } else { (2_500, 25_000, 2) };
+    realtime(0);
+    let rt = skybus::exec::rt::set_fifo(50).is_ok();
+    let mut results: Vec<(&str, usize, bool, LatencyHistogram)> = Vec::new();
+    for &t in &TRANSPORTS {
+        for bytes in [64usize, 4096] {
+            for paced in [false, true] {
+                results.push((t, bytes, paced, LatencyHistogram::new()));
+            }
+        }
+    }
+    for round in 0..rounds {
+        for (t, bytes, paced, h) in results.iter_mut() {
+            if !json {
+                eprint!("\rround {}/{rounds}: {t:<18} {bytes:>4} B {:<12}", round + 1, if *paced { "paced 1 kHz" } else { "back to back" });
+            }
+            let n = if *paced { paced_n } else { b2b_n } / rounds as u64;
+            let got = if *bytes == 64 {
+                run_one::<Small>(t, *paced, n)
+            } else {
+                run_one::<Large>(t, *paced, n)
+            };
+            h.merge(&got);
+        }
+    }
+    if !json {
+        eprintln!();
+    }
+    let find = |t: &str, b: usize, p: bool| {
+        results
+            .iter()
+            .find(|r| r.0 == t && r.1 == b && r.2 == p)
+            .map(|r| r.3.summary_us())
+            .unwrap()
+    };
+    let mut ratios = serde_json::Map::new();
+    for (b, p, tag) in [(64, true, "64B_paced"), (64, false, "64B_b2b"), (4096, true, "4KiB_paced"), (4096, false, "4KiB_b2b")] {
+        let s = find("skybus", b, p);
+        let i = find("iceoryx2-poll", b, p);
+        let u = find("uds-blocking", b, p);
+        ratios.insert(format!("skybus_over_iceoryx2_p50_{tag}"), (s.p50 / i.p50).into());
+        ratios.insert(format!("skybus_over_iceoryx2_p99_{tag}"), (s.p99 / i.p99).into());
+        ratios.insert(format!("uds_over_skybus_p50_{tag}"), (u.p50 / s.p50).into());
+        ratios.insert(format!("uds_over_skybus_p99_{tag}"), (u.p99 / s.p99).into());
+    }
+    let rows: Vec<serde_json::Value> = results
+        .iter()
+        .map(|(t, b, p, h)| {
+            let s = h.summary_us();
+            serde_json::json!({"transport": t, "payload_bytes": b, "paced": p, "p50_us": s.p50, "p99_us": s.p99,
+                "p999_us": s.p999, "p9999_us": s.p9999, "max_us": s.max, "samples": s.count})
+        })
+        .collect();
+    let out = serde_json::json!({
+        "bench": "ipc", "quick": quick, "sched_fifo": rt,
+        "machine": format!("{} CPUs, kernel {}", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+            std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default().trim()),
+        "results": rows, "ratios": ratios,
+    });
+    if json {
+        println!("{}", serde_json::to_string(&out).unwrap());
+        return;
+    }
+    println!("one-way latency between two processes on two cores, µs (SCHED_FIFO: {rt})");
+    println!("{:<18} {:>6} {:<12} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}", "transport", "bytes", "mode", "p50", "p99", "p99.9", "p99.99", "max", "n");
+    for (t, b, p, h) in &results {
+        let s = h.summary_us();
+        println!(
+            "{:<18} {:>6} {:<12} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>7}",
+            t, b, if *p { "paced 1 kHz" } else { "back to back" }, s.p50, s.p99, s.p999, s.p9999, s.max, s.count
+        );
+    }
+    for (k, v) in &ratios {
+        println!("{k:<40} {:.2}", v.as_f64().unwrap_or(f64::NAN));
+    }
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("bench");
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = std::fs::write(dir.join("ipc.json"), serde_json::to_string_pretty(&out).unwrap());
+}
