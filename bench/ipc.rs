@@ -6,9 +6,13 @@
 //! the receiver idle between messages.
 //!
 //! The sender (this process, CPU 0) stamps CLOCK_MONOTONIC into each message; the receiver (a
-//! child process, CPU 1; a thread for crossbeam) records `receive − send`. Both sides run at
-//! SCHED_FIFO 50 when permitted. Each configuration runs in two rounds interleaved with all the
-//! others, so the host's weather falls on all of them alike; ratios come from the same run.
+//! child process, CPU 1; a thread for crossbeam) records `receive − send`. Both sides are pinned.
+//! Receivers that block (event wake-up, sockets) run at SCHED_FIFO 50 when permitted, which is
+//! their best case; receivers that busy-poll, and the sender, stay at normal priority: a
+//! SCHED_FIFO thread that spins for seconds meets the kernel's RT throttling (95 % of each
+//! second by default) and stalls 50 ms, which would be measuring the throttle. Each
+//! configuration runs in two rounds interleaved with all the others, so the host's weather falls
+//! on all of them alike; ratios come from the same run.
 //!
 //! `cargo bench --bench ipc [-- --quick] [-- --json]`
 
@@ -79,9 +83,12 @@ impl Msg for Large {
 }
 const _: () = assert!(core::mem::size_of::<Small>() == 64 && core::mem::size_of::<Large>() == 4096);
 
-fn realtime(core: usize) {
+/// Pins to `core`; SCHED_FIFO 50 only for a thread that blocks between messages.
+fn realtime(core: usize, blocks: bool) {
     skybus::exec::rt::pin_to_core(core);
-    let _ = skybus::exec::rt::set_fifo(50);
+    if blocks {
+        let _ = skybus::exec::rt::set_fifo(50);
+    }
 }
 
 fn bytes_of<M: Msg>(m: &M) -> &[u8] {
@@ -152,7 +159,7 @@ fn ready(extra: &str) {
 }
 
 fn child<M: Msg>(transport: &str, prefix: &str, sock: &str) -> LatencyHistogram {
-    realtime(1);
+    realtime(1, matches!(transport, "iceoryx2-event" | "uds-blocking" | "udp-loopback"));
     let mut rec = Rec::new();
     match transport {
         "skybus" => {
@@ -300,7 +307,7 @@ fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogr
     if transport == "crossbeam-threads" {
         let (tx, rx) = crossbeam_channel::bounded::<M>(1024);
         let h = std::thread::spawn(move || {
-            realtime(1);
+            realtime(1, false);
             let mut rec = Rec::new();
             loop {
                 match rx.try_recv() {
@@ -369,8 +376,9 @@ fn main() {
     let quick = args.iter().any(|a| a == "--quick");
     let json = args.iter().any(|a| a == "--json");
     let (paced_n, b2b_n, rounds) = if quick { (250, 2_500, 2) } else { (2_500, 25_000, 2) };
-    realtime(0);
+    realtime(0, false);
     let rt = skybus::exec::rt::set_fifo(50).is_ok();
+    skybus::exec::rt::set_normal();
     let mut results: Vec<(&str, usize, bool, LatencyHistogram)> = Vec::new();
     for &t in &TRANSPORTS {
         for bytes in [64usize, 4096] {
@@ -422,7 +430,7 @@ fn main() {
         })
         .collect();
     let out = serde_json::json!({
-        "bench": "ipc", "quick": quick, "sched_fifo": rt,
+        "bench": "ipc", "quick": quick, "blocking_receivers_sched_fifo": rt,
         "machine": format!("{} CPUs, kernel {}", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
             std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default().trim()),
         "results": rows, "ratios": ratios,
@@ -431,7 +439,7 @@ fn main() {
         println!("{}", serde_json::to_string(&out).unwrap());
         return;
     }
-    println!("one-way latency between two processes on two cores, µs (SCHED_FIFO: {rt})");
+    println!("one-way latency between two processes on two cores, µs (blocking receivers at SCHED_FIFO: {rt})");
     println!("{:<18} {:>6} {:<12} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}", "transport", "bytes", "mode", "p50", "p99", "p99.9", "p99.99", "max", "n");
     for (t, b, p, h) in &results {
         let s = h.summary_us();
