@@ -594,6 +594,15 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
                 t.deadline_us()
             );
         }
+        for (name, i) in plan::chain_intervals(&loaded.deployment, &loaded.catalog, &schedule) {
+            match i {
+                Some(i) => outln!(
+                    "chain {name}: data age {:.1}–{:.1} µs by the timeline (periods, offsets, LETs); measured end-to-end must lie in {:.1}–{:.1} µs without misses",
+                    i.age_min_us, i.age_max_us, i.bound_min_us, i.bound_max_us
+                ),
+                None => outln!("chain {name}: no data age (a stage is external or background)"),
+            }
+        }
     }
     match plan::admit(&loaded) {
         Ok(_) => ExitCode::SUCCESS,

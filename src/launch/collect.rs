@@ -123,6 +123,7 @@ pub fn build(
         t.dropped += p.dropped;
         t.overwritten += p.overwritten;
     }
+    let intervals = super::plan::chain_intervals(d, &plan.catalog, schedule);
     let chains = d
         .chains
         .iter()
@@ -145,6 +146,10 @@ pub fn build(
                 name: c.name.clone(),
                 topics: c.topics.clone(),
                 e2e_us: h.summary_us(),
+                analytical: intervals
+                    .iter()
+                    .find(|(n, _)| n == &c.name)
+                    .and_then(|(_, i)| *i),
             }
         })
         .collect();

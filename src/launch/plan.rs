@@ -140,3 +140,69 @@ pub fn assignments(s: &Schedule, d: &Deployment) -> Vec<Assignment> {
         });
     periodic.chain(background).collect()
 }
+
+/// Each `[[chain]]`'s data age and measured-latency interval (see [`ChainInterval`]): the
+/// writers of its topics are the stages, every reader of its last topic a consumer (the interval
+/// covers them all). `None` for a chain whose stages are not all periodic tasks.
+pub fn chain_intervals(
+    d: &crate::config::Deployment,
+    catalog: &crate::config::Catalog,
+    schedule: &Schedule,
+) -> Vec<(String, Option<crate::report::ChainInterval>)> {
+    use crate::sched::chain::{data_age, Stage};
+    let topics = d.topics(catalog);
+    let stage = |service: &str, task: &str| {
+        let t = d.find_task(service, task)?;
+        (!t.is_background()).then(|| Stage {
+            period_ns: t.period_us * 1000,
+            offset_ns: t.offset_us * 1000,
+            let_ns: t.deadline_us() * 1000,
+        })
+    };
+    let wcrt = |task: &str| {
+        schedule
+            .verdict(task)
+            .and_then(|v| v.wcrt_ns)
+            .unwrap_or(0) as f64
+            / 1000.0
+    };
+    d.chains
+        .iter()
+        .map(|c| {
+            let interval = (|| {
+                let mut stages = Vec::new();
+                for t in &c.topics {
+                    let info = topics.get(t)?;
+                    if info.external {
+                        return None;
+                    }
+                    stages.push(stage(&info.writer.0, &info.writer.1)?);
+                }
+                let last = topics.get(c.topics.last()?)?;
+                let sensor = &topics.get(c.topics.first()?)?.writer.1;
+                let mut out: Option<crate::report::ChainInterval> = None;
+                for (rs, rt) in &last.readers {
+                    let (lo, hi) = data_age(&stages, &stage(rs, rt)?)?;
+                    let (lo, hi) = (lo as f64 / 1000.0, hi as f64 / 1000.0);
+                    let i = crate::report::ChainInterval {
+                        age_min_us: lo,
+                        age_max_us: hi,
+                        bound_min_us: (lo - wcrt(sensor)).max(0.0),
+                        bound_max_us: hi + wcrt(rt),
+                    };
+                    out = Some(match out {
+                        None => i,
+                        Some(o) => crate::report::ChainInterval {
+                            age_min_us: o.age_min_us.min(i.age_min_us),
+                            age_max_us: o.age_max_us.max(i.age_max_us),
+                            bound_min_us: o.bound_min_us.min(i.bound_min_us),
+                            bound_max_us: o.bound_max_us.max(i.bound_max_us),
+                        },
+                    });
+                }
+                out
+            })();
+            (c.name.clone(), interval)
+        })
+        .collect()
+}

@@ -234,6 +234,20 @@ pub struct ChainReport {
     pub name: String,
     pub topics: Vec<String>,
     pub e2e_us: Percentiles,
+    /// What `check` computes for the chain from periods, offsets and LETs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub analytical: Option<ChainInterval>,
+}
+
+/// A chain's data age by the timeline, and the interval its measured end-to-end latency must lie
+/// in when no release misses: age − the sensor's WCRT (its sample is taken during its release)
+/// to age + the consumer's WCRT (the value is consumed during its release). µs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ChainInterval {
+    pub age_min_us: f64,
+    pub age_max_us: f64,
+    pub bound_min_us: f64,
+    pub bound_max_us: f64,
 }
 
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]

@@ -77,6 +77,18 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
                 "{:<20} p50 {:>8.1}  p99 {:>8.1}  p99.9 {:>8.1}  p99.99 {:>8.1}  max {:>8.1}  (n = {})  [{}]",
                 c.name, e.p50, e.p99, e.p999, e.p9999, e.max, e.count, c.topics.join(" → ")
             );
+            if let Some(i) = &c.analytical {
+                let _ = writeln!(
+                    s,
+                    "{:<20} by the timeline: data age {:.1}–{:.1}, so {:.1}–{:.1} without misses{}",
+                    "",
+                    i.age_min_us,
+                    i.age_max_us,
+                    i.bound_min_us,
+                    i.bound_max_us,
+                    if e.count > 0 && e.max > i.bound_max_us { " — measured max is outside (a miss or a stall)" } else { "" }
+                );
+            }
         }
     }
     let _ = writeln!(s, "\nTOPICS");

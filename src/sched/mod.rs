@@ -61,6 +61,8 @@
 //! println!("{schedule}");
 //! ```
 
+pub mod chain;
+
 use std::cmp::Ordering;
 use std::collections::HashSet;
 use std::fmt;
