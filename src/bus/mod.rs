@@ -55,6 +55,22 @@ pub mod qos {
 /// A reader's ring storage: `qos::RING` samples plus the receiving slot.
 const SLOTS: usize = qos::RING + 1;
 
+/// Applies the QoS every topic is created and opened with (typed and raw ports alike).
+pub(crate) fn with_qos<P, H>(
+    b: iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service>,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service>
+where
+    P: core::fmt::Debug + iceoryx2::prelude::IceoryxSend + ?Sized,
+    H: core::fmt::Debug + ZeroCopySend,
+{
+    b.max_publishers(1)
+        .max_subscribers(qos::MAX_SUBSCRIBERS)
+        .max_nodes(qos::MAX_NODES)
+        .history_size(qos::HISTORY)
+        .subscriber_max_buffer_size(qos::MAX_BUFFER)
+        .enable_safe_overflow(true)
+}
+
 /// The iceoryx2 service name of a topic (what a foreign participant opens).
 pub fn service_name(topic: &str) -> String {
     format!("skybus/{topic}")
@@ -123,15 +139,7 @@ impl Bus {
             topic: topic.into(),
             reason: format!("{e:?}"),
         })?;
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .max_publishers(1)
-            .max_subscribers(qos::MAX_SUBSCRIBERS)
-            .max_nodes(qos::MAX_NODES)
-            .history_size(qos::HISTORY)
-            .subscriber_max_buffer_size(qos::MAX_BUFFER)
-            .enable_safe_overflow(true)
+        with_qos(self.node.service_builder(&name).publish_subscribe::<T>())
             .open_or_create()
             .map_err(|e| BusError::Service {
                 topic: topic.into(),
@@ -430,16 +438,7 @@ impl<T: Message> Reader<T> {
                 )
             }
         };
-        if stale {
-            self.stats.stale_reads += 1;
-            if !self.was_stale {
-                self.stats.stale_episodes += 1;
-                if age_ns != u64::MAX {
-                    self.stats.max_stale_detect_ns = self.stats.max_stale_detect_ns.max(age_ns);
-                }
-            }
-        }
-        self.was_stale = stale;
+        self.stats.count_read(&mut self.was_stale, stale, age_ns);
         Input {
             value: best,
             age_ns,

@@ -28,60 +28,48 @@ pub struct PortReport {
 }
 
 impl PortReport {
-    pub fn of_raw_writer(w: &super::RawWriter) -> Self {
-        let s = w.stats();
+    fn writer(topic: &str, s: super::WriterStats) -> Self {
         Self {
-            topic: w.topic().into(),
+            topic: topic.into(),
             dir: "out".into(),
             published: s.published,
             refused: s.refused,
             ..Default::default()
         }
+    }
+
+    fn reader(topic: &str, s: ReaderStats) -> Self {
+        Self {
+            topic: topic.into(),
+            dir: "in".into(),
+            received: s.received,
+            rejected: s.rejected,
+            dropped: s.dropped,
+            overwritten: s.overwritten,
+            writer_restarts: s.writer_restarts,
+            stale_reads: s.stale_reads,
+            stale_episodes: s.stale_episodes,
+            max_stale_detect_us: s.max_stale_detect_ns as f64 / 1000.0,
+            ..Default::default()
+        }
+    }
+
+    pub fn of_raw_writer(w: &super::RawWriter) -> Self {
+        Self::writer(w.topic(), w.stats())
     }
 
     pub fn of_raw_reader(r: &super::RawReader) -> Self {
-        let s: ReaderStats = r.stats();
-        Self {
-            topic: r.topic().into(),
-            dir: "in".into(),
-            received: s.received,
-            rejected: s.rejected,
-            dropped: s.dropped,
-            overwritten: s.overwritten,
-            writer_restarts: s.writer_restarts,
-            stale_reads: s.stale_reads,
-            stale_episodes: s.stale_episodes,
-            max_stale_detect_us: s.max_stale_detect_ns as f64 / 1000.0,
-            ..Default::default()
-        }
+        Self::reader(r.topic(), r.stats())
     }
 
     pub fn of_writer<T: Message>(w: &Writer<T>) -> Self {
-        let s = w.stats();
-        Self {
-            topic: w.topic().into(),
-            dir: "out".into(),
-            published: s.published,
-            refused: s.refused,
-            ..Default::default()
-        }
+        Self::writer(w.topic(), w.stats())
     }
 
     pub fn of_reader<T: Message>(r: &Reader<T>) -> Self {
-        let s: ReaderStats = r.stats();
         Self {
-            topic: r.topic().into(),
-            dir: "in".into(),
-            received: s.received,
-            rejected: s.rejected,
-            dropped: s.dropped,
-            overwritten: s.overwritten,
-            writer_restarts: s.writer_restarts,
-            stale_reads: s.stale_reads,
-            stale_episodes: s.stale_episodes,
-            max_stale_detect_us: s.max_stale_detect_ns as f64 / 1000.0,
             e2e_hdr: Some(r.e2e().to_base64()),
-            ..Default::default()
+            ..Self::reader(r.topic(), r.stats())
         }
     }
 }

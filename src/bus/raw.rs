@@ -105,18 +105,12 @@ impl super::Bus {
         let detail = payload_detail(topic, layout)?;
         // SAFETY: `detail` describes the fixed-size message every port of this topic exchanges;
         // iceoryx2 refuses to open the service if an existing one says otherwise.
-        unsafe {
+        super::with_qos(unsafe {
             self.node
                 .service_builder(&name(topic)?)
                 .publish_subscribe::<[CustomPayloadMarker]>()
                 .__internal_set_payload_type_details(&detail)
-        }
-        .max_publishers(1)
-        .max_subscribers(qos::MAX_SUBSCRIBERS)
-        .max_nodes(qos::MAX_NODES)
-        .history_size(qos::HISTORY)
-        .subscriber_max_buffer_size(qos::MAX_BUFFER)
-        .enable_safe_overflow(true)
+        })
         .open_or_create()
         .map_err(|e| BusError::Service {
             topic: topic.into(),
@@ -167,20 +161,14 @@ impl super::Bus {
         let unit = TypeDetail::new::<()>(TypeVariant::FixedSize);
         // SAFETY: as in `raw_service`; the user header is declared as the `()` every typed port
         // uses, so typed and raw ports open the same service.
-        let service = unsafe {
+        let service = super::with_qos(unsafe {
             self.node
                 .service_builder(&name(topic)?)
                 .publish_subscribe::<[CustomPayloadMarker]>()
                 .user_header::<CustomHeaderMarker>()
                 .__internal_set_user_header_type_details(&unit)
                 .__internal_set_payload_type_details(&detail)
-        }
-        .max_publishers(1)
-        .max_subscribers(qos::MAX_SUBSCRIBERS)
-        .max_nodes(qos::MAX_NODES)
-        .history_size(qos::HISTORY)
-        .subscriber_max_buffer_size(qos::MAX_BUFFER)
-        .enable_safe_overflow(true)
+        })
         .open_or_create()
         .map_err(|e| BusError::Service {
             topic: topic.into(),
@@ -310,16 +298,7 @@ impl RawReader {
                 )
             }
         };
-        if stale {
-            self.stats.stale_reads += 1;
-            if !self.was_stale {
-                self.stats.stale_episodes += 1;
-                if age_ns != u64::MAX {
-                    self.stats.max_stale_detect_ns = self.stats.max_stale_detect_ns.max(age_ns);
-                }
-            }
-        }
-        self.was_stale = stale;
+        self.stats.count_read(&mut self.was_stale, stale, age_ns);
         RawInput {
             value,
             age_ns,

@@ -36,3 +36,20 @@ pub struct ReaderStats {
     /// The reason for the last rejection, for diagnostics.
     pub last_reject: Option<Reject>,
 }
+
+impl ReaderStats {
+    /// Counts one read: a stale one, and the start of a stale episode with the age at which it
+    /// was detected. `was_stale` is the reader's state from its previous read.
+    pub(crate) fn count_read(&mut self, was_stale: &mut bool, stale: bool, age_ns: u64) {
+        if stale {
+            self.stale_reads += 1;
+            if !*was_stale {
+                self.stale_episodes += 1;
+                if age_ns != u64::MAX {
+                    self.max_stale_detect_ns = self.max_stale_detect_ns.max(age_ns);
+                }
+            }
+        }
+        *was_stale = stale;
+    }
+}

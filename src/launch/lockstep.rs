@@ -42,19 +42,33 @@ pub struct SteppedTask {
 
 /// Builds every task of the deployment in the calling thread (ordered by priority, highest first).
 pub fn build_all(plan: &Plan, domain: &Domain) -> Result<Vec<SteppedTask>, String> {
+    build_with(plan, |s, t| {
+        let node = format!("lockstep.{}.{}", s.name, t.name);
+        crate::tasks::build(plan, t, domain, &node)
+    })
+}
+
+/// Builds every task with `make`, with its timing from the plan, connected and warmed up in
+/// priority order (highest first).
+pub fn build_with(
+    plan: &Plan,
+    mut make: impl FnMut(
+        &crate::config::ServiceSpec,
+        &crate::config::TaskSpec,
+    ) -> Result<Box<dyn Task>, String>,
+) -> Result<Vec<SteppedTask>, String> {
     let mut out = Vec::new();
     for (s, t) in plan.deployment.tasks() {
         let a = plan
             .assignment(&s.name, &t.name)
             .ok_or("missing assignment")?;
-        let node = format!("lockstep.{}.{}", s.name, t.name);
         out.push(SteppedTask {
             name: t.name.clone(),
             priority: a.priority,
             period_ns: t.period_us * 1000,
             deadline_ns: t.deadline_us() * 1000,
             offset_ns: t.offset_us * 1000,
-            task: crate::tasks::build(plan, t, domain, &node)?,
+            task: make(s, t)?,
         });
     }
     out.sort_by(|a, b| b.priority.cmp(&a.priority).then(a.name.cmp(&b.name)));

@@ -9,7 +9,7 @@
 //! sample's logical time, flags and payload; sequence numbers and the wall-clock stamps
 //! (`origin_ns`, `publish_ns`) are the run's, not the algorithm's.
 
-use super::lockstep::{plan_for, step_tick, SteppedTask};
+use super::lockstep::{plan_for, step_tick};
 use super::mcap_file::{self, Stream};
 use super::recorder::{Observer, Taps};
 use crate::bus::{header_of, Bus, Domain, RawWriter};
@@ -169,11 +169,9 @@ pub fn replay(
             &out.join("replay.mcap"),
         )?;
         let bus = Bus::open(&domain, "replay.feed").map_err(|e| e.to_string())?;
-        let mut tasks = Vec::new();
-        for (s, t) in plan.deployment.tasks() {
-            let a = plan.assignment(&s.name, &t.name).ok_or("missing assignment")?;
+        let mut tasks = super::lockstep::build_with(&plan, |s, t| {
             let key = (s.name.clone(), t.name.clone());
-            let task: Box<dyn Task> = match replaced.get(&key) {
+            Ok(match replaced.get(&key) {
                 Some(fed) => {
                     let mut feeds = Vec::new();
                     for topic in fed {
@@ -181,7 +179,7 @@ pub fn replay(
                         let w = bus.raw_writer(topic, &st.layout).map_err(|e| e.to_string())?;
                         feeds.push((w, st.samples.iter().map(|(_, b)| b.clone()).collect(), 0));
                     }
-                    Box::new(Replayer { feeds })
+                    Box::new(Replayer { feeds }) as Box<dyn Task>
                 }
                 None => crate::tasks::build(
                     &plan,
@@ -189,23 +187,8 @@ pub fn replay(
                     &domain,
                     &format!("replay.{}.{}", s.name, t.name),
                 )?,
-            };
-            tasks.push(SteppedTask {
-                name: t.name.clone(),
-                priority: a.priority,
-                period_ns: t.period_us * 1000,
-                deadline_ns: t.deadline_us() * 1000,
-                offset_ns: t.offset_us * 1000,
-                task,
-            });
-        }
-        tasks.sort_by(|a, b| b.priority.cmp(&a.priority).then(a.name.cmp(&b.name)));
-        for t in tasks.iter_mut() {
-            t.task.connect();
-        }
-        for t in tasks.iter_mut() {
-            t.task.warm_up();
-        }
+            })
+        })?;
         let tick = plan.deployment.base_tick_us * 1000;
         let end = plan.deployment.duration_ns();
         let mut t = 0;

@@ -28,6 +28,8 @@ import tomllib
 
 import jsbsim
 
+from jsbsim_trim import trimmed
+
 STATE = struct.Struct("<7d")
 COMMAND = struct.Struct("<2d")
 
@@ -35,21 +37,6 @@ COMMAND = struct.Struct("<2d")
 def addr(text):
     host, port = text.rsplit(":", 1)
     return host, int(port)
-
-
-def trimmed(model, altitude_ft, speed_kts):
-    fdm = jsbsim.FGFDMExec(None)
-    fdm.set_debug_level(0)
-    if not fdm.load_model(model):
-        sys.exit(f"bridge: JSBSim has no model `{model}`")
-    fdm["ic/h-sl-ft"] = altitude_ft
-    fdm["ic/vc-kts"] = speed_kts
-    fdm["ic/gamma-deg"] = 0.0
-    fdm["ic/psi-true-deg"] = 0.0
-    fdm.run_ic()
-    fdm["propulsion/set-running"] = -1
-    fdm.do_trim(1)
-    return fdm
 
 
 def full_deflection(model, altitude_ft, speed_kts, cmd, pos):

@@ -21,6 +21,8 @@ import random
 import sys
 
 import jsbsim
+
+from jsbsim_trim import trimmed
 import numpy as np
 
 FT = 0.3048
@@ -28,20 +30,6 @@ FT = 0.3048
 SIGMA = [1.25, 1.765e-3, 4.0e-3, 6.0e-3]
 DT = 0.05
 DURATION = 300.0
-
-
-def trimmed(model, alt, kts):
-    fdm = jsbsim.FGFDMExec(None)
-    fdm.set_debug_level(0)
-    if not fdm.load_model(model):
-        sys.exit(f"JSBSim has no model `{model}`")
-    fdm["ic/h-sl-ft"] = alt
-    fdm["ic/vc-kts"] = kts
-    fdm["ic/gamma-deg"] = 0.0
-    fdm.run_ic()
-    fdm["propulsion/set-running"] = -1
-    fdm.do_trim(1)
-    return fdm
 
 
 def elevator_program(t):
