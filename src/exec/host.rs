@@ -42,7 +42,9 @@ pub struct HostFacts {
 }
 
 fn read(path: &str) -> Option<String> {
-    std::fs::read_to_string(path).ok().map(|s| s.trim().to_string())
+    std::fs::read_to_string(path)
+        .ok()
+        .map(|s| s.trim().to_string())
 }
 
 /// The kernel's build config (`/proc/config.gz`), if exposed.
@@ -218,7 +220,8 @@ impl HostFacts {
             "IRQ affinity".into(),
             format!("default mask {}", self.irq_default_affinity),
             true,
-            "optional: steer interrupts off the deployment's cores (/proc/irq/*/smp_affinity)".into(),
+            "optional: steer interrupts off the deployment's cores (/proc/irq/*/smp_affinity)"
+                .into(),
         ));
         let gov_ok = self.governors.iter().all(|(_, g)| g == "performance");
         v.push((
@@ -278,7 +281,12 @@ pub fn steal_share(ms: u64) -> Vec<(usize, f64)> {
     let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
     a.iter()
         .zip(&b)
-        .map(|((c, x), (_, y))| (*c, (y.saturating_sub(*x)) as f64 / hz / (ms as f64 / 1000.0)))
+        .map(|((c, x), (_, y))| {
+            (
+                *c,
+                (y.saturating_sub(*x)) as f64 / hz / (ms as f64 / 1000.0),
+            )
+        })
         .collect()
 }
 

@@ -266,6 +266,9 @@ pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
     Ok(st)
 }
 
+/// How long [`Executor::join`] waits for task threads to tear down after their outcomes.
+pub const TEARDOWN_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// Result of one task thread.
 pub struct TaskOutcome {
     pub metrics: TaskMetrics,
@@ -292,7 +295,10 @@ pub type TaskFactory = Box<dyn FnOnce() -> Result<Box<dyn Task>, String> + Send>
 /// The task threads of one process, between "built" and "finished".
 pub struct Executor {
     starts: Vec<mpsc::Sender<Go>>,
-    handles: Vec<std::thread::JoinHandle<Result<TaskOutcome, String>>>,
+    handles: Vec<std::thread::JoinHandle<()>>,
+    /// Each thread's outcome, sent before it tears its task down: a teardown that hangs (an
+    /// iceoryx2 port's drop, a peer's segment) cannot take the task's metrics with it.
+    outcomes: Vec<mpsc::Receiver<Result<TaskOutcome, String>>>,
 }
 
 /// The step channels of an executor in lockstep: one release per task thread at a time.
@@ -327,67 +333,79 @@ impl Executor {
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
         let mut starts = Vec::new();
         let mut handles = Vec::new();
+        let mut outcomes = Vec::new();
         let n = tasks.len();
         for (run, factory) in tasks {
             let (start_tx, start_rx) = mpsc::channel::<Go>();
+            let (out_tx, out_rx) = mpsc::channel::<Result<TaskOutcome, String>>();
             let ready_tx = ready_tx.clone();
             let h = std::thread::Builder::new()
                 .name(run.name.clone())
                 .stack_size(1024 * 1024)
                 .spawn(move || {
-                    let rt = match enter_realtime(&run) {
-                        Ok(rt) => rt,
-                        Err(e) => {
-                            let _ = ready_tx.send(Err(e.clone()));
-                            return Err(e);
-                        }
-                    };
-                    let mut task = match factory() {
-                        Ok(t) => t,
-                        Err(e) => {
-                            let _ = ready_tx.send(Err(e.clone()));
-                            return Err(e);
-                        }
-                    };
-                    let _ = ready_tx.send(Ok(()));
-                    let go = start_rx
-                        .recv()
-                        .map_err(|_| "executor dropped before start".to_string())?;
-                    let mut metrics = TaskMetrics::new(&run.name, rt);
-                    match go {
-                        Go::Timeline(tl) => {
-                            task.connect();
-                            clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
-                            task.warm_up();
-                            run_releases(task.as_mut(), &run, &tl, &mut metrics);
-                        }
-                        Go::Stepped { steps, done } => {
-                            task.connect();
-                            let _ = done.send(());
-                            for r in steps {
-                                let start = monotonic_ns();
-                                task.step(&r);
-                                metrics.exec.record(monotonic_ns() - start);
-                                metrics.releases += 1;
+                    let result = (|| -> Result<(), String> {
+                        let rt = match enter_realtime(&run) {
+                            Ok(rt) => rt,
+                            Err(e) => {
+                                let _ = ready_tx.send(Err(e.clone()));
+                                return Err(e);
+                            }
+                        };
+                        let mut task = match factory() {
+                            Ok(t) => t,
+                            Err(e) => {
+                                let _ = ready_tx.send(Err(e.clone()));
+                                return Err(e);
+                            }
+                        };
+                        let _ = ready_tx.send(Ok(()));
+                        let go = start_rx
+                            .recv()
+                            .map_err(|_| "executor dropped before start".to_string())?;
+                        let mut metrics = TaskMetrics::new(&run.name, rt);
+                        match go {
+                            Go::Timeline(tl) => {
+                                task.connect();
+                                clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
+                                task.warm_up();
+                                run_releases(task.as_mut(), &run, &tl, &mut metrics);
+                            }
+                            Go::Stepped { steps, done } => {
+                                task.connect();
                                 let _ = done.send(());
+                                for r in steps {
+                                    let start = monotonic_ns();
+                                    task.step(&r);
+                                    metrics.exec.record(monotonic_ns() - start);
+                                    metrics.releases += 1;
+                                    let _ = done.send(());
+                                }
                             }
                         }
+                        rt::set_normal();
+                        let outcome = TaskOutcome {
+                            metrics,
+                            ports: task.ports(),
+                            counters: task
+                                .counters()
+                                .into_iter()
+                                .map(|(k, v)| (k.to_string(), v))
+                                .collect(),
+                            histograms: task.histograms(),
+                        };
+                        // Deliver first, then tear the task (and its ports) down.
+                        let _ = out_tx.send(Ok(outcome));
+                        drop(task);
+                        Ok(())
+                    })();
+                    if let Err(e) = result {
+                        let _ = out_tx.send(Err(e));
                     }
-                    rt::set_normal();
-                    Ok(TaskOutcome {
-                        metrics,
-                        ports: task.ports(),
-                        counters: task
-                            .counters()
-                            .into_iter()
-                            .map(|(k, v)| (k.to_string(), v))
-                            .collect(),
-                        histograms: task.histograms(),
-                    })
                 })
                 .map_err(|e| format!("cannot spawn task thread: {e}"))?;
             starts.push(start_tx);
             handles.push(h);
+            outcomes.push(out_rx);
         }
         drop(ready_tx);
         for _ in 0..n {
@@ -400,7 +418,11 @@ impl Executor {
                 Err(_) => return Err("a task thread died during start-up".into()),
             }
         }
-        Ok(Self { starts, handles })
+        Ok(Self {
+            starts,
+            handles,
+            outcomes,
+        })
     }
 
     /// Releases every task on the timeline.
@@ -428,15 +450,29 @@ impl Executor {
     }
 
     /// Waits for every task thread.
+    /// Every task's outcome, in spawn order. Waits for each thread's outcome, then for its
+    /// teardown at most [`TEARDOWN_WAIT`]: a thread still tearing down after that is left to the
+    /// process's exit, and its outcome is kept.
     pub fn join(self) -> Vec<Result<TaskOutcome, String>> {
         drop(self.starts);
-        self.handles
-            .into_iter()
-            .map(|h| {
-                h.join()
+        let results: Vec<_> = self
+            .outcomes
+            .iter()
+            .map(|rx| {
+                rx.recv()
                     .unwrap_or_else(|_| Err("task thread panicked".into()))
             })
-            .collect()
+            .collect();
+        let until = std::time::Instant::now() + TEARDOWN_WAIT;
+        for h in self.handles {
+            while !h.is_finished() && std::time::Instant::now() < until {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            if h.is_finished() {
+                let _ = h.join();
+            }
+        }
+        results
     }
 }
 
