@@ -28,7 +28,7 @@ mod port_report;
 mod raw;
 pub use domain::{user_root, Domain, DomainError};
 pub use port_report::PortReport;
-pub use raw::{header_of, layout_value, RawInput, RawReader, RawWriter};
+pub use raw::{header_of, RawInput, RawReader, RawWriter};
 pub use stats::{ReaderStats, WriterStats};
 
 use crate::metrics::LatencyHistogram;
@@ -69,6 +69,26 @@ where
         .history_size(qos::HISTORY)
         .subscriber_max_buffer_size(qos::MAX_BUFFER)
         .enable_safe_overflow(true)
+}
+
+/// A second publisher is the single-writer rule at work; anything else is the port's failure.
+pub(crate) fn writer_error(
+    topic: &str,
+    port: &'static str,
+    e: iceoryx2::port::publisher::PublisherCreateError,
+) -> BusError {
+    match e {
+        iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
+            BusError::SecondWriter {
+                topic: topic.into(),
+            }
+        }
+        other => BusError::Port {
+            topic: topic.into(),
+            port,
+            reason: format!("{other:?}"),
+        },
+    }
 }
 
 /// The iceoryx2 service name of a topic (what a foreign participant opens).
@@ -150,18 +170,10 @@ impl Bus {
     /// The single writer of `topic`.
     pub fn writer<T: Message>(&self, topic: &str) -> Result<Writer<T>, BusError> {
         let service = self.service::<T>(topic)?;
-        let publisher = service.publisher_builder().create().map_err(|e| match e {
-            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                BusError::SecondWriter {
-                    topic: topic.into(),
-                }
-            }
-            other => BusError::Port {
-                topic: topic.into(),
-                port: "writer",
-                reason: format!("{other:?}"),
-            },
-        })?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| writer_error(topic, "writer", e))?;
         Ok(Writer {
             topic: topic.to_string(),
             publisher,

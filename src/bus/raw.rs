@@ -174,18 +174,10 @@ impl super::Bus {
             topic: topic.into(),
             reason: format!("{e:?}"),
         })?;
-        let publisher = service.publisher_builder().create().map_err(|e| match e {
-            iceoryx2::port::publisher::PublisherCreateError::ExceedsMaxSupportedPublishers => {
-                BusError::SecondWriter {
-                    topic: topic.into(),
-                }
-            }
-            other => BusError::Port {
-                topic: topic.into(),
-                port: "raw writer",
-                reason: format!("{other:?}"),
-            },
-        })?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(|e| super::writer_error(topic, "raw writer", e))?;
         Ok(RawWriter {
             topic: topic.into(),
             layout: layout.clone(),
@@ -219,7 +211,7 @@ fn check_bytes(
             continue;
         }
         for i in 0..f.ty.len {
-            let v = layout_value(bytes, f.offset + i * f.ty.scalar.size(), f.ty.scalar);
+            let v = f.ty.scalar.read(bytes, f.offset + i * f.ty.scalar.size(), false);
             if !v.is_finite() {
                 return Err(crate::msg::Reject::NonFinite { field: name });
             }
@@ -236,23 +228,6 @@ fn static_names(layout: &MessageLayout) -> Vec<&'static str> {
         .iter()
         .map(|f| &*Box::leak(f.name.clone().into_boxed_str()))
         .collect()
-}
-
-/// The value of one scalar at `offset` (native byte order, as the bus carries it).
-pub fn layout_value(bytes: &[u8], offset: usize, s: Scalar) -> f64 {
-    let b = &bytes[offset..offset + s.size()];
-    match s {
-        Scalar::U8 => b[0] as f64,
-        Scalar::I8 => b[0] as i8 as f64,
-        Scalar::U16 => u16::from_ne_bytes([b[0], b[1]]) as f64,
-        Scalar::I16 => i16::from_ne_bytes([b[0], b[1]]) as f64,
-        Scalar::U32 => u32::from_ne_bytes(b.try_into().unwrap()) as f64,
-        Scalar::I32 => i32::from_ne_bytes(b.try_into().unwrap()) as f64,
-        Scalar::F32 => f32::from_ne_bytes(b.try_into().unwrap()) as f64,
-        Scalar::U64 => u64::from_ne_bytes(b.try_into().unwrap()) as f64,
-        Scalar::I64 => i64::from_ne_bytes(b.try_into().unwrap()) as f64,
-        Scalar::F64 => f64::from_ne_bytes(b.try_into().unwrap()),
-    }
 }
 
 impl RawReader {

@@ -236,7 +236,7 @@ impl Wire {
         if self.verbatim {
             msg[HEADER..].copy_from_slice(datagram);
             for it in &self.items {
-                let v = get(msg, it.msg_offset, it.msg, false);
+                let v = it.msg.read(msg, it.msg_offset, false);
                 if !v.is_finite() {
                     return Err(Refusal::NonFinite);
                 }
@@ -244,7 +244,7 @@ impl Wire {
             return Ok(());
         }
         for it in &self.items {
-            let v = get(datagram, it.wire_offset, it.wire, self.big) * it.scale;
+            let v = it.wire.read(datagram, it.wire_offset, self.big) * it.scale;
             if !v.is_finite() {
                 return Err(Refusal::NonFinite);
             }
@@ -264,7 +264,7 @@ impl Wire {
         }
         out.fill(0);
         for it in &self.items {
-            let v = get(msg, it.msg_offset, it.msg, false);
+            let v = it.msg.read(msg, it.msg_offset, false);
             if !v.is_finite() {
                 return Err(Refusal::NonFinite);
             }
@@ -291,27 +291,6 @@ fn element(layout: &MessageLayout, name: &str) -> Option<(Scalar, usize)> {
         (None, false) => Some((f.ty.scalar, f.offset)),
         (Some(i), true) if i < f.ty.len => Some((f.ty.scalar, f.offset + i * f.ty.scalar.size())),
         _ => None,
-    }
-}
-
-fn get(b: &[u8], at: usize, s: Scalar, big: bool) -> f64 {
-    let mut x = [0u8; 8];
-    let n = s.size();
-    x[..n].copy_from_slice(&b[at..at + n]);
-    if big != cfg!(target_endian = "big") {
-        x[..n].reverse();
-    }
-    match s {
-        Scalar::U8 => x[0] as f64,
-        Scalar::I8 => x[0] as i8 as f64,
-        Scalar::U16 => u16::from_ne_bytes([x[0], x[1]]) as f64,
-        Scalar::I16 => i16::from_ne_bytes([x[0], x[1]]) as f64,
-        Scalar::U32 => u32::from_ne_bytes([x[0], x[1], x[2], x[3]]) as f64,
-        Scalar::I32 => i32::from_ne_bytes([x[0], x[1], x[2], x[3]]) as f64,
-        Scalar::F32 => f32::from_ne_bytes([x[0], x[1], x[2], x[3]]) as f64,
-        Scalar::U64 => u64::from_ne_bytes(x) as f64,
-        Scalar::I64 => i64::from_ne_bytes(x) as f64,
-        Scalar::F64 => f64::from_ne_bytes(x),
     }
 }
 

@@ -62,6 +62,29 @@ impl Scalar {
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.name() == s)
     }
+
+    /// The value of this scalar at `at` in `b`, big- or little-endian, as f64 (the raw ports'
+    /// checks and the gateways' conversions read fields through this one place).
+    pub fn read(self, b: &[u8], at: usize, big: bool) -> f64 {
+        let mut x = [0u8; 8];
+        let n = self.size();
+        x[..n].copy_from_slice(&b[at..at + n]);
+        if big != cfg!(target_endian = "big") {
+            x[..n].reverse();
+        }
+        match self {
+            Scalar::U8 => x[0] as f64,
+            Scalar::I8 => x[0] as i8 as f64,
+            Scalar::U16 => u16::from_ne_bytes([x[0], x[1]]) as f64,
+            Scalar::I16 => i16::from_ne_bytes([x[0], x[1]]) as f64,
+            Scalar::U32 => u32::from_ne_bytes([x[0], x[1], x[2], x[3]]) as f64,
+            Scalar::I32 => i32::from_ne_bytes([x[0], x[1], x[2], x[3]]) as f64,
+            Scalar::F32 => f32::from_ne_bytes([x[0], x[1], x[2], x[3]]) as f64,
+            Scalar::U64 => u64::from_ne_bytes(x) as f64,
+            Scalar::I64 => i64::from_ne_bytes(x) as f64,
+            Scalar::F64 => f64::from_ne_bytes(x),
+        }
+    }
 }
 
 /// A field's type: a scalar, or a fixed-size array of one (`len > 1` or `array`).

@@ -50,6 +50,8 @@ pub struct Linearization {
 
 /// The derivation script, shipped inside the binary so it works from any directory.
 pub const DERIVE_PY: &str = include_str!("../../tools/jsbsim/derive.py");
+/// The trim it shares with the other JSBSim tools.
+pub const TRIM_PY: &str = include_str!("../../tools/jsbsim/jsbsim_trim.py");
 
 /// Trims and linearizes JSBSim's `model` with `python`, by the shipped script. Says how to
 /// install JSBSim when that Python does not have it.
@@ -75,6 +77,8 @@ pub fn linearize(
     let script = dir.join("derive.py");
     let out = dir.join("linearization.json");
     std::fs::write(&script, DERIVE_PY).map_err(|e| format!("{}: {e}", script.display()))?;
+    let trim = dir.join("jsbsim_trim.py");
+    std::fs::write(&trim, TRIM_PY).map_err(|e| format!("{}: {e}", trim.display()))?;
     let run = std::process::Command::new(python)
         .arg(&script)
         .args([model, &altitude_ft.to_string(), &speed_kts.to_string()])

@@ -6,7 +6,8 @@ to skybus's aircraft file happens in one place, src/sim/jsbsim.rs.
 
 usage: derive.py MODEL ALTITUDE_FT SPEED_KTS OUT.json
 
-(JSBSim prints its banner on stdout, so the result goes to a file.)
+(JSBSim prints its banner on stdout, so the result goes to a file. `skybus` writes this script and
+jsbsim_trim.py, both embedded in the binary, into a directory of their own and runs it there.)
 """
 
 import json
@@ -14,23 +15,7 @@ import sys
 
 import jsbsim
 
-
-def fdm_at(model, altitude_ft, speed_kts):
-    fdm = jsbsim.FGFDMExec(None)
-    fdm.set_debug_level(0)
-    if not fdm.load_model(model):
-        raise SystemExit(f"JSBSim has no model `{model}`")
-    fdm["ic/h-sl-ft"] = altitude_ft
-    fdm["ic/vc-kts"] = speed_kts
-    fdm["ic/gamma-deg"] = 0.0
-    fdm["ic/psi-true-deg"] = 0.0
-    fdm.run_ic()
-    fdm["propulsion/set-running"] = -1
-    try:
-        fdm.do_trim(1)
-    except Exception as e:  # JSBSim raises TrimFailureException
-        raise SystemExit(f"JSBSim cannot trim `{model}` at {altitude_ft} ft, {speed_kts} kt: {e}")
-    return fdm
+from jsbsim_trim import trimmed as fdm_at
 
 
 def surface_limit(model, altitude_ft, speed_kts, cmd, pos):

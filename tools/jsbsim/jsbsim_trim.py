@@ -17,5 +17,8 @@ def trimmed(model, altitude_ft, speed_kts):
     fdm["ic/psi-true-deg"] = 0.0
     fdm.run_ic()
     fdm["propulsion/set-running"] = -1
-    fdm.do_trim(1)
+    try:
+        fdm.do_trim(1)
+    except Exception as e:  # JSBSim raises TrimFailureException
+        sys.exit(f"JSBSim cannot trim `{model}` at {altitude_ft} ft, {speed_kts} kt: {e}")
     return fdm
