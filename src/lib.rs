@@ -9,6 +9,7 @@
 //! - [`msg`] — `#[repr(C)]` payloads with one [`msg::Header`], and their validation;
 //! - [`bus`] — single-writer topics, latest-value LET reads, stale detection, isolated domains;
 //! - [`time`] — CLOCK_MONOTONIC reads and absolute sleeps (below the bus and the executor);
+//! - [`status`] — live status pages in shared memory (what `skybus top` and health checks read);
 //! - [`exec`] — SCHED_FIFO task threads, absolute releases, per-release histograms;
 //! - [`sched`] — priority assignment, Liu–Layland, exact response-time analysis, partitioning;
 //! - [`config`] — deployments (strict TOML) and their validation;
@@ -17,6 +18,7 @@
 //! - [`gateway`] — task kinds that map topics to the outside world (UDP datagrams), on the
 //!   public service API;
 //! - [`launch`] — spawning, supervising and stopping service processes; the service runtime;
+//! - [`top`] — `skybus top`: the live view of a running deployment, from its status pages;
 //! - [`report`] — report.json, the deadline table, HdrHistogram logs;
 //! - [`tasks`] — the bus glue of each task kind;
 //! - [`algo`] — the seed papers' algorithms, pure and allocation-free per step;
@@ -35,5 +37,7 @@ pub mod msg;
 pub mod report;
 pub mod sched;
 pub mod sim;
+pub mod status;
 pub mod tasks;
 pub mod time;
+pub mod top;

@@ -105,6 +105,16 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Watch a running deployment live: per task rate, response times, misses, stale reads,
+    /// restarts and health; per topic rates and losses. Reads the run's status pages, so it
+    /// never touches a real-time path; `q` quits.
+    Top {
+        /// The run's output directory (`run --out DIR`; default: the only deployment running).
+        dir: Option<PathBuf>,
+        /// Print one snapshot as text and exit (for scripts; no terminal needed).
+        #[arg(long)]
+        once: bool,
+    },
     /// Convert a recording for other tools.
     Export {
         #[command(subcommand)]
@@ -328,6 +338,7 @@ fn main() -> ExitCode {
                 },
         } => from_jsbsim(&model, altitude_ft, speed_kts, &out),
         Cmd::Doctor { probe_seconds, json } => doctor(probe_seconds, json),
+        Cmd::Top { dir, once } => top(dir, once),
         Cmd::Export {
             what:
                 ExportCmd::Csv {
@@ -357,6 +368,42 @@ fn main() -> ExitCode {
             record,
             aircraft,
         } => run(config, aircraft, duration, out, record, json, quiet),
+    }
+}
+
+fn top(dir: Option<PathBuf>, once: bool) -> ExitCode {
+    use skybus::top;
+    let attached = top::find_run(dir.as_deref(), &skybus::bus::user_root())
+        .and_then(|d| top::Attached::open(&d));
+    let mut attached = match attached {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("skybus top: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if once {
+        // Two reads half a second apart, so rates are measured, not zero.
+        attached.sample();
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        out!("{}", attached.sample().to_text());
+        return ExitCode::SUCCESS;
+    }
+    match top::ui::run(attached) {
+        Ok((exit, last)) => {
+            if exit == top::ui::Exit::Ended {
+                outln!(
+                    "skybus top: deployment `{}` ended at logical {:.2} s",
+                    last.deployment,
+                    last.logical_s
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("skybus top: terminal: {e}");
+            ExitCode::from(2)
+        }
     }
 }
 

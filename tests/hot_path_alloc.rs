@@ -178,12 +178,26 @@ fn executor_release_loop_allocates_nothing() {
     let n = std::thread::spawn(move || {
         // Watch from 1.1 s: after the stability monitor's first analysis (its 1 Hz release at
         // 1 s), which, like any change of the autopilot's gains, allocates by design.
+        // With live status pages, as in a service: every release and every port mirrors its
+        // counters into them, on the watched path.
+        let launcher =
+            skybus::status::LauncherStatus::create(d2.prefix(), "hot-path", &[0, 1]).unwrap();
+        skybus::status::install_service(d2.prefix(), "hot-path", 0).unwrap();
+        let live = skybus::status::claim_task(&skybus::status::TaskIdentity {
+            name: "everything",
+            period_ns: 1_000_000,
+            deadline_ns: 1_000_000,
+            core: 0,
+            priority: 1,
+        })
+        .expect("a task slot");
         let mut task = Everything {
             tasks: default_tasks(&d2),
             watch_from: 1_100,
         };
         let run = TaskRun::unprivileged("everything", 1_000_000);
         let mut m = TaskMetrics::new("everything", Default::default());
+        m.live = Some(live);
         let now = skybus::exec::clock::monotonic_ns();
         let tl = Timeline {
             epoch_ns: now + 50_000_000,
@@ -207,6 +221,20 @@ fn executor_release_loop_allocates_nothing() {
             2_300,
             "every release ran or is accounted for"
         );
+        use std::sync::atomic::Ordering::Relaxed;
+        assert_eq!(live.releases.load(Relaxed), m.releases, "the live slot mirrors releases");
+        let page = skybus::status::Mapped::<skybus::status::ServicePage>::open(
+            &skybus::status::service_path(d2.prefix(), "hot-path", 0),
+        )
+        .unwrap();
+        let ports = page.get().claimed_ports.load(Relaxed) as usize;
+        assert!(ports > 10, "{ports} ports claimed slots");
+        let published: u64 = page.get().ports[..ports]
+            .iter()
+            .map(|p| p.published.load(Relaxed))
+            .sum();
+        assert!(published > 2_000, "ports mirrored {published} samples published");
+        drop(launcher);
         other
     })
     .join()
@@ -272,7 +300,7 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
     let to = ("127.0.0.1", listen_port);
     let datagram = [10.0f32.to_be_bytes(), (-2.0f32).to_be_bytes()].concat();
     let mut buf = [0u8; 64];
-    let mut step = |k: u64, gw: &mut Box<dyn Task>, filter: &mut Box<dyn Task>| {
+    let step = |k: u64, gw: &mut Box<dyn Task>, filter: &mut Box<dyn Task>| {
         let r = Release {
             index: k,
             logical_ns: k * 1_000_000,

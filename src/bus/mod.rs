@@ -180,6 +180,7 @@ impl Bus {
             _service: service,
             seq: 0,
             stats: WriterStats::default(),
+            live: crate::status::claim_port(topic, true),
         })
     }
 
@@ -219,6 +220,7 @@ impl Bus {
             read_time_ns: 0,
             stats: ReaderStats::default(),
             e2e: LatencyHistogram::new(),
+            live: crate::status::claim_port(topic, false),
         })
     }
 }
@@ -230,6 +232,7 @@ pub struct Writer<T: Message> {
     _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     seq: u64,
     stats: WriterStats,
+    live: Option<&'static crate::status::PortSlot>,
 }
 
 impl<T: Message> Writer<T> {
@@ -252,6 +255,7 @@ impl<T: Message> Writer<T> {
         h.flags |= flags::VALID;
         if let Err(reject) = msg.validate() {
             self.stats.refused += 1;
+            self.stats.mirror(self.live);
             return Err(BusError::Refused {
                 topic: self.topic.clone(),
                 reject,
@@ -282,6 +286,7 @@ impl<T: Message> Writer<T> {
         })?;
         self.seq += 1;
         self.stats.published += 1;
+        self.stats.mirror(self.live);
         Ok(())
     }
 
@@ -327,6 +332,7 @@ pub struct Reader<T: Message> {
     read_time_ns: u64,
     stats: ReaderStats,
     e2e: LatencyHistogram,
+    live: Option<&'static crate::status::PortSlot>,
 }
 
 impl<T: Message> Reader<T> {
@@ -374,6 +380,7 @@ impl<T: Message> Reader<T> {
                 f(&self.ring[slot]);
             }
         }
+        self.stats.mirror(self.live);
     }
 
     /// Validates the sample in ring slot `slot` and, if it is fit, makes it the newest.
@@ -451,6 +458,7 @@ impl<T: Message> Reader<T> {
             }
         };
         self.stats.count_read(&mut self.was_stale, stale, age_ns);
+        self.stats.mirror(self.live);
         Input {
             value: best,
             age_ns,

@@ -84,6 +84,7 @@ pub struct RawReader {
     stale_after_ns: u64,
     was_stale: bool,
     stats: ReaderStats,
+    live: Option<&'static crate::status::PortSlot>,
 }
 
 /// What a task sees of a raw input at its release (see [`super::Input`]).
@@ -152,6 +153,7 @@ impl super::Bus {
             stale_after_ns: u64::MAX,
             was_stale: false,
             stats: ReaderStats::default(),
+            live: crate::status::claim_port(topic, false),
         })
     }
 
@@ -186,6 +188,7 @@ impl super::Bus {
             _service: service,
             seq: 0,
             stats: WriterStats::default(),
+            live: crate::status::claim_port(topic, true),
         })
     }
 }
@@ -274,6 +277,7 @@ impl RawReader {
             }
         };
         self.stats.count_read(&mut self.was_stale, stale, age_ns);
+        self.stats.mirror(self.live);
         RawInput {
             value,
             age_ns,
@@ -336,6 +340,7 @@ impl RawReader {
             self.ring_len = (self.ring_len + 1).min(qos::RING);
             f(&h, bytes);
         }
+        self.stats.mirror(self.live);
     }
 
     pub fn stats(&self) -> ReaderStats {
@@ -356,6 +361,7 @@ pub struct RawWriter {
     _service: RawFactory<CustomHeaderMarker>,
     seq: u64,
     stats: WriterStats,
+    live: Option<&'static crate::status::PortSlot>,
 }
 
 impl RawWriter {
@@ -394,6 +400,7 @@ impl RawWriter {
         write_header(bytes, &h);
         if let Err(reject) = check_bytes(&self.layout, &self.names, bytes) {
             self.stats.refused += 1;
+            self.stats.mirror(self.live);
             return Err(BusError::Refused {
                 topic: self.topic.clone(),
                 reject,
@@ -424,6 +431,7 @@ impl RawWriter {
         })?;
         self.seq += 1;
         self.stats.published += 1;
+        self.stats.mirror(self.live);
         Ok(())
     }
 

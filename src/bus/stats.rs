@@ -1,6 +1,8 @@
 //! Per-port counters, kept in the port and copied out for the report.
 
 use crate::msg::Reject;
+use crate::status::PortSlot;
+use std::sync::atomic::Ordering::Relaxed;
 
 /// Counters of one writer.
 #[derive(Debug, Clone, Copy, Default)]
@@ -51,5 +53,31 @@ impl ReaderStats {
             }
         }
         *was_stale = stale;
+    }
+}
+
+impl WriterStats {
+    /// Mirrors the counters into the port's live status slot (relaxed stores only).
+    #[inline]
+    pub(crate) fn mirror(&self, slot: Option<&PortSlot>) {
+        if let Some(p) = slot {
+            p.published.store(self.published, Relaxed);
+            p.refused.store(self.refused, Relaxed);
+        }
+    }
+}
+
+impl ReaderStats {
+    /// Mirrors the counters into the port's live status slot (relaxed stores only).
+    #[inline]
+    pub(crate) fn mirror(&self, slot: Option<&PortSlot>) {
+        if let Some(p) = slot {
+            p.received.store(self.received, Relaxed);
+            p.rejected.store(self.rejected, Relaxed);
+            p.dropped.store(self.dropped, Relaxed);
+            p.overwritten.store(self.overwritten, Relaxed);
+            p.stale_reads.store(self.stale_reads, Relaxed);
+            p.writer_restarts.store(self.writer_restarts, Relaxed);
+        }
     }
 }

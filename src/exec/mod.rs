@@ -144,6 +144,8 @@ pub struct TaskMetrics {
     pub exec: LatencyHistogram,
     pub response: LatencyHistogram,
     pub rt: RtStatus,
+    /// The task's live status slot, mirrored after every release (none outside a service).
+    pub live: Option<&'static crate::status::TaskSlot>,
 }
 
 /// How many misses a task remembers in detail.
@@ -215,6 +217,9 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         if response > run.period_ns {
             m.overruns += 1;
         }
+        if let Some(l) = m.live {
+            mirror_release(l, run, release, response);
+        }
         k += 1;
         // Do not try to catch up a backlog: resume at the next release that is still ahead.
         let next = tl.epoch_ns + run.offset_ns + k * run.period_ns;
@@ -223,8 +228,28 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
             let behind = ((end - next) / run.period_ns).min(total.saturating_sub(k));
             k += behind;
             m.skipped += behind;
+            if let Some(l) = m.live {
+                crate::status::bump(&l.skipped, behind);
+            }
             m.first_miss_ns.get_or_insert(t);
         }
+    }
+}
+
+/// One release into the task's live slot: relaxed stores and one atomic read of the launcher's
+/// stall record for the core, nothing more.
+#[inline]
+fn mirror_release(l: &crate::status::TaskSlot, run: &TaskRun, release: u64, response: u64) {
+    use crate::status::bump;
+    l.record_response(release, response);
+    if response > run.deadline_ns {
+        bump(&l.misses, 1);
+        if crate::status::core_stalled_since(run.core, release) {
+            bump(&l.platform_misses, 1);
+        }
+    }
+    if response > run.period_ns {
+        bump(&l.overruns, 1);
     }
 }
 
@@ -351,6 +376,14 @@ impl Executor {
                                 return Err(e);
                             }
                         };
+                        // Claimed before the factory runs: the ports it opens count for this task.
+                        let live = crate::status::claim_task(&crate::status::TaskIdentity {
+                            name: &run.name,
+                            period_ns: run.period_ns,
+                            deadline_ns: run.deadline_ns,
+                            core: run.core,
+                            priority: run.priority,
+                        });
                         let mut task = match factory() {
                             Ok(t) => t,
                             Err(e) => {
@@ -363,6 +396,7 @@ impl Executor {
                             .recv()
                             .map_err(|_| "executor dropped before start".to_string())?;
                         let mut metrics = TaskMetrics::new(&run.name, rt);
+                        metrics.live = live;
                         match go {
                             Go::Timeline(tl) => {
                                 task.connect();

@@ -49,13 +49,16 @@ pub struct PlatformObservation {
 }
 
 impl PlatformMonitor {
-    pub fn start(cores: &[usize]) -> Self {
+    /// Starts one monitor thread per core; each stall is also recorded live in `status` (the
+    /// launcher's page, read by `skybus top` and by the services' live miss classification).
+    pub fn start(cores: &[usize], status: Option<Arc<crate::status::LauncherStatus>>) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let steal_before = cores.iter().map(|&c| steal_ticks(c)).collect();
         let threads = cores
             .iter()
             .map(|&core| {
                 let stop = stop.clone();
+                let status = status.clone();
                 let h = std::thread::Builder::new()
                     .name(format!("monitor-{core}"))
                     .spawn(move || {
@@ -73,6 +76,9 @@ impl PlatformMonitor {
                                     start_ns: next,
                                     end_ns: now,
                                 });
+                                if let Some(s) = &status {
+                                    s.record_stall(core, next, now);
+                                }
                             }
                             next += PERIOD_NS;
                             if now >= next {
@@ -168,7 +174,7 @@ mod tests {
 
     #[test]
     fn monitor_runs_and_stops() {
-        let m = PlatformMonitor::start(&[0]);
+        let m = PlatformMonitor::start(&[0], None);
         std::thread::sleep(std::time::Duration::from_millis(30));
         let obs = m.finish();
         assert_eq!(obs.steal_ms.len(), 1);

@@ -231,8 +231,25 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             return Err(LaunchError::Io(e));
         }
     };
-    let monitor = crate::exec::monitor::PlatformMonitor::start(&deployment.cores);
-    let result = supervise(&plan, &plan_path, opts);
+    let status = match crate::status::LauncherStatus::create(
+        domain.prefix(),
+        &deployment.name,
+        &deployment.cores,
+    ) {
+        Ok(s) => Some(std::sync::Arc::new(s)),
+        Err(e) => {
+            eprintln!("skybus: warning: no live status page ({e}); `skybus top` will not see this run");
+            None
+        }
+    };
+    let listed = crate::status::RunIndexEntry::create(&crate::bus::user_root(), &run_dir).ok();
+    let monitor =
+        crate::exec::monitor::PlatformMonitor::start(&deployment.cores, status.clone());
+    let result = supervise(&plan, &plan_path, opts, status.as_deref());
+    if let Some(s) = &status {
+        s.set_ended();
+    }
+    drop(listed);
     let helper_reports = helpers.stop();
     let platform = monitor.finish();
     let _ = std::fs::write(
@@ -301,7 +318,12 @@ pub struct RunOutcome {
 }
 
 /// Starts, supervises and stops the services.
-fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutcome, LaunchError> {
+fn supervise(
+    plan: &Plan,
+    plan_path: &Path,
+    opts: &RunOptions,
+    status: Option<&crate::status::LauncherStatus>,
+) -> Result<RunOutcome, LaunchError> {
     let d = &plan.deployment;
     let bin_dir = opts.bin_dir.clone().unwrap_or_else(default_bin_dir);
     let (tx, rx) = mpsc::channel::<(usize, u32, String)>();
@@ -353,6 +375,9 @@ fn supervise(plan: &Plan, plan_path: &Path, opts: &RunOptions) -> Result<RunOutc
     let epoch = monotonic_ns() + d.exec.start_delay_ms * 1_000_000;
     for r in running.iter_mut().flatten() {
         send_start(r, epoch, end_ns);
+    }
+    if let Some(s) = status {
+        s.set_flying(epoch, end_ns);
     }
 
     let bar = if opts.progress {

@@ -202,6 +202,12 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         }
     }
     let domain = Domain::with_prefix(&plan.domain_prefix).map_err(|e| e.to_string())?;
+    // The live page first: task threads and ports claim their slots in it as they are built.
+    if let Err(e) =
+        crate::status::install_service(&plan.domain_prefix, &spec.name, args.incarnation)
+    {
+        eprintln!("{}: warning: no live status page ({e}); `skybus top` will not see it", spec.name);
+    }
     Domain::use_global(&std::path::Path::new(&plan.run_dir).join("iceoryx2.toml"))
         .map_err(|e| e.to_string())?;
     let mut tasks: Vec<(TaskRun, TaskFactory)> = Vec::new();
@@ -298,7 +304,9 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         STOP.store(true, Ordering::Relaxed);
     });
     exec.start(tl);
+    crate::status::set_service_state(crate::status::STATE_FLYING);
     let outcomes = exec.join();
+    crate::status::set_service_state(crate::status::STATE_FINISHED);
     // Tear down only after every task of every process has had its last release: a process
     // exiting (unmapping shared memory, removing its node) while a peer's release is running
     // costs that release up to a millisecond on a non-preemptible kernel.

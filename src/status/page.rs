@@ -1,0 +1,261 @@
+//! The layout of the live status pages: plain `#[repr(C)]` structs of atomics, so one process
+//! writes them (relaxed stores, no lock, no syscall) while others map the same page and read.
+//!
+//! A service's page holds one slot per task and per port; the launcher's page holds the run's
+//! timeline and, per core, what the platform monitor has seen. Every page starts with a magic
+//! and a layout version, written last, so a reader never trusts a half-initialised page.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// `SKYSTAT` + layout version.
+pub const MAGIC: u64 = u64::from_le_bytes(*b"SKYSTAT1");
+pub const MAX_TASKS: usize = 16;
+pub const MAX_PORTS: usize = 64;
+pub const MAX_CORES: usize = 64;
+/// Response-time buckets: four per octave from 1 ns to 2^32 ns (4.3 s).
+pub const BUCKETS: usize = 128;
+
+/// A name of at most 63 bytes, NUL-padded, stored as eight words.
+#[repr(C)]
+#[derive(Default, Debug)]
+pub struct Name([AtomicU64; 8]);
+
+impl Name {
+    pub fn set(&self, s: &str) {
+        let mut bytes = [0u8; 64];
+        let n = s.len().min(63);
+        bytes[..n].copy_from_slice(&s.as_bytes()[..n]);
+        for (i, w) in self.0.iter().enumerate() {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&bytes[i * 8..i * 8 + 8]);
+            w.store(u64::from_le_bytes(b), Ordering::Relaxed);
+        }
+    }
+
+    pub fn get(&self) -> String {
+        let mut bytes = Vec::with_capacity(64);
+        for w in &self.0 {
+            bytes.extend_from_slice(&w.load(Ordering::Relaxed).to_le_bytes());
+        }
+        let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+        String::from_utf8_lossy(&bytes[..end]).into_owned()
+    }
+}
+
+/// Index of the bucket `ns` falls in (monotone in `ns`).
+pub fn bucket_of(ns: u64) -> usize {
+    if ns < 2 {
+        return 0;
+    }
+    let octave = 63 - ns.leading_zeros() as usize; // floor(log2 ns)
+    // The two bits below the leading one pick the quarter of the octave.
+    let quarter = if octave >= 2 {
+        ((ns >> (octave - 2)) & 3) as usize
+    } else {
+        ((ns << (2 - octave)) & 3) as usize
+    };
+    (octave * 4 + quarter).min(BUCKETS - 1)
+}
+
+/// The largest value bucket `i` holds (an upper bound for every value in it).
+pub fn bucket_upper_ns(i: usize) -> u64 {
+    let octave = i / 4;
+    let quarter = (i % 4) as u64;
+    if octave >= 2 {
+        (1u64 << octave) + (quarter + 1) * (1u64 << (octave - 2)) - 1
+    } else {
+        (1u64 << octave) * (4 + quarter + 1) / 4
+    }
+}
+
+/// One task's live counters, written by its own thread after every release.
+#[repr(C)]
+#[derive(Debug)]
+pub struct TaskSlot {
+    /// Set (Release) once the constant fields below are written.
+    pub ready: AtomicU64,
+    pub name: Name,
+    pub period_ns: AtomicU64,
+    pub deadline_ns: AtomicU64,
+    pub core: AtomicU64,
+    pub priority: AtomicU64,
+    pub releases: AtomicU64,
+    pub misses: AtomicU64,
+    /// Misses during which the platform monitor saw the task's core stalled (a live estimate;
+    /// the report's classification, over the whole stall log, is the authoritative one).
+    pub platform_misses: AtomicU64,
+    pub overruns: AtomicU64,
+    pub skipped: AtomicU64,
+    /// CLOCK_MONOTONIC time of the last release that ran: the task's heartbeat.
+    pub last_release_ns: AtomicU64,
+    pub last_response_ns: AtomicU64,
+    pub peak_response_ns: AtomicU64,
+    pub response_buckets: [AtomicU64; BUCKETS],
+}
+
+/// Single-writer increment: the owning thread is the only writer, so no locked instruction.
+#[inline]
+pub fn bump(a: &AtomicU64, by: u64) {
+    a.store(a.load(Ordering::Relaxed).wrapping_add(by), Ordering::Relaxed);
+}
+
+impl TaskSlot {
+    /// Records one release's response time.
+    #[inline]
+    pub fn record_response(&self, release_ns: u64, response_ns: u64) {
+        self.last_release_ns.store(release_ns, Ordering::Relaxed);
+        self.last_response_ns.store(response_ns, Ordering::Relaxed);
+        if response_ns > self.peak_response_ns.load(Ordering::Relaxed) {
+            self.peak_response_ns.store(response_ns, Ordering::Relaxed);
+        }
+        bump(&self.response_buckets[bucket_of(response_ns)], 1);
+        bump(&self.releases, 1);
+    }
+
+    /// The bucket counts (for quantiles over a whole run, or the difference of two reads for a
+    /// window).
+    pub fn buckets(&self) -> [u64; BUCKETS] {
+        std::array::from_fn(|i| self.response_buckets[i].load(Ordering::Relaxed))
+    }
+}
+
+/// An upper bound of the `q` quantile of `counts` (ns); `None` without samples.
+pub fn quantile_ns(counts: &[u64; BUCKETS], q: f64) -> Option<u64> {
+    let total: u64 = counts.iter().sum();
+    if total == 0 {
+        return None;
+    }
+    let rank = ((q * total as f64).ceil() as u64).clamp(1, total);
+    let mut seen = 0;
+    for (i, &c) in counts.iter().enumerate() {
+        seen += c;
+        if seen >= rank {
+            return Some(bucket_upper_ns(i));
+        }
+    }
+    Some(bucket_upper_ns(BUCKETS - 1))
+}
+
+/// One port's live counters: the bus's own statistics, mirrored after every send or read.
+#[repr(C)]
+#[derive(Default, Debug)]
+pub struct PortSlot {
+    pub ready: AtomicU64,
+    pub topic: Name,
+    /// Index of the owning task's slot.
+    pub task: AtomicU64,
+    /// 0 = input, 1 = output.
+    pub output: AtomicU64,
+    pub published: AtomicU64,
+    pub refused: AtomicU64,
+    pub received: AtomicU64,
+    pub rejected: AtomicU64,
+    pub dropped: AtomicU64,
+    pub overwritten: AtomicU64,
+    pub stale_reads: AtomicU64,
+    pub writer_restarts: AtomicU64,
+}
+
+/// Service state in its page.
+pub const STATE_BUILT: u64 = 0;
+pub const STATE_FLYING: u64 = 1;
+pub const STATE_FINISHED: u64 = 2;
+
+/// One service process's page.
+#[repr(C)]
+pub struct ServicePage {
+    pub magic: AtomicU64,
+    pub pid: AtomicU64,
+    pub incarnation: AtomicU64,
+    pub name: Name,
+    pub state: AtomicU64,
+    /// Slots handed out (may exceed the capacity; the excess is not tracked).
+    pub claimed_tasks: AtomicU64,
+    pub claimed_ports: AtomicU64,
+    pub tasks: [TaskSlot; MAX_TASKS],
+    pub ports: [PortSlot; MAX_PORTS],
+}
+
+/// What the platform monitor has seen on one core.
+#[repr(C)]
+#[derive(Default)]
+pub struct CoreSlot {
+    pub core: AtomicU64,
+    pub stalls: AtomicU64,
+    pub max_stall_ns: AtomicU64,
+    /// CLOCK_MONOTONIC end of the last stall.
+    pub last_stall_end_ns: AtomicU64,
+}
+
+/// Launcher state in its page.
+pub const RUN_STARTING: u64 = 0;
+pub const RUN_FLYING: u64 = 1;
+pub const RUN_ENDED: u64 = 2;
+
+/// The launcher's page: the run's timeline and the platform's weather.
+#[repr(C)]
+pub struct LauncherPage {
+    pub magic: AtomicU64,
+    pub pid: AtomicU64,
+    pub state: AtomicU64,
+    /// CLOCK_MONOTONIC of logical 0 (0 until set) and the logical end.
+    pub epoch_ns: AtomicU64,
+    pub end_ns: AtomicU64,
+    pub deployment: Name,
+    pub n_cores: AtomicU64,
+    pub cores: [CoreSlot; MAX_CORES],
+}
+
+impl LauncherPage {
+    pub fn core(&self, core: usize) -> Option<&CoreSlot> {
+        let n = (self.n_cores.load(Ordering::Acquire) as usize).min(MAX_CORES);
+        self.cores[..n]
+            .iter()
+            .find(|c| c.core.load(Ordering::Relaxed) == core as u64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn buckets_bound_their_values_and_are_monotone() {
+        let mut last = 0;
+        for ns in 1..200_000u64 {
+            assert!(bucket_of(ns) >= last, "bucket order at {ns}");
+            last = bucket_of(ns);
+        }
+        for ns in (1..200_000u64).chain([1 << 20, 999_999, 1_000_000, 5_000_000_000]) {
+            let b = bucket_of(ns);
+            assert!(bucket_upper_ns(b) >= ns.min(bucket_upper_ns(BUCKETS - 1)), "{ns} in {b}");
+            if ns >= 4 && b < BUCKETS - 1 {
+                assert!(bucket_upper_ns(b - 1) < ns, "{ns}: bucket {b} is not the first that holds it");
+            }
+            // Within a quarter octave: at most 25 % above the value.
+            if ns >= 8 && b < BUCKETS - 1 {
+                assert!(bucket_upper_ns(b) as f64 <= ns as f64 * 1.25, "{ns} → {}", bucket_upper_ns(b));
+            }
+        }
+    }
+
+    #[test]
+    fn quantiles_come_from_the_counts() {
+        let mut c = [0u64; BUCKETS];
+        c[bucket_of(100_000)] = 99;
+        c[bucket_of(3_000_000)] = 1;
+        assert_eq!(quantile_ns(&c, 0.5), Some(bucket_upper_ns(bucket_of(100_000))));
+        assert_eq!(quantile_ns(&c, 0.99), Some(bucket_upper_ns(bucket_of(100_000))));
+        assert_eq!(quantile_ns(&c, 1.0), Some(bucket_upper_ns(bucket_of(3_000_000))));
+        assert_eq!(quantile_ns(&[0; BUCKETS], 0.5), None);
+    }
+
+    #[test]
+    fn names_round_trip_and_truncate() {
+        let n = Name::default();
+        n.set("roll-autopilot");
+        assert_eq!(n.get(), "roll-autopilot");
+        n.set(&"x".repeat(80));
+        assert_eq!(n.get().len(), 63);
+    }
+}
