@@ -68,6 +68,10 @@ enum Cmd {
         /// one from `skybus aircraft from-jsbsim`.
         #[arg(long, value_name = "FILE.toml")]
         aircraft: Option<PathBuf>,
+        /// Do not start the services: their units do (`export systemd`). Create the domain, wait
+        /// for every service to announce itself, set the epoch, record, monitor and report.
+        #[arg(long)]
+        external_services: bool,
     },
     /// Compute what the seed papers compute, for your inputs or (without them) the papers' own examples.
     Analyze {
@@ -149,6 +153,20 @@ enum AircraftCmd {
 
 #[derive(Subcommand)]
 enum ExportCmd {
+    /// systemd units: one per service (CPUs, SCHED_FIFO priority and restart policy from the
+    /// plan `check` prints), a run unit that coordinates, records and reports, and a target.
+    Systemd {
+        /// Deployment file.
+        config: PathBuf,
+        /// Where to write the units (e.g. /etc/systemd/system).
+        dir: PathBuf,
+        /// The run directory on the box (report, recording, plan).
+        #[arg(long, value_name = "DIR")]
+        run_dir: Option<PathBuf>,
+        /// Where the service binaries are installed (default: beside this skybus).
+        #[arg(long, value_name = "DIR")]
+        bin_dir: Option<PathBuf>,
+    },
     /// One CSV per topic (the columns `run` writes under record/).
     Csv {
         /// The recording.
@@ -318,6 +336,7 @@ fn main() -> ExitCode {
         lockstep: false,
         record: None,
         aircraft: None,
+        external_services: false,
     });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
@@ -341,6 +360,15 @@ fn main() -> ExitCode {
         Cmd::Top { dir, once } => top(dir, once),
         Cmd::Export {
             what:
+                ExportCmd::Systemd {
+                    config,
+                    dir,
+                    run_dir,
+                    bin_dir,
+                },
+        } => export_systemd(config, dir, run_dir, bin_dir),
+        Cmd::Export {
+            what:
                 ExportCmd::Csv {
                     recording,
                     topics,
@@ -357,6 +385,7 @@ fn main() -> ExitCode {
             lockstep: true,
             record,
             aircraft,
+            external_services: _,
         } => run_lockstep(config, aircraft, duration, out, record, json),
         Cmd::Run {
             config,
@@ -367,8 +396,61 @@ fn main() -> ExitCode {
             lockstep: false,
             record,
             aircraft,
-        } => run(config, aircraft, duration, out, record, json, quiet),
+            external_services,
+        } => run(
+            config,
+            aircraft,
+            duration,
+            out,
+            record,
+            json,
+            quiet,
+            external_services,
+        ),
     }
+}
+
+fn export_systemd(
+    config: PathBuf,
+    dir: PathBuf,
+    run_dir: Option<PathBuf>,
+    bin_dir: Option<PathBuf>,
+) -> ExitCode {
+    use launch::systemd;
+    let Some(loaded) = load(Some(&config)) else {
+        return ExitCode::from(2);
+    };
+    let absolute = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
+    let opts = systemd::SystemdOptions {
+        config: Some(absolute(config)),
+        run_dir: absolute(
+            run_dir.unwrap_or_else(|| PathBuf::from(format!("/var/lib/skybus/{}", loaded.deployment.name))),
+        ),
+        skybus: std::env::current_exe()
+            .map(absolute)
+            .unwrap_or_else(|_| "skybus".into()),
+        bin_dir: absolute(bin_dir.unwrap_or_else(launch::default_bin_dir)),
+    };
+    let units = match systemd::units(&loaded, &opts) {
+        Ok(u) => u,
+        Err(e) => {
+            eprintln!("skybus: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        eprintln!("skybus: {}: {e}", dir.display());
+        return ExitCode::from(2);
+    }
+    for u in &units {
+        let p = dir.join(&u.name);
+        if let Err(e) = std::fs::write(&p, &u.text) {
+            eprintln!("skybus: {}: {e}", p.display());
+            return ExitCode::from(2);
+        }
+        outln!("{}", p.display());
+    }
+    ExitCode::SUCCESS
 }
 
 fn top(dir: Option<PathBuf>, once: bool) -> ExitCode {
@@ -668,6 +750,7 @@ fn run(
     record: Option<PathBuf>,
     json: bool,
     quiet: bool,
+    external_services: bool,
 ) -> ExitCode {
     let Some(loaded) = load_with(path.as_deref(), aircraft.as_deref()) else {
         return ExitCode::from(2);
@@ -678,6 +761,7 @@ fn run(
         bin_dir: None,
         progress: !quiet && !json,
         record,
+        external_services,
     };
     match launch::run(&loaded, &opts) {
         Ok(report) => {

@@ -13,6 +13,7 @@ pub mod mcap_file;
 pub mod recorder;
 pub mod replay;
 pub mod service;
+pub mod systemd;
 
 use crate::bus::Domain;
 use crate::config::{LoadedDeployment, RestartPolicy};
@@ -49,6 +50,10 @@ pub struct RunOptions {
     pub progress: bool,
     /// The MCAP recording's path (default: `out_dir/record.mcap`).
     pub record: Option<PathBuf>,
+    /// Someone else starts the services (the units of `skybus export systemd`): this run
+    /// creates the domain, waits for every service to announce itself ready, sets the epoch in
+    /// `out_dir/start`, records, monitors and reports.
+    pub external_services: bool,
 }
 
 pub(crate) struct Running {
@@ -156,7 +161,8 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     }
     let out = &opts.out_dir;
     std::fs::create_dir_all(out).map_err(io("creating the output directory"))?;
-    for sub in ["metrics", "pids", "record", "histograms"] {
+    let _ = std::fs::remove_file(out.join("start"));
+    for sub in ["metrics", "pids", "record", "histograms", "ready"] {
         let p = out.join(sub);
         if p.exists() {
             std::fs::remove_dir_all(&p).map_err(io("clearing an old run"))?;
@@ -245,7 +251,13 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     let listed = crate::status::RunIndexEntry::create(&crate::bus::user_root(), &run_dir).ok();
     let monitor =
         crate::exec::monitor::PlatformMonitor::start(&deployment.cores, status.clone());
-    let result = supervise(&plan, &plan_path, opts, status.as_deref());
+    let result = if opts.external_services {
+        // The domain, the plan and the pages exist: the units may start.
+        service::notify_systemd("READY=1");
+        supervise_external(&plan, status.as_deref())
+    } else {
+        supervise(&plan, &plan_path, opts, status.as_deref())
+    };
     if let Some(s) = &status {
         s.set_ended();
     }
@@ -479,6 +491,108 @@ fn supervise(
     }
     if let Some(b) = bar {
         b.finish_and_clear();
+    }
+    Ok(RunOutcome {
+        exits,
+        restarts,
+        epoch_ns: epoch,
+    })
+}
+
+/// How long a coordinator waits for units to announce their services.
+const EXTERNAL_READY_WAIT_NS: u64 = 120_000_000_000;
+
+/// A run whose services someone else starts (see [`RunOptions::external_services`]).
+fn supervise_external(
+    plan: &Plan,
+    status: Option<&crate::status::LauncherStatus>,
+) -> Result<RunOutcome, LaunchError> {
+    let d = &plan.deployment;
+    let run_dir = Path::new(&plan.run_dir);
+    let ready = service::ready_dir(run_dir);
+    // (incarnation, pid) of every announcement of service `i`.
+    let announced = |i: usize| -> Vec<(u32, i32)> {
+        let head = format!("{}.", d.services[i].name);
+        let mut v: Vec<(u32, i32)> = std::fs::read_dir(&ready)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|e| {
+                let inc = e
+                    .file_name()
+                    .to_string_lossy()
+                    .strip_prefix(&head)?
+                    .parse()
+                    .ok()?;
+                let pid = std::fs::read_to_string(e.path()).ok()?.trim().parse().ok()?;
+                Some((inc, pid))
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let n = d.services.len();
+    let deadline = monotonic_ns() + EXTERNAL_READY_WAIT_NS;
+    while let Some(i) = (0..n).find(|&i| announced(i).is_empty()) {
+        if STOP.load(Ordering::Relaxed) || monotonic_ns() > deadline {
+            return Err(LaunchError::NotReady {
+                service: d.services[i].name.clone(),
+                reason: format!(
+                    "no process announced it in {} within {} s (are its units started?)",
+                    ready.display(),
+                    EXTERNAL_READY_WAIT_NS / 1_000_000_000
+                ),
+            });
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let end_ns = d.duration_ns();
+    let epoch = monotonic_ns() + d.exec.start_delay_ms * 1_000_000;
+    let start = run_dir.join("start");
+    let tmp = run_dir.join("start.tmp");
+    std::fs::write(&tmp, format!("START {epoch} {end_ns}\n"))
+        .and_then(|()| std::fs::rename(&tmp, &start))
+        .map_err(io("writing the start file"))?;
+    if let Some(s) = status {
+        s.set_flying(epoch, end_ns);
+    }
+    let alive = |pid: i32| unsafe { libc::kill(pid, 0) } == 0;
+    let hard_end = epoch + end_ns + 10_000_000_000;
+    loop {
+        let now = monotonic_ns();
+        let past_end = now > epoch + end_ns;
+        let running = (0..n).flat_map(announced).any(|(_, pid)| alive(pid));
+        if (past_end && !running) || now > hard_end {
+            break;
+        }
+        if STOP.load(Ordering::Relaxed) {
+            // systemd stops the services with us (BindsTo=); give them time to write metrics.
+            let until = now + 3_000_000_000;
+            while monotonic_ns() < until && (0..n).flat_map(announced).any(|(_, p)| alive(p)) {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let metrics = run_dir.join("metrics");
+    let mut exits = Vec::with_capacity(n);
+    let mut restarts = Vec::with_capacity(n);
+    for i in 0..n {
+        let a = announced(i);
+        restarts.push(a.len().saturating_sub(1) as u32);
+        exits.push(
+            a.iter()
+                .map(|(inc, pid)| {
+                    let name = format!("{}.{inc}.json", d.services[i].name);
+                    match (metrics.join(name).exists(), alive(*pid)) {
+                        (_, true) => "still running".to_string(),
+                        (true, false) => "ended (metrics written)".to_string(),
+                        (false, false) => "ended without metrics (killed?)".to_string(),
+                    }
+                })
+                .collect(),
+        );
     }
     Ok(RunOutcome {
         exits,

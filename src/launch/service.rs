@@ -107,23 +107,31 @@ pub fn install_stop_handlers() {
 struct Args {
     plan: String,
     service: String,
-    incarnation: u32,
+    /// None = `--incarnation auto`: the next after the ones that announced themselves in the
+    /// run directory (a restart by systemd, which cannot count for us).
+    incarnation: Option<u32>,
+    /// Started by a unit (`skybus export systemd`): the timeline comes from this file, which the
+    /// coordinating `skybus run --external-services` writes once every service is ready.
+    start_file: Option<String>,
 }
 
 fn parse_args() -> Result<Args, String> {
     let mut plan = None;
     let mut service = None;
-    let mut incarnation = 0;
+    let mut incarnation = Some(0);
+    let mut start_file = None;
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
             "--plan" => plan = it.next(),
             "--service" => service = it.next(),
+            "--start-file" => start_file = Some(it.next().ok_or("--start-file needs a path")?),
             "--incarnation" => {
-                incarnation = it
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .ok_or("bad --incarnation")?
+                incarnation = match it.next().as_deref() {
+                    Some("auto") => None,
+                    Some(v) => Some(v.parse().map_err(|_| format!("bad --incarnation `{v}`"))?),
+                    None => return Err("--incarnation needs N or `auto`".into()),
+                }
             }
             other => return Err(format!("unknown argument `{other}`")),
         }
@@ -132,7 +140,70 @@ fn parse_args() -> Result<Args, String> {
         plan: plan.ok_or("missing --plan FILE (services are started by `skybus run`)")?,
         service: service.ok_or("missing --service NAME")?,
         incarnation,
+        start_file,
     })
+}
+
+/// The directory where services announce that they are ready (`<service>.<incarnation>`), for
+/// a coordinator that did not start them.
+pub fn ready_dir(run_dir: &std::path::Path) -> std::path::PathBuf {
+    run_dir.join("ready")
+}
+
+/// The next incarnation of `service` in `run_dir`: one after the highest announced.
+fn next_incarnation(run_dir: &std::path::Path, service: &str) -> u32 {
+    let head = format!("{service}.");
+    std::fs::read_dir(ready_dir(run_dir))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .strip_prefix(&head)
+                .and_then(|n| n.parse::<u32>().ok())
+        })
+        .max()
+        .map_or(0, |n| n + 1)
+}
+
+/// Tells systemd (when it started us: `$NOTIFY_SOCKET`) that the service is ready, as
+/// `sd_notify(0, "READY=1")` does.
+pub fn notify_systemd(state: &str) {
+    let Some(path) = std::env::var_os("NOTIFY_SOCKET") else {
+        return;
+    };
+    let sock = match std::os::unix::net::UnixDatagram::unbound() {
+        Ok(s) => s,
+        Err(_) => return,
+    };
+    let bytes = path.as_encoded_bytes();
+    let sent = if let Some(abstract_name) = bytes.strip_prefix(b"@") {
+        use std::os::linux::net::SocketAddrExt;
+        std::os::unix::net::SocketAddr::from_abstract_name(abstract_name)
+            .and_then(|a| sock.send_to_addr(state.as_bytes(), &a))
+    } else {
+        sock.send_to(state.as_bytes(), std::path::Path::new(&path))
+    };
+    if let Err(e) = sent {
+        eprintln!("skybus: warning: cannot notify systemd at {path:?}: {e}");
+    }
+}
+
+/// Waits for the coordinator's `START <epoch> <end>` in `path` (it writes it atomically).
+fn wait_for_start_file(path: &str) -> Result<String, String> {
+    loop {
+        if STOP.load(Ordering::Relaxed) {
+            return Err("stopped before the start".into());
+        }
+        match std::fs::read_to_string(path) {
+            Ok(s) if !s.trim().is_empty() => return Ok(s),
+            Ok(_) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(format!("{path}: {e}")),
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
 }
 
 /// Runs one service process of kind `kind` (see the module docs).
@@ -181,6 +252,10 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     let args = parse_args()?;
     let text = std::fs::read_to_string(&args.plan).map_err(|e| format!("{}: {e}", args.plan))?;
     let plan: Plan = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", args.plan))?;
+    let run_dir = std::path::PathBuf::from(&plan.run_dir);
+    let incarnation = args
+        .incarnation
+        .unwrap_or_else(|| next_incarnation(&run_dir, &args.service));
     let d = &plan.deployment;
     let spec = d
         .services
@@ -204,7 +279,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     let domain = Domain::with_prefix(&plan.domain_prefix).map_err(|e| e.to_string())?;
     // The live page first: task threads and ports claim their slots in it as they are built.
     if let Err(e) =
-        crate::status::install_service(&plan.domain_prefix, &spec.name, args.incarnation)
+        crate::status::install_service(&plan.domain_prefix, &spec.name, incarnation)
     {
         eprintln!("{}: warning: no live status page ({e}); `skybus top` will not see it", spec.name);
     }
@@ -238,7 +313,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         let plan_c = plan.clone();
         let task_c = t.clone();
         let domain_c = domain.clone();
-        let node = format!("{}.{}.{}", spec.name, t.name, args.incarnation);
+        let node = format!("{}.{}.{}", spec.name, t.name, incarnation);
         let build = build.clone();
         let factory: TaskFactory = Box::new(move || build(&plan_c, &task_c, &domain_c, &node));
         tasks.push((run, factory));
@@ -266,13 +341,30 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     }
     println!("READY");
     let _ = std::io::stdout().flush();
+    if args.start_file.is_some() {
+        let dir = ready_dir(&run_dir);
+        std::fs::create_dir_all(&dir)
+            .and_then(|()| std::fs::write(dir.join(format!("{}.{incarnation}", spec.name)), std::process::id().to_string()))
+            .map_err(|e| format!("announcing readiness in {}: {e}", dir.display()))?;
+        notify_systemd("READY=1");
+    }
 
-    let stdin = std::io::stdin();
     let mut line = String::new();
-    stdin
-        .lock()
-        .read_line(&mut line)
-        .map_err(|e| e.to_string())?;
+    match &args.start_file {
+        Some(path) => match wait_for_start_file(path) {
+            Ok(l) => line = l,
+            Err(e) => {
+                abort(exec);
+                return Err(e);
+            }
+        },
+        None => {
+            std::io::stdin()
+                .lock()
+                .read_line(&mut line)
+                .map_err(|e| e.to_string())?;
+        }
+    }
     if line.trim() == "LOCKSTEP" {
         return run_stepped(exec, &runs);
     }
@@ -290,8 +382,13 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
             ));
         }
     };
-    // The launcher closing our stdin (or saying STOP) stops the run: no orphaned services.
-    std::thread::spawn(|| {
+    // The launcher closing our stdin (or saying STOP) stops the run: no orphaned services. (A
+    // unit's service has no launcher on stdin; systemd stops it with SIGTERM.)
+    let watch_stdin = args.start_file.is_none();
+    std::thread::spawn(move || {
+        if !watch_stdin {
+            return;
+        }
         let mut l = String::new();
         loop {
             l.clear();
@@ -320,7 +417,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
 
     let mut metrics = ServiceMetrics {
         service: spec.name.clone(),
-        incarnation: args.incarnation,
+        incarnation: incarnation,
         pid: std::process::id(),
         tasks: Vec::new(),
         failures: Vec::new(),
@@ -344,7 +441,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     }
     let dir = std::path::Path::new(&plan.run_dir).join("metrics");
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
-    let path = dir.join(format!("{}.{}.json", spec.name, args.incarnation));
+    let path = dir.join(format!("{}.{}.json", spec.name, incarnation));
     let json = serde_json::to_string(&metrics).map_err(|e| e.to_string())?;
     std::fs::write(&path, json).map_err(|e| format!("{}: {e}", path.display()))?;
     if metrics.failures.is_empty() {
