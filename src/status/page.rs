@@ -61,10 +61,11 @@ pub fn bucket_of(ns: u64) -> usize {
 pub fn bucket_upper_ns(i: usize) -> u64 {
     let octave = i / 4;
     let quarter = (i % 4) as u64;
-    if octave >= 2 {
-        (1u64 << octave) + (quarter + 1) * (1u64 << (octave - 2)) - 1
-    } else {
-        (1u64 << octave) * (4 + quarter + 1) / 4
+    match octave {
+        0 => 1,
+        // Only 2 (quarter 0) and 3 (quarter 2) fall in octave 1.
+        1 => 2 + quarter / 2,
+        _ => (1u64 << octave) + (quarter + 1) * (1u64 << (octave - 2)) - 1,
     }
 }
 
