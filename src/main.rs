@@ -72,6 +72,10 @@ enum Cmd {
         /// for every service to announce itself, set the epoch, record, monitor and report.
         #[arg(long)]
         external_services: bool,
+        /// Logical 0 at this CLOCK_REALTIME instant, ns since 1970 (or `+SECS` from now): boxes
+        /// given the same instant fly one timeline (their clocks synchronised, e.g. by PTP).
+        #[arg(long, value_name = "NS|+SECS", value_parser = parse_epoch)]
+        epoch_realtime: Option<i64>,
     },
     /// Compute what the seed papers compute, for your inputs or (without them) the papers' own examples.
     Analyze {
@@ -337,6 +341,7 @@ fn main() -> ExitCode {
         record: None,
         aircraft: None,
         external_services: false,
+        epoch_realtime: None,
     });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
@@ -386,6 +391,7 @@ fn main() -> ExitCode {
             record,
             aircraft,
             external_services: _,
+            epoch_realtime: _,
         } => run_lockstep(config, aircraft, duration, out, record, json),
         Cmd::Run {
             config,
@@ -397,6 +403,7 @@ fn main() -> ExitCode {
             record,
             aircraft,
             external_services,
+            epoch_realtime,
         } => run(
             config,
             aircraft,
@@ -406,8 +413,29 @@ fn main() -> ExitCode {
             json,
             quiet,
             external_services,
+            epoch_realtime,
         ),
     }
+}
+
+/// `--epoch-realtime`: ns since 1970 on CLOCK_REALTIME, or `+SECS` from now.
+fn parse_epoch(s: &str) -> Result<i64, String> {
+    if let Some(rel) = s.strip_prefix('+') {
+        let secs: f64 = rel
+            .parse()
+            .map_err(|_| format!("`{s}`: +SECS needs a number of seconds"))?;
+        if !(secs.is_finite() && secs > 0.0 && secs < 3600.0) {
+            return Err(format!("`{s}`: between 0 and 3600 s from now"));
+        }
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_err(|e| e.to_string())?;
+        return Ok(now.as_nanos() as i64 + (secs * 1e9) as i64);
+    }
+    s.parse::<i64>()
+        .ok()
+        .filter(|&v| v > 0)
+        .ok_or_else(|| format!("`{s}`: ns since 1970 (CLOCK_REALTIME) or +SECS"))
 }
 
 fn export_systemd(
@@ -729,7 +757,7 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
                     "chain {name}: data age {:.1}–{:.1} µs by the timeline (periods, offsets, LETs); measured end-to-end must lie in {:.1}–{:.1} µs without misses",
                     i.age_min_us, i.age_max_us, i.bound_min_us, i.bound_max_us
                 ),
-                None => outln!("chain {name}: no data age (a stage is external or background)"),
+                None => outln!("chain {name}: no data age (it starts on another box, or a stage is external or background)"),
             }
         }
     }
@@ -751,6 +779,7 @@ fn run(
     json: bool,
     quiet: bool,
     external_services: bool,
+    epoch_realtime_ns: Option<i64>,
 ) -> ExitCode {
     let Some(loaded) = load_with(path.as_deref(), aircraft.as_deref()) else {
         return ExitCode::from(2);
@@ -762,6 +791,7 @@ fn run(
         progress: !quiet && !json,
         record,
         external_services,
+        epoch_realtime_ns,
     };
     match launch::run(&loaded, &opts) {
         Ok(report) => {

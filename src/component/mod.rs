@@ -179,6 +179,11 @@ impl Context<'_> {
         self.spec
     }
 
+    /// The deployment's name (what a gateway tells other boxes it speaks for).
+    pub fn deployment_name(&self) -> &str {
+        &self.plan.deployment.name
+    }
+
     /// The deployment's seed: seed every simulator from it (and the task name) for determinism.
     pub fn seed(&self) -> u64 {
         self.plan.deployment.seed

@@ -725,6 +725,11 @@ fn default_external_stale_ms() -> u64 {
 pub struct ChainSpec {
     pub name: String,
     pub topics: Vec<String>,
+    /// The chain starts on another box: its first topic arrives through a gateway that keeps
+    /// the remote logical and origin times, so its data age is not this box's timeline to
+    /// compute (no analytical interval; the measured latency spans both boxes).
+    #[serde(default)]
+    pub remote: bool,
 }
 
 /// A helper process: `command` is run as is, after replacing `{python}` (the Python with the

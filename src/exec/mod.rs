@@ -37,6 +37,21 @@ pub static STOP: AtomicBool = AtomicBool::new(false);
 /// How long before the epoch [`Task::warm_up`] runs.
 pub const WARM_UP_LEAD_NS: u64 = 50_000_000;
 
+/// CLOCK_REALTIME of this process's logical 0 (i64::MIN until a launcher said it): what boxes
+/// compare to put each other's logical times on their own timeline.
+static EPOCH_REALTIME_NS: std::sync::atomic::AtomicI64 = std::sync::atomic::AtomicI64::new(i64::MIN);
+
+/// The run's epoch on CLOCK_REALTIME, if the launcher gave it (`START <epoch> <end> <epoch_rt>`).
+pub fn epoch_realtime_ns() -> Option<i64> {
+    let v = EPOCH_REALTIME_NS.load(Ordering::Relaxed);
+    (v != i64::MIN).then_some(v)
+}
+
+/// Records the run's epoch on CLOCK_REALTIME (the service runtime does, from `START`).
+pub fn set_epoch_realtime_ns(ns: i64) {
+    EPOCH_REALTIME_NS.store(ns, Ordering::Relaxed);
+}
+
 /// The logical timeline of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Timeline {

@@ -183,6 +183,20 @@ pub fn set_background() {
     }
 }
 
+/// Lets the calling thread run on every CPU of the process's mask again (a helper thread of a
+/// task, e.g. a network I/O thread, must not stay on the task's real-time core).
+pub fn unpin() {
+    // SAFETY: a zeroed cpu_set_t filled by CPU_SET, then plain syscalls on the calling thread.
+    unsafe {
+        let mut all: libc::cpu_set_t = core::mem::zeroed();
+        let n = libc::sysconf(libc::_SC_NPROCESSORS_CONF).max(1) as usize;
+        for c in 0..n.min(libc::CPU_SETSIZE as usize) {
+            libc::CPU_SET(c, &mut all);
+        }
+        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &all);
+    }
+}
+
 /// Pins the calling thread to CPU `core`.
 pub fn pin_to_core(core: usize) -> bool {
     core_affinity::set_for_current(core_affinity::CoreId { id: core })

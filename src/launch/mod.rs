@@ -54,6 +54,10 @@ pub struct RunOptions {
     /// creates the domain, waits for every service to announce itself ready, sets the epoch in
     /// `out_dir/start`, records, monitors and reports.
     pub external_services: bool,
+    /// Logical 0 at this CLOCK_REALTIME instant (ns) instead of `start_delay_ms` after the
+    /// services are ready: several boxes given the same instant (and synchronised clocks) fly
+    /// one timeline.
+    pub epoch_realtime_ns: Option<i64>,
 }
 
 pub(crate) struct Running {
@@ -123,9 +127,45 @@ pub(crate) fn spawn_service(
     })
 }
 
-fn send_start(r: &mut Running, epoch: u64, end: u64) {
+/// The run's epoch: (CLOCK_MONOTONIC, CLOCK_REALTIME) of logical 0, from `--epoch-realtime` or
+/// `start_delay_ms` from now.
+fn choose_epoch(d: &crate::config::Deployment, opts: &RunOptions) -> Result<Epoch, LaunchError> {
+    let realtime = {
+        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+        // SAFETY: valid out-pointer.
+        unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
+        ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+    };
+    let now = monotonic_ns();
+    let offset = realtime - now as i64;
+    match opts.epoch_realtime_ns {
+        None => {
+            let mono = now + d.exec.start_delay_ms * 1_000_000;
+            Ok(Epoch { mono, realtime: mono as i64 + offset })
+        }
+        Some(t) => {
+            let mono = t - offset;
+            if mono < now as i64 + 50_000_000 {
+                return Err(LaunchError::Io(format!(
+                    "--epoch-realtime {t}: that is {:.3} s from now, and the services are ready only now; give an instant at least 50 ms ahead",
+                    (mono - now as i64) as f64 / 1e9
+                )));
+            }
+            Ok(Epoch { mono: mono as u64, realtime: t })
+        }
+    }
+}
+
+/// Logical 0 of a run on both clocks.
+#[derive(Debug, Clone, Copy)]
+struct Epoch {
+    mono: u64,
+    realtime: i64,
+}
+
+fn send_start(r: &mut Running, epoch: Epoch, end: u64) {
     if let Some(s) = r.stdin.as_mut() {
-        let _ = writeln!(s, "START {epoch} {end}");
+        let _ = writeln!(s, "START {} {end} {}", epoch.mono, epoch.realtime);
         let _ = s.flush();
         r.started = true;
     }
@@ -254,7 +294,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     let result = if opts.external_services {
         // The domain, the plan and the pages exist: the units may start.
         service::notify_systemd("READY=1");
-        supervise_external(&plan, status.as_deref())
+        supervise_external(&plan, opts, status.as_deref())
     } else {
         supervise(&plan, &plan_path, opts, status.as_deref())
     };
@@ -384,9 +424,16 @@ fn supervise(
         }
     }
     let end_ns = d.duration_ns();
-    let epoch = monotonic_ns() + d.exec.start_delay_ms * 1_000_000;
+    let start = match choose_epoch(d, opts) {
+        Ok(e) => e,
+        Err(e) => {
+            stop_all(&mut running);
+            return Err(e);
+        }
+    };
+    let epoch = start.mono;
     for r in running.iter_mut().flatten() {
-        send_start(r, epoch, end_ns);
+        send_start(r, start, end_ns);
     }
     if let Some(s) = status {
         s.set_flying(epoch, end_ns);
@@ -426,7 +473,7 @@ fn supervise(
             if line.trim() == "READY" {
                 if let Some(r) = running[i].as_mut() {
                     if r.incarnation == inc && !r.started {
-                        send_start(r, epoch, end_ns);
+                        send_start(r, start, end_ns);
                     }
                 }
             }
@@ -505,6 +552,7 @@ const EXTERNAL_READY_WAIT_NS: u64 = 120_000_000_000;
 /// A run whose services someone else starts (see [`RunOptions::external_services`]).
 fn supervise_external(
     plan: &Plan,
+    opts: &RunOptions,
     status: Option<&crate::status::LauncherStatus>,
 ) -> Result<RunOutcome, LaunchError> {
     let d = &plan.deployment;
@@ -547,10 +595,11 @@ fn supervise_external(
         std::thread::sleep(Duration::from_millis(20));
     }
     let end_ns = d.duration_ns();
-    let epoch = monotonic_ns() + d.exec.start_delay_ms * 1_000_000;
+    let chosen = choose_epoch(d, opts)?;
+    let epoch = chosen.mono;
     let start = run_dir.join("start");
     let tmp = run_dir.join("start.tmp");
-    std::fs::write(&tmp, format!("START {epoch} {end_ns}\n"))
+    std::fs::write(&tmp, format!("START {epoch} {end_ns} {}\n", chosen.realtime))
         .and_then(|()| std::fs::rename(&tmp, &start))
         .map_err(io("writing the start file"))?;
     if let Some(s) = status {

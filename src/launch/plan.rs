@@ -170,6 +170,9 @@ pub fn chain_intervals(
         .iter()
         .map(|c| {
             let interval = (|| {
+                if c.remote {
+                    return None;
+                }
                 let mut stages = Vec::new();
                 for t in &c.topics {
                     let info = topics.get(t)?;

@@ -370,10 +370,15 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     }
     let mut parts = line.split_whitespace();
     let tl = match (parts.next(), parts.next(), parts.next()) {
-        (Some("START"), Some(e), Some(end)) => Timeline {
-            epoch_ns: e.parse().map_err(|_| "bad START epoch")?,
-            end_ns: end.parse().map_err(|_| "bad START end")?,
-        },
+        (Some("START"), Some(e), Some(end)) => {
+            if let Some(rt) = parts.next() {
+                crate::exec::set_epoch_realtime_ns(rt.parse().map_err(|_| "bad START realtime epoch")?);
+            }
+            Timeline {
+                epoch_ns: e.parse().map_err(|_| "bad START epoch")?,
+                end_ns: end.parse().map_err(|_| "bad START end")?,
+            }
+        }
         _ => {
             abort(exec);
             return Err(format!(

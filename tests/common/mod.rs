@@ -132,11 +132,12 @@ pub fn leftovers_of(pid: u32) -> Vec<PathBuf> {
 
 /// Python packages the tests use as participants and readers nobody here wrote (`.ci/run`
 /// installs the same ones).
-pub const PYTHON_PACKAGES: [&str; 4] = [
+pub const PYTHON_PACKAGES: [&str; 5] = [
     "iceoryx2==0.10.0",
     "mcap==1.6.0",
     "jsonschema==4.23.0",
     "jsbsim==1.3.3",
+    "eclipse-zenoh==1.10.2",
 ];
 
 /// The Python with [`PYTHON_PACKAGES`]: `SKYBUS_PYTHON`, else `.venv/bin/python` (which
@@ -151,7 +152,7 @@ pub fn python() -> PathBuf {
     let py = venv.join("bin").join("python");
     let ready = |py: &Path| {
         Command::new(py)
-            .args(["-c", "import iceoryx2, mcap, jsonschema, jsbsim"])
+            .args(["-c", "import iceoryx2, mcap, jsonschema, jsbsim, zenoh"])
             .output()
             .is_ok_and(|o| o.status.success())
     };
