@@ -104,3 +104,88 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
         leftovers_of(launcher)
     );
 }
+
+/// Logical time now of the run in `dir` (s), from its launcher's status page; None before the
+/// epoch.
+fn logical_now(dir: &std::path::Path) -> Option<f64> {
+    use std::sync::atomic::Ordering::Relaxed;
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("plan.json")).ok()?).ok()?;
+    let prefix = plan["domain_prefix"].as_str()?;
+    let page = skybus::status::Mapped::<skybus::status::LauncherPage>::open(
+        &skybus::status::launcher_path(prefix),
+    )
+    .ok()?;
+    let epoch = page.get().epoch_ns.load(Relaxed);
+    let now = skybus::exec::clock::monotonic_ns();
+    (epoch > 0 && now > epoch).then(|| (now - epoch) as f64 * 1e-9)
+}
+
+fn capture(r: &serde_json::Value) -> (f64, Option<f64>) {
+    let c = &r["flight"]["captures"][0];
+    (c["final_error_deg"].as_f64().unwrap(), c["settling_s"].as_f64())
+}
+
+#[test]
+fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    // The same flight without the fault, in the same minutes.
+    let calm = scratch("resume-calm");
+    run_ok(skybus().args(["run", "--quiet", "--duration", "10", "--out"]).arg(&calm));
+    let (calm_error, calm_settling) = capture(&report(&calm));
+
+    let dir = scratch("resume-killed");
+    let mut child = skybus()
+        .args(["run", "--quiet", "--duration", "10", "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill the autopilot 4 s into the flight: 2 s into the 30° capture, mid-manoeuvre.
+    let t0 = std::time::Instant::now();
+    while logical_now(&dir).is_none_or(|t| t < 4.0) {
+        assert!(t0.elapsed() < Duration::from_secs(60), "the run never reached 4 s");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let pid: i32 = std::fs::read_to_string(dir.join("pids/roll-autopilot.0"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    assert!(child.wait().unwrap().success());
+
+    let r = report(&dir);
+    let svc = r["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == "roll-autopilot")
+        .unwrap();
+    assert_eq!(svc["restarts"], 1, "{svc}");
+    let ap = task(&r, "autopilot");
+    // The restart resumed from the checkpoint of the release before the kill.
+    let resumed = ap["resumed_from_s"].as_array().unwrap();
+    assert_eq!(resumed.len(), 1, "{ap}");
+    let at = resumed[0].as_f64().unwrap();
+    assert!((3.9..4.3).contains(&at), "resumed from a checkpoint at {at} s: {ap}");
+    // The capture ends as the fault-free one does.
+    let (error, settling) = capture(&r);
+    assert!(
+        (error - calm_error).abs() < 0.1,
+        "final error {error:.3}° after the restart, {calm_error:.3}° without it"
+    );
+    let (Some(s), Some(cs)) = (settling, calm_settling) else {
+        panic!("settling {settling:?} with the kill, {calm_settling:?} without");
+    };
+    assert!((s - cs).abs() <= 0.5, "settled in {s} s after the restart, {cs} s without");
+    // The killed incarnation's releases are in the report, read from its status page: both
+    // incarnations together flew the timeline but for the releases the restart cost.
+    assert_eq!(ap["incarnations_from_status_page"], 1, "{ap}");
+    let releases = ap["releases"].as_u64().unwrap() + ap["skipped"].as_u64().unwrap();
+    assert!(
+        (950..=1000).contains(&releases),
+        "{releases} of 1000 releases accounted for: {ap}"
+    );
+    assert!(leftovers_of(child.id()).is_empty());
+}

@@ -196,6 +196,26 @@ pub struct RollAutopilot {
 }
 
 impl RollAutopilot {
+    /// The law's memory — its integrators and last outputs (aileron, then the rudder loop's) —
+    /// what a restarted autopilot must resume from to fly on bumplessly.
+    pub fn memory(&self) -> [f64; 4] {
+        let (bi, bo) = self
+            .sideslip
+            .as_ref()
+            .map_or((0.0, 0.0), |s| (s.integral, s.output));
+        [self.integral, self.output, bi, bo]
+    }
+
+    /// Restores what [`RollAutopilot::memory`] returned.
+    pub fn set_memory(&mut self, m: [f64; 4]) {
+        self.integral = m[0];
+        self.output = m[1];
+        if let Some(s) = self.sideslip.as_mut() {
+            s.integral = m[2];
+            s.output = m[3];
+        }
+    }
+
     pub fn new(gains: RollGains, limits: AileronLimits) -> Self {
         RollAutopilot {
             gains,

@@ -307,9 +307,9 @@ pub struct SideslipLoop {
     gains: SideslipGains,
     limits: RudderLimits,
     /// ∫β dt, rad·s (the paper's β_и, started at t0 by `reset`).
-    integral: f64,
+    pub(crate) integral: f64,
     /// Last rudder command, rad.
-    output: f64,
+    pub(crate) output: f64,
     /// Constant added to the law before limiting (e.g. δr0 of eq. 9).
     trim_rad: f64,
 }

@@ -24,6 +24,8 @@ pub use crate::time as clock;
 pub mod host;
 pub mod monitor;
 pub mod rt;
+mod state;
+pub use state::{StateIn, StateOut};
 
 use crate::metrics::LatencyHistogram;
 use clock::{monotonic_ns, wait_for_release};
@@ -76,6 +78,19 @@ pub struct Release {
 
 /// The work of one periodic task. Built inside its own thread (iceoryx2 ports are single-threaded).
 pub trait Task {
+    /// Writes the state a restarted incarnation needs (integrators, filter memories, slews…)
+    /// into `out`, after every release; `false` (the default) means the task is stateless.
+    /// Plain stores into a stack buffer: no allocation.
+    fn checkpoint(&self, _out: &mut StateOut) -> bool {
+        false
+    }
+
+    /// Resumes from `state`, the last checkpoint of a predecessor that died, before the first
+    /// release. An error leaves the task as built (it starts from nothing) and is reported.
+    fn restore(&mut self, _state: &mut StateIn) -> Result<(), String> {
+        Ok(())
+    }
+
     /// Called once before the first release: connect writers, deliver initial values.
     fn connect(&mut self) {}
     /// Called shortly before the first release, after every process has connected its writers:
@@ -161,6 +176,11 @@ pub struct TaskMetrics {
     pub rt: RtStatus,
     /// The task's live status slot, mirrored after every release (none outside a service).
     pub live: Option<&'static crate::status::TaskSlot>,
+    /// Where the task's state is checkpointed after every release (none: stateless, or not
+    /// under a launcher).
+    pub checkpoint: Option<&'static crate::status::CheckpointPage>,
+    /// The logical time of the checkpoint this incarnation resumed from.
+    pub restored_from_ns: Option<u64>,
 }
 
 /// How many misses a task remembers in detail.
@@ -198,6 +218,9 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         .saturating_sub(run.offset_ns)
         .div_ceil(run.period_ns);
     m.late_start = k.min(total);
+    if let Some(l) = m.live {
+        l.late_start.store(m.late_start, Ordering::Relaxed);
+    }
     if m.late_start > 0 {
         // The releases it never ran break determinism from the start of the timeline.
         m.first_miss_ns.get_or_insert(run.offset_ns);
@@ -234,6 +257,15 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         }
         if let Some(l) = m.live {
             mirror_release(l, run, release, response);
+        }
+        if let Some(c) = m.checkpoint {
+            let mut buf = [0u8; crate::status::CHECKPOINT_BYTES];
+            let mut out = StateOut::new(&mut buf);
+            if task.checkpoint(&mut out) {
+                if let Some(n) = out.len() {
+                    c.write(t, &buf[..n]);
+                }
+            }
         }
         k += 1;
         // Do not try to catch up a backlog: resume at the next release that is still ahead.
@@ -406,12 +438,31 @@ impl Executor {
                                 return Err(e);
                             }
                         };
+                        // A predecessor's last checkpoint, if it died: resume from it.
+                        let checkpoint = crate::status::checkpoint_page(&run.name);
+                        let mut restored = None;
+                        if let Some((at, bytes)) = checkpoint.and_then(|c| c.latest()) {
+                            match task.restore(&mut StateIn::new(&bytes)) {
+                                Ok(()) => restored = Some(at),
+                                Err(e) => eprintln!(
+                                    "skybus: task `{}`: its checkpoint of logical {:.3} s was not restored: {e}; starting from nothing",
+                                    run.name,
+                                    at as f64 * 1e-9
+                                ),
+                            }
+                        }
                         let _ = ready_tx.send(Ok(()));
                         let go = start_rx
                             .recv()
                             .map_err(|_| "executor dropped before start".to_string())?;
                         let mut metrics = TaskMetrics::new(&run.name, rt);
                         metrics.live = live;
+                        if let Some(l) = live {
+                            l.rt_bits
+                                .store(rt.fifo as u64 | (rt.pinned as u64) << 1, Ordering::Relaxed);
+                        }
+                        metrics.checkpoint = checkpoint;
+                        metrics.restored_from_ns = restored;
                         match go {
                             Go::Timeline(tl) => {
                                 task.connect();

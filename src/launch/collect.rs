@@ -28,6 +28,99 @@ fn read_metrics(run_dir: &Path) -> Result<Vec<ServiceMetrics>, String> {
     Ok(out)
 }
 
+/// Adds the incarnations that died without writing their metrics (SIGKILL, a crash), from the
+/// live status pages they left in the domain: what they flew up to their death is not lost.
+fn recover_killed(prefix: &str, metrics: &mut Vec<ServiceMetrics>) {
+    use crate::status::{self, Mapped, ServicePage};
+    use std::sync::atomic::Ordering::{Acquire, Relaxed};
+    for (service, incarnation, path) in status::service_pages(prefix) {
+        if metrics
+            .iter()
+            .any(|m| m.service == service && m.incarnation == incarnation)
+        {
+            continue;
+        }
+        let Ok(page) = Mapped::<ServicePage>::open(&path) else {
+            continue;
+        };
+        let p = page.get();
+        if p.magic.load(Acquire) != status::MAGIC {
+            continue;
+        }
+        let locked = p.memory_locked.load(Relaxed) == 1;
+        let n_tasks = (p.claimed_tasks.load(Relaxed) as usize).min(status::MAX_TASKS);
+        let n_ports = (p.claimed_ports.load(Relaxed) as usize).min(status::MAX_PORTS);
+        let mut tasks = Vec::new();
+        for (i, slot) in p.tasks[..n_tasks].iter().enumerate() {
+            if slot.ready.load(Acquire) != 1 {
+                continue;
+            }
+            // The response histogram at the buckets' resolution: each bucket's count at its
+            // upper bound (so percentiles are upper bounds, as `top` shows them).
+            let mut response = LatencyHistogram::new();
+            for (b, &c) in slot.buckets().iter().enumerate() {
+                for _ in 0..c.min(1_000_000) {
+                    response.record(status::bucket_upper_ns(b));
+                }
+            }
+            let bits = slot.rt_bits.load(Relaxed);
+            let ports = p.ports[..n_ports]
+                .iter()
+                .filter(|q| q.ready.load(Acquire) == 1 && q.task.load(Relaxed) == i as u64)
+                .map(|q| PortReport {
+                    topic: q.topic.get(),
+                    dir: if q.output.load(Relaxed) == 1 { "out" } else { "in" }.into(),
+                    published: q.published.load(Relaxed),
+                    refused: q.refused.load(Relaxed),
+                    received: q.received.load(Relaxed),
+                    rejected: q.rejected.load(Relaxed),
+                    dropped: q.dropped.load(Relaxed),
+                    overwritten: q.overwritten.load(Relaxed),
+                    writer_restarts: q.writer_restarts.load(Relaxed),
+                    stale_reads: q.stale_reads.load(Relaxed),
+                    ..Default::default()
+                })
+                .collect();
+            tasks.push(TaskRecord {
+                name: slot.name.get(),
+                releases: slot.releases.load(Relaxed),
+                misses: slot.misses.load(Relaxed),
+                overruns: slot.overruns.load(Relaxed),
+                skipped: slot.skipped.load(Relaxed),
+                late_start: slot.late_start.load(Relaxed),
+                first_miss_ns: None,
+                miss_log: Vec::new(),
+                rt: crate::exec::RtStatus {
+                    fifo: bits & 1 != 0,
+                    pinned: bits & 2 != 0,
+                    memory_locked: locked,
+                },
+                jitter_hdr: LatencyHistogram::new().to_base64(),
+                exec_hdr: LatencyHistogram::new().to_base64(),
+                response_hdr: response.to_base64(),
+                ports,
+                counters: Vec::new(),
+                histograms: Vec::new(),
+                restored_from_ns: None,
+                from_status_page: true,
+            });
+        }
+        metrics.push(ServiceMetrics {
+            service,
+            incarnation,
+            pid: p.pid.load(Relaxed) as u32,
+            tasks,
+            failures: Vec::new(),
+            memory_lock: if locked {
+                crate::exec::rt::MemoryLock::All
+            } else {
+                crate::exec::rt::MemoryLock::None
+            },
+            memory_lock_error: None,
+        });
+    }
+}
+
 /// Builds the report of a finished run.
 pub fn build(
     plan: &Plan,
@@ -40,7 +133,8 @@ pub fn build(
 ) -> Result<Report, String> {
     let (exits, restarts) = (&outcome.exits, &outcome.restarts);
     let d = &plan.deployment;
-    let metrics = read_metrics(run_dir)?;
+    let mut metrics = read_metrics(run_dir)?;
+    recover_killed(&plan.domain_prefix, &mut metrics);
     let mut tasks = Vec::new();
     let mut all_ports: Vec<(String, PortReport)> = Vec::new(); // (task, port)
     let mut realtime = true;
@@ -88,6 +182,13 @@ pub fn build(
             skipped: m.skipped,
             late_start: m.late_start,
             first_miss_s: m.first_miss_ns.map(|t| t as f64 * 1e-9),
+            resumed_from_s: records
+                .iter()
+                .filter_map(|r| r.restored_from_ns)
+                .map(|t| t as f64 * 1e-9)
+                .collect(),
+            incarnations_from_status_page: records.iter().filter(|r| r.from_status_page).count()
+                as u32,
             stale_releases: stale,
             realtime: records.iter().all(|r| task_rt(r)),
             jitter_us: m.jitter.summary_us(),

@@ -227,6 +227,14 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     domain
         .install_global(&run_dir.join("iceoryx2.toml"))
         .map_err(|e| LaunchError::Io(e.to_string()))?;
+    // Every task's checkpoint, owned here so that it outlives the task's incarnations.
+    let tasks: Vec<(String, String)> = deployment
+        .tasks()
+        .map(|(s, t)| (s.name.clone(), t.name.clone()))
+        .collect();
+    if let Err(e) = crate::status::create_checkpoints(domain.prefix(), &tasks) {
+        eprintln!("skybus: warning: no checkpoints ({e}); a restarted task starts from nothing");
+    }
     let connect =
         connect::Connect::new(&deployment, &loaded.catalog, &run_dir.join("iceoryx2.toml"));
     std::fs::write(

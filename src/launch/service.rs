@@ -339,6 +339,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
             lock_error.unwrap_or_default()
         ));
     }
+    crate::status::set_memory_locked(lock != rt::MemoryLock::None);
     println!("READY");
     let _ = std::io::stdout().flush();
     if args.start_file.is_some() {

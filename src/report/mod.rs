@@ -33,6 +33,14 @@ pub struct TaskRecord {
     /// Task-specific histograms (name, HdrHistogram V2 base64), ns.
     #[serde(default)]
     pub histograms: Vec<(String, String)>,
+    /// Logical time of the checkpoint this incarnation resumed from (it was a restart).
+    #[serde(default)]
+    pub restored_from_ns: Option<u64>,
+    /// Read from the incarnation's live status page because it died before writing its
+    /// metrics: counters exact, the response histogram at quarter-octave resolution, no jitter
+    /// or execution-time histogram, no task-specific counters.
+    #[serde(default)]
+    pub from_status_page: bool,
 }
 
 impl TaskRecord {
@@ -53,6 +61,8 @@ impl TaskRecord {
             ports,
             counters,
             histograms: Vec::new(),
+            restored_from_ns: m.restored_from_ns,
+            from_status_page: false,
         }
     }
 }
@@ -213,6 +223,13 @@ pub struct TaskReport {
     pub late_start: u64,
     /// Logical time of the first miss or skip, s (None = none).
     pub first_miss_s: Option<f64>,
+    /// For each restart that resumed from a checkpoint: the checkpoint's logical time, s.
+    #[serde(default)]
+    pub resumed_from_s: Vec<f64>,
+    /// Incarnations killed before writing their metrics, whose counters (releases, misses,
+    /// overruns, skips, response times) come from their live status page.
+    #[serde(default)]
+    pub incarnations_from_status_page: u32,
     /// Releases at which at least one input was stale (the task held its safe output).
     pub stale_releases: u64,
     pub realtime: bool,

@@ -42,14 +42,23 @@ impl<T> Mapped<T> {
 
     /// Maps an existing page read-only.
     pub fn open(path: &Path) -> std::io::Result<Self> {
-        let f = std::fs::File::open(path)?;
+        Self::open_with(path, false)
+    }
+
+    /// Maps an existing page read-write (a page another process created for us).
+    pub fn open_rw(path: &Path) -> std::io::Result<Self> {
+        Self::open_with(path, true)
+    }
+
+    fn open_with(path: &Path, write: bool) -> std::io::Result<Self> {
+        let f = std::fs::OpenOptions::new().read(true).write(write).open(path)?;
         if f.metadata()?.len() < std::mem::size_of::<T>() as u64 {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
                 format!("{}: shorter than a status page", path.display()),
             ));
         }
-        Self::map(&f, false)
+        Self::map(&f, write)
     }
 
     fn map(f: &std::fs::File, write: bool) -> std::io::Result<Self> {
@@ -110,6 +119,21 @@ pub fn service_path(prefix: &str, service: &str, incarnation: u32) -> PathBuf {
     dir().join(format!("{prefix}status.{service}.{incarnation}"))
 }
 
+/// The checkpoint page of a task (see [`CheckpointPage`]).
+pub fn checkpoint_path(prefix: &str, service: &str, task: &str) -> PathBuf {
+    dir().join(format!("{prefix}ckpt.{service}.{task}"))
+}
+
+/// Creates an empty checkpoint page for every (service, task): the launcher owns them, so they
+/// outlive any incarnation of the task.
+pub fn create_checkpoints(prefix: &str, tasks: &[(String, String)]) -> std::io::Result<()> {
+    for (service, task) in tasks {
+        let m = Mapped::<CheckpointPage>::create(&checkpoint_path(prefix, service, task))?;
+        m.get().magic.store(MAGIC, Ordering::Release);
+    }
+    Ok(())
+}
+
 /// Every service page of the domain: (service, incarnation, path).
 pub fn service_pages(prefix: &str) -> Vec<(String, u32, PathBuf)> {
     let head = format!("{prefix}status.");
@@ -132,6 +156,8 @@ pub fn service_pages(prefix: &str) -> Vec<(String, u32, PathBuf)> {
 }
 
 static SERVICE: OnceLock<Mapped<ServicePage>> = OnceLock::new();
+/// (domain prefix, service name) of this service process, for its tasks' checkpoint pages.
+static IDENTITY: OnceLock<(String, String)> = OnceLock::new();
 static LAUNCHER: OnceLock<Mapped<LauncherPage>> = OnceLock::new();
 
 thread_local! {
@@ -152,10 +178,27 @@ pub fn install_service(prefix: &str, service: &str, incarnation: u32) -> std::io
     p.name.set(service);
     p.magic.store(MAGIC, Ordering::Release);
     let _ = SERVICE.set(m);
+    let _ = IDENTITY.set((prefix.to_string(), service.to_string()));
     if let Ok(l) = Mapped::<LauncherPage>::open(&launcher_path(prefix)) {
         let _ = LAUNCHER.set(l);
     }
     Ok(())
+}
+
+/// The checkpoint page the launcher made for `task` of this service, if any (mapped once, for
+/// the life of the process).
+pub fn checkpoint_page(task: &str) -> Option<&'static CheckpointPage> {
+    let (prefix, service) = IDENTITY.get()?;
+    let m = Mapped::<CheckpointPage>::open_rw(&checkpoint_path(prefix, service, task)).ok()?;
+    let page: &'static Mapped<CheckpointPage> = Box::leak(Box::new(m));
+    (page.get().magic.load(Ordering::Acquire) == MAGIC).then(|| page.get())
+}
+
+/// Says in the page that the process's memory is locked.
+pub fn set_memory_locked(yes: bool) {
+    if let Some(m) = SERVICE.get() {
+        m.get().memory_locked.store(yes as u64, Ordering::Relaxed);
+    }
 }
 
 /// Sets this service's state (`STATE_*`).

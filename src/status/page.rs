@@ -91,6 +91,10 @@ pub struct TaskSlot {
     pub last_release_ns: AtomicU64,
     pub last_response_ns: AtomicU64,
     pub peak_response_ns: AtomicU64,
+    /// Releases of the timeline before this incarnation's first (a late start or a restart).
+    pub late_start: AtomicU64,
+    /// What the thread got: bit 0 SCHED_FIFO, bit 1 pinned (memory locking is the page's).
+    pub rt_bits: AtomicU64,
     pub response_buckets: [AtomicU64; BUCKETS],
 }
 
@@ -170,11 +174,83 @@ pub struct ServicePage {
     pub incarnation: AtomicU64,
     pub name: Name,
     pub state: AtomicU64,
+    /// 1 once the process's memory is locked.
+    pub memory_locked: AtomicU64,
     /// Slots handed out (may exceed the capacity; the excess is not tracked).
     pub claimed_tasks: AtomicU64,
     pub claimed_ports: AtomicU64,
     pub tasks: [TaskSlot; MAX_TASKS],
     pub ports: [PortSlot; MAX_PORTS],
+}
+
+/// The largest state a task can checkpoint.
+pub const CHECKPOINT_BYTES: usize = 4096;
+
+/// One copy of a task's state.
+#[repr(C)]
+pub struct CheckpointSlot {
+    /// Logical time of the release after which it was taken.
+    pub logical_ns: AtomicU64,
+    pub len: AtomicU64,
+    pub words: [AtomicU64; CHECKPOINT_BYTES / 8],
+}
+
+/// A task's checkpoint, created by the launcher before the run and written by whichever
+/// incarnation of the task is flying: two slots, written alternately, and `current` pointing at
+/// the last complete one only after it is complete, so a process killed in the middle of a write
+/// leaves the previous checkpoint intact.
+#[repr(C)]
+pub struct CheckpointPage {
+    pub magic: AtomicU64,
+    /// 0 = nothing checkpointed yet; 1 or 2 = slot 0 or 1 is the latest.
+    pub current: AtomicU64,
+    /// Checkpoints written.
+    pub writes: AtomicU64,
+    pub slots: [CheckpointSlot; 2],
+}
+
+impl std::fmt::Debug for CheckpointPage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CheckpointPage")
+            .field("current", &self.current)
+            .field("writes", &self.writes)
+            .finish_non_exhaustive()
+    }
+}
+
+impl CheckpointPage {
+    /// Writes `bytes` (taken after the release at `logical_ns`) and makes them the latest.
+    #[inline]
+    pub fn write(&self, logical_ns: u64, bytes: &[u8]) {
+        let n = bytes.len().min(CHECKPOINT_BYTES);
+        let next = if self.current.load(Ordering::Relaxed) == 1 { 1 } else { 0 };
+        let slot = &self.slots[next];
+        for (w, chunk) in slot.words.iter().zip(bytes[..n].chunks(8)) {
+            let mut b = [0u8; 8];
+            b[..chunk.len()].copy_from_slice(chunk);
+            w.store(u64::from_le_bytes(b), Ordering::Relaxed);
+        }
+        slot.len.store(n as u64, Ordering::Relaxed);
+        slot.logical_ns.store(logical_ns, Ordering::Relaxed);
+        self.current.store(next as u64 + 1, Ordering::Release);
+        bump(&self.writes, 1);
+    }
+
+    /// The latest checkpoint: (logical time, bytes), if any was written.
+    pub fn latest(&self) -> Option<(u64, Vec<u8>)> {
+        let cur = self.current.load(Ordering::Acquire);
+        if cur == 0 || self.magic.load(Ordering::Acquire) != MAGIC {
+            return None;
+        }
+        let slot = &self.slots[(cur - 1).min(1) as usize];
+        let n = (slot.len.load(Ordering::Relaxed) as usize).min(CHECKPOINT_BYTES);
+        let mut out = Vec::with_capacity(n);
+        for w in &slot.words[..n.div_ceil(8)] {
+            out.extend_from_slice(&w.load(Ordering::Relaxed).to_le_bytes());
+        }
+        out.truncate(n);
+        Some((slot.logical_ns.load(Ordering::Relaxed), out))
+    }
 }
 
 /// What the platform monitor has seen on one core.
@@ -249,6 +325,27 @@ mod tests {
         assert_eq!(quantile_ns(&c, 0.99), Some(bucket_upper_ns(bucket_of(100_000))));
         assert_eq!(quantile_ns(&c, 1.0), Some(bucket_upper_ns(bucket_of(3_000_000))));
         assert_eq!(quantile_ns(&[0; BUCKETS], 0.5), None);
+    }
+
+    #[test]
+    fn a_checkpoint_is_whole_or_the_previous_one() {
+        // A zeroed page, as the launcher creates it.
+        let page: Box<CheckpointPage> = unsafe { Box::new(std::mem::zeroed()) };
+        page.magic.store(MAGIC, Ordering::Relaxed);
+        assert_eq!(page.latest(), None);
+        page.write(10, &[1, 2, 3]);
+        assert_eq!(page.latest(), Some((10, vec![1, 2, 3])));
+        page.write(20, &(0..=200).collect::<Vec<u8>>());
+        assert_eq!(page.latest(), Some((20, (0..=200).collect())));
+        // A writer killed half-way through the next write: the other slot is being written, the
+        // latest stays the last complete one.
+        let next = &page.slots[0];
+        next.len.store(7, Ordering::Relaxed);
+        next.words[0].store(u64::MAX, Ordering::Relaxed);
+        assert_eq!(page.latest().unwrap().0, 20);
+        page.write(30, &[9; 9]);
+        assert_eq!(page.latest(), Some((30, vec![9; 9])));
+        assert_eq!(page.writes.load(Ordering::Relaxed), 3);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoo
 use crate::bus::{Reader, Writer};
 use crate::config::BankStep;
 use crate::config::{DecouplingMode, RollAutopilotSettings};
-use crate::exec::{Release, Task};
+use crate::exec::{Release, StateIn, StateOut, Task};
 use crate::msg::{
     flags, AircraftState, AutopilotGains, BankCommand, FilteredRate, Header, SurfaceCommand,
 };
@@ -34,6 +34,11 @@ pub struct AutopilotTask {
     /// Slewed bank command, rad, and its slew limit, rad/s (0 = none).
     bank_cmd: f64,
     bank_rate: f64,
+    /// Logical time of the last release that flew (checkpointed): a restarted incarnation
+    /// integrates across the releases its predecessor's death cost, not just one period.
+    last_flown_ns: Option<u64>,
+    /// Set by a restore, cleared by the first release that flies after it.
+    resumed: bool,
 }
 
 /// Why the desired dynamics cannot be flown on this aircraft.
@@ -225,6 +230,8 @@ impl AutopilotTask {
             health: InputHealth::default(),
             bank_cmd: 0.0,
             bank_rate: s.bank_command_rate_deg_s.to_radians(),
+            last_flown_ns: None,
+            resumed: false,
         })
     }
 
@@ -289,7 +296,17 @@ impl Task for AutopilotTask {
         let (Some(w), Some(a)) = (rates.value, att.value) else {
             return;
         };
-        let dt = r.period_ns as f64 * 1e-9;
+        // One period, or — on the first release after a restart — the whole time since the
+        // last release that flew: the surfaces held their command meanwhile, and the
+        // integrators resume as if the error had stayed what it is now.
+        let dt = match (self.resumed, self.last_flown_ns) {
+            (true, Some(t0)) if r.logical_ns > t0 => {
+                (r.logical_ns - t0).min(1_000_000_000) as f64 * 1e-9
+            }
+            _ => r.period_ns as f64 * 1e-9,
+        };
+        self.resumed = false;
+        self.last_flown_ns = Some(r.logical_ns);
         let bank_cmd = self.bank_command(r.logical_ns, dt);
         let (aileron, rudder) = self.law.step_full(
             bank_cmd,
@@ -335,5 +352,43 @@ impl Task for AutopilotTask {
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
         self.health.counters()
+    }
+
+    /// The law's integrators and outputs, the slewed bank command, the held bank target, the
+    /// last command (what a hold repeats) and whether the inputs were ever all seen.
+    fn checkpoint(&self, out: &mut StateOut) -> bool {
+        for v in self.law.memory() {
+            out.f64(v);
+        }
+        out.f64(self.bank_cmd).f64(self.commanded).bool(self.health.armed);
+        out.u64(self.last_flown_ns.map_or(u64::MAX, |t| t));
+        out.bool(self.last.is_some());
+        if let Some(l) = &self.last {
+            out.message(l);
+        }
+        true
+    }
+
+    fn restore(&mut self, state: &mut StateIn) -> Result<(), String> {
+        let mut m = [0.0; 4];
+        for v in &mut m {
+            *v = state.f64()?;
+        }
+        let (bank_cmd, commanded, armed) = (state.f64()?, state.f64()?, state.bool()?);
+        let last_flown = Some(state.u64()?).filter(|&t| t != u64::MAX);
+        let last = if state.bool()? {
+            Some(state.message::<SurfaceCommand>()?)
+        } else {
+            None
+        };
+        state.finish()?;
+        self.law.set_memory(m);
+        self.bank_cmd = bank_cmd;
+        self.commanded = commanded;
+        self.health.armed = armed;
+        self.last = last;
+        self.last_flown_ns = last_flown;
+        self.resumed = true;
+        Ok(())
     }
 }
