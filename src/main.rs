@@ -76,6 +76,10 @@ enum Cmd {
         /// given the same instant fly one timeline (their clocks synchronised, e.g. by PTP).
         #[arg(long, value_name = "NS|+SECS", value_parser = parse_epoch)]
         epoch_realtime: Option<i64>,
+        /// Inject a fault at a logical time (repeatable): kill:SERVICE, stop:SERVICE:SECS,
+        /// overrun:TASK:MICROS, garbage:TOPIC, slow-reader:TOPIC, each @SECONDS.
+        #[arg(long, value_name = "FAULT@SECONDS")]
+        inject: Vec<skybus::config::InjectedFault>,
     },
     /// Compute what the seed papers compute, for your inputs or (without them) the papers' own examples.
     Analyze {
@@ -342,6 +346,7 @@ fn main() -> ExitCode {
         aircraft: None,
         external_services: false,
         epoch_realtime: None,
+        inject: Vec::new(),
     });
     match cmd {
         Cmd::Check { config, json } => check(config, json),
@@ -392,6 +397,7 @@ fn main() -> ExitCode {
             aircraft,
             external_services: _,
             epoch_realtime: _,
+            inject: _,
         } => run_lockstep(config, aircraft, duration, out, record, json),
         Cmd::Run {
             config,
@@ -404,6 +410,7 @@ fn main() -> ExitCode {
             aircraft,
             external_services,
             epoch_realtime,
+            inject,
         } => run(
             config,
             aircraft,
@@ -414,6 +421,7 @@ fn main() -> ExitCode {
             quiet,
             external_services,
             epoch_realtime,
+            inject,
         ),
     }
 }
@@ -780,6 +788,7 @@ fn run(
     quiet: bool,
     external_services: bool,
     epoch_realtime_ns: Option<i64>,
+    inject: Vec<skybus::config::InjectedFault>,
 ) -> ExitCode {
     let Some(loaded) = load_with(path.as_deref(), aircraft.as_deref()) else {
         return ExitCode::from(2);
@@ -792,6 +801,7 @@ fn run(
         record,
         external_services,
         epoch_realtime_ns,
+        inject,
     };
     match launch::run(&loaded, &opts) {
         Ok(report) => {

@@ -620,8 +620,40 @@ pub struct ServiceSpec {
     /// found beside `skybus`, or (omitted) `skybus-<kind of its first task>`.
     #[serde(default)]
     pub binary: Option<String>,
+    /// What the launcher does when a task of this service stops releasing (hung, stopped, dead
+    /// in a loop) or keeps missing its deadline: `restart` (kill it; the restart policy
+    /// decides, with its backoff and limit) or `fail` (kill it, never restart: its consumers
+    /// stay in their degraded mode).
+    #[serde(default)]
+    pub on_unhealthy: UnhealthyAction,
+    /// No release for this long means hung (default, per task: three periods + 100 ms, at
+    /// least 500 ms, so a platform stall is never taken for a hang).
+    #[serde(default)]
+    pub heartbeat_timeout_ms: Option<u64>,
+    /// This many deadline misses in a row mean overrunning (0, the default: not checked).
+    #[serde(default)]
+    pub max_consecutive_misses: u64,
     #[serde(rename = "task")]
     pub tasks: Vec<TaskSpec>,
+}
+
+/// See [`ServiceSpec::on_unhealthy`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum UnhealthyAction {
+    #[default]
+    Restart,
+    Fail,
+}
+
+impl ServiceSpec {
+    /// How long without a release of a task of period `period_us` means it is hung, ns.
+    pub fn heartbeat_timeout_ns(&self, period_us: u64) -> u64 {
+        match self.heartbeat_timeout_ms {
+            Some(ms) => ms * 1_000_000,
+            None => (3 * period_us * 1000 + 100_000_000).max(500_000_000),
+        }
+    }
 }
 
 fn default_max_restarts() -> u32 {
@@ -1220,6 +1252,13 @@ impl Deployment {
                     format!("{sk}.name"),
                     format!("`{}` is not a name", s.name),
                     "use letters, digits, '-' and '_'",
+                ));
+            }
+            if s.heartbeat_timeout_ms.is_some_and(|ms| !(10..=3_600_000).contains(&ms)) {
+                return Err(bad(
+                    format!("{sk}.heartbeat_timeout_ms"),
+                    format!("{} ms", s.heartbeat_timeout_ms.unwrap_or(0)),
+                    "give 10 … 3600000 ms (or leave it out: three periods + 100 ms, at least 500 ms)",
                 ));
             }
             if self.services[..si].iter().any(|o| o.name == s.name) {

@@ -6,12 +6,14 @@
 
 pub mod catalog;
 mod deployment;
+pub mod fault;
 mod kinds;
 mod plan;
 
 pub use catalog::{Catalog, KindInfo, Manifest, PortInfo};
 pub use deployment::*;
 pub use kinds::{PortDir, PortSpec, TaskKind};
+pub use fault::{InjectedFault, Injection};
 pub use plan::{Assignment, Plan};
 
 use std::path::{Path, PathBuf};

@@ -29,6 +29,10 @@ pub struct Plan {
     pub domain_prefix: String,
     pub run_dir: String,
     pub assignments: Vec<Assignment>,
+    /// Faults to inject (`run --inject`); the services carry out those inside a task
+    /// (`overrun`), the launcher the others.
+    #[serde(default)]
+    pub faults: Vec<super::InjectedFault>,
 }
 
 impl Plan {

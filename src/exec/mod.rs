@@ -132,6 +132,9 @@ pub struct TaskRun {
     pub memory_locked: bool,
     /// A background task: SCHED_OTHER at nice 10 instead of SCHED_FIFO.
     pub background: bool,
+    /// An injected fault: the first release at or after logical `.0` spins `.1` ns past its
+    /// work (`--inject overrun:TASK:MICROS@S`).
+    pub overrun: Option<(u64, u64)>,
 }
 
 impl TaskRun {
@@ -150,6 +153,7 @@ impl TaskRun {
             require_realtime: false,
             memory_locked: false,
             background: false,
+            overrun: None,
         }
     }
 }
@@ -218,6 +222,7 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         .saturating_sub(run.offset_ns)
         .div_ceil(run.period_ns);
     m.late_start = k.min(total);
+    let mut overrun = run.overrun;
     if let Some(l) = m.live {
         l.late_start.store(m.late_start, Ordering::Relaxed);
     }
@@ -239,6 +244,15 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
             valid_from_ns: t + run.deadline_ns,
             period_ns: run.period_ns,
         });
+        if let Some((at, spin)) = overrun {
+            if t >= at {
+                // The injected overrun: busy past the work, as a runaway computation would be.
+                while monotonic_ns() < start + spin {
+                    std::hint::spin_loop();
+                }
+                overrun = None;
+            }
+        }
         let end = monotonic_ns();
         let response = end - release;
         m.releases += 1;
@@ -291,9 +305,12 @@ fn mirror_release(l: &crate::status::TaskSlot, run: &TaskRun, release: u64, resp
     l.record_response(release, response);
     if response > run.deadline_ns {
         bump(&l.misses, 1);
+        bump(&l.consecutive_misses, 1);
         if crate::status::core_stalled_since(run.core, release) {
             bump(&l.platform_misses, 1);
         }
+    } else {
+        l.consecutive_misses.store(0, Ordering::Relaxed);
     }
     if response > run.period_ns {
         bump(&l.overruns, 1);

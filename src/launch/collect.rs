@@ -306,6 +306,7 @@ pub fn build(
         platform: platform_report(d, outcome, platform),
         recording: Default::default(),
         helpers: Vec::new(),
+        health: outcome.events.clone(),
         flight: flight(d, rec),
     })
 }

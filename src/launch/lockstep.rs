@@ -111,6 +111,7 @@ pub fn plan_for(loaded: &LoadedDeployment, domain: &Domain) -> Result<Plan, Refu
         domain_prefix: domain.prefix().to_string(),
         run_dir: String::new(),
         assignments: assignments(&schedule, &loaded.deployment),
+        faults: Vec::new(),
     })
 }
 

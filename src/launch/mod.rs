@@ -8,7 +8,9 @@ pub mod connect;
 pub mod lockstep;
 pub mod plan;
 pub mod flight_record;
+pub mod health;
 pub mod helper;
+pub mod inject;
 pub mod mcap_file;
 pub mod recorder;
 pub mod replay;
@@ -58,6 +60,8 @@ pub struct RunOptions {
     /// services are ready: several boxes given the same instant (and synchronised clocks) fly
     /// one timeline.
     pub epoch_realtime_ns: Option<i64>,
+    /// Faults to inject, each at its logical time (`--inject`).
+    pub inject: Vec<crate::config::InjectedFault>,
 }
 
 pub(crate) struct Running {
@@ -65,6 +69,8 @@ pub(crate) struct Running {
     pub(crate) child: Child,
     pub(crate) stdin: Option<ChildStdin>,
     started: bool,
+    /// CLOCK_MONOTONIC when it was told to start.
+    started_ns: u64,
 }
 
 pub use crate::config::catalog::default_bin_dir;
@@ -124,6 +130,7 @@ pub(crate) fn spawn_service(
         child,
         stdin,
         started: false,
+        started_ns: 0,
     })
 }
 
@@ -168,6 +175,7 @@ fn send_start(r: &mut Running, epoch: Epoch, end: u64) {
         let _ = writeln!(s, "START {} {end} {}", epoch.mono, epoch.realtime);
         let _ = s.flush();
         r.started = true;
+        r.started_ns = monotonic_ns();
     }
 }
 
@@ -193,6 +201,9 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             .map_err(|e| LaunchError::Io(e.to_string()))?;
     }
     let schedule = admit(loaded)?;
+    for f in &opts.inject {
+        f.check(&deployment, &loaded.catalog).map_err(LaunchError::Io)?;
+    }
     let privileges = probe_privileges(&deployment);
     // SAFETY: the handler only stores to an atomic.
     unsafe {
@@ -223,6 +234,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         domain_prefix: domain.prefix().to_string(),
         run_dir: run_dir.display().to_string(),
         assignments: assignments(&schedule, &loaded.deployment),
+        faults: opts.inject.clone(),
     };
     domain
         .install_global(&run_dir.join("iceoryx2.toml"))
@@ -375,6 +387,8 @@ pub struct RunOutcome {
     pub restarts: Vec<u32>,
     /// CLOCK_MONOTONIC time of logical 0.
     pub epoch_ns: u64,
+    /// Mode changes, in order (see [`crate::report::HealthEvent`]).
+    pub events: Vec<crate::report::HealthEvent>,
 }
 
 /// Starts, supervises and stops the services.
@@ -462,8 +476,121 @@ fn supervise(
     let mut pending: Vec<(usize, u64)> = Vec::new(); // (service, restart time)
     let mut interrupted = false;
     let hard_end = epoch + end_ns + 10_000_000_000;
+    let mut events: Vec<crate::report::HealthEvent> = Vec::new();
+    let mut health = health::HealthMonitor::default();
+    let mut injector = inject::Injector::new(&plan.faults);
+    // (when, service, pid) of each SIGCONT a stop fault owes.
+    let mut continues: Vec<(u64, usize, u32)> = Vec::new();
+    // Services the health policy declared failed: never restarted.
+    let mut failed = vec![false; n];
+    // Incarnations the monitor has already acted on (killed, not yet reaped).
+    let mut condemned: std::collections::HashSet<(usize, u32)> = Default::default();
+    let logical_s = |now: u64| now.saturating_sub(epoch) as f64 * 1e-9;
+    let event = |now: u64, i: usize, task: Option<String>, what: &str, detail: String| {
+        crate::report::HealthEvent {
+            logical_s: logical_s(now),
+            service: d.services[i].name.clone(),
+            task,
+            event: what.into(),
+            detail,
+        }
+    };
+    let service_of = |name: &str| d.services.iter().position(|s| s.name == name);
     loop {
         let now = monotonic_ns();
+        if now >= epoch {
+            for f in injector.due(now - epoch) {
+                let pid_of = |running: &[Option<Running>], i: usize| {
+                    running[i].as_ref().map(|r| r.child.id())
+                };
+                use crate::config::Injection;
+                let detail = match &f.what {
+                    Injection::Kill { service } => service_of(service).and_then(|i| {
+                        let pid = pid_of(&running, i)?;
+                        unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+                        Some((i, format!("{f}: SIGKILL to pid {pid}")))
+                    }),
+                    Injection::Stop { service, for_ns } => service_of(service).and_then(|i| {
+                        let pid = pid_of(&running, i)?;
+                        unsafe { libc::kill(pid as i32, libc::SIGSTOP) };
+                        continues.push((now + for_ns, i, pid));
+                        Some((i, format!("{f}: SIGSTOP to pid {pid}")))
+                    }),
+                    Injection::Overrun { task, .. } => d
+                        .tasks()
+                        .position(|(_, t)| &t.name == task)
+                        .and_then(|_| d.services.iter().position(|s| s.tasks.iter().any(|t| &t.name == task)))
+                        .map(|i| (i, format!("{f}: the task's release spins past its work"))),
+                    Injection::Garbage { .. } | Injection::SlowReader { .. } => {
+                        injector.start_participant(plan, &f);
+                        None
+                    }
+                };
+                if let Some((i, detail)) = detail {
+                    events.push(event(now, i, None, "injected", detail));
+                }
+            }
+        }
+        let mut k = 0;
+        while k < continues.len() {
+            let (at, i, pid) = continues[k];
+            if now >= at {
+                continues.remove(k);
+                if running[i].as_ref().is_some_and(|r| r.child.id() == pid) {
+                    unsafe { libc::kill(pid as i32, libc::SIGCONT) };
+                    events.push(event(now, i, None, "continued", format!("SIGCONT to pid {pid}")));
+                }
+            } else {
+                k += 1;
+            }
+        }
+        if now > epoch && now < epoch + end_ns && !interrupted {
+            for i in 0..n {
+                let Some(r) = running[i].as_mut() else {
+                    continue;
+                };
+                if !r.started || condemned.contains(&(i, r.incarnation)) {
+                    continue;
+                }
+                let since = r.started_ns.max(epoch);
+                let Some(bad) = health.check(plan, i, r.incarnation, since, now) else {
+                    continue;
+                };
+                let (task, what, detail) = match bad {
+                    health::Unhealthy::Hung { task, silent_ns } => (
+                        task,
+                        "hung",
+                        format!(
+                            "no release for {:.0} ms (heartbeat timeout {:.0} ms)",
+                            silent_ns as f64 / 1e6,
+                            d.services[i].heartbeat_timeout_ns(
+                                d.services[i].tasks.iter().map(|t| t.period_us).min().unwrap_or(0)
+                            ) as f64
+                                / 1e6
+                        ),
+                    ),
+                    health::Unhealthy::Overrunning { task, misses } => (
+                        task,
+                        "overrunning",
+                        format!("{misses} deadline misses in a row"),
+                    ),
+                };
+                let fail = d.services[i].on_unhealthy == crate::config::UnhealthyAction::Fail;
+                events.push(event(
+                    now,
+                    i,
+                    Some(task),
+                    what,
+                    format!(
+                        "{detail}; {}",
+                        if fail { "killing it, not to be restarted" } else { "killing it for a restart" }
+                    ),
+                ));
+                failed[i] |= fail;
+                unsafe { libc::kill(r.child.id() as i32, libc::SIGKILL) };
+                condemned.insert((i, r.incarnation));
+            }
+        }
         if let Some(b) = &bar {
             b.set_position(now.saturating_sub(epoch).min(end_ns) / 1_000_000);
             let r: u32 = restarts.iter().sum();
@@ -494,7 +621,9 @@ fn supervise(
                 continue;
             };
             exits[i].push(describe(st));
+            let inc = r.incarnation;
             running[i] = None;
+            health.forget(i, inc);
             let spec = &d.services[i];
             let time_left = epoch + end_ns > now + 200_000_000;
             let wants = match spec.restart {
@@ -502,7 +631,18 @@ fn supervise(
                 RestartPolicy::OnFailure => !st.success(),
                 RestartPolicy::Always => true,
             };
-            if wants && time_left && !interrupted && restarts[i] < spec.max_restarts {
+            if !st.success() && now < epoch + end_ns {
+                events.push(event(now, i, None, "exited", describe(st)));
+            }
+            if failed[i] {
+                events.push(event(
+                    now,
+                    i,
+                    None,
+                    "failed",
+                    "declared failed by the health policy (on_unhealthy = \"fail\"): not restarted; its consumers stay degraded".into(),
+                ));
+            } else if wants && time_left && !interrupted && restarts[i] < spec.max_restarts {
                 pending.push((i, now + spec.backoff_ms * 1_000_000));
             }
         }
@@ -516,6 +656,7 @@ fn supervise(
                     "skybus: restarting service `{}` (restart {})",
                     d.services[i].name, restarts[i]
                 );
+                events.push(event(now, i, None, "restarted", format!("restart {}", restarts[i])));
                 running[i] = Some(spawn_service(
                     &bin_dir,
                     plan_path,
@@ -547,10 +688,13 @@ fn supervise(
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    events.extend(injector.finish());
+    events.sort_by(|a, b| a.logical_s.total_cmp(&b.logical_s));
     Ok(RunOutcome {
         exits,
         restarts,
         epoch_ns: epoch,
+        events,
     })
 }
 
@@ -655,6 +799,7 @@ fn supervise_external(
         exits,
         restarts,
         epoch_ns: epoch,
+        events: Vec::new(),
     })
 }
 

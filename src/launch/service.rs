@@ -309,6 +309,12 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
             require_realtime: require_rt,
             memory_locked: lock == rt::MemoryLock::All,
             background: t.is_background(),
+            overrun: plan.faults.iter().find_map(|f| match &f.what {
+                crate::config::Injection::Overrun { task, spin_ns } if *task == t.name => {
+                    Some((f.at_ns, *spin_ns))
+                }
+                _ => None,
+            }),
         };
         let plan_c = plan.clone();
         let task_c = t.clone();

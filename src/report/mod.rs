@@ -123,11 +123,28 @@ pub struct Report {
     /// The `[[helper]]` processes: restarts and exits.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub helpers: Vec<HelperReport>,
+    /// Every mode change the launcher saw or caused, in order: injected faults, hung or
+    /// overrunning tasks, exits, restarts, services declared failed.
+    #[serde(default)]
+    pub health: Vec<HealthEvent>,
     pub platform: PlatformReport,
     /// What the recorder kept (`[record]` topics), and what it could not.
     #[serde(default)]
     pub recording: RecordingReport,
     pub flight: FlightReport,
+}
+
+/// One mode change, at its logical time.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+pub struct HealthEvent {
+    pub logical_s: f64,
+    pub service: String,
+    /// The task it concerns, if one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<String>,
+    /// `injected`, `hung`, `overrunning`, `exited`, `restarted`, `failed`, `continued`.
+    pub event: String,
+    pub detail: String,
 }
 
 /// A helper process's account (`[[helper]]`).

@@ -82,6 +82,8 @@ pub struct TaskSlot {
     pub priority: AtomicU64,
     pub releases: AtomicU64,
     pub misses: AtomicU64,
+    /// Deadline misses since the last release that met its deadline.
+    pub consecutive_misses: AtomicU64,
     /// Misses during which the platform monitor saw the task's core stalled (a live estimate;
     /// the report's classification, over the whole stall log, is the authoritative one).
     pub platform_misses: AtomicU64,
