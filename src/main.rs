@@ -816,7 +816,7 @@ fn run(
             }
             ExitCode::SUCCESS
         }
-        Err(e @ launch::LaunchError::Refused(_)) => {
+        Err(e @ (launch::LaunchError::Refused(_) | launch::LaunchError::MachineOverload(_))) => {
             eprintln!("skybus: {e}");
             ExitCode::from(1)
         }

@@ -6,6 +6,7 @@
 pub mod collect;
 pub mod connect;
 pub mod lockstep;
+pub mod machine;
 pub mod plan;
 pub mod flight_record;
 pub mod health;
@@ -39,6 +40,8 @@ pub enum LaunchError {
     Io(String),
     #[error("service `{service}` did not become ready: {reason}")]
     NotReady { service: String, reason: String },
+    #[error("deployment refused: {0}")]
+    MachineOverload(machine::Overload),
 }
 
 /// How to run.
@@ -205,6 +208,14 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         f.check(&deployment, &loaded.catalog).map_err(LaunchError::Io)?;
     }
     let privileges = probe_privileges(&deployment);
+    // Machine-wide: the union with every deployment already flying at SCHED_FIFO must still be
+    // schedulable. Listed until this run ends.
+    let _admitted = if privileges.sched_fifo {
+        machine::admit(machine::tasks_of(&deployment.name, &schedule))
+            .map_err(LaunchError::MachineOverload)?
+    } else {
+        None
+    };
     // SAFETY: the handler only stores to an atomic.
     unsafe {
         libc::signal(libc::SIGINT, on_sigint as *const () as libc::sighandler_t);
