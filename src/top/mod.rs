@@ -143,7 +143,13 @@ impl Attached {
         let plan: Plan = serde_json::from_str(&text)
             .map_err(|e| not(format!("{}: {e}", plan_path.display())))?;
         let launcher = Mapped::<LauncherPage>::open(&status::launcher_path(&plan.domain_prefix))
-            .map_err(|e| not(format!("its launcher's status page: {e} (the run has ended?)")))?;
+            .map_err(|e| match e.kind() {
+                std::io::ErrorKind::PermissionDenied => not(format!(
+                    "the run belongs to another user: its shared memory is owner-only ({e})"
+                )),
+                std::io::ErrorKind::NotFound => not("its launcher's status page is gone: the run has ended".into()),
+                _ => not(format!("its launcher's status page: {e}")),
+            })?;
         let l = launcher.get();
         if l.magic.load(Acquire) != status::MAGIC {
             return Err(not("its launcher's status page is not initialised".into()));
