@@ -22,6 +22,7 @@
 //! hop on the reference VM against ≈ 1.3 µs for a polled receive).
 
 mod domain;
+mod lanes;
 mod stats;
 
 mod port_report;
@@ -29,6 +30,7 @@ mod raw;
 pub use domain::{user_root, Domain, DomainError};
 pub use port_report::PortReport;
 pub use raw::{header_of, RawInput, RawReader, RawWriter};
+pub use lanes::{LaneStats, Lanes, LANE_NAMES};
 pub use stats::{ReaderStats, WriterStats};
 
 use crate::metrics::LatencyHistogram;
@@ -92,6 +94,19 @@ pub(crate) fn writer_error(
 }
 
 /// The iceoryx2 service name of a topic (what a foreign participant opens).
+/// Topics whose writer is to publish corrupted values from a logical time on (`--inject
+/// corrupt:TOPIC@S`), set once by the service runtime before its tasks are built.
+static CORRUPT: std::sync::OnceLock<Vec<(String, u64)>> = std::sync::OnceLock::new();
+
+/// Plans the `corrupt` faults of this process: (topic, from logical ns).
+pub fn plan_corruption(faults: Vec<(String, u64)>) {
+    let _ = CORRUPT.set(faults);
+}
+
+fn corruption_of(topic: &str) -> Option<u64> {
+    CORRUPT.get()?.iter().find(|(t, _)| t == topic).map(|&(_, at)| at)
+}
+
 pub fn service_name(topic: &str) -> String {
     format!("skybus/{topic}")
 }
@@ -181,6 +196,7 @@ impl Bus {
             seq: 0,
             stats: WriterStats::default(),
             live: crate::status::claim_port(topic, true),
+            corrupt_from: corruption_of(topic),
         })
     }
 
@@ -233,6 +249,8 @@ pub struct Writer<T: Message> {
     seq: u64,
     stats: WriterStats,
     live: Option<&'static crate::status::PortSlot>,
+    /// An injected fault: from this logical time on, samples go out wrong but valid-looking.
+    corrupt_from: Option<u64>,
 }
 
 impl<T: Message> Writer<T> {
@@ -260,6 +278,12 @@ impl<T: Message> Writer<T> {
                 topic: self.topic.clone(),
                 reject,
             });
+        }
+        if self
+            .corrupt_from
+            .is_some_and(|at| msg.header().logical_ns >= at)
+        {
+            corrupt(&mut msg);
         }
         self.send_unchecked(msg)
     }
@@ -292,6 +316,19 @@ impl<T: Message> Writer<T> {
 
     pub fn stats(&self) -> WriterStats {
         self.stats
+    }
+}
+
+/// Puts the first payload field 0.001 off (an f64 after the header, as every flight message
+/// has): wrong, and still within every validation limit.
+fn corrupt<T: Message>(msg: &mut T) {
+    let at = core::mem::size_of::<crate::msg::Header>();
+    if core::mem::size_of::<T>() >= at + 8 {
+        // SAFETY: 8 bytes inside the message, read and written unaligned.
+        unsafe {
+            let p = (msg as *mut T as *mut u8).add(at) as *mut f64;
+            p.write_unaligned(p.read_unaligned() + 1e-3);
+        }
     }
 }
 

@@ -633,6 +633,12 @@ pub struct ServiceSpec {
     /// This many deadline misses in a row mean overrunning (0, the default: not checked).
     #[serde(default)]
     pub max_consecutive_misses: u64,
+    /// Services of the same lane group are replicas (COM/MON lanes): the same kinds, periods,
+    /// offsets and deadlines, task for task, each writing its own topics. A restarted replica
+    /// takes its state from a sibling's checkpoint of the release just before its first, and so
+    /// computes bit for bit what the siblings compute from there on.
+    #[serde(default)]
+    pub lane_group: Option<String>,
     #[serde(rename = "task")]
     pub tasks: Vec<TaskSpec>,
 }
@@ -1253,6 +1259,28 @@ impl Deployment {
                     format!("`{}` is not a name", s.name),
                     "use letters, digits, '-' and '_'",
                 ));
+            }
+            if let Some(g) = &s.lane_group {
+                if let Some(first) = self.services[..si]
+                    .iter()
+                    .find(|o| o.lane_group.as_ref() == Some(g))
+                {
+                    let same = first.tasks.len() == s.tasks.len()
+                        && first.tasks.iter().zip(&s.tasks).all(|(a, b)| {
+                            a.kind == b.kind
+                                && a.period_us == b.period_us
+                                && a.offset_us == b.offset_us
+                                && a.deadline_us() == b.deadline_us()
+                                && a.is_background() == b.is_background()
+                        });
+                    if !same {
+                        return Err(bad(
+                            format!("{sk}.lane_group"),
+                            format!("`{}` is in lane group `{g}` with `{}`, but its tasks differ in kind, period, offset or deadline", s.name, first.name),
+                            "give every lane of a group the same tasks, task for task",
+                        ));
+                    }
+                }
             }
             if s.heartbeat_timeout_ms.is_some_and(|ms| !(10..=3_600_000).contains(&ms)) {
                 return Err(bad(

@@ -5,7 +5,8 @@
 //! - `stop:SERVICE:SECS` — SIGSTOP, SIGCONT after SECS (unless the health monitor acted first);
 //! - `overrun:TASK:MICROS` — the task's release at that time spins MICROS past its work;
 //! - `garbage:TOPIC` — a foreign process tries to publish malformed samples on the topic;
-//! - `slow-reader:TOPIC` — a reader that takes one sample a second joins the topic.
+//! - `slow-reader:TOPIC` — a reader that takes one sample a second joins the topic;
+//! - `corrupt:TOPIC` — the topic's writer publishes wrong but valid-looking values.
 //!
 //! `launch::inject` carries each out at its logical time and reports it as a health event.
 
@@ -26,6 +27,9 @@ pub enum Injection {
     Overrun { task: String, spin_ns: u64 },
     Garbage { topic: String },
     SlowReader { topic: String },
+    /// The topic's writer publishes wrong but valid-looking values from then on (its first
+    /// payload field off by 0.001).
+    Corrupt { topic: String },
 }
 
 impl std::fmt::Display for InjectedFault {
@@ -39,6 +43,7 @@ impl std::fmt::Display for InjectedFault {
             Injection::Overrun { task, spin_ns } => write!(f, "overrun:{task}:{}@{at}", spin_ns / 1000),
             Injection::Garbage { topic } => write!(f, "garbage:{topic}@{at}"),
             Injection::SlowReader { topic } => write!(f, "slow-reader:{topic}@{at}"),
+            Injection::Corrupt { topic } => write!(f, "corrupt:{topic}@{at}"),
         }
     }
 }
@@ -58,7 +63,7 @@ impl std::str::FromStr for InjectedFault {
 
     /// `KIND:ARGS@SECONDS`, e.g. `stop:roll-autopilot:2@3.5`.
     fn from_str(s: &str) -> Result<Self, String> {
-        let usage = "FAULT@SECONDS with FAULT one of kill:SERVICE, stop:SERVICE:SECS, overrun:TASK:MICROS, garbage:TOPIC, slow-reader:TOPIC";
+        let usage = "FAULT@SECONDS with FAULT one of kill:SERVICE, stop:SERVICE:SECS, overrun:TASK:MICROS, garbage:TOPIC, slow-reader:TOPIC, corrupt:TOPIC";
         let (fault, at) = s
             .rsplit_once('@')
             .ok_or_else(|| format!("`{s}`: expected {usage}"))?;
@@ -90,6 +95,7 @@ impl std::str::FromStr for InjectedFault {
             }
             ("garbage", 2) => Injection::Garbage { topic: name(1)? },
             ("slow-reader", 2) => Injection::SlowReader { topic: name(1)? },
+            ("corrupt", 2) => Injection::Corrupt { topic: name(1)? },
             _ => return Err(format!("`{s}`: expected {usage}")),
         };
         Ok(InjectedFault { at_ns, what })
@@ -117,7 +123,9 @@ impl InjectedFault {
                 .any(|(_, t)| &t.name == task)
                 .then_some(())
                 .ok_or_else(|| format!("`{self}`: no task `{task}` in `{}`", d.name)),
-            Injection::Garbage { topic } | Injection::SlowReader { topic } => d
+            Injection::Garbage { topic }
+            | Injection::SlowReader { topic }
+            | Injection::Corrupt { topic } => d
                 .topics(catalog)
                 .contains_key(topic)
                 .then_some(())

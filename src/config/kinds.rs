@@ -91,6 +91,9 @@ impl TaskKind {
         use PortDir::*;
         const AIRCRAFT: &[PortSpec] = &[
             port("surfaces", In, SurfaceCommand),
+            // Wired: the command comes in two or three lanes (COM/MON), compared every release.
+            optional("surfaces_b", In, SurfaceCommand),
+            optional("surfaces_c", In, SurfaceCommand),
             port("state", Out, AircraftState),
         ];
         const IMU: &[PortSpec] = &[

@@ -110,6 +110,11 @@ pub trait Task {
     fn histograms(&self) -> Vec<(String, crate::metrics::LatencyHistogram)> {
         Vec::new()
     }
+
+    /// What the task has to say in the report (a fault it saw, in words), read once at the end.
+    fn notes(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// How one task thread is run.
@@ -135,6 +140,8 @@ pub struct TaskRun {
     /// An injected fault: the first release at or after logical `.0` spins `.1` ns past its
     /// work (`--inject overrun:TASK:MICROS@S`).
     pub overrun: Option<(u64, u64)>,
+    /// Sibling lanes' (service, task): a restarted lane takes its state from one of them.
+    pub resync_from: Vec<(String, String)>,
 }
 
 impl TaskRun {
@@ -154,6 +161,7 @@ impl TaskRun {
             memory_locked: false,
             background: false,
             overrun: None,
+            resync_from: Vec::new(),
         }
     }
 }
@@ -185,6 +193,8 @@ pub struct TaskMetrics {
     pub checkpoint: Option<&'static crate::status::CheckpointPage>,
     /// The logical time of the checkpoint this incarnation resumed from.
     pub restored_from_ns: Option<u64>,
+    /// Sibling lanes' checkpoint pages, for an exact resync at the first release.
+    pub siblings: Vec<&'static crate::status::CheckpointPage>,
 }
 
 /// How many misses a task remembers in detail.
@@ -223,6 +233,7 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         .div_ceil(run.period_ns);
     m.late_start = k.min(total);
     let mut overrun = run.overrun;
+    let mut first = true;
     if let Some(l) = m.live {
         l.late_start.store(m.late_start, Ordering::Relaxed);
     }
@@ -237,6 +248,16 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         }
         let release = tl.epoch_ns + t;
         wait_for_release(release, run.spin_margin_ns);
+        if std::mem::take(&mut first) && k > 0 && !m.siblings.is_empty() {
+            // A restarted lane: a sibling's state after the release just before this one makes
+            // this release compute what the sibling computes.
+            let before = t - run.period_ns;
+            if let Some(bytes) = m.siblings.iter().find_map(|p| p.at(before)) {
+                if task.restore(&mut StateIn::new(&bytes)).is_ok() {
+                    m.restored_from_ns = Some(before);
+                }
+            }
+        }
         let start = monotonic_ns();
         task.step(&Release {
             index: k,
@@ -364,6 +385,7 @@ pub struct TaskOutcome {
     pub ports: Vec<crate::bus::PortReport>,
     pub counters: Vec<(String, u64)>,
     pub histograms: Vec<(String, crate::metrics::LatencyHistogram)>,
+    pub notes: Vec<String>,
 }
 
 /// How a built task thread runs.
@@ -480,6 +502,11 @@ impl Executor {
                         }
                         metrics.checkpoint = checkpoint;
                         metrics.restored_from_ns = restored;
+                        metrics.siblings = run
+                            .resync_from
+                            .iter()
+                            .filter_map(|(s, t)| crate::status::sibling_checkpoint(s, t))
+                            .collect();
                         match go {
                             Go::Timeline(tl) => {
                                 task.connect();
@@ -509,6 +536,7 @@ impl Executor {
                                 .map(|(k, v)| (k.to_string(), v))
                                 .collect(),
                             histograms: task.histograms(),
+                            notes: task.notes(),
                         };
                         // Deliver first, then tear the task (and its ports) down.
                         let _ = out_tx.send(Ok(outcome));

@@ -103,6 +103,7 @@ fn recover_killed(prefix: &str, metrics: &mut Vec<ServiceMetrics>) {
                 histograms: Vec::new(),
                 restored_from_ns: None,
                 from_status_page: true,
+                notes: Vec::new(),
             });
         }
         metrics.push(ServiceMetrics {
@@ -189,6 +190,7 @@ pub fn build(
                 .collect(),
             incarnations_from_status_page: records.iter().filter(|r| r.from_status_page).count()
                 as u32,
+            notes: records.iter().flat_map(|r| r.notes.clone()).collect(),
             stale_releases: stale,
             realtime: records.iter().all(|r| task_rt(r)),
             jitter_us: m.jitter.summary_us(),

@@ -536,6 +536,11 @@ fn supervise(
                         injector.start_participant(plan, &f);
                         None
                     }
+                    Injection::Corrupt { topic } => d
+                        .topics(&plan.catalog)
+                        .get(topic)
+                        .and_then(|info| service_of(&info.writer.0))
+                        .map(|i| (i, format!("{f}: its writer's samples go out 0.001 off in their first field"))),
                 };
                 if let Some((i, detail)) = detail {
                     events.push(event(now, i, None, "injected", detail));

@@ -144,6 +144,21 @@ fn parse_args() -> Result<Args, String> {
     })
 }
 
+/// The same task of every other lane of `service`'s lane group: (service, task).
+fn lane_siblings(d: &crate::config::Deployment, service: &str, task: &str) -> Vec<(String, String)> {
+    let Some(me) = d.services.iter().find(|s| s.name == service) else {
+        return Vec::new();
+    };
+    let (Some(group), Some(index)) = (&me.lane_group, me.tasks.iter().position(|t| t.name == task)) else {
+        return Vec::new();
+    };
+    d.services
+        .iter()
+        .filter(|s| s.name != service && s.lane_group.as_ref() == Some(group))
+        .filter_map(|s| s.tasks.get(index).map(|t| (s.name.clone(), t.name.clone())))
+        .collect()
+}
+
 /// The directory where services announce that they are ready (`<service>.<incarnation>`), for
 /// a coordinator that did not start them.
 pub fn ready_dir(run_dir: &std::path::Path) -> std::path::PathBuf {
@@ -285,6 +300,15 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     }
     Domain::use_global(&std::path::Path::new(&plan.run_dir).join("iceoryx2.toml"))
         .map_err(|e| e.to_string())?;
+    crate::bus::plan_corruption(
+        plan.faults
+            .iter()
+            .filter_map(|f| match &f.what {
+                crate::config::Injection::Corrupt { topic } => Some((topic.clone(), f.at_ns)),
+                _ => None,
+            })
+            .collect(),
+    );
     let mut tasks: Vec<(TaskRun, TaskFactory)> = Vec::new();
     for t in &spec.tasks {
         if !manifest.kinds.iter().any(|k| k.name == t.kind) {
@@ -309,6 +333,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
             require_realtime: require_rt,
             memory_locked: lock == rt::MemoryLock::All,
             background: t.is_background(),
+            resync_from: lane_siblings(d, &spec.name, &t.name),
             overrun: plan.faults.iter().find_map(|f| match &f.what {
                 crate::config::Injection::Overrun { task, spin_ns } if *task == t.name => {
                     Some((f.at_ns, *spin_ns))
@@ -441,6 +466,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
             Ok(mut o) => {
                 o.metrics.rt.memory_locked = lock != rt::MemoryLock::None;
                 let mut record = TaskRecord::new(&o.metrics, o.ports, o.counters);
+                record.notes = o.notes;
                 record.histograms = o
                     .histograms
                     .iter()

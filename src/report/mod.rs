@@ -41,6 +41,9 @@ pub struct TaskRecord {
     /// or execution-time histogram, no task-specific counters.
     #[serde(default)]
     pub from_status_page: bool,
+    /// What the task had to say (a fault it saw, in words).
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 impl TaskRecord {
@@ -63,6 +66,7 @@ impl TaskRecord {
             histograms: Vec::new(),
             restored_from_ns: m.restored_from_ns,
             from_status_page: false,
+            notes: Vec::new(),
         }
     }
 }
@@ -247,6 +251,9 @@ pub struct TaskReport {
     /// overruns, skips, response times) come from their live status page.
     #[serde(default)]
     pub incarnations_from_status_page: u32,
+    /// What the task's incarnations had to say.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
     /// Releases at which at least one input was stale (the task held its safe output).
     pub stale_releases: u64,
     pub realtime: bool,

@@ -194,6 +194,14 @@ pub fn checkpoint_page(task: &str) -> Option<&'static CheckpointPage> {
     (page.get().magic.load(Ordering::Acquire) == MAGIC).then(|| page.get())
 }
 
+/// The checkpoint page of `task` of another service of this run (a sibling lane), read-only.
+pub fn sibling_checkpoint(service: &str, task: &str) -> Option<&'static CheckpointPage> {
+    let (prefix, _) = IDENTITY.get()?;
+    let m = Mapped::<CheckpointPage>::open(&checkpoint_path(prefix, service, task)).ok()?;
+    let page: &'static Mapped<CheckpointPage> = Box::leak(Box::new(m));
+    Some(page.get())
+}
+
 /// Says in the page that the process's memory is locked.
 pub fn set_memory_locked(yes: bool) {
     if let Some(m) = SERVICE.get() {

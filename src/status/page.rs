@@ -227,15 +227,41 @@ impl CheckpointPage {
         let n = bytes.len().min(CHECKPOINT_BYTES);
         let next = if self.current.load(Ordering::Relaxed) == 1 { 1 } else { 0 };
         let slot = &self.slots[next];
+        // Mark the slot as being rewritten first, so `at` never pairs new bytes with an old time.
+        slot.logical_ns.store(u64::MAX, Ordering::Release);
         for (w, chunk) in slot.words.iter().zip(bytes[..n].chunks(8)) {
             let mut b = [0u8; 8];
             b[..chunk.len()].copy_from_slice(chunk);
             w.store(u64::from_le_bytes(b), Ordering::Relaxed);
         }
         slot.len.store(n as u64, Ordering::Relaxed);
-        slot.logical_ns.store(logical_ns, Ordering::Relaxed);
+        slot.logical_ns.store(logical_ns, Ordering::Release);
         self.current.store(next as u64 + 1, Ordering::Release);
         bump(&self.writes, 1);
+    }
+
+    /// The checkpoint taken after the release at exactly `logical_ns`, if a slot still holds it
+    /// (the two slots hold the last two releases). Checked again after the copy, so a slot
+    /// overwritten meanwhile is not returned.
+    pub fn at(&self, logical_ns: u64) -> Option<Vec<u8>> {
+        if self.magic.load(Ordering::Acquire) != MAGIC {
+            return None;
+        }
+        for slot in &self.slots {
+            if slot.logical_ns.load(Ordering::Acquire) != logical_ns || self.current.load(Ordering::Acquire) == 0 {
+                continue;
+            }
+            let n = (slot.len.load(Ordering::Relaxed) as usize).min(CHECKPOINT_BYTES);
+            let mut out = Vec::with_capacity(n);
+            for w in &slot.words[..n.div_ceil(8)] {
+                out.extend_from_slice(&w.load(Ordering::Relaxed).to_le_bytes());
+            }
+            out.truncate(n);
+            if slot.logical_ns.load(Ordering::Acquire) == logical_ns {
+                return Some(out);
+            }
+        }
+        None
     }
 
     /// The latest checkpoint: (logical time, bytes), if any was written.
@@ -347,6 +373,10 @@ mod tests {
         assert_eq!(page.latest().unwrap().0, 20);
         page.write(30, &[9; 9]);
         assert_eq!(page.latest(), Some((30, vec![9; 9])));
+        // The two last releases are both there, by their logical time.
+        assert_eq!(page.at(20), Some((0..=200).collect()));
+        assert_eq!(page.at(30), Some(vec![9; 9]));
+        assert_eq!(page.at(10), None);
         assert_eq!(page.writes.load(Ordering::Relaxed), 3);
     }
 

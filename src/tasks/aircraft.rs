@@ -4,16 +4,17 @@
 //! deflection and rate limits. The linear model (15) stays for analysis.
 
 use super::{BuildCtx, InputHealth};
-use crate::bus::{Reader, Writer};
+use crate::bus::{Lanes, Writer};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, Task};
-use crate::msg::{flags, AircraftState, Header, SurfaceCommand};
+use crate::msg::{flags, AircraftState, Header, Message, SurfaceCommand};
 use crate::report::PortReport;
 use crate::sim::aircraft::SurfaceLimits;
 use crate::sim::lateral_nonlinear::{NonlinearLateralModel, NonlinearState};
 
 pub struct AircraftTask {
-    surfaces: Reader<SurfaceCommand>,
+    /// The surface command: one lane, or two or three compared every release.
+    surfaces: Lanes<SurfaceCommand>,
     state_out: Writer<AircraftState>,
     model: NonlinearLateralModel,
     limits: SurfaceLimits,
@@ -31,8 +32,14 @@ impl AircraftTask {
         let file = ctx.aircraft()?;
         let model = NonlinearLateralModel::new(&file, &ctx.flight_condition()?);
         let x = NonlinearLateralModel::trim_state(model.reference());
+        let mut lanes = vec![ctx.reader("surfaces")?];
+        for port in ["surfaces_b", "surfaces_c"] {
+            if ctx.spec.inputs.contains_key(port) {
+                lanes.push(ctx.reader(port)?);
+            }
+        }
         Ok(Self {
-            surfaces: ctx.reader("surfaces")?,
+            surfaces: Lanes::new(lanes),
             state_out: ctx.writer("state")?,
             model,
             limits: file.surface_limits(),
@@ -112,13 +119,54 @@ impl Task for AircraftTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![
-            PortReport::of_reader(&self.surfaces),
-            PortReport::of_writer(&self.state_out),
-        ]
+        let mut v: Vec<PortReport> = self.surfaces.readers().iter().map(PortReport::of_reader).collect();
+        v.push(PortReport::of_writer(&self.state_out));
+        v
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
-        self.health.counters()
+        let mut c = self.health.counters();
+        if self.surfaces.len() > 1 {
+            let s = self.surfaces.stats();
+            c.extend([
+                ("lanes.flown_a", s.flown[0]),
+                ("lanes.flown_b", s.flown[1]),
+                ("lanes.flown_c", s.flown[2]),
+                ("lanes.disagreements", s.disagreements),
+                ("lanes.isolations", s.isolations),
+                ("lanes.rejoins", s.rejoins),
+                ("lanes.disengaged", s.disengaged_at_ns.is_some() as u64),
+                ("lanes.disengaged_at_ns", s.disengaged_at_ns.unwrap_or(0)),
+                ("lanes.first_disagreement_ns", s.first_disagreement.map_or(0, |d| d.0)),
+            ]);
+        }
+        c
+    }
+
+    fn notes(&self) -> Vec<String> {
+        let s = self.surfaces.stats();
+        let Some((t, lane, with, at)) = s.first_disagreement else {
+            return Vec::new();
+        };
+        let layout = SurfaceCommand::layout();
+        let field = layout
+            .fields
+            .iter()
+            .rev()
+            .find(|f| f.offset <= at)
+            .map_or("?".to_string(), |f| f.name.clone());
+        let topic = |i: usize| self.surfaces.readers()[i].topic().to_string();
+        vec![format!(
+            "lanes disagree at logical {:.6} s: `{}` (lane {}) differs from `{}` (lane {}) in field `{field}`; {}",
+            t as f64 * 1e-9,
+            topic(lane),
+            crate::bus::LANE_NAMES[lane],
+            topic(with),
+            crate::bus::LANE_NAMES[with],
+            match s.disengaged_at_ns {
+                Some(d) => format!("disengaged at {:.6} s (fail-passive: the surfaces hold)", d as f64 * 1e-9),
+                None => format!("lane {} isolated, the majority flies on", crate::bus::LANE_NAMES[lane]),
+            }
+        )]
     }
 }

@@ -1,0 +1,116 @@
+//! Dual-lane command/monitor (config/dual-lane.toml, config/triple-lane.toml): killing either
+//! lane at any time leaves the flown stream bit-identical to the fault-free (lockstep) flight,
+//! the restarted lane takes its sibling's state and rejoins; with three lanes a corrupted lane is
+//! isolated within one release and the flight is unaffected; with two the same fault disengages
+//! the pair within one release (fail-passive).
+
+mod common;
+use common::*;
+use std::path::{Path, PathBuf};
+
+fn config(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)
+}
+
+/// What the plant flew: every aircraft state (logical time, flags, payload), bit for bit.
+fn flown(dir: &Path) -> Vec<(u64, u32, Vec<String>)> {
+    record(dir, "aircraft.state")
+}
+
+fn lockstep(name: &str) -> Vec<(u64, u32, Vec<String>)> {
+    let dir = scratch(&format!("lanes-lockstep-{name}"));
+    run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--out"])
+            .arg(&dir)
+            .arg(config(name)),
+    );
+    flown(&dir)
+}
+
+fn run_with(name: &str, tag: &str, fault: &str) -> (PathBuf, serde_json::Value) {
+    let dir = scratch(&format!("lanes-{tag}"));
+    run_ok(
+        skybus()
+            .args(["run", "--quiet", "--out"])
+            .arg(&dir)
+            .arg(config(name))
+            .args(["--inject", fault]),
+    );
+    let r = report(&dir);
+    (dir, r)
+}
+
+fn lanes(r: &serde_json::Value) -> serde_json::Value {
+    task(r, "plant")["counters"].clone()
+}
+
+fn assert_same(reference: &[(u64, u32, Vec<String>)], got: &[(u64, u32, Vec<String>)], what: &str) {
+    assert_eq!(reference.len(), got.len(), "{what}: sample count");
+    if let Some(i) = (0..got.len()).find(|&i| reference[i] != got[i]) {
+        panic!(
+            "{what}: the flown stream differs from the fault-free one at logical {} s",
+            got[i].0 as f64 * 1e-9
+        );
+    }
+}
+
+#[test]
+fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let reference = lockstep("dual-lane.toml");
+    for (lane, at) in [("a", "3"), ("b", "2.45")] {
+        let service = format!("roll-autopilot-{lane}");
+        let (dir, r) = run_with("dual-lane.toml", &format!("kill-{lane}"), &format!("kill:{service}@{at}"));
+        let misses: u64 = r["tasks"].as_array().unwrap().iter().map(|t| t["misses"].as_u64().unwrap()).sum();
+        if misses > 0 {
+            eprintln!("note: {misses} deadline misses in the run (LETs of 50/100 ms absorb stalls)");
+        }
+        assert_same(&reference, &flown(&dir), &format!("lane {lane} killed at {at} s"));
+        let svc = r["services"].as_array().unwrap().iter().find(|s| s["name"] == service.as_str()).unwrap();
+        assert_eq!(svc["restarts"], 1, "{svc}");
+        // The restarted lane took its sibling's state at the release before its first, was
+        // compared again, agreed and rejoined.
+        let t = task(&r, &format!("autopilot-{lane}"));
+        let resumed = t["resumed_from_s"][0].as_f64().unwrap();
+        assert!(resumed > at.parse::<f64>().unwrap() - 0.1, "{t}");
+        let c = lanes(&r);
+        assert_eq!(c["lanes.disagreements"], 0, "{c}");
+        assert_eq!(c["lanes.isolations"], 1, "{c}");
+        assert_eq!(c["lanes.rejoins"], 1, "{c}");
+        assert_eq!(c["lanes.disengaged"], 0, "{c}");
+    }
+}
+
+#[test]
+fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    // Three lanes: the corrupted one is isolated at the first release that sees its value.
+    let reference = lockstep("triple-lane.toml");
+    let (dir, r) = run_with("triple-lane.toml", "corrupt-3", "corrupt:surface.cmd.c@2");
+    let c = lanes(&r);
+    assert_eq!(c["lanes.isolations"], 1, "{c}");
+    assert_eq!(c["lanes.disengaged"], 0, "{c}");
+    assert_eq!(c["lanes.first_disagreement_ns"], 2_000_000_000u64, "{c}");
+    assert_eq!(c["lanes.flown_c"], 0, "{c}");
+    assert_same(&reference, &flown(&dir), "three lanes, lane c corrupted at 2 s");
+    let note = task(&r, "plant")["notes"][0].as_str().unwrap().to_string();
+    assert!(note.contains("surface.cmd.c") && note.contains("aileron_rad") && note.contains("isolated"), "{note}");
+
+    // Two lanes: the same fault disengages the pair at the same release; the surfaces hold.
+    let reference = lockstep("dual-lane.toml");
+    let (dir, r) = run_with("dual-lane.toml", "corrupt-2", "corrupt:surface.cmd.b@2");
+    let c = lanes(&r);
+    assert_eq!(c["lanes.disengaged"], 1, "{c}");
+    assert_eq!(c["lanes.disengaged_at_ns"], 2_000_000_000u64, "{c}");
+    let note = task(&r, "plant")["notes"][0].as_str().unwrap().to_string();
+    assert!(note.contains("surface.cmd.b") && note.contains("disengaged at 2.000000 s"), "{note}");
+    let got = flown(&dir);
+    let before: Vec<_> = got.iter().filter(|s| s.0 <= 2_000_000_000).cloned().collect();
+    assert_same(
+        &reference.iter().filter(|s| s.0 <= 2_000_000_000).cloned().collect::<Vec<_>>(),
+        &before,
+        "two lanes, before the fault",
+    );
+    assert!(task(&r, "plant")["stale_releases"].as_u64().unwrap() > 100, "the plant held");
+}
