@@ -127,12 +127,7 @@ fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
     );
 
     let r = report(&dir);
-    let svc = r["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "yaw-damper")
-        .unwrap();
+    let svc = service(&r, "yaw-damper");
     assert_eq!(svc["restarts"], 1, "{svc}");
     assert_eq!(svc["exits"][0], "signal 9", "{svc}");
     assert_eq!(svc["exits"][1], "exit 0", "{svc}");

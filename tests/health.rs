@@ -115,12 +115,7 @@ fn a_service_declared_failed_stays_down_and_its_consumer_holds() {
     assert_eq!(events(&r, "roll-autopilot", "hung").len(), 1, "{}", r["health"]);
     assert_eq!(events(&r, "roll-autopilot", "failed").len(), 1, "{}", r["health"]);
     assert!(events(&r, "roll-autopilot", "restarted").is_empty());
-    let svc = r["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "roll-autopilot")
-        .unwrap();
+    let svc = service(&r, "roll-autopilot");
     assert_eq!(svc["restarts"], 0, "{svc}");
     // The plant saw its command go stale and held it for the rest of the flight (~3.5 s of
     // 1 kHz releases).

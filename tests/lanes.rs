@@ -67,7 +67,7 @@ fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
             eprintln!("note: {misses} deadline misses in the run (LETs of 50/100 ms absorb stalls)");
         }
         assert_same(&reference, &flown(&dir), &format!("lane {lane} killed at {at} s"));
-        let svc = r["services"].as_array().unwrap().iter().find(|s| s["name"] == service.as_str()).unwrap();
+        let svc = common::service(&r, &service);
         assert_eq!(svc["restarts"], 1, "{svc}");
         // The restarted lane took its sibling's state at the release before its first, was
         // compared again, agreed and rejoined.

@@ -5,22 +5,6 @@
 
 mod common;
 use common::*;
-use std::process::Command;
-
-const NOBODY: &str = "65534";
-
-fn as_nobody(program: &std::path::Path) -> Command {
-    let mut c = Command::new("setpriv");
-    c.args([
-        &format!("--reuid={NOBODY}"),
-        &format!("--regid={NOBODY}"),
-        "--clear-groups",
-        "--inh-caps=-all",
-        "--",
-    ])
-    .arg(program);
-    c
-}
 
 #[test]
 fn another_user_cannot_touch_a_run_and_a_second_run_cannot_disturb_it() {

@@ -22,12 +22,7 @@ fn killed_filter_is_restarted_and_autopilot_holds() {
     assert!(status.success(), "the run must complete despite the crash");
 
     let r = report(&dir);
-    let svc = r["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "gyro-filter")
-        .unwrap();
+    let svc = service(&r, "gyro-filter");
     assert_eq!(svc["restarts"], 1, "{svc}");
     assert_eq!(svc["exits"][0], "signal 9", "{svc}");
     assert_eq!(svc["exits"][1], "exit 0", "{svc}");
@@ -156,12 +151,7 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     assert!(child.wait().unwrap().success());
 
     let r = report(&dir);
-    let svc = r["services"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["name"] == "roll-autopilot")
-        .unwrap();
+    let svc = service(&r, "roll-autopilot");
     assert_eq!(svc["restarts"], 1, "{svc}");
     let ap = task(&r, "autopilot");
     // The restart resumed from the checkpoint of the release before the kill.

@@ -196,15 +196,7 @@ fn the_units_fly_the_deployment() {
     for t in r["tasks"].as_array().unwrap() {
         assert!(t["releases"].as_u64().unwrap() > 0, "{} never ran", t["name"]);
     }
-    let svc = |name: &str| {
-        r["services"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|s| s["name"] == name)
-            .unwrap()
-            .clone()
-    };
+    let svc = |name: &str| service(&r, name).clone();
     assert_eq!(svc("imu")["restarts"], 1, "{}", svc("imu"));
     assert_eq!(svc("aircraft")["restarts"], 0);
     assert_eq!(svc("imu")["exits"][0], "ended without metrics (killed?)");

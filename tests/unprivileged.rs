@@ -12,7 +12,6 @@ use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::os::unix::process::CommandExt;
 use std::path::Path;
 
-const NOBODY: u32 = 65534;
 
 fn is_root() -> bool {
     unsafe { libc::geteuid() == 0 }
@@ -22,15 +21,7 @@ fn is_root() -> bool {
 fn unprivileged(args: &[&str], out: &Path) -> std::process::Output {
     let bin = env!("CARGO_BIN_EXE_skybus");
     let mut cmd = if is_root() {
-        let mut c = std::process::Command::new("setpriv");
-        c.args([
-            &format!("--reuid={NOBODY}"),
-            &format!("--regid={NOBODY}"),
-            "--clear-groups",
-            "--inh-caps=-all",
-            "--",
-            bin,
-        ]);
+        let mut c = as_nobody(std::path::Path::new(bin));
         // SAFETY: only async-signal-safe setrlimit calls between fork and exec.
         unsafe {
             c.pre_exec(|| {
@@ -123,7 +114,7 @@ fn an_unprivileged_user_gets_a_complete_report_right_after_a_root_run() {
         assert!(t["releases"].as_u64().unwrap() > 0, "{}", t["name"]);
     }
     for s in r["services"].as_array().unwrap() {
-        assert_eq!(s["exits"][0], "exit 0", "{s}");
+        assert_eq!(s["exits"][0], "exit 0", "{s}; health: {}", r["health"]);
     }
     assert!(r["flight"]["captures"][0]["to_deg"] == 30.0);
     // It left no shared memory and no empty node directories behind.

@@ -181,7 +181,7 @@ fn the_deck_predictor_flies_on_another_box() {
 
     let (ra, rb) = (report(&out_a), report(&out_b));
     // Box A's gateway was restarted once and sent the link updates it saw.
-    let net = ra["services"].as_array().unwrap().iter().find(|s| s["name"] == "net").unwrap();
+    let net = service(&ra, "net");
     assert_eq!(net["restarts"], 1, "{net}");
     let links = topic(&ra, "ship.link")["published"].as_u64().unwrap();
     assert!(links >= 10, "{links} link updates on box A");

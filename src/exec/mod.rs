@@ -376,6 +376,16 @@ pub fn enter_realtime(run: &TaskRun) -> Result<RtStatus, String> {
     Ok(st)
 }
 
+/// Task threads [`Executor::join`] left still tearing down (see [`teardown_unfinished`]).
+static TEARDOWN_UNFINISHED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many task threads were still tearing down their ports when their process's executor
+/// was joined. Such a process must not run its exit-time destructors: one waiting on a lock
+/// that a half-torn-down port holds would keep it alive past its logical end.
+pub fn teardown_unfinished() -> usize {
+    TEARDOWN_UNFINISHED.load(Ordering::Relaxed)
+}
+
 /// How long [`Executor::join`] waits for task threads to tear down after their outcomes.
 pub const TEARDOWN_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
 
@@ -615,6 +625,8 @@ impl Executor {
             }
             if h.is_finished() {
                 let _ = h.join();
+            } else {
+                TEARDOWN_UNFINISHED.fetch_add(1, Ordering::Relaxed);
             }
         }
         results

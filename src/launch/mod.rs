@@ -689,6 +689,16 @@ fn supervise(
             break;
         }
         if now > hard_end {
+            for (i, r) in running.iter().enumerate() {
+                if let Some(r) = r {
+                    eprintln!(
+                        "skybus: service `{}` (pid {}) did not stop at the logical end; its threads: {}",
+                        d.services[i].name,
+                        r.child.id(),
+                        threads_of(r.child.id())
+                    );
+                }
+            }
             eprintln!("skybus: services did not stop at the logical end; terminating them");
             stop_all(&mut running);
             for (i, r) in running.iter_mut().enumerate() {
@@ -817,6 +827,20 @@ fn supervise_external(
         epoch_ns: epoch,
         events: Vec::new(),
     })
+}
+
+/// Each thread of `pid` with where it waits in the kernel (`comm: wchan`), for a diagnosis.
+fn threads_of(pid: u32) -> String {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+        let read = |f: &str| {
+            std::fs::read_to_string(e.path().join(f))
+                .map(|s| s.trim().to_string())
+                .unwrap_or_else(|_| "?".into())
+        };
+        out.push(format!("{}: {} ({})", read("comm"), read("wchan"), read("stat").split(' ').nth(2).unwrap_or("?")));
+    }
+    out.join(", ")
 }
 
 /// SIGTERM every service, give them 2 s, then SIGKILL; always reaps (a zombie would look alive

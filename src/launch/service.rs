@@ -482,12 +482,25 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     let path = dir.join(format!("{}.{}.json", spec.name, incarnation));
     let json = serde_json::to_string(&metrics).map_err(|e| e.to_string())?;
     std::fs::write(&path, json).map_err(|e| format!("{}: {e}", path.display()))?;
-    if metrics.failures.is_empty() {
-        Ok(ExitCode::SUCCESS)
+    let code = if metrics.failures.is_empty() {
+        0
     } else {
         for f in &metrics.failures {
             eprintln!("skybus {}: task failed: {f}", spec.name);
         }
-        Ok(ExitCode::from(1))
+        1
+    };
+    let stuck = crate::exec::teardown_unfinished();
+    if stuck > 0 {
+        // Everything is reported; the kernel frees the rest. Skipping the exit-time
+        // destructors keeps a thread stuck in its ports' teardown from holding the process.
+        eprintln!(
+            "skybus {}: {stuck} task thread(s) still tearing down after {:?}; exiting without them",
+            spec.name,
+            crate::exec::TEARDOWN_WAIT
+        );
+        // SAFETY: _exit ends the process at once; nothing after this point needs to run.
+        unsafe { libc::_exit(code) };
     }
+    Ok(ExitCode::from(code as u8))
 }

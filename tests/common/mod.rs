@@ -72,6 +72,32 @@ pub fn topic<'a>(r: &'a serde_json::Value, name: &str) -> &'a serde_json::Value 
         .unwrap_or_else(|| panic!("topic {name}"))
 }
 
+pub fn service<'a>(r: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    r["services"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["name"] == name)
+        .unwrap_or_else(|| panic!("service {name}"))
+}
+
+/// The uid of `nobody`, as which tests act as another, unprivileged user.
+pub const NOBODY: u32 = 65534;
+
+/// `program` run as `nobody` (no groups, no inherited capabilities), through setpriv.
+pub fn as_nobody(program: &Path) -> Command {
+    let mut c = Command::new("setpriv");
+    c.args([
+        &format!("--reuid={NOBODY}"),
+        &format!("--regid={NOBODY}"),
+        "--clear-groups",
+        "--inh-caps=-all",
+        "--",
+    ])
+    .arg(program);
+    c
+}
+
 /// Rows of a recorded topic: (logical_ns, flags, payload cells as text).
 pub fn record(dir: &Path, topic: &str) -> Vec<(u64, u32, Vec<String>)> {
     let text = std::fs::read_to_string(dir.join("record").join(format!("{topic}.csv"))).unwrap();
