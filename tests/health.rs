@@ -146,3 +146,38 @@ fn a_fault_that_names_nothing_is_refused_before_anything_starts() {
         assert!(!dir.join("report.json").exists());
     }
 }
+
+#[test]
+fn an_overrunning_task_is_found_and_restarted() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("inject-overrun");
+    // One miss in a row is an overrun here, so the injected 5 ms spin in the 1 ms filter is one.
+    let text = default_toml().replacen(
+        "name = \"gyro-filter\"\n",
+        "name = \"gyro-filter\"\nmax_consecutive_misses = 1\n",
+        1,
+    );
+    assert!(text.contains("max_consecutive_misses"));
+    let cfg = write_deployment(&dir, "overrun.toml", &text);
+    run_ok(
+        skybus()
+            .args(["run", "--quiet", "--duration", "4", "--out"])
+            .arg(&dir)
+            .arg(&cfg)
+            .args(["--inject", "overrun:filter:5000@2"]),
+    );
+    let r = report(&dir);
+    // (A platform stall may make an earlier miss an overrun too; the injected one must be seen.)
+    let found = events(&r, "gyro-filter", "overrunning")
+        .iter()
+        .any(|e| {
+            let t = e["logical_s"].as_f64().unwrap();
+            e["task"] == "filter" && (2.0..2.2).contains(&t)
+        });
+    assert!(found, "{}", r["health"]);
+    assert!(!events(&r, "gyro-filter", "restarted").is_empty(), "{}", r["health"]);
+    // The restarted filter flew the rest of the timeline.
+    let filter = task(&r, "filter");
+    let flown = filter["releases"].as_u64().unwrap() + filter["skipped"].as_u64().unwrap();
+    assert!(flown > 3500, "{filter}");
+}

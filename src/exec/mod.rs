@@ -137,8 +137,8 @@ pub struct TaskRun {
     pub memory_locked: bool,
     /// A background task: SCHED_OTHER at nice 10 instead of SCHED_FIFO.
     pub background: bool,
-    /// An injected fault: the first release at or after logical `.0` spins `.1` ns past its
-    /// work (`--inject overrun:TASK:MICROS@S`).
+    /// An injected fault: the release due at logical `.0` spins `.1` ns past its work
+    /// (`--inject overrun:TASK:MICROS@S`); an incarnation started after it is spared.
     pub overrun: Option<(u64, u64)>,
     /// Sibling lanes' (service, task): a restarted lane takes its state from one of them.
     pub resync_from: Vec<(String, String)>,
@@ -266,7 +266,8 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
             period_ns: run.period_ns,
         });
         if let Some((at, spin)) = overrun {
-            if t >= at {
+            // The one release due at that time: a later incarnation (a restart) is spared.
+            if t >= at && t - at < run.period_ns {
                 // The injected overrun: busy past the work, as a runaway computation would be.
                 while monotonic_ns() < start + spin {
                     std::hint::spin_loop();
@@ -327,6 +328,10 @@ fn mirror_release(l: &crate::status::TaskSlot, run: &TaskRun, release: u64, resp
     if response > run.deadline_ns {
         bump(&l.misses, 1);
         bump(&l.consecutive_misses, 1);
+        let run_len = l.consecutive_misses.load(Ordering::Relaxed);
+        if run_len > l.longest_miss_run.load(Ordering::Relaxed) {
+            l.longest_miss_run.store(run_len, Ordering::Relaxed);
+        }
         if crate::status::core_stalled_since(run.core, release) {
             bump(&l.platform_misses, 1);
         }

@@ -47,7 +47,7 @@ impl HealthMonitor {
             if silent > spec.heartbeat_timeout_ns(period_us) {
                 return Some(Unhealthy::Hung { task: name, silent_ns: silent });
             }
-            let misses = slot.consecutive_misses.load(Relaxed);
+            let misses = slot.longest_miss_run.load(Relaxed);
             if spec.max_consecutive_misses > 0 && misses >= spec.max_consecutive_misses {
                 return Some(Unhealthy::Overrunning { task: name, misses });
             }
