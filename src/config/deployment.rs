@@ -630,7 +630,9 @@ pub struct ServiceSpec {
     /// least 500 ms, so a platform stall is never taken for a hang).
     #[serde(default)]
     pub heartbeat_timeout_ms: Option<u64>,
-    /// This many deadline misses in a row mean overrunning (0, the default: not checked).
+    /// This many of the task's own deadline misses in a row mean overrunning (0, the default:
+    /// not checked). Misses during a platform stall, and in an incarnation's first ten
+    /// releases, do not count.
     #[serde(default)]
     pub max_consecutive_misses: u64,
     /// Services of the same lane group are replicas (COM/MON lanes): the same kinds, periods,

@@ -319,6 +319,10 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
     }
 }
 
+/// The first releases of an incarnation (a fresh process faulting its pages in, mapping its
+/// peers' segments) do not count toward an overrun.
+const OVERRUN_GRACE_RELEASES: u64 = 10;
+
 /// One release into the task's live slot: relaxed stores and one atomic read of the launcher's
 /// stall record for the core, nothing more.
 #[inline]
@@ -327,13 +331,15 @@ fn mirror_release(l: &crate::status::TaskSlot, run: &TaskRun, release: u64, resp
     l.record_response(release, response);
     if response > run.deadline_ns {
         bump(&l.misses, 1);
-        bump(&l.consecutive_misses, 1);
-        let run_len = l.consecutive_misses.load(Ordering::Relaxed);
-        if run_len > l.longest_miss_run.load(Ordering::Relaxed) {
-            l.longest_miss_run.store(run_len, Ordering::Relaxed);
-        }
         if crate::status::core_stalled_since(run.core, release) {
+            // The platform's miss, not the task's: it neither makes nor breaks a run.
             bump(&l.platform_misses, 1);
+        } else if l.releases.load(Ordering::Relaxed) > OVERRUN_GRACE_RELEASES {
+            bump(&l.consecutive_misses, 1);
+            let run_len = l.consecutive_misses.load(Ordering::Relaxed);
+            if run_len > l.longest_miss_run.load(Ordering::Relaxed) {
+                l.longest_miss_run.store(run_len, Ordering::Relaxed);
+            }
         }
     } else {
         l.consecutive_misses.store(0, Ordering::Relaxed);

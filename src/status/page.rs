@@ -82,10 +82,11 @@ pub struct TaskSlot {
     pub priority: AtomicU64,
     pub releases: AtomicU64,
     pub misses: AtomicU64,
-    /// Deadline misses since the last release that met its deadline.
+    /// The task's own deadline misses (not during a platform stall, not in its first releases)
+    /// since the last release that met its deadline.
     pub consecutive_misses: AtomicU64,
-    /// The longest run of consecutive misses so far (what a health check polling every few
-    /// milliseconds must not miss between two looks).
+    /// The longest such run so far (what a health check polling every few milliseconds must
+    /// not miss between two looks).
     pub longest_miss_run: AtomicU64,
     /// Misses during which the platform monitor saw the task's core stalled (a live estimate;
     /// the report's classification, over the whole stall log, is the authoritative one).
