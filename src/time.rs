@@ -13,6 +13,18 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Nanoseconds of CLOCK_REALTIME (since 1970): what boxes with synchronised clocks share.
+#[inline]
+pub fn realtime_ns() -> i64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: ts is a valid out-pointer; CLOCK_REALTIME always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
+    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
+}
+
 /// Sleeps until the absolute CLOCK_MONOTONIC time `t_ns` (TIMER_ABSTIME, so the release does not
 /// drift with the time spent computing it). Retries on EINTR.
 pub fn sleep_until(t_ns: u64) {

@@ -301,6 +301,9 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
                 if let Some(n) = out.len() {
                     c.write(t, &buf[..n]);
                 }
+            } else {
+                // A stateless task: no buffer to fill at its later releases.
+                m.checkpoint = None;
             }
         }
         k += 1;

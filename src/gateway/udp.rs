@@ -210,15 +210,6 @@ fn enable_timestamps(s: &UdpSocket) {
     }
 }
 
-fn realtime_ns() -> i128 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid out-pointer.
-    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-    ts.tv_sec as i128 * 1_000_000_000 + ts.tv_nsec as i128
-}
 
 enum Received {
     /// (the datagram's real length, kernel receive time CLOCK_REALTIME ns if stamped)
@@ -286,7 +277,7 @@ impl Task for UdpGateway {
     fn step(&mut self, r: &Release) {
         // CLOCK_REALTIME − CLOCK_MONOTONIC, to bring kernel receive stamps onto our clock.
         let mono = monotonic_ns();
-        let offset = realtime_ns() - mono as i128;
+        let offset = crate::time::realtime_ns() as i128 - mono as i128;
         let max = self.max_per_release;
         for port in &mut self.inbound {
             let mut taken = 0;

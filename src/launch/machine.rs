@@ -131,11 +131,7 @@ fn start_time(pid: u32) -> Option<u64> {
     rest.split_whitespace().nth(19)?.parse().ok()
 }
 
-fn alive(pid: u32) -> bool {
-    // SAFETY: signal 0 only checks that the process exists.
-    let r = unsafe { libc::kill(pid as i32, 0) };
-    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
-}
+use crate::status::process_alive as alive;
 
 /// Every task admitted by a live launcher other than this one; listings of dead ones are removed.
 fn running(dir: &Path) -> Vec<AdmittedTask> {

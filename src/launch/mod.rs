@@ -140,12 +140,7 @@ pub(crate) fn spawn_service(
 /// The run's epoch: (CLOCK_MONOTONIC, CLOCK_REALTIME) of logical 0, from `--epoch-realtime` or
 /// `start_delay_ms` from now.
 fn choose_epoch(d: &crate::config::Deployment, opts: &RunOptions) -> Result<Epoch, LaunchError> {
-    let realtime = {
-        let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-        // SAFETY: valid out-pointer.
-        unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-        ts.tv_sec * 1_000_000_000 + ts.tv_nsec
-    };
+    let realtime = crate::time::realtime_ns();
     let now = monotonic_ns();
     let offset = realtime - now as i64;
     match opts.epoch_realtime_ns {

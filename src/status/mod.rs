@@ -344,9 +344,7 @@ pub fn running_deployments(root: &Path) -> Vec<(u32, PathBuf)> {
                 continue;
             };
             // SAFETY: signal 0 only checks that the process exists.
-            let alive = unsafe { libc::kill(pid as i32, 0) } == 0
-                || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
-            if !alive {
+            if !process_alive(pid) {
                 let _ = std::fs::remove_file(e.path());
                 continue;
             }
@@ -357,4 +355,11 @@ pub fn running_deployments(root: &Path) -> Vec<(u32, PathBuf)> {
     }
     out.sort();
     out
+}
+
+/// Does process `pid` exist (ours or another user's)?
+pub fn process_alive(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks that the process exists.
+    let r = unsafe { libc::kill(pid as i32, 0) };
+    pid != 0 && (r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM))
 }

@@ -215,6 +215,18 @@ pub struct CheckpointPage {
     pub slots: [CheckpointSlot; 2],
 }
 
+impl CheckpointSlot {
+    fn bytes(&self) -> Vec<u8> {
+        let n = (self.len.load(Ordering::Relaxed) as usize).min(CHECKPOINT_BYTES);
+        let mut out = Vec::with_capacity(n);
+        for w in &self.words[..n.div_ceil(8)] {
+            out.extend_from_slice(&w.load(Ordering::Relaxed).to_le_bytes());
+        }
+        out.truncate(n);
+        out
+    }
+}
+
 impl std::fmt::Debug for CheckpointPage {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CheckpointPage")
@@ -255,12 +267,7 @@ impl CheckpointPage {
             if slot.logical_ns.load(Ordering::Acquire) != logical_ns || self.current.load(Ordering::Acquire) == 0 {
                 continue;
             }
-            let n = (slot.len.load(Ordering::Relaxed) as usize).min(CHECKPOINT_BYTES);
-            let mut out = Vec::with_capacity(n);
-            for w in &slot.words[..n.div_ceil(8)] {
-                out.extend_from_slice(&w.load(Ordering::Relaxed).to_le_bytes());
-            }
-            out.truncate(n);
+            let out = slot.bytes();
             if slot.logical_ns.load(Ordering::Acquire) == logical_ns {
                 return Some(out);
             }
@@ -275,13 +282,7 @@ impl CheckpointPage {
             return None;
         }
         let slot = &self.slots[(cur - 1).min(1) as usize];
-        let n = (slot.len.load(Ordering::Relaxed) as usize).min(CHECKPOINT_BYTES);
-        let mut out = Vec::with_capacity(n);
-        for w in &slot.words[..n.div_ceil(8)] {
-            out.extend_from_slice(&w.load(Ordering::Relaxed).to_le_bytes());
-        }
-        out.truncate(n);
-        Some((slot.logical_ns.load(Ordering::Relaxed), out))
+        Some((slot.logical_ns.load(Ordering::Relaxed), slot.bytes()))
     }
 }
 

@@ -127,8 +127,7 @@ pub struct Attached {
 }
 
 fn alive(pid: u64) -> bool {
-    // SAFETY: signal 0 only checks that the process exists.
-    pid != 0 && unsafe { libc::kill(pid as i32, 0) } == 0
+    status::process_alive(pid as u32)
 }
 
 impl Attached {

@@ -96,15 +96,8 @@ fn word(b: &[u8], i: usize) -> u64 {
     u64::from_le_bytes(b[i * 8..i * 8 + 8].try_into().unwrap())
 }
 
-fn realtime_ns() -> i64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid out-pointer.
-    unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-    ts.tv_sec * 1_000_000_000 + ts.tv_nsec
-}
+use skybus::time::realtime_ns;
+
 
 /// CLOCK_REALTIME − CLOCK_MONOTONIC now (ns).
 fn realtime_offset() -> i64 {
