@@ -62,7 +62,10 @@ trait Msg: skybus::msg::Message + Send + 'static {
 impl Msg for Small {
     const BYTES: usize = 64;
     fn with(sent_ns: u64, logical: u64) -> Self {
-        let mut m = Self { sent_ns, ..Default::default() };
+        let mut m = Self {
+            sent_ns,
+            ..Default::default()
+        };
         m.header.logical_ns = logical;
         m
     }
@@ -73,7 +76,10 @@ impl Msg for Small {
 impl Msg for Large {
     const BYTES: usize = 4096;
     fn with(sent_ns: u64, logical: u64) -> Self {
-        let mut m = Self { sent_ns, ..Default::default() };
+        let mut m = Self {
+            sent_ns,
+            ..Default::default()
+        };
         m.header.logical_ns = logical;
         m
     }
@@ -108,7 +114,10 @@ struct Rec {
 }
 impl Rec {
     fn new() -> Self {
-        Self { h: LatencyHistogram::new(), n: 0 }
+        Self {
+            h: LatencyHistogram::new(),
+            n: 0,
+        }
     }
     /// false at the stop mark.
     fn take(&mut self, sent: u64) -> bool {
@@ -159,13 +168,21 @@ fn ready(extra: &str) {
 }
 
 fn child<M: Msg>(transport: &str, prefix: &str, sock: &str) -> LatencyHistogram {
-    realtime(1, matches!(transport, "iceoryx2-event" | "uds-blocking" | "udp-loopback"));
+    realtime(
+        1,
+        matches!(
+            transport,
+            "iceoryx2-event" | "uds-blocking" | "udp-loopback"
+        ),
+    );
     let mut rec = Rec::new();
     match transport {
         "skybus" => {
             let domain = Domain::with_prefix(prefix).unwrap();
             let bus = Bus::open(&domain, "bench.rx").unwrap();
-            let mut r = bus.reader::<M>("bench.topic", u64::MAX, qos::MAX_BUFFER).unwrap();
+            let mut r = bus
+                .reader::<M>("bench.topic", u64::MAX, qos::MAX_BUFFER)
+                .unwrap();
             ready("");
             let mut go = true;
             while go {
@@ -176,7 +193,11 @@ fn child<M: Msg>(transport: &str, prefix: &str, sock: &str) -> LatencyHistogram 
             let domain = Domain::with_prefix(prefix).unwrap();
             let n = node(&domain);
             let svc = raw_service::<M>(&n);
-            let sub = svc.subscriber_builder().buffer_size(qos::MAX_BUFFER).create().unwrap();
+            let sub = svc
+                .subscriber_builder()
+                .buffer_size(qos::MAX_BUFFER)
+                .create()
+                .unwrap();
             let ev = event_service(&n);
             let listener = ev.listener_builder().create().unwrap();
             ready("");
@@ -229,7 +250,12 @@ fn child<M: Msg>(transport: &str, prefix: &str, sock: &str) -> LatencyHistogram 
 /// The sending side of one transport: `send(sent_ns, logical)`.
 type Sender = Box<dyn FnMut(u64, u64)>;
 
-fn sender<M: Msg>(transport: &str, domain: &Domain, sock: &str, port: &str) -> (Sender, Box<dyn std::any::Any>) {
+fn sender<M: Msg>(
+    transport: &str,
+    domain: &Domain,
+    sock: &str,
+    port: &str,
+) -> (Sender, Box<dyn std::any::Any>) {
     match transport {
         "skybus" => {
             let bus = Bus::open(domain, "bench.tx").unwrap();
@@ -336,13 +362,23 @@ fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogr
     let sock = format!("/tmp/skybus-bench-ipc-{}.sock", std::process::id());
     let _ = std::fs::remove_file(&sock);
     let mut child = Command::new(std::env::current_exe().unwrap())
-        .args(["--child", transport, &M::BYTES.to_string(), domain.prefix(), &sock])
+        .args([
+            "--child",
+            transport,
+            &M::BYTES.to_string(),
+            domain.prefix(),
+            &sock,
+        ])
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
     let hello = lines.next().unwrap().unwrap();
-    let port = hello.strip_prefix("READY").expect("READY").trim().to_string();
+    let port = hello
+        .strip_prefix("READY")
+        .expect("READY")
+        .trim()
+        .to_string();
     let (mut send, keep) = sender::<M>(transport, &domain, &sock, &port);
     std::thread::sleep(std::time::Duration::from_millis(20));
     let mut t = monotonic_ns() + 1_000_000;
@@ -364,7 +400,8 @@ fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogr
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--child") {
-        let (transport, bytes, prefix, sock) = (&args[i + 1], &args[i + 2], &args[i + 3], &args[i + 4]);
+        let (transport, bytes, prefix, sock) =
+            (&args[i + 1], &args[i + 2], &args[i + 3], &args[i + 4]);
         let h = if bytes == "64" {
             child::<Small>(transport, prefix, sock)
         } else {
@@ -375,7 +412,11 @@ fn main() {
     }
     let quick = args.iter().any(|a| a == "--quick");
     let json = args.iter().any(|a| a == "--json");
-    let (paced_n, b2b_n, rounds) = if quick { (250, 2_500, 2) } else { (2_500, 25_000, 2) };
+    let (paced_n, b2b_n, rounds) = if quick {
+        (250, 2_500, 2)
+    } else {
+        (2_500, 25_000, 2)
+    };
     realtime(0, false);
     let rt = skybus::exec::rt::set_fifo(50).is_ok();
     skybus::exec::rt::set_normal();
@@ -390,7 +431,15 @@ fn main() {
     for round in 0..rounds {
         for (t, bytes, paced, h) in results.iter_mut() {
             if !json {
-                eprint!("\rround {}/{rounds}: {t:<18} {bytes:>4} B {:<12}", round + 1, if *paced { "paced 1 kHz" } else { "back to back" });
+                eprint!(
+                    "\rround {}/{rounds}: {t:<18} {bytes:>4} B {:<12}",
+                    round + 1,
+                    if *paced {
+                        "paced 1 kHz"
+                    } else {
+                        "back to back"
+                    }
+                );
             }
             let n = if *paced { paced_n } else { b2b_n } / rounds as u64;
             let got = if *bytes == 64 {
@@ -412,12 +461,23 @@ fn main() {
             .unwrap()
     };
     let mut ratios = serde_json::Map::new();
-    for (b, p, tag) in [(64, true, "64B_paced"), (64, false, "64B_b2b"), (4096, true, "4KiB_paced"), (4096, false, "4KiB_b2b")] {
+    for (b, p, tag) in [
+        (64, true, "64B_paced"),
+        (64, false, "64B_b2b"),
+        (4096, true, "4KiB_paced"),
+        (4096, false, "4KiB_b2b"),
+    ] {
         let s = find("skybus", b, p);
         let i = find("iceoryx2-poll", b, p);
         let u = find("uds-blocking", b, p);
-        ratios.insert(format!("skybus_over_iceoryx2_p50_{tag}"), (s.p50 / i.p50).into());
-        ratios.insert(format!("skybus_over_iceoryx2_p99_{tag}"), (s.p99 / i.p99).into());
+        ratios.insert(
+            format!("skybus_over_iceoryx2_p50_{tag}"),
+            (s.p50 / i.p50).into(),
+        );
+        ratios.insert(
+            format!("skybus_over_iceoryx2_p99_{tag}"),
+            (s.p99 / i.p99).into(),
+        );
         ratios.insert(format!("uds_over_skybus_p50_{tag}"), (u.p50 / s.p50).into());
         ratios.insert(format!("uds_over_skybus_p99_{tag}"), (u.p99 / s.p99).into());
     }
@@ -440,18 +500,34 @@ fn main() {
         return;
     }
     println!("one-way latency between two processes on two cores, µs (blocking receivers at SCHED_FIFO: {rt})");
-    println!("{:<18} {:>6} {:<12} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}", "transport", "bytes", "mode", "p50", "p99", "p99.9", "p99.99", "max", "n");
+    println!(
+        "{:<18} {:>6} {:<12} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
+        "transport", "bytes", "mode", "p50", "p99", "p99.9", "p99.99", "max", "n"
+    );
     for (t, b, p, h) in &results {
         let s = h.summary_us();
         println!(
             "{:<18} {:>6} {:<12} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>7}",
-            t, b, if *p { "paced 1 kHz" } else { "back to back" }, s.p50, s.p99, s.p999, s.p9999, s.max, s.count
+            t,
+            b,
+            if *p { "paced 1 kHz" } else { "back to back" },
+            s.p50,
+            s.p99,
+            s.p999,
+            s.p9999,
+            s.max,
+            s.count
         );
     }
     for (k, v) in &ratios {
         println!("{k:<40} {:.2}", v.as_f64().unwrap_or(f64::NAN));
     }
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target").join("bench");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("target")
+        .join("bench");
     let _ = std::fs::create_dir_all(&dir);
-    let _ = std::fs::write(dir.join("ipc.json"), serde_json::to_string_pretty(&out).unwrap());
+    let _ = std::fs::write(
+        dir.join("ipc.json"),
+        serde_json::to_string_pretty(&out).unwrap(),
+    );
 }

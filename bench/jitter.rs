@@ -62,7 +62,11 @@ fn skybus_round(secs: f64, keep_awake: bool, into: &mut LatencyHistogram) -> Res
 
 /// One round of cyclictest with the same threads, period, priority and CPUs.
 fn cyclictest_round(secs: f64, laptop: bool, into: &mut LatencyHistogram) -> Result<(), String> {
-    let cpus = cores().iter().map(|c| c.to_string()).collect::<Vec<_>>().join(",");
+    let cpus = cores()
+        .iter()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(",");
     let out = Command::new("cyclictest")
         .args([
             &format!("-t{}", cores().len()),
@@ -78,18 +82,26 @@ fn cyclictest_round(secs: f64, laptop: bool, into: &mut LatencyHistogram) -> Res
         .output()
         .map_err(|e| format!("cyclictest: {e} (apt install rt-tests)"))?;
     if !out.status.success() {
-        return Err(format!("cyclictest failed: {}", String::from_utf8_lossy(&out.stderr)));
+        return Err(format!(
+            "cyclictest failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
     }
     let text = String::from_utf8_lossy(&out.stdout);
     let mut overflows = 0u64;
     for line in text.lines() {
         if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
-            overflows = rest.split_whitespace().filter_map(|v| v.parse::<u64>().ok()).sum();
+            overflows = rest
+                .split_whitespace()
+                .filter_map(|v| v.parse::<u64>().ok())
+                .sum();
         }
         if line.starts_with('#') {
             continue;
         }
-        let mut cells = line.split_whitespace().filter_map(|v| v.parse::<u64>().ok());
+        let mut cells = line
+            .split_whitespace()
+            .filter_map(|v| v.parse::<u64>().ok());
         let Some(us) = cells.next() else { continue };
         let count: u64 = cells.sum();
         for _ in 0..count {
@@ -108,7 +120,12 @@ fn main() {
     let json = args.iter().any(|a| a == "--json");
     let (rounds, secs) = if quick { (1, 4.0) } else { (3, 10.0) };
     let _ = skybus::exec::rt::lock_all();
-    let names = ["skybus (keep_awake)", "skybus", "cyclictest", "cyclictest --laptop"];
+    let names = [
+        "skybus (keep_awake)",
+        "skybus",
+        "cyclictest",
+        "cyclictest --laptop",
+    ];
     let mut h: Vec<LatencyHistogram> = (0..4).map(|_| LatencyHistogram::new()).collect();
     for _ in 0..rounds {
         let r = skybus_round(secs, true, &mut h[0])
@@ -151,7 +168,10 @@ fn main() {
         "wake-up latency, 1 kHz, SCHED_FIFO 80, CPUs {:?}, {rounds} round(s) of {secs} s each, alternating",
         cores()
     );
-    println!("{:<22} {:>9} {:>9} {:>9} {:>9} {:>9}", "", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "samples");
+    println!(
+        "{:<22} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "samples"
+    );
     for (name, x) in names.iter().zip(&p) {
         println!(
             "{name:<22} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",

@@ -366,7 +366,10 @@ fn main() -> ExitCode {
                     out,
                 },
         } => from_jsbsim(&model, altitude_ft, speed_kts, &out),
-        Cmd::Doctor { probe_seconds, json } => doctor(probe_seconds, json),
+        Cmd::Doctor {
+            probe_seconds,
+            json,
+        } => doctor(probe_seconds, json),
         Cmd::Top { dir, once } => top(dir, once),
         Cmd::Export {
             what:
@@ -459,9 +462,9 @@ fn export_systemd(
     let absolute = |p: PathBuf| std::path::absolute(&p).unwrap_or(p);
     let opts = systemd::SystemdOptions {
         config: Some(absolute(config)),
-        run_dir: absolute(
-            run_dir.unwrap_or_else(|| PathBuf::from(format!("/var/lib/skybus/{}", loaded.deployment.name))),
-        ),
+        run_dir: absolute(run_dir.unwrap_or_else(|| {
+            PathBuf::from(format!("/var/lib/skybus/{}", loaded.deployment.name))
+        })),
         skybus: std::env::current_exe()
             .map(absolute)
             .unwrap_or_else(|_| "skybus".into()),
@@ -593,7 +596,8 @@ fn from_jsbsim(model: &str, altitude_ft: f64, speed_kts: f64, out: &std::path::P
         return ExitCode::from(2);
     }
     let c = file.coefficients();
-    let p = skybus::sim::aircraft::LinearLateralModel::from_coefficients(&c).characteristic_polynomial();
+    let p = skybus::sim::aircraft::LinearLateralModel::from_coefficients(&c)
+        .characteristic_polynomial();
     outln!(
         "{}: {} — true airspeed {:.1} m/s, pitch {:.2}°; Mx^wx {:.4}, Mx^b {:.4}, My^b {:.4}, My^wy {:.4}, Z^b {:.4}; open loop p^4 + {:.4} p^3 + {:.4} p^2 + {:.4} p + {:.5}",
         out.display(),
@@ -639,9 +643,19 @@ fn doctor(probe_seconds: f64, json: bool) -> ExitCode {
         outln!("{}", serde_json::to_string_pretty(&v).expect("serialises"));
         return ExitCode::SUCCESS;
     }
-    outln!("skybus doctor: kernel {}, {} CPUs", facts.kernel, facts.online_cpus);
+    outln!(
+        "skybus doctor: kernel {}, {} CPUs",
+        facts.kernel,
+        facts.online_cpus
+    );
     for (check, value, ok, a) in &advice {
-        outln!("{:<4} {:<24} {:<40} {}", if *ok { "ok" } else { "FIX" }, check, value, a);
+        outln!(
+            "{:<4} {:<24} {:<40} {}",
+            if *ok { "ok" } else { "FIX" },
+            check,
+            value,
+            a
+        );
     }
     let worst = steal.iter().map(|s| s.1).fold(0.0, f64::max);
     outln!(
@@ -649,15 +663,30 @@ fn doctor(probe_seconds: f64, json: bool) -> ExitCode {
         if worst < 0.01 { "ok" } else { "FIX" },
         "hypervisor steal",
         format!("{:.2} % (worst CPU, 0.5 s)", worst * 100.0),
-        if worst < 0.01 { "the hypervisor is not taking this VM's CPUs" } else { "another guest is taking CPU time: dedicated vCPUs (pinning on the host) avoid it" }
+        if worst < 0.01 {
+            "the hypervisor is not taking this VM's CPUs"
+        } else {
+            "another guest is taking CPU time: dedicated vCPUs (pinning on the host) avoid it"
+        }
     );
     for (cpu, rt, p) in &probe {
         outln!(
             "{:<4} {:<24} {:<40} {}",
             if p.p999 < 100.0 { "ok" } else { "FIX" },
             format!("wake-up latency cpu{cpu}"),
-            format!("p50 {:.1} p99 {:.1} p99.9 {:.1} max {:.1} µs", p.p50, p.p99, p.p999, p.max),
-            format!("{} s of 1 kHz absolute sleeps{}", probe_seconds, if *rt { " at SCHED_FIFO 90" } else { " WITHOUT SCHED_FIFO (no CAP_SYS_NICE)" })
+            format!(
+                "p50 {:.1} p99 {:.1} p99.9 {:.1} max {:.1} µs",
+                p.p50, p.p99, p.p999, p.max
+            ),
+            format!(
+                "{} s of 1 kHz absolute sleeps{}",
+                probe_seconds,
+                if *rt {
+                    " at SCHED_FIFO 90"
+                } else {
+                    " WITHOUT SCHED_FIFO (no CAP_SYS_NICE)"
+                }
+            )
         );
     }
     ExitCode::SUCCESS
@@ -1159,14 +1188,8 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
                     Err(e) => return fail(format!("{}: {e}", p.display())),
                 },
             };
-            let v = IdentificationInput::new(
-                &model_text,
-                csv,
-                noise_scale,
-                trials,
-                seed,
-            )
-            .and_then(analyze_json);
+            let v = IdentificationInput::new(&model_text, csv, noise_scale, trials, seed)
+                .and_then(analyze_json);
             match v {
                 Ok(v) => outln!("{}", serde_json::to_string_pretty(&v).expect("json")),
                 Err(e) => return fail(format!("{origin}: {e}")),

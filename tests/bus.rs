@@ -270,7 +270,12 @@ fn raw_ports_speak_to_typed_ports_both_ways() {
     };
     match raw_w.publish(bytes) {
         Err(BusError::Refused { reject, .. }) => {
-            assert_eq!(reject, Reject::NonFinite { field: "roll_rate_rad_s" })
+            assert_eq!(
+                reject,
+                Reject::NonFinite {
+                    field: "roll_rate_rad_s"
+                }
+            )
         }
         other => panic!("expected Refused, got {other:?}"),
     }

@@ -199,7 +199,11 @@ fn a_bad_aircraft_file_is_refused_naming_the_key() {
 fn a_bank_command_the_aircraft_cannot_fly_is_refused_by_the_design_check() {
     let dir = scratch("bad-bank");
     // A rudder too small for the 30° turn's trim.
-    let aircraft = skybus::config::DEFAULT_AIRCRAFT.replacen("rudder_max_deg = 25.0", "rudder_max_deg = 0.2", 1);
+    let aircraft = skybus::config::DEFAULT_AIRCRAFT.replacen(
+        "rudder_max_deg = 25.0",
+        "rudder_max_deg = 0.2",
+        1,
+    );
     std::fs::write(dir.join("plane.toml"), aircraft).unwrap();
     let text = default_toml().replace(
         "file = \"embedded:heavy-transport\"",
@@ -223,7 +227,10 @@ fn a_bank_command_the_aircraft_cannot_fly_is_refused_by_the_design_check() {
             "{cmd}: {err}"
         );
     }
-    assert!(!dir.join("out").join("report.json").exists(), "nothing flew");
+    assert!(
+        !dir.join("out").join("report.json").exists(),
+        "nothing flew"
+    );
     // A slew faster than half the roll rate full aileron gives.
     let text = default_toml().replace(
         "bank_command_rate_deg_s = 15.0",
@@ -233,5 +240,8 @@ fn a_bank_command_the_aircraft_cannot_fly_is_refused_by_the_design_check() {
     let out = skybus().arg("check").arg(&cfg).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("roll_autopilot.bank_command_rate_deg_s"), "{err}");
+    assert!(
+        err.contains("roll_autopilot.bank_command_rate_deg_s"),
+        "{err}"
+    );
 }

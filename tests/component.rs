@@ -196,7 +196,10 @@ fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
         assert_eq!(e["lost"], 0, "{t}");
         assert_eq!(m["topics"][t]["mismatches"], 0, "{t}: {m}");
         assert_eq!(m["topics"][t]["invalid"], 0, "{t}: {m}");
-        assert!(m["topics"][t]["messages"].as_u64().unwrap() > 100, "{t}: {m}");
+        assert!(
+            m["topics"][t]["messages"].as_u64().unwrap() > 100,
+            "{t}: {m}"
+        );
     }
 }
 

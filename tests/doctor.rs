@@ -6,7 +6,9 @@ mod common;
 use common::*;
 
 fn file(p: &str) -> String {
-    std::fs::read_to_string(p).map(|s| s.trim().to_string()).unwrap_or_default()
+    std::fs::read_to_string(p)
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
 }
 
 #[test]
@@ -15,16 +17,28 @@ fn doctor_reports_what_proc_and_sys_say_and_a_run_report_carries_it() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let h = &v["host"];
     assert_eq!(h["kernel"], file("/proc/sys/kernel/osrelease"));
-    assert_eq!(h["rt_runtime_us"].as_i64().unwrap().to_string(), file("/proc/sys/kernel/sched_rt_runtime_us"));
-    assert_eq!(h["rt_period_us"].as_i64().unwrap().to_string(), file("/proc/sys/kernel/sched_rt_period_us"));
+    assert_eq!(
+        h["rt_runtime_us"].as_i64().unwrap().to_string(),
+        file("/proc/sys/kernel/sched_rt_runtime_us")
+    );
+    assert_eq!(
+        h["rt_period_us"].as_i64().unwrap().to_string(),
+        file("/proc/sys/kernel/sched_rt_period_us")
+    );
     assert_eq!(h["isolated_cpus"], file("/sys/devices/system/cpu/isolated"));
-    assert_eq!(h["irq_default_affinity"], file("/proc/irq/default_smp_affinity"));
+    assert_eq!(
+        h["irq_default_affinity"],
+        file("/proc/irq/default_smp_affinity")
+    );
     let thp = file("/sys/kernel/mm/transparent_hugepage/enabled");
     if !thp.is_empty() {
         let chosen = thp.split_whitespace().find(|w| w.starts_with('[')).unwrap();
         assert_eq!(h["transparent_hugepages"], chosen.trim_matches(['[', ']']));
     }
-    let mut rl = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    let mut rl = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
     unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut rl) };
     if rl.rlim_cur == libc::RLIM_INFINITY {
         assert!(h["memlock_limit_bytes"].is_null());
@@ -54,18 +68,29 @@ fn doctor_reports_what_proc_and_sys_say_and_a_run_report_carries_it() {
             "lazy" => "CONFIG_PREEMPT_LAZY=y",
             other => panic!("model {other} from the config"),
         };
-        assert!(c.lines().any(|l| l == key), "{key} not in the kernel config");
-        assert!(!file("/proc/cmdline").contains("preempt="), "the command line would override");
+        assert!(
+            c.lines().any(|l| l == key),
+            "{key} not in the kernel config"
+        );
+        assert!(
+            !file("/proc/cmdline").contains("preempt="),
+            "the command line would override"
+        );
     }
     assert_eq!(h["preempt_dynamic"], version.contains("PREEMPT_DYNAMIC"));
     if let Some(c) = &config {
-        let hz = c.lines().find_map(|l| l.strip_prefix("CONFIG_HZ=")).unwrap();
+        let hz = c
+            .lines()
+            .find_map(|l| l.strip_prefix("CONFIG_HZ="))
+            .unwrap();
         assert_eq!(h["timer_hz"].as_u64().unwrap().to_string(), hz);
     }
     // Every check has a verdict and advice; the probe ran 1 s of 1 kHz sleeps on every CPU.
     let checks = v["checks"].as_array().unwrap();
     assert!(checks.len() >= 9);
-    assert!(checks.iter().all(|c| c["ok"].is_boolean() && !c["advice"].as_str().unwrap().is_empty()));
+    assert!(checks
+        .iter()
+        .all(|c| c["ok"].is_boolean() && !c["advice"].as_str().unwrap().is_empty()));
     let probe = v["wakeup_probe"].as_array().unwrap();
     assert_eq!(probe.len(), cpus);
     for p in probe {
@@ -86,7 +111,10 @@ fn doctor_reports_what_proc_and_sys_say_and_a_run_report_carries_it() {
         skybus()
             .args(["run", "--quiet", "--duration", "1", "--out"])
             .arg(&dir)
-            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/config/determinism.toml")),
+            .arg(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/config/determinism.toml"
+            )),
     );
     let r = report(&dir);
     assert_eq!(r["platform"]["host"]["kernel"], h["kernel"]);

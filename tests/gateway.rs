@@ -39,20 +39,19 @@ fn a_udp_device_feeds_the_bus_bad_datagrams_are_counted_by_reason_and_never_flow
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("gateway-udp");
     let (device_in, device_out) = (free_port(), free_port());
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/config/udp-gyro.toml"
-    ))
-    .unwrap()
-    .replace("127.0.0.1:47001", &format!("127.0.0.1:{device_in}"))
-    .replace("127.0.0.1:47002", &format!("127.0.0.1:{device_out}"))
-    .replace("duration_s = 10.0", "duration_s = 4.0");
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/udp-gyro.toml"))
+            .unwrap()
+            .replace("127.0.0.1:47001", &format!("127.0.0.1:{device_in}"))
+            .replace("127.0.0.1:47002", &format!("127.0.0.1:{device_out}"))
+            .replace("duration_s = 10.0", "duration_s = 4.0");
     let cfg = write_deployment(&dir, "udp-gyro.toml", &text);
     run_ok(skybus().arg("check").arg(&cfg));
 
     // The device's receiving side: every datagram the gateway sends back.
     let rx = UdpSocket::bind(("127.0.0.1", device_out)).unwrap();
-    rx.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+    rx.set_read_timeout(Some(Duration::from_millis(50)))
+        .unwrap();
     let stop = Arc::new(AtomicBool::new(false));
     let back = {
         let stop = stop.clone();
@@ -83,7 +82,10 @@ fn a_udp_device_feeds_the_bus_bad_datagrams_are_counted_by_reason_and_never_flow
     // of 50 in the middle. Then the device goes quiet.
     let t0 = Instant::now();
     while !dir.join("pids").join("io.0").exists() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "the run never started");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the run never started"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
     std::thread::sleep(Duration::from_millis(400));
@@ -140,9 +142,16 @@ fn a_udp_device_feeds_the_bus_bad_datagrams_are_counted_by_reason_and_never_flow
         sent.valid + bad,
         "{c} {sent:?}"
     );
-    assert!(n("gyro.flood") > 0, "a burst of 50 beyond 8 per release: {c}");
+    assert!(
+        n("gyro.flood") > 0,
+        "a burst of 50 beyond 8 per release: {c}"
+    );
     assert!(n("gyro.accepted") > 300, "{c}");
-    assert_eq!(n("gyro.receive_errors") + n("gyro.publish_errors"), 0, "{c}");
+    assert_eq!(
+        n("gyro.receive_errors") + n("gyro.publish_errors"),
+        0,
+        "{c}"
+    );
     // What was published is what the topic carried, and the latency of each is in the report.
     let t = topic(&r, "imu.gyro");
     assert_eq!(t["published"].as_u64(), Some(n("gyro.accepted")), "{t}");
@@ -163,7 +172,11 @@ fn a_udp_device_feeds_the_bus_bad_datagrams_are_counted_by_reason_and_never_flow
     assert!(f["stale_releases"].as_u64().unwrap() > 100, "{f}");
     // Outbound: the filtered rates came back as datagrams in the message's layout (2 × f64).
     assert!(n("filtered.sent") > 300, "{c}");
-    assert_eq!(back.len() as u64, n("filtered.sent"), "every datagram sent arrived");
+    assert_eq!(
+        back.len() as u64,
+        n("filtered.sent"),
+        "every datagram sent arrived"
+    );
     for d in &back {
         assert_eq!(d.len(), 16);
         let roll = f64::from_ne_bytes(d[..8].try_into().unwrap());
@@ -174,12 +187,10 @@ fn a_udp_device_feeds_the_bus_bad_datagrams_are_counted_by_reason_and_never_flow
 #[test]
 fn a_gateway_port_without_a_message_type_is_refused_by_check_naming_the_key() {
     let dir = scratch("gateway-bad");
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/config/udp-gyro.toml"
-    ))
-    .unwrap()
-    .replace("type = \"skybus.GyroSample.v1\"\n", "");
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/udp-gyro.toml"))
+            .unwrap()
+            .replace("type = \"skybus.GyroSample.v1\"\n", "");
     let cfg = write_deployment(&dir, "no-type.toml", &text);
     let out = skybus().arg("check").arg(&cfg).output().unwrap();
     assert_eq!(out.status.code(), Some(2));

@@ -25,11 +25,16 @@ fn the_flight_goes_on_through_injected_faults() {
         .args(["run", "--quiet", "--duration", "10", "--out"])
         .arg(&dir)
         .args([
-            "--inject", "slow-reader:aircraft.state@1",
-            "--inject", "garbage:surface.cmd@2",
-            "--inject", "stop:roll-autopilot:2@3",
-            "--inject", "kill:gyro-filter@5",
-            "--inject", "overrun:filter:20000@6",
+            "--inject",
+            "slow-reader:aircraft.state@1",
+            "--inject",
+            "garbage:surface.cmd@2",
+            "--inject",
+            "stop:roll-autopilot:2@3",
+            "--inject",
+            "kill:gyro-filter@5",
+            "--inject",
+            "overrun:filter:20000@6",
         ])
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -47,15 +52,25 @@ fn the_flight_goes_on_through_injected_faults() {
     assert_eq!(hung[0]["task"], "autopilot");
     let found = hung[0]["logical_s"].as_f64().unwrap() - stop[0]["logical_s"].as_f64().unwrap();
     // 500 ms after its last release, which came at most one period (10 ms) before the stop.
-    assert!((0.48..1.5).contains(&found), "hung found {found} s after the stop: {all}");
+    assert!(
+        (0.48..1.5).contains(&found),
+        "hung found {found} s after the stop: {all}"
+    );
     assert_eq!(events(&r, "roll-autopilot", "restarted").len(), 1, "{all}");
     let ap = task(&r, "autopilot");
     let resumed = ap["resumed_from_s"][0].as_f64().unwrap();
-    assert!((2.9..=3.05).contains(&resumed), "resumed from {resumed} s: {ap}");
+    assert!(
+        (2.9..=3.05).contains(&resumed),
+        "resumed from {resumed} s: {ap}"
+    );
     assert_eq!(ap["incarnations_from_status_page"], 1, "{ap}");
 
     // The killed filter was restarted.
-    assert_eq!(events(&r, "gyro-filter", "exited")[0]["detail"], "signal 9", "{all}");
+    assert_eq!(
+        events(&r, "gyro-filter", "exited")[0]["detail"],
+        "signal 9",
+        "{all}"
+    );
     assert!(!events(&r, "gyro-filter", "restarted").is_empty(), "{all}");
     // The overrun is a miss of the filter (20 ms of spinning in a 1 ms release).
     assert!(task(&r, "filter")["misses"].as_u64().unwrap() >= 1);
@@ -72,7 +87,10 @@ fn the_flight_goes_on_through_injected_faults() {
             .to_string()
     };
     assert!(detail("garbage:surface.cmd").contains("refused"), "{all}");
-    assert!(detail("slow-reader:aircraft.state").contains("lost"), "{all}");
+    assert!(
+        detail("slow-reader:aircraft.state").contains("lost"),
+        "{all}"
+    );
     for t in ["aircraft.state", "surface.cmd"] {
         let tr = topic(&r, t);
         assert_eq!(tr["dropped"], 0, "a reader of {t} lost samples: {tr}");
@@ -82,13 +100,20 @@ fn the_flight_goes_on_through_injected_faults() {
     for rec in r["recording"]["topics"].as_array().unwrap() {
         assert_eq!(rec["lost"], 0, "{rec}");
         let t = topic(&r, rec["topic"].as_str().unwrap());
-        assert_eq!(rec["messages"], t["published"], "recorded vs published: {rec} {t}");
+        assert_eq!(
+            rec["messages"], t["published"],
+            "recorded vs published: {rec} {t}"
+        );
     }
     // The flight went on: the 30° capture settles.
     let c = &r["flight"]["captures"][0];
     assert!(c["settling_s"].as_f64().is_some(), "{c}");
     assert!(c["final_error_deg"].as_f64().unwrap().abs() < 1.0, "{c}");
-    assert!(leftovers_of(child.id()).is_empty(), "{:?}", leftovers_of(child.id()));
+    assert!(
+        leftovers_of(child.id()).is_empty(),
+        "{:?}",
+        leftovers_of(child.id())
+    );
 }
 
 #[test]
@@ -112,8 +137,18 @@ fn a_service_declared_failed_stays_down_and_its_consumer_holds() {
         .unwrap();
     assert!(child.wait().unwrap().success());
     let r = report(&dir);
-    assert_eq!(events(&r, "roll-autopilot", "hung").len(), 1, "{}", r["health"]);
-    assert_eq!(events(&r, "roll-autopilot", "failed").len(), 1, "{}", r["health"]);
+    assert_eq!(
+        events(&r, "roll-autopilot", "hung").len(),
+        1,
+        "{}",
+        r["health"]
+    );
+    assert_eq!(
+        events(&r, "roll-autopilot", "failed").len(),
+        1,
+        "{}",
+        r["health"]
+    );
     assert!(events(&r, "roll-autopilot", "restarted").is_empty());
     let svc = service(&r, "roll-autopilot");
     assert_eq!(svc["restarts"], 0, "{svc}");
@@ -168,14 +203,16 @@ fn an_overrunning_task_is_found_and_restarted() {
     );
     let r = report(&dir);
     // (A platform stall may make an earlier miss an overrun too; the injected one must be seen.)
-    let found = events(&r, "gyro-filter", "overrunning")
-        .iter()
-        .any(|e| {
-            let t = e["logical_s"].as_f64().unwrap();
-            e["task"] == "filter" && (2.0..2.2).contains(&t)
-        });
+    let found = events(&r, "gyro-filter", "overrunning").iter().any(|e| {
+        let t = e["logical_s"].as_f64().unwrap();
+        e["task"] == "filter" && (2.0..2.2).contains(&t)
+    });
     assert!(found, "{}", r["health"]);
-    assert!(!events(&r, "gyro-filter", "restarted").is_empty(), "{}", r["health"]);
+    assert!(
+        !events(&r, "gyro-filter", "restarted").is_empty(),
+        "{}",
+        r["health"]
+    );
     // The restarted filter flew the rest of the timeline.
     let filter = task(&r, "filter");
     let flown = filter["releases"].as_u64().unwrap() + filter["skipped"].as_u64().unwrap();

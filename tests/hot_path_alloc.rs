@@ -222,7 +222,11 @@ fn executor_release_loop_allocates_nothing() {
             "every release ran or is accounted for"
         );
         use std::sync::atomic::Ordering::Relaxed;
-        assert_eq!(live.releases.load(Relaxed), m.releases, "the live slot mirrors releases");
+        assert_eq!(
+            live.releases.load(Relaxed),
+            m.releases,
+            "the live slot mirrors releases"
+        );
         let page = skybus::status::Mapped::<skybus::status::ServicePage>::open(
             &skybus::status::service_path(d2.prefix(), "hot-path", 0),
         )
@@ -233,7 +237,10 @@ fn executor_release_loop_allocates_nothing() {
             .iter()
             .map(|p| p.published.load(Relaxed))
             .sum();
-        assert!(published > 2_000, "ports mirrored {published} samples published");
+        assert!(
+            published > 2_000,
+            "ports mirrored {published} samples published"
+        );
         drop(launcher);
         other
     })
@@ -266,7 +273,9 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
     // The gateway binary (for the catalog's --describe) is beside the skybus binary.
     std::env::set_var(
         "SKYBUS_BIN_DIR",
-        std::path::Path::new(env!("CARGO_BIN_EXE_skybus")).parent().unwrap(),
+        std::path::Path::new(env!("CARGO_BIN_EXE_skybus"))
+            .parent()
+            .unwrap(),
     );
     let port = |s: &std::net::UdpSocket| s.local_addr().unwrap().port();
     let device = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -275,10 +284,11 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
     let listen = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let listen_port = port(&listen);
     drop(listen);
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/udp-gyro.toml"))
-        .unwrap()
-        .replace("127.0.0.1:47001", &format!("127.0.0.1:{listen_port}"))
-        .replace("127.0.0.1:47002", &format!("127.0.0.1:{}", port(&back)));
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/udp-gyro.toml"))
+            .unwrap()
+            .replace("127.0.0.1:47001", &format!("127.0.0.1:{listen_port}"))
+            .replace("127.0.0.1:47002", &format!("127.0.0.1:{}", port(&back)));
     let dir = std::env::temp_dir().join(format!("skybus-hot-gw-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("udp-gyro.toml");
@@ -289,7 +299,10 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
     let registry = skybus::component::Registry::new().kind(skybus::gateway::udp::kind());
     let (gw_spec, filter_spec) = (
         plan.deployment.find_task("io", "udp").unwrap().clone(),
-        plan.deployment.find_task("gyro-filter", "filter").unwrap().clone(),
+        plan.deployment
+            .find_task("gyro-filter", "filter")
+            .unwrap()
+            .clone(),
     );
     let mut gw = registry.build(&plan, &gw_spec, &domain, "hot.gw").unwrap();
     let mut filter = skybus::tasks::build(&plan, &filter_spec, &domain, "hot.filter").unwrap();
@@ -339,7 +352,16 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
     let _ = std::fs::remove_dir_all(&dir);
     assert!(counters["gyro.accepted"] >= 2_150, "{counters:?}");
     assert!(returned >= 1_900, "{returned} filtered samples came back");
-    assert_eq!(other, 0, "{other} allocations of skybus's own in 2 000 gateway releases");
-    assert_eq!(loans, published, "one iceoryx2 loan Rc per sample published, nothing else");
-    assert_eq!(blocked, 0, "{blocked} voluntary context switches on the gateway's path");
+    assert_eq!(
+        other, 0,
+        "{other} allocations of skybus's own in 2 000 gateway releases"
+    );
+    assert_eq!(
+        loans, published,
+        "one iceoryx2 loan Rc per sample published, nothing else"
+    );
+    assert_eq!(
+        blocked, 0,
+        "{blocked} voluntary context switches on the gateway's path"
+    );
 }

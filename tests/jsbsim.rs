@@ -35,7 +35,10 @@ fn jsbsim_airliners_become_aircraft_files_the_papers_design_flies() {
         // 280 kt is calibrated: the true airspeed at 20 000 ft is about √(ρ0/ρ) times more.
         let tas = 280.0 * 0.514444 * (1.225 / file.flight.air_density_kg_m3).sqrt();
         let v = file.flight.speed_m_s;
-        assert!((v - tas).abs() < 0.04 * tas, "{model}: V {v} m/s, expected about {tas}");
+        assert!(
+            (v - tas).abs() < 0.04 * tas,
+            "{model}: V {v} m/s, expected about {tas}"
+        );
         // The paper's design at the file's own flight condition: a 30° capture on the
         // nonlinear plant, within the figures the rig must meet.
         let out = run_ok(
@@ -48,7 +51,10 @@ fn jsbsim_airliners_become_aircraft_files_the_papers_design_flies() {
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let c = &v["bank_capture"];
         assert!(c["overshoot_deg"].as_f64().unwrap() < 2.0, "{model}: {c}");
-        assert!(c["max_sideslip_deg"].as_f64().unwrap() < 1.0, "{model}: {c}");
+        assert!(
+            c["max_sideslip_deg"].as_f64().unwrap() < 1.0,
+            "{model}: {c}"
+        );
         assert!(c["settling_s"].as_f64().is_some(), "{model} settles: {c}");
     }
 }
@@ -65,7 +71,11 @@ fn a_model_that_cannot_trim_or_a_python_without_jsbsim_is_refused_clearly() {
     // A Python without the jsbsim package: the error says how to install it.
     let fake = dir.join("python-without-jsbsim");
     std::fs::write(&fake, "#!/bin/sh\nexit 1\n").unwrap();
-    std::process::Command::new("chmod").arg("+x").arg(&fake).status().unwrap();
+    std::process::Command::new("chmod")
+        .arg("+x")
+        .arg(&fake)
+        .status()
+        .unwrap();
     let out = skybus()
         .env("SKYBUS_PYTHON", &fake)
         .args(["aircraft", "from-jsbsim", "--model", "737", "--out"])
@@ -94,7 +104,9 @@ fn fly_rig(dir: &Path, aircraft: Option<&Path>) -> serde_json::Value {
         .replace("127.0.0.1:47101", &format!("127.0.0.1:{a}"))
         .replace("127.0.0.1:47102", &format!("127.0.0.1:{b}"));
     // Beside the shipped one, so its relative paths (aircraft file, bridge) still hold.
-    let cfg = root.join("config").join(format!("hil-test-{}.toml", std::process::id()));
+    let cfg = root
+        .join("config")
+        .join(format!("hil-test-{}.toml", std::process::id()));
     std::fs::write(&cfg, text).unwrap();
     let mut cmd = skybus();
     cmd.env("SKYBUS_PYTHON", python())
@@ -120,7 +132,10 @@ fn assert_capture_figures(r: &serde_json::Value, what: &str) {
     assert_eq!(caps.len(), 2, "{what}: {f}");
     for c in caps {
         assert!(c["overshoot_deg"].as_f64().unwrap() < 2.0, "{what}: {c}");
-        assert!(c["final_error_deg"].as_f64().unwrap().abs() < 0.5, "{what}: {c}");
+        assert!(
+            c["final_error_deg"].as_f64().unwrap().abs() < 0.5,
+            "{what}: {c}"
+        );
         assert!(c["settling_s"].as_f64().is_some(), "{what}: {c}");
     }
     assert!(f["max_sideslip_deg"].as_f64().unwrap() < 1.0, "{what}: {f}");
@@ -129,8 +144,16 @@ fn assert_capture_figures(r: &serde_json::Value, what: &str) {
     }
     // JSBSim was the plant: every state came through the gateway, none was refused.
     let gw = &task(r, "udp")["counters"];
-    assert!(gw["state.accepted"].as_u64().unwrap() > 1000, "{what}: {gw}");
-    for k in ["state.short", "state.long", "state.non_finite", "state.out_of_range"] {
+    assert!(
+        gw["state.accepted"].as_u64().unwrap() > 1000,
+        "{what}: {gw}"
+    );
+    for k in [
+        "state.short",
+        "state.long",
+        "state.non_finite",
+        "state.out_of_range",
+    ] {
         assert_eq!(gw[k], 0, "{what}: {k} {gw}");
     }
     let h = &r["helpers"][0];
@@ -146,7 +169,11 @@ fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time
     assert_capture_figures(&r, "737");
     // Any airliner JSBSim trims: derive the A320 and fly the same rig on it.
     let out = derive(&dir, "A320", &[]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let r = fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")));
     assert_capture_figures(&r, "A320");
 }

@@ -9,7 +9,9 @@ use common::*;
 use std::path::{Path, PathBuf};
 
 fn config(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config")
+        .join(name)
 }
 
 /// What the plant flew: every aircraft state (logical time, flags, payload), bit for bit.
@@ -61,12 +63,27 @@ fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
     let reference = lockstep("dual-lane.toml");
     for (lane, at) in [("a", "3"), ("b", "2.45")] {
         let service = format!("roll-autopilot-{lane}");
-        let (dir, r) = run_with("dual-lane.toml", &format!("kill-{lane}"), &format!("kill:{service}@{at}"));
-        let misses: u64 = r["tasks"].as_array().unwrap().iter().map(|t| t["misses"].as_u64().unwrap()).sum();
+        let (dir, r) = run_with(
+            "dual-lane.toml",
+            &format!("kill-{lane}"),
+            &format!("kill:{service}@{at}"),
+        );
+        let misses: u64 = r["tasks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t["misses"].as_u64().unwrap())
+            .sum();
         if misses > 0 {
-            eprintln!("note: {misses} deadline misses in the run (LETs of 50/100 ms absorb stalls)");
+            eprintln!(
+                "note: {misses} deadline misses in the run (LETs of 50/100 ms absorb stalls)"
+            );
         }
-        assert_same(&reference, &flown(&dir), &format!("lane {lane} killed at {at} s"));
+        assert_same(
+            &reference,
+            &flown(&dir),
+            &format!("lane {lane} killed at {at} s"),
+        );
         let svc = common::service(&r, &service);
         assert_eq!(svc["restarts"], 1, "{svc}");
         // The restarted lane took its sibling's state at the release before its first, was
@@ -78,12 +95,17 @@ fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
         assert_eq!(c["lanes.disagreements"], 0, "{c}");
         assert_eq!(c["lanes.isolations"], 1, "{c}");
         assert_eq!(c["lanes.disengaged"], 0, "{c}");
-        // KNOWN DEFECT (open): in about one run in four here the restarted lane does not find
-        // its sibling's checkpoint of the release before its first, resumes from its own, and
-        // stays isolated (the flight is still bit-identical). Reported, not yet asserted.
-        if c["lanes.rejoins"] != 1 {
-            eprintln!("known defect: lane {lane} did not rejoin after its restart: {c}");
-        }
+        assert_eq!(
+            c["lanes.rejoins"], 1,
+            "lane {lane} did not rejoin after its restart: {c}\n{t}"
+        );
+        // It took its sibling's state until its own was found equal, then stayed in step.
+        let resync = &t["lane_resyncs"][0];
+        assert!(resync["restores"].as_u64().unwrap() >= 1, "{t}");
+        let in_step = resync["in_step_from_s"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("never in step: {t}"));
+        assert!(in_step > at.parse::<f64>().unwrap() && in_step < 8.0, "{t}");
     }
 }
 
@@ -98,9 +120,16 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
     assert_eq!(c["lanes.disengaged"], 0, "{c}");
     assert_eq!(c["lanes.first_disagreement_ns"], 2_000_000_000u64, "{c}");
     assert_eq!(c["lanes.flown_c"], 0, "{c}");
-    assert_same(&reference, &flown(&dir), "three lanes, lane c corrupted at 2 s");
+    assert_same(
+        &reference,
+        &flown(&dir),
+        "three lanes, lane c corrupted at 2 s",
+    );
     let note = task(&r, "plant")["notes"][0].as_str().unwrap().to_string();
-    assert!(note.contains("surface.cmd.c") && note.contains("aileron_rad") && note.contains("isolated"), "{note}");
+    assert!(
+        note.contains("surface.cmd.c") && note.contains("aileron_rad") && note.contains("isolated"),
+        "{note}"
+    );
 
     // Two lanes: the same fault disengages the pair at the same release; the surfaces hold.
     let reference = lockstep("dual-lane.toml");
@@ -109,13 +138,27 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
     assert_eq!(c["lanes.disengaged"], 1, "{c}");
     assert_eq!(c["lanes.disengaged_at_ns"], 2_000_000_000u64, "{c}");
     let note = task(&r, "plant")["notes"][0].as_str().unwrap().to_string();
-    assert!(note.contains("surface.cmd.b") && note.contains("disengaged at 2.000000 s"), "{note}");
+    assert!(
+        note.contains("surface.cmd.b") && note.contains("disengaged at 2.000000 s"),
+        "{note}"
+    );
     let got = flown(&dir);
-    let before: Vec<_> = got.iter().filter(|s| s.0 <= 2_000_000_000).cloned().collect();
+    let before: Vec<_> = got
+        .iter()
+        .filter(|s| s.0 <= 2_000_000_000)
+        .cloned()
+        .collect();
     assert_same(
-        &reference.iter().filter(|s| s.0 <= 2_000_000_000).cloned().collect::<Vec<_>>(),
+        &reference
+            .iter()
+            .filter(|s| s.0 <= 2_000_000_000)
+            .cloned()
+            .collect::<Vec<_>>(),
         &before,
         "two lanes, before the fault",
     );
-    assert!(task(&r, "plant")["stale_releases"].as_u64().unwrap() > 100, "the plant held");
+    assert!(
+        task(&r, "plant")["stale_releases"].as_u64().unwrap() > 100,
+        "the plant held"
+    );
 }

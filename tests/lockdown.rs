@@ -40,7 +40,11 @@ fn another_user_cannot_touch_a_run_and_a_second_run_cannot_disturb_it() {
         .args(["aircraft.state", "1"])
         .output()
         .unwrap();
-    assert!(!sub.status.success(), "nobody read the topic: {}", String::from_utf8_lossy(&sub.stdout));
+    assert!(
+        !sub.status.success(),
+        "nobody read the topic: {}",
+        String::from_utf8_lossy(&sub.stdout)
+    );
     let err = String::from_utf8_lossy(&sub.stderr);
     assert!(err.contains("NodeCreationFailure"), "{err}");
     // A foreign publisher the same (the bank command topic of the operator console).

@@ -32,7 +32,10 @@ fn two_that_fit_fly_together_and_two_that_do_not_are_refused() {
     let listing = registry.join(format!("{}.json", first.id()));
     let t0 = std::time::Instant::now();
     while !listing.exists() {
-        assert!(t0.elapsed().as_secs() < 30, "the first deployment was never listed");
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "the first deployment was never listed"
+        );
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
 
@@ -62,7 +65,10 @@ fn two_that_fit_fly_together_and_two_that_do_not_are_refused() {
             .env("SKYBUS_ADMISSION_DIR", &registry),
     );
     assert!(first.wait().unwrap().success());
-    assert!(!listing.exists(), "the first deployment's listing outlived it");
+    assert!(
+        !listing.exists(),
+        "the first deployment's listing outlived it"
+    );
 
     // Alone on the machine again, the heavy one is admitted.
     run_ok(

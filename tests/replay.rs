@@ -38,10 +38,8 @@ fn rewrite(
     edit: impl Fn(&mut serde_json::Value),
 ) -> u64 {
     let data = std::fs::read(from).unwrap();
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(
-        std::fs::File::create(to).unwrap(),
-    ))
-    .unwrap();
+    let mut w =
+        mcap::Writer::new(std::io::BufWriter::new(std::fs::File::create(to).unwrap())).unwrap();
     let mut channels: BTreeMap<u16, u16> = BTreeMap::new();
     let mut seen = 0;
     let mut logical = 0;
@@ -97,13 +95,16 @@ fn a_lockstep_recording_replays_bit_for_bit_and_a_changed_input_is_caught_where_
     let (code, r) = replay(&mcap, &dir.join("same"));
     assert_eq!(code, 0, "{r}");
     assert_eq!(r["identical"], true);
-    assert_eq!(r["inputs"], serde_json::json!(["imu.gyro"]), "the chain's sensor end");
-    let compared: BTreeMap<String, u64> = serde_json::from_value::<Vec<(String, u64)>>(
-        r["compared"].clone(),
-    )
-    .unwrap()
-    .into_iter()
-    .collect();
+    assert_eq!(
+        r["inputs"],
+        serde_json::json!(["imu.gyro"]),
+        "the chain's sensor end"
+    );
+    let compared: BTreeMap<String, u64> =
+        serde_json::from_value::<Vec<(String, u64)>>(r["compared"].clone())
+            .unwrap()
+            .into_iter()
+            .collect();
     assert_eq!(
         compared.keys().collect::<Vec<_>>(),
         ["aircraft.state", "gyro.filtered", "surface.cmd"]
@@ -154,7 +155,10 @@ fn a_real_run_replays_identically_up_to_its_first_miss_and_exports_its_own_csv()
         assert_eq!(code, 0, "a miss-free run replays bit for bit: {r}");
     } else if code == 1 {
         let at = r["first_difference"]["logical_s"].as_f64().unwrap();
-        assert!(at >= first_miss, "difference at {at} s before the first miss at {first_miss} s: {r}");
+        assert!(
+            at >= first_miss,
+            "difference at {at} s before the first miss at {first_miss} s: {r}"
+        );
     }
     // export csv gives back the recorder's CSV, byte for byte.
     let csv = dir.join("csv");
@@ -171,7 +175,10 @@ fn a_real_run_replays_identically_up_to_its_first_miss_and_exports_its_own_csv()
         assert!(a.len() > 100);
         assert!(a == b, "{t}: exported CSV differs from the recorder's");
     }
-    assert!(!csv.join("aircraft.state.csv").exists(), "only the topics asked for");
+    assert!(
+        !csv.join("aircraft.state.csv").exists(),
+        "only the topics asked for"
+    );
     // A file that is not MCAP is refused clearly.
     std::fs::write(dir.join("junk.mcap"), b"not an mcap file").unwrap();
     let o = skybus()

@@ -118,7 +118,10 @@ fn logical_now(dir: &std::path::Path) -> Option<f64> {
 
 fn capture(r: &serde_json::Value) -> (f64, Option<f64>) {
     let c = &r["flight"]["captures"][0];
-    (c["final_error_deg"].as_f64().unwrap(), c["settling_s"].as_f64())
+    (
+        c["final_error_deg"].as_f64().unwrap(),
+        c["settling_s"].as_f64(),
+    )
 }
 
 #[test]
@@ -126,7 +129,11 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
     // The same flight without the fault, in the same minutes.
     let calm = scratch("resume-calm");
-    run_ok(skybus().args(["run", "--quiet", "--duration", "10", "--out"]).arg(&calm));
+    run_ok(
+        skybus()
+            .args(["run", "--quiet", "--duration", "10", "--out"])
+            .arg(&calm),
+    );
     let (calm_error, calm_settling) = capture(&report(&calm));
 
     let dir = scratch("resume-killed");
@@ -139,7 +146,10 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     // Kill the autopilot 4 s into the flight: 2 s into the 30° capture, mid-manoeuvre.
     let t0 = std::time::Instant::now();
     while logical_now(&dir).is_none_or(|t| t < 4.0) {
-        assert!(t0.elapsed() < Duration::from_secs(60), "the run never reached 4 s");
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the run never reached 4 s"
+        );
         std::thread::sleep(Duration::from_millis(5));
     }
     let pid: i32 = std::fs::read_to_string(dir.join("pids/roll-autopilot.0"))
@@ -158,7 +168,10 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     let resumed = ap["resumed_from_s"].as_array().unwrap();
     assert_eq!(resumed.len(), 1, "{ap}");
     let at = resumed[0].as_f64().unwrap();
-    assert!((3.9..4.3).contains(&at), "resumed from a checkpoint at {at} s: {ap}");
+    assert!(
+        (3.9..4.3).contains(&at),
+        "resumed from a checkpoint at {at} s: {ap}"
+    );
     // The capture ends as the fault-free one does.
     let (error, settling) = capture(&r);
     assert!(
@@ -168,7 +181,10 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     let (Some(s), Some(cs)) = (settling, calm_settling) else {
         panic!("settling {settling:?} with the kill, {calm_settling:?} without");
     };
-    assert!((s - cs).abs() <= 0.5, "settled in {s} s after the restart, {cs} s without");
+    assert!(
+        (s - cs).abs() <= 0.5,
+        "settled in {s} s after the restart, {cs} s without"
+    );
     // The killed incarnation's releases are in the report, read from its status page: both
     // incarnations together flew the timeline but for the releases the restart cost.
     assert_eq!(ap["incarnations_from_status_page"], 1, "{ap}");

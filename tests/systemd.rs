@@ -71,7 +71,10 @@ fn units_verify_and_match_the_plan() {
     for c in check["cores"].as_array().unwrap() {
         for t in c["tasks"].as_array().unwrap() {
             let s = t["service"].as_str().unwrap().to_string();
-            cores.entry(s.clone()).or_default().insert(t["core"].as_u64().unwrap());
+            cores
+                .entry(s.clone())
+                .or_default()
+                .insert(t["core"].as_u64().unwrap());
             let p = priority.entry(s).or_default();
             *p = (*p).max(t["priority"].as_u64().unwrap());
         }
@@ -84,7 +87,12 @@ fn units_verify_and_match_the_plan() {
             assert_eq!(u["CPUSchedulingPolicy"], "other", "{}", s.name);
         } else {
             assert_eq!(u["CPUSchedulingPolicy"], "fifo", "{}", s.name);
-            assert_eq!(u["CPUSchedulingPriority"], priority[&s.name].to_string(), "{}", s.name);
+            assert_eq!(
+                u["CPUSchedulingPriority"],
+                priority[&s.name].to_string(),
+                "{}",
+                s.name
+            );
             let want: Vec<String> = cores[&s.name].iter().map(|c| c.to_string()).collect();
             assert_eq!(u["CPUAffinity"], want.join(" "), "{}", s.name);
         }
@@ -121,7 +129,12 @@ fn units_verify_and_match_the_plan() {
         .arg(dir.join("bad-units"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(1), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(String::from_utf8_lossy(&out.stderr).contains("refused"));
 }
 
@@ -158,7 +171,8 @@ fn the_units_fly_the_deployment() {
     export(&config, &units, &run_dir);
     let notify_path = dir.join("notify.sock");
     let sock = UnixDatagram::bind(&notify_path).unwrap();
-    sock.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    sock.set_read_timeout(Some(Duration::from_secs(60)))
+        .unwrap();
 
     // systemd's order: the run unit until it is ready, then every service after it.
     let mut run = start(&units, "skybus-default-run.service", &notify_path);
@@ -169,7 +183,13 @@ fn the_units_fly_the_deployment() {
         .deployment
         .services
         .iter()
-        .map(|s| start(&units, &format!("skybus-default-{}.service", s.name), &notify_path))
+        .map(|s| {
+            start(
+                &units,
+                &format!("skybus-default-{}.service", s.name),
+                &notify_path,
+            )
+        })
         .collect();
     wait_ready(&sock, services.len(), "the service units");
 
@@ -180,7 +200,12 @@ fn the_units_fly_the_deployment() {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(1500));
-    let imu = loaded.deployment.services.iter().position(|s| s.name == "imu").unwrap();
+    let imu = loaded
+        .deployment
+        .services
+        .iter()
+        .position(|s| s.name == "imu")
+        .unwrap();
     services[imu].kill().unwrap();
     assert!(!services[imu].wait().unwrap().success());
     std::thread::sleep(Duration::from_millis(100)); // RestartSec
@@ -194,14 +219,26 @@ fn the_units_fly_the_deployment() {
     }
     let r = report(&run_dir);
     for t in r["tasks"].as_array().unwrap() {
-        assert!(t["releases"].as_u64().unwrap() > 0, "{} never ran", t["name"]);
+        assert!(
+            t["releases"].as_u64().unwrap() > 0,
+            "{} never ran",
+            t["name"]
+        );
     }
     let svc = |name: &str| service(&r, name).clone();
     assert_eq!(svc("imu")["restarts"], 1, "{}", svc("imu"));
     assert_eq!(svc("aircraft")["restarts"], 0);
     assert_eq!(svc("imu")["exits"][0], "ended without metrics (killed?)");
     // The restarted imu joined the timeline where it stood, not at zero.
-    assert!(task(&r, "gyro")["late_start"].as_u64().unwrap() > 1000, "{}", task(&r, "gyro"));
+    assert!(
+        task(&r, "gyro")["late_start"].as_u64().unwrap() > 1000,
+        "{}",
+        task(&r, "gyro")
+    );
     assert!(run_dir.join("report.txt").is_file() && run_dir.join("record.mcap").is_file());
-    assert!(leftovers_of(run.id()).is_empty(), "{:?}", leftovers_of(run.id()));
+    assert!(
+        leftovers_of(run.id()).is_empty(),
+        "{:?}",
+        leftovers_of(run.id())
+    );
 }

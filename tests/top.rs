@@ -38,10 +38,7 @@ fn task_row(pane: &str, key: &str) -> Option<(f64, String)> {
     let line = pane
         .lines()
         .find(|l| l.trim_start_matches(['│', ' ']).starts_with(key))?;
-    let cells: Vec<&str> = line
-        .trim_matches(['│', ' '])
-        .split_whitespace()
-        .collect();
+    let cells: Vec<&str> = line.trim_matches(['│', ' ']).split_whitespace().collect();
     // TASK CORE PRIO RATE LAST PEAK P99 MISS STALE RST HEALTH
     Some((cells.get(3)?.parse().ok()?, cells.last()?.to_string()))
 }
@@ -61,7 +58,10 @@ fn nothing_running_is_said_clearly() {
     let out = skybus().args(["top", "/nonexistent/run"]).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("/nonexistent/run") && err.contains("plan.json"), "{err}");
+    assert!(
+        err.contains("/nonexistent/run") && err.contains("plan.json"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -96,8 +96,25 @@ fn top_in_a_real_terminal() {
         root.display(),
         exit_file.display()
     );
-    let st = tmux(&socket, &["new-session", "-d", "-s", "top", "-x", "200", "-y", "50", &cmd]);
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let st = tmux(
+        &socket,
+        &[
+            "new-session",
+            "-d",
+            "-s",
+            "top",
+            "-x",
+            "200",
+            "-y",
+            "50",
+            &cmd,
+        ],
+    );
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let pane = wait_for(Duration::from_secs(20), "every task with a rate", || {
         let p = capture(&socket, "top");
         let tasks = [
@@ -114,26 +131,58 @@ fn top_in_a_real_terminal() {
             .then_some(p)
     });
     assert!(pane.contains("skybus top — `default`"), "{pane}");
-    for topic in ["aircraft.state", "surface.cmd", "ship.link", "deck.prediction"] {
+    for topic in [
+        "aircraft.state",
+        "surface.cmd",
+        "ship.link",
+        "deck.prediction",
+    ] {
         assert!(pane.contains(topic), "topic {topic} missing:\n{pane}");
     }
     // The 1 kHz plant at about 1 kHz: rates are measured, not made up (a wide band: the
     // host's weather moves them, the order of magnitude it cannot).
     let (rate, _) = task_row(&pane, "aircraft/plant").unwrap();
-    assert!((300.0..3000.0).contains(&rate), "plant at {rate} Hz:\n{pane}");
+    assert!(
+        (300.0..3000.0).contains(&rate),
+        "plant at {rate} Hz:\n{pane}"
+    );
     tmux(&socket, &["send-keys", "-t", "top", "q"]);
     let code = wait_for(Duration::from_secs(10), "top to quit on q", || {
-        std::fs::read_to_string(&exit_file).ok().filter(|s| !s.is_empty())
+        std::fs::read_to_string(&exit_file)
+            .ok()
+            .filter(|s| !s.is_empty())
     });
     assert_eq!(code.trim(), "0", "top's exit status");
-    assert!(run.try_wait().unwrap().is_none(), "quitting top ended the run");
+    assert!(
+        run.try_wait().unwrap().is_none(),
+        "quitting top ended the run"
+    );
 
     // A second top, given the directory, leaves by itself at the end.
     let end_file = dir.join("top-end");
-    let cmd = format!("{bin} top {}; echo $? > {}; sleep 60", dir.display(), end_file.display());
-    tmux(&socket, &["new-session", "-d", "-s", "end", "-x", "200", "-y", "50", &cmd]);
+    let cmd = format!(
+        "{bin} top {}; echo $? > {}; sleep 60",
+        dir.display(),
+        end_file.display()
+    );
+    tmux(
+        &socket,
+        &[
+            "new-session",
+            "-d",
+            "-s",
+            "end",
+            "-x",
+            "200",
+            "-y",
+            "50",
+            &cmd,
+        ],
+    );
     let code = wait_for(Duration::from_secs(60), "top to leave at the end", || {
-        std::fs::read_to_string(&end_file).ok().filter(|s| !s.is_empty())
+        std::fs::read_to_string(&end_file)
+            .ok()
+            .filter(|s| !s.is_empty())
     });
     assert_eq!(code.trim(), "0");
     let pane = capture(&socket, "end");

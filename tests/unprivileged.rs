@@ -12,7 +12,6 @@ use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::os::unix::process::CommandExt;
 use std::path::Path;
 
-
 fn is_root() -> bool {
     unsafe { libc::geteuid() == 0 }
 }

@@ -32,11 +32,18 @@ fn build_gateway() -> PathBuf {
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip").args(args).output().map_err(|e| e.to_string())?;
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| e.to_string())?;
     if out.status.success() {
         Ok(())
     } else {
-        Err(format!("ip {}: {}", args.join(" "), String::from_utf8_lossy(&out.stderr).trim()))
+        Err(format!(
+            "ip {}: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
     }
 }
 
@@ -165,8 +172,16 @@ fn the_deck_predictor_flies_on_another_box() {
         .unwrap();
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     killer.join().unwrap();
-    assert!(a.status.success(), "box A: {}", String::from_utf8_lossy(&a.stderr));
-    assert!(b.status.success(), "box B: {}", String::from_utf8_lossy(&b.stderr));
+    assert!(
+        a.status.success(),
+        "box A: {}",
+        String::from_utf8_lossy(&a.stderr)
+    );
+    assert!(
+        b.status.success(),
+        "box B: {}",
+        String::from_utf8_lossy(&b.stderr)
+    );
     assert!(
         client.status.success(),
         "zenoh client: {}{}",
@@ -175,9 +190,15 @@ fn the_deck_predictor_flies_on_another_box() {
     );
     let sample: serde_json::Value = serde_json::from_slice(&client.stdout).unwrap();
     assert_eq!(sample["magic"], "SKYBUSZ1", "{sample}");
-    assert_eq!(sample["message_bytes"], sample["expected_bytes"], "{sample}");
+    assert_eq!(
+        sample["message_bytes"], sample["expected_bytes"],
+        "{sample}"
+    );
     let measured = sample["fields"]["measured_t_s"].as_f64().unwrap();
-    assert!(measured.is_finite() && measured >= 0.0 && measured < 8.0, "{sample}");
+    assert!(
+        measured.is_finite() && measured >= 0.0 && measured < 8.0,
+        "{sample}"
+    );
 
     let (ra, rb) = (report(&out_a), report(&out_b));
     // Box A's gateway was restarted once and sent the link updates it saw.
@@ -190,20 +211,39 @@ fn the_deck_predictor_flies_on_another_box() {
     // Box B accepted every update but those the gap swallowed (at most one 0.6 s update or
     // two), refused nothing, and took the restart as the same writer.
     let accepted = counter(&rb, "zenoh", "link.accepted");
-    assert!(accepted + 2 >= links && accepted <= links, "{accepted} of {links} arrived");
+    assert!(
+        accepted + 2 >= links && accepted <= links,
+        "{accepted} of {links} arrived"
+    );
     let states = counter(&rb, "zenoh", "state.accepted");
     assert!(states > 250, "{states} ship states arrived");
     // The gap: releases at which the ship's state was older than its 100 ms stale limit.
-    assert!(counter(&rb, "zenoh", "state.stale_releases") >= 1, "the quiet remote was not seen");
+    assert!(
+        counter(&rb, "zenoh", "state.stale_releases") >= 1,
+        "the quiet remote was not seen"
+    );
     assert_eq!(counter(&rb, "zenoh", "state.second_writer"), 0);
-    for bad in ["bad_frame", "bad_layout", "second_writer", "backwards", "before_epoch"] {
+    for bad in [
+        "bad_frame",
+        "bad_layout",
+        "second_writer",
+        "backwards",
+        "before_epoch",
+    ] {
         assert_eq!(counter(&rb, "zenoh", &format!("link.{bad}")), 0, "{bad}");
     }
     // Logical times crossed unchanged: the same instants on both boxes' recordings.
     let times = |dir: &Path| -> Vec<u64> { record(dir, "ship.link").iter().map(|r| r.0).collect() };
     let (ta, tb) = (times(&out_a), times(&out_b));
-    assert!(tb.len() as u64 == accepted, "{} link samples recorded on box B", tb.len());
-    assert!(tb.iter().all(|t| ta.contains(t)), "box B's link times {tb:?} are not box A's {ta:?}");
+    assert!(
+        tb.len() as u64 == accepted,
+        "{} link samples recorded on box B",
+        tb.len()
+    );
+    assert!(
+        tb.iter().all(|t| ta.contains(t)),
+        "box B's link times {tb:?} are not box A's {ta:?}"
+    );
     // The gateway hop's histogram, and the cross-box chain (datalink origin on A → deck on B).
     let hop = &task(&rb, "zenoh")["histograms"]["link.hop"];
     assert!(hop["count"].as_u64().unwrap() >= accepted, "{hop}");
@@ -216,7 +256,10 @@ fn the_deck_predictor_flies_on_another_box() {
         .unwrap();
     let p50 = chain["e2e_us"]["p50"].as_f64().unwrap();
     // At least the channel's 100 ms transport delay (the datalink's LET); well under a second.
-    assert!((100_000.0..1_000_000.0).contains(&p50), "cross-box chain p50 {p50} µs: {chain}");
+    assert!(
+        (100_000.0..1_000_000.0).contains(&p50),
+        "cross-box chain p50 {p50} µs: {chain}"
+    );
     // Scored as on one box: the maneuver-aware predictor within centimetres of the truth.
     let score = &rb["flight"]["datalink"];
     assert!(score["predictions"].as_u64().unwrap() > 300, "{score}");

@@ -130,7 +130,9 @@ impl<T: Message> Lanes<T> {
         });
         let value = |i: usize| inputs[i].and_then(|x| x.value).unwrap();
         // Trusted: current and not isolated. An isolated lane must agree to be trusted again.
-        let trusted: Vec<usize> = (0..n).filter(|&i| current[i] && !self.isolated[i]).collect();
+        let trusted: Vec<usize> = (0..n)
+            .filter(|&i| current[i] && !self.isolated[i])
+            .collect();
         let agree = |i: usize, j: usize| same(&value(i), &value(j)).is_none();
         let fly = match trusted.len() {
             0 => (0..n).find(|&i| current[i]),

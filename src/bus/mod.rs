@@ -28,9 +28,9 @@ mod stats;
 mod port_report;
 mod raw;
 pub use domain::{user_root, Domain, DomainError};
+pub use lanes::{LaneStats, Lanes, LANE_NAMES};
 pub use port_report::PortReport;
 pub use raw::{header_of, RawInput, RawReader, RawWriter};
-pub use lanes::{LaneStats, Lanes, LANE_NAMES};
 pub use stats::{ReaderStats, WriterStats};
 
 use crate::metrics::LatencyHistogram;
@@ -104,7 +104,11 @@ pub fn plan_corruption(faults: Vec<(String, u64)>) {
 }
 
 fn corruption_of(topic: &str) -> Option<u64> {
-    CORRUPT.get()?.iter().find(|(t, _)| t == topic).map(|&(_, at)| at)
+    CORRUPT
+        .get()?
+        .iter()
+        .find(|(t, _)| t == topic)
+        .map(|&(_, at)| at)
 }
 
 pub fn service_name(topic: &str) -> String {

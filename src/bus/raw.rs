@@ -98,11 +98,7 @@ pub struct RawInput<'a> {
 }
 
 impl super::Bus {
-    fn raw_service(
-        &self,
-        topic: &str,
-        layout: &MessageLayout,
-    ) -> Result<RawFactory<()>, BusError> {
+    fn raw_service(&self, topic: &str, layout: &MessageLayout) -> Result<RawFactory<()>, BusError> {
         let detail = payload_detail(topic, layout)?;
         // SAFETY: `detail` describes the fixed-size message every port of this topic exchanges;
         // iceoryx2 refuses to open the service if an existing one says otherwise.
@@ -214,7 +210,9 @@ fn check_bytes(
             continue;
         }
         for i in 0..f.ty.len {
-            let v = f.ty.scalar.read(bytes, f.offset + i * f.ty.scalar.size(), false);
+            let v =
+                f.ty.scalar
+                    .read(bytes, f.offset + i * f.ty.scalar.size(), false);
             if !v.is_finite() {
                 return Err(crate::msg::Reject::NonFinite { field: name });
             }
@@ -316,8 +314,8 @@ impl RawReader {
                 _ => {}
             }
             self.last_seq = Some(h.seq);
-            let verdict =
-                check_bytes(&self.layout, &self.names, bytes).and_then(|()| match self.last_logical {
+            let verdict = check_bytes(&self.layout, &self.names, bytes).and_then(|()| {
+                match self.last_logical {
                     Some(prev) if h.logical_ns <= prev => {
                         Err(crate::msg::Reject::LogicalTimeBackwards {
                             previous_ns: prev,
@@ -325,7 +323,8 @@ impl RawReader {
                         })
                     }
                     _ => Ok(()),
-                });
+                }
+            });
             if let Err(reject) = verdict {
                 self.stats.rejected += 1;
                 self.stats.last_reject = Some(reject);
@@ -407,12 +406,11 @@ impl RawWriter {
             });
         }
         // SAFETY: one element of the fixed-size payload type, as the service declares.
-        let mut sample = unsafe { self.publisher.loan_custom_payload(1) }.map_err(|e| {
-            BusError::Send {
+        let mut sample =
+            unsafe { self.publisher.loan_custom_payload(1) }.map_err(|e| BusError::Send {
                 topic: self.topic.clone(),
                 reason: format!("{e:?}"),
-            }
-        })?;
+            })?;
         let dst = sample.payload_mut();
         assert_eq!(dst.len(), bytes.len());
         // SAFETY: `dst` is `bytes.len()` bytes of loaned shared memory.

@@ -213,7 +213,9 @@ impl Catalog {
                     .and_then(|d| d.get(port))
                     .and_then(|p| p.get("type"))
                     .and_then(|v| v.as_str())
-                    .ok_or_else(|| format!("`{key}` is missing: name the message type this port carries"))?;
+                    .ok_or_else(|| {
+                        format!("`{key}` is missing: name the message type this port carries")
+                    })?;
                 let layout = self.layout_of(type_name).ok_or_else(|| {
                     format!("`{key}`: unknown message type `{type_name}` (a type of the flight bundle or of a port some service binary describes)")
                 })?;

@@ -942,10 +942,18 @@ impl Deployment {
         for (i, h) in self.helpers.iter().enumerate() {
             let hk = format!("helper[{i}] ({})", h.name);
             if h.name.trim().is_empty() || self.helpers[..i].iter().any(|o| o.name == h.name) {
-                return Err(bad(format!("{hk}.name"), "empty or duplicate name".into(), "give every helper its own name"));
+                return Err(bad(
+                    format!("{hk}.name"),
+                    "empty or duplicate name".into(),
+                    "give every helper its own name",
+                ));
             }
             if h.command.is_empty() || h.command[0].trim().is_empty() {
-                return Err(bad(format!("{hk}.command"), "is empty".into(), "give the program and its arguments, e.g. [\"{python}\", \"bridge.py\"]"));
+                return Err(bad(
+                    format!("{hk}.command"),
+                    "is empty".into(),
+                    "give the program and its arguments, e.g. [\"{python}\", \"bridge.py\"]",
+                ));
             }
         }
         let online = online_cpus();
@@ -1284,7 +1292,9 @@ impl Deployment {
                     }
                 }
             }
-            if s.heartbeat_timeout_ms.is_some_and(|ms| !(10..=3_600_000).contains(&ms)) {
+            if s.heartbeat_timeout_ms
+                .is_some_and(|ms| !(10..=3_600_000).contains(&ms))
+            {
                 return Err(bad(
                     format!("{sk}.heartbeat_timeout_ms"),
                     format!("{} ms", s.heartbeat_timeout_ms.unwrap_or(0)),

@@ -22,14 +22,28 @@ pub struct InjectedFault {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", tag = "kind")]
 pub enum Injection {
-    Kill { service: String },
-    Stop { service: String, for_ns: u64 },
-    Overrun { task: String, spin_ns: u64 },
-    Garbage { topic: String },
-    SlowReader { topic: String },
+    Kill {
+        service: String,
+    },
+    Stop {
+        service: String,
+        for_ns: u64,
+    },
+    Overrun {
+        task: String,
+        spin_ns: u64,
+    },
+    Garbage {
+        topic: String,
+    },
+    SlowReader {
+        topic: String,
+    },
     /// The topic's writer publishes wrong but valid-looking values from then on (its first
     /// payload field off by 0.001).
-    Corrupt { topic: String },
+    Corrupt {
+        topic: String,
+    },
 }
 
 impl std::fmt::Display for InjectedFault {
@@ -40,7 +54,9 @@ impl std::fmt::Display for InjectedFault {
             Injection::Stop { service, for_ns } => {
                 write!(f, "stop:{service}:{}@{at}", *for_ns as f64 * 1e-9)
             }
-            Injection::Overrun { task, spin_ns } => write!(f, "overrun:{task}:{}@{at}", spin_ns / 1000),
+            Injection::Overrun { task, spin_ns } => {
+                write!(f, "overrun:{task}:{}@{at}", spin_ns / 1000)
+            }
             Injection::Garbage { topic } => write!(f, "garbage:{topic}@{at}"),
             Injection::SlowReader { topic } => write!(f, "slow-reader:{topic}@{at}"),
             Injection::Corrupt { topic } => write!(f, "corrupt:{topic}@{at}"),
@@ -107,7 +123,10 @@ impl InjectedFault {
     /// inside the run.
     pub fn check(&self, d: &super::Deployment, catalog: &super::Catalog) -> Result<(), String> {
         if self.at_ns >= d.duration_ns() {
-            return Err(format!("`{self}`: after the run's end ({} s)", d.duration_s));
+            return Err(format!(
+                "`{self}`: after the run's end ({} s)",
+                d.duration_s
+            ));
         }
         let service = |n: &str| {
             d.services

@@ -12,8 +12,8 @@ mod plan;
 
 pub use catalog::{Catalog, KindInfo, Manifest, PortInfo};
 pub use deployment::*;
-pub use kinds::{PortDir, PortSpec, TaskKind};
 pub use fault::{InjectedFault, Injection};
+pub use kinds::{PortDir, PortSpec, TaskKind};
 pub use plan::{Assignment, Plan};
 
 use std::path::{Path, PathBuf};
@@ -199,12 +199,13 @@ impl LoadedDeployment {
             file: origin.clone(),
             reason: e.to_string(),
         })?;
-        let file = crate::sim::aircraft::AircraftFile::from_toml_str(&text, &origin).map_err(|e| {
-            ConfigError::Parse {
-                file: origin.clone(),
-                message: e.to_string(),
-            }
-        })?;
+        let file =
+            crate::sim::aircraft::AircraftFile::from_toml_str(&text, &origin).map_err(|e| {
+                ConfigError::Parse {
+                    file: origin.clone(),
+                    message: e.to_string(),
+                }
+            })?;
         self.deployment.aircraft.file = origin.clone();
         self.deployment.aircraft.speed_m_s = file.flight.speed_m_s;
         self.deployment.aircraft.pitch_deg = file.flight.pitch_deg;

@@ -232,13 +232,19 @@ type = "{state_type}"
     c.kinds.insert("gw".into(), gw.clone());
     let topics = d.topics(&c);
     assert_eq!(topics["echo.gyro"].layout.type_name, "skybus.GyroSample.v1");
-    assert_eq!(topics["echo.gyro"].writer_period_us, 40_000, "stale_after_ms");
+    assert_eq!(
+        topics["echo.gyro"].writer_period_us, 40_000,
+        "stale_after_ms"
+    );
     assert!(topics["aircraft.state"]
         .readers
         .contains(&("gw".into(), "g".into())));
     // A port without a type, a type nobody knows, a type the topic does not carry.
     for (text, needle) in [
-        (service("skybus.AircraftState.v1", ""), "params.ports.echo.type"),
+        (
+            service("skybus.AircraftState.v1", ""),
+            "params.ports.echo.type",
+        ),
         (
             service("skybus.AircraftState.v1", "type = \"no.Such.v1\""),
             "unknown message type `no.Such.v1`",

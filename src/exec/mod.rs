@@ -23,8 +23,10 @@
 pub use crate::time as clock;
 pub mod host;
 pub mod monitor;
+mod resync;
 pub mod rt;
 mod state;
+pub use resync::{Resync, ResyncOutcome, RESYNC_RELEASES};
 pub use state::{StateIn, StateOut};
 
 use crate::metrics::LatencyHistogram;
@@ -41,7 +43,8 @@ pub const WARM_UP_LEAD_NS: u64 = 50_000_000;
 
 /// CLOCK_REALTIME of this process's logical 0 (i64::MIN until a launcher said it): what boxes
 /// compare to put each other's logical times on their own timeline.
-static EPOCH_REALTIME_NS: std::sync::atomic::AtomicI64 = std::sync::atomic::AtomicI64::new(i64::MIN);
+static EPOCH_REALTIME_NS: std::sync::atomic::AtomicI64 =
+    std::sync::atomic::AtomicI64::new(i64::MIN);
 
 /// The run's epoch on CLOCK_REALTIME, if the launcher gave it (`START <epoch> <end> <epoch_rt>`).
 pub fn epoch_realtime_ns() -> Option<i64> {
@@ -195,6 +198,8 @@ pub struct TaskMetrics {
     pub restored_from_ns: Option<u64>,
     /// Sibling lanes' checkpoint pages, for an exact resync at the first release.
     pub siblings: Vec<&'static crate::status::CheckpointPage>,
+    /// How a restarted lane's resync with its siblings went (none: not a restarted lane).
+    pub resync: Option<ResyncOutcome>,
 }
 
 /// How many misses a task remembers in detail.
@@ -233,7 +238,8 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         .div_ceil(run.period_ns);
     m.late_start = k.min(total);
     let mut overrun = run.overrun;
-    let mut first = true;
+    let mut resync =
+        (k > 0 && !m.siblings.is_empty()).then(|| Resync::new(&m.siblings, m.checkpoint));
     if let Some(l) = m.live {
         l.late_start.store(m.late_start, Ordering::Relaxed);
     }
@@ -248,14 +254,19 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         }
         let release = tl.epoch_ns + t;
         wait_for_release(release, run.spin_margin_ns);
-        if std::mem::take(&mut first) && k > 0 && !m.siblings.is_empty() {
+        if let Some(r) = resync.as_mut() {
             // A restarted lane: a sibling's state after the release just before this one makes
-            // this release compute what the sibling computes.
+            // this release compute what the sibling computes; taken again until its own state
+            // is found equal to the sibling's.
             let before = t - run.period_ns;
-            if let Some(bytes) = m.siblings.iter().find_map(|p| p.at(before)) {
-                if task.restore(&mut StateIn::new(&bytes)).is_ok() {
+            if let Some(bytes) = r.before_release(before) {
+                if task.restore(&mut StateIn::new(bytes)).is_ok() {
                     m.restored_from_ns = Some(before);
                 }
+            }
+            if r.finished() {
+                m.resync = Some(r.outcome());
+                resync = None;
             }
         }
         let start = monotonic_ns();
@@ -319,6 +330,9 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
             }
             m.first_miss_ns.get_or_insert(t);
         }
+    }
+    if let Some(r) = resync {
+        m.resync = Some(r.outcome());
     }
 }
 

@@ -151,7 +151,11 @@ mod tests {
     fn state_round_trips_and_refuses_what_does_not_fit() {
         let mut buf = [0u8; 64];
         let mut out = StateOut::new(&mut buf);
-        out.f64(1.5).u64(7).bool(true).opt_f64(None).opt_f64(Some(-2.0));
+        out.f64(1.5)
+            .u64(7)
+            .bool(true)
+            .opt_f64(None)
+            .opt_f64(Some(-2.0));
         let n = out.len().unwrap();
         let mut inp = StateIn::new(&buf[..n]);
         assert_eq!(inp.f64(), Ok(1.5));

@@ -63,7 +63,13 @@ const IN_COUNTERS: [&str; 9] = [
     "receive_errors",
     "publish_errors",
 ];
-const OUT_COUNTERS: [&str; 5] = ["sent", "non_finite", "out_of_range", "send_errors", "stale_releases"];
+const OUT_COUNTERS: [&str; 5] = [
+    "sent",
+    "non_finite",
+    "out_of_range",
+    "send_errors",
+    "stale_releases",
+];
 
 fn refusal_index(r: Refusal) -> usize {
     1 + Refusal::ALL.iter().position(|x| *x == r).unwrap()
@@ -102,8 +108,9 @@ pub struct UdpGateway {
 }
 
 fn addr(port: &str, key: &str, text: &str) -> Result<SocketAddr, String> {
-    text.parse()
-        .map_err(|e| format!("params.ports.{port}.{key}: `{text}` is not an address like 127.0.0.1:5600: {e}"))
+    text.parse().map_err(|e| {
+        format!("params.ports.{port}.{key}: `{text}` is not an address like 127.0.0.1:5600: {e}")
+    })
 }
 
 impl UdpGateway {
@@ -135,7 +142,9 @@ impl UdpGateway {
                 } else {
                     "[::]:0".parse().unwrap()
                 };
-                let socket = UdpSocket::bind(local).map_err(|e| format!("params.ports.{}: cannot open a socket: {e}", info.name))?;
+                let socket = UdpSocket::bind(local).map_err(|e| {
+                    format!("params.ports.{}: cannot open a socket: {e}", info.name)
+                })?;
                 socket.set_nonblocking(true).map_err(|e| e.to_string())?;
                 outbound.push(Outbound {
                     reader: ctx.raw_reader(&info.name)?,
@@ -154,8 +163,9 @@ impl UdpGateway {
                     return Err(format!("params.ports.{}.send_to: an output port receives; `send_to` belongs to input ports", info.name));
                 }
                 let at = addr(&info.name, "listen", listen)?;
-                let socket = UdpSocket::bind(at)
-                    .map_err(|e| format!("params.ports.{}.listen: cannot bind {at}: {e}", info.name))?;
+                let socket = UdpSocket::bind(at).map_err(|e| {
+                    format!("params.ports.{}.listen: cannot bind {at}: {e}", info.name)
+                })?;
                 socket.set_nonblocking(true).map_err(|e| e.to_string())?;
                 enable_timestamps(&socket);
                 outbound_guard(&wire)?;
@@ -177,7 +187,9 @@ impl UdpGateway {
         }
         for name in p.ports.keys() {
             if !ctx.ports().iter().any(|q| &q.name == name) {
-                return Err(format!("params.ports.{name} describes a port that is not wired"));
+                return Err(format!(
+                    "params.ports.{name} describes a port that is not wired"
+                ));
             }
         }
         Ok(Self {
@@ -209,7 +221,6 @@ fn enable_timestamps(s: &UdpSocket) {
         );
     }
 }
-
 
 enum Received {
     /// (the datagram's real length, kernel receive time CLOCK_REALTIME ns if stamped)
@@ -360,7 +371,11 @@ impl Task for UdpGateway {
             .iter()
             .map(|i| PortReport::of_raw_writer(&i.writer))
             .collect();
-        v.extend(self.outbound.iter().map(|o| PortReport::of_raw_reader(&o.reader)));
+        v.extend(
+            self.outbound
+                .iter()
+                .map(|o| PortReport::of_raw_reader(&o.reader)),
+        );
         v
     }
 

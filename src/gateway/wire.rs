@@ -164,7 +164,9 @@ impl Wire {
                     "`byte_order` is missing: say whether the device sends \"little\" or \"big\" endian",
                 )?;
                 if spec.fields.is_empty() {
-                    return Err("`fields` is empty: list the datagram's fields in wire order".into());
+                    return Err(
+                        "`fields` is empty: list the datagram's fields in wire order".into(),
+                    );
                 }
                 let mut items = Vec::new();
                 let mut at = 0;
@@ -268,7 +270,9 @@ impl Wire {
             if !v.is_finite() {
                 return Err(Refusal::NonFinite);
             }
-            if v < it.min || v > it.max || !put(out, it.wire_offset, it.wire, self.big, v / it.scale)
+            if v < it.min
+                || v > it.max
+                || !put(out, it.wire_offset, it.wire, self.big, v / it.scale)
             {
                 return Err(Refusal::OutOfRange);
             }
@@ -385,7 +389,11 @@ mod tests {
         let mut m = vec![0u8; layout.size];
         w.decode(&d, &mut m).unwrap();
         let a: AircraftState = unsafe { std::ptr::read_unaligned(m.as_ptr() as *const _) };
-        assert!((a.bank_rad - 30f64.to_radians()).abs() < 1e-7, "{}", a.bank_rad);
+        assert!(
+            (a.bank_rad - 30f64.to_radians()).abs() < 1e-7,
+            "{}",
+            a.bank_rad
+        );
         assert!((a.sim_time_s - 1.234).abs() < 1e-12);
         assert_eq!(a.roll_rate_rad_s, 0.0, "unlisted fields are zero");
         // And back: the same bytes (padding as zeros).
@@ -396,7 +404,10 @@ mod tests {
         assert_eq!(&out[6..n], &d[6..]);
         // Refusals: short, long, non-finite, out of range.
         assert_eq!(w.decode(&d[..9], &mut m), Err(Refusal::Short));
-        assert_eq!(w.decode(&[d.clone(), vec![0]].concat(), &mut m), Err(Refusal::Long));
+        assert_eq!(
+            w.decode(&[d.clone(), vec![0]].concat(), &mut m),
+            Err(Refusal::Long)
+        );
         let mut nan = d.clone();
         nan[..4].copy_from_slice(&f32::NAN.to_be_bytes());
         assert_eq!(w.decode(&nan, &mut m), Err(Refusal::NonFinite));
@@ -408,11 +419,7 @@ mod tests {
     #[test]
     fn the_message_format_is_the_payload_and_bad_specs_name_the_key() {
         let layout = AircraftState::layout();
-        let w = Wire::compile(
-            &spec("type = \"x\"\nformat = \"message\""),
-            &layout,
-        )
-        .unwrap();
+        let w = Wire::compile(&spec("type = \"x\"\nformat = \"message\""), &layout).unwrap();
         assert_eq!(w.len(), layout.size - HEADER);
         for (text, needle) in [
             ("format = \"fields\"\nfields = [{ field = \"bank_rad\", type = \"f32\" }]", "byte_order"),

@@ -1,8 +1,8 @@
 //! Collecting a finished run into its report: merging the services' metrics files, the
 //! recording and the platform monitor's observations, and writing it all out.
 
-use super::plan::Plan;
 use super::flight_record::Recording;
+use super::plan::Plan;
 use super::RunOutcome;
 use crate::exec::monitor::{PlatformObservation, STALL_THRESHOLD_NS};
 use crate::metrics::LatencyHistogram;
@@ -69,7 +69,12 @@ fn recover_killed(prefix: &str, metrics: &mut Vec<ServiceMetrics>) {
                 .filter(|q| q.ready.load(Acquire) == 1 && q.task.load(Relaxed) == i as u64)
                 .map(|q| PortReport {
                     topic: q.topic.get(),
-                    dir: if q.output.load(Relaxed) == 1 { "out" } else { "in" }.into(),
+                    dir: if q.output.load(Relaxed) == 1 {
+                        "out"
+                    } else {
+                        "in"
+                    }
+                    .into(),
                     published: q.published.load(Relaxed),
                     refused: q.refused.load(Relaxed),
                     received: q.received.load(Relaxed),
@@ -102,6 +107,7 @@ fn recover_killed(prefix: &str, metrics: &mut Vec<ServiceMetrics>) {
                 counters: Vec::new(),
                 histograms: Vec::new(),
                 restored_from_ns: None,
+                resync: None,
                 from_status_page: true,
                 notes: Vec::new(),
             });
@@ -187,6 +193,11 @@ pub fn build(
                 .iter()
                 .filter_map(|r| r.restored_from_ns)
                 .map(|t| t as f64 * 1e-9)
+                .collect(),
+            lane_resyncs: records
+                .iter()
+                .filter_map(|r| r.resync)
+                .map(Into::into)
                 .collect(),
             incarnations_from_status_page: records.iter().filter(|r| r.from_status_page).count()
                 as u32,

@@ -49,7 +49,8 @@ impl Observer for Recording {
             rec.surfaces
                 .push((s.header.logical_ns, s.aileron_rad, s.rudder_rad));
         } else if let Some(c) = decode::<SurfaceCommand>(type_name, bytes) {
-            rec.bank_commands.push((c.header.logical_ns, c.bank_cmd_rad));
+            rec.bank_commands
+                .push((c.header.logical_ns, c.bank_cmd_rad));
             if c.header.flags & flags::HOLD != 0 {
                 rec.held_commands += 1;
             }

@@ -24,7 +24,14 @@ pub struct HealthMonitor {
 impl HealthMonitor {
     /// Checks incarnation `inc` of service `i`, flying since `since_ns` (CLOCK_MONOTONIC: the
     /// later of its start and the epoch), at `now`.
-    pub fn check(&mut self, plan: &Plan, i: usize, inc: u32, since_ns: u64, now: u64) -> Option<Unhealthy> {
+    pub fn check(
+        &mut self,
+        plan: &Plan,
+        i: usize,
+        inc: u32,
+        since_ns: u64,
+        now: u64,
+    ) -> Option<Unhealthy> {
         let spec = &plan.deployment.services[i];
         if !self.pages.contains_key(&(i, inc)) {
             let path = status::service_path(&plan.domain_prefix, &spec.name, inc);
@@ -45,7 +52,10 @@ impl HealthMonitor {
             let heard = slot.last_release_ns.load(Relaxed).max(since_ns);
             let silent = now.saturating_sub(heard);
             if silent > spec.heartbeat_timeout_ns(period_us) {
-                return Some(Unhealthy::Hung { task: name, silent_ns: silent });
+                return Some(Unhealthy::Hung {
+                    task: name,
+                    silent_ns: silent,
+                });
             }
             let misses = slot.longest_miss_run.load(Relaxed);
             if spec.max_consecutive_misses > 0 && misses >= spec.max_consecutive_misses {

@@ -46,14 +46,17 @@ impl Substitutions {
     }
 }
 
-
 /// The running helpers and their supervisor thread.
 pub struct Helpers {
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<Vec<HelperReport>>>,
 }
 
-fn spawn(spec: &HelperSpec, subs: &Substitutions, log: &Path) -> Result<(Child, mpsc::Receiver<String>), String> {
+fn spawn(
+    spec: &HelperSpec,
+    subs: &Substitutions,
+    log: &Path,
+) -> Result<(Child, mpsc::Receiver<String>), String> {
     let args: Vec<String> = spec.command.iter().map(|a| subs.apply(a)).collect();
     let mut child = Command::new(&args[0])
         .args(&args[1..])
@@ -115,7 +118,9 @@ impl Helpers {
                         Err(_) => {
                             let _ = child.kill();
                             let why = match child.wait() {
-                                Ok(s) if Instant::now() < until => format!("it ended ({})", status(s)),
+                                Ok(s) if Instant::now() < until => {
+                                    format!("it ended ({})", status(s))
+                                }
                                 _ => format!("not within {} ms", spec.ready_timeout_ms),
                             };
                             for (c, _, _) in running.iter_mut() {

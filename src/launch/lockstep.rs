@@ -7,8 +7,8 @@
 //! also how a test counts allocations on the real task path, and a fast way to fly a scenario.
 
 use super::collect;
-use super::plan::{admit, assignments, Plan, RefusalError};
 use super::flight_record::Recording;
+use super::plan::{admit, assignments, Plan, RefusalError};
 use super::recorder::Taps;
 use crate::bus::Domain;
 use crate::config::LoadedDeployment;

@@ -98,7 +98,9 @@ pub fn check_union(mine: &[AdmittedTask], theirs: &[AdmittedTask]) -> Result<(),
         if !shared {
             continue;
         }
-        if let ResponseTime::DeadlineExceeded(bound) = response_time(v.wcet_ns, v.deadline_ns, &higher) {
+        if let ResponseTime::DeadlineExceeded(bound) =
+            response_time(v.wcet_ns, v.deadline_ns, &higher)
+        {
             let mut others: Vec<String> = all
                 .iter()
                 .filter(|o| o.core == v.core && o.pid != v.pid)
@@ -138,7 +140,10 @@ fn running(dir: &Path) -> Vec<AdmittedTask> {
     let mut out = Vec::new();
     for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
         let name = e.file_name().to_string_lossy().to_string();
-        let Some(pid) = name.strip_suffix(".json").and_then(|p| p.parse::<u32>().ok()) else {
+        let Some(pid) = name
+            .strip_suffix(".json")
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
             continue;
         };
         if pid == std::process::id() {

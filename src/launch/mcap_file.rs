@@ -42,8 +42,8 @@ pub fn read(path: &Path) -> Result<BTreeMap<String, Stream>, String> {
             }
             let s: serde_json::Value = serde_json::from_slice(&schema.data)
                 .map_err(|e| format!("{name}: channel `{topic}`: schema is not JSON: {e}"))?;
-            let layout: MessageLayout = serde_json::from_value(s[LAYOUT_KEYWORD].clone())
-                .map_err(|e| {
+            let layout: MessageLayout =
+                serde_json::from_value(s[LAYOUT_KEYWORD].clone()).map_err(|e| {
                     format!("{name}: channel `{topic}`: schema has no `{LAYOUT_KEYWORD}`: {e}")
                 })?;
             layout
@@ -59,7 +59,10 @@ pub fn read(path: &Path) -> Result<BTreeMap<String, Stream>, String> {
         }
         let s = out.get_mut(topic).expect("inserted above");
         let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| {
-            format!("{name}: `{topic}` message at log time {}: not JSON: {e}", m.log_time)
+            format!(
+                "{name}: `{topic}` message at log time {}: not JSON: {e}",
+                m.log_time
+            )
         })?;
         let mut bytes = vec![0u8; s.layout.size];
         s.layout

@@ -5,14 +5,14 @@
 
 pub mod collect;
 pub mod connect;
-pub mod lockstep;
-pub mod machine;
-pub mod plan;
 pub mod flight_record;
 pub mod health;
 pub mod helper;
 pub mod inject;
+pub mod lockstep;
+pub mod machine;
 pub mod mcap_file;
+pub mod plan;
 pub mod recorder;
 pub mod replay;
 pub mod service;
@@ -146,7 +146,10 @@ fn choose_epoch(d: &crate::config::Deployment, opts: &RunOptions) -> Result<Epoc
     match opts.epoch_realtime_ns {
         None => {
             let mono = now + d.exec.start_delay_ms * 1_000_000;
-            Ok(Epoch { mono, realtime: mono as i64 + offset })
+            Ok(Epoch {
+                mono,
+                realtime: mono as i64 + offset,
+            })
         }
         Some(t) => {
             let mono = t - offset;
@@ -156,7 +159,10 @@ fn choose_epoch(d: &crate::config::Deployment, opts: &RunOptions) -> Result<Epoc
                     (mono - now as i64) as f64 / 1e9
                 )));
             }
-            Ok(Epoch { mono: mono as u64, realtime: t })
+            Ok(Epoch {
+                mono: mono as u64,
+                realtime: t,
+            })
         }
     }
 }
@@ -200,7 +206,8 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     }
     let schedule = admit(loaded)?;
     for f in &opts.inject {
-        f.check(&deployment, &loaded.catalog).map_err(LaunchError::Io)?;
+        f.check(&deployment, &loaded.catalog)
+            .map_err(LaunchError::Io)?;
     }
     let privileges = probe_privileges(&deployment);
     // Machine-wide: the union with every deployment already flying at SCHED_FIFO must still be
@@ -289,7 +296,14 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         &helper::Substitutions {
             dir: std::path::Path::new(&loaded.origin)
                 .parent()
-                .and_then(|p| std::fs::canonicalize(if p.as_os_str().is_empty() { Path::new(".") } else { p }).ok())
+                .and_then(|p| {
+                    std::fs::canonicalize(if p.as_os_str().is_empty() {
+                        Path::new(".")
+                    } else {
+                        p
+                    })
+                    .ok()
+                })
                 .unwrap_or_else(|| PathBuf::from(".")),
             aircraft: loaded.aircraft_origin.clone(),
             out: run_dir.clone(),
@@ -310,13 +324,14 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     ) {
         Ok(s) => Some(std::sync::Arc::new(s)),
         Err(e) => {
-            eprintln!("skybus: warning: no live status page ({e}); `skybus top` will not see this run");
+            eprintln!(
+                "skybus: warning: no live status page ({e}); `skybus top` will not see this run"
+            );
             None
         }
     };
     let listed = crate::status::RunIndexEntry::create(&crate::bus::user_root(), &run_dir).ok();
-    let monitor =
-        crate::exec::monitor::PlatformMonitor::start(&deployment.cores, status.clone());
+    let monitor = crate::exec::monitor::PlatformMonitor::start(&deployment.cores, status.clone());
     let result = if opts.external_services {
         // The domain, the plan and the pages exist: the units may start.
         service::notify_systemd("READY=1");
@@ -549,7 +564,13 @@ fn supervise(
                 continues.remove(k);
                 if running[i].as_ref().is_some_and(|r| r.child.id() == pid) {
                     unsafe { libc::kill(pid as i32, libc::SIGCONT) };
-                    events.push(event(now, i, None, "continued", format!("SIGCONT to pid {pid}")));
+                    events.push(event(
+                        now,
+                        i,
+                        None,
+                        "continued",
+                        format!("SIGCONT to pid {pid}"),
+                    ));
                 }
             } else {
                 k += 1;
@@ -575,7 +596,12 @@ fn supervise(
                             "no release for {:.0} ms (heartbeat timeout {:.0} ms)",
                             silent_ns as f64 / 1e6,
                             d.services[i].heartbeat_timeout_ns(
-                                d.services[i].tasks.iter().map(|t| t.period_us).min().unwrap_or(0)
+                                d.services[i]
+                                    .tasks
+                                    .iter()
+                                    .map(|t| t.period_us)
+                                    .min()
+                                    .unwrap_or(0)
                             ) as f64
                                 / 1e6
                         ),
@@ -594,7 +620,11 @@ fn supervise(
                     what,
                     format!(
                         "{detail}; {}",
-                        if fail { "killing it, not to be restarted" } else { "killing it for a restart" }
+                        if fail {
+                            "killing it, not to be restarted"
+                        } else {
+                            "killing it for a restart"
+                        }
                     ),
                 ));
                 failed[i] |= fail;
@@ -667,7 +697,13 @@ fn supervise(
                     "skybus: restarting service `{}` (restart {})",
                     d.services[i].name, restarts[i]
                 );
-                events.push(event(now, i, None, "restarted", format!("restart {}", restarts[i])));
+                events.push(event(
+                    now,
+                    i,
+                    None,
+                    "restarted",
+                    format!("restart {}", restarts[i]),
+                ));
                 running[i] = Some(spawn_service(
                     &bin_dir,
                     plan_path,
@@ -745,7 +781,11 @@ fn supervise_external(
                     .strip_prefix(&head)?
                     .parse()
                     .ok()?;
-                let pid = std::fs::read_to_string(e.path()).ok()?.trim().parse().ok()?;
+                let pid = std::fs::read_to_string(e.path())
+                    .ok()?
+                    .trim()
+                    .parse()
+                    .ok()?;
                 Some((inc, pid))
             })
             .collect();
@@ -772,9 +812,12 @@ fn supervise_external(
     let epoch = chosen.mono;
     let start = run_dir.join("start");
     let tmp = run_dir.join("start.tmp");
-    std::fs::write(&tmp, format!("START {epoch} {end_ns} {}\n", chosen.realtime))
-        .and_then(|()| std::fs::rename(&tmp, &start))
-        .map_err(io("writing the start file"))?;
+    std::fs::write(
+        &tmp,
+        format!("START {epoch} {end_ns} {}\n", chosen.realtime),
+    )
+    .and_then(|()| std::fs::rename(&tmp, &start))
+    .map_err(io("writing the start file"))?;
     if let Some(s) = status {
         s.set_flying(epoch, end_ns);
     }
@@ -827,13 +870,22 @@ fn supervise_external(
 /// Each thread of `pid` with where it waits in the kernel (`comm: wchan`), for a diagnosis.
 fn threads_of(pid: u32) -> String {
     let mut out = Vec::new();
-    for e in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+    for e in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
         let read = |f: &str| {
             std::fs::read_to_string(e.path().join(f))
                 .map(|s| s.trim().to_string())
                 .unwrap_or_else(|_| "?".into())
         };
-        out.push(format!("{}: {} ({})", read("comm"), read("wchan"), read("stat").split(' ').nth(2).unwrap_or("?")));
+        out.push(format!(
+            "{}: {} ({})",
+            read("comm"),
+            read("wchan"),
+            read("stat").split(' ').nth(2).unwrap_or("?")
+        ));
     }
     out.join(", ")
 }

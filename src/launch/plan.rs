@@ -159,13 +159,8 @@ pub fn chain_intervals(
             let_ns: t.deadline_us() * 1000,
         })
     };
-    let wcrt = |task: &str| {
-        schedule
-            .verdict(task)
-            .and_then(|v| v.wcrt_ns)
-            .unwrap_or(0) as f64
-            / 1000.0
-    };
+    let wcrt =
+        |task: &str| schedule.verdict(task).and_then(|v| v.wcrt_ns).unwrap_or(0) as f64 / 1000.0;
     d.chains
         .iter()
         .map(|c| {

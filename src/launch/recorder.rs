@@ -139,8 +139,7 @@ impl Taps {
     ) -> Result<Self, String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
-        let file =
-            File::create(&mcap_path).map_err(|e| format!("{}: {e}", mcap_path.display()))?;
+        let file = File::create(&mcap_path).map_err(|e| format!("{}: {e}", mcap_path.display()))?;
         let mut mcap = mcap::WriteOptions::new()
             .compression(None)
             .profile("skybus")
@@ -204,7 +203,10 @@ impl Taps {
     pub fn finish(mut self, obs: &mut dyn Observer) -> RecordingReport {
         self.poll(obs);
         let mut topics = Vec::new();
-        let mut error = self.mcap_error.take().map(|e| format!("{}: {e}", self.mcap_path));
+        let mut error = self
+            .mcap_error
+            .take()
+            .map(|e| format!("{}: {e}", self.mcap_path));
         for t in self.taps.iter_mut() {
             if let Err(e) = t.csv.flush() {
                 error.get_or_insert_with(|| format!("{}.csv: {e}", t.topic));
@@ -256,20 +258,21 @@ impl<O: Observer + Send + 'static> Recorder<O> {
         let handle = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || {
-                let mut taps = match Taps::open(&domain, "launcher.recorder", &topics, &dir, &mcap_path) {
-                    Ok(t) => {
-                        let _ = tx.send(Ok(()));
-                        t
-                    }
-                    Err(e) => {
-                        let _ = tx.send(Err(e.clone()));
-                        let failed = RecordingReport {
-                            error: Some(e),
-                            ..Default::default()
-                        };
-                        return (obs, failed);
-                    }
-                };
+                let mut taps =
+                    match Taps::open(&domain, "launcher.recorder", &topics, &dir, &mcap_path) {
+                        Ok(t) => {
+                            let _ = tx.send(Ok(()));
+                            t
+                        }
+                        Err(e) => {
+                            let _ = tx.send(Err(e.clone()));
+                            let failed = RecordingReport {
+                                error: Some(e),
+                                ..Default::default()
+                            };
+                            return (obs, failed);
+                        }
+                    };
                 while !stop_c.load(Ordering::Relaxed) {
                     taps.poll(&mut obs);
                     std::thread::sleep(std::time::Duration::from_millis(2));

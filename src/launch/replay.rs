@@ -88,7 +88,11 @@ impl Observer for Collect {
 
 /// The sensor end of every chain, and the outputs of tasks that read nothing.
 pub fn default_inputs(d: &crate::config::Deployment) -> Vec<String> {
-    let mut v: BTreeSet<String> = d.chains.iter().filter_map(|c| c.topics.first().cloned()).collect();
+    let mut v: BTreeSet<String> = d
+        .chains
+        .iter()
+        .filter_map(|c| c.topics.first().cloned())
+        .collect();
     for (_, t) in d.tasks() {
         if t.inputs.is_empty() {
             v.extend(t.outputs.values().cloned());
@@ -134,16 +138,23 @@ pub fn replay(
             )
         })?;
         if let Some(why) = s.layout.mismatch(&info.layout) {
-            return Err(format!("input `{i}`: the recording and the deployment disagree: {why}"));
+            return Err(format!(
+                "input `{i}`: the recording and the deployment disagree: {why}"
+            ));
         }
-        replaced.entry(info.writer.clone()).or_default().push(i.clone());
+        replaced
+            .entry(info.writer.clone())
+            .or_default()
+            .push(i.clone());
     }
     // A replaced task must have every output fed, or something downstream would go silent.
     for ((s, t), fed) in &replaced {
         let spec = d.find_task(s, t).expect("a writer is a task");
         for topic in spec.outputs.values() {
             if !fed.contains(topic) {
-                return Err(format!("task {s}/{t} writes `{topic}` too, and it is not an input: add it to --inputs"));
+                return Err(format!(
+                    "task {s}/{t} writes `{topic}` too, and it is not an input: add it to --inputs"
+                ));
             }
         }
     }
@@ -153,7 +164,10 @@ pub fn replay(
         .map(|(t, s)| (t.clone(), s.layout.clone()))
         .collect();
     if compared.is_empty() {
-        return Err(format!("{} records nothing but the inputs: nothing to compare", mcap.display()));
+        return Err(format!(
+            "{} records nothing but the inputs: nothing to compare",
+            mcap.display()
+        ));
     }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let domain = Domain::new_for_this_process().map_err(|e| e.to_string())?;
@@ -176,7 +190,9 @@ pub fn replay(
                     let mut feeds = Vec::new();
                     for topic in fed {
                         let st: &Stream = &streams[topic];
-                        let w = bus.raw_writer(topic, &st.layout).map_err(|e| e.to_string())?;
+                        let w = bus
+                            .raw_writer(topic, &st.layout)
+                            .map_err(|e| e.to_string())?;
                         feeds.push((w, st.samples.iter().map(|(_, b)| b.clone()).collect(), 0));
                     }
                     Box::new(Replayer { feeds }) as Box<dyn Task>
@@ -223,13 +239,25 @@ pub fn replay(
             .filter(|b| header_of(b).logical_ns <= span)
             .collect();
         counts.push((topic.clone(), rec.len().min(rep.len()) as u64));
-        let diff = (0..rec.len().max(rep.len())).find_map(|i| {
-            match (rec.get(i), rep.get(i)) {
-                (Some(a), Some(b)) => differ(layout, a, b).map(|(f, x, y)| (i, header_of(a).logical_ns, f, x, y)),
-                (Some(a), None) => Some((i, header_of(a).logical_ns, "missing".into(), "a sample".into(), "none".into())),
-                (None, Some(b)) => Some((i, header_of(b).logical_ns, "missing".into(), "none".into(), "a sample".into())),
-                (None, None) => None,
+        let diff = (0..rec.len().max(rep.len())).find_map(|i| match (rec.get(i), rep.get(i)) {
+            (Some(a), Some(b)) => {
+                differ(layout, a, b).map(|(f, x, y)| (i, header_of(a).logical_ns, f, x, y))
             }
+            (Some(a), None) => Some((
+                i,
+                header_of(a).logical_ns,
+                "missing".into(),
+                "a sample".into(),
+                "none".into(),
+            )),
+            (None, Some(b)) => Some((
+                i,
+                header_of(b).logical_ns,
+                "missing".into(),
+                "none".into(),
+                "a sample".into(),
+            )),
+            (None, None) => None,
         });
         if let Some((i, logical, field, recorded, replayed)) = diff {
             let logical_s = logical as f64 * 1e-9;
@@ -266,12 +294,24 @@ pub fn replay(
 fn differ(layout: &MessageLayout, a: &[u8], b: &[u8]) -> Option<(String, String, String)> {
     let (ha, hb): (Header, Header) = (header_of(a), header_of(b));
     if ha.logical_ns != hb.logical_ns {
-        return Some(("header.logical_ns".into(), ha.logical_ns.to_string(), hb.logical_ns.to_string()));
+        return Some((
+            "header.logical_ns".into(),
+            ha.logical_ns.to_string(),
+            hb.logical_ns.to_string(),
+        ));
     }
     if ha.flags != hb.flags {
-        return Some(("header.flags".into(), ha.flags.to_string(), hb.flags.to_string()));
+        return Some((
+            "header.flags".into(),
+            ha.flags.to_string(),
+            hb.flags.to_string(),
+        ));
     }
-    for f in layout.fields.iter().filter(|f| !f.name.starts_with("header.")) {
+    for f in layout
+        .fields
+        .iter()
+        .filter(|f| !f.name.starts_with("header."))
+    {
         let r = f.offset..f.offset + f.ty.size();
         if a[r.clone()] != b[r] {
             let (mut x, mut y) = (String::new(), String::new());
@@ -281,7 +321,11 @@ fn differ(layout: &MessageLayout, a: &[u8], b: &[u8]) -> Option<(String, String,
             };
             one.write_csv_payload(a, &mut x);
             one.write_csv_payload(b, &mut y);
-            return Some((f.name.clone(), x.trim_start_matches(',').into(), y.trim_start_matches(',').into()));
+            return Some((
+                f.name.clone(),
+                x.trim_start_matches(',').into(),
+                y.trim_start_matches(',').into(),
+            ));
         }
     }
     None

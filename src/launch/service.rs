@@ -145,11 +145,16 @@ fn parse_args() -> Result<Args, String> {
 }
 
 /// The same task of every other lane of `service`'s lane group: (service, task).
-fn lane_siblings(d: &crate::config::Deployment, service: &str, task: &str) -> Vec<(String, String)> {
+fn lane_siblings(
+    d: &crate::config::Deployment,
+    service: &str,
+    task: &str,
+) -> Vec<(String, String)> {
     let Some(me) = d.services.iter().find(|s| s.name == service) else {
         return Vec::new();
     };
-    let (Some(group), Some(index)) = (&me.lane_group, me.tasks.iter().position(|t| t.name == task)) else {
+    let (Some(group), Some(index)) = (&me.lane_group, me.tasks.iter().position(|t| t.name == task))
+    else {
         return Vec::new();
     };
     d.services
@@ -293,10 +298,11 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     }
     let domain = Domain::with_prefix(&plan.domain_prefix).map_err(|e| e.to_string())?;
     // The live page first: task threads and ports claim their slots in it as they are built.
-    if let Err(e) =
-        crate::status::install_service(&plan.domain_prefix, &spec.name, incarnation)
-    {
-        eprintln!("{}: warning: no live status page ({e}); `skybus top` will not see it", spec.name);
+    if let Err(e) = crate::status::install_service(&plan.domain_prefix, &spec.name, incarnation) {
+        eprintln!(
+            "{}: warning: no live status page ({e}); `skybus top` will not see it",
+            spec.name
+        );
     }
     Domain::use_global(&std::path::Path::new(&plan.run_dir).join("iceoryx2.toml"))
         .map_err(|e| e.to_string())?;
@@ -376,7 +382,12 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     if args.start_file.is_some() {
         let dir = ready_dir(&run_dir);
         std::fs::create_dir_all(&dir)
-            .and_then(|()| std::fs::write(dir.join(format!("{}.{incarnation}", spec.name)), std::process::id().to_string()))
+            .and_then(|()| {
+                std::fs::write(
+                    dir.join(format!("{}.{incarnation}", spec.name)),
+                    std::process::id().to_string(),
+                )
+            })
             .map_err(|e| format!("announcing readiness in {}: {e}", dir.display()))?;
         notify_systemd("READY=1");
     }
@@ -404,7 +415,9 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     let tl = match (parts.next(), parts.next(), parts.next()) {
         (Some("START"), Some(e), Some(end)) => {
             if let Some(rt) = parts.next() {
-                crate::exec::set_epoch_realtime_ns(rt.parse().map_err(|_| "bad START realtime epoch")?);
+                crate::exec::set_epoch_realtime_ns(
+                    rt.parse().map_err(|_| "bad START realtime epoch")?,
+                );
             }
             Timeline {
                 epoch_ns: e.parse().map_err(|_| "bad START epoch")?,

@@ -98,21 +98,31 @@ impl MessageLayout {
     /// back the bits).
     pub fn bytes_from_json(&self, msg: &Value, out: &mut [u8]) -> Result<(), String> {
         if out.len() != self.size {
-            return Err(format!("{} bytes for `{}` of {}", out.len(), self.type_name, self.size));
+            return Err(format!(
+                "{} bytes for `{}` of {}",
+                out.len(),
+                self.type_name,
+                self.size
+            ));
         }
         out.fill(0);
         for f in &self.fields {
             let mut v = msg;
             for part in f.name.split('.') {
-                v = v
-                    .get(part)
-                    .ok_or_else(|| format!("`{}`: field `{}` is missing", self.type_name, f.name))?;
+                v = v.get(part).ok_or_else(|| {
+                    format!("`{}`: field `{}` is missing", self.type_name, f.name)
+                })?;
             }
             let values: Vec<&Value> = if f.ty.array {
                 let a = v
                     .as_array()
                     .filter(|a| a.len() == f.ty.len)
-                    .ok_or_else(|| format!("`{}`: field `{}` is not an array of {}", self.type_name, f.name, f.ty.len))?;
+                    .ok_or_else(|| {
+                        format!(
+                            "`{}`: field `{}` is not an array of {}",
+                            self.type_name, f.name, f.ty.len
+                        )
+                    })?;
                 a.iter().collect()
             } else {
                 vec![v]
@@ -275,7 +285,10 @@ mod tests {
         // Every field of the layout is in the schema, and the schema carries the layout.
         let s = layout.json_schema();
         assert_eq!(s["title"], SunEstimate::TYPE_NAME);
-        assert_eq!(s["properties"]["header"]["properties"]["seq"]["type"], "integer");
+        assert_eq!(
+            s["properties"]["header"]["properties"]["seq"]["type"],
+            "integer"
+        );
         assert_eq!(s["properties"]["direction"]["maxItems"], 3);
         let back: crate::msg::MessageLayout =
             serde_json::from_value(s[super::LAYOUT_KEYWORD].clone()).unwrap();

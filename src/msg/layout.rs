@@ -274,7 +274,11 @@ impl MessageLayout {
     /// element. Equal to [`MessageLayout::csv_columns`] of the type the layout describes.
     pub fn payload_columns(&self) -> Vec<String> {
         let mut out = Vec::new();
-        for f in self.fields.iter().filter(|f| !f.name.starts_with("header.")) {
+        for f in self
+            .fields
+            .iter()
+            .filter(|f| !f.name.starts_with("header."))
+        {
             if f.ty.array {
                 out.extend((0..f.ty.len).map(|i| format!("{}[{i}]", f.name)));
             } else {
@@ -287,7 +291,11 @@ impl MessageLayout {
     /// Appends `,value` for every payload element of `bytes` (a whole message of this layout),
     /// exactly as the typed [`Message::write_csv`](super::Message::write_csv) writes it.
     pub fn write_csv_payload(&self, bytes: &[u8], out: &mut String) {
-        for f in self.fields.iter().filter(|f| !f.name.starts_with("header.")) {
+        for f in self
+            .fields
+            .iter()
+            .filter(|f| !f.name.starts_with("header."))
+        {
             for i in 0..f.ty.len {
                 write_scalar(bytes, f.offset + i * f.ty.scalar.size(), f.ty.scalar, out);
             }
@@ -392,10 +400,16 @@ mod tests {
         };
         let layout = Mixed::layout();
         layout.check().unwrap();
-        assert_eq!(layout.payload_columns(), MessageLayout::csv_columns::<Mixed>());
+        assert_eq!(
+            layout.payload_columns(),
+            MessageLayout::csv_columns::<Mixed>()
+        );
         // SAFETY: Mixed is plain old data; its padding bytes are zero (Default, then fields).
         let bytes = unsafe {
-            core::slice::from_raw_parts(&m as *const Mixed as *const u8, core::mem::size_of::<Mixed>())
+            core::slice::from_raw_parts(
+                &m as *const Mixed as *const u8,
+                core::mem::size_of::<Mixed>(),
+            )
         };
         let (mut typed, mut raw) = (String::new(), String::new());
         m.write_csv(&mut typed);

@@ -36,6 +36,9 @@ pub struct TaskRecord {
     /// Logical time of the checkpoint this incarnation resumed from (it was a restart).
     #[serde(default)]
     pub restored_from_ns: Option<u64>,
+    /// A restarted lane's resync with its siblings.
+    #[serde(default)]
+    pub resync: Option<crate::exec::ResyncOutcome>,
     /// Read from the incarnation's live status page because it died before writing its
     /// metrics: counters exact, the response histogram at quarter-octave resolution, no jitter
     /// or execution-time histogram, no task-specific counters.
@@ -65,6 +68,7 @@ impl TaskRecord {
             counters,
             histograms: Vec::new(),
             restored_from_ns: m.restored_from_ns,
+            resync: m.resync,
             from_status_page: false,
             notes: Vec::new(),
         }
@@ -90,7 +94,10 @@ pub fn task_extras(
             }
         }
     }
-    let summaries = hists.into_iter().map(|(k, h)| (k, h.summary_us())).collect();
+    let summaries = hists
+        .into_iter()
+        .map(|(k, h)| (k, h.summary_us()))
+        .collect();
     (counters, summaries)
 }
 
@@ -217,6 +224,29 @@ pub struct PlatformReport {
     pub host: crate::exec::host::HostFacts,
 }
 
+/// How a restarted lane caught up with its siblings.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LaneResync {
+    /// Times the lane took a sibling's state.
+    pub restores: u32,
+    /// Logical time after which its state equalled its sibling's, s (None: it never did, and
+    /// stayed isolated).
+    pub in_step_from_s: Option<f64>,
+    /// Releases at which its two siblings' states disagreed, so nothing was taken.
+    pub no_majority: u32,
+}
+
+impl From<crate::exec::ResyncOutcome> for LaneResync {
+    fn from(o: crate::exec::ResyncOutcome) -> Self {
+        Self {
+            restores: o.restores,
+            in_step_from_s: o.agreed_at_ns.map(|t| t as f64 * 1e-9),
+            no_majority: o.no_majority,
+        }
+    }
+}
+
+/// A task's row of the report.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TaskReport {
     pub name: String,
@@ -247,6 +277,9 @@ pub struct TaskReport {
     /// For each restart that resumed from a checkpoint: the checkpoint's logical time, s.
     #[serde(default)]
     pub resumed_from_s: Vec<f64>,
+    /// For each restart of a lane: how it caught up with its siblings.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub lane_resyncs: Vec<LaneResync>,
     /// Incarnations killed before writing their metrics, whose counters (releases, misses,
     /// overruns, skips, response times) come from their live status page.
     #[serde(default)]

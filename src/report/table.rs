@@ -86,7 +86,11 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
                     i.age_max_us,
                     i.bound_min_us,
                     i.bound_max_us,
-                    if e.count > 0 && e.max > i.bound_max_us { " — measured max is outside (a miss or a stall)" } else { "" }
+                    if e.count > 0 && e.max > i.bound_max_us {
+                        " — measured max is outside (a miss or a stall)"
+                    } else {
+                        ""
+                    }
                 );
             }
         }
@@ -143,7 +147,10 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
                 .unwrap_or_default()
         );
     }
-    if r.tasks.iter().any(|t| !t.counters.is_empty() || !t.histograms.is_empty()) {
+    if r.tasks
+        .iter()
+        .any(|t| !t.counters.is_empty() || !t.histograms.is_empty())
+    {
         let _ = writeln!(s, "\nTASK COUNTERS (nonzero) and histograms (µs)");
         for t in &r.tasks {
             let nonzero: Vec<String> = t
@@ -165,8 +172,13 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
         }
     }
     let f = &r.flight;
-    if f.samples == 0 && f.captures.is_empty() && f.datalink.is_none() && f.sun.is_none()
-        && f.ins.is_none() && f.identification.is_none() && f.stability.is_none()
+    if f.samples == 0
+        && f.captures.is_empty()
+        && f.datalink.is_none()
+        && f.sun.is_none()
+        && f.ins.is_none()
+        && f.identification.is_none()
+        && f.stability.is_none()
     {
         return s; // no flight in this deployment
     }

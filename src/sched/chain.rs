@@ -119,7 +119,10 @@ mod tests {
     fn phase_aligned_short_lets_chain_within_one_millisecond() {
         // Each stage released 200 µs after its producer with a 200 µs LET.
         let stages = [st(1, 0, 200), st(1, 200, 200), st(10, 400, 200)];
-        assert_eq!(data_age(&stages, &st(1, 600, 200)), Some((600_000, 600_000)));
+        assert_eq!(
+            data_age(&stages, &st(1, 600, 200)),
+            Some((600_000, 600_000))
+        );
     }
 
     #[test]

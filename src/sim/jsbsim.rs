@@ -64,7 +64,12 @@ pub fn linearize(
     let has = std::process::Command::new(python)
         .args(["-c", "import jsbsim"])
         .output()
-        .map_err(|e| format!("cannot run `{}`: {e}; set SKYBUS_PYTHON to a Python 3 with JSBSim", python.display()))?;
+        .map_err(|e| {
+            format!(
+                "cannot run `{}`: {e}; set SKYBUS_PYTHON to a Python 3 with JSBSim",
+                python.display()
+            )
+        })?;
     if !has.status.success() {
         return Err(format!(
             "JSBSim is not installed for `{}`: install it with `{} -m pip install jsbsim==1.3.3` (or set SKYBUS_PYTHON to a Python that has it)",
@@ -89,7 +94,10 @@ pub fn linearize(
     let result = if run.status.success() {
         std::fs::read_to_string(&out)
             .map_err(|e| format!("{}: {e}", out.display()))
-            .and_then(|t| serde_json::from_str(&t).map_err(|e| format!("derive.py wrote no linearization: {e}")))
+            .and_then(|t| {
+                serde_json::from_str(&t)
+                    .map_err(|e| format!("derive.py wrote no linearization: {e}"))
+            })
     } else {
         let err = String::from_utf8_lossy(&run.stderr);
         Err(err
@@ -274,7 +282,12 @@ mod tests {
         assert!(close(c.mx_aileron, -l.b[P][0] / l.aileron_max_rad));
         assert!(close(c.my_rudder, l.b[R][1] / l.rudder_max_rad));
         // Gravity and kinematics come from the flight condition, and match JSBSim's rows.
-        assert!((c.z_gamma - l.a[BETA][PHI]).abs() < 2e-3, "{} vs {}", c.z_gamma, l.a[BETA][PHI]);
+        assert!(
+            (c.z_gamma - l.a[BETA][PHI]).abs() < 2e-3,
+            "{} vs {}",
+            c.z_gamma,
+            l.a[BETA][PHI]
+        );
         assert!((c.gamma_omega_y + l.a[PHI][R]).abs() < 1e-4);
         assert!(text.contains("source = \"jsbsim:737:20000ft:280kt\""));
     }

@@ -51,7 +51,10 @@ impl<T> Mapped<T> {
     }
 
     fn open_with(path: &Path, write: bool) -> std::io::Result<Self> {
-        let f = std::fs::OpenOptions::new().read(true).write(write).open(path)?;
+        let f = std::fs::OpenOptions::new()
+            .read(true)
+            .write(write)
+            .open(path)?;
         if f.metadata()?.len() < std::mem::size_of::<T>() as u64 {
             return Err(std::io::Error::new(
                 std::io::ErrorKind::InvalidData,
@@ -234,7 +237,8 @@ pub fn claim_task(id: &TaskIdentity) -> Option<&'static TaskSlot> {
     slot.period_ns.store(id.period_ns, Ordering::Relaxed);
     slot.deadline_ns.store(id.deadline_ns, Ordering::Relaxed);
     slot.core.store(id.core as u64, Ordering::Relaxed);
-    slot.priority.store(id.priority.max(0) as u64, Ordering::Relaxed);
+    slot.priority
+        .store(id.priority.max(0) as u64, Ordering::Relaxed);
     slot.ready.store(1, Ordering::Release);
     CURRENT_TASK.with(|c| c.set(i as u64));
     Some(slot)
@@ -246,7 +250,8 @@ pub fn claim_port(topic: &str, output: bool) -> Option<&'static PortSlot> {
     let i = page.claimed_ports.fetch_add(1, Ordering::Relaxed) as usize;
     let slot = page.ports.get(i)?;
     slot.topic.set(topic);
-    slot.task.store(CURRENT_TASK.with(Cell::get), Ordering::Relaxed);
+    slot.task
+        .store(CURRENT_TASK.with(Cell::get), Ordering::Relaxed);
     slot.output.store(output as u64, Ordering::Relaxed);
     slot.ready.store(1, Ordering::Release);
     Some(slot)

@@ -48,7 +48,7 @@ pub fn bucket_of(ns: u64) -> usize {
         return 0;
     }
     let octave = 63 - ns.leading_zeros() as usize; // floor(log2 ns)
-    // The two bits below the leading one pick the quarter of the octave.
+                                                   // The two bits below the leading one pick the quarter of the octave.
     let quarter = if octave >= 2 {
         ((ns >> (octave - 2)) & 3) as usize
     } else {
@@ -107,7 +107,10 @@ pub struct TaskSlot {
 /// Single-writer increment: the owning thread is the only writer, so no locked instruction.
 #[inline]
 pub fn bump(a: &AtomicU64, by: u64) {
-    a.store(a.load(Ordering::Relaxed).wrapping_add(by), Ordering::Relaxed);
+    a.store(
+        a.load(Ordering::Relaxed).wrapping_add(by),
+        Ordering::Relaxed,
+    );
 }
 
 impl TaskSlot {
@@ -241,10 +244,16 @@ impl CheckpointPage {
     #[inline]
     pub fn write(&self, logical_ns: u64, bytes: &[u8]) {
         let n = bytes.len().min(CHECKPOINT_BYTES);
-        let next = if self.current.load(Ordering::Relaxed) == 1 { 1 } else { 0 };
+        let next = if self.current.load(Ordering::Relaxed) == 1 {
+            1
+        } else {
+            0
+        };
         let slot = &self.slots[next];
         // Mark the slot as being rewritten first, so `at` never pairs new bytes with an old time.
-        slot.logical_ns.store(u64::MAX, Ordering::Release);
+        slot.logical_ns.store(u64::MAX, Ordering::Relaxed);
+        // (A seqlock: the mark is visible before any of the new words.)
+        std::sync::atomic::fence(Ordering::Release);
         for (w, chunk) in slot.words.iter().zip(bytes[..n].chunks(8)) {
             let mut b = [0u8; 8];
             b[..chunk.len()].copy_from_slice(chunk);
@@ -256,23 +265,41 @@ impl CheckpointPage {
         bump(&self.writes, 1);
     }
 
-    /// The checkpoint taken after the release at exactly `logical_ns`, if a slot still holds it
-    /// (the two slots hold the last two releases). Checked again after the copy, so a slot
-    /// overwritten meanwhile is not returned.
-    pub fn at(&self, logical_ns: u64) -> Option<Vec<u8>> {
-        if self.magic.load(Ordering::Acquire) != MAGIC {
+    /// The checkpoint taken after the release at exactly `logical_ns`, copied into `buf` (at
+    /// least [`CHECKPOINT_BYTES`] long), if a slot still holds it (the two slots hold the last
+    /// two releases): its length. Checked again after the copy, so a slot overwritten meanwhile
+    /// is not returned. No allocation: a restarted lane calls it at its releases.
+    #[inline]
+    pub fn at_into(&self, logical_ns: u64, buf: &mut [u8]) -> Option<usize> {
+        if self.magic.load(Ordering::Acquire) != MAGIC || self.current.load(Ordering::Acquire) == 0
+        {
             return None;
         }
         for slot in &self.slots {
-            if slot.logical_ns.load(Ordering::Acquire) != logical_ns || self.current.load(Ordering::Acquire) == 0 {
+            if slot.logical_ns.load(Ordering::Acquire) != logical_ns {
                 continue;
             }
-            let out = slot.bytes();
+            let n = (slot.len.load(Ordering::Relaxed) as usize)
+                .min(CHECKPOINT_BYTES)
+                .min(buf.len());
+            for (w, chunk) in slot.words.iter().zip(buf[..n].chunks_mut(8)) {
+                let b = w.load(Ordering::Relaxed).to_le_bytes();
+                chunk.copy_from_slice(&b[..chunk.len()]);
+            }
+            std::sync::atomic::fence(Ordering::Acquire);
             if slot.logical_ns.load(Ordering::Acquire) == logical_ns {
-                return Some(out);
+                return Some(n);
             }
         }
         None
+    }
+
+    /// [`Self::at_into`], into a new buffer.
+    pub fn at(&self, logical_ns: u64) -> Option<Vec<u8>> {
+        let mut buf = vec![0u8; CHECKPOINT_BYTES];
+        let n = self.at_into(logical_ns, &mut buf)?;
+        buf.truncate(n);
+        Some(buf)
     }
 
     /// The latest checkpoint: (logical time, bytes), if any was written.
@@ -338,13 +365,23 @@ mod tests {
         }
         for ns in (1..200_000u64).chain([1 << 20, 999_999, 1_000_000, 5_000_000_000]) {
             let b = bucket_of(ns);
-            assert!(bucket_upper_ns(b) >= ns.min(bucket_upper_ns(BUCKETS - 1)), "{ns} in {b}");
+            assert!(
+                bucket_upper_ns(b) >= ns.min(bucket_upper_ns(BUCKETS - 1)),
+                "{ns} in {b}"
+            );
             if ns >= 4 && b < BUCKETS - 1 {
-                assert!(bucket_upper_ns(b - 1) < ns, "{ns}: bucket {b} is not the first that holds it");
+                assert!(
+                    bucket_upper_ns(b - 1) < ns,
+                    "{ns}: bucket {b} is not the first that holds it"
+                );
             }
             // Within a quarter octave: at most 25 % above the value.
             if ns >= 8 && b < BUCKETS - 1 {
-                assert!(bucket_upper_ns(b) as f64 <= ns as f64 * 1.25, "{ns} → {}", bucket_upper_ns(b));
+                assert!(
+                    bucket_upper_ns(b) as f64 <= ns as f64 * 1.25,
+                    "{ns} → {}",
+                    bucket_upper_ns(b)
+                );
             }
         }
     }
@@ -354,9 +391,18 @@ mod tests {
         let mut c = [0u64; BUCKETS];
         c[bucket_of(100_000)] = 99;
         c[bucket_of(3_000_000)] = 1;
-        assert_eq!(quantile_ns(&c, 0.5), Some(bucket_upper_ns(bucket_of(100_000))));
-        assert_eq!(quantile_ns(&c, 0.99), Some(bucket_upper_ns(bucket_of(100_000))));
-        assert_eq!(quantile_ns(&c, 1.0), Some(bucket_upper_ns(bucket_of(3_000_000))));
+        assert_eq!(
+            quantile_ns(&c, 0.5),
+            Some(bucket_upper_ns(bucket_of(100_000)))
+        );
+        assert_eq!(
+            quantile_ns(&c, 0.99),
+            Some(bucket_upper_ns(bucket_of(100_000)))
+        );
+        assert_eq!(
+            quantile_ns(&c, 1.0),
+            Some(bucket_upper_ns(bucket_of(3_000_000)))
+        );
         assert_eq!(quantile_ns(&[0; BUCKETS], 0.5), None);
     }
 

@@ -119,7 +119,12 @@ impl Task for AircraftTask {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        let mut v: Vec<PortReport> = self.surfaces.readers().iter().map(PortReport::of_reader).collect();
+        let mut v: Vec<PortReport> = self
+            .surfaces
+            .readers()
+            .iter()
+            .map(PortReport::of_reader)
+            .collect();
         v.push(PortReport::of_writer(&self.state_out));
         v
     }
@@ -137,7 +142,10 @@ impl Task for AircraftTask {
                 ("lanes.rejoins", s.rejoins),
                 ("lanes.disengaged", s.disengaged_at_ns.is_some() as u64),
                 ("lanes.disengaged_at_ns", s.disengaged_at_ns.unwrap_or(0)),
-                ("lanes.first_disagreement_ns", s.first_disagreement.map_or(0, |d| d.0)),
+                (
+                    "lanes.first_disagreement_ns",
+                    s.first_disagreement.map_or(0, |d| d.0),
+                ),
             ]);
         }
         c

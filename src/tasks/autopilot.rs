@@ -34,10 +34,12 @@ pub struct AutopilotTask {
     /// Slewed bank command, rad, and its slew limit, rad/s (0 = none).
     bank_cmd: f64,
     bank_rate: f64,
-    /// Logical time of the last release that flew (checkpointed): a restarted incarnation
-    /// integrates across the releases its predecessor's death cost, not just one period.
-    last_flown_ns: Option<u64>,
-    /// Set by a restore, cleared by the first release that flies after it.
+    /// Logical time of the last release (checkpointed): a restarted incarnation integrates
+    /// across the releases its predecessor's death cost, not just one period.
+    last_release_ns: Option<u64>,
+    /// Releases' time lost to a death, ns, added to the next release that flies.
+    pending_gap_ns: u64,
+    /// Set by a restore, cleared by the first release after it.
     resumed: bool,
 }
 
@@ -230,7 +232,8 @@ impl AutopilotTask {
             health: InputHealth::default(),
             bank_cmd: 0.0,
             bank_rate: s.bank_command_rate_deg_s.to_radians(),
-            last_flown_ns: None,
+            last_release_ns: None,
+            pending_gap_ns: 0,
             resumed: false,
         })
     }
@@ -280,6 +283,15 @@ impl Task for AutopilotTask {
     }
 
     fn step(&mut self, r: &Release) {
+        if std::mem::take(&mut self.resumed) {
+            // The releases between the checkpoint's and this one never ran: the surfaces held
+            // their command meanwhile, and the integrators resume as if the error had stayed what
+            // it is now. (A lane resynced from its sibling's previous release loses none, and so
+            // computes exactly what its sibling computes.)
+            let last = self.last_release_ns.unwrap_or(r.logical_ns);
+            self.pending_gap_ns += r.logical_ns.saturating_sub(last + r.period_ns);
+        }
+        self.last_release_ns = Some(r.logical_ns);
         let rates = self.rates.read_at(r.logical_ns);
         let att = self.attitude.read_at(r.logical_ns);
         let missing = rates.value.is_none() || att.value.is_none();
@@ -296,17 +308,10 @@ impl Task for AutopilotTask {
         let (Some(w), Some(a)) = (rates.value, att.value) else {
             return;
         };
-        // One period, or — on the first release after a restart — the whole time since the
-        // last release that flew: the surfaces held their command meanwhile, and the
-        // integrators resume as if the error had stayed what it is now.
-        let dt = match (self.resumed, self.last_flown_ns) {
-            (true, Some(t0)) if r.logical_ns > t0 => {
-                (r.logical_ns - t0).min(1_000_000_000) as f64 * 1e-9
-            }
-            _ => r.period_ns as f64 * 1e-9,
-        };
-        self.resumed = false;
-        self.last_flown_ns = Some(r.logical_ns);
+        // One period, or — on the first release that flies after a restart — the time its
+        // predecessor's death cost as well.
+        let dt = (r.period_ns + std::mem::take(&mut self.pending_gap_ns)).min(1_000_000_000) as f64
+            * 1e-9;
         let bank_cmd = self.bank_command(r.logical_ns, dt);
         let (aileron, rudder) = self.law.step_full(
             bank_cmd,
@@ -360,8 +365,11 @@ impl Task for AutopilotTask {
         for v in self.law.memory() {
             out.f64(v);
         }
-        out.f64(self.bank_cmd).f64(self.commanded).bool(self.health.armed);
-        out.u64(self.last_flown_ns.map_or(u64::MAX, |t| t));
+        out.f64(self.bank_cmd)
+            .f64(self.commanded)
+            .bool(self.health.armed);
+        out.u64(self.last_release_ns.unwrap_or(u64::MAX))
+            .u64(self.pending_gap_ns);
         out.bool(self.last.is_some());
         if let Some(l) = &self.last {
             out.message(l);
@@ -375,7 +383,8 @@ impl Task for AutopilotTask {
             *v = state.f64()?;
         }
         let (bank_cmd, commanded, armed) = (state.f64()?, state.f64()?, state.bool()?);
-        let last_flown = Some(state.u64()?).filter(|&t| t != u64::MAX);
+        let last_release = Some(state.u64()?).filter(|&t| t != u64::MAX);
+        let pending_gap = state.u64()?;
         let last = if state.bool()? {
             Some(state.message::<SurfaceCommand>()?)
         } else {
@@ -387,7 +396,8 @@ impl Task for AutopilotTask {
         self.commanded = commanded;
         self.health.armed = armed;
         self.last = last;
-        self.last_flown_ns = last_flown;
+        self.last_release_ns = last_release;
+        self.pending_gap_ns = pending_gap;
         self.resumed = true;
         Ok(())
     }

@@ -21,8 +21,8 @@ use crate::exec::Task;
 use crate::msg::Message;
 
 pub use aircraft::AircraftTask;
-pub use autopilot::{check_bank_commands, design as autopilot_design};
 pub use autopilot::AutopilotTask;
+pub use autopilot::{check_bank_commands, design as autopilot_design};
 pub use filter::GyroFilterTask;
 pub use imu::ImuTask;
 pub use monitor::StabilityMonitorTask;

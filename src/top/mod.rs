@@ -146,7 +146,9 @@ impl Attached {
                 std::io::ErrorKind::PermissionDenied => not(format!(
                     "the run belongs to another user: its shared memory is owner-only ({e})"
                 )),
-                std::io::ErrorKind::NotFound => not("its launcher's status page is gone: the run has ended".into()),
+                std::io::ErrorKind::NotFound => {
+                    not("its launcher's status page is gone: the run has ended".into())
+                }
                 _ => not(format!("its launcher's status page: {e}")),
             })?;
         let l = launcher.get();
@@ -266,9 +268,11 @@ impl Attached {
                 let mut health = Health::Starting;
                 for p in &pages {
                     let n = (p.claimed_tasks.load(Relaxed) as usize).min(status::MAX_TASKS);
-                    let Some((ti, s)) = p.tasks[..n].iter().enumerate().find(|(_, s)| {
-                        s.ready.load(Acquire) == 1 && s.name.get() == t.name
-                    }) else {
+                    let Some((ti, s)) = p.tasks[..n]
+                        .iter()
+                        .enumerate()
+                        .find(|(_, s)| s.ready.load(Acquire) == 1 && s.name.get() == t.name)
+                    else {
                         continue;
                     };
                     row.core = s.core.load(Relaxed);
@@ -306,7 +310,9 @@ impl Attached {
                                 Health::Starting
                             }
                         }
-                        _ if now.saturating_sub(last) > (4 * period).max(50_000_000) => Health::Late,
+                        _ if now.saturating_sub(last) > (4 * period).max(50_000_000) => {
+                            Health::Late
+                        }
                         _ => Health::Ok,
                     };
                 }
@@ -375,10 +381,22 @@ impl Snapshot {
         );
         s += &format!(
             "{:<34} {:>4} {:>4} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>3} {:<8}\n",
-            "TASK", "CORE", "PRIO", "RATE Hz", "LAST µs", "PEAK µs", "P99 µs", "MISS o/p", "STALE", "RELS", "RST", "HEALTH"
+            "TASK",
+            "CORE",
+            "PRIO",
+            "RATE Hz",
+            "LAST µs",
+            "PEAK µs",
+            "P99 µs",
+            "MISS o/p",
+            "STALE",
+            "RELS",
+            "RST",
+            "HEALTH"
         );
         for t in &self.tasks {
-            s += &format!(
+            s +=
+                &format!(
                 "{:<34} {:>4} {:>4} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>10} {:>8} {:>7} {:>3} {:<8}\n",
                 format!("{}/{}", t.service, t.task),
                 t.core,
@@ -396,12 +414,28 @@ impl Snapshot {
         }
         s += &format!(
             "{:<28} {:<34} {:>9} {:>10} {:>4} {:>10} {:>8} {:>8} {:>8}\n",
-            "TOPIC", "WRITER", "RATE Hz", "PUBLISHED", "RDRS", "RECEIVED", "DROPPED", "REJECTED", "STALE"
+            "TOPIC",
+            "WRITER",
+            "RATE Hz",
+            "PUBLISHED",
+            "RDRS",
+            "RECEIVED",
+            "DROPPED",
+            "REJECTED",
+            "STALE"
         );
         for t in &self.topics {
             s += &format!(
                 "{:<28} {:<34} {:>9.1} {:>10} {:>4} {:>10} {:>8} {:>8} {:>8}\n",
-                t.topic, t.writer, t.rate_hz, t.published, t.readers, t.received, t.dropped, t.rejected, t.stale_reads
+                t.topic,
+                t.writer,
+                t.rate_hz,
+                t.published,
+                t.readers,
+                t.received,
+                t.dropped,
+                t.rejected,
+                t.stale_reads
             );
         }
         s

@@ -159,7 +159,14 @@ fn draw(f: &mut Frame, s: &Snapshot) {
     )
     .header(
         Row::new([
-            "TOPIC", "WRITER", "RATE Hz", "PUBLISHED", "RDRS", "RECEIVED", "DROPPED", "REJECTED",
+            "TOPIC",
+            "WRITER",
+            "RATE Hz",
+            "PUBLISHED",
+            "RDRS",
+            "RECEIVED",
+            "DROPPED",
+            "REJECTED",
             "STALE",
         ])
         .style(bold),
