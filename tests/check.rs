@@ -244,4 +244,23 @@ fn a_bank_command_the_aircraft_cannot_fly_is_refused_by_the_design_check() {
         err.contains("roll_autopilot.bank_command_rate_deg_s"),
         "{err}"
     );
+    // A degraded mode that would never (or at once, by a negative time) disengage.
+    for bad in ["-1.0", "nan", "1e9"] {
+        let text = default_toml().replace(
+            "disengage_after_ms = 250.0",
+            &format!("disengage_after_ms = {bad}"),
+        );
+        let cfg = write_deployment(&dir, "disengage.toml", &text);
+        let out = skybus().arg("check").arg(&cfg).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "a malformed deployment: {bad}: {err}"
+        );
+        assert!(
+            err.contains("roll_autopilot.disengage_after_ms") && err.contains("disengage.toml"),
+            "{bad}: {err}"
+        );
+    }
 }

@@ -218,3 +218,97 @@ fn an_overrunning_task_is_found_and_restarted() {
     let flown = filter["releases"].as_u64().unwrap() + filter["skipped"].as_u64().unwrap();
     assert!(flown > 3500, "{filter}");
 }
+
+/// The autopilot's degraded mode: its rate input gone for good (the gyro filter hung and
+/// declared failed), it holds for `disengage_after_ms`, then disengages — every command flagged
+/// DISENGAGED — and rolls the wings level on its dead-reckoned state (the measured attitude
+/// still closing the loop), although the scenario still asks for 30°.
+#[test]
+fn an_autopilot_without_its_rates_disengages_and_rolls_wings_level() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("degraded");
+    let text = default_toml().replacen(
+        "name = \"gyro-filter\"\n",
+        "name = \"gyro-filter\"\non_unhealthy = \"fail\"\n",
+        1,
+    );
+    assert!(text.contains("on_unhealthy"));
+    let cfg = write_deployment(&dir, "degraded.toml", &text);
+    let mut child = skybus()
+        .args(["run", "--quiet", "--duration", "9", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .args(["--inject", "stop:gyro-filter:30@3"])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(child.wait().unwrap().success());
+    let r = report(&dir);
+    assert_eq!(
+        events(&r, "gyro-filter", "failed").len(),
+        1,
+        "{}",
+        r["health"]
+    );
+    let ap = task(&r, "autopilot");
+    let counters = &ap["counters"];
+    assert_eq!(counters["disengagements"], 1, "{ap}");
+    assert_eq!(counters["reengagements"], 0, "{ap}");
+    let notes = ap["notes"].as_array().unwrap();
+    assert_eq!(notes.len(), 1, "{ap}");
+    let note = notes[0].as_str().unwrap();
+    let at: f64 = note
+        .strip_prefix("disengaged at logical ")
+        .and_then(|s| s.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("{note}"));
+    // At most a few filter periods after the stop, plus the 250 ms hold.
+    assert!((3.25..4.0).contains(&at), "{note}");
+
+    // The commands: good until the stop, a hold while the outage may be a restart, then
+    // DISENGAGED (flown, not stale) to the end; never a good one again.
+    let cmds = record(&dir, "surface.cmd");
+    let at_ns = (at * 1e9) as u64;
+    let first = cmds
+        .iter()
+        .position(|c| c.1 & 8 != 0)
+        .expect("a DISENGAGED command");
+    assert!(cmds[..first].iter().all(|c| c.1 & 8 == 0));
+    assert!(
+        cmds[first..].iter().all(|c| c.1 == 1 | 8),
+        "from {first} on: every command disengaged"
+    );
+    assert!(cmds[first].0 >= at_ns, "{} vs {at_ns}", cmds[first].0);
+    let disengaged = (cmds.len() - first) as u64;
+    assert_eq!(
+        r["flight"]["disengaged_commands"], disengaged,
+        "{}",
+        r["flight"]
+    );
+    assert_eq!(counters["disengaged_releases"], disengaged, "{ap}");
+    // Held commands only in the 250 ms before it disengaged (and any earlier stall).
+    let holds_before: Vec<_> = cmds[..first].iter().filter(|c| c.1 & 2 != 0).collect();
+    assert!(!holds_before.is_empty());
+    assert!(holds_before.last().unwrap().0 < at_ns + 20_000_000);
+
+    // The aircraft: mid-capture towards 30° at the stop, wings level at the end.
+    let state = record(&dir, "aircraft.state");
+    let bank = |c: &(u64, u32, Vec<String>)| c.2[0].parse::<f64>().unwrap().to_degrees();
+    let at_disengage = state.iter().find(|s| s.0 >= at_ns).map(bank).unwrap();
+    let last = state.last().map(bank).unwrap();
+    let peak = state
+        .iter()
+        .filter(|s| s.0 >= at_ns)
+        .map(bank)
+        .fold(0.0, f64::max);
+    assert!(
+        at_disengage > 1.0,
+        "bank {at_disengage}° when disengaging: still capturing"
+    );
+    assert!(
+        last.abs() < 2.0,
+        "bank at the end {last}°: wings level (peak after {peak}°)"
+    );
+    assert!(peak < 15.0, "it rolled back, not on to 30°: peak {peak}°");
+    assert!(leftovers_of(child.id()).is_empty());
+}

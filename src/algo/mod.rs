@@ -9,3 +9,4 @@ pub mod roll_autopilot;
 pub mod sideslip;
 pub mod stability;
 pub mod sun_sensor;
+pub mod wings_level;

@@ -309,6 +309,19 @@ pub struct RollAutopilotSettings {
     /// sign of 49 corrected) or "full" (50 plus the turn-trim and roll-rate feed-forward).
     #[serde(default)]
     pub decoupling: DecouplingMode,
+    /// The degraded mode: inputs stale for longer than this, ms, and the autopilot disengages
+    /// (flag DISENGAGED on its commands) and rolls the wings level on its dead-reckoned state;
+    /// shorter outages (a restart) hold the last command.
+    #[serde(default = "default_disengage_after_ms")]
+    pub disengage_after_ms: f64,
+    /// Re-engage (fly the bank command again) once the inputs are fresh; false: stay
+    /// disengaged, wings level, for the rest of the run.
+    #[serde(default = "yes")]
+    pub reengage: bool,
+}
+
+fn default_disengage_after_ms() -> f64 {
+    250.0
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -349,6 +362,8 @@ impl Default for RollAutopilotSettings {
             t_beta_integral_s: default_tbi(),
             decoupling: DecouplingMode::Full,
             bank_command_rate_deg_s: 0.0,
+            disengage_after_ms: default_disengage_after_ms(),
+            reengage: true,
         }
     }
 }
@@ -1137,6 +1152,14 @@ impl Deployment {
                 "roll_autopilot.bank_command_rate_deg_s".into(),
                 format!("{}", ra.bank_command_rate_deg_s),
                 "use 0 (steps) or a positive slew rate in °/s",
+            ));
+        }
+        if !(ra.disengage_after_ms.is_finite() && (0.0..=60_000.0).contains(&ra.disengage_after_ms))
+        {
+            return Err(bad(
+                "roll_autopilot.disengage_after_ms".into(),
+                format!("{}", ra.disengage_after_ms),
+                "how long stale inputs are held before the autopilot disengages: 0 to 60000 ms",
             ));
         }
         let sh = &self.ship;

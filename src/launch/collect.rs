@@ -459,6 +459,7 @@ pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
             .fold(0.0, f64::max),
         captures,
         held_commands: rec.held_commands,
+        disengaged_commands: rec.disengaged_commands,
         samples: att.len() as u64,
     }
 }

@@ -18,6 +18,8 @@ pub struct Recording {
     pub bank_commands: Vec<(u64, f64)>,
     /// Surface commands flagged HOLD.
     pub held_commands: u64,
+    /// Surface commands flagged DISENGAGED (the autopilot's degraded mode).
+    pub disengaged_commands: u64,
     /// Ship truth by time: (t_ms, x, y, heave).
     pub ship: Vec<(u64, f64, f64, f64)>,
     /// Deck predictions: (t_ms, cv_x, cv_y, ma_x, ma_y, heave, stale, rejected updates).
@@ -53,6 +55,9 @@ impl Observer for Recording {
                 .push((c.header.logical_ns, c.bank_cmd_rad));
             if c.header.flags & flags::HOLD != 0 {
                 rec.held_commands += 1;
+            }
+            if c.header.flags & flags::DISENGAGED != 0 {
+                rec.disengaged_commands += 1;
             }
         } else if let Some(sh) = decode::<ShipState>(type_name, bytes) {
             rec.ship

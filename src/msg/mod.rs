@@ -26,8 +26,11 @@ pub mod flags {
     pub const HOLD: u32 = 1 << 1;
     /// An initial value published before the first release (e.g. a plant's initial state).
     pub const INITIAL: u32 = 1 << 2;
+    /// A command from a consumer in its degraded mode (the roll autopilot disengaged and
+    /// rolling wings level): to be flown, and to be told to the crew.
+    pub const DISENGAGED: u32 = 1 << 3;
     /// All bits a producer may set; anything else makes the header insane.
-    pub const KNOWN: u32 = VALID | HOLD | INITIAL;
+    pub const KNOWN: u32 = VALID | HOLD | INITIAL | DISENGAGED;
 }
 
 /// The header every payload starts with.

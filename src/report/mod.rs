@@ -357,6 +357,10 @@ pub struct FlightReport {
     pub max_sideslip_deg: f64,
     /// Surface commands flown that were held (flag HOLD) because an input was stale.
     pub held_commands: u64,
+    /// Surface commands flown with the autopilot disengaged (flag DISENGAGED): wings level on
+    /// its dead-reckoned state while its inputs were stale.
+    #[serde(default)]
+    pub disengaged_commands: u64,
     pub samples: u64,
     /// The stability monitor's last verdict on the autopilot's closed loop.
     #[serde(default, skip_serializing_if = "Option::is_none")]

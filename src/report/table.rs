@@ -196,8 +196,8 @@ stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; st
     }
     let _ = writeln!(
         s,
-        "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}",
-        f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands
+        "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}, disengaged {}",
+        f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands, f.disengaged_commands
     );
     if let Some(st) = &f.stability {
         let _ = writeln!(

@@ -6,6 +6,7 @@
 use super::{BuildCtx, InputHealth};
 use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
 use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoop};
+use crate::algo::wings_level::DeadReckoning;
 use crate::bus::{Reader, Writer};
 use crate::config::BankStep;
 use crate::config::{DecouplingMode, RollAutopilotSettings};
@@ -14,7 +15,9 @@ use crate::msg::{
     flags, AircraftState, AutopilotGains, BankCommand, FilteredRate, Header, SurfaceCommand,
 };
 use crate::report::PortReport;
-use crate::sim::aircraft::{AircraftFile, FlightCondition, LateralCoefficients};
+use crate::sim::aircraft::{
+    AircraftFile, FlightCondition, LateralCoefficients, LateralState, LinearLateralModel,
+};
 
 pub struct AutopilotTask {
     rates: Reader<FilteredRate>,
@@ -41,6 +44,55 @@ pub struct AutopilotTask {
     pending_gap_ns: u64,
     /// Set by a restore, cleared by the first release after it.
     resumed: bool,
+    /// The degraded mode: how long inputs may be stale before the autopilot disengages, ns,
+    /// whether it re-engages once they are back, and the dead-reckoned lateral state it flies
+    /// wings level on meanwhile.
+    disengage_after_ns: u64,
+    reengage: bool,
+    estimate: DeadReckoning,
+    /// Logical time of the first release of the current stale spell.
+    stale_since_ns: Option<u64>,
+    disengaged: bool,
+    modes: ModeLog,
+}
+
+/// Mode changes with their logical times, kept without allocating at a release.
+struct ModeLog {
+    changes: Vec<(u64, Mode)>,
+    disengagements: u64,
+    reengagements: u64,
+    degraded_releases: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    /// Inputs stale past the limit: wings level on the dead-reckoned state, flag DISENGAGED.
+    Disengaged,
+    /// Inputs fresh again: the scenario's bank command is flown again.
+    Engaged,
+}
+
+impl ModeLog {
+    const KEPT: usize = 64;
+
+    fn new() -> Self {
+        Self {
+            changes: Vec::with_capacity(Self::KEPT),
+            disengagements: 0,
+            reengagements: 0,
+            degraded_releases: 0,
+        }
+    }
+
+    fn change(&mut self, t_ns: u64, m: Mode) {
+        match m {
+            Mode::Disengaged => self.disengagements += 1,
+            Mode::Engaged => self.reengagements += 1,
+        }
+        if self.changes.len() < Self::KEPT {
+            self.changes.push((t_ns, m));
+        }
+    }
 }
 
 /// Why the desired dynamics cannot be flown on this aircraft.
@@ -214,6 +266,10 @@ impl AutopilotTask {
         )
         .map_err(|e| e.to_string())?;
         let s = &d.roll_autopilot;
+        let model = LinearLateralModel::from_coefficients(&LateralCoefficients::at(
+            &ctx.aircraft()?,
+            &ctx.flight_condition()?,
+        ));
         Ok(Self {
             rates: ctx.reader("rates")?,
             attitude: ctx.reader("attitude")?,
@@ -235,6 +291,12 @@ impl AutopilotTask {
             last_release_ns: None,
             pending_gap_ns: 0,
             resumed: false,
+            disengage_after_ns: (s.disengage_after_ms * 1e6) as u64,
+            reengage: s.reengage,
+            estimate: DeadReckoning::new(model),
+            stale_since_ns: None,
+            disengaged: false,
+            modes: ModeLog::new(),
         })
     }
 
@@ -258,9 +320,8 @@ impl AutopilotTask {
             .unwrap_or(0.0)
     }
 
-    /// The bank command: the target, slewed at most `bank_rate` per second.
-    fn bank_command(&mut self, t_ns: u64, dt: f64) -> f64 {
-        let target = self.bank_target(t_ns);
+    /// The bank command: `target`, slewed at most `bank_rate` per second.
+    fn bank_command(&mut self, target: f64, dt: f64) -> f64 {
         self.bank_cmd = if self.bank_rate > 0.0 {
             let step = self.bank_rate * dt;
             self.bank_cmd + (target - self.bank_cmd).clamp(-step, step)
@@ -268,6 +329,51 @@ impl AutopilotTask {
             target
         };
         self.bank_cmd
+    }
+}
+
+impl AutopilotTask {
+    /// One release of the law on `x` (measured, or dead-reckoned while disengaged) towards
+    /// `target`, published with the release's valid-from time.
+    fn fly(&mut self, r: &Release, target: f64, x: LateralState, origin_ns: u64) {
+        // One period, or — on the first release that flies after a restart — the time its
+        // predecessor's death cost as well.
+        let dt = (r.period_ns + std::mem::take(&mut self.pending_gap_ns)).min(1_000_000_000) as f64
+            * 1e-9;
+        let bank_cmd = self.bank_command(target, dt);
+        let (aileron, rudder) = self.law.step_full(
+            bank_cmd,
+            x.bank_rad,
+            x.roll_rate_rad_s,
+            x.yaw_rate_rad_s,
+            x.sideslip_rad,
+            dt,
+        );
+        let msg = SurfaceCommand {
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns,
+                flags: if self.disengaged {
+                    flags::DISENGAGED
+                } else {
+                    0
+                },
+                ..Default::default()
+            },
+            aileron_rad: aileron,
+            rudder_rad: rudder,
+            bank_cmd_rad: bank_cmd,
+        };
+        if self.out.publish(msg).is_ok() {
+            self.last = Some(msg);
+        }
+        let mut g = self.gains;
+        g.header = Header {
+            logical_ns: r.valid_from_ns,
+            origin_ns,
+            ..Default::default()
+        };
+        let _ = self.gains_out.publish(g);
     }
 }
 
@@ -292,55 +398,73 @@ impl Task for AutopilotTask {
             self.pending_gap_ns += r.logical_ns.saturating_sub(last + r.period_ns);
         }
         self.last_release_ns = Some(r.logical_ns);
-        let rates = self.rates.read_at(r.logical_ns);
-        let att = self.attitude.read_at(r.logical_ns);
+        let t = r.logical_ns;
+        let rates = self.rates.read_at(t);
+        let att = self.attitude.read_at(t);
         let missing = rates.value.is_none() || att.value.is_none();
         let hold = self.health.hold(missing, rates.stale || att.stale);
+        // The scenario's (or the bank input's) target, read every release even while disengaged.
+        let target = self.bank_target(t);
+        let period = r.period_ns as f64 * 1e-9;
         if hold {
-            if let Some(mut last) = self.last {
-                last.header.logical_ns = r.valid_from_ns;
-                last.header.flags = flags::HOLD;
-                self.health.held_outputs += 1;
-                let _ = self.out.publish(last);
+            let since = *self.stale_since_ns.get_or_insert(t);
+            // From the last good state, the estimate goes on with the surfaces as commanded;
+            // whatever is still measured closes the loop on itself.
+            let u = self
+                .last
+                .map_or([0.0; 2], |l| [l.aileron_rad, l.rudder_rad]);
+            self.estimate.propagate(u, period);
+            self.estimate.correct(
+                att.value
+                    .filter(|_| !att.stale)
+                    .map(|a| (a.bank_rad, a.sideslip_rad)),
+                rates
+                    .value
+                    .filter(|_| !rates.stale)
+                    .map(|w| (w.roll_rate_rad_s, w.yaw_rate_rad_s)),
+            );
+            if !self.disengaged && t - since < self.disengage_after_ns {
+                // A short outage (a restart): hold the last safe output.
+                if let Some(mut last) = self.last {
+                    last.header.logical_ns = r.valid_from_ns;
+                    last.header.flags = flags::HOLD;
+                    self.health.held_outputs += 1;
+                    let _ = self.out.publish(last);
+                }
+                return;
             }
+            if !self.disengaged {
+                self.disengaged = true;
+                self.modes.change(t, Mode::Disengaged);
+            }
+            self.modes.degraded_releases += 1;
+            let origin = self.last.map_or(0, |l| l.header.origin_ns);
+            self.fly(r, 0.0, self.estimate.state(), origin);
             return;
         }
+        self.stale_since_ns = None;
         let (Some(w), Some(a)) = (rates.value, att.value) else {
             return;
         };
-        // One period, or — on the first release that flies after a restart — the time its
-        // predecessor's death cost as well.
-        let dt = (r.period_ns + std::mem::take(&mut self.pending_gap_ns)).min(1_000_000_000) as f64
-            * 1e-9;
-        let bank_cmd = self.bank_command(r.logical_ns, dt);
-        let (aileron, rudder) = self.law.step_full(
-            bank_cmd,
-            a.bank_rad,
-            w.roll_rate_rad_s,
-            w.yaw_rate_rad_s,
-            a.sideslip_rad,
-            dt,
-        );
-        let msg = SurfaceCommand {
-            header: Header {
-                logical_ns: r.valid_from_ns,
-                origin_ns: w.header.origin_ns.min(a.header.origin_ns),
-                ..Default::default()
-            },
-            aileron_rad: aileron,
-            rudder_rad: rudder,
-            bank_cmd_rad: bank_cmd,
+        let measured = LateralState {
+            bank_rad: a.bank_rad,
+            roll_rate_rad_s: w.roll_rate_rad_s,
+            yaw_rate_rad_s: w.yaw_rate_rad_s,
+            sideslip_rad: a.sideslip_rad,
         };
-        if self.out.publish(msg).is_ok() {
-            self.last = Some(msg);
+        self.estimate.reset(measured);
+        if self.disengaged && self.reengage {
+            // Bumpless: the bank command slews from where the wings-level flight left it.
+            self.disengaged = false;
+            self.modes.change(t, Mode::Engaged);
         }
-        let mut g = self.gains;
-        g.header = Header {
-            logical_ns: r.valid_from_ns,
-            origin_ns: msg.header.origin_ns,
-            ..Default::default()
-        };
-        let _ = self.gains_out.publish(g);
+        let target = if self.disengaged { 0.0 } else { target };
+        self.fly(
+            r,
+            target,
+            measured,
+            w.header.origin_ns.min(a.header.origin_ns),
+        );
     }
 
     fn ports(&self) -> Vec<PortReport> {
@@ -356,7 +480,31 @@ impl Task for AutopilotTask {
     }
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
-        self.health.counters()
+        let mut c = self.health.counters();
+        c.extend([
+            ("disengagements", self.modes.disengagements),
+            ("reengagements", self.modes.reengagements),
+            ("disengaged_releases", self.modes.degraded_releases),
+        ]);
+        c
+    }
+
+    fn notes(&self) -> Vec<String> {
+        self.modes
+            .changes
+            .iter()
+            .map(|&(t, m)| match m {
+                Mode::Disengaged => format!(
+                    "disengaged at logical {:.3} s: inputs stale for {} ms; rolling wings level on the dead-reckoned state",
+                    t as f64 * 1e-9,
+                    self.disengage_after_ns / 1_000_000
+                ),
+                Mode::Engaged => format!(
+                    "re-engaged at logical {:.3} s: inputs fresh again",
+                    t as f64 * 1e-9
+                ),
+            })
+            .collect()
     }
 
     /// The law's integrators and outputs, the slewed bank command, the held bank target, the
@@ -370,6 +518,11 @@ impl Task for AutopilotTask {
             .bool(self.health.armed);
         out.u64(self.last_release_ns.unwrap_or(u64::MAX))
             .u64(self.pending_gap_ns);
+        out.u64(self.stale_since_ns.unwrap_or(u64::MAX))
+            .bool(self.disengaged);
+        for v in self.estimate.to_array() {
+            out.f64(v);
+        }
         out.bool(self.last.is_some());
         if let Some(l) = &self.last {
             out.message(l);
@@ -385,6 +538,12 @@ impl Task for AutopilotTask {
         let (bank_cmd, commanded, armed) = (state.f64()?, state.f64()?, state.bool()?);
         let last_release = Some(state.u64()?).filter(|&t| t != u64::MAX);
         let pending_gap = state.u64()?;
+        let stale_since = Some(state.u64()?).filter(|&t| t != u64::MAX);
+        let disengaged = state.bool()?;
+        let mut x = [0.0; 4];
+        for v in &mut x {
+            *v = state.f64()?;
+        }
         let last = if state.bool()? {
             Some(state.message::<SurfaceCommand>()?)
         } else {
@@ -398,6 +557,9 @@ impl Task for AutopilotTask {
         self.last = last;
         self.last_release_ns = last_release;
         self.pending_gap_ns = pending_gap;
+        self.stale_since_ns = stale_since;
+        self.disengaged = disengaged;
+        self.estimate.set(x);
         self.resumed = true;
         Ok(())
     }
