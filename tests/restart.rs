@@ -202,3 +202,89 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     );
     assert!(leftovers_of(child.id()).is_empty());
 }
+
+/// The gyro filter and the deck predictor checkpoint too: a killed filter's successor goes on
+/// with a warm window (no second warm-up passing raw samples through), and a killed deck
+/// predictor's successor predicts at its first release from the update its predecessor had.
+#[test]
+fn a_killed_filter_and_deck_predictor_resume_warm() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("resume-warm");
+    let status = skybus()
+        .args(["run", "--quiet", "--duration", "8", "--out"])
+        .arg(&dir)
+        .args([
+            "--inject",
+            "kill:deck-predictor@3",
+            "--inject",
+            "kill:gyro-filter@5",
+        ])
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let r = report(&dir);
+    for (svc, task_name, at) in [
+        ("deck-predictor", "deck", 3.0),
+        ("gyro-filter", "filter", 5.0),
+    ] {
+        assert_eq!(service(&r, svc)["restarts"], 1, "{svc}");
+        let t = task(&r, task_name);
+        let resumed = t["resumed_from_s"].as_array().unwrap();
+        assert_eq!(resumed.len(), 1, "{t}");
+        let from = resumed[0].as_f64().unwrap();
+        assert!(
+            from > at - 0.5 && from <= at + 0.05,
+            "resumed from {from} s: {t}"
+        );
+        assert!(t["notes"].as_array().map_or(true, |n| n.is_empty()), "{t}");
+    }
+
+    // The deck: the first prediction after the gap comes from an update older than the kill.
+    let preds = record(&dir, "deck.prediction");
+    let gap = preds
+        .windows(2)
+        .position(|w| w[0].0 >= 2_900_000_000 && w[1].0 - w[0].0 > 40_000_000)
+        .expect("the restart left a gap in the predictions");
+    let first = &preds[gap + 1];
+    let (t1, age) = (first.0 as f64 * 1e-9, first.2[8].parse::<f64>().unwrap());
+    assert!(
+        t1 - age < 3.0,
+        "first prediction after the restart (logical {t1} s) is from an update of {} s, after the kill",
+        t1 - age
+    );
+
+    // The filter: a cold fixed-compensation filter passes its first 65 samples through; the
+    // resumed one compensates at once, so some of them differ from their raw samples.
+    let raw: std::collections::HashMap<String, Vec<String>> = by_origin(&dir, "imu.gyro")
+        .into_iter()
+        .map(|(o, _, v)| (o, v))
+        .collect();
+    let mut after: Vec<_> = by_origin(&dir, "gyro.filtered")
+        .into_iter()
+        .filter(|(_, t, _)| *t > 5_000_000_000)
+        .collect();
+    after.sort_by_key(|a| a.1);
+    assert!(after.len() > 100, "the filter published after its restart");
+    let differ = after[..65]
+        .iter()
+        .filter(|(o, _, v)| raw.get(o).is_some_and(|r| r[..2] != v[..2]))
+        .count();
+    assert!(
+        differ > 0,
+        "all of the first 65 outputs after the restart are raw samples: a cold start"
+    );
+}
+
+/// A topic's records: (origin ns as written, logical ns, payload).
+fn by_origin(dir: &std::path::Path, topic: &str) -> Vec<(String, u64, Vec<String>)> {
+    let text = std::fs::read_to_string(dir.join("record").join(format!("{topic}.csv"))).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            let payload = c[5..].iter().map(|s| s.to_string()).collect();
+            (c[3].to_string(), c[0].parse().unwrap(), payload)
+        })
+        .collect()
+}

@@ -43,6 +43,7 @@
 //!
 //! Pure and allocation-free per update/prediction ([`paper_cases`] allocates its `Vec`).
 
+use super::memory::{save_option, Memory, MemoryError, Source};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -481,6 +482,100 @@ impl Gate {
                 }
             }
         }
+    }
+}
+
+fn save_update(out: &mut dyn FnMut(f64), u: Option<DatalinkUpdate>) {
+    out(u.is_some() as u8 as f64);
+    let u = u.unwrap_or(DatalinkUpdate {
+        t_s: 0.0,
+        x_m: 0.0,
+        y_m: 0.0,
+        speed_m_s: 0.0,
+        course_rad: 0.0,
+        heave_m: 0.0,
+        accel_m_s2: None,
+        turn_rate_rad_s: None,
+    });
+    for v in [u.t_s, u.x_m, u.y_m, u.speed_m_s, u.course_rad, u.heave_m] {
+        out(v);
+    }
+    save_option(out, u.accel_m_s2);
+    save_option(out, u.turn_rate_rad_s);
+}
+
+fn load_update(s: &mut Source) -> Result<Option<DatalinkUpdate>, MemoryError> {
+    let some = s.flag("update")?;
+    let u = DatalinkUpdate {
+        t_s: s.finite("t_s")?,
+        x_m: s.finite("x_m")?,
+        y_m: s.finite("y_m")?,
+        speed_m_s: s.finite("speed_m_s")?,
+        course_rad: s.finite("course_rad")?,
+        heave_m: s.finite("heave_m")?,
+        accel_m_s2: s.option("accel_m_s2")?,
+        turn_rate_rad_s: s.option("turn_rate_rad_s")?,
+    };
+    Ok(some.then_some(u))
+}
+
+impl Gate {
+    fn save(&self, out: &mut dyn FnMut(f64)) {
+        save_update(out, self.last);
+        save_update(out, self.pending);
+        out(self.pending_count as f64);
+    }
+
+    fn load(&self, s: &mut Source) -> Result<Self, MemoryError> {
+        Ok(Gate {
+            limits: self.limits,
+            last: load_update(s)?,
+            pending: load_update(s)?,
+            pending_count: s.index("pending_count", u32::MAX as usize)? as u32,
+        })
+    }
+}
+
+/// The last good update and the gate's pending one: a loaded predictor predicts, and accepts
+/// or refuses the next update, exactly as the saved one would.
+impl Memory for ConstantVelocityPredictor {
+    fn save(&self, out: &mut dyn FnMut(f64)) {
+        self.gate.save(out);
+    }
+
+    fn load(&mut self, next: &mut dyn FnMut() -> Option<f64>) -> Result<(), MemoryError> {
+        self.gate = self.gate.load(&mut Source::new(next))?;
+        Ok(())
+    }
+}
+
+/// The gate, the maneuver terms and the heave fit of the last good update.
+impl Memory for ManeuverAwarePredictor {
+    fn save(&self, out: &mut dyn FnMut(f64)) {
+        self.gate.save(out);
+        out(self.accel);
+        out(self.turn_rate);
+        out(self.heave_mean);
+        save_option(out, self.heave_fit.map(|f| f.0));
+        out(self.heave_fit.map_or(0.0, |f| f.1));
+    }
+
+    fn load(&mut self, next: &mut dyn FnMut() -> Option<f64>) -> Result<(), MemoryError> {
+        let mut s = Source::new(next);
+        let gate = self.gate.load(&mut s)?;
+        let (accel, turn_rate, heave_mean) = (
+            s.finite("accel")?,
+            s.finite("turn_rate")?,
+            s.finite("heave_mean")?,
+        );
+        let a = s.option("heave_fit")?;
+        let b = s.finite("heave_fit_b")?;
+        self.gate = gate;
+        self.accel = accel;
+        self.turn_rate = turn_rate;
+        self.heave_mean = heave_mean;
+        self.heave_fit = a.map(|a| (a, b));
+        Ok(())
     }
 }
 
@@ -1199,5 +1294,40 @@ mod tests {
         let stop = p.predict(4.0).x_m;
         assert!((stop - 4.0).abs() < 1e-12);
         assert!((p.predict(100.0).x_m - 4.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_loaded_predictor_is_the_saved_one() {
+        use crate::algo::memory::tests::round_trip;
+        let mut cv = ConstantVelocityPredictor::new();
+        let mut ma = ManeuverAwarePredictor::new(0.0);
+        for k in 0..12 {
+            let mut u = good(0.6 * k as f64, 6.0 * k as f64);
+            u.heave_m = 0.3 * (0.7 * k as f64).sin();
+            u.accel_m_s2 = Some(0.1);
+            u.turn_rate_rad_s = Some(0.01);
+            cv.update(&u).unwrap();
+            ma.update(&u).unwrap();
+        }
+        // A jump the gate holds pending.
+        let _ = cv.update(&good(7.8, 2000.0));
+        let _ = ma.update(&good(7.8, 2000.0));
+        let (mut cv2, mut ma2) = (
+            ConstantVelocityPredictor::new(),
+            ManeuverAwarePredictor::new(0.0),
+        );
+        round_trip(&cv, &mut cv2);
+        round_trip(&ma, &mut ma2);
+        assert_eq!(cv, cv2);
+        assert_eq!(ma, ma2);
+        assert_eq!(ma.predict(9.0), ma2.predict(9.0));
+        // A saved NaN is refused and changes nothing.
+        let mut saved = Vec::new();
+        ma.save(&mut |v| saved.push(v));
+        saved[1] = f64::NAN;
+        let mut it = saved.into_iter();
+        let mut ma3 = ManeuverAwarePredictor::new(0.0);
+        assert!(ma3.load(&mut || it.next()).is_err());
+        assert_eq!(ma3, ManeuverAwarePredictor::new(0.0));
     }
 }

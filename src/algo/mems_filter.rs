@@ -37,12 +37,14 @@ use thiserror::Error;
 pub const DEFAULT_MAX_WINDOW: usize = 1024;
 
 /// A causal, single-input single-output filter over a rate signal.
-pub trait RateFilter {
+pub trait RateFilter: Memory {
     /// Feed one input sample, get the filtered output for the same instant.
     fn step(&mut self, x: f64) -> f64;
     /// Return to the freshly constructed state (history forgotten).
     fn reset(&mut self);
 }
+
+use super::memory::{Memory, MemoryError, Source};
 
 /// Construction errors for the filters in this module.
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -277,6 +279,56 @@ impl<const CAP: usize> FixedCompensationFilter<CAP> {
     }
 }
 
+/// The window's samples in buffer order and the sums' bookkeeping (and a self-calibrated Δσ):
+/// loaded into a filter of the same window, it goes on bit for bit.
+impl<const CAP: usize> Memory for FixedCompensationFilter<CAP> {
+    fn save(&self, out: &mut dyn FnMut(f64)) {
+        let m = &self.moving;
+        for v in [m.window, m.len, m.head, m.since_rebuild] {
+            out(v as f64);
+        }
+        out(m.sum);
+        out(m.fresh);
+        for &v in &m.buf[..m.window] {
+            out(v);
+        }
+        if let Compensation::SelfCalibrating { current, .. } = self.compensation {
+            out(current);
+        }
+    }
+
+    fn load(&mut self, next: &mut dyn FnMut() -> Option<f64>) -> Result<(), MemoryError> {
+        let mut s = Source::new(next);
+        let window = self.moving.window;
+        if s.index("window", CAP)? != window {
+            return Err(MemoryError::Invalid {
+                what: "window",
+                value: window as f64,
+                expected: "this filter's window",
+            });
+        }
+        let mut m = MovingSum::<CAP>::new(window);
+        m.len = s.index("len", window)?;
+        m.head = s.index("head", window.saturating_sub(1))?;
+        m.since_rebuild = s.index("since_rebuild", window.saturating_sub(1))?;
+        m.sum = s.finite("sum")?;
+        m.fresh = s.finite("fresh")?;
+        for v in &mut m.buf[..window] {
+            *v = s.finite("sample")?;
+        }
+        let mut compensation = self.compensation;
+        if let Compensation::SelfCalibrating {
+            ref mut current, ..
+        } = compensation
+        {
+            *current = s.finite("compensation")?;
+        }
+        self.moving = m;
+        self.compensation = compensation;
+        Ok(())
+    }
+}
+
 impl<const CAP: usize> RateFilter for FixedCompensationFilter<CAP> {
     fn step(&mut self, x: f64) -> f64 {
         let was_warm = self.moving.is_full();
@@ -360,6 +412,18 @@ impl FirstOrderFilter {
         let re = 1.0 - b * theta.cos();
         let im = b * theta.sin();
         (self.alpha / re.hypot(im), im.atan2(re))
+    }
+}
+
+/// The lag's state (none before the first sample).
+impl Memory for FirstOrderFilter {
+    fn save(&self, out: &mut dyn FnMut(f64)) {
+        super::memory::save_option(out, self.state);
+    }
+
+    fn load(&mut self, next: &mut dyn FnMut() -> Option<f64>) -> Result<(), MemoryError> {
+        self.state = Source::new(next).option("state")?;
+        Ok(())
     }
 }
 
@@ -776,5 +840,37 @@ mod tests {
             eprintln!("two-link T={t}s @1kHz: σ_out/σ_in = {r:.4} (theory {theory:.4})");
             assert!((r - theory).abs() < 0.01);
         }
+    }
+
+    #[test]
+    fn a_loaded_filter_goes_on_bit_for_bit() {
+        use crate::algo::memory::tests::round_trip;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let noise = rand_distr::Normal::new(0.0, 0.01).unwrap();
+        let mut input = move || 0.2 + rand::Rng::sample(&mut rng, noise);
+        let mut a = FixedCompensationFilter::self_calibrating(65, 1.0).unwrap();
+        let mut b = FirstOrderFilter::from_alpha(0.1).unwrap();
+        // Mid-window and after several rebuilds.
+        for _ in 0..(3 * 65 + 17) {
+            let x = input();
+            a.step(x);
+            b.step(x);
+        }
+        let mut a2 = FixedCompensationFilter::self_calibrating(65, 1.0).unwrap();
+        let mut b2 = FirstOrderFilter::from_alpha(0.1).unwrap();
+        round_trip(&a, &mut a2);
+        round_trip(&b, &mut b2);
+        for _ in 0..500 {
+            let x = input();
+            assert_eq!(a.step(x).to_bits(), a2.step(x).to_bits());
+            assert_eq!(b.step(x).to_bits(), b2.step(x).to_bits());
+        }
+        // Another window is refused, and leaves the filter as it was.
+        let mut saved = Vec::new();
+        a.save(&mut |v| saved.push(v));
+        let mut other = FixedCompensationFilter::new(64, 0.01).unwrap();
+        let mut it = saved.into_iter();
+        assert!(other.load(&mut || it.next()).is_err());
+        assert_eq!(other.step(1.0), 1.0, "still cold");
     }
 }

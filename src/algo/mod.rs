@@ -4,6 +4,7 @@ pub mod closed_loop;
 pub mod datalink;
 pub mod identification;
 pub mod ins_session;
+pub mod memory;
 pub mod mems_filter;
 pub mod roll_autopilot;
 pub mod sideslip;

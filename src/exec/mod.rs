@@ -200,6 +200,8 @@ pub struct TaskMetrics {
     pub siblings: Vec<&'static crate::status::CheckpointPage>,
     /// How a restarted lane's resync with its siblings went (none: not a restarted lane).
     pub resync: Option<ResyncOutcome>,
+    /// The task's state did not fit a checkpoint page: it is not checkpointed.
+    pub checkpoint_overflow: bool,
 }
 
 /// How many misses a task remembers in detail.
@@ -311,6 +313,10 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
             if task.checkpoint(&mut out) {
                 if let Some(n) = out.len() {
                     c.write(t, &buf[..n]);
+                } else {
+                    // More state than a checkpoint page holds: said in the report, not retried.
+                    m.checkpoint_overflow = true;
+                    m.checkpoint = None;
                 }
             } else {
                 // A stateless task: no buffer to fill at its later releases.

@@ -480,6 +480,12 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
                 o.metrics.rt.memory_locked = lock != rt::MemoryLock::None;
                 let mut record = TaskRecord::new(&o.metrics, o.ports, o.counters);
                 record.notes = o.notes;
+                if o.metrics.checkpoint_overflow {
+                    record.notes.push(format!(
+                        "its state is larger than a checkpoint page ({} bytes): not checkpointed, a restart starts from nothing",
+                        crate::status::CHECKPOINT_BYTES
+                    ));
+                }
                 record.histograms = o
                     .histograms
                     .iter()

@@ -5,7 +5,7 @@ use super::{BuildCtx, InputHealth};
 use crate::algo::mems_filter::{FirstOrderFilter, FixedCompensationFilter, RateFilter};
 use crate::bus::{Reader, Writer};
 use crate::config::FilterKind;
-use crate::exec::{Release, Task};
+use crate::exec::{Release, StateIn, StateOut, Task};
 use crate::msg::{flags, FilteredRate, GyroSample, Header};
 use crate::report::PortReport;
 
@@ -98,5 +98,45 @@ impl Task for GyroFilterTask {
 
     fn counters(&self) -> Vec<(&'static str, u64)> {
         self.health.counters()
+    }
+
+    /// Both axes' filter memories (a warm window, no second warm-up), the last output (what a
+    /// hold repeats) and whether the input was ever seen.
+    fn checkpoint(&self, out: &mut StateOut) -> bool {
+        super::save_memory(out, self.roll.as_ref());
+        super::save_memory(out, self.yaw.as_ref());
+        out.bool(self.health.armed).bool(self.last.is_some());
+        if let Some(l) = &self.last {
+            out.message(l);
+        }
+        true
+    }
+
+    fn restore(&mut self, state: &mut StateIn) -> Result<(), String> {
+        let restored = (|| {
+            super::load_memory(state, self.roll.as_mut())?;
+            super::load_memory(state, self.yaw.as_mut())?;
+            let armed = state.bool()?;
+            let last = if state.bool()? {
+                Some(state.message::<FilteredRate>()?)
+            } else {
+                None
+            };
+            state.finish()?;
+            Ok((armed, last))
+        })();
+        match restored {
+            Ok((armed, last)) => {
+                self.health.armed = armed;
+                self.last = last;
+                Ok(())
+            }
+            Err(e) => {
+                // Refused half-way: both axes start from nothing, as the task was built.
+                self.roll.reset();
+                self.yaw.reset();
+                Err(e)
+            }
+        }
     }
 }

@@ -14,10 +14,11 @@ mod monitor;
 mod sensing;
 mod ship;
 
+use crate::algo::memory::Memory;
 use crate::bus::{Bus, Domain, Reader};
 use crate::config::Plan;
 use crate::config::TaskSpec;
-use crate::exec::Task;
+use crate::exec::{StateIn, StateOut, Task};
 use crate::msg::Message;
 
 pub use aircraft::AircraftTask;
@@ -137,5 +138,29 @@ impl InputHealth {
             ("stale_releases", self.stale_releases),
             ("held_outputs", self.held_outputs),
         ]
+    }
+}
+
+/// An algorithm's memory into a checkpoint.
+pub(crate) fn save_memory(out: &mut StateOut, m: &dyn Memory) {
+    m.save(&mut |v| {
+        out.f64(v);
+    });
+}
+
+/// An algorithm's memory back from a checkpoint (unchanged on an error).
+pub(crate) fn load_memory(state: &mut StateIn, m: &mut dyn Memory) -> Result<(), String> {
+    let mut short = None;
+    let loaded = m.load(&mut || match state.f64() {
+        Ok(v) => Some(v),
+        Err(e) => {
+            short = Some(e);
+            None
+        }
+    });
+    match (loaded, short) {
+        (Ok(()), _) => Ok(()),
+        (Err(_), Some(e)) => Err(e),
+        (Err(e), None) => Err(e.to_string()),
     }
 }

@@ -8,7 +8,7 @@ use crate::algo::datalink::{
 use crate::bus::{Reader, Writer};
 use crate::config::{DatalinkFault, DatalinkFaultKind, DatalinkSettings, SeaStateKind};
 use crate::exec::clock::monotonic_ns;
-use crate::exec::{Release, Task};
+use crate::exec::{Release, StateIn, StateOut, Task};
 use crate::msg::{flags, DatalinkMessage, DeckPrediction, Header, ShipState};
 use crate::report::PortReport;
 use crate::sim::ship::{SeaState, ShipParams, ShipSim};
@@ -315,5 +315,28 @@ impl Task for DeckPredictorTask {
             ("stale_releases", self.stale_releases),
             ("rejected_updates", self.rejected as u64),
         ]
+    }
+
+    /// Both predictors' last good update, gate and fits, and the count of refused updates: a
+    /// restarted predictor predicts at its first release from the update its predecessor had.
+    fn checkpoint(&self, out: &mut StateOut) -> bool {
+        super::save_memory(out, &self.cv);
+        super::save_memory(out, &self.ma);
+        out.opt_f64(self.last_good_t_s).u64(self.rejected as u64);
+        true
+    }
+
+    fn restore(&mut self, state: &mut StateIn) -> Result<(), String> {
+        // Into copies (plain data, no allocation): a refused checkpoint changes nothing.
+        let (mut cv, mut ma) = (self.cv.clone(), self.ma.clone());
+        super::load_memory(state, &mut cv)?;
+        super::load_memory(state, &mut ma)?;
+        let last_good = state.opt_f64()?;
+        let rejected = u32::try_from(state.u64()?).map_err(|_| "rejected count out of range")?;
+        state.finish()?;
+        (self.cv, self.ma) = (cv, ma);
+        self.last_good_t_s = last_good;
+        self.rejected = rejected;
+        Ok(())
     }
 }
