@@ -63,8 +63,9 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
             t["own_misses"], 0,
             "{name} missed deadlines the platform does not explain: {t}"
         );
-        let total = t["misses"].as_u64().unwrap();
-        assert_eq!(total, t["misses_in_stalls"].as_u64().unwrap());
+        // Every miss and every skipped release is explained by a stall.
+        let total = t["misses"].as_u64().unwrap() + t["skipped"].as_u64().unwrap();
+        assert!(t["misses_in_stalls"].as_u64().unwrap() >= total, "{t}");
         if total > 0 {
             eprintln!(
                 "note: {name}: {total} misses during platform stalls: {}",

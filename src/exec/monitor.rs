@@ -124,6 +124,24 @@ impl PlatformObservation {
             .iter()
             .any(|s| s.core == core && s.start_ns <= to && s.end_ns >= from)
     }
+
+    /// At most how long `core` was stalled within [from, to] (CLOCK_MONOTONIC ns). A stall is
+    /// seen when the monitor wakes late; it may have begun any time after the monitor's wake
+    /// before, so each counts from one monitor period before its late wake-up (the bound is the
+    /// platform's benefit of the doubt, never more than one period per stall).
+    pub fn stalled_ns(&self, core: usize, from: u64, to: u64) -> u64 {
+        let mut covered_until = from;
+        let mut total = 0;
+        for s in self.stalls.iter().filter(|s| s.core == core) {
+            let start = s.start_ns.saturating_sub(PERIOD_NS).max(covered_until);
+            let end = s.end_ns.min(to);
+            if end > start {
+                total += end - start;
+                covered_until = end;
+            }
+        }
+        total
+    }
 }
 
 fn clock_ticks_per_s() -> f64 {

@@ -128,6 +128,38 @@ fn recover_killed(prefix: &str, metrics: &mut Vec<ServiceMetrics>) {
     }
 }
 
+/// The misses (and the releases skipped after them) that the platform explains: a miss is the
+/// platform's only when the release would have met its deadline without the time its core was
+/// stalled; a miss that overran on its own, with an unrelated short stall inside it, is the
+/// task's. Misses beyond the miss log's capacity are counted as the task's own.
+pub fn platform_misses(
+    platform: &PlatformObservation,
+    core: usize,
+    miss_log: &[(u64, u64)],
+    deadline_ns: u64,
+    period_ns: u64,
+) -> u64 {
+    miss_log
+        .iter()
+        .filter(|&&(release, end)| {
+            let response = end.saturating_sub(release);
+            response.saturating_sub(platform.stalled_ns(core, release, end)) <= deadline_ns
+        })
+        .map(|&(release, end)| 1 + skipped_after(release, end, period_ns))
+        .sum()
+}
+
+/// Releases the executor skipped after a release at `release` that ended at `end` (it resumes
+/// at the next release still ahead, see `exec::run_releases`).
+fn skipped_after(release: u64, end: u64, period_ns: u64) -> u64 {
+    let next = release + period_ns;
+    if period_ns == 0 || end <= next + period_ns {
+        0
+    } else {
+        (end - next) / period_ns
+    }
+}
+
 /// Builds the report of a finished run.
 pub fn build(
     plan: &Plan,
@@ -162,11 +194,13 @@ pub fn build(
         let v = schedule.verdict(&t.name);
         let a = plan.assignment(&s.name, &t.name);
         let core = a.map(|a| a.core).unwrap_or(0);
-        let in_stalls = m
-            .miss_log
-            .iter()
-            .filter(|(from, to)| platform.overlaps(core, *from, *to))
-            .count() as u64;
+        let in_stalls = platform_misses(
+            platform,
+            core,
+            &m.miss_log,
+            t.deadline_us() * 1000,
+            t.period_us * 1000,
+        );
         let max_stale = ports
             .iter()
             .map(|p| p.max_stale_detect_us)
@@ -184,7 +218,7 @@ pub fn build(
             releases: m.releases,
             misses: m.misses,
             misses_in_stalls: in_stalls,
-            own_misses: m.misses - in_stalls,
+            own_misses: (m.misses + m.skipped).saturating_sub(in_stalls),
             overruns: m.overruns,
             skipped: m.skipped,
             late_start: m.late_start,
@@ -629,4 +663,76 @@ fn write_hlogs(
         merged.push((t.name.clone(), m));
     }
     Ok(merged)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::exec::monitor::Stall;
+
+    const MS: u64 = 1_000_000;
+
+    fn platform(stalls: &[(u64, u64)]) -> PlatformObservation {
+        PlatformObservation {
+            stalls: stalls
+                .iter()
+                .map(|&(start_ns, end_ns)| Stall {
+                    core: 0,
+                    start_ns,
+                    end_ns,
+                })
+                .collect(),
+            realtime: true,
+            steal_ms: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_miss_is_the_platforms_only_if_the_stall_explains_it() {
+        // A 1 ms deadline; a 5 ms stall inside a 5.5 ms response: the platform's, and so are
+        // the four releases skipped after it (101..104 ms; the one at 105 ms runs late).
+        let p = platform(&[(100 * MS, 105 * MS)]);
+        assert_eq!(
+            platform_misses(&p, 0, &[(100 * MS, 105 * MS + MS / 2)], MS, MS),
+            1 + 4
+        );
+        // The same stall on the other core explains nothing.
+        assert_eq!(
+            platform_misses(&p, 1, &[(100 * MS, 105 * MS + MS / 2)], MS, MS),
+            0
+        );
+        // A release that ran 3 ms on its own with a 150 µs stall inside: the task's.
+        let p = platform(&[(201 * MS, 201 * MS + 150_000)]);
+        assert_eq!(platform_misses(&p, 0, &[(200 * MS, 203 * MS)], MS, MS), 0);
+        // A stall seen late by the monitor counts from its wake-up before (one period earlier):
+        // a 0.9 ms stall seen as 0.5 ms still explains a 1.3 ms response.
+        let p = platform(&[(300 * MS + 400_000, 300 * MS + 900_000)]);
+        assert_eq!(
+            platform_misses(&p, 0, &[(300 * MS, 300 * MS + 1_300_000)], MS, MS),
+            1
+        );
+        // Two stalls, neither alone enough, together are.
+        let p = platform(&[
+            (400 * MS, 400 * MS + 600_000),
+            (401 * MS, 401 * MS + 600_000),
+        ]);
+        assert_eq!(
+            platform_misses(&p, 0, &[(400 * MS, 402 * MS)], MS, 10 * MS),
+            1
+        );
+    }
+
+    #[test]
+    fn stalled_time_is_clipped_and_not_counted_twice() {
+        let p = platform(&[(10 * MS, 12 * MS), (12 * MS + 100_000, 13 * MS)]);
+        // The second stall's extension overlaps the first: counted once.
+        assert_eq!(
+            p.stalled_ns(0, 9 * MS, 20 * MS),
+            13 * MS - (10 * MS - 500_000)
+        );
+        assert_eq!(p.stalled_ns(0, 11 * MS, 11 * MS + 1), 1);
+        assert_eq!(p.stalled_ns(0, 14 * MS, 15 * MS), 0);
+        assert_eq!(skipped_after(0, 3 * MS, MS), 2);
+        assert_eq!(skipped_after(0, 2 * MS, MS), 0);
+    }
 }

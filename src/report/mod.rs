@@ -263,10 +263,12 @@ pub struct TaskReport {
     pub wcrt_us: Option<f64>,
     pub releases: u64,
     pub misses: u64,
-    /// Misses during which the platform monitor saw the task's core stalled (hypervisor steal,
-    /// non-preemptible kernel): the platform's, not the schedule's.
+    /// Misses, and the releases skipped after them, that the platform explains: the release
+    /// would have met its deadline without the time the monitor saw its core stalled
+    /// (hypervisor steal, non-preemptible kernel). The platform's, not the schedule's.
     pub misses_in_stalls: u64,
-    /// `misses − misses_in_stalls`: misses nothing outside skybus explains.
+    /// `misses + skipped − misses_in_stalls`: misses (and skipped releases) nothing outside
+    /// skybus explains.
     pub own_misses: u64,
     pub overruns: u64,
     pub skipped: u64,

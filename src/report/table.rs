@@ -42,7 +42,7 @@ pub fn print_table(r: &Report) -> String {
             s,
             "{:<16} {:<15} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>7} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
             t.name, t.service, t.core, if t.class == crate::config::TaskClass::Background { "bg".to_string() } else { t.priority.to_string() }, t.period_us, t.deadline_us, t.wcet_us, wcrt, t.releases,
-            format!("{}/{}", t.own_misses, t.misses),
+            format!("{}/{}", t.own_misses, t.misses + t.skipped),
             t.stale_releases, t.response_us.p50, t.response_us.p99, t.response_us.p999, t.response_us.p9999,
             t.response_us.max, t.jitter_us.p50, t.jitter_us.p999, t.jitter_us.max, t.exec_us.p99
         );
@@ -50,8 +50,9 @@ pub fn print_table(r: &Report) -> String {
     let p = &r.platform;
     let _ = writeln!(
         s,
-        "* misses: own/total — a miss overlapping a platform stall on its core (monitor at SCHED_FIFO {}, \
-stall = wake-up > {:.0} µs) is the platform's: {} stalls, longest {:.0} µs; steal {:?} ms; keep_awake {}",
+        "* misses: own/total (skipped releases included) — a miss is the platform's when the release would have \
+met its deadline without its core's stalled time (monitor at SCHED_FIFO {}, stall = wake-up > {:.0} µs): {} stalls, \
+longest {:.0} µs; steal {:?} ms; keep_awake {}",
         crate::exec::monitor::MONITOR_PRIORITY, p.stall_threshold_us, p.stall_count, p.max_stall_us,
         p.steal_ms.iter().map(|(c, ms)| format!("cpu{c} {ms:.0}")).collect::<Vec<_>>(), p.keep_awake
     );
