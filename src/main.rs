@@ -138,6 +138,17 @@ enum Cmd {
         config: Option<PathBuf>,
         #[arg(long)]
         json: bool,
+        /// Propose offsets (and LETs) that phase-align every chain, checked by the same
+        /// analysis; with --json, print the proposal.
+        #[arg(long)]
+        propose_offsets: bool,
+        /// With --propose-offsets: each stage's LET is its WCRT plus this, µs (what the host's
+        /// wake-up outliers need).
+        #[arg(long, default_value_t = 100, value_name = "US")]
+        let_margin_us: u64,
+        /// With --propose-offsets: keep the LETs, align the offsets only.
+        #[arg(long)]
+        keep_lets: bool,
     },
 }
 
@@ -349,7 +360,17 @@ fn main() -> ExitCode {
         inject: Vec::new(),
     });
     match cmd {
-        Cmd::Check { config, json } => check(config, json),
+        Cmd::Check {
+            config,
+            json,
+            propose_offsets,
+            let_margin_us,
+            keep_lets,
+        } => check(
+            config,
+            json,
+            propose_offsets.then_some((let_margin_us, !keep_lets)),
+        ),
         Cmd::Replay {
             recording,
             config,
@@ -755,7 +776,8 @@ fn load(path: Option<&std::path::Path>) -> Option<config::LoadedDeployment> {
         .ok()
 }
 
-fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
+/// `propose`: (LET margin µs, shrink LETs) when `--propose-offsets` was given.
+fn check(path: Option<PathBuf>, json: bool, propose: Option<(u64, bool)>) -> ExitCode {
     let Some(loaded) = load(path.as_deref()) else {
         return ExitCode::from(2);
     };
@@ -766,7 +788,29 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if json {
+    let proposal = match propose {
+        None => None,
+        Some((margin_us, shrink_lets)) => {
+            let opts = skybus::sched::align::AlignOptions {
+                tick_ns: loaded.deployment.base_tick_us * 1000,
+                margin_ns: margin_us * 1000,
+                shrink_lets,
+            };
+            match launch::align::propose(&loaded.deployment, &loaded.catalog, &schedule, opts) {
+                Ok((p, _)) => Some(p),
+                Err(e) => {
+                    eprintln!("skybus: {}: {e}", loaded.origin);
+                    return ExitCode::from(1);
+                }
+            }
+        }
+    };
+    if let (true, Some(p)) = (json, &proposal) {
+        outln!(
+            "{}",
+            serde_json::to_string_pretty(p).expect("proposal serialises")
+        );
+    } else if json {
         outln!(
             "{}",
             serde_json::to_string_pretty(&schedule).expect("schedule serialises")
@@ -796,6 +840,9 @@ fn check(path: Option<PathBuf>, json: bool) -> ExitCode {
                 ),
                 None => outln!("chain {name}: no data age (it starts on another box, or a stage is external or background)"),
             }
+        }
+        if let Some(p) = &proposal {
+            out!("{p}");
         }
     }
     match plan::admit(&loaded) {

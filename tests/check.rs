@@ -264,3 +264,94 @@ fn a_bank_command_the_aircraft_cannot_fly_is_refused_by_the_design_check() {
         );
     }
 }
+
+/// `check --propose-offsets` phase-aligns the gyro-to-surface chain of the default deployment:
+/// the proposal, written into the deployment file, passes `check` and shows the age it promised.
+#[test]
+fn proposed_offsets_shorten_the_chain_and_check_accepts_them() {
+    let dir = scratch("propose");
+    let out = skybus()
+        .args(["check", "--propose-offsets", "--json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let p: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let chain = p["chains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["chain"] == "gyro-to-surface")
+        .unwrap_or_else(|| panic!("{p}"))
+        .clone();
+    let before = chain["before"]["age_max_us"].as_f64().unwrap();
+    let after = chain["after"]["age_max_us"].as_f64().unwrap();
+    assert_eq!(before, 12_000.0, "{chain}");
+    // imu, filter, autopilot: each LET its WCRT + 100 µs, to the 100 µs tick; well under 2 ms.
+    assert!(after < 2_000.0 && after > 300.0, "{chain}");
+    let changes = p["changes"].as_array().unwrap();
+    assert!(!changes.is_empty(), "{p}");
+
+    // Apply it to the default deployment's text and check that.
+    let mut doc: toml::Table = toml::from_str(&default_toml()).unwrap();
+    for c in changes {
+        let services = doc["service"].as_array_mut().unwrap();
+        let svc = services
+            .iter_mut()
+            .find(|s| s["name"].as_str() == c["service"].as_str())
+            .unwrap();
+        let task = svc["task"]
+            .as_array_mut()
+            .unwrap()
+            .iter_mut()
+            .find(|t| t["name"].as_str() == c["task"].as_str())
+            .unwrap()
+            .as_table_mut()
+            .unwrap();
+        task.insert(
+            "offset_us".into(),
+            toml::Value::Integer(c["offset_us"].as_i64().unwrap()),
+        );
+        task.insert(
+            "deadline_us".into(),
+            toml::Value::Integer(c["deadline_us"].as_i64().unwrap()),
+        );
+    }
+    let cfg = write_deployment(&dir, "aligned.toml", &toml::to_string(&doc).unwrap());
+    let out = skybus().arg("check").arg(&cfg).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("chain gyro-to-surface:"))
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(
+        line.contains(&format!("–{after:.1} µs by the timeline")),
+        "{line} vs {after}"
+    );
+    // Proposing again on the aligned deployment changes nothing.
+    let out = skybus()
+        .args(["check", "--propose-offsets", "--json"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let again: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(again["changes"].as_array().unwrap().len(), 0, "{again}");
+    // Offsets only: the LETs stay, so the chain stays 12 ms (its stages are aligned already).
+    let out = skybus()
+        .args(["check", "--propose-offsets", "--keep-lets", "--json"])
+        .output()
+        .unwrap();
+    let kept: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let c = kept["chains"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["chain"] == "gyro-to-surface")
+        .unwrap();
+    assert_eq!(c["after"]["age_max_us"].as_f64(), Some(12_000.0), "{kept}");
+}

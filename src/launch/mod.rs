@@ -3,6 +3,7 @@
 //! backoff), forwards Ctrl-C, stops them cleanly, records topics, merges every process's
 //! histograms into the report and removes the domain's shared memory.
 
+pub mod align;
 pub mod collect;
 pub mod connect;
 pub mod flight_record;

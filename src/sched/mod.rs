@@ -1027,3 +1027,4 @@ mod tests {
         assert!(json.contains("\"liu_layland_bound\":1.0"), "{json}");
     }
 }
+pub mod align;
