@@ -98,6 +98,7 @@ fn bench(duration: f64, load: bool) -> Result<serde_json::Value, String> {
                 "period_us": t["period_us"], "deadline_us": t["deadline_us"], "wcrt_us": t["wcrt_us"],
                 "releases": t["releases"], "misses": t["misses"], "skipped": t["skipped"],
                 "platform_misses": t["misses_in_stalls"], "own_misses": t["own_misses"],
+                "unclassified_misses": t["misses_unclassified"],
                 "p50_us": t["response_us"]["p50"], "p99_us": t["response_us"]["p99"],
                 "p999_us": t["response_us"]["p999"], "p9999_us": t["response_us"]["p9999"],
                 "max_us": t["response_us"]["max"],
@@ -133,6 +134,7 @@ fn bench(duration: f64, load: bool) -> Result<serde_json::Value, String> {
         "platform": {
             "stall_count": r["platform"]["stall_count"],
             "max_stall_us": r["platform"]["max_stall_us"],
+            "unrecorded_stalls": r["platform"]["unrecorded_stalls"],
             "steal_ms": r["platform"]["steal_ms"],
         },
         "realtime": r["realtime"],

@@ -119,24 +119,12 @@ fn the_flight_goes_on_through_injected_faults() {
 #[test]
 fn a_service_declared_failed_stays_down_and_its_consumer_holds() {
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("inject-fail");
-    let text = default_toml().replacen(
-        "name = \"roll-autopilot\"\n",
-        "name = \"roll-autopilot\"\non_unhealthy = \"fail\"\n",
-        1,
+    let (_, pid, r) = run_failing(
+        "inject-fail",
+        "roll-autopilot",
+        "stop:roll-autopilot:30@2",
+        "6",
     );
-    assert!(text.contains("on_unhealthy"));
-    let cfg = write_deployment(&dir, "fail.toml", &text);
-    let mut child = skybus()
-        .args(["run", "--quiet", "--duration", "6", "--out"])
-        .arg(&dir)
-        .arg(&cfg)
-        .args(["--inject", "stop:roll-autopilot:30@2"])
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    assert!(child.wait().unwrap().success());
-    let r = report(&dir);
     assert_eq!(
         events(&r, "roll-autopilot", "hung").len(),
         1,
@@ -156,7 +144,7 @@ fn a_service_declared_failed_stays_down_and_its_consumer_holds() {
     // 1 kHz releases).
     let plant = task(&r, "plant");
     assert!(plant["stale_releases"].as_u64().unwrap() > 2500, "{plant}");
-    assert!(leftovers_of(child.id()).is_empty());
+    assert!(leftovers_of(pid).is_empty());
 }
 
 #[test]
@@ -226,24 +214,7 @@ fn an_overrunning_task_is_found_and_restarted() {
 #[test]
 fn an_autopilot_without_its_rates_disengages_and_rolls_wings_level() {
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = scratch("degraded");
-    let text = default_toml().replacen(
-        "name = \"gyro-filter\"\n",
-        "name = \"gyro-filter\"\non_unhealthy = \"fail\"\n",
-        1,
-    );
-    assert!(text.contains("on_unhealthy"));
-    let cfg = write_deployment(&dir, "degraded.toml", &text);
-    let mut child = skybus()
-        .args(["run", "--quiet", "--duration", "9", "--out"])
-        .arg(&dir)
-        .arg(&cfg)
-        .args(["--inject", "stop:gyro-filter:30@3"])
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    assert!(child.wait().unwrap().success());
-    let r = report(&dir);
+    let (dir, pid, r) = run_failing("degraded", "gyro-filter", "stop:gyro-filter:30@3", "9");
     assert_eq!(
         events(&r, "gyro-filter", "failed").len(),
         1,
@@ -310,5 +281,31 @@ fn an_autopilot_without_its_rates_disengages_and_rolls_wings_level() {
         "bank at the end {last}°: wings level (peak after {peak}°)"
     );
     assert!(peak < 15.0, "it rolled back, not on to 30°: peak {peak}°");
-    assert!(leftovers_of(child.id()).is_empty());
+    assert!(leftovers_of(pid).is_empty());
+}
+
+/// Runs the default deployment for `secs` with `service` set to `on_unhealthy = "fail"` and one
+/// injected fault; returns the run's directory, the launcher's pid and the report.
+fn run_failing(
+    tag: &str,
+    service: &str,
+    fault: &str,
+    secs: &str,
+) -> (std::path::PathBuf, u32, serde_json::Value) {
+    let dir = scratch(tag);
+    let head = format!("name = \"{service}\"\n");
+    let text = default_toml().replacen(&head, &format!("{head}on_unhealthy = \"fail\"\n"), 1);
+    assert!(text.contains("on_unhealthy"));
+    let cfg = write_deployment(&dir, &format!("{tag}.toml"), &text);
+    let mut child = skybus()
+        .args(["run", "--quiet", "--duration", secs, "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .args(["--inject", fault])
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    assert!(child.wait().unwrap().success());
+    let r = report(&dir);
+    (dir, child.id(), r)
 }

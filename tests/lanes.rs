@@ -30,16 +30,35 @@ fn lockstep(name: &str) -> Vec<(u64, u32, Vec<String>)> {
     flown(&dir)
 }
 
+/// Runs `name` with one injected fault; the run must complete, lose no accepted sample from
+/// its recording, and leave nothing in shared memory.
 fn run_with(name: &str, tag: &str, fault: &str) -> (PathBuf, serde_json::Value) {
     let dir = scratch(&format!("lanes-{tag}"));
-    run_ok(
-        skybus()
-            .args(["run", "--quiet", "--out"])
-            .arg(&dir)
-            .arg(config(name))
-            .args(["--inject", fault]),
+    let out = skybus()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .arg(config(name))
+        .args(["--inject", fault])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = out.id();
+    let out = out.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{fault}: {}",
+        String::from_utf8_lossy(&out.stderr)
     );
     let r = report(&dir);
+    for rec in r["recording"]["topics"].as_array().unwrap() {
+        assert_eq!(rec["lost"], 0, "{fault}: {rec}");
+    }
+    assert!(
+        leftovers_of(pid).is_empty(),
+        "{fault}: left {:?}",
+        leftovers_of(pid)
+    );
     (dir, r)
 }
 

@@ -205,7 +205,9 @@ pub struct TaskMetrics {
 }
 
 /// How many misses a task remembers in detail.
-pub const MISS_LOG: usize = 256;
+/// 8192 × 16 bytes, allocated before the first release: a 1 kHz task on a loaded shared host
+/// missed ~400 times in 10 minutes (`cargo bench --bench e2e`), all of which must be classified.
+pub const MISS_LOG: usize = 8192;
 
 impl TaskMetrics {
     pub fn new(name: &str, rt: RtStatus) -> Self {

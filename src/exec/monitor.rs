@@ -20,7 +20,10 @@ pub const MONITOR_PRIORITY: i32 = 95;
 const PERIOD_NS: u64 = 500_000;
 /// A wake-up later than this is a stall.
 pub const STALL_THRESHOLD_NS: u64 = 100_000;
-const MAX_STALLS: usize = 4096;
+/// Stalls kept per core (24 bytes each, allocated before the run): a loaded host stalls tens of
+/// times a second, so this covers about an hour of the worst seen here. Stalls past it are
+/// counted, and the report says the log was full.
+const MAX_STALLS: usize = 1 << 16;
 
 /// A time during which a core could run nothing we scheduled.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
@@ -34,7 +37,7 @@ pub struct Stall {
 /// One monitor thread per core.
 pub struct PlatformMonitor {
     stop: Arc<AtomicBool>,
-    threads: Vec<(usize, JoinHandle<(Vec<Stall>, bool)>)>,
+    threads: Vec<(usize, JoinHandle<(Vec<Stall>, bool, u64)>)>,
     steal_before: Vec<u64>,
 }
 
@@ -46,6 +49,8 @@ pub struct PlatformObservation {
     pub realtime: bool,
     /// Hypervisor steal time per core during the run, ms (from /proc/stat).
     pub steal_ms: Vec<(usize, f64)>,
+    /// Stalls past the log's capacity: seen, not kept (misses during them count as the task's).
+    pub unrecorded_stalls: u64,
 }
 
 impl PlatformMonitor {
@@ -65,12 +70,15 @@ impl PlatformMonitor {
                         rt::pin_to_core(core);
                         let fifo = rt::set_fifo(MONITOR_PRIORITY).is_ok();
                         let mut stalls = Vec::with_capacity(MAX_STALLS);
+                        let mut unrecorded = 0u64;
                         // Half a period out of phase with whole-millisecond task releases.
                         let mut next = (monotonic_ns() / PERIOD_NS + 1) * PERIOD_NS + PERIOD_NS / 2;
                         while !stop.load(Ordering::Relaxed) {
                             sleep_until(next);
                             let now = monotonic_ns();
-                            if now > next + STALL_THRESHOLD_NS && stalls.len() < MAX_STALLS {
+                            if now > next + STALL_THRESHOLD_NS && stalls.len() == MAX_STALLS {
+                                unrecorded += 1;
+                            } else if now > next + STALL_THRESHOLD_NS {
                                 stalls.push(Stall {
                                     core,
                                     start_ns: next,
@@ -85,7 +93,7 @@ impl PlatformMonitor {
                                 next = (now / PERIOD_NS + 1) * PERIOD_NS + PERIOD_NS / 2;
                             }
                         }
-                        (stalls, fifo)
+                        (stalls, fifo, unrecorded)
                     })
                     .expect("spawn monitor thread");
                 (core, h)
@@ -105,8 +113,9 @@ impl PlatformMonitor {
             ..Default::default()
         };
         for ((core, h), before) in self.threads.into_iter().zip(self.steal_before) {
-            let (stalls, fifo) = h.join().unwrap_or_default();
+            let (stalls, fifo, unrecorded) = h.join().unwrap_or_default();
             obs.realtime &= fifo;
+            obs.unrecorded_stalls += unrecorded;
             obs.stalls.extend(stalls);
             let ticks = steal_ticks(core).saturating_sub(before);
             obs.steal_ms
@@ -180,6 +189,7 @@ mod tests {
             }],
             realtime: true,
             steal_ms: vec![],
+            unrecorded_stalls: 0,
         };
         assert!(obs.overlaps(1, 150, 300));
         assert!(obs.overlaps(1, 0, 100));

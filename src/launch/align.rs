@@ -1,7 +1,7 @@
 //! `check --propose-offsets`: phase-aligned offsets (and LETs) for a deployment's chains, checked
 //! by the same response-time analysis and chain walk as the deployment itself.
 
-use super::plan::{chain_intervals, schedule};
+use super::plan::{chain_intervals, chain_stage, schedule};
 use crate::config::{Catalog, Deployment};
 use crate::report::ChainInterval;
 use crate::sched::align::{phase_align, AlignOptions};
@@ -53,14 +53,7 @@ pub fn propose(
 ) -> Result<(AlignmentProposal, Deployment), String> {
     let topics = d.topics(catalog);
     let wcrt = |task: &str| current.verdict(task).and_then(|v| v.wcrt_ns);
-    let stage = |service: &str, task: &str| {
-        let t = d.find_task(service, task)?;
-        (!t.is_background()).then(|| Stage {
-            period_ns: t.period_us * 1000,
-            offset_ns: t.offset_us * 1000,
-            let_ns: t.deadline_us() * 1000,
-        })
-    };
+    let stage = |service: &str, task: &str| chain_stage(d, service, task);
     let mut decided: BTreeMap<(String, String), (Stage, String)> = BTreeMap::new();
     let mut notes = Vec::new();
     for c in &d.chains {

@@ -218,6 +218,7 @@ pub fn build(
             releases: m.releases,
             misses: m.misses,
             misses_in_stalls: in_stalls,
+            misses_unclassified: m.misses.saturating_sub(m.miss_log.len() as u64),
             own_misses: (m.misses + m.skipped).saturating_sub(in_stalls),
             overruns: m.overruns,
             skipped: m.skipped,
@@ -381,6 +382,7 @@ fn platform_report(
         monitored: p.realtime,
         stall_threshold_us: STALL_THRESHOLD_NS as f64 / 1000.0,
         stall_count: p.stalls.len(),
+        unrecorded_stalls: p.unrecorded_stalls,
         max_stall_us: worst.first().map(|w| w.2).unwrap_or(0.0),
         worst_stalls: worst,
         steal_ms: p.steal_ms.clone(),
@@ -684,6 +686,7 @@ mod tests {
                 .collect(),
             realtime: true,
             steal_ms: Vec::new(),
+            unrecorded_stalls: 0,
         }
     }
 

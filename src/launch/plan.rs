@@ -144,21 +144,28 @@ pub fn assignments(s: &Schedule, d: &Deployment) -> Vec<Assignment> {
 /// Each `[[chain]]`'s data age and measured-latency interval (see [`ChainInterval`]): the
 /// writers of its topics are the stages, every reader of its last topic a consumer (the interval
 /// covers them all). `None` for a chain whose stages are not all periodic tasks.
+/// A periodic task's timing as a chain stage (none for a background task or an unknown one).
+pub fn chain_stage(
+    d: &Deployment,
+    service: &str,
+    task: &str,
+) -> Option<crate::sched::chain::Stage> {
+    let t = d.find_task(service, task)?;
+    (!t.is_background()).then(|| crate::sched::chain::Stage {
+        period_ns: t.period_us * 1000,
+        offset_ns: t.offset_us * 1000,
+        let_ns: t.deadline_us() * 1000,
+    })
+}
+
 pub fn chain_intervals(
     d: &crate::config::Deployment,
     catalog: &crate::config::Catalog,
     schedule: &Schedule,
 ) -> Vec<(String, Option<crate::report::ChainInterval>)> {
-    use crate::sched::chain::{data_age, Stage};
+    use crate::sched::chain::data_age;
     let topics = d.topics(catalog);
-    let stage = |service: &str, task: &str| {
-        let t = d.find_task(service, task)?;
-        (!t.is_background()).then(|| Stage {
-            period_ns: t.period_us * 1000,
-            offset_ns: t.offset_us * 1000,
-            let_ns: t.deadline_us() * 1000,
-        })
-    };
+    let stage = |service: &str, task: &str| chain_stage(d, service, task);
     let wcrt =
         |task: &str| schedule.verdict(task).and_then(|v| v.wcrt_ns).unwrap_or(0) as f64 / 1000.0;
     d.chains

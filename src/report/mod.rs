@@ -213,6 +213,10 @@ pub struct PlatformReport {
     pub monitored: bool,
     pub stall_threshold_us: f64,
     pub stall_count: usize,
+    /// Stalls seen after the monitor's log was full: not kept, so misses during them count as
+    /// the tasks' own (0 in any run shorter than about an hour).
+    #[serde(default)]
+    pub unrecorded_stalls: u64,
     pub max_stall_us: f64,
     /// The longest stalls: (core, logical time s, duration µs), at most 20.
     pub worst_stalls: Vec<(usize, f64, f64)>,
@@ -267,6 +271,10 @@ pub struct TaskReport {
     /// would have met its deadline without the time the monitor saw its core stalled
     /// (hypervisor steal, non-preemptible kernel). The platform's, not the schedule's.
     pub misses_in_stalls: u64,
+    /// Misses past the miss log's capacity ([`crate::exec::MISS_LOG`] per incarnation): not
+    /// classified, so counted as the task's own.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub misses_unclassified: u64,
     /// `misses + skipped − misses_in_stalls`: misses (and skipped releases) nothing outside
     /// skybus explains.
     pub own_misses: u64,
@@ -529,4 +537,8 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
     }
     m.rt.fifo &= rt_all;
     (m, ports, stale)
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }

@@ -56,6 +56,13 @@ longest {:.0} µs; steal {:?} ms; keep_awake {}",
         crate::exec::monitor::MONITOR_PRIORITY, p.stall_threshold_us, p.stall_count, p.max_stall_us,
         p.steal_ms.iter().map(|(c, ms)| format!("cpu{c} {ms:.0}")).collect::<Vec<_>>(), p.keep_awake
     );
+    if p.unrecorded_stalls > 0 {
+        let _ = writeln!(
+            s,
+            "  ({} further stalls were not kept: the monitor's log was full; misses during them count as own)",
+            p.unrecorded_stalls
+        );
+    }
     let h = &p.host;
     if !h.kernel.is_empty() {
         let _ = writeln!(

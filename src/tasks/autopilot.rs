@@ -425,12 +425,7 @@ impl Task for AutopilotTask {
             );
             if !self.disengaged && t - since < self.disengage_after_ns {
                 // A short outage (a restart): hold the last safe output.
-                if let Some(mut last) = self.last {
-                    last.header.logical_ns = r.valid_from_ns;
-                    last.header.flags = flags::HOLD;
-                    self.health.held_outputs += 1;
-                    let _ = self.out.publish(last);
-                }
+                self.health.republish_held(&mut self.out, self.last, r);
                 return;
             }
             if !self.disengaged {

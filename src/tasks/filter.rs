@@ -6,7 +6,7 @@ use crate::algo::mems_filter::{FirstOrderFilter, FixedCompensationFilter, RateFi
 use crate::bus::{Reader, Writer};
 use crate::config::FilterKind;
 use crate::exec::{Release, StateIn, StateOut, Task};
-use crate::msg::{flags, FilteredRate, GyroSample, Header};
+use crate::msg::{FilteredRate, GyroSample, Header};
 use crate::report::PortReport;
 
 pub struct GyroFilterTask {
@@ -63,12 +63,7 @@ impl Task for GyroFilterTask {
         let input = self.raw.read_at(r.logical_ns);
         let hold = self.health.hold(input.value.is_none(), input.stale);
         if hold {
-            if let Some(mut last) = self.last {
-                last.header.logical_ns = r.valid_from_ns;
-                last.header.flags = flags::HOLD;
-                self.health.held_outputs += 1;
-                let _ = self.out.publish(last);
-            }
+            self.health.republish_held(&mut self.out, self.last, r);
             return;
         }
         let Some(g) = input.value else { return };

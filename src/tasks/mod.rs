@@ -133,6 +133,23 @@ impl InputHealth {
         any_stale
     }
 
+    /// Republishes `last` (the last safe output, if any) flagged HOLD at this release's
+    /// valid-from time, and counts it.
+    pub fn republish_held<T: Message>(
+        &mut self,
+        out: &mut crate::bus::Writer<T>,
+        last: Option<T>,
+        r: &crate::exec::Release,
+    ) {
+        if let Some(mut last) = last {
+            let h = last.header_mut();
+            h.logical_ns = r.valid_from_ns;
+            h.flags = crate::msg::flags::HOLD;
+            self.held_outputs += 1;
+            let _ = out.publish(last);
+        }
+    }
+
     pub fn counters(&self) -> Vec<(&'static str, u64)> {
         vec![
             ("stale_releases", self.stale_releases),
