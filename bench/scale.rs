@@ -165,7 +165,7 @@ fn bench(sizes: &[usize], secs: f64) -> Result<Vec<Row>, String> {
         std::fs::write(&cfg, deployment(n, secs, &relay)).map_err(|e| e.to_string())?;
         let out = dir.join("out");
         let t0 = skybus::time::monotonic_ns();
-        let mut child = Command::new(env!("CARGO_BIN_EXE_skybus"))
+        let child = Command::new(env!("CARGO_BIN_EXE_skybus"))
             .args(["run", "--quiet", "--out"])
             .arg(&out)
             .arg(&cfg)
