@@ -6,6 +6,18 @@
 //! rate, last and peak response, p99, misses (own and platform), stale reads, restarts and
 //! health; per topic rates and losses. [`ui`] draws it with ratatui.
 
+/// The topic table's columns, in the text snapshot and in the terminal UI alike.
+pub(crate) const TOPIC_COLUMNS: [&str; 9] = [
+    "TOPIC",
+    "WRITER",
+    "RATE Hz",
+    "PUBLISHED",
+    "RDRS",
+    "RECEIVED",
+    "DROPPED",
+    "REJECTED",
+    "STALE",
+];
 pub mod ui;
 
 use crate::config::Plan;
@@ -414,15 +426,15 @@ impl Snapshot {
         }
         s += &format!(
             "{:<28} {:<34} {:>9} {:>10} {:>4} {:>10} {:>8} {:>8} {:>8}\n",
-            "TOPIC",
-            "WRITER",
-            "RATE Hz",
-            "PUBLISHED",
-            "RDRS",
-            "RECEIVED",
-            "DROPPED",
-            "REJECTED",
-            "STALE"
+            TOPIC_COLUMNS[0],
+            TOPIC_COLUMNS[1],
+            TOPIC_COLUMNS[2],
+            TOPIC_COLUMNS[3],
+            TOPIC_COLUMNS[4],
+            TOPIC_COLUMNS[5],
+            TOPIC_COLUMNS[6],
+            TOPIC_COLUMNS[7],
+            TOPIC_COLUMNS[8]
         );
         for t in &self.topics {
             s += &format!(

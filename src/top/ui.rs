@@ -157,20 +157,7 @@ fn draw(f: &mut Frame, s: &Snapshot) {
             Constraint::Length(7),
         ],
     )
-    .header(
-        Row::new([
-            "TOPIC",
-            "WRITER",
-            "RATE Hz",
-            "PUBLISHED",
-            "RDRS",
-            "RECEIVED",
-            "DROPPED",
-            "REJECTED",
-            "STALE",
-        ])
-        .style(bold),
-    )
+    .header(Row::new(super::TOPIC_COLUMNS).style(bold))
     .block(Block::bordered().title(" topics "));
     f.render_widget(topic_table, topics);
 }
