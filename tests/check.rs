@@ -270,13 +270,21 @@ fn a_bank_command_the_aircraft_cannot_fly_is_refused_by_the_design_check() {
 #[test]
 fn proposed_offsets_shorten_the_chain_and_check_accepts_them() {
     let dir = scratch("propose");
-    let out = skybus()
-        .args(["check", "--propose-offsets", "--json"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
-    let p: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // `check --propose-offsets --json [extra…]`, which must succeed.
+    let propose = |extra: &[&std::ffi::OsStr]| -> serde_json::Value {
+        let out = skybus()
+            .args(["check", "--propose-offsets", "--json"])
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let p = propose(&[]);
     let chain = p["chains"]
         .as_array()
         .unwrap()
@@ -334,19 +342,10 @@ fn proposed_offsets_shorten_the_chain_and_check_accepts_them() {
         "{line} vs {after}"
     );
     // Proposing again on the aligned deployment changes nothing.
-    let out = skybus()
-        .args(["check", "--propose-offsets", "--json"])
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    let again: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let again = propose(&[cfg.as_os_str()]);
     assert_eq!(again["changes"].as_array().unwrap().len(), 0, "{again}");
     // Offsets only: the LETs stay, so the chain stays 12 ms (its stages are aligned already).
-    let out = skybus()
-        .args(["check", "--propose-offsets", "--keep-lets", "--json"])
-        .output()
-        .unwrap();
-    let kept: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let kept = propose(&["--keep-lets".as_ref()]);
     let c = kept["chains"]
         .as_array()
         .unwrap()

@@ -256,11 +256,11 @@ fn a_killed_filter_and_deck_predictor_resume_warm() {
 
     // The filter: a cold fixed-compensation filter passes its first 65 samples through; the
     // resumed one compensates at once, so some of them differ from their raw samples.
-    let raw: std::collections::HashMap<String, Vec<String>> = by_origin(&dir, "imu.gyro")
+    let raw: std::collections::HashMap<String, Vec<String>> = record_by_origin(&dir, "imu.gyro")
         .into_iter()
         .map(|(o, _, v)| (o, v))
         .collect();
-    let mut after: Vec<_> = by_origin(&dir, "gyro.filtered")
+    let mut after: Vec<_> = record_by_origin(&dir, "gyro.filtered")
         .into_iter()
         .filter(|(_, t, _)| *t > 5_000_000_000)
         .collect();
@@ -274,17 +274,4 @@ fn a_killed_filter_and_deck_predictor_resume_warm() {
         differ > 0,
         "all of the first 65 outputs after the restart are raw samples: a cold start"
     );
-}
-
-/// A topic's records: (origin ns as written, logical ns, payload).
-fn by_origin(dir: &std::path::Path, topic: &str) -> Vec<(String, u64, Vec<String>)> {
-    let text = std::fs::read_to_string(dir.join("record").join(format!("{topic}.csv"))).unwrap();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
-            let payload = c[5..].iter().map(|s| s.to_string()).collect();
-            (c[3].to_string(), c[0].parse().unwrap(), payload)
-        })
-        .collect()
 }

@@ -127,13 +127,6 @@ impl PlatformMonitor {
 }
 
 impl PlatformObservation {
-    /// Does a stall on `core` overlap the interval [from, to] (CLOCK_MONOTONIC ns)?
-    pub fn overlaps(&self, core: usize, from: u64, to: u64) -> bool {
-        self.stalls
-            .iter()
-            .any(|s| s.core == core && s.start_ns <= to && s.end_ns >= from)
-    }
-
     /// At most how long `core` was stalled within [from, to] (CLOCK_MONOTONIC ns). A stall is
     /// seen when the monitor wakes late; it may have begun any time after the monitor's wake
     /// before, so each counts from one monitor period before its late wake-up (the bound is the
@@ -180,22 +173,23 @@ mod tests {
     use super::*;
 
     #[test]
-    fn overlap_is_per_core_and_inclusive() {
+    fn stalled_time_is_per_core() {
         let obs = PlatformObservation {
             stalls: vec![Stall {
                 core: 1,
-                start_ns: 100,
-                end_ns: 200,
+                start_ns: PERIOD_NS + 100,
+                end_ns: PERIOD_NS + 200,
             }],
             realtime: true,
             steal_ms: vec![],
             unrecorded_stalls: 0,
         };
-        assert!(obs.overlaps(1, 150, 300));
-        assert!(obs.overlaps(1, 0, 100));
-        assert!(!obs.overlaps(1, 201, 300));
-        assert!(
-            !obs.overlaps(0, 150, 300),
+        // Counted from one monitor period before the late wake-up.
+        assert_eq!(obs.stalled_ns(1, 0, 10 * PERIOD_NS), PERIOD_NS + 100);
+        assert_eq!(obs.stalled_ns(1, PERIOD_NS + 201, 10 * PERIOD_NS), 0);
+        assert_eq!(
+            obs.stalled_ns(0, 0, 10 * PERIOD_NS),
+            0,
             "a stall on another core does not explain a miss"
         );
     }

@@ -158,7 +158,6 @@ pub fn propose(
         }
     }
     changes.sort_by(|a, b| (&a.service, &a.task).cmp(&(&b.service, &b.task)));
-    changes.dedup();
     proposed
         .validate("<proposal>")
         .map_err(|e| format!("the proposal is not a valid deployment: {e}"))?;

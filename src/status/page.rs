@@ -295,6 +295,7 @@ impl CheckpointPage {
     }
 
     /// [`Self::at_into`], into a new buffer.
+    #[cfg(test)]
     pub fn at(&self, logical_ns: u64) -> Option<Vec<u8>> {
         let mut buf = vec![0u8; CHECKPOINT_BYTES];
         let n = self.at_into(logical_ns, &mut buf)?;

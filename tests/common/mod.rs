@@ -100,17 +100,33 @@ pub fn as_nobody(program: &Path) -> Command {
 
 /// Rows of a recorded topic: (logical_ns, flags, payload cells as text).
 pub fn record(dir: &Path, topic: &str) -> Vec<(u64, u32, Vec<String>)> {
-    let text = std::fs::read_to_string(dir.join("record").join(format!("{topic}.csv"))).unwrap();
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            let c: Vec<&str> = l.split(',').collect();
+    record_rows(dir, topic)
+        .into_iter()
+        .map(|c| {
             (
                 c[0].parse().unwrap(),
                 c[2].parse().unwrap(),
-                c[5..].iter().map(|s| s.to_string()).collect(),
+                c[5..].to_vec(),
             )
         })
+        .collect()
+}
+
+/// A topic's recorded samples: (origin ns as written, logical ns, payload columns).
+#[allow(dead_code)]
+pub fn record_by_origin(dir: &Path, topic: &str) -> Vec<(String, u64, Vec<String>)> {
+    record_rows(dir, topic)
+        .into_iter()
+        .map(|c| (c[3].clone(), c[0].parse().unwrap(), c[5..].to_vec()))
+        .collect()
+}
+
+/// The CSV rows of a topic's recording, header skipped.
+fn record_rows(dir: &Path, topic: &str) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(dir.join("record").join(format!("{topic}.csv"))).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
         .collect()
 }
 
