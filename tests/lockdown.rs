@@ -99,7 +99,10 @@ fn another_user_cannot_touch_a_run_and_a_second_run_cannot_disturb_it() {
             "{t}"
         );
         if n("dropped") > 0 {
-            eprintln!("note: {} samples dropped by a late reader: {t}", n("dropped"));
+            eprintln!(
+                "note: {} samples dropped by a late reader: {t}",
+                n("dropped")
+            );
         }
     }
     for s in r["services"].as_array().unwrap() {

@@ -356,8 +356,15 @@ fn mirror_release(l: &crate::status::TaskSlot, run: &TaskRun, release: u64, resp
     l.record_response(release, response);
     if response > run.deadline_ns {
         bump(&l.misses, 1);
-        if crate::status::core_stalled_since(run.core, release) {
-            // The platform's miss, not the task's: it neither makes nor breaks a run.
+        let stalled = crate::status::core_stalled_within(
+            run.core,
+            release,
+            release + response,
+            monitor::PERIOD_NS,
+        );
+        if response - stalled <= run.deadline_ns {
+            // The platform's miss, not the task's (it would have met its deadline without the
+            // stalled time, the report's rule): it neither makes nor breaks a run.
             bump(&l.platform_misses, 1);
         } else if l.releases.load(Ordering::Relaxed) > OVERRUN_GRACE_RELEASES {
             bump(&l.consecutive_misses, 1);

@@ -17,7 +17,7 @@ use std::thread::JoinHandle;
 pub const MONITOR_PRIORITY: i32 = 95;
 /// Wake-up period: short enough that any stall long enough to push a 1 ms task past its
 /// deadline (≳ 0.9 ms) covers at least one monitor wake-up by ≥ 0.4 ms.
-const PERIOD_NS: u64 = 500_000;
+pub(crate) const PERIOD_NS: u64 = 500_000;
 /// A wake-up later than this is a stall.
 pub const STALL_THRESHOLD_NS: u64 = 100_000;
 /// Stalls kept per core (24 bytes each, allocated before the run): a loaded host stalls tens of
@@ -132,17 +132,15 @@ impl PlatformObservation {
     /// before, so each counts from one monitor period before its late wake-up (the bound is the
     /// platform's benefit of the doubt, never more than one period per stall).
     pub fn stalled_ns(&self, core: usize, from: u64, to: u64) -> u64 {
-        let mut covered_until = from;
-        let mut total = 0;
-        for s in self.stalls.iter().filter(|s| s.core == core) {
-            let start = s.start_ns.saturating_sub(PERIOD_NS).max(covered_until);
-            let end = s.end_ns.min(to);
-            if end > start {
-                total += end - start;
-                covered_until = end;
-            }
-        }
-        total
+        crate::status::stalled_time(
+            self.stalls
+                .iter()
+                .filter(|s| s.core == core)
+                .map(|s| (s.start_ns, s.end_ns)),
+            from,
+            to,
+            PERIOD_NS,
+        )
     }
 }
 

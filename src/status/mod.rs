@@ -257,13 +257,55 @@ pub fn claim_port(topic: &str, output: bool) -> Option<&'static PortSlot> {
     Some(slot)
 }
 
-/// Did the platform monitor see `core` stalled at any time since `since_ns` (CLOCK_MONOTONIC)?
+/// At most how long `core` was stalled within [from, to] (CLOCK_MONOTONIC ns), from the last
+/// [`page::RECENT_STALLS`] stalls the platform monitor recorded live. Read only on a missed
+/// release: a few relaxed loads, no lock. A stall overwritten while being read can make this an
+/// underestimate, never more than the release's own length.
 #[inline]
-pub fn core_stalled_since(core: usize, since_ns: u64) -> bool {
-    LAUNCHER
-        .get()
-        .and_then(|l| l.get().core(core))
-        .is_some_and(|c| c.last_stall_end_ns.load(Ordering::Relaxed) >= since_ns)
+pub fn core_stalled_within(core: usize, from: u64, to: u64, lead_ns: u64) -> u64 {
+    let Some(c) = LAUNCHER.get().and_then(|l| l.get().core(core)) else {
+        return 0;
+    };
+    if c.last_stall_end_ns.load(Ordering::Acquire) < from {
+        return 0;
+    }
+    let n = c.stalls.load(Ordering::Acquire);
+    let first = n.saturating_sub(page::RECENT_STALLS as u64);
+    stalled_time(
+        (first..n).map(|k| {
+            let e = &c.recent[(k % page::RECENT_STALLS as u64) as usize];
+            (
+                e.start_ns.load(Ordering::Relaxed),
+                e.end_ns.load(Ordering::Relaxed),
+            )
+        }),
+        from,
+        to,
+        lead_ns,
+    )
+}
+
+/// How much of [from, to] the stalls `[(start, end)]` (in order of start) cover, each counted
+/// from `lead_ns` before its start: a stall is seen when the platform monitor wakes late, and it
+/// may have begun any time after the monitor's wake before. Overlaps count once. The one rule
+/// for the live classification and the report's.
+pub fn stalled_time(
+    stalls: impl Iterator<Item = (u64, u64)>,
+    from: u64,
+    to: u64,
+    lead_ns: u64,
+) -> u64 {
+    let mut covered_until = from;
+    let mut total = 0;
+    for (start, end) in stalls {
+        let start = start.saturating_sub(lead_ns).max(covered_until);
+        let end = end.min(to);
+        if end > start {
+            total += end - start;
+            covered_until = end;
+        }
+    }
+    total
 }
 
 /// The launcher's side: its page, shared with the platform monitor's threads.
@@ -305,7 +347,11 @@ impl LauncherStatus {
     /// The platform monitor saw `core` stalled over [start, end].
     pub fn record_stall(&self, core: usize, start_ns: u64, end_ns: u64) {
         if let Some(c) = self.page().core(core) {
-            bump(&c.stalls, 1);
+            let n = c.stalls.load(Ordering::Relaxed);
+            let e = &c.recent[(n % page::RECENT_STALLS as u64) as usize];
+            e.start_ns.store(start_ns, Ordering::Relaxed);
+            e.end_ns.store(end_ns, Ordering::Relaxed);
+            c.stalls.store(n + 1, Ordering::Release);
             let len = end_ns - start_ns;
             if len > c.max_stall_ns.load(Ordering::Relaxed) {
                 c.max_stall_ns.store(len, Ordering::Relaxed);

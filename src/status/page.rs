@@ -314,15 +314,30 @@ impl CheckpointPage {
     }
 }
 
+/// Stalls a core slot keeps for the services' live miss classification: enough to cover any
+/// release a stall could excuse (the worst host seen here stalls a few times per 10 ms).
+pub const RECENT_STALLS: usize = 16;
+
+/// One stall in a core slot's ring: CLOCK_MONOTONIC [start, end].
+#[repr(C)]
+#[derive(Default)]
+pub struct StallEntry {
+    pub start_ns: AtomicU64,
+    pub end_ns: AtomicU64,
+}
+
 /// What the platform monitor has seen on one core.
 #[repr(C)]
 #[derive(Default)]
 pub struct CoreSlot {
     pub core: AtomicU64,
+    /// Stalls seen so far; also the ring's write index.
     pub stalls: AtomicU64,
     pub max_stall_ns: AtomicU64,
     /// CLOCK_MONOTONIC end of the last stall.
     pub last_stall_end_ns: AtomicU64,
+    /// The last [`RECENT_STALLS`] stalls, stall `n` at `n % RECENT_STALLS`.
+    pub recent: [StallEntry; RECENT_STALLS],
 }
 
 /// Launcher state in its page.
