@@ -177,3 +177,104 @@ fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time
     let r = fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")));
     assert_capture_figures(&r, "A320");
 }
+
+/// The identification paper on data nobody here simulated: JSBSim's 737 flies elevator doublets
+/// open loop (`tools/jsbsim/longitudinal.py`, altitude held so the air density stays the trim's,
+/// as the paper's 4-state model assumes), and `analyze identification` estimates u24, u31, u33,
+/// u34 from each record. Over eight records with independent seeded measurement noise, the mean
+/// estimate of each must agree with JSBSim's own linearization within the estimator's reported
+/// standard deviation or 10 %, whichever is wider; the scatter between records must be what the
+/// estimator reports; and the identified short-period and phugoid eigenvalues must be JSBSim's
+/// within 10 %.
+#[test]
+fn the_identifier_recovers_jsbsims_737_from_its_recorded_flights() {
+    let dir = scratch("jsbsim-identification");
+    let names = ["u24", "u31", "u33", "u34"];
+    let mut est: Vec<[f64; 4]> = vec![];
+    let mut std: Vec<[f64; 4]> = vec![];
+    let mut reference = [0.0; 4];
+    let mut modes: Vec<[f64; 4]> = vec![];
+    let mut ref_modes = [0.0; 4];
+    let seeds = 1..=8;
+    for seed in seeds.clone() {
+        let rec = dir.join(format!("seed-{seed}"));
+        let out = std::process::Command::new(python())
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/jsbsim/longitudinal.py"))
+            .args(["737", "5000", "200"])
+            .arg(&rec)
+            .args([&seed.to_string(), "--hold-altitude"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let out = run_ok(
+            skybus()
+                .args(["analyze", "identification", "--model"])
+                .arg(rec.join("model.toml"))
+                .arg("--input")
+                .arg(rec.join("flight.csv")),
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let get = |key: &str| names.map(|n| v[key][n].as_f64().unwrap());
+        est.push(get("estimated"));
+        std.push(get("std"));
+        reference = get("reference");
+        let mode = |which: &str| {
+            let e = &v["eigenvalues"][which];
+            let (sp, ph) = (&e["short_period"], &e["phugoid"]);
+            [&sp[0], &sp[1], &ph[0], &ph[1]].map(|x| x.as_f64().unwrap_or_else(|| panic!("{v}")))
+        };
+        modes.push(mode("estimated"));
+        ref_modes = mode("reference");
+        if seed == 1 {
+            // The paper's structure holds JSBSim's linearization exactly: the reference modes
+            // from the structure are JSBSim's eigenvalues.
+            let lin: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(rec.join("linearization.json")).unwrap(),
+            )
+            .unwrap();
+            let eig: Vec<[f64; 2]> = serde_json::from_value(lin["eigenvalues"].clone()).unwrap();
+            let want = [eig[0][0], eig[0][1].abs(), eig[2][0], eig[2][1].abs()];
+            for (got, want) in ref_modes.iter().zip(want) {
+                assert!((got - want).abs() <= 1e-6 * want.abs(), "{lin}");
+            }
+        }
+    }
+    let n = est.len() as f64;
+    for (i, name) in names.iter().enumerate() {
+        let mean = est.iter().map(|e| e[i]).sum::<f64>() / n;
+        let sd = std.iter().map(|s| s[i]).sum::<f64>() / n;
+        let scatter = (est.iter().map(|e| (e[i] - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let tol = sd.max(0.1 * reference[i].abs());
+        assert!(
+            (mean - reference[i]).abs() <= tol,
+            "{name}: mean of {n} estimates {mean}, JSBSim {}, tolerance {tol}",
+            reference[i]
+        );
+        // The reported σ describes the scatter between records (within a factor of two: eight
+        // records give the scatter to about ±25 %).
+        assert!(
+            scatter <= 2.0 * sd && scatter >= 0.5 * sd,
+            "{name}: scatter {scatter}, reported σ {sd}"
+        );
+    }
+    for (k, what) in [
+        "short-period Re",
+        "short-period Im",
+        "phugoid Re",
+        "phugoid Im",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let mean = modes.iter().map(|m| m[k]).sum::<f64>() / n;
+        assert!(
+            (mean - ref_modes[k]).abs() <= 0.1 * ref_modes[k].abs(),
+            "{what}: identified {mean}, JSBSim {}",
+            ref_modes[k]
+        );
+    }
+}

@@ -1637,8 +1637,24 @@ pub fn analyze_json(input: IdentificationInput) -> Result<Value> {
     let mut out = serde_json::Map::new();
     if simulated {
         out.insert("true".into(), cfg.truth.to_json());
+    } else {
+        // The model file's [truth], e.g. a third party's linearization: what a recorded flight's
+        // estimates are compared with.
+        out.insert("reference".into(), cfg.truth.to_json());
     }
     out.insert("estimated".into(), est.unknowns.to_json());
+    let modes = |u: &Unknowns| match eigen_groups(&cfg.known.matrix(u)) {
+        Ok(g) => json!({"short_period": [g.fast.0, g.fast.1], "phugoid": [g.slow.0, g.slow.1]}),
+        Err(e) => json!({"error": e.to_string()}),
+    };
+    // Each mode as (re, |im|) of its eigenvalue pair.
+    out.insert(
+        "eigenvalues".into(),
+        json!({
+            "estimated": modes(&est.unknowns),
+            if simulated { "true" } else { "reference" }: modes(&cfg.truth),
+        }),
+    );
     out.insert("std".into(), est.std.to_json());
     out.insert("k1_columns".into(), cols_json(est.splitting.k1_columns));
     out.insert("k2_columns".into(), cols_json(est.splitting.k2_columns));

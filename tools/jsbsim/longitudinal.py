@@ -11,7 +11,11 @@ trim with elevator doublets, and this writes
   OUT/linearization.json  JSBSim's longitudinal A and b in those coordinates, its eigenvalues, and
                    how far the matrix is from the paper's structure (the entries it sets to zero)
 
-usage: longitudinal.py MODEL ALTITUDE_FT SPEED_KTS OUT_DIR [SEED]
+With --hold-altitude the aircraft is put back to its trim altitude after every JSBSim step
+(velocities and attitude untouched), so the air density stays the trim's: the paper's 4-state
+model has no altitude state, and JSBSim's phugoid is otherwise coupled to density (see README).
+
+usage: longitudinal.py MODEL ALTITUDE_FT SPEED_KTS OUT_DIR [SEED] [--hold-altitude]
 """
 
 import json
@@ -47,8 +51,10 @@ def elevator_program(t):
 
 
 def main():
-    model, alt, kts, out = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-    seed = int(sys.argv[5]) if len(sys.argv) > 5 else 1
+    args = [a for a in sys.argv[1:] if a != "--hold-altitude"]
+    hold = len(args) < len(sys.argv) - 1
+    model, alt, kts, out = args[0], float(args[1]), float(args[2]), args[3]
+    seed = int(args[4]) if len(args) > 4 else 1
     os.makedirs(out, exist_ok=True)
     fdm = trimmed(model, alt, kts)
     lin = jsbsim.FGLinearization(fdm)
@@ -76,6 +82,7 @@ def main():
     fdm = trimmed(model, alt, kts)
     v0, th0, a0, cmd0 = fdm["velocities/vt-fps"] * FT, fdm["attitude/theta-rad"], fdm["aero/alpha-rad"], fdm["fcs/elevator-cmd-norm"]
     e0 = fdm["fcs/elevator-pos-rad"]
+    h0 = fdm["position/h-sl-ft"]
     step = fdm.get_delta_t()
     every = int(round(DT / step))
     rng = random.Random(seed)
@@ -93,10 +100,12 @@ def main():
             rows.append((round(t, 6), *noisy, elevator_program(t) * per_cmd))
         fdm["fcs/elevator-cmd-norm"] = cmd0 + elevator_program(t)
         fdm.run()
+        if hold:
+            fdm["position/h-sl-ft"] = h0
         k += 1
     with open(os.path.join(out, "flight.csv"), "w") as f:
         f.write(f"# JSBSim {jsbsim.__version__} {model}, open loop from trim at {alt} ft, {kts} kt "
-                f"calibrated; {DT} s samples; seeded noise sigma {SIGMA} (seed {seed})\n")
+                f"calibrated{', altitude held' if hold else ''}; {DT} s samples; seeded noise sigma {SIGMA} (seed {seed})\n")
         f.write("t_s,x1,x2,x3,x4,u\n")
         for r in rows:
             f.write(",".join(repr(float(v)) for v in r) + "\n")
@@ -161,7 +170,7 @@ min_slow_periods = 1.0
                    "a": ap.tolist(), "b": bp.tolist(), "truth": truth,
                    "eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
                    "structure_zeros": {k: float(v) for k, v in structure_zeros.items()},
-                   "samples": len(rows)}, f, indent=1)
+                   "samples": len(rows), "altitude_held": hold}, f, indent=1)
 
 
 if __name__ == "__main__":
