@@ -901,12 +901,71 @@ fn response(
     let n = rec_u.len();
     let mut z = Vec::with_capacity(n);
     let mut jac = Vec::with_capacity(n);
-    for &uk in rec_u.iter() {
-        z.push(Vector2::new(w[0], w[1]));
-        jac.push(SMatrix::<f64, 2, 4>::new(
-            w[2], w[4], w[6], w[8], w[3], w[5], w[7], w[9],
-        ));
-        w = pd * w + qd * uk;
+    // The augmented system is block lower triangular in 2×2 blocks (z drives both s_β; the
+    // s_z0 evolve on their own, free of u), and so is its discretisation: step it by its seven
+    // nonzero blocks (28 multiplications instead of the dense 100; this loop is most of the
+    // identifier's time). The dense step stays for a discretisation that is not so structured.
+    let blk = |r: usize, c: usize| pd.fixed_view::<2, 2>(2 * r, 2 * c).into_owned();
+    let zero_blocks = [
+        (0, 1),
+        (0, 2),
+        (0, 3),
+        (0, 4),
+        (1, 2),
+        (1, 3),
+        (1, 4),
+        (2, 1),
+    ]
+    .into_iter()
+    .chain([
+        (2, 3),
+        (2, 4),
+        (3, 0),
+        (3, 1),
+        (3, 2),
+        (3, 4),
+        (4, 0),
+        (4, 1),
+        (4, 2),
+        (4, 3),
+    ]);
+    let structured = zero_blocks
+        .map(|(r, c)| blk(r, c))
+        .chain([
+            Matrix2::new(0.0, 0.0, qd[6], qd[7]),
+            Matrix2::new(0.0, 0.0, qd[8], qd[9]),
+        ])
+        .all(|m| m.iter().all(|v| *v == 0.0));
+    if structured {
+        let (f0, f1, f2, f3, f4) = (blk(0, 0), blk(1, 1), blk(2, 2), blk(3, 3), blk(4, 4));
+        let (c1, c2) = (blk(1, 0), blk(2, 0));
+        let (q0, q1, q2) = (
+            Vector2::new(qd[0], qd[1]),
+            Vector2::new(qd[2], qd[3]),
+            Vector2::new(qd[4], qd[5]),
+        );
+        let v = |i: usize| Vector2::new(w[i], w[i + 1]);
+        let (mut z0, mut s1, mut s2, mut s3, mut s4) = (v(0), v(2), v(4), v(6), v(8));
+        for &uk in rec_u.iter() {
+            z.push(z0);
+            jac.push(SMatrix::<f64, 2, 4>::new(
+                s1[0], s2[0], s3[0], s4[0], s1[1], s2[1], s3[1], s4[1],
+            ));
+            let zn = f0 * z0 + q0 * uk;
+            s1 = c1 * z0 + f1 * s1 + q1 * uk;
+            s2 = c2 * z0 + f2 * s2 + q2 * uk;
+            s3 = f3 * s3;
+            s4 = f4 * s4;
+            z0 = zn;
+        }
+    } else {
+        for &uk in rec_u.iter() {
+            z.push(Vector2::new(w[0], w[1]));
+            jac.push(SMatrix::<f64, 2, 4>::new(
+                w[2], w[4], w[6], w[8], w[3], w[5], w[7], w[9],
+            ));
+            w = pd * w + qd * uk;
+        }
     }
     (z, jac)
 }
@@ -2026,8 +2085,16 @@ mod tests {
             "k1_columns",
             "k2_columns",
             "alternatives",
+            "reference",
         ] {
             assert!(v.get(k).is_some(), "{k}");
+        }
+        // A recorded flight's modes beside the model file's reference modes.
+        let modes = &v["eigenvalues"];
+        for which in ["estimated", "reference"] {
+            for mode in ["short_period", "phugoid"] {
+                assert!(modes[which][mode][1].as_f64().unwrap() > 0.0, "{v}");
+            }
         }
         let input = IdentificationInput {
             config: c,
@@ -2044,6 +2111,7 @@ mod tests {
             keys,
             [
                 "alternatives",
+                "eigenvalues",
                 "estimated",
                 "k1_columns",
                 "k2_columns",

@@ -37,6 +37,8 @@ pub struct SteppedTask {
     pub period_ns: u64,
     pub deadline_ns: u64,
     pub offset_ns: u64,
+    /// The topics it writes.
+    pub outputs: Vec<String>,
     pub task: Box<dyn Task>,
 }
 
@@ -68,6 +70,7 @@ pub fn build_with(
             period_ns: t.period_us * 1000,
             deadline_ns: t.deadline_us() * 1000,
             offset_ns: t.offset_us * 1000,
+            outputs: t.outputs.values().cloned().collect(),
             task: make(s, t)?,
         });
     }
@@ -83,20 +86,21 @@ pub fn build_with(
 
 /// Steps every task released at logical time `t` (ns). Returns the number of releases.
 pub fn step_tick(tasks: &mut [SteppedTask], t: u64) -> u64 {
-    let mut n = 0;
-    for st in tasks.iter_mut() {
-        if t >= st.offset_ns && (t - st.offset_ns) % st.period_ns == 0 {
-            let index = (t - st.offset_ns) / st.period_ns;
-            st.task.step(&Release {
-                index,
-                logical_ns: t,
-                valid_from_ns: t + st.deadline_ns,
-                period_ns: st.period_ns,
-            });
-            n += 1;
-        }
+    tasks.iter_mut().map(|st| step_one(st, t) as u64).sum()
+}
+
+/// Steps `st` if it is released at logical time `t`; says whether it was.
+fn step_one(st: &mut SteppedTask, t: u64) -> bool {
+    if t < st.offset_ns || (t - st.offset_ns) % st.period_ns != 0 {
+        return false;
     }
-    n
+    st.task.step(&Release {
+        index: (t - st.offset_ns) / st.period_ns,
+        logical_ns: t,
+        valid_from_ns: t + st.deadline_ns,
+        period_ns: st.period_ns,
+    });
+    true
 }
 
 /// A plan for an in-process run (no run directory needed by the tasks).
@@ -169,17 +173,35 @@ pub fn run(
             &recorded_topics(&plan),
             &out.join("record"),
             &mcap,
-        )?;
+        )?
+        .with_writer_thread()?;
         let mut tasks = build_all(&plan, &domain)?;
         let tick = d.base_tick_us * 1000;
         let end = d.duration_ns();
         let mut releases = 0;
         let mut t = 0;
+        // Only the taps of topics whose writers released this tick have anything to read
+        // (every task publishes within its step), in the order a full poll would read them.
+        let writes: Vec<Vec<usize>> = tasks
+            .iter()
+            .map(|st| st.outputs.iter().filter_map(|o| taps.index_of(o)).collect())
+            .collect();
+        let mut due: Vec<usize> = Vec::with_capacity(writes.iter().map(Vec::len).sum());
         while t < end {
-            releases += step_tick(&mut tasks, t);
-            taps.poll(&mut rec);
+            due.clear();
+            for (st, w) in tasks.iter_mut().zip(&writes) {
+                if step_one(st, t) {
+                    releases += 1;
+                    due.extend_from_slice(w);
+                }
+            }
+            due.sort_unstable();
+            due.dedup();
+            taps.poll_taps(&due, &mut rec);
             t += tick;
         }
+        // Anything published outside a writer's own step (none today) is still recorded.
+        taps.poll(&mut rec);
         drop(tasks);
         finish(d, "lockstep", releases, rec, taps, out)
     })();

@@ -40,27 +40,143 @@ impl Observer for () {
     fn observe(&mut self, _: &str, _: &str, _: &[u8]) {}
 }
 
+/// The reading side of one recorded topic.
 struct Tap {
     reader: RawReader,
+    topic: String,
+    type_name: String,
+    rows: u64,
+}
+
+/// The writing side of one recorded topic: its CSV file and MCAP channel.
+struct TapFile {
     topic: String,
     layout: MessageLayout,
     csv: BufWriter<File>,
     channel: u16,
-    rows: u64,
     line: String,
     json: String,
 }
 
 type Mcap = mcap::Writer<BufWriter<File>>;
 
+/// Every file of a recording: one CSV per topic and the MCAP file. Formats and writes one
+/// sample at a time, on the thread that polls or on a writer thread of its own.
+struct Sink {
+    files: Vec<TapFile>,
+    mcap: Option<Mcap>,
+    mcap_error: Option<String>,
+}
+
+impl Sink {
+    fn write(&mut self, tap: usize, bytes: &[u8]) {
+        let TapFile {
+            layout,
+            csv,
+            channel,
+            line,
+            json,
+            ..
+        } = &mut self.files[tap];
+        line.clear();
+        csv_row(layout, bytes, line);
+        let _ = csv.write_all(line.as_bytes());
+        if let Some(w) = self.mcap.as_mut() {
+            let h = crate::bus::header_of(bytes);
+            json.clear();
+            layout.write_json(bytes, json);
+            let header = mcap::records::MessageHeader {
+                channel_id: *channel,
+                sequence: h.seq as u32,
+                log_time: h.logical_ns,
+                publish_time: h.publish_ns,
+            };
+            if let Err(e) = w.write_to_known_channel(&header, json.as_bytes()) {
+                self.mcap_error.get_or_insert_with(|| e.to_string());
+            }
+        }
+    }
+
+    /// Writes a batch of `[u16 tap][u32 length][bytes]` records, in order.
+    fn write_batch(&mut self, mut batch: &[u8]) {
+        while batch.len() >= 6 {
+            let tap = u16::from_ne_bytes([batch[0], batch[1]]) as usize;
+            let len = u32::from_ne_bytes(batch[2..6].try_into().unwrap()) as usize;
+            self.write(tap, &batch[6..6 + len]);
+            batch = &batch[6 + len..];
+        }
+    }
+
+    /// Flushes and closes every file: the first error, if any.
+    fn close(mut self, mcap_path: &str) -> Option<String> {
+        let mut error = self.mcap_error.take().map(|e| format!("{mcap_path}: {e}"));
+        for f in self.files.iter_mut() {
+            if let Err(e) = f.csv.flush() {
+                error.get_or_insert_with(|| format!("{}.csv: {e}", f.topic));
+            }
+        }
+        if let Some(mut w) = self.mcap.take() {
+            if let Err(e) = w.finish() {
+                error.get_or_insert_with(|| format!("{mcap_path}: {e}"));
+            }
+        }
+        error
+    }
+}
+
+/// Samples handed to a writer thread in batches of about this many bytes.
+const BATCH_BYTES: usize = 1 << 18;
+/// Batches in flight to the writer thread before the poller waits for it (bounds the memory).
+const BATCHES_IN_FLIGHT: usize = 16;
+
+/// Where polled samples go: formatted and written at once, or batched to a writer thread.
+enum Output {
+    Inline(Sink),
+    Thread {
+        batch: Vec<u8>,
+        tx: mpsc::SyncSender<Vec<u8>>,
+        writer: JoinHandle<Sink>,
+    },
+}
+
+impl Output {
+    #[inline]
+    fn write(&mut self, tap: usize, bytes: &[u8]) {
+        match self {
+            Output::Inline(sink) => sink.write(tap, bytes),
+            Output::Thread { batch, tx, .. } => {
+                batch.extend_from_slice(&(tap as u16).to_ne_bytes());
+                batch.extend_from_slice(&(bytes.len() as u32).to_ne_bytes());
+                batch.extend_from_slice(bytes);
+                if batch.len() >= BATCH_BYTES {
+                    let full = std::mem::replace(batch, Vec::with_capacity(BATCH_BYTES + 4096));
+                    let _ = tx.send(full);
+                }
+            }
+        }
+    }
+
+    fn into_sink(self) -> Sink {
+        match self {
+            Output::Inline(sink) => sink,
+            Output::Thread { batch, tx, writer } => {
+                let _ = tx.send(batch);
+                drop(tx);
+                writer
+                    .join()
+                    .unwrap_or_else(|_| panic!("the recording's writer thread panicked"))
+            }
+        }
+    }
+}
+
 /// Taps on a set of topics, polled by whoever owns them (the recorder thread, or the lockstep
 /// runner after every tick).
 pub struct Taps {
     _bus: Bus,
     taps: Vec<Tap>,
-    mcap: Option<Mcap>,
+    out: Output,
     mcap_path: String,
-    mcap_error: Option<String>,
 }
 
 fn open_tap(
@@ -69,7 +185,7 @@ fn open_tap(
     topic: &str,
     layout: &MessageLayout,
     dir: &Path,
-) -> Result<Tap, String> {
+) -> Result<(Tap, TapFile), String> {
     let reader = bus
         .raw_reader(topic, layout, qos::MAX_BUFFER)
         .map_err(|e| e.to_string())?;
@@ -93,16 +209,22 @@ fn open_tap(
     let channel = mcap
         .add_channel(schema, topic, MCAP_MESSAGE_ENCODING, &metadata)
         .map_err(|e| format!("record.mcap: {e}"))?;
-    Ok(Tap {
-        reader,
-        topic: topic.to_string(),
-        layout: layout.clone(),
-        csv,
-        channel,
-        rows: 0,
-        line: String::with_capacity(256),
-        json: String::with_capacity(512),
-    })
+    Ok((
+        Tap {
+            reader,
+            topic: topic.to_string(),
+            type_name: layout.type_name.clone(),
+            rows: 0,
+        },
+        TapFile {
+            topic: topic.to_string(),
+            layout: layout.clone(),
+            csv,
+            channel,
+            line: String::with_capacity(256),
+            json: String::with_capacity(512),
+        },
+    ))
 }
 
 /// The CSV header line of a topic of `layout` (no newline).
@@ -117,19 +239,30 @@ pub fn csv_header(layout: &MessageLayout) -> String {
 
 /// Appends the CSV line (with its newline) of one message's bytes.
 pub fn csv_row(layout: &MessageLayout, bytes: &[u8], line: &mut String) {
-    use std::fmt::Write as _;
     let h = crate::bus::header_of(bytes);
-    let _ = write!(
-        line,
-        "{},{},{},{},{}",
-        h.logical_ns, h.seq, h.flags, h.origin_ns, h.publish_ns
-    );
+    let mut int = itoa::Buffer::new();
+    for (i, v) in [
+        h.logical_ns,
+        h.seq,
+        h.flags as u64,
+        h.origin_ns,
+        h.publish_ns,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if i > 0 {
+            line.push(',');
+        }
+        line.push_str(int.format(v));
+    }
     layout.write_csv_payload(bytes, line);
     line.push('\n');
 }
 
 impl Taps {
     /// Opens a reader per topic, `DIR/<topic>.csv` for each, and the MCAP file `mcap_path`.
+    /// Samples are formatted and written by whoever polls.
     pub fn open(
         domain: &Domain,
         node: &str,
@@ -139,91 +272,115 @@ impl Taps {
     ) -> Result<Self, String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
-        let file = File::create(&mcap_path).map_err(|e| format!("{}: {e}", mcap_path.display()))?;
+        let file = File::create(mcap_path).map_err(|e| format!("{}: {e}", mcap_path.display()))?;
         let mut mcap = mcap::WriteOptions::new()
             .compression(None)
             .profile("skybus")
             .create(BufWriter::with_capacity(1 << 22, file))
             .map_err(|e| format!("{}: {e}", mcap_path.display()))?;
         let mut taps = Vec::new();
+        let mut files = Vec::new();
         for (topic, layout) in topics {
-            taps.push(open_tap(&bus, &mut mcap, topic, layout, dir)?);
+            let (tap, file) = open_tap(&bus, &mut mcap, topic, layout, dir)?;
+            taps.push(tap);
+            files.push(file);
         }
         Ok(Self {
             _bus: bus,
             taps,
-            mcap: Some(mcap),
+            out: Output::Inline(Sink {
+                files,
+                mcap: Some(mcap),
+                mcap_error: None,
+            }),
             mcap_path: mcap_path.display().to_string(),
-            mcap_error: None,
         })
     }
 
-    pub fn poll(&mut self, obs: &mut dyn Observer) {
-        let Self {
-            taps,
-            mcap,
-            mcap_error,
-            ..
-        } = self;
-        for tap in taps.iter_mut() {
-            let Tap {
-                reader,
-                topic,
-                layout,
-                csv,
-                channel,
-                rows,
-                line,
-                json,
-            } = tap;
-            reader.poll_with(|h, bytes| {
-                line.clear();
-                csv_row(layout, bytes, line);
-                let _ = csv.write_all(line.as_bytes());
-                if let Some(w) = mcap.as_mut() {
-                    json.clear();
-                    layout.write_json(bytes, json);
-                    let header = mcap::records::MessageHeader {
-                        channel_id: *channel,
-                        sequence: h.seq as u32,
-                        log_time: h.logical_ns,
-                        publish_time: h.publish_ns,
-                    };
-                    if let Err(e) = w.write_to_known_channel(&header, json.as_bytes()) {
-                        mcap_error.get_or_insert_with(|| e.to_string());
-                    }
+    /// Moves the formatting and writing to a thread of its own: the poller only copies each
+    /// sample's bytes into a batch. What the lockstep runner does, so that a recorded run is
+    /// not slowed by its own recording on a machine with a second core. The files are the
+    /// same, byte for byte.
+    pub fn with_writer_thread(mut self) -> Result<Self, String> {
+        let Output::Inline(mut sink) = std::mem::replace(
+            &mut self.out,
+            Output::Inline(Sink {
+                files: vec![],
+                mcap: None,
+                mcap_error: None,
+            }),
+        ) else {
+            return Ok(self);
+        };
+        let (tx, rx) = mpsc::sync_channel::<Vec<u8>>(BATCHES_IN_FLIGHT);
+        let writer = std::thread::Builder::new()
+            .name("record-writer".into())
+            .spawn(move || {
+                for batch in rx {
+                    sink.write_batch(&batch);
                 }
-                *rows += 1;
-                obs.observe(topic, &layout.type_name, bytes);
-            });
+                sink
+            })
+            .map_err(|e| format!("cannot start the recording's writer thread: {e}"))?;
+        self.out = Output::Thread {
+            batch: Vec::with_capacity(BATCH_BYTES + 4096),
+            tx,
+            writer,
+        };
+        Ok(self)
+    }
+
+    pub fn poll(&mut self, obs: &mut dyn Observer) {
+        for i in 0..self.taps.len() {
+            self.poll_tap(i, obs);
         }
+    }
+
+    /// Polls only the taps `which` (indices from [`Taps::index_of`]) — in lockstep, the topics
+    /// whose writers released this tick; every other tap is empty.
+    pub fn poll_taps(&mut self, which: &[usize], obs: &mut dyn Observer) {
+        for &i in which {
+            self.poll_tap(i, obs);
+        }
+    }
+
+    /// The tap index of `topic`, if it is recorded.
+    pub fn index_of(&self, topic: &str) -> Option<usize> {
+        self.taps.iter().position(|t| t.topic == topic)
+    }
+
+    fn poll_tap(&mut self, i: usize, obs: &mut dyn Observer) {
+        let Self { taps, out, .. } = self;
+        let Tap {
+            reader,
+            topic,
+            type_name,
+            rows,
+        } = &mut taps[i];
+        reader.poll_with(|_, bytes| {
+            out.write(i, bytes);
+            *rows += 1;
+            obs.observe(topic, type_name, bytes);
+        });
     }
 
     /// Drains, flushes and closes every file, and says what was kept.
     pub fn finish(mut self, obs: &mut dyn Observer) -> RecordingReport {
         self.poll(obs);
-        let mut topics = Vec::new();
-        let mut error = self
-            .mcap_error
-            .take()
-            .map(|e| format!("{}: {e}", self.mcap_path));
-        for t in self.taps.iter_mut() {
-            if let Err(e) = t.csv.flush() {
-                error.get_or_insert_with(|| format!("{}.csv: {e}", t.topic));
-            }
-            let s = t.reader.stats();
-            topics.push(RecordedTopic {
-                topic: t.topic.clone(),
-                type_name: t.layout.type_name.clone(),
-                messages: t.rows,
-                lost: s.dropped + s.rejected + s.receive_errors,
-            });
-        }
-        if let Some(mut w) = self.mcap.take() {
-            if let Err(e) = w.finish() {
-                error.get_or_insert_with(|| format!("{}: {e}", self.mcap_path));
-            }
-        }
+        let error = self.out.into_sink().close(&self.mcap_path);
+        let topics = self
+            .taps
+            .iter()
+            .map(|t| {
+                let s = t.reader.stats();
+                RecordedTopic {
+                    topic: t.topic.clone(),
+                    type_name: t.type_name.clone(),
+                    messages: t.rows,
+                    lost: s.dropped + s.rejected + s.receive_errors,
+                }
+            })
+            .collect();
         RecordingReport {
             mcap: self.mcap_path.clone(),
             complete: error.is_none(),
@@ -292,5 +449,76 @@ impl<O: Observer + Send + 'static> Recorder<O> {
         self.handle
             .join()
             .unwrap_or_else(|_| panic!("the recorder thread panicked"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{Header, Message, SunEstimate};
+
+    /// Records the same samples twice — formatted by the poller, and by the writer thread in
+    /// batches — and gets the same files, byte for byte, and the same counts.
+    #[test]
+    fn the_writer_thread_writes_what_the_poller_would() {
+        let base = std::env::temp_dir().join(format!("skybus-rec-{}", std::process::id()));
+        let topics = vec![("sun.estimate".to_string(), SunEstimate::layout())];
+        let mut texts = vec![];
+        for threaded in [false, true] {
+            let domain = Domain::new_for_this_process().unwrap();
+            let bus = Bus::open(&domain, "test.writer").unwrap();
+            let mut w = bus.writer::<SunEstimate>("sun.estimate").unwrap();
+            let dir = base.join(if threaded { "thread" } else { "inline" });
+            let mut taps = Taps::open(
+                &domain,
+                "test.recorder",
+                &topics,
+                &dir,
+                &dir.join("record.mcap"),
+            )
+            .unwrap();
+            if threaded {
+                taps = taps.with_writer_thread().unwrap();
+            }
+            w.connect();
+            // Enough samples for several batches, each polled at once.
+            for k in 0..3000u64 {
+                let mut m = SunEstimate::default();
+                m.direction = [0.6, -0.8 + k as f64 * 1e-9, -0.0];
+                m.residual_rms = 1.0 / (k + 1) as f64;
+                m.used_mask = k;
+                m.header = Header {
+                    logical_ns: 1_000_000 * (k + 1),
+                    ..Default::default()
+                };
+                w.publish(m).unwrap();
+                taps.poll(&mut ());
+            }
+            let report = taps.finish(&mut ());
+            assert!(report.complete, "{:?}", report.error);
+            assert_eq!(report.topics[0].messages, 3000, "{:?}", report.topics);
+            let csv = std::fs::read_to_string(dir.join("sun.estimate.csv")).unwrap();
+            // The wall-clock columns (origin, publish) differ between the two runs.
+            let csv: Vec<String> = csv
+                .lines()
+                .map(|l| {
+                    let c: Vec<&str> = l.split(',').collect();
+                    [&c[..3], &c[5..]].concat().join(",")
+                })
+                .collect();
+            let mcap = super::super::mcap_file::read(&dir.join("record.mcap")).unwrap();
+            let samples = &mcap["sun.estimate"].samples;
+            assert_eq!(samples.len(), 3000);
+            let payloads: Vec<(u64, Vec<u8>)> = samples
+                .iter()
+                .map(|(t, b)| (*t, b[std::mem::size_of::<Header>()..].to_vec()))
+                .collect();
+            texts.push((csv, payloads));
+            drop((w, bus));
+            domain.remove_all();
+        }
+        let _ = std::fs::remove_dir_all(&base);
+        assert!(texts[0] == texts[1]);
+        assert_eq!(texts[0].0.len(), 3001);
     }
 }

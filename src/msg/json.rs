@@ -208,46 +208,23 @@ fn push_key(out: &mut String, key: &str) {
     out.push_str("\":");
 }
 
+/// A value as JSON: floats `null` when not finite, and always with a fraction or an exponent,
+/// so that readers take them as floats (`-0` would read back as the integer 0 and lose its sign).
 fn push_value(bytes: &[u8], offset: usize, s: Scalar, out: &mut String) {
-    use core::fmt::Write as _;
-    let b = &bytes[offset..offset + s.size()];
-    let _ = match s {
-        Scalar::U8 => write!(out, "{}", b[0]),
-        Scalar::I8 => write!(out, "{}", b[0] as i8),
-        Scalar::U16 => write!(out, "{}", u16::from_ne_bytes([b[0], b[1]])),
-        Scalar::I16 => write!(out, "{}", i16::from_ne_bytes([b[0], b[1]])),
-        Scalar::U32 => write!(out, "{}", u32::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::I32 => write!(out, "{}", i32::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::U64 => write!(out, "{}", u64::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::I64 => write!(out, "{}", i64::from_ne_bytes(b.try_into().unwrap())),
+    let finite = match s {
         Scalar::F32 => {
-            let v = f32::from_ne_bytes(b.try_into().unwrap());
-            float(out, v.is_finite(), |o| write!(o, "{v}"))
+            f32::from_ne_bytes(bytes[offset..offset + 4].try_into().unwrap()).is_finite()
         }
         Scalar::F64 => {
-            let v = f64::from_ne_bytes(b.try_into().unwrap());
-            float(out, v.is_finite(), |o| write!(o, "{v}"))
+            f64::from_ne_bytes(bytes[offset..offset + 8].try_into().unwrap()).is_finite()
         }
+        _ => true,
     };
-}
-
-/// A float as JSON: `null` when not finite, and always with a fraction, so that readers take it
-/// as a float (`-0` would read back as the integer 0 and lose its sign).
-fn float(
-    out: &mut String,
-    finite: bool,
-    write: impl FnOnce(&mut String) -> core::fmt::Result,
-) -> core::fmt::Result {
-    if !finite {
+    if finite {
+        super::layout::push_scalar(bytes, offset, s, out);
+    } else {
         out.push_str("null");
-        return Ok(());
     }
-    let start = out.len();
-    write(out)?;
-    if !out[start..].contains(['.', 'e', 'E']) {
-        out.push_str(".0");
-    }
-    Ok(())
 }
 
 #[cfg(test)]

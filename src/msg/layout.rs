@@ -305,20 +305,30 @@ impl MessageLayout {
 
 /// Appends `,value` of the scalar at `offset` (native byte order), formatted as its own type.
 fn write_scalar(bytes: &[u8], offset: usize, s: Scalar, out: &mut String) {
-    use core::fmt::Write as _;
+    out.push(',');
+    push_scalar(bytes, offset, s, out);
+}
+
+/// Appends the scalar at `offset` (native byte order) as text: integers in decimal, floats in
+/// their shortest round-trip form (equal text = equal bits; always with a fraction or an
+/// exponent; `NaN`, `inf`, `-inf` when not finite). The one number format of CSV and JSON.
+pub(crate) fn push_scalar(bytes: &[u8], offset: usize, s: Scalar, out: &mut String) {
     let b = &bytes[offset..offset + s.size()];
-    let _ = match s {
-        Scalar::U8 => write!(out, ",{}", b[0]),
-        Scalar::I8 => write!(out, ",{}", b[0] as i8),
-        Scalar::U16 => write!(out, ",{}", u16::from_ne_bytes([b[0], b[1]])),
-        Scalar::I16 => write!(out, ",{}", i16::from_ne_bytes([b[0], b[1]])),
-        Scalar::U32 => write!(out, ",{}", u32::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::I32 => write!(out, ",{}", i32::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::F32 => write!(out, ",{}", f32::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::U64 => write!(out, ",{}", u64::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::I64 => write!(out, ",{}", i64::from_ne_bytes(b.try_into().unwrap())),
-        Scalar::F64 => write!(out, ",{}", f64::from_ne_bytes(b.try_into().unwrap())),
+    let mut int = itoa::Buffer::new();
+    let mut float = ryu::Buffer::new();
+    let text = match s {
+        Scalar::U8 => int.format(b[0]),
+        Scalar::I8 => int.format(b[0] as i8),
+        Scalar::U16 => int.format(u16::from_ne_bytes([b[0], b[1]])),
+        Scalar::I16 => int.format(i16::from_ne_bytes([b[0], b[1]])),
+        Scalar::U32 => int.format(u32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::I32 => int.format(i32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::U64 => int.format(u64::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::I64 => int.format(i64::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::F32 => float.format(f32::from_ne_bytes(b.try_into().unwrap())),
+        Scalar::F64 => float.format(f64::from_ne_bytes(b.try_into().unwrap())),
     };
+    out.push_str(text);
 }
 
 /// A type a message field may have. Implemented for the ten scalars and arrays of them.
@@ -336,8 +346,7 @@ macro_rules! scalar_field {
             const TYPE: FieldType = FieldType { scalar: Scalar::$s, len: 1, array: false };
             #[inline]
             fn write_csv(&self, out: &mut String) {
-                use core::fmt::Write as _;
-                let _ = write!(out, ",{}", self);
+                write_scalar(&self.to_ne_bytes(), 0, Scalar::$s, out);
             }
             #[inline]
             fn check(&self, name: &'static str, limit: f64) -> Result<(), Reject> {
