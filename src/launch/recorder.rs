@@ -56,6 +56,7 @@ struct TapFile {
     channel: u16,
     line: String,
     json: String,
+    json_text: crate::msg::JsonText,
 }
 
 type Mcap = mcap::Writer<BufWriter<File>>;
@@ -76,6 +77,7 @@ impl Sink {
             channel,
             line,
             json,
+            json_text,
             ..
         } = &mut self.files[tap];
         line.clear();
@@ -84,7 +86,7 @@ impl Sink {
         if let Some(w) = self.mcap.as_mut() {
             let h = crate::bus::header_of(bytes);
             json.clear();
-            layout.write_json(bytes, json);
+            json_text.write(bytes, json);
             let header = mcap::records::MessageHeader {
                 channel_id: *channel,
                 sequence: h.seq as u32,
@@ -223,6 +225,7 @@ fn open_tap(
             channel,
             line: String::with_capacity(256),
             json: String::with_capacity(512),
+            json_text: layout.json_text(),
         },
     ))
 }

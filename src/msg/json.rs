@@ -43,7 +43,18 @@ impl MessageLayout {
 
     /// Appends one message's bytes as JSON text (non-finite floats as `null`).
     pub fn write_json(&self, bytes: &[u8], out: &mut String) {
-        out.push('{');
+        self.json_text().write(bytes, out);
+    }
+
+    /// The JSON text of this layout's messages with the values left out, for writing many
+    /// messages of one layout ([`JsonText::write`]) without walking the layout each time.
+    pub fn json_text(&self) -> JsonText {
+        let mut segments = vec![];
+        let mut text = String::new();
+        let mut slot = |text: &mut String, offset: usize, scalar: Scalar| {
+            segments.push((std::mem::take(text), offset, scalar));
+        };
+        text.push('{');
         let mut open: Option<&str> = None;
         let mut first = true;
         for f in &self.fields {
@@ -53,41 +64,63 @@ impl MessageLayout {
             };
             if open != group {
                 if open.is_some() {
-                    out.push('}');
+                    text.push('}');
                     first = false;
                 }
                 if let Some(g) = group {
                     if !first {
-                        out.push(',');
+                        text.push(',');
                     }
-                    push_key(out, g);
-                    out.push('{');
+                    push_key(&mut text, g);
+                    text.push('{');
                     first = true;
                 }
                 open = group;
             }
             if !first {
-                out.push(',');
+                text.push(',');
             }
             first = false;
-            push_key(out, leaf);
+            push_key(&mut text, leaf);
             if f.ty.array {
-                out.push('[');
+                text.push('[');
             }
             for i in 0..f.ty.len {
                 if i > 0 {
-                    out.push(',');
+                    text.push(',');
                 }
-                push_value(bytes, f.offset + i * f.ty.scalar.size(), f.ty.scalar, out);
+                slot(&mut text, f.offset + i * f.ty.scalar.size(), f.ty.scalar);
             }
             if f.ty.array {
-                out.push(']');
+                text.push(']');
             }
         }
         if open.is_some() {
-            out.push('}');
+            text.push('}');
         }
-        out.push('}');
+        text.push('}');
+        JsonText {
+            segments,
+            tail: text,
+        }
+    }
+}
+
+/// A layout's JSON message text between its values: each value follows its segment's text.
+#[derive(Debug, Clone)]
+pub struct JsonText {
+    segments: Vec<(String, usize, Scalar)>,
+    tail: String,
+}
+
+impl JsonText {
+    /// Appends one message's bytes as JSON text (non-finite floats as `null`).
+    pub fn write(&self, bytes: &[u8], out: &mut String) {
+        for (text, offset, scalar) in &self.segments {
+            out.push_str(text);
+            push_value(bytes, *offset, *scalar, out);
+        }
+        out.push_str(&self.tail);
     }
 }
 

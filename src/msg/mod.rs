@@ -13,7 +13,7 @@ mod layout;
 mod macros;
 
 pub use iceoryx2::prelude::ZeroCopySend;
-pub use json::LAYOUT_KEYWORD;
+pub use json::{JsonText, LAYOUT_KEYWORD};
 pub use layout::{Field, FieldLayout, FieldType, LayoutField, MessageLayout, Scalar};
 
 use core::fmt;
