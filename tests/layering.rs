@@ -23,9 +23,8 @@ const MODULES: [&str; 15] = [
     "analyze",
 ];
 
-/// Cycles inside the flight bundle that are still to be untangled (its algorithms and models
-/// share types, and the deployment schema still validates the aircraft file).
-const KNOWN: [(&str, &str); 2] = [("algo", "sim"), ("config", "sim")];
+/// Cycles still to be untangled: none.
+const KNOWN: [(&str, &str); 0] = [];
 
 fn sources(dir: &Path, out: &mut String) {
     for e in std::fs::read_dir(dir).unwrap().flatten() {

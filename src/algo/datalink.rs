@@ -839,6 +839,39 @@ mod tests {
     use crate::sim::ship::{ManeuverStep, SeaState, ShipParams, ShipSim, ShipTruth};
 
     #[test]
+    fn the_ship_simulator_in_a_calm_sea_flies_eq_5_and_6() {
+        // Calm sea, constant a and ω from t = 0: the truth is the paper's eq. (5)–(6).
+        let mut p = ShipParams::steady(1, 8.0);
+        p.course0_deg = 30.0;
+        p.schedule = vec![ManeuverStep {
+            at_s: 0.0,
+            accel_m_s2: 0.05,
+            turn_rate_deg_s: 1.5,
+        }];
+        let mut sim = ShipSim::new(p).unwrap();
+        for _ in 0..120 {
+            sim.step(0.5);
+        }
+        let tr = sim.truth();
+        let m = ShipMotion {
+            speed_m_s: 8.0,
+            accel_m_s2: 0.05,
+            course_rad: 30f64.to_radians(),
+            turn_rate_rad_s: 1.5f64.to_radians(),
+        };
+        let (pos, m1) = propagate([0.0, 0.0], &m, 60.0);
+        assert!((tr.t_s - 60.0).abs() < 1e-9);
+        assert!(
+            (tr.x_m - pos[0]).abs() < 1e-6 && (tr.y_m - pos[1]).abs() < 1e-6,
+            "{tr:?} {pos:?}"
+        );
+        assert!((tr.speed - m1.speed_m_s).abs() < 1e-9);
+        assert!((tr.course - m1.course_rad).abs() < 1e-9);
+        assert!((tr.turn_rate - 1.5f64.to_radians()).abs() < 1e-12);
+        assert_eq!(tr.heave_m, 0.0);
+    }
+
+    #[test]
     fn tables_1_and_2_reproduced_to_four_decimals() {
         let cases = paper_cases();
         assert_eq!(cases.len(), 6);

@@ -631,7 +631,7 @@ pub fn characteristic_polynomial_4(a: &SMatrix<f64, 4, 4>) -> [f64; 5] {
 #[cfg(test)]
 pub(crate) fn test_aircraft() -> AircraftFile {
     AircraftFile::from_toml_str(
-        crate::config::DEFAULT_AIRCRAFT,
+        include_str!("../../config/aircraft/heavy-transport.toml"),
         "config/aircraft/heavy-transport.toml",
     )
     .unwrap()
@@ -643,7 +643,7 @@ mod tests {
 
     /// The shipped aircraft file (the test reads it from the repository, the library never does).
     fn heavy_transport_text() -> String {
-        crate::config::DEFAULT_AIRCRAFT.to_string()
+        include_str!("../../config/aircraft/heavy-transport.toml").to_string()
     }
 
     fn heavy_transport() -> AircraftFile {

@@ -1,5 +1,5 @@
 //! Seeded maneuvering-ship simulator: the "truth" for the ship-motion datalink predictors
-//! of [`crate::algo::datalink`] (seed paper 3, Muzylev–Shukailo–Amelin, seed 002, lines
+//! of `algo::datalink` (seed paper 3, Muzylev–Shukailo–Amelin, seed 002, lines
 //! 390–559).
 //!
 //! # Model
@@ -443,7 +443,6 @@ impl ShipSim {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::algo::datalink::{propagate, ShipMotion};
 
     fn maneuvering(seed: u64) -> ShipParams {
         ShipParams {
@@ -479,39 +478,6 @@ mod tests {
             differs |= ta.heave_m != tc.heave_m || ta.x_m != tc.x_m;
         }
         assert!(differs);
-    }
-
-    #[test]
-    fn calm_sea_matches_closed_form() {
-        // Calm sea, constant a and ω from t = 0: the truth is the paper's eq. (5)–(6).
-        let mut p = ShipParams::steady(1, 8.0);
-        p.course0_deg = 30.0;
-        p.schedule = vec![ManeuverStep {
-            at_s: 0.0,
-            accel_m_s2: 0.05,
-            turn_rate_deg_s: 1.5,
-        }];
-        let mut sim = ShipSim::new(p).unwrap();
-        for _ in 0..120 {
-            sim.step(0.5);
-        }
-        let tr = sim.truth();
-        let m = ShipMotion {
-            speed_m_s: 8.0,
-            accel_m_s2: 0.05,
-            course_rad: 30f64.to_radians(),
-            turn_rate_rad_s: 1.5f64.to_radians(),
-        };
-        let (pos, m1) = propagate([0.0, 0.0], &m, 60.0);
-        assert!((tr.t_s - 60.0).abs() < 1e-9);
-        assert!(
-            (tr.x_m - pos[0]).abs() < 1e-6 && (tr.y_m - pos[1]).abs() < 1e-6,
-            "{tr:?} {pos:?}"
-        );
-        assert!((tr.speed - m1.speed_m_s).abs() < 1e-9);
-        assert!((tr.course - m1.course_rad).abs() < 1e-9);
-        assert!((tr.turn_rate - 1.5f64.to_radians()).abs() < 1e-12);
-        assert_eq!(tr.heave_m, 0.0);
     }
 
     #[test]
