@@ -24,9 +24,5 @@ fn main() -> CuResult<()> {
         limiter.limit(&clock);
     }
     let _stopped = running.stop()?; // calls each task's stop() -> sink prints stats
-
-    // Option B (instead of A): generated loop, honours runtime.rate_target_hz, stops on SIGINT:
-    //   let _stopped = app.run_until_shutdown()?;
-    //   run with:  timeout -s INT 10 ./target/release/cu-bench
     Ok(())
 }
