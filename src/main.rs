@@ -1216,7 +1216,8 @@ fn analyze(what: AnalyzeCmd) -> ExitCode {
             seed,
             json,
         } => {
-            use skybus::algo::identification::{analyze_json, IdentificationInput};
+            use skybus::algo::identification::IdentificationInput;
+            use skybus::analyze::identification::analyze_json;
             let csv = match &input {
                 None => None,
                 Some(p) => match std::fs::read_to_string(p) {

@@ -1,4 +1,5 @@
 pub mod datalink;
+pub mod identification;
 pub mod mems;
 pub mod roll;
 pub mod sensing;

@@ -289,7 +289,7 @@ impl IdentifierTask {
     fn identify(
         input: crate::algo::identification::IdentificationInput,
     ) -> Result<IdentificationEstimate, String> {
-        let v = crate::algo::identification::analyze_json(input).map_err(|e| e.to_string())?;
+        let v = crate::analyze::identification::analyze_json(input).map_err(|e| e.to_string())?;
         let four = |key: &str| -> Result<[f64; 4], String> {
             let mut o = [0.0; 4];
             for (i, k) in ["u24", "u31", "u33", "u34"].iter().enumerate() {
