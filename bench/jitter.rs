@@ -7,10 +7,16 @@
 //! them alike: skybus as a deployment runs it (`keep_awake`: a SCHED_IDLE spinner per CPU so
 //! the vCPU never halts) and without it, and cyclictest as it runs by default (it holds
 //! `/dev/cpu_dma_latency` at 0, keeping the CPUs out of deep idle) and with `--laptop` (without
-//! that). The ratios (skybus / cyclictest, each pair with and without its stay-awake measure) at
-//! p50, p99, p99.9 and max come from the same run. Both lock their memory.
+//! that), and skybus with `keep_awake` and a 50 µs `spin_margin_us` (it wakes that much early
+//! and spins to the release). Every configuration runs twice per round: on both CPUs of an idle
+//! machine, and on CPU 0 alone while `stress-ng --cpu 1 --taskset 1` loads the other CPU at
+//! normal priority. The ratios (skybus / cyclictest at p50, p99, p99.9 and max: plain against
+//! `--laptop`, keep_awake and keep_awake + spin margin against cyclictest's default) come from
+//! the same run. Both lock their memory.
 //!
-//! `cargo bench --bench jitter [-- --quick] [-- --json]` (cyclictest: `apt install rt-tests`).
+//! `cargo bench --bench jitter [-- --quick] [-- --json]` (cyclictest: `apt install rt-tests`;
+//! the loaded rows need stress-ng: `apt install stress-ng`, else they are left out and the
+//! output says so).
 
 use skybus::exec::{Executor, Release, Task, TaskFactory, TaskRun, Timeline};
 use skybus::metrics::LatencyHistogram;
@@ -23,22 +29,29 @@ impl Task for Nothing {
     fn step(&mut self, _: &Release) {}
 }
 
-fn cores() -> Vec<usize> {
+fn all_cores() -> Vec<usize> {
     let n = std::thread::available_parallelism().map_or(1, |n| n.get());
     (0..n.min(2)).collect()
 }
 
-/// One round of the skybus executor: a do-nothing task per CPU at 1 kHz for `secs`.
-fn skybus_round(secs: f64, keep_awake: bool, into: &mut LatencyHistogram) -> Result<(), String> {
-    let _awake = keep_awake.then(|| skybus::exec::rt::KeepAwake::start(&cores()));
-    let tasks: Vec<(TaskRun, TaskFactory)> = cores()
-        .into_iter()
-        .map(|c| {
+/// One round of the skybus executor: a do-nothing task per CPU of `cores` at 1 kHz for `secs`.
+fn skybus_round(
+    cores: &[usize],
+    secs: f64,
+    keep_awake: bool,
+    spin_margin_ns: u64,
+    into: &mut LatencyHistogram,
+) -> Result<(), String> {
+    let _awake = keep_awake.then(|| skybus::exec::rt::KeepAwake::start(cores));
+    let tasks: Vec<(TaskRun, TaskFactory)> = cores
+        .iter()
+        .map(|&c| {
             let run = TaskRun {
                 name: format!("jitter-{c}"),
                 core: c,
                 priority: 80,
                 try_realtime: true,
+                spin_margin_ns,
                 ..TaskRun::unprivileged("jitter", 1_000_000)
             };
             let f: TaskFactory = Box::new(|| Ok(Box::new(Nothing) as Box<dyn Task>));
@@ -61,15 +74,20 @@ fn skybus_round(secs: f64, keep_awake: bool, into: &mut LatencyHistogram) -> Res
 }
 
 /// One round of cyclictest with the same threads, period, priority and CPUs.
-fn cyclictest_round(secs: f64, laptop: bool, into: &mut LatencyHistogram) -> Result<(), String> {
-    let cpus = cores()
+fn cyclictest_round(
+    cores: &[usize],
+    secs: f64,
+    laptop: bool,
+    into: &mut LatencyHistogram,
+) -> Result<(), String> {
+    let cpus = cores
         .iter()
         .map(|c| c.to_string())
         .collect::<Vec<_>>()
         .join(",");
     let out = Command::new("cyclictest")
         .args([
-            &format!("-t{}", cores().len()),
+            &format!("-t{}", cores.len()),
             &format!("-a{cpus}"),
             "-p80",
             "-i1000",
@@ -114,77 +132,169 @@ fn cyclictest_round(secs: f64, laptop: bool, into: &mut LatencyHistogram) -> Res
     Ok(())
 }
 
+/// `stress-ng --cpu 1` pinned to CPU 1 for as long as it lives (None: not installed).
+struct Load(std::process::Child);
+
+impl Load {
+    fn start() -> Option<Self> {
+        Command::new("stress-ng")
+            .args([
+                "--cpu",
+                "1",
+                "--taskset",
+                "1",
+                "--timeout",
+                "3600s",
+                "--quiet",
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .ok()
+            .map(Load)
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        // stress-ng's workers follow their parent's SIGTERM.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        let _ = self.0.wait();
+    }
+}
+
+/// The configurations, in the order they alternate: (tool, mode).
+const CONFIGS: [(&str, &str); 5] = [
+    ("skybus", "keep_awake"),
+    ("cyclictest", "cpu_dma_latency 0"),
+    ("skybus", "plain"),
+    ("cyclictest", "--laptop"),
+    ("skybus", "keep_awake + spin_margin 50 µs"),
+];
+/// Each skybus mode and the cyclictest mode it is compared with (indices into CONFIGS).
+const PAIRS: [(usize, usize); 3] = [(0, 1), (2, 3), (4, 1)];
+
+fn round(cores: &[usize], secs: f64, h: &mut [LatencyHistogram]) -> Result<(), String> {
+    skybus_round(cores, secs, true, 0, &mut h[0])?;
+    cyclictest_round(cores, secs, false, &mut h[1])?;
+    skybus_round(cores, secs, false, 0, &mut h[2])?;
+    cyclictest_round(cores, secs, true, &mut h[3])?;
+    skybus_round(cores, secs, true, 50_000, &mut h[4])
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let quick = args.iter().any(|a| a == "--quick");
     let json = args.iter().any(|a| a == "--json");
-    let (rounds, secs) = if quick { (1, 4.0) } else { (3, 10.0) };
+    let (rounds, secs) = if quick { (1, 2.0) } else { (3, 10.0) };
     let _ = skybus::exec::rt::lock_all();
-    let names = [
-        "skybus (keep_awake)",
-        "skybus",
-        "cyclictest",
-        "cyclictest --laptop",
-    ];
-    let mut h: Vec<LatencyHistogram> = (0..4).map(|_| LatencyHistogram::new()).collect();
+    let loads: Vec<(&str, Vec<usize>)> = if all_cores().len() > 1 {
+        vec![("idle", all_cores()), ("other CPU loaded", vec![0])]
+    } else {
+        vec![("idle", all_cores())]
+    };
+    let mut h: Vec<Vec<LatencyHistogram>> = loads
+        .iter()
+        .map(|_| {
+            (0..CONFIGS.len())
+                .map(|_| LatencyHistogram::new())
+                .collect()
+        })
+        .collect();
+    let mut notes = vec![];
+    let mut measured = vec![true; loads.len()];
     for _ in 0..rounds {
-        let r = skybus_round(secs, true, &mut h[0])
-            .and_then(|()| cyclictest_round(secs, false, &mut h[2]))
-            .and_then(|()| skybus_round(secs, false, &mut h[1]))
-            .and_then(|()| cyclictest_round(secs, true, &mut h[3]));
-        if let Err(e) = r {
-            eprintln!("jitter: {e}");
-            std::process::exit(2);
+        for (i, (load, cores)) in loads.iter().enumerate() {
+            let _hog = if *load == "idle" {
+                None
+            } else {
+                match Load::start() {
+                    Some(l) => Some(l),
+                    None => {
+                        if measured[i] {
+                            notes.push(
+                                "no stress-ng (apt install stress-ng): no loaded rows".to_string(),
+                            );
+                        }
+                        measured[i] = false;
+                        continue;
+                    }
+                }
+            };
+            if let Err(e) = round(cores, secs, &mut h[i]) {
+                eprintln!("jitter: {e}");
+                std::process::exit(2);
+            }
         }
     }
-    let p: Vec<_> = h.iter().map(|x| x.summary_us()).collect();
     let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { f64::NAN };
-    let ratios = |a: usize, b: usize| {
-        serde_json::json!({
-            "p50": ratio(p[a].p50, p[b].p50),
-            "p99": ratio(p[a].p99, p[b].p99),
-            "p999": ratio(p[a].p999, p[b].p999),
-            "max": ratio(p[a].max, p[b].max),
-        })
-    };
+    let mut results = vec![];
+    let mut ratios = serde_json::Map::new();
+    for (i, (load, cores)) in loads.iter().enumerate().filter(|(i, _)| measured[*i]) {
+        let p: Vec<_> = h[i].iter().map(|x| x.summary_us()).collect();
+        for ((tool, mode), x) in CONFIGS.iter().zip(&p) {
+            results.push(serde_json::json!({
+                "tool": tool, "mode": mode, "load": load, "cpus": cores,
+                "p50_us": x.p50, "p99_us": x.p99, "p999_us": x.p999, "p9999_us": x.p9999,
+                "max_us": x.max, "samples": x.count,
+            }));
+        }
+        for (a, b) in PAIRS {
+            ratios.insert(
+                format!(
+                    "skybus {} / cyclictest {}, {load}",
+                    CONFIGS[a].1, CONFIGS[b].1
+                ),
+                serde_json::json!({
+                    "p50": ratio(p[a].p50, p[b].p50),
+                    "p99": ratio(p[a].p99, p[b].p99),
+                    "p999": ratio(p[a].p999, p[b].p999),
+                    "max": ratio(p[a].max, p[b].max),
+                }),
+            );
+        }
+    }
     let host = skybus::exec::host::HostFacts::probe();
     if json {
         println!(
             "{}",
             serde_json::json!({
-                "bench": "jitter",
-                "rounds": rounds,
-                "seconds_per_round": secs,
-                "cpus": cores(),
-                "host": host,
-                "latency_us": names.iter().zip(&p).map(|(n, x)| (n.to_string(), *x)).collect::<std::collections::BTreeMap<_, _>>(),
-                "ratio_awake": ratios(0, 2),
-                "ratio_plain": ratios(1, 3),
+                "bench": "jitter", "rounds": rounds, "seconds_per_round": secs, "host": host,
+                "results": results, "ratios": ratios, "notes": notes,
             })
         );
         return;
     }
     println!(
-        "wake-up latency, 1 kHz, SCHED_FIFO 80, CPUs {:?}, {rounds} round(s) of {secs} s each, alternating",
-        cores()
+        "wake-up latency, 1 kHz, SCHED_FIFO 80, {rounds} round(s) of {secs} s per configuration, alternating"
     );
     println!(
-        "{:<22} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "samples"
+        "{:<12} {:<32} {:<17} {:>8} {:>8} {:>9} {:>9} {:>8}",
+        "tool", "mode", "load", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "samples"
     );
-    for (name, x) in names.iter().zip(&p) {
+    for r in &results {
         println!(
-            "{name:<22} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9}",
-            x.p50, x.p99, x.p999, x.max, x.count
+            "{:<12} {:<32} {:<17} {:>8.1} {:>8.1} {:>9.1} {:>9.1} {:>8}",
+            r["tool"].as_str().unwrap(),
+            r["mode"].as_str().unwrap(),
+            r["load"].as_str().unwrap(),
+            r["p50_us"].as_f64().unwrap(),
+            r["p99_us"].as_f64().unwrap(),
+            r["p999_us"].as_f64().unwrap(),
+            r["max_us"].as_f64().unwrap(),
+            r["samples"]
         );
     }
-    for (label, a, b) in [("ratio, staying awake", 0, 2), ("ratio, plain", 1, 3)] {
+    for (k, v) in &ratios {
         println!(
-            "{label:<22} {:>9.2} {:>9.2} {:>9.2} {:>9.2}",
-            ratio(p[a].p50, p[b].p50),
-            ratio(p[a].p99, p[b].p99),
-            ratio(p[a].p999, p[b].p999),
-            ratio(p[a].max, p[b].max)
+            "{k:<70} {:>6.2} {:>6.2} {:>6.2} {:>6.2}",
+            v["p50"].as_f64().unwrap(),
+            v["p99"].as_f64().unwrap(),
+            v["p999"].as_f64().unwrap(),
+            v["max"].as_f64().unwrap()
         );
+    }
+    for n in &notes {
+        println!("note: {n}");
     }
 }
