@@ -2,18 +2,6 @@
 //! fixed-point re-splitting, and the estimate's covariance (eq. 10–11).
 
 use super::*;
-#[allow(unused_imports)]
-use nalgebra::{Complex, Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
-#[allow(unused_imports)]
-use rand::SeedableRng;
-#[allow(unused_imports)]
-use rand_chacha::ChaCha8Rng;
-#[allow(unused_imports)]
-use rand_distr::{Distribution, Normal};
-#[allow(unused_imports)]
-use serde::{Deserialize, Serialize};
-#[allow(unused_imports)]
-use serde_json::{json, Value};
 
 /// Weight R of the criterion (10).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -58,6 +58,14 @@
 //!   `Ψ_σ`, scaling signal and noise alike. Only a non-conformal weight (e.g. the diagonal of
 //!   the inverse noise covariance, [`Weighting::DiagInverseNoise`]) makes K matter.
 
+// What the files below share (each starts with `use super::*`).
+use nalgebra::{Complex, Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
 mod config;
 mod estimate;
 mod model;
@@ -142,10 +150,6 @@ impl IdentificationInput {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Matrix2, Matrix4, Vector4};
-    use rand::SeedableRng;
-    use rand_chacha::ChaCha8Rng;
-    use rand_distr::Distribution;
 
     fn cfg_text() -> String {
         let p = concat!(

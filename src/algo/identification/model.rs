@@ -2,18 +2,6 @@
 //! the four unknowns (eq. 12–14), and the separation of the eigenvalues into two groups.
 
 use super::*;
-#[allow(unused_imports)]
-use nalgebra::{Complex, Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
-#[allow(unused_imports)]
-use rand::SeedableRng;
-#[allow(unused_imports)]
-use rand_chacha::ChaCha8Rng;
-#[allow(unused_imports)]
-use rand_distr::{Distribution, Normal};
-#[allow(unused_imports)]
-use serde::{Deserialize, Serialize};
-#[allow(unused_imports)]
-use serde_json::{json, Value};
 
 /// The four poorly known elements of U.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

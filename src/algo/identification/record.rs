@@ -1,18 +1,6 @@
 //! A flight record and its CSV form.
 
 use super::*;
-#[allow(unused_imports)]
-use nalgebra::{Complex, Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
-#[allow(unused_imports)]
-use rand::SeedableRng;
-#[allow(unused_imports)]
-use rand_chacha::ChaCha8Rng;
-#[allow(unused_imports)]
-use rand_distr::{Distribution, Normal};
-#[allow(unused_imports)]
-use serde::{Deserialize, Serialize};
-#[allow(unused_imports)]
-use serde_json::{json, Value};
 
 /// A uniformly sampled record; u is held constant over [t_k, t_k+1) (zero-order hold).
 #[derive(Debug, Clone, PartialEq)]

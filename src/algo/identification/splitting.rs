@@ -1,18 +1,6 @@
 //! The splitting (eq. 3–8): admissible transforming matrices K, their noise traces.
 
 use super::*;
-#[allow(unused_imports)]
-use nalgebra::{Complex, Matrix2, Matrix4, SMatrix, SVector, Vector2, Vector4};
-#[allow(unused_imports)]
-use rand::SeedableRng;
-#[allow(unused_imports)]
-use rand_chacha::ChaCha8Rng;
-#[allow(unused_imports)]
-use rand_distr::{Distribution, Normal};
-#[allow(unused_imports)]
-use serde::{Deserialize, Serialize};
-#[allow(unused_imports)]
-use serde_json::{json, Value};
 
 /// One admissible splitting: K = (K1^{i1 j1} K2^{i2 j2}), M = K⁻¹, Λσ, Lσ, Nσ = Lσ Mσ, Hσ = Nσ b.
 #[derive(Debug, Clone, PartialEq)]
