@@ -69,13 +69,14 @@ pub fn analyze(what: AnalyzeCmd) -> ExitCode {
                     Ok(c) if c[0] == 0.0 => {
                         return fail("--coeffs: a0, the leading coefficient, must not be 0")
                     }
-                    Ok(c) if c.len() >= 2 => skybus::algo::stability::analyze_coeffs_json(&c),
+                    Ok(c) if c.len() >= 2 => skybus::analyze::stability::analyze_coeffs_json(&c),
                     Ok(_) => return fail("--coeffs needs at least a0,a1"),
                     Err(e) => return fail(e),
                 },
                 (None, Some(n), Some(l)) => match parse_list("--leading", &l) {
                     Ok(l) if l.len() == 3 => {
-                        match skybus::algo::stability::analyze_order_json(n, [l[0], l[1], l[2]]) {
+                        match skybus::analyze::stability::analyze_order_json(n, [l[0], l[1], l[2]])
+                        {
                             Ok(v) => v,
                             Err(e) => return fail(e),
                         }
@@ -85,9 +86,9 @@ pub fn analyze(what: AnalyzeCmd) -> ExitCode {
                 },
                 (None, None, None) => {
                     // The paper's own examples: n = 7 and n = 6 with leading coefficients 3, 2, 1.
-                    let a = skybus::algo::stability::analyze_order_json(7, [3.0, 2.0, 1.0])
+                    let a = skybus::analyze::stability::analyze_order_json(7, [3.0, 2.0, 1.0])
                         .expect("paper example");
-                    let b = skybus::algo::stability::analyze_order_json(6, [3.0, 2.0, 1.0])
+                    let b = skybus::analyze::stability::analyze_order_json(6, [3.0, 2.0, 1.0])
                         .expect("paper example");
                     serde_json::json!({ "examples": [a, b] })
                 }

@@ -79,7 +79,7 @@
 
 use nalgebra::DMatrix;
 use serde::Serialize;
-use serde_json::{json, Value};
+
 use thiserror::Error;
 
 /// Errors of [`extreme_points`] / [`extreme_points_recurrent`].
@@ -122,7 +122,7 @@ impl ExtremePoint {
 }
 
 /// Drop exact trailing zeros: the order of a polynomial is its last nonzero coefficient.
-fn trim(coeffs: &[f64]) -> &[f64] {
+pub fn trim(coeffs: &[f64]) -> &[f64] {
     let mut n = coeffs.len();
     while n > 0 && coeffs[n - 1] == 0.0 {
         n -= 1;
@@ -426,7 +426,8 @@ pub fn extreme_points_recurrent(
     check_finite(pts)
 }
 
-fn rel_agree(a: &[ExtremePoint], b: &[ExtremePoint], tol: f64) -> bool {
+/// Whether two sets of extreme points agree to `tol` relative, coefficient by coefficient.
+pub fn rel_agree(a: &[ExtremePoint], b: &[ExtremePoint], tol: f64) -> bool {
     a.len() == b.len()
         && a.iter().zip(b).all(|(p, q)| {
             p.name == q.name
@@ -436,48 +437,6 @@ fn rel_agree(a: &[ExtremePoint], b: &[ExtremePoint], tol: f64) -> bool {
                     .zip(&q.coefficients)
                     .all(|(x, y)| (x - y).abs() <= tol * x.abs().max(y.abs()) || x == y)
         })
-}
-
-/// JSON for `skybus analyze stability --coeffs …`: stability verdict, sorted roots, Hurwitz
-/// minors, margin and the extreme points for this polynomial's own three leading
-/// coefficients (empty, with `points_error`, when the theorem does not apply).
-/// Non-finite numbers serialise as `null`.
-pub fn analyze_coeffs_json(coeffs: &[f64]) -> Value {
-    let c = trim(coeffs);
-    let rts: Vec<Value> = roots(c).iter().map(|&(re, im)| json!([re, im])).collect();
-    let mut v = json!({
-        "stable": is_stable(c),
-        "roots": rts,
-        "hurwitz_minors": hurwitz_minors(c),
-        "margin": stability_margin(c),
-        "points": [],
-    });
-    if c.len() >= 4 {
-        let n = c.len() - 1;
-        match extreme_points(n, [c[n - 2], c[n - 1], c[n]]) {
-            Ok(p) => v["points"] = json!(p),
-            Err(e) => v["points_error"] = json!(e.to_string()),
-        }
-    } else {
-        v["points_error"] = json!(StabilityError::OrderTooSmall {
-            order: c.len().saturating_sub(1)
-        }
-        .to_string());
-    }
-    v
-}
-
-/// JSON for `skybus analyze stability --order N --leading a_{n-2},a_{n-1},a_n`: the closed-form
-/// points and whether the recurrent form reproduces them to 1e-9 relative.
-pub fn analyze_order_json(order: usize, leading: [f64; 3]) -> Result<Value, StabilityError> {
-    let p = extreme_points(order, leading)?;
-    let r = extreme_points_recurrent(order, leading)?;
-    Ok(json!({
-        "order": order,
-        "leading": leading,
-        "points": p,
-        "recurrent_agrees": rel_agree(&p, &r, 1e-9),
-    }))
 }
 
 #[cfg(test)]
@@ -648,8 +607,6 @@ mod tests {
                 let a = extreme_points(n, l).unwrap();
                 let b = extreme_points_recurrent(n, l).unwrap();
                 assert!(rel_agree(&a, &b, 1e-9), "n={n} {l:?}\n{a:?}\n{b:?}");
-                let j = analyze_order_json(n, l).unwrap();
-                assert_eq!(j["recurrent_agrees"], true);
             }
         }
     }
@@ -1092,22 +1049,5 @@ mod tests {
                 );
             }
         }
-    }
-
-    #[test]
-    fn json_shapes() {
-        let v = analyze_coeffs_json(&[6.0, 11.0, 6.0, 1.0]); // (s+1)(s+2)(s+3)
-        assert_eq!(v["stable"], true);
-        assert_eq!(v["roots"].as_array().unwrap().len(), 3);
-        assert_eq!(v["hurwitz_minors"].as_array().unwrap().len(), 3);
-        assert!((v["margin"].as_f64().unwrap() - 1.0).abs() < 1e-12);
-        assert_eq!(v["points"][0]["name"], "max");
-        assert!((v["points"][0]["coefficients"][0].as_f64().unwrap() - 66.0).abs() < 1e-12);
-        let v = analyze_coeffs_json(&[1.0, 1.0]);
-        assert!(v["points_error"].is_string() && v["points"].as_array().unwrap().is_empty());
-        let v = analyze_order_json(6, [3.0, 2.0, 1.0]).unwrap();
-        assert_eq!(v["order"], 6);
-        assert_eq!(v["points"][1]["name"], "B");
-        assert_eq!(v["recurrent_agrees"], true);
     }
 }

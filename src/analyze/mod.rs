@@ -3,3 +3,4 @@ pub mod identification;
 pub mod mems;
 pub mod roll;
 pub mod sensing;
+pub mod stability;
