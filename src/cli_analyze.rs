@@ -112,7 +112,8 @@ pub fn analyze(what: AnalyzeCmd) -> ExitCode {
             plot,
             json,
         } => {
-            use skybus::algo::sun_sensor::{analyze_json, analyze_text, DetectorLayout, McParams};
+            use skybus::algo::sun_sensor::DetectorLayout;
+            use skybus::analyze::sun_sensor::{analyze_json, analyze_text, McParams};
             let layout = match &layout {
                 None => DetectorLayout::paper_default(),
                 Some(p) => match std::fs::read_to_string(p) {

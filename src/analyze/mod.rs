@@ -4,3 +4,4 @@ pub mod mems;
 pub mod roll;
 pub mod sensing;
 pub mod stability;
+pub mod sun_sensor;
