@@ -169,9 +169,8 @@ pub fn analyze(what: AnalyzeCmd) -> ExitCode {
             seed,
             json,
         } => {
-            use skybus::algo::ins_session::{
-                analyze_compare_json, analyze_input_json, SessionParams,
-            };
+            use skybus::algo::ins_session::SessionParams;
+            use skybus::analyze::ins::{analyze_compare_json, analyze_input_json};
             let params = SessionParams::default();
             let v = match (input, compare) {
                 (Some(p), false) => match std::fs::read_to_string(&p) {

@@ -6,6 +6,11 @@ use crate::algo::identification::*;
 use nalgebra::{Matrix4, Vector4};
 use serde_json::{json, Value};
 
+/// The four unknowns as `{"u24", "u31", "u33", "u34"}`.
+fn unknowns_json(u: &Unknowns) -> Value {
+    json!({"u24": u.u24, "u31": u.u31, "u33": u.u33, "u34": u.u34})
+}
+
 fn cols_json(c: (usize, usize)) -> Value {
     json!([c.0, c.1])
 }
@@ -55,13 +60,13 @@ pub fn analyze_json(input: IdentificationInput) -> Result<Value> {
         .collect();
     let mut out = serde_json::Map::new();
     if simulated {
-        out.insert("true".into(), cfg.truth.to_json());
+        out.insert("true".into(), unknowns_json(&cfg.truth));
     } else {
         // The model file's [truth], e.g. a third party's linearization: what a recorded flight's
         // estimates are compared with.
-        out.insert("reference".into(), cfg.truth.to_json());
+        out.insert("reference".into(), unknowns_json(&cfg.truth));
     }
-    out.insert("estimated".into(), est.unknowns.to_json());
+    out.insert("estimated".into(), unknowns_json(&est.unknowns));
     let modes = |u: &Unknowns| match eigen_groups(&cfg.known.matrix(u)) {
         Ok(g) => json!({"short_period": [g.fast.0, g.fast.1], "phugoid": [g.slow.0, g.slow.1]}),
         Err(e) => json!({"error": e.to_string()}),
@@ -74,7 +79,7 @@ pub fn analyze_json(input: IdentificationInput) -> Result<Value> {
             if simulated { "true" } else { "reference" }: modes(&cfg.truth),
         }),
     );
-    out.insert("std".into(), est.std.to_json());
+    out.insert("std".into(), unknowns_json(&est.std));
     out.insert("k1_columns".into(), cols_json(est.splitting.k1_columns));
     out.insert("k2_columns".into(), cols_json(est.splitting.k2_columns));
     out.insert("alternatives".into(), Value::Array(alternatives));
@@ -157,7 +162,7 @@ fn monte_carlo_json(
         seed,
         &[KChoice::LeastTrace, KChoice::WorstTrace],
     )?;
-    let arr = |a: [f64; 4]| Unknowns::from_array(a).to_json();
+    let arr = |a: [f64; 4]| unknowns_json(&Unknowns::from_array(a));
     let est: Vec<Value> = sums
         .iter()
         .map(|s| {

@@ -1,5 +1,6 @@
 pub mod datalink;
 pub mod identification;
+pub mod ins;
 pub mod mems;
 pub mod roll;
 pub mod sensing;

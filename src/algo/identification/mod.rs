@@ -64,7 +64,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
-use serde_json::{json, Value};
 
 mod config;
 mod estimate;

@@ -25,9 +25,6 @@ impl Unknowns {
             u34: a[3],
         }
     }
-    pub(crate) fn to_json(self) -> Value {
-        json!({"u24": self.u24, "u31": self.u31, "u33": self.u33, "u34": self.u34})
-    }
 }
 
 /// The known part of the model: a11, a12, a14, a21 and the control vector b.
