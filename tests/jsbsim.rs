@@ -198,17 +198,12 @@ fn the_identifier_recovers_jsbsims_737_from_its_recorded_flights() {
     let seeds = 1..=8;
     for seed in seeds.clone() {
         let rec = dir.join(format!("seed-{seed}"));
-        let out = std::process::Command::new(python())
-            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/jsbsim/longitudinal.py"))
-            .args(["737", "5000", "200"])
-            .arg(&rec)
-            .args([&seed.to_string(), "--hold-altitude"])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        run_ok(
+            std::process::Command::new(python())
+                .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/jsbsim/longitudinal.py"))
+                .args(["737", "5000", "200"])
+                .arg(&rec)
+                .args([&seed.to_string(), "--hold-altitude"]),
         );
         let out = run_ok(
             skybus()

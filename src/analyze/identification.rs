@@ -109,15 +109,16 @@ fn monte_carlo_json(
     // noise in the new variables: η = Nσ ξ, sampled with the simulator's generator
     let mut acc = vec![[0.0f64; 4]; ranked.len()];
     let mut count = 0usize;
+    // The noise-free record is the same for every trial.
+    let clean = simulate(
+        &cfg.known,
+        &cfg.truth,
+        &cfg.simulation,
+        &cfg.noise.sigma,
+        0.0,
+        0,
+    )?;
     for t in 0..trials {
-        let clean = simulate(
-            &cfg.known,
-            &cfg.truth,
-            &cfg.simulation,
-            &cfg.noise.sigma,
-            0.0,
-            0,
-        )?;
         let noisy = simulate(
             &cfg.known,
             &cfg.truth,

@@ -305,6 +305,9 @@ impl Taps {
     /// not slowed by its own recording on a machine with a second core. The files are the
     /// same, byte for byte.
     pub fn with_writer_thread(mut self) -> Result<Self, String> {
+        if matches!(self.out, Output::Thread { .. }) {
+            return Ok(self);
+        }
         let Output::Inline(mut sink) = std::mem::replace(
             &mut self.out,
             Output::Inline(Sink {
@@ -313,7 +316,7 @@ impl Taps {
                 mcap_error: None,
             }),
         ) else {
-            return Ok(self);
+            unreachable!("checked above")
         };
         let (tx, rx) = mpsc::sync_channel::<Vec<u8>>(BATCHES_IN_FLIGHT);
         let writer = std::thread::Builder::new()
