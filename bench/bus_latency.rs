@@ -13,7 +13,8 @@ use skybus::bus::{qos, Bus, Domain};
 use skybus::exec::clock::{monotonic_ns, sleep_until};
 use skybus::exec::rt::pin_to_core;
 use skybus::metrics::{LatencyHistogram, Percentiles};
-use skybus::msg::{GyroSample, Header};
+use skybus::msg::Header;
+use skybus::flight::msg::GyroSample;
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 

@@ -1,4 +1,4 @@
-//! The `identifier` service process. All logic lives in the library; see `skybus::tasks`.
+//! The `identifier` service process. All logic lives in the library; see `skybus::flight::tasks`.
 fn main() -> std::process::ExitCode {
-    skybus::launch::service::service_main(skybus::config::TaskKind::Identifier)
+    skybus::flight::service_main(skybus::flight::TaskKind::Identifier)
 }

@@ -1,4 +1,4 @@
-//! The `stability-monitor` service process. All logic lives in the library; see `skybus::tasks`.
+//! The `stability-monitor` service process. All logic lives in the library; see `skybus::flight::tasks`.
 fn main() -> std::process::ExitCode {
-    skybus::launch::service::service_main(skybus::config::TaskKind::StabilityMonitor)
+    skybus::flight::service_main(skybus::flight::TaskKind::StabilityMonitor)
 }

@@ -17,7 +17,7 @@ pub fn analyze(what: AnalyzeCmd) -> ExitCode {
         } => {
             let (text, origin) = match &aircraft {
                 None => (
-                    config::DEFAULT_AIRCRAFT.to_string(),
+                    skybus::flight::DEFAULT_AIRCRAFT.to_string(),
                     "<embedded>/config/aircraft/heavy-transport.toml".to_string(),
                 ),
                 Some(p) => match std::fs::read_to_string(p) {
@@ -43,7 +43,7 @@ pub fn analyze(what: AnalyzeCmd) -> ExitCode {
                     .iter()
                     .map(|r| (r.0, r.1, r.2, r.3, r.4, bank_deg))
                     .collect();
-                if let Err(e) = skybus::report::plot::bank_capture(
+                if let Err(e) = skybus::flight::plots::bank_capture(
                     &p,
                     &format!("{bank_deg}° bank capture, nonlinear plant"),
                     &pts,
@@ -264,7 +264,7 @@ pub fn analyze(what: AnalyzeCmd) -> ExitCode {
                 .map(|p| p.display().to_string())
                 .unwrap_or_else(|| "simulated flight data".into());
             let model_text = match &model {
-                None => config::TU154B_LONGITUDINAL.to_string(),
+                None => skybus::flight::TU154B_LONGITUDINAL.to_string(),
                 Some(p) => match std::fs::read_to_string(p) {
                     Ok(t) => t,
                     Err(e) => return fail(format!("{}: {e}", p.display())),

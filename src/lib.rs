@@ -20,7 +20,8 @@
 //! - [`launch`] — spawning, supervising and stopping service processes; the service runtime;
 //! - [`top`] — `skybus top`: the live view of a running deployment, from its status pages;
 //! - [`report`] — report.json, the deadline table, HdrHistogram logs;
-//! - [`tasks`] — the bus glue of each task kind;
+//! - [`flight`] — the flight bundle on that API: its messages, kinds, deployment sections, task
+//!   bodies and scoring (the core above knows none of it);
 //! - [`algo`] — the seed papers' algorithms, pure and allocation-free per step;
 //! - [`sim`] — plants and sensors.
 
@@ -30,6 +31,7 @@ pub mod bus;
 pub mod component;
 pub mod config;
 pub mod exec;
+pub mod flight;
 pub mod gateway;
 pub mod launch;
 pub mod metrics;
@@ -38,6 +40,5 @@ pub mod report;
 pub mod sched;
 pub mod sim;
 pub mod status;
-pub mod tasks;
 pub mod time;
 pub mod top;

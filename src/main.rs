@@ -765,8 +765,7 @@ fn load_with(
     let loaded = load(path)?;
     match aircraft {
         None => Some(loaded),
-        Some(a) => loaded
-            .with_aircraft(a)
+        Some(a) => skybus::flight::with_aircraft(loaded, a)
             .map_err(|e| eprintln!("skybus: {e}"))
             .ok(),
     }
@@ -774,7 +773,7 @@ fn load_with(
 
 /// Loads a deployment (None = the embedded default), printing why it cannot be loaded.
 fn load(path: Option<&std::path::Path>) -> Option<config::LoadedDeployment> {
-    config::load(path)
+    config::load(path, &skybus::flight::FLIGHT)
         .map_err(|e| eprintln!("skybus: {e}"))
         .ok()
 }
@@ -933,19 +932,10 @@ fn run_lockstep(
                     r.releases,
                     r.seed
                 );
-                for c in &r.flight.captures {
-                    outln!(
-                        "bank {:.1}° → {:.1}° at {:.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
-                        c.from_deg, c.to_deg, c.at_s, c.overshoot_deg,
-                        c.settling_s.map(|v| format!("{v:.2} s")).unwrap_or_else(|| "never".into()),
-                        c.final_error_deg
-                    );
+                for text in &r.section_text {
+                    out!("{text}");
                 }
-                outln!(
-                    "max |sideslip| {:.3}°; records in {}",
-                    r.flight.max_sideslip_deg,
-                    out.join("record").display()
-                );
+                outln!("records in {}", out.join("record").display());
             }
             ExitCode::SUCCESS
         }

@@ -122,7 +122,7 @@ fn roll_autopilot_plots_and_refuses_bad_aircraft() {
     let bad = dir.join("bad.toml");
     std::fs::write(
         &bad,
-        skybus::config::DEFAULT_AIRCRAFT.replacen("my_omega_y = -", "my_omega_y = ", 1),
+        skybus::flight::DEFAULT_AIRCRAFT.replacen("my_omega_y = -", "my_omega_y = ", 1),
     )
     .unwrap();
     let out = skybus()

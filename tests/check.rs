@@ -97,7 +97,7 @@ fn malformed_deployments_name_file_key_and_fix() {
         (
             "unknown-key",
             base.replace("seed = 42", "seed = 42\nsed = 1"),
-            &["unknown field `sed`"],
+            &["key `sed`", "is not a key of a deployment"],
         ),
         (
             "wrong-type",
@@ -179,7 +179,7 @@ fn malformed_deployments_name_file_key_and_fix() {
 #[test]
 fn a_bad_aircraft_file_is_refused_naming_the_key() {
     let dir = scratch("bad-aircraft");
-    let aircraft = skybus::config::DEFAULT_AIRCRAFT.replacen("mx_omega_x = -", "mx_omega_x = ", 1);
+    let aircraft = skybus::flight::DEFAULT_AIRCRAFT.replacen("mx_omega_x = -", "mx_omega_x = ", 1);
     std::fs::write(dir.join("plane.toml"), aircraft).unwrap();
     let text = default_toml().replace(
         "file = \"embedded:heavy-transport\"",
@@ -199,7 +199,7 @@ fn a_bad_aircraft_file_is_refused_naming_the_key() {
 fn a_bank_command_the_aircraft_cannot_fly_is_refused_by_the_design_check() {
     let dir = scratch("bad-bank");
     // A rudder too small for the 30° turn's trim.
-    let aircraft = skybus::config::DEFAULT_AIRCRAFT.replacen(
+    let aircraft = skybus::flight::DEFAULT_AIRCRAFT.replacen(
         "rudder_max_deg = 25.0",
         "rudder_max_deg = 0.2",
         1,

@@ -41,7 +41,7 @@ fn bank_capture_meets_the_papers_overshoot_and_sideslip() {
 #[test]
 fn sideslip_returns_to_zero_after_a_rudder_pulse() {
     let input =
-        skybus::analyze::roll::RollAnalysisInput::new(skybus::config::DEFAULT_AIRCRAFT, "embedded");
+        skybus::analyze::roll::RollAnalysisInput::new(skybus::flight::DEFAULT_AIRCRAFT, "embedded");
     let p = skybus::analyze::roll::rudder_pulse(&input).unwrap();
     eprintln!("10° rudder pulse: {p:?}");
     assert!(

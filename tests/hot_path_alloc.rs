@@ -90,7 +90,7 @@ fn voluntary_switches() -> i64 {
 }
 
 fn default_tasks(domain: &Domain) -> Vec<SteppedTask> {
-    let loaded = skybus::config::load_default().unwrap();
+    let loaded = skybus::config::load_default(&skybus::flight::FLIGHT).unwrap();
     let plan = plan_for(&loaded, domain).unwrap();
     build_all(&plan, domain).unwrap()
 }
@@ -293,7 +293,7 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("udp-gyro.toml");
     std::fs::write(&cfg, text).unwrap();
-    let loaded = skybus::config::load_file(&cfg).unwrap();
+    let loaded = skybus::config::load_file(&cfg, &skybus::flight::FLIGHT).unwrap();
     let domain = Domain::new_for_this_process().unwrap();
     let plan = plan_for(&loaded, &domain).unwrap();
     let registry = skybus::component::Registry::new().kind(skybus::gateway::udp::kind());
@@ -305,7 +305,7 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
             .clone(),
     );
     let mut gw = registry.build(&plan, &gw_spec, &domain, "hot.gw").unwrap();
-    let mut filter = skybus::tasks::build(&plan, &filter_spec, &domain, "hot.filter").unwrap();
+    let mut filter = skybus::flight::tasks::build(skybus::flight::TaskKind::GyroFilter, &plan, &filter_spec, &domain, "hot.filter").unwrap();
     gw.connect();
     filter.connect();
     gw.warm_up();

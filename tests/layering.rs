@@ -5,8 +5,11 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-const MODULES: [&str; 15] = [
+const MODULES: [&str; 17] = [
     "msg",
+    "status",
+    "top",
+    "flight",
     "time",
     "bus",
     "exec",
@@ -16,7 +19,6 @@ const MODULES: [&str; 15] = [
     "launch",
     "report",
     "component",
-    "tasks",
     "gateway",
     "algo",
     "sim",
@@ -76,10 +78,18 @@ fn no_two_modules_import_each_other() {
         cycles.is_empty(),
         "modules importing each other: {cycles:?}"
     );
-    // The core below the launcher knows neither the launcher nor the flight bundle.
-    for core in ["msg", "time", "bus", "exec", "sched", "metrics"] {
-        for up in ["launch", "tasks", "algo", "sim", "component", "report"] {
+    // The core below the launcher knows neither the launcher nor the service API.
+    for core in ["msg", "time", "bus", "exec", "sched", "metrics", "status"] {
+        for up in ["launch", "component", "report", "config"] {
             assert!(!deps[core].contains(up), "{core} imports {up}");
+        }
+    }
+    // The core knows no flight: no module of it imports the flight bundle, whose kinds,
+    // messages, sections and scoring it is handed at run time (`config::Bundle`).
+    let bundle = ["flight", "algo", "sim", "analyze"];
+    for core in MODULES.iter().filter(|m| !bundle.contains(m)) {
+        for b in bundle {
+            assert!(!deps[core].contains(b), "the core module {core} imports the flight bundle's {b}");
         }
     }
 }

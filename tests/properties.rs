@@ -16,7 +16,8 @@ fn config(cases: u32) -> Config {
     }
 }
 use skybus::gateway::wire::{PortSpec, Refusal, Wire};
-use skybus::msg::{AircraftState, GyroSample, Message};
+use skybus::msg::Message;
+use skybus::flight::msg::{AircraftState, GyroSample};
 
 fn gyro_wire() -> Wire {
     let spec: PortSpec = toml::from_str(
@@ -107,7 +108,7 @@ proptest! {
         line in 0usize..400,
         value in hostile_value(),
     ) {
-        let text = skybus::config::DEFAULT_DEPLOYMENT;
+        let text = skybus::flight::DEFAULT_DEPLOYMENT;
         let lines: Vec<&str> = text.lines().collect();
         let i = line % lines.len();
         let mangled: String = lines
@@ -119,7 +120,11 @@ proptest! {
             })
             .collect::<Vec<_>>()
             .join("\n");
-        match skybus::config::Deployment::parse(&mangled, "mangled.toml") {
+        use skybus::config::Bundle;
+        let flight = &skybus::flight::FLIGHT;
+        let parsed = skybus::config::Deployment::parse(&mangled, "mangled.toml", flight.sections())
+            .and_then(|d| flight.load(&d, None, "mangled.toml").map(|_| d));
+        match parsed {
             Ok(d) => {
                 // Accepted: then it is a deployment validation is content with.
                 prop_assert!(d.duration_s.is_finite() && d.duration_s > 0.0);

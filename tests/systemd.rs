@@ -79,7 +79,7 @@ fn units_verify_and_match_the_plan() {
             *p = (*p).max(t["priority"].as_u64().unwrap());
         }
     }
-    let loaded = skybus::config::load(Some(&config)).unwrap();
+    let loaded = skybus::config::load(Some(&config), &skybus::flight::FLIGHT).unwrap();
     for s in &loaded.deployment.services {
         let u = unit(&units, &format!("skybus-default-{}.service", s.name));
         let background = s.tasks.iter().all(|t| t.is_background());
@@ -178,7 +178,7 @@ fn the_units_fly_the_deployment() {
     let mut run = start(&units, "skybus-default-run.service", &notify_path);
     wait_ready(&sock, 1, "the run unit");
     assert!(run_dir.join("plan.json").is_file());
-    let loaded = skybus::config::load(Some(&config)).unwrap();
+    let loaded = skybus::config::load(Some(&config), &skybus::flight::FLIGHT).unwrap();
     let mut services: Vec<Child> = loaded
         .deployment
         .services

@@ -188,7 +188,7 @@ mod tests {
     use super::*;
 
     fn cfg() -> IdentConfig {
-        parse_config(crate::config::TU154B_LONGITUDINAL).unwrap()
+        parse_config(crate::sim::TU154B_LONGITUDINAL).unwrap()
     }
 
     #[test]

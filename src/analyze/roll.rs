@@ -462,7 +462,7 @@ mod tests {
 
     fn input() -> RollAnalysisInput {
         RollAnalysisInput::new(
-            crate::config::DEFAULT_AIRCRAFT,
+            crate::sim::DEFAULT_AIRCRAFT,
             "config/aircraft/heavy-transport.toml",
         )
     }

@@ -8,17 +8,22 @@
 //! ```no_run
 //! use skybus::component::{Context, Kind, Registry};
 //! use skybus::exec::{Release, Task};
-//! use skybus::msg::{AircraftState, SurfaceCommand};
 //!
-//! struct Echo { input: skybus::bus::Reader<AircraftState>, out: skybus::bus::Writer<SurfaceCommand> }
+//! skybus::message! {
+//!     #[type_name("example.Rate.v1")]
+//!     /// A rate, rad/s.
+//!     pub struct Rate { pub rad_s: f64 = 10.0 }
+//! }
+//!
+//! struct Echo { input: skybus::bus::Reader<Rate>, out: skybus::bus::Writer<Rate> }
 //! impl Task for Echo {
 //!     fn step(&mut self, r: &Release) { let _ = self.input.read_at(r.logical_ns); }
 //! }
 //! fn main() -> std::process::ExitCode {
 //!     Registry::new()
-//!         .kind(Kind::new("echo", |ctx: &mut Context| Ok(Echo { input: ctx.reader("state")?, out: ctx.writer("cmd")? }))
-//!             .input::<AircraftState>("state")
-//!             .output::<SurfaceCommand>("cmd"))
+//!         .kind(Kind::new("echo", |ctx: &mut Context| Ok(Echo { input: ctx.reader("in")?, out: ctx.writer("out")? }))
+//!             .input::<Rate>("in")
+//!             .output::<Rate>("out"))
 //!         .main()
 //! }
 //! ```

@@ -6,7 +6,6 @@
 //! to the same rules as a built-in one: every port wired, one writer per topic, and a reader's
 //! message type the writer's (same type name and same layout, or an error naming both sides).
 
-use super::kinds::{PortDir, TaskKind};
 use crate::msg::MessageLayout;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -60,13 +59,6 @@ pub struct Manifest {
 }
 
 impl Manifest {
-    /// The manifest of a binary that runs the built-in `kinds`.
-    pub fn of_builtin(kinds: &[TaskKind]) -> Self {
-        Self {
-            kinds: kinds.iter().map(|k| builtin_kind(*k)).collect(),
-        }
-    }
-
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).expect("manifest serialises")
     }
@@ -95,28 +87,6 @@ impl Manifest {
     }
 }
 
-fn builtin_kind(k: TaskKind) -> KindInfo {
-    KindInfo {
-        declared_ports: false,
-        name: k.name().to_string(),
-        ports: k
-            .ports()
-            .iter()
-            .map(|p| PortInfo {
-                name: p.name.to_string(),
-                dir: match p.dir {
-                    PortDir::In => "in",
-                    PortDir::Out => "out",
-                }
-                .into(),
-                optional: p.optional,
-                stale_after_us: None,
-                layout: p.msg.layout(),
-            })
-            .collect(),
-    }
-}
-
 /// Every kind a deployment can use, and the binary each service runs.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Catalog {
@@ -126,6 +96,9 @@ pub struct Catalog {
     pub binaries: BTreeMap<String, String>,
     /// Binary path → the kinds it said it runs.
     pub provides: BTreeMap<String, Vec<String>>,
+    /// Message types a deployment may name beside its kinds' ports (the bundle's), by type name.
+    #[serde(default)]
+    pub messages: BTreeMap<String, MessageLayout>,
 }
 
 /// Default directory of the service binaries: beside the running executable (cargo puts all
@@ -179,8 +152,9 @@ pub fn describe(binary: &Path) -> Result<Manifest, String> {
 impl Catalog {
     /// The layout of message type `type_name`: a built-in message, or one a kind's port uses.
     pub fn layout_of(&self, type_name: &str) -> Option<MessageLayout> {
-        crate::msg::MsgKind::from_type_name(type_name)
-            .map(|k| k.layout())
+        self.messages
+            .get(type_name)
+            .cloned()
             .or_else(|| {
                 self.kinds
                     .values()
@@ -249,17 +223,5 @@ impl Catalog {
         }
         Ok(out)
     }
-
-    /// The kinds of the flight bundle, known without running anything.
-    pub fn builtin() -> Self {
-        let mut c = Catalog::default();
-        for k in TaskKind::ALL {
-            c.kinds.insert(k.name().to_string(), builtin_kind(k));
-            c.provides
-                .entry(k.binary().to_string())
-                .or_default()
-                .push(k.name().to_string());
-        }
-        c
-    }
 }
+

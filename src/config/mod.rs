@@ -1,32 +1,23 @@
 //! Deployments: which services run, their tasks (period, deadline, WCET budget, core), how task
-//! ports are wired to topics, and the algorithm and scenario settings.
+//! ports are wired to topics, and the sections their bundle owns.
 //!
-//! Parsing is strict (`deny_unknown_fields`); every error names the file, the key and the fix.
-//! The default deployment (`config/default.toml`) and its aircraft are compiled into the binary.
+//! Parsing is strict; every error names the file, the key and the fix. A deployment is loaded
+//! with a [`Bundle`]: its kinds, its sections and the files they name (the flight bundle's
+//! default deployment and aircraft are compiled into the binary).
 
+pub mod bundle;
 pub mod catalog;
 mod deployment;
 pub mod fault;
-mod kinds;
 mod plan;
 
+pub use bundle::{Bundle, BundleRefusal, Evaluator, Files, Section};
 pub use catalog::{Catalog, KindInfo, Manifest, PortInfo};
 pub use deployment::*;
 pub use fault::{InjectedFault, Injection};
-pub use kinds::{PortDir, PortSpec, TaskKind};
 pub use plan::{Assignment, Plan};
 
-use std::path::{Path, PathBuf};
-
-/// The embedded default deployment.
-pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../config/default.toml");
-/// The embedded default aircraft.
-pub const DEFAULT_AIRCRAFT: &str = include_str!("../../config/aircraft/heavy-transport.toml");
-/// The embedded Tu-154B-like longitudinal model for `analyze identification`.
-pub const TU154B_LONGITUDINAL: &str =
-    include_str!("../../config/aircraft/tu154b-longitudinal.toml");
-/// Name under which the embedded default deployment reports itself in errors.
-pub const DEFAULT_ORIGIN: &str = "<embedded>/config/default.toml";
+use std::path::Path;
 
 /// A configuration error that says where and what.
 #[derive(Debug, thiserror::Error)]
@@ -49,96 +40,61 @@ pub enum ConfigError {
 pub struct LoadedDeployment {
     pub origin: String,
     pub deployment: Deployment,
-    /// Text of the aircraft file, handed to the services so they need no file access.
-    pub aircraft_toml: String,
-    pub aircraft_origin: String,
-    /// Other files the deployment names (sun-sensor layout, identification record), by key,
-    /// as (origin, text): read once at load, handed to the services in the plan.
-    pub files: std::collections::BTreeMap<String, (String, String)>,
+    /// Files the deployment's sections name, by key, as (origin, text): read once at load,
+    /// handed to the services in the plan.
+    pub files: Files,
     /// The kinds the deployment can use and the binary of every service.
     pub catalog: Catalog,
+    /// The bundle it was loaded with.
+    pub bundle: &'static dyn Bundle,
 }
 
-/// Keys of [`LoadedDeployment::files`].
-pub const SUN_LAYOUT_FILE: &str = "sun_sensor.layout";
-pub const IDENTIFICATION_INPUT_FILE: &str = "identification.input";
-
-/// Loads the embedded default deployment.
-pub fn load_default() -> Result<LoadedDeployment, ConfigError> {
-    let d = Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN)?;
-    let aircraft_origin = "<embedded>/config/aircraft/heavy-transport.toml".to_string();
-    finish(
-        d,
-        Path::new("."),
-        DEFAULT_ORIGIN.into(),
-        DEFAULT_AIRCRAFT.into(),
-        aircraft_origin,
-        Default::default(),
-    )
+/// Loads `bundle`'s default deployment (the one flown without a file).
+pub fn load_default(bundle: &'static dyn Bundle) -> Result<LoadedDeployment, ConfigError> {
+    let Some((origin, text)) = bundle.default_deployment() else {
+        return Err(ConfigError::Read {
+            file: "<default>".into(),
+            reason: format!("bundle `{}` has no default deployment; name a file", bundle.name()),
+        });
+    };
+    let d = Deployment::parse(text, origin, bundle.sections())?;
+    let files = bundle.load(&d, None, origin)?;
+    finish(d, Path::new("."), origin.into(), files, bundle)
 }
 
-/// Loads a deployment file; its aircraft path is relative to the deployment file.
-pub fn load_file(path: &Path) -> Result<LoadedDeployment, ConfigError> {
+/// Loads a deployment file; the files it names are relative to it.
+pub fn load_file(path: &Path, bundle: &'static dyn Bundle) -> Result<LoadedDeployment, ConfigError> {
     let origin = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
         file: origin.clone(),
         reason: e.to_string(),
     })?;
-    let d = Deployment::parse(&text, &origin)?;
-    let (aircraft_toml, aircraft_origin) = if d.aircraft.file == EMBEDDED_AIRCRAFT {
-        (
-            DEFAULT_AIRCRAFT.to_string(),
-            "<embedded>/config/aircraft/heavy-transport.toml".to_string(),
-        )
-    } else {
-        let base = path
-            .parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from("."));
-        let ap = base.join(&d.aircraft.file);
-        let t = std::fs::read_to_string(&ap).map_err(|e| ConfigError::Invalid {
-            file: origin.clone(),
-            key: "aircraft.file".into(),
-            problem: format!("cannot read `{}`: {e}", ap.display()),
-            fix: "give a path relative to the deployment file, or \"embedded:heavy-transport\""
-                .into(),
-        })?;
-        (t, ap.display().to_string())
+    let d = Deployment::parse(&text, &origin, bundle.sections())?;
+    let base = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => Path::new(".").to_path_buf(),
     };
-    let base = path
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("."));
-    let mut files = std::collections::BTreeMap::new();
-    for (key, rel) in [
-        (SUN_LAYOUT_FILE, d.sun_sensor.layout.clone()),
-        (IDENTIFICATION_INPUT_FILE, d.identification.input.clone()),
-    ] {
-        let Some(rel) = rel else { continue };
-        let p = base.join(&rel);
-        let text = std::fs::read_to_string(&p).map_err(|e| ConfigError::Invalid {
-            file: origin.clone(),
-            key: key.into(),
-            problem: format!("cannot read `{}`: {e}", p.display()),
-            fix: "give a path relative to the deployment file".into(),
-        })?;
-        files.insert(key.to_string(), (p.display().to_string(), text));
-    }
-    finish(d, &base, origin, aircraft_toml, aircraft_origin, files)
+    let files = bundle.load(&d, Some(&base), &origin)?;
+    finish(d, &base, origin, files, bundle)
 }
 
-/// `None` → the embedded default; `Some(path)` → that file.
-pub fn load(path: Option<&Path>) -> Result<LoadedDeployment, ConfigError> {
+/// `None` → the bundle's default; `Some(path)` → that file.
+pub fn load(path: Option<&Path>, bundle: &'static dyn Bundle) -> Result<LoadedDeployment, ConfigError> {
     match path {
-        None => load_default(),
-        Some(p) => load_file(p),
+        None => load_default(bundle),
+        Some(p) => load_file(p, bundle),
     }
 }
 
 /// The catalog of a deployment: the flight bundle's kinds, plus the manifest of every service
 /// binary that is not one of the bundle's (asked with `--describe`).
-pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog, ConfigError> {
-    let mut c = Catalog::builtin();
+pub fn catalog_for(
+    d: &Deployment,
+    base: &Path,
+    origin: &str,
+    bundle: &dyn Bundle,
+) -> Result<Catalog, ConfigError> {
+    let mut c = Catalog::of_bundle(bundle);
     for (i, s) in d.services.iter().enumerate() {
         let first = s.tasks.first().map(|t| t.kind.as_str()).unwrap_or("");
         let path = catalog::resolve_binary(s.binary.as_deref(), first, base);
@@ -147,7 +103,7 @@ pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog,
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_default();
         let is_bundle = s.binary.as_deref().is_none_or(|b| !b.contains('/'))
-            && TaskKind::ALL.iter().any(|k| k.binary() == bare);
+            && c.provides.contains_key(&bare);
         let key = if is_bundle {
             bare
         } else {
@@ -187,75 +143,21 @@ pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog,
     Ok(c)
 }
 
-impl LoadedDeployment {
-    /// The deployment flying another aircraft file (`run --aircraft FILE`): the file is checked
-    /// as any aircraft file is, and the deployment's flight condition becomes the file's own.
-    pub fn with_aircraft(mut self, path: &Path) -> Result<Self, ConfigError> {
-        let origin = std::fs::canonicalize(path)
-            .unwrap_or_else(|_| path.to_path_buf())
-            .display()
-            .to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
-            file: origin.clone(),
-            reason: e.to_string(),
-        })?;
-        let file =
-            crate::sim::aircraft::AircraftFile::from_toml_str(&text, &origin).map_err(|e| {
-                ConfigError::Parse {
-                    file: origin.clone(),
-                    message: e.to_string(),
-                }
-            })?;
-        self.deployment.aircraft.file = origin.clone();
-        self.deployment.aircraft.speed_m_s = file.flight.speed_m_s;
-        self.deployment.aircraft.pitch_deg = file.flight.pitch_deg;
-        self.aircraft_toml = text;
-        self.aircraft_origin = origin;
-        Ok(self)
-    }
-}
-
 fn finish(
     deployment: Deployment,
     base: &Path,
     origin: String,
-    aircraft_toml: String,
-    aircraft_origin: String,
-    files: std::collections::BTreeMap<String, (String, String)>,
+    files: Files,
+    bundle: &'static dyn Bundle,
 ) -> Result<LoadedDeployment, ConfigError> {
-    // The aircraft file must parse and be physically sensible before anything starts.
-    crate::sim::aircraft::AircraftFile::from_toml_str(&aircraft_toml, &aircraft_origin).map_err(
-        |e| ConfigError::Parse {
-            file: aircraft_origin.clone(),
-            message: e.to_string(),
-        },
-    )?;
-    // So must a sun-sensor layout and an identification record.
-    if let Some((o, t)) = files.get(SUN_LAYOUT_FILE) {
-        crate::algo::sun_sensor::DetectorLayout::from_toml_str(t, o).map_err(|e| {
-            ConfigError::Parse {
-                file: o.clone(),
-                message: e.to_string(),
-            }
-        })?;
-    }
-    if let Some((o, t)) = files.get(IDENTIFICATION_INPUT_FILE) {
-        crate::algo::identification::parse_csv(t).map_err(|e| ConfigError::Parse {
-            file: o.clone(),
-            message: e.to_string(),
-        })?;
-    }
-    let catalog = catalog_for(&deployment, base, &origin)?;
+    let catalog = catalog_for(&deployment, base, &origin, bundle)?;
     deployment.validate_wiring(&origin, &catalog)?;
     Ok(LoadedDeployment {
         origin,
         deployment,
-        aircraft_toml,
-        aircraft_origin,
         files,
         catalog,
+        bundle,
     })
 }
 
-#[cfg(test)]
-mod tests;

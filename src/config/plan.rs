@@ -19,11 +19,9 @@ pub struct Assignment {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Plan {
     pub deployment: Deployment,
-    pub aircraft_toml: String,
-    pub aircraft_origin: String,
-    /// Auxiliary files by key (see `config::LoadedDeployment::files`): (origin, text).
+    /// Files the bundle's sections name (see `config::LoadedDeployment::files`).
     #[serde(default)]
-    pub files: std::collections::BTreeMap<String, (String, String)>,
+    pub files: super::Files,
     /// Every kind's ports and every service's binary.
     pub catalog: Catalog,
     pub domain_prefix: String,
@@ -33,6 +31,10 @@ pub struct Plan {
     /// (`overrun`), the launcher the others.
     #[serde(default)]
     pub faults: Vec<super::InjectedFault>,
+    /// The bundle the launcher loaded the deployment with (in the launcher's process; a
+    /// service reading `plan.json` builds its tasks with its own constructors).
+    #[serde(skip, default = "super::bundle::no_bundle")]
+    pub bundle: &'static dyn super::Bundle,
 }
 
 impl Plan {

@@ -358,7 +358,17 @@ fn put(b: &mut [u8], at: usize, s: Scalar, big: bool, v: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::msg::{AircraftState, Message};
+    use crate::msg::Message;
+
+    crate::message! {
+        #[type_name("test.Attitude.v1")]
+        /// An attitude, as a device sends it.
+        pub struct AircraftState {
+            pub bank_rad: f64 = 3.2,
+            pub roll_rate_rad_s: f64 = 6.0,
+            pub sim_time_s: f64 = 1.0e9,
+        }
+    }
 
     fn spec(toml_text: &str) -> PortSpec {
         toml::from_str(toml_text).unwrap()

@@ -1,7 +1,7 @@
 //! Collecting a finished run into its report: merging the services' metrics files, the
 //! recording and the platform monitor's observations, and writing it all out.
 
-use super::flight_record::Recording;
+use crate::config::Evaluator;
 use super::plan::Plan;
 use super::RunOutcome;
 use crate::exec::monitor::{PlatformObservation, STALL_THRESHOLD_NS};
@@ -166,7 +166,7 @@ pub fn build(
     schedule: &Schedule,
     run_dir: &Path,
     outcome: &RunOutcome,
-    rec: &Recording,
+    rec: &dyn Evaluator,
     platform: &PlatformObservation,
     privileges: &crate::exec::rt::Privileges,
 ) -> Result<Report, String> {
@@ -355,8 +355,10 @@ pub fn build(
         recording: Default::default(),
         helpers: Vec::new(),
         health: outcome.events.clone(),
-        flight: flight(d, rec),
-    })
+        sections: Default::default(),
+        section_text: Vec::new(),
+    }
+    .with_sections(rec.sections(d)))
 }
 
 fn platform_report(
@@ -391,200 +393,15 @@ fn platform_report(
     }
 }
 
-/// Bank-capture scoring from the recorded true attitude and the scenario's bank steps.
-pub fn flight(d: &crate::config::Deployment, rec: &Recording) -> FlightReport {
-    let steps = &d.scenario.bank_steps;
-    let att = &rec.attitude;
-    let mut captures = Vec::new();
-    for (i, st) in steps.iter().enumerate() {
-        let from = if i == 0 { 0.0 } else { steps[i - 1].bank_deg };
-        if i == 0 && st.bank_deg == 0.0 {
-            continue;
-        }
-        let t0 = (st.at_s * 1e9) as u64;
-        let t1 = steps
-            .get(i + 1)
-            .map(|n| (n.at_s * 1e9) as u64)
-            .unwrap_or(u64::MAX);
-        let seg: Vec<_> = att.iter().filter(|(t, _, _)| *t >= t0 && *t < t1).collect();
-        if seg.is_empty() {
-            continue;
-        }
-        let dir = (st.bank_deg - from).signum();
-        let mut overshoot: f64 = 0.0;
-        let mut last_out = None;
-        for (t, bank, _) in &seg {
-            let b = bank.to_degrees();
-            overshoot = overshoot.max((b - st.bank_deg) * dir);
-            if (b - st.bank_deg).abs() > 1.0 {
-                last_out = Some(*t);
-            }
-        }
-        let end_t = seg.last().map(|s| s.0).unwrap_or(t0);
-        let settling_s = match last_out {
-            None => Some(0.0),
-            Some(t) if t < end_t => Some((t - t0) as f64 / 1e9),
-            _ => None,
-        };
-        let final_error_deg = seg
-            .last()
-            .map(|s| s.1.to_degrees() - st.bank_deg)
-            .unwrap_or(0.0);
-        captures.push(BankCapture {
-            at_s: st.at_s,
-            from_deg: from,
-            to_deg: st.bank_deg,
-            overshoot_deg: overshoot.max(0.0),
-            settling_s,
-            final_error_deg,
-        });
-    }
-    FlightReport {
-        identification: rec.last_identification.map(|e| IdentificationScore {
-            estimated: e.estimate,
-            std: e.std,
-            truth: (e.has_truth == 1).then_some(e.truth),
-            k1_columns: e.k1_columns,
-            k2_columns: e.k2_columns,
-        }),
-        sun: (!rec.sun.is_empty()).then(|| {
-            let n = rec.sun.len() as f64;
-            let iso = rec.sun.iter().fold(0u64, |m, s| m | s.1);
-            SunScore {
-                estimates: rec.sun.len() as u64,
-                rms_angle_error_rad: (rec.sun.iter().map(|s| s.0 * s.0).sum::<f64>() / n).sqrt(),
-                max_angle_error_rad: rec.sun.iter().map(|s| s.0).fold(0.0, f64::max),
-                isolated_detectors: (0..64)
-                    .filter(|i| iso >> i & 1 == 1)
-                    .map(|i| i + 1)
-                    .collect(),
-            }
-        }),
-        ins: (!rec.ins.is_empty()).then(|| {
-            let n = rec.ins.len() as f64;
-            let mut rejected = 0;
-            let mut last_session = 0;
-            for x in &rec.ins {
-                if x.0 == 1 && x.3 != last_session {
-                    rejected += x.2.count_ones();
-                    last_session = x.3;
-                }
-            }
-            InsScore {
-                sessions: rec.ins.last().map(|x| x.3).unwrap_or(0),
-                beta_rms_error_rad: (rec.ins.iter().map(|x| x.1 * x.1).sum::<f64>() / n).sqrt(),
-                beta_max_error_rad: rec.ins.iter().map(|x| x.1.abs()).fold(0.0, f64::max),
-                rejected_measurements: rejected,
-            }
-        }),
-        datalink: datalink_score(d, rec),
-        stability: rec.last_verdict.map(|v| StabilityReport {
-            verdict: if v.stable == 1 { "stable" } else { "unstable" }.into(),
-            margin: v.margin,
-            domain_ratio: v.domain_ratio,
-            coefficients: v.coefficients[..=v.order as usize].to_vec(),
-            roots: (0..v.order as usize)
-                .map(|i| [v.roots_re[i], v.roots_im[i]])
-                .collect(),
-            at_s: v.header.logical_ns as f64 * 1e-9,
-        }),
-        bank_overshoot_deg: captures.iter().map(|c| c.overshoot_deg).fold(0.0, f64::max),
-        max_sideslip_deg: att
-            .iter()
-            .map(|a| a.2.to_degrees().abs())
-            .fold(0.0, f64::max),
-        captures,
-        held_commands: rec.held_commands,
-        disengaged_commands: rec.disengaged_commands,
-        samples: att.len() as u64,
-    }
-}
-
-/// Errors of both deck predictors against the ship's truth at the same instants.
-pub fn datalink_score(d: &crate::config::Deployment, rec: &Recording) -> Option<DatalinkScore> {
-    if rec.predictions.is_empty() || rec.ship.is_empty() {
-        return None;
-    }
-    let link = d
-        .tasks()
-        .find(|(_, t)| t.kind == "ship-datalink")
-        .map(|(_, t)| t.clone());
-    let period_s = d.datalink.channel.period_us() as f64 * 1e-6;
-    let delay_s = link
-        .as_ref()
-        .map(|t| t.deadline_us() as f64 * 1e-6)
-        .unwrap_or(0.0);
-    let truth: std::collections::HashMap<u64, (f64, f64, f64)> =
-        rec.ship.iter().map(|s| (s.0, (s.1, s.2, s.3))).collect();
-    let changes: Vec<f64> = d.ship.maneuvers.iter().map(|m| m.at_s).collect();
-    let mut acc = [(0.0f64, 0.0f64, 0u64); 4]; // cv, ma, cv steady, ma steady: (sum sq, max, n)
-    let mut heave = (0.0, 0u64);
-    let mut stale = 0;
-    let mut n = 0;
-    for p in &rec.predictions {
-        let Some(&(x, y, h)) = truth.get(&p.0) else {
-            continue;
-        };
-        n += 1;
-        stale += p.6 as u64;
-        let t = p.0 as f64 * 1e-3;
-        // Information-free time: from a maneuver change until the first update that reports it
-        // arrives. No predictor can know about a maneuver before that.
-        let steady = !changes
-            .iter()
-            .any(|&c| t >= c && t < (c / period_s).ceil() * period_s + delay_s);
-        let ecv = ((p.1 - x).powi(2) + (p.2 - y).powi(2)).sqrt();
-        let ema = ((p.3 - x).powi(2) + (p.4 - y).powi(2)).sqrt();
-        for (i, e) in [(0, ecv), (1, ema)] {
-            let mut put = |k: usize| {
-                acc[k].0 += e * e;
-                acc[k].1 = acc[k].1.max(e);
-                acc[k].2 += 1;
-            };
-            put(i);
-            if steady {
-                put(i + 2);
-            }
-        }
-        heave.0 += (p.5 - h).powi(2);
-        heave.1 += 1;
-    }
-    let err = |k: usize| PredictionError {
-        rms_m: if acc[k].2 > 0 {
-            (acc[k].0 / acc[k].2 as f64).sqrt()
-        } else {
-            0.0
-        },
-        max_m: acc[k].1,
-        samples: acc[k].2,
-    };
-    Some(DatalinkScore {
-        channel: format!("{:?}", d.datalink.channel).to_lowercase(),
-        update_period_s: period_s,
-        transport_delay_s: delay_s,
-        constant_velocity: err(0),
-        maneuver_aware: err(1),
-        constant_velocity_steady: err(2),
-        maneuver_aware_steady: err(3),
-        heave_rms_m: if heave.1 > 0 {
-            (heave.0 / heave.1 as f64).sqrt()
-        } else {
-            0.0
-        },
-        predictions: n,
-        stale_predictions: stale,
-        rejected_updates: rec.predictions.last().map(|p| p.7).unwrap_or(0),
-    })
-}
-
 /// Writes `report.json`, `report.txt`, the HdrHistogram logs (`histograms/<task>.hlog`) and the
 /// plots (`plots/bank_capture.svg`, `plots/response_percentiles.svg`).
-pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result<(), String> {
+pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &dyn Evaluator) -> Result<(), String> {
     let json = serde_json::to_string_pretty(r).map_err(|e| e.to_string())?;
     std::fs::write(run_dir.join("report.json"), json).map_err(|e| e.to_string())?;
     std::fs::write(run_dir.join("report.txt"), print_table(r)).map_err(|e| e.to_string())?;
     let merged = write_hlogs(plan, run_dir)?;
-    let plots = flight_plots(run_dir, &r.deployment, rec)?;
+    let plots = plots_dir(run_dir)?;
+    rec.plots(&plots, &r.deployment)?;
     let curves: Vec<(String, &LatencyHistogram)> = merged
         .iter()
         .map(|(n, m)| (n.clone(), &m.response))
@@ -596,24 +413,10 @@ pub fn write(r: &Report, plan: &Plan, run_dir: &Path, rec: &Recording) -> Result
     )
 }
 
-/// Writes `DIR/plots/` with the bank-capture trajectory and the deck-prediction error of a
-/// recording; returns the plots directory.
-pub fn flight_plots(
-    run_dir: &Path,
-    title: &str,
-    rec: &Recording,
-) -> Result<std::path::PathBuf, String> {
+/// `DIR/plots/`, created.
+pub fn plots_dir(run_dir: &Path) -> Result<std::path::PathBuf, String> {
     let plots = run_dir.join("plots");
     std::fs::create_dir_all(&plots).map_err(|e| e.to_string())?;
-    crate::report::plot::bank_capture(
-        &plots.join("bank_capture.svg"),
-        &format!("{title}: flown trajectory"),
-        &rec.trajectory(4000),
-    )?;
-    crate::report::plot::prediction_error(
-        &plots.join("deck_prediction_error.svg"),
-        &rec.prediction_errors(),
-    )?;
     Ok(plots)
 }
 

@@ -33,16 +33,22 @@ pub fn python() -> PathBuf {
 #[derive(Debug, Clone)]
 pub struct Substitutions {
     pub dir: PathBuf,
-    pub aircraft: String,
+    /// `{KEY}` for every file the deployment's sections name (`{aircraft}`: the aircraft
+    /// file), by key: its path.
+    pub files: Vec<(String, String)>,
     pub out: PathBuf,
 }
 
 impl Substitutions {
     fn apply(&self, arg: &str) -> String {
-        arg.replace("{python}", &python().display().to_string())
+        let mut a = arg
+            .replace("{python}", &python().display().to_string())
             .replace("{dir}", &self.dir.display().to_string())
-            .replace("{aircraft}", &self.aircraft)
-            .replace("{out}", &self.out.display().to_string())
+            .replace("{out}", &self.out.display().to_string());
+        for (key, path) in &self.files {
+            a = a.replace(&format!("{{{key}}}"), path);
+        }
+        a
     }
 }
 

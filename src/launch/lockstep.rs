@@ -7,13 +7,11 @@
 //! also how a test counts allocations on the real task path, and a fast way to fly a scenario.
 
 use super::collect;
-use super::flight_record::Recording;
 use super::plan::{admit, assignments, Plan, RefusalError};
 use super::recorder::Taps;
 use crate::bus::Domain;
 use crate::config::LoadedDeployment;
 use crate::exec::{Release, Task};
-use crate::report::FlightReport;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -25,7 +23,12 @@ pub struct LockstepReport {
     pub duration_s: f64,
     pub seed: u64,
     pub releases: u64,
-    pub flight: FlightReport,
+    /// The sections the deployment's bundle scored (the flight bundle: `flight`).
+    #[serde(flatten)]
+    pub sections: std::collections::BTreeMap<String, serde_json::Value>,
+    /// What a person reads of them (not in the JSON).
+    #[serde(skip)]
+    pub section_text: Vec<String>,
     /// What the recorder kept.
     pub recording: crate::report::RecordingReport,
 }
@@ -46,7 +49,9 @@ pub struct SteppedTask {
 pub fn build_all(plan: &Plan, domain: &Domain) -> Result<Vec<SteppedTask>, String> {
     build_with(plan, |s, t| {
         let node = format!("lockstep.{}.{}", s.name, t.name);
-        crate::tasks::build(plan, t, domain, &node)
+        plan.bundle
+            .build(plan, t, domain, &node)
+            .unwrap_or_else(|| Err(format!("kind `{}` is not one of bundle `{}`'s", t.kind, plan.bundle.name())))
     })
 }
 
@@ -108,14 +113,13 @@ pub fn plan_for(loaded: &LoadedDeployment, domain: &Domain) -> Result<Plan, Refu
     let schedule = admit(loaded)?;
     Ok(Plan {
         deployment: loaded.deployment.clone(),
-        aircraft_toml: loaded.aircraft_toml.clone(),
-        aircraft_origin: loaded.aircraft_origin.clone(),
         files: loaded.files.clone(),
         catalog: loaded.catalog.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: String::new(),
         assignments: assignments(&schedule, &loaded.deployment),
         faults: Vec::new(),
+        bundle: loaded.bundle,
     })
 }
 
@@ -157,7 +161,7 @@ pub fn run(
     let in_process = loaded
         .deployment
         .tasks()
-        .all(|(_, t)| crate::config::TaskKind::from_name(&t.kind).is_some());
+        .all(|(_, t)| loaded.bundle.builds(&t.kind));
     let domain = Domain::new_for_this_process().map_err(|e| e.to_string())?;
     domain.remove_leftovers();
     let result = (|| -> Result<LockstepReport, String> {
@@ -166,7 +170,7 @@ pub fn run(
         }
         let plan = plan_for(&loaded, &domain).map_err(|e| e.to_string())?;
         let d = &plan.deployment;
-        let mut rec = Recording::default();
+        let mut rec = loaded.bundle.evaluator(&loaded.deployment);
         let mut taps = Taps::open(
             &domain,
             "lockstep.recorder",
@@ -231,7 +235,7 @@ fn finish(
     d: &crate::config::Deployment,
     mode: &str,
     releases: u64,
-    mut rec: Recording,
+    mut rec: Box<dyn crate::config::Evaluator>,
     taps: Taps,
     out: &Path,
 ) -> Result<LockstepReport, String> {
@@ -239,14 +243,17 @@ fn finish(
     if let Some(e) = &recording.error {
         return Err(format!("the recording is incomplete: {e}"));
     }
-    collect::flight_plots(out, &format!("{} ({mode})", d.name), &rec)?;
+    let plots = collect::plots_dir(out)?;
+    rec.plots(&plots, &format!("{} ({mode})", d.name))?;
+    let sections = rec.sections(d);
     Ok(LockstepReport {
         mode: mode.into(),
         deployment: d.name.clone(),
         duration_s: d.duration_s,
         seed: d.seed,
         releases,
-        flight: collect::flight(d, &rec),
+        section_text: sections.iter().map(|s| s.text.clone()).collect(),
+        sections: sections.into_iter().map(|s| (s.name, s.value)).collect(),
         recording,
     })
 }
@@ -277,7 +284,7 @@ fn across_processes(
     )
     .map_err(|e| e.to_string())?;
     let d = &plan.deployment;
-    let mut rec = Recording::default();
+    let mut rec = loaded.bundle.evaluator(&loaded.deployment);
     let mut taps = Taps::open(
         domain,
         "lockstep.recorder",

@@ -6,7 +6,6 @@
 pub mod align;
 pub mod collect;
 pub mod connect;
-pub mod flight_record;
 pub mod health;
 pub mod helper;
 pub mod inject;
@@ -241,14 +240,13 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     }
     let plan = Plan {
         deployment: deployment.clone(),
-        aircraft_toml: loaded.aircraft_toml.clone(),
-        aircraft_origin: loaded.aircraft_origin.clone(),
         files: loaded.files.clone(),
         catalog: loaded.catalog.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: run_dir.display().to_string(),
         assignments: assignments(&schedule, &loaded.deployment),
         faults: opts.inject.clone(),
+        bundle: loaded.bundle,
     };
     domain
         .install_global(&run_dir.join("iceoryx2.toml"))
@@ -284,7 +282,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             .record
             .clone()
             .unwrap_or_else(|| run_dir.join("record.mcap")),
-        flight_record::Recording::default(),
+        loaded.bundle.evaluator(&deployment),
     )
     .map_err(LaunchError::Io)?;
 
@@ -306,7 +304,11 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
                     .ok()
                 })
                 .unwrap_or_else(|| PathBuf::from(".")),
-            aircraft: loaded.aircraft_origin.clone(),
+            files: loaded
+                .files
+                .iter()
+                .map(|(k, (origin, _))| (k.clone(), origin.clone()))
+                .collect(),
             out: run_dir.clone(),
         },
     ) {
@@ -367,14 +369,14 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         &schedule,
         &run_dir,
         &outcome,
-        &recording,
+        recording.as_ref(),
         &platform,
         &privileges,
     )
     .map_err(LaunchError::Io)?;
     report.recording = recorded;
     report.helpers = helper_reports;
-    collect::write(&report, &plan, &run_dir, &recording).map_err(LaunchError::Io)?;
+    collect::write(&report, &plan, &run_dir, recording.as_ref()).map_err(LaunchError::Io)?;
     domain.remove_all();
     Ok(report)
 }

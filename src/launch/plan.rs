@@ -43,10 +43,12 @@ pub fn schedule(d: &Deployment) -> Result<Schedule, SchedError> {
 /// Why a deployment may not run.
 #[derive(Debug, thiserror::Error)]
 pub enum RefusalError {
-    #[error("{file}: deployment refused: {message}; fix: choose desired dynamics (time constants, damping) the aircraft can realise")]
-    Design { file: String, message: String },
-    #[error("{file}: deployment refused: {message}; fix: command banks and a slew rate this aircraft can fly")]
-    BankCommand { file: String, message: String },
+    #[error("{file}: deployment refused: {message}; fix: {fix}")]
+    Bundle {
+        file: String,
+        message: String,
+        fix: String,
+    },
     #[error("{file}: schedule: {source}")]
     Sched { file: String, source: SchedError },
     #[error(
@@ -67,35 +69,17 @@ priority {priority}); lower the WCET budgets, lengthen periods, or move tasks to
     },
 }
 
-/// Analyses `loaded` and refuses it if any deadline can be missed, or if its autopilot's desired
-/// dynamics cannot be realised on its aircraft.
+/// Analyses `loaded` and refuses it if any deadline can be missed, or if its bundle refuses it
+/// (the flight bundle: an autopilot design or bank commands the aircraft cannot fly).
 pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
-    let d = &loaded.deployment;
-    if d.tasks().any(|(_, t)| t.kind == "roll-autopilot") {
-        let file = crate::sim::aircraft::AircraftFile::from_toml_str(
-            &loaded.aircraft_toml,
-            &loaded.aircraft_origin,
-        )
-        .map_err(|e| RefusalError::Design {
-            file: loaded.aircraft_origin.clone(),
-            message: e.to_string(),
+    loaded
+        .bundle
+        .admit(loaded)
+        .map_err(|r| RefusalError::Bundle {
+            file: r.file,
+            message: r.message,
+            fix: r.fix,
         })?;
-        crate::tasks::autopilot_design(&file, &d.flight_condition(&file), &d.roll_autopilot)
-            .map_err(|e| RefusalError::Design {
-                file: loaded.origin.clone(),
-                message: e.to_string(),
-            })?;
-        crate::tasks::check_bank_commands(
-            &file,
-            &d.flight_condition(&file),
-            &d.scenario.bank_steps,
-            d.roll_autopilot.bank_command_rate_deg_s,
-        )
-        .map_err(|message| RefusalError::BankCommand {
-            file: loaded.origin.clone(),
-            message,
-        })?;
-    }
     let s = schedule(&loaded.deployment).map_err(|source| RefusalError::Sched {
         file: loaded.origin.clone(),
         source,

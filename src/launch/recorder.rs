@@ -11,7 +11,7 @@
 //!   included, in shortest round-trip numbers, so it gives back the exact bits. `log_time` is
 //!   the sample's logical time, `publish_time` its CLOCK_MONOTONIC send time.
 //!
-//! Whoever needs the values (the flight scoring) implements [`Observer`] and sees every sample.
+//! Whoever needs the values (a bundle's scorer) implements [`Observer`] and sees every sample.
 
 use crate::bus::{qos, Bus, Domain, RawReader};
 use crate::msg::MessageLayout;
@@ -38,6 +38,13 @@ pub trait Observer {
 /// An observer that keeps nothing.
 impl Observer for () {
     fn observe(&mut self, _: &str, _: &str, _: &[u8]) {}
+}
+
+/// A bundle's scorer sees the recording as it is made.
+impl Observer for Box<dyn crate::config::Evaluator> {
+    fn observe(&mut self, topic: &str, type_name: &str, bytes: &[u8]) {
+        crate::config::Evaluator::observe(self.as_mut(), topic, type_name, bytes);
+    }
 }
 
 /// The reading side of one recorded topic.
@@ -461,7 +468,17 @@ impl<O: Observer + Send + 'static> Recorder<O> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::msg::{Header, Message, SunEstimate};
+    use crate::msg::{Header, Message};
+
+    crate::message! {
+        #[type_name("test.Direction.v1")]
+        /// A direction estimate with arrays and integers, as the recorder must write them.
+        pub struct SunEstimate {
+            pub direction: [f64; 3] = 2.0,
+            pub used_mask: u64,
+            pub residual_rms: f64 = 10.0,
+        }
+    }
 
     /// Records the same samples twice — formatted by the poller, and by the writer thread in
     /// batches — and gets the same files, byte for byte, and the same counts.

@@ -112,9 +112,9 @@ pub fn replay(
     let d = &loaded.deployment;
     if !d
         .tasks()
-        .all(|(_, t)| crate::config::TaskKind::from_name(&t.kind).is_some())
+        .all(|(_, t)| loaded.bundle.builds(&t.kind))
     {
-        return Err("replay steps the deployment in one process, so every task must be of a kind of the flight bundle (a user binary's tasks cannot be replayed yet)".into());
+        return Err(format!("replay steps the deployment in one process, so every task must be of a kind of bundle `{}` (a user binary's tasks cannot be replayed yet)", loaded.bundle.name()));
     }
     let streams = mcap_file::read(mcap)?;
     let inputs = inputs.unwrap_or_else(|| default_inputs(d));
@@ -197,12 +197,10 @@ pub fn replay(
                     }
                     Box::new(Replayer { feeds }) as Box<dyn Task>
                 }
-                None => crate::tasks::build(
-                    &plan,
-                    t,
-                    &domain,
-                    &format!("replay.{}.{}", s.name, t.name),
-                )?,
+                None => plan
+                    .bundle
+                    .build(&plan, t, &domain, &format!("replay.{}.{}", s.name, t.name))
+                    .unwrap_or_else(|| Err(format!("kind `{}` cannot be built here", t.kind)))?,
             })
         })?;
         let tick = plan.deployment.base_tick_us * 1000;

@@ -11,7 +11,7 @@
 
 use super::plan::Plan;
 use crate::bus::Domain;
-use crate::config::{Manifest, TaskKind, TaskSpec};
+use crate::config::{Manifest, TaskSpec};
 use crate::exec::{rt, Executor, TaskFactory, TaskRun, Timeline, STOP};
 use crate::report::{ServiceMetrics, TaskRecord};
 use std::io::{BufRead, Write};
@@ -224,14 +224,6 @@ fn wait_for_start_file(path: &str) -> Result<String, String> {
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-}
-
-/// Runs one service process of kind `kind` (see the module docs).
-pub fn service_main(kind: TaskKind) -> ExitCode {
-    run(
-        &Manifest::of_builtin(&[kind]),
-        std::sync::Arc::new(crate::tasks::build),
-    )
 }
 
 /// Builds one task of the plan inside its thread: (plan, task, domain, iceoryx2 node name).

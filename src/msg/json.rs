@@ -262,7 +262,17 @@ fn push_value(bytes: &[u8], offset: usize, s: Scalar, out: &mut String) {
 
 #[cfg(test)]
 mod tests {
-    use crate::msg::{Message, SunEstimate};
+    use crate::msg::Message;
+
+    crate::message! {
+        #[type_name("test.Direction.v1")]
+        /// A payload with arrays, as JSON nests them.
+        pub struct SunEstimate {
+            pub direction: [f64; 3] = 2.0,
+            pub covariance: [f64; 9] = 1.0,
+            pub used_mask: u64,
+        }
+    }
 
     #[test]
     fn json_nests_the_header_and_gives_back_the_bits() {

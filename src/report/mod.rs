@@ -142,7 +142,23 @@ pub struct Report {
     /// What the recorder kept (`[record]` topics), and what it could not.
     #[serde(default)]
     pub recording: RecordingReport,
-    pub flight: FlightReport,
+    /// The sections the deployment's bundle scored (the flight bundle: `flight`), by name.
+    #[serde(flatten)]
+    pub sections: std::collections::BTreeMap<String, serde_json::Value>,
+    /// What the printed table says of each section (not in report.json).
+    #[serde(skip)]
+    pub section_text: Vec<String>,
+}
+
+impl Report {
+    /// The report with a bundle's scored sections.
+    pub fn with_sections(mut self, sections: Vec<crate::config::Section>) -> Self {
+        for s in sections {
+            self.section_text.push(s.text);
+            self.sections.insert(s.name, s.value);
+        }
+        self
+    }
 }
 
 /// One mode change, at its logical time.
@@ -356,119 +372,6 @@ pub struct ServiceReport {
     /// How each incarnation ended ("exit 0", "signal 9", …).
     pub exits: Vec<String>,
     pub incarnations_reported: u32,
-}
-
-/// Flight results of the scenario.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct FlightReport {
-    pub captures: Vec<BankCapture>,
-    /// Largest overshoot over the bank captures, deg.
-    pub bank_overshoot_deg: f64,
-    pub max_sideslip_deg: f64,
-    /// Surface commands flown that were held (flag HOLD) because an input was stale.
-    pub held_commands: u64,
-    /// Surface commands flown with the autopilot disengaged (flag DISENGAGED): wings level on
-    /// its dead-reckoned state while its inputs were stale.
-    #[serde(default)]
-    pub disengaged_commands: u64,
-    pub samples: u64,
-    /// The stability monitor's last verdict on the autopilot's closed loop.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub stability: Option<StabilityReport>,
-    /// Sun-direction estimation against the simulated truth (sun-sensor paper).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub sun: Option<SunScore>,
-    /// INS session corrections against the simulated truth (INS paper).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ins: Option<InsScore>,
-    /// The identifier's estimate of the longitudinal unknowns (identification paper).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub identification: Option<IdentificationScore>,
-    /// Deck-position prediction against the ship simulator's truth (datalink paper).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub datalink: Option<DatalinkScore>,
-}
-
-/// The closed loop's characteristic polynomial as the stability monitor last saw it.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct StabilityReport {
-    /// "stable" or "unstable".
-    pub verdict: String,
-    pub margin: f64,
-    pub domain_ratio: f64,
-    pub coefficients: Vec<f64>,
-    pub roots: Vec<[f64; 2]>,
-    /// Logical time of that verdict, s.
-    pub at_s: f64,
-}
-
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct SunScore {
-    pub estimates: u64,
-    pub rms_angle_error_rad: f64,
-    pub max_angle_error_rad: f64,
-    /// Detectors (1-based) the residual test isolated at some point.
-    pub isolated_detectors: Vec<usize>,
-}
-
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct IdentificationScore {
-    /// u24, u31, u33, u34.
-    pub estimated: [f64; 4],
-    pub std: [f64; 4],
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub truth: Option<[f64; 4]>,
-    pub k1_columns: [u32; 2],
-    pub k2_columns: [u32; 2],
-}
-
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct InsScore {
-    pub sessions: u32,
-    /// RMS of corrected-β error once the first session completed, rad.
-    pub beta_rms_error_rad: f64,
-    pub beta_max_error_rad: f64,
-    /// Measurements normalised over all completed sessions.
-    pub rejected_measurements: u32,
-}
-
-/// How well each deck predictor did over the run.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-pub struct DatalinkScore {
-    pub channel: String,
-    pub update_period_s: f64,
-    pub transport_delay_s: f64,
-    /// The paper's constant-course-and-speed predictor (eq. 1–2).
-    pub constant_velocity: PredictionError,
-    /// skybus's maneuver-aware predictor.
-    pub maneuver_aware: PredictionError,
-    /// The same, excluding each maneuver change's information-free time: from the change until
-    /// the first update that reports it arrives.
-    pub constant_velocity_steady: PredictionError,
-    pub maneuver_aware_steady: PredictionError,
-    /// RMS heave prediction error of the maneuver-aware predictor, m.
-    pub heave_rms_m: f64,
-    pub predictions: u64,
-    pub stale_predictions: u64,
-    pub rejected_updates: u32,
-}
-
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
-pub struct PredictionError {
-    pub rms_m: f64,
-    pub max_m: f64,
-    pub samples: u64,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct BankCapture {
-    pub at_s: f64,
-    pub from_deg: f64,
-    pub to_deg: f64,
-    pub overshoot_deg: f64,
-    /// Time after the step until |bank − target| stays below 1°, s (None = never).
-    pub settling_s: Option<f64>,
-    pub final_error_deg: f64,
 }
 
 /// Merges one task's incarnations.

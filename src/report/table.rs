@@ -179,78 +179,8 @@ longest {:.0} µs; steal {:?} ms; keep_awake {}",
             }
         }
     }
-    let f = &r.flight;
-    if f.samples == 0
-        && f.captures.is_empty()
-        && f.datalink.is_none()
-        && f.sun.is_none()
-        && f.ins.is_none()
-        && f.identification.is_none()
-        && f.stability.is_none()
-    {
-        return s; // no flight in this deployment
-    }
-    let _ = writeln!(s, "\nFLIGHT");
-    for c in &f.captures {
-        let settle = c
-            .settling_s
-            .map(|v| format!("{v:.2} s"))
-            .unwrap_or_else(|| "never".into());
-        let _ = writeln!(
-            s,
-            "bank {:>6.1}° → {:>6.1}° at {:>5.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
-            c.from_deg, c.to_deg, c.at_s, c.overshoot_deg, settle, c.final_error_deg
-        );
-    }
-    let _ = writeln!(
-        s,
-        "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}, disengaged {}",
-        f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands, f.disengaged_commands
-    );
-    if let Some(st) = &f.stability {
-        let _ = writeln!(
-            s,
-            "stability monitor (at {:.1} s): closed loop {} — margin {:.4} 1/s, domain ratio {:.3}, polynomial {:?}",
-            st.at_s, st.verdict, st.margin, st.domain_ratio,
-            st.coefficients.iter().map(|c| format!("{c:.4}")).collect::<Vec<_>>()
-        );
-    }
-    if let Some(sun) = &f.sun {
-        let _ = writeln!(
-            s,
-            "sun sensor: {} estimates, angle error RMS {:.2e} rad, max {:.2e} rad; isolated detectors {:?}",
-            sun.estimates, sun.rms_angle_error_rad, sun.max_angle_error_rad, sun.isolated_detectors
-        );
-    }
-    if let Some(ins) = &f.ins {
-        let _ = writeln!(
-            s,
-            "INS corrector: {} sessions, corrected β error RMS {:.2e} rad, max {:.2e} rad; {} measurements normalised",
-            ins.sessions, ins.beta_rms_error_rad, ins.beta_max_error_rad, ins.rejected_measurements
-        );
-    }
-    if let Some(id) = &f.identification {
-        let _ = writeln!(
-            s,
-            "identifier: u24, u31, u33, u34 = {:?} ± {:?}{}; splitting K1 {:?}, K2 {:?}",
-            id.estimated.map(|v| (v * 1e4).round() / 1e4),
-            id.std.map(|v| (v * 1e4).round() / 1e4),
-            id.truth
-                .map(|t| format!(" (true {t:?})"))
-                .unwrap_or_default(),
-            id.k1_columns,
-            id.k2_columns
-        );
-    }
-    if let Some(dl) = &f.datalink {
-        let _ = writeln!(
-            s,
-            "deck prediction over {} ({:.3} s updates, {:.3} s delay), horizontal error RMS/max: constant course {:.4}/{:.4} m, \
-maneuver-aware {:.4}/{:.4} m; away from maneuver onsets {:.4}/{:.4} vs {:.4}/{:.4} m; heave RMS {:.3} m; {} stale, {} rejected updates",
-            dl.channel, dl.update_period_s, dl.transport_delay_s, dl.constant_velocity.rms_m, dl.constant_velocity.max_m,
-            dl.maneuver_aware.rms_m, dl.maneuver_aware.max_m, dl.constant_velocity_steady.rms_m, dl.constant_velocity_steady.max_m,
-            dl.maneuver_aware_steady.rms_m, dl.maneuver_aware_steady.max_m, dl.heave_rms_m, dl.stale_predictions, dl.rejected_updates
-        );
+    for text in &r.section_text {
+        s.push_str(text);
     }
     s
 }

@@ -24,7 +24,7 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// The default deployment text, pointing at the embedded aircraft so it works from any dir.
 pub fn default_toml() -> String {
-    skybus::config::DEFAULT_DEPLOYMENT.replace(
+    skybus::flight::DEFAULT_DEPLOYMENT.replace(
         "file = \"aircraft/heavy-transport.toml\"",
         "file = \"embedded:heavy-transport\"",
     )

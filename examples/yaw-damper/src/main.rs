@@ -5,7 +5,8 @@
 use skybus::bus::{Reader, Writer};
 use skybus::component::{Context, Kind, Registry};
 use skybus::exec::{Release, Task};
-use skybus::msg::{AircraftState, Header};
+use skybus::msg::Header;
+use skybus::flight::msg::AircraftState;
 use skybus::report::PortReport;
 
 skybus::message! {

@@ -19,6 +19,7 @@ use crate::bus::{Bus, Domain, Reader};
 use crate::config::Plan;
 use crate::config::TaskSpec;
 use crate::exec::{StateIn, StateOut, Task};
+use crate::flight::{FlightSettings, TaskKind};
 use crate::msg::Message;
 
 pub use aircraft::AircraftTask;
@@ -30,8 +31,10 @@ pub use monitor::StabilityMonitorTask;
 pub use sensing::{IdentifierTask, InsCorrectorTask, SunSensorTask};
 pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
-/// Builds the task `spec` of the plan, opening its ports on `domain` as node `node`.
+/// Builds the task `spec` (of kind `kind`) of the plan, opening its ports on `domain` as node
+/// `node`.
 pub fn build(
+    kind: TaskKind,
     plan: &Plan,
     spec: &TaskSpec,
     domain: &Domain,
@@ -39,9 +42,7 @@ pub fn build(
 ) -> Result<Box<dyn Task>, String> {
     let bus = Bus::open(domain, node).map_err(|e| e.to_string())?;
     let ctx = BuildCtx { plan, spec, bus };
-    use crate::config::TaskKind::*;
-    let kind = crate::config::TaskKind::from_name(&spec.kind)
-        .ok_or_else(|| format!("kind `{}` is not one of the flight bundle's", spec.kind))?;
+    use TaskKind::*;
     Ok(match kind {
         Aircraft => Box::new(AircraftTask::new(ctx)?),
         Imu => Box::new(ImuTask::new(ctx)?),
@@ -85,17 +86,23 @@ impl BuildCtx<'_> {
     }
 
     pub fn aircraft(&self) -> Result<crate::sim::aircraft::AircraftFile, String> {
-        crate::sim::aircraft::AircraftFile::from_toml_str(
-            &self.plan.aircraft_toml,
-            &self.plan.aircraft_origin,
-        )
-        .map_err(|e| e.to_string())
+        let (origin, text) = self
+            .plan
+            .files
+            .get(crate::flight::AIRCRAFT_FILE)
+            .ok_or("the plan carries no aircraft file")?;
+        crate::sim::aircraft::AircraftFile::from_toml_str(text, origin).map_err(|e| e.to_string())
+    }
+
+    /// The flight bundle's sections of the deployment.
+    pub fn settings(&self) -> Result<FlightSettings, String> {
+        FlightSettings::of(&self.plan.deployment)
     }
 
     /// The deployment's flight condition: straight flight at its speed and pitch, the file's
     /// air density.
     pub fn flight_condition(&self) -> Result<crate::sim::aircraft::FlightCondition, String> {
-        Ok(self.plan.deployment.flight_condition(&self.aircraft()?))
+        Ok(self.settings()?.flight_condition(&self.aircraft()?))
     }
 
     /// The aircraft's bar coefficients at the deployment's flight condition.

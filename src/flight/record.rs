@@ -1,11 +1,8 @@
 //! What the flight bundle's scoring keeps of a recording: attitude, surfaces, commands, ship
 //! truth, predictions and the sensing outputs, taken from the recorder's bytes by type name.
 
-use super::recorder::Observer;
-use crate::msg::{
-    flags, AircraftState, DeckPrediction, IdentificationEstimate, InsCorrection, Message,
-    ShipState, StabilityVerdict, SunEstimate, SurfaceCommand,
-};
+use crate::msg::{flags, Message};
+use crate::flight::msg::{AircraftState, DeckPrediction, IdentificationEstimate, InsCorrection, ShipState, StabilityVerdict, SunEstimate, SurfaceCommand};
 
 /// What the recorder kept for scoring.
 #[derive(Debug, Default, Clone)]
@@ -42,8 +39,9 @@ fn decode<T: Message>(type_name: &str, bytes: &[u8]) -> Option<T> {
         .then(|| unsafe { core::ptr::read_unaligned(bytes.as_ptr() as *const T) })
 }
 
-impl Observer for Recording {
-    fn observe(&mut self, _topic: &str, type_name: &str, bytes: &[u8]) {
+impl Recording {
+    /// Keeps what scoring needs of one recorded sample (of type `type_name`).
+    pub fn observe(&mut self, type_name: &str, bytes: &[u8]) {
         let rec = self;
         if let Some(s) = decode::<AircraftState>(type_name, bytes) {
             rec.attitude
@@ -95,7 +93,7 @@ impl Observer for Recording {
 
 impl Recording {
     /// The flown trajectory for plotting, decimated to about `max_points`.
-    pub fn trajectory(&self, max_points: usize) -> Vec<crate::report::plot::TrajectoryPoint> {
+    pub fn trajectory(&self, max_points: usize) -> Vec<super::plots::TrajectoryPoint> {
         let step = (self.attitude.len() / max_points.max(1)).max(1);
         let mut cmd_i = 0;
         let mut cmd = 0.0;

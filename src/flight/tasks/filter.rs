@@ -4,9 +4,10 @@
 use super::{BuildCtx, InputHealth};
 use crate::algo::mems_filter::{FirstOrderFilter, FixedCompensationFilter, RateFilter};
 use crate::bus::{Reader, Writer};
-use crate::config::FilterKind;
+use crate::flight::settings::FilterKind;
 use crate::exec::{Release, StateIn, StateOut, Task};
-use crate::msg::{FilteredRate, GyroSample, Header};
+use crate::msg::Header;
+use crate::flight::msg::{FilteredRate, GyroSample};
 use crate::report::PortReport;
 
 pub struct GyroFilterTask {
@@ -21,7 +22,8 @@ pub struct GyroFilterTask {
 
 impl GyroFilterTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
-        let s = &ctx.plan.deployment.gyro_filter;
+        let fs = ctx.settings()?;
+        let s = &fs.gyro_filter;
         let rate_hz = 1e6 / ctx.spec.period_us as f64;
         let mk = || -> Result<Box<dyn RateFilter + Send>, String> {
             Ok(match s.filter {

@@ -11,10 +11,11 @@ use crate::algo::sun_sensor::{
     MAX_DETECTORS,
 };
 use crate::bus::Writer;
-use crate::config::{SunFailure, SunFailureKind};
+use crate::flight::settings::{SunFailure, SunFailureKind};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, Task};
-use crate::msg::{Header, IdentificationEstimate, InsCorrection, SunEstimate};
+use crate::msg::Header;
+use crate::flight::msg::{IdentificationEstimate, InsCorrection, SunEstimate};
 use crate::report::PortReport;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,12 +36,13 @@ pub struct SunSensorTask {
 
 impl SunSensorTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let fs = ctx.settings()?;
         let d = &ctx.plan.deployment;
-        let s = &d.sun_sensor;
+        let s = &fs.sun_sensor;
         let n = s.sun.iter().map(|v| v * v).sum::<f64>().sqrt();
         Ok(Self {
             out: ctx.writer("estimate")?,
-            layout: match ctx.plan.files.get(crate::config::SUN_LAYOUT_FILE) {
+            layout: match ctx.plan.files.get(crate::flight::SUN_LAYOUT_FILE) {
                 Some((origin, text)) => {
                     DetectorLayout::from_toml_str(text, origin).map_err(|e| e.to_string())?
                 }
@@ -164,8 +166,9 @@ pub struct InsCorrectorTask {
 
 impl InsCorrectorTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let fs = ctx.settings()?;
         let d = &ctx.plan.deployment;
-        let s = &d.ins;
+        let s = &fs.ins;
         let params = SessionParams {
             n: s.n,
             dt_s: s.dt_s,
@@ -264,16 +267,17 @@ pub struct IdentifierTask {
 
 impl IdentifierTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let fs = ctx.settings()?;
         let d = &ctx.plan.deployment;
         let csv = ctx
             .plan
             .files
-            .get(crate::config::IDENTIFICATION_INPUT_FILE)
+            .get(crate::flight::IDENTIFICATION_INPUT_FILE)
             .map(|(_, t)| t.clone());
         let input = crate::algo::identification::IdentificationInput::new(
-            crate::config::TU154B_LONGITUDINAL,
+            crate::flight::TU154B_LONGITUDINAL,
             csv,
-            d.identification.noise_scale.unwrap_or(1.0),
+            fs.identification.noise_scale.unwrap_or(1.0),
             0,
             d.seed,
         )

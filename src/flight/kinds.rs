@@ -1,7 +1,8 @@
-//! The task kinds the flight bundle ships and the ports each one has. They enter the deployment's
-//! [`Catalog`](super::catalog::Catalog) beside the kinds any other service binary describes.
+//! The task kinds the flight bundle ships and the ports each one has. They enter a deployment's
+//! [`Catalog`](crate::config::Catalog) beside the kinds any other service binary describes.
 
-use crate::msg::MsgKind;
+use super::msg::MsgKind;
+use crate::config::{KindInfo, Manifest, PortInfo};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -174,6 +175,38 @@ impl TaskKind {
             TaskKind::SunSensor => "sun-sensor",
             TaskKind::InsCorrector => "ins-corrector",
             TaskKind::Identifier => "identifier",
+        }
+    }
+}
+
+impl TaskKind {
+    /// The kind as the catalog and `--describe` carry it.
+    pub fn info(self) -> KindInfo {
+        KindInfo {
+            declared_ports: false,
+            name: self.name().to_string(),
+            ports: self
+                .ports()
+                .iter()
+                .map(|p| PortInfo {
+                    name: p.name.to_string(),
+                    dir: match p.dir {
+                        PortDir::In => "in",
+                        PortDir::Out => "out",
+                    }
+                    .into(),
+                    optional: p.optional,
+                    stale_after_us: None,
+                    layout: p.msg.layout(),
+                })
+                .collect(),
+        }
+    }
+
+    /// The manifest of the binary that runs this kind.
+    pub fn manifest(self) -> Manifest {
+        Manifest {
+            kinds: vec![self.info()],
         }
     }
 }

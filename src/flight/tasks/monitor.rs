@@ -14,7 +14,8 @@ use crate::algo::sideslip::{Decoupling, SideslipGains};
 use crate::algo::stability::extreme_points;
 use crate::bus::{Reader, Writer};
 use crate::exec::{Release, Task};
-use crate::msg::{AutopilotGains, Header, StabilityVerdict};
+use crate::msg::Header;
+use crate::flight::msg::{AutopilotGains, StabilityVerdict};
 use crate::report::PortReport;
 use crate::sim::aircraft::{AircraftFile, LateralCoefficients};
 
@@ -205,7 +206,7 @@ mod tests {
 
     #[test]
     fn the_designed_loop_is_stable_and_inside_the_domain() {
-        let file = AircraftFile::from_toml_str(crate::config::DEFAULT_AIRCRAFT, "t").unwrap();
+        let file = AircraftFile::from_toml_str(crate::flight::DEFAULT_AIRCRAFT, "t").unwrap();
         let v = analyse(&file, &default_gains(&file)).unwrap();
         assert_eq!(v.order, 6);
         assert_eq!(v.stable, 1, "{v:?}");
@@ -217,7 +218,7 @@ mod tests {
 
     #[test]
     fn a_destabilising_gain_is_caught() {
-        let file = AircraftFile::from_toml_str(crate::config::DEFAULT_AIRCRAFT, "t").unwrap();
+        let file = AircraftFile::from_toml_str(crate::flight::DEFAULT_AIRCRAFT, "t").unwrap();
         let mut g = default_gains(&file);
         // Positive feedback on roll rate: the roll mode diverges.
         g.k_omega_x = -5.0;

@@ -6,10 +6,11 @@ use crate::algo::datalink::{
     ConstantVelocityPredictor, DatalinkUpdate, DeckPredictor, ManeuverAwarePredictor,
 };
 use crate::bus::{Reader, Writer};
-use crate::config::{DatalinkFault, DatalinkFaultKind, DatalinkSettings, SeaStateKind};
+use crate::flight::settings::{DatalinkFault, DatalinkFaultKind, DatalinkSettings, SeaStateKind};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, StateIn, StateOut, Task};
-use crate::msg::{flags, DatalinkMessage, DeckPrediction, Header, ShipState};
+use crate::msg::{flags, Header};
+use crate::flight::msg::{DatalinkMessage, DeckPrediction, ShipState};
 use crate::report::PortReport;
 use crate::sim::ship::{SeaState, ShipParams, ShipSim};
 use rand::{Rng, SeedableRng};
@@ -23,14 +24,15 @@ pub struct ShipTask {
 
 impl ShipTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let fs = ctx.settings()?;
         let d = &ctx.plan.deployment;
-        let mut p = ShipParams::steady(d.seed, d.ship.speed_m_s);
-        p.course0_deg = d.ship.course_deg;
-        p.sea = match d.ship.sea_state {
+        let mut p = ShipParams::steady(d.seed, fs.ship.speed_m_s);
+        p.course0_deg = fs.ship.course_deg;
+        p.sea = match fs.ship.sea_state {
             SeaStateKind::Calm => SeaState::calm(),
             SeaStateKind::Moderate => SeaState::moderate(),
         };
-        p.schedule = d.ship.maneuvers.clone();
+        p.schedule = fs.ship.maneuvers.clone();
         Ok(Self {
             out: ctx.writer("state")?,
             sim: ShipSim::new(p).map_err(|e| format!("ship: {e}"))?,
@@ -97,12 +99,13 @@ pub struct DatalinkTask {
 
 impl DatalinkTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
+        let fs = ctx.settings()?;
         let d = &ctx.plan.deployment;
         Ok(Self {
             truth: ctx.reader("truth")?,
             out: ctx.writer("link")?,
-            cfg: d.datalink.clone(),
-            faults: d.datalink.faults.clone(),
+            cfg: fs.datalink.clone(),
+            faults: fs.datalink.faults.clone(),
             rng: ChaCha8Rng::seed_from_u64(d.seed.wrapping_add(0xD47A)),
             health: InputHealth::default(),
             dropped: 0,

@@ -8,12 +8,11 @@ use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
 use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoop};
 use crate::algo::wings_level::DeadReckoning;
 use crate::bus::{Reader, Writer};
-use crate::config::BankStep;
-use crate::config::{DecouplingMode, RollAutopilotSettings};
+use crate::flight::settings::BankStep;
+use crate::flight::settings::{DecouplingMode, RollAutopilotSettings};
 use crate::exec::{Release, StateIn, StateOut, Task};
-use crate::msg::{
-    flags, AircraftState, AutopilotGains, BankCommand, FilteredRate, Header, SurfaceCommand,
-};
+use crate::msg::{flags, Header};
+use crate::flight::msg::{AircraftState, AutopilotGains, BankCommand, FilteredRate, SurfaceCommand};
 use crate::report::PortReport;
 use crate::sim::aircraft::{
     AircraftFile, FlightCondition, LateralCoefficients, LateralState, LinearLateralModel,
@@ -258,14 +257,14 @@ pub fn design(
 
 impl AutopilotTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
-        let d = &ctx.plan.deployment;
+        let fs = ctx.settings()?;
         let (law, gains) = design(
             &ctx.aircraft()?,
             &ctx.flight_condition()?,
-            &d.roll_autopilot,
+            &fs.roll_autopilot,
         )
         .map_err(|e| e.to_string())?;
-        let s = &d.roll_autopilot;
+        let s = &fs.roll_autopilot;
         let model = LinearLateralModel::from_coefficients(&LateralCoefficients::at(
             &ctx.aircraft()?,
             &ctx.flight_condition()?,
@@ -277,7 +276,7 @@ impl AutopilotTask {
             gains_out: ctx.writer("gains")?,
             gains,
             law,
-            steps: ctx.plan.deployment.scenario.bank_steps.clone(),
+            steps: fs.scenario.bank_steps.clone(),
             bank_in: if ctx.spec.inputs.contains_key("bank") {
                 Some(ctx.reader("bank")?)
             } else {

@@ -1,16 +1,21 @@
-//! Unit tests of deployment validation: the structural checks and the wiring against a catalog.
+//! Unit tests of deployment validation, on the flight bundle's deployments: the structural
+//! checks, the flight sections, and the wiring against a catalog.
 
-use super::*;
+use super::{TaskKind, DEFAULT_DEPLOYMENT, FLIGHT};
+use crate::config::*;
+use crate::flight::msg::AircraftState;
 use crate::msg::{Message, MessageLayout};
 
 fn parse(text: &str) -> Result<Deployment, ConfigError> {
-    Deployment::parse(text, "t.toml")
+    let d = Deployment::parse(text, "t.toml", FLIGHT.sections())?;
+    FLIGHT.load(&d, None, "t.toml")?;
+    Ok(d)
 }
 
 /// Parses and wires `text` against the flight bundle's catalog (plus `extra` kinds).
 fn wire(text: &str, extra: &[KindInfo]) -> Result<Deployment, String> {
     let d = parse(text).map_err(|e| e.to_string())?;
-    let mut c = Catalog::builtin();
+    let mut c = Catalog::of_bundle(&FLIGHT);
     for (s, _) in d.tasks() {
         let kind = &s.tasks[0].kind;
         let bin = if extra.iter().any(|k| &k.name == kind) {
@@ -60,7 +65,7 @@ inputs = { state = "aircraft.state" }
 #[test]
 fn the_default_deployment_is_valid_and_wired() {
     let d = wire(&default_text(), &[]).unwrap();
-    let topics = d.topics(&Catalog::builtin());
+    let topics = d.topics(&Catalog::of_bundle(&FLIGHT));
     assert_eq!(topics["imu.gyro"].writer, ("imu".into(), "gyro".into()));
     assert_eq!(topics["imu.gyro"].layout.type_name, "skybus.GyroSample.v1");
     assert!(!topics["imu.gyro"].external);
@@ -123,7 +128,7 @@ fn the_autopilots_bank_port_is_optional_but_typed() {
 
 #[test]
 fn a_user_kind_must_agree_on_layout_not_only_on_type_name() {
-    let mut stale = crate::msg::AircraftState::layout();
+    let mut stale = AircraftState::layout();
     stale.fields.pop();
     stale.size -= 8;
     let user = KindInfo {
@@ -142,7 +147,7 @@ fn a_user_kind_must_agree_on_layout_not_only_on_type_name() {
     );
     let good = KindInfo {
         name: "user-kind".into(),
-        ports: vec![port("state", "in", crate::msg::AircraftState::layout())],
+        ports: vec![port("state", "in", AircraftState::layout())],
         declared_ports: false,
     };
     wire(&(default_text() + USER_SERVICE), &[good]).unwrap();
@@ -157,7 +162,7 @@ fn externals_obey_the_single_writer_rule_and_name_known_types() {
         )
     };
     let d = wire(&ext("\"bank.command\" = \"skybus.BankCommand.v1\""), &[]).unwrap();
-    let t = &d.topics(&Catalog::builtin())["bank.command"];
+    let t = &d.topics(&Catalog::of_bundle(&FLIGHT))["bank.command"];
     assert!(t.external);
     assert_eq!(t.writer, ("external".into(), "console".into()));
     let e = wire(&ext("\"imu.gyro\" = \"skybus.GyroSample.v1\""), &[]).unwrap_err();
@@ -178,10 +183,10 @@ fn externals_obey_the_single_writer_rule_and_name_known_types() {
 
 #[test]
 fn manifests_are_parsed_strictly() {
-    let good = Manifest::of_builtin(&[TaskKind::Imu]).to_json();
+    let good = TaskKind::Imu.manifest().to_json();
     assert_eq!(
         Manifest::parse(&good).unwrap(),
-        Manifest::of_builtin(&[TaskKind::Imu])
+        TaskKind::Imu.manifest()
     );
     for bad in [
         "",
@@ -228,7 +233,7 @@ type = "{state_type}"
         "type = \"skybus.GyroSample.v1\"\nstale_after_ms = 40",
     );
     let d = wire(&(default_text() + &good), &[gw.clone()]).unwrap();
-    let mut c = Catalog::builtin();
+    let mut c = Catalog::of_bundle(&FLIGHT);
     c.kinds.insert("gw".into(), gw.clone());
     let topics = d.topics(&c);
     assert_eq!(topics["echo.gyro"].layout.type_name, "skybus.GyroSample.v1");

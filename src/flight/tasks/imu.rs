@@ -4,10 +4,11 @@
 
 use super::{BuildCtx, InputHealth};
 use crate::bus::{Reader, Writer};
-use crate::config::{FaultKind, FaultSpec};
+use crate::flight::settings::{FaultKind, FaultSpec};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, Task};
-use crate::msg::{AircraftState, GyroSample, Header};
+use crate::msg::Header;
+use crate::flight::msg::{AircraftState, GyroSample};
 use crate::report::PortReport;
 use crate::sim::gyro::{GyroNoise, GyroNoiseParams};
 
@@ -23,7 +24,8 @@ pub struct ImuTask {
 
 impl ImuTask {
     pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
-        let s = &ctx.plan.deployment.imu;
+        let fs = ctx.settings()?;
+        let s = &fs.imu;
         let params = GyroNoiseParams {
             white_sigma: s.white_sigma_deg_s.to_radians(),
             flicker_sigma: s.flicker_sigma_deg_s.to_radians(),
@@ -37,7 +39,7 @@ impl ImuTask {
             roll_noise: GyroNoise::new(params, seed).map_err(|e| format!("imu: {e}"))?,
             yaw_noise: GyroNoise::new(params, seed.wrapping_add(1))
                 .map_err(|e| format!("imu: {e}"))?,
-            faults: ctx.plan.deployment.scenario.faults.clone(),
+            faults: fs.scenario.faults.clone(),
             health: InputHealth::default(),
             injected: 0,
         })

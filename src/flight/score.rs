@@ -1,0 +1,391 @@
+//! Scoring a flight: bank captures, sideslip, the deck predictors against the ship's truth,
+//! the sensing estimates against their simulated truth, the stability verdict.
+
+use super::record::Recording;
+use super::settings::FlightSettings;
+use crate::config::Deployment;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// Flight results of the scenario.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct FlightReport {
+    pub captures: Vec<BankCapture>,
+    /// Largest overshoot over the bank captures, deg.
+    pub bank_overshoot_deg: f64,
+    pub max_sideslip_deg: f64,
+    /// Surface commands flown that were held (flag HOLD) because an input was stale.
+    pub held_commands: u64,
+    /// Surface commands flown with the autopilot disengaged (flag DISENGAGED): wings level on
+    /// its dead-reckoned state while its inputs were stale.
+    #[serde(default)]
+    pub disengaged_commands: u64,
+    pub samples: u64,
+    /// The stability monitor's last verdict on the autopilot's closed loop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stability: Option<StabilityReport>,
+    /// Sun-direction estimation against the simulated truth (sun-sensor paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sun: Option<SunScore>,
+    /// INS session corrections against the simulated truth (INS paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ins: Option<InsScore>,
+    /// The identifier's estimate of the longitudinal unknowns (identification paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identification: Option<IdentificationScore>,
+    /// Deck-position prediction against the ship simulator's truth (datalink paper).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub datalink: Option<DatalinkScore>,
+}
+
+/// The closed loop's characteristic polynomial as the stability monitor last saw it.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct StabilityReport {
+    /// "stable" or "unstable".
+    pub verdict: String,
+    pub margin: f64,
+    pub domain_ratio: f64,
+    pub coefficients: Vec<f64>,
+    pub roots: Vec<[f64; 2]>,
+    /// Logical time of that verdict, s.
+    pub at_s: f64,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct SunScore {
+    pub estimates: u64,
+    pub rms_angle_error_rad: f64,
+    pub max_angle_error_rad: f64,
+    /// Detectors (1-based) the residual test isolated at some point.
+    pub isolated_detectors: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct IdentificationScore {
+    /// u24, u31, u33, u34.
+    pub estimated: [f64; 4],
+    pub std: [f64; 4],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth: Option<[f64; 4]>,
+    pub k1_columns: [u32; 2],
+    pub k2_columns: [u32; 2],
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct InsScore {
+    pub sessions: u32,
+    /// RMS of corrected-β error once the first session completed, rad.
+    pub beta_rms_error_rad: f64,
+    pub beta_max_error_rad: f64,
+    /// Measurements normalised over all completed sessions.
+    pub rejected_measurements: u32,
+}
+
+/// How well each deck predictor did over the run.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct DatalinkScore {
+    pub channel: String,
+    pub update_period_s: f64,
+    pub transport_delay_s: f64,
+    /// The paper's constant-course-and-speed predictor (eq. 1–2).
+    pub constant_velocity: PredictionError,
+    /// skybus's maneuver-aware predictor.
+    pub maneuver_aware: PredictionError,
+    /// The same, excluding each maneuver change's information-free time: from the change until
+    /// the first update that reports it arrives.
+    pub constant_velocity_steady: PredictionError,
+    pub maneuver_aware_steady: PredictionError,
+    /// RMS heave prediction error of the maneuver-aware predictor, m.
+    pub heave_rms_m: f64,
+    pub predictions: u64,
+    pub stale_predictions: u64,
+    pub rejected_updates: u32,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct PredictionError {
+    pub rms_m: f64,
+    pub max_m: f64,
+    pub samples: u64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct BankCapture {
+    pub at_s: f64,
+    pub from_deg: f64,
+    pub to_deg: f64,
+    pub overshoot_deg: f64,
+    /// Time after the step until |bank − target| stays below 1°, s (None = never).
+    pub settling_s: Option<f64>,
+    pub final_error_deg: f64,
+}
+
+
+/// Bank-capture scoring from the recorded true attitude and the scenario's bank steps.
+pub fn flight(dep: &Deployment, d: &FlightSettings, rec: &Recording) -> FlightReport {
+    let steps = &d.scenario.bank_steps;
+    let att = &rec.attitude;
+    let mut captures = Vec::new();
+    for (i, st) in steps.iter().enumerate() {
+        let from = if i == 0 { 0.0 } else { steps[i - 1].bank_deg };
+        if i == 0 && st.bank_deg == 0.0 {
+            continue;
+        }
+        let t0 = (st.at_s * 1e9) as u64;
+        let t1 = steps
+            .get(i + 1)
+            .map(|n| (n.at_s * 1e9) as u64)
+            .unwrap_or(u64::MAX);
+        let seg: Vec<_> = att.iter().filter(|(t, _, _)| *t >= t0 && *t < t1).collect();
+        if seg.is_empty() {
+            continue;
+        }
+        let dir = (st.bank_deg - from).signum();
+        let mut overshoot: f64 = 0.0;
+        let mut last_out = None;
+        for (t, bank, _) in &seg {
+            let b = bank.to_degrees();
+            overshoot = overshoot.max((b - st.bank_deg) * dir);
+            if (b - st.bank_deg).abs() > 1.0 {
+                last_out = Some(*t);
+            }
+        }
+        let end_t = seg.last().map(|s| s.0).unwrap_or(t0);
+        let settling_s = match last_out {
+            None => Some(0.0),
+            Some(t) if t < end_t => Some((t - t0) as f64 / 1e9),
+            _ => None,
+        };
+        let final_error_deg = seg
+            .last()
+            .map(|s| s.1.to_degrees() - st.bank_deg)
+            .unwrap_or(0.0);
+        captures.push(BankCapture {
+            at_s: st.at_s,
+            from_deg: from,
+            to_deg: st.bank_deg,
+            overshoot_deg: overshoot.max(0.0),
+            settling_s,
+            final_error_deg,
+        });
+    }
+    FlightReport {
+        identification: rec.last_identification.map(|e| IdentificationScore {
+            estimated: e.estimate,
+            std: e.std,
+            truth: (e.has_truth == 1).then_some(e.truth),
+            k1_columns: e.k1_columns,
+            k2_columns: e.k2_columns,
+        }),
+        sun: (!rec.sun.is_empty()).then(|| {
+            let n = rec.sun.len() as f64;
+            let iso = rec.sun.iter().fold(0u64, |m, s| m | s.1);
+            SunScore {
+                estimates: rec.sun.len() as u64,
+                rms_angle_error_rad: (rec.sun.iter().map(|s| s.0 * s.0).sum::<f64>() / n).sqrt(),
+                max_angle_error_rad: rec.sun.iter().map(|s| s.0).fold(0.0, f64::max),
+                isolated_detectors: (0..64)
+                    .filter(|i| iso >> i & 1 == 1)
+                    .map(|i| i + 1)
+                    .collect(),
+            }
+        }),
+        ins: (!rec.ins.is_empty()).then(|| {
+            let n = rec.ins.len() as f64;
+            let mut rejected = 0;
+            let mut last_session = 0;
+            for x in &rec.ins {
+                if x.0 == 1 && x.3 != last_session {
+                    rejected += x.2.count_ones();
+                    last_session = x.3;
+                }
+            }
+            InsScore {
+                sessions: rec.ins.last().map(|x| x.3).unwrap_or(0),
+                beta_rms_error_rad: (rec.ins.iter().map(|x| x.1 * x.1).sum::<f64>() / n).sqrt(),
+                beta_max_error_rad: rec.ins.iter().map(|x| x.1.abs()).fold(0.0, f64::max),
+                rejected_measurements: rejected,
+            }
+        }),
+        datalink: datalink_score(dep, d, rec),
+        stability: rec.last_verdict.map(|v| StabilityReport {
+            verdict: if v.stable == 1 { "stable" } else { "unstable" }.into(),
+            margin: v.margin,
+            domain_ratio: v.domain_ratio,
+            coefficients: v.coefficients[..=v.order as usize].to_vec(),
+            roots: (0..v.order as usize)
+                .map(|i| [v.roots_re[i], v.roots_im[i]])
+                .collect(),
+            at_s: v.header.logical_ns as f64 * 1e-9,
+        }),
+        bank_overshoot_deg: captures.iter().map(|c| c.overshoot_deg).fold(0.0, f64::max),
+        max_sideslip_deg: att
+            .iter()
+            .map(|a| a.2.to_degrees().abs())
+            .fold(0.0, f64::max),
+        captures,
+        held_commands: rec.held_commands,
+        disengaged_commands: rec.disengaged_commands,
+        samples: att.len() as u64,
+    }
+}
+
+/// Errors of both deck predictors against the ship's truth at the same instants.
+pub fn datalink_score(
+    dep: &Deployment,
+    d: &FlightSettings,
+    rec: &Recording,
+) -> Option<DatalinkScore> {
+    if rec.predictions.is_empty() || rec.ship.is_empty() {
+        return None;
+    }
+    let link = dep
+        .tasks()
+        .find(|(_, t)| t.kind == "ship-datalink")
+        .map(|(_, t)| t.clone());
+    let period_s = d.datalink.channel.period_us() as f64 * 1e-6;
+    let delay_s = link
+        .as_ref()
+        .map(|t| t.deadline_us() as f64 * 1e-6)
+        .unwrap_or(0.0);
+    let truth: std::collections::HashMap<u64, (f64, f64, f64)> =
+        rec.ship.iter().map(|s| (s.0, (s.1, s.2, s.3))).collect();
+    let changes: Vec<f64> = d.ship.maneuvers.iter().map(|m| m.at_s).collect();
+    let mut acc = [(0.0f64, 0.0f64, 0u64); 4]; // cv, ma, cv steady, ma steady: (sum sq, max, n)
+    let mut heave = (0.0, 0u64);
+    let mut stale = 0;
+    let mut n = 0;
+    for p in &rec.predictions {
+        let Some(&(x, y, h)) = truth.get(&p.0) else {
+            continue;
+        };
+        n += 1;
+        stale += p.6 as u64;
+        let t = p.0 as f64 * 1e-3;
+        // Information-free time: from a maneuver change until the first update that reports it
+        // arrives. No predictor can know about a maneuver before that.
+        let steady = !changes
+            .iter()
+            .any(|&c| t >= c && t < (c / period_s).ceil() * period_s + delay_s);
+        let ecv = ((p.1 - x).powi(2) + (p.2 - y).powi(2)).sqrt();
+        let ema = ((p.3 - x).powi(2) + (p.4 - y).powi(2)).sqrt();
+        for (i, e) in [(0, ecv), (1, ema)] {
+            let mut put = |k: usize| {
+                acc[k].0 += e * e;
+                acc[k].1 = acc[k].1.max(e);
+                acc[k].2 += 1;
+            };
+            put(i);
+            if steady {
+                put(i + 2);
+            }
+        }
+        heave.0 += (p.5 - h).powi(2);
+        heave.1 += 1;
+    }
+    let err = |k: usize| PredictionError {
+        rms_m: if acc[k].2 > 0 {
+            (acc[k].0 / acc[k].2 as f64).sqrt()
+        } else {
+            0.0
+        },
+        max_m: acc[k].1,
+        samples: acc[k].2,
+    };
+    Some(DatalinkScore {
+        channel: format!("{:?}", d.datalink.channel).to_lowercase(),
+        update_period_s: period_s,
+        transport_delay_s: delay_s,
+        constant_velocity: err(0),
+        maneuver_aware: err(1),
+        constant_velocity_steady: err(2),
+        maneuver_aware_steady: err(3),
+        heave_rms_m: if heave.1 > 0 {
+            (heave.0 / heave.1 as f64).sqrt()
+        } else {
+            0.0
+        },
+        predictions: n,
+        stale_predictions: stale,
+        rejected_updates: rec.predictions.last().map(|p| p.7).unwrap_or(0),
+    })
+}
+
+
+/// What the printed report says of a flight.
+pub fn text(f: &FlightReport) -> String {
+    let mut s = String::new();
+    if f.samples == 0
+        && f.captures.is_empty()
+        && f.datalink.is_none()
+        && f.sun.is_none()
+        && f.ins.is_none()
+        && f.identification.is_none()
+        && f.stability.is_none()
+    {
+        return s; // no flight in this deployment
+    }
+    let _ = writeln!(s, "\nFLIGHT");
+    for c in &f.captures {
+        let settle = c
+            .settling_s
+            .map(|v| format!("{v:.2} s"))
+            .unwrap_or_else(|| "never".into());
+        let _ = writeln!(
+            s,
+            "bank {:>6.1}° → {:>6.1}° at {:>5.1} s: overshoot {:.3}°, settles (±1°) in {}, final error {:.3}°",
+            c.from_deg, c.to_deg, c.at_s, c.overshoot_deg, settle, c.final_error_deg
+        );
+    }
+    let _ = writeln!(
+        s,
+        "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}, disengaged {}",
+        f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands, f.disengaged_commands
+    );
+    if let Some(st) = &f.stability {
+        let _ = writeln!(
+            s,
+            "stability monitor (at {:.1} s): closed loop {} — margin {:.4} 1/s, domain ratio {:.3}, polynomial {:?}",
+            st.at_s, st.verdict, st.margin, st.domain_ratio,
+            st.coefficients.iter().map(|c| format!("{c:.4}")).collect::<Vec<_>>()
+        );
+    }
+    if let Some(sun) = &f.sun {
+        let _ = writeln!(
+            s,
+            "sun sensor: {} estimates, angle error RMS {:.2e} rad, max {:.2e} rad; isolated detectors {:?}",
+            sun.estimates, sun.rms_angle_error_rad, sun.max_angle_error_rad, sun.isolated_detectors
+        );
+    }
+    if let Some(ins) = &f.ins {
+        let _ = writeln!(
+            s,
+            "INS corrector: {} sessions, corrected β error RMS {:.2e} rad, max {:.2e} rad; {} measurements normalised",
+            ins.sessions, ins.beta_rms_error_rad, ins.beta_max_error_rad, ins.rejected_measurements
+        );
+    }
+    if let Some(id) = &f.identification {
+        let _ = writeln!(
+            s,
+            "identifier: u24, u31, u33, u34 = {:?} ± {:?}{}; splitting K1 {:?}, K2 {:?}",
+            id.estimated.map(|v| (v * 1e4).round() / 1e4),
+            id.std.map(|v| (v * 1e4).round() / 1e4),
+            id.truth
+                .map(|t| format!(" (true {t:?})"))
+                .unwrap_or_default(),
+            id.k1_columns,
+            id.k2_columns
+        );
+    }
+    if let Some(dl) = &f.datalink {
+        let _ = writeln!(
+            s,
+            "deck prediction over {} ({:.3} s updates, {:.3} s delay), horizontal error RMS/max: constant course {:.4}/{:.4} m, \
+maneuver-aware {:.4}/{:.4} m; away from maneuver onsets {:.4}/{:.4} vs {:.4}/{:.4} m; heave RMS {:.3} m; {} stale, {} rejected updates",
+            dl.channel, dl.update_period_s, dl.transport_delay_s, dl.constant_velocity.rms_m, dl.constant_velocity.max_m,
+            dl.maneuver_aware.rms_m, dl.maneuver_aware.max_m, dl.constant_velocity_steady.rms_m, dl.constant_velocity_steady.max_m,
+            dl.maneuver_aware_steady.rms_m, dl.maneuver_aware_steady.max_m, dl.heave_rms_m, dl.stale_predictions, dl.rejected_updates
+        );
+    }
+    s
+}
