@@ -199,7 +199,9 @@ impl Evaluator for FlightEvaluation {
     }
 
     fn sections(&self, d: &Deployment) -> Vec<Section> {
-        let Some(s) = &self.settings else {
+        // A deployment that flies none of the bundle's kinds has no flight to score.
+        let flies = d.tasks().any(|(_, t)| TaskKind::from_name(&t.kind).is_some());
+        let Some(s) = self.settings.as_ref().filter(|_| flies) else {
             return Vec::new();
         };
         let f = score::flight(d, s, &self.rec);
