@@ -51,9 +51,13 @@ fn check_accepts_default_with_hand_computed_response_times() {
         assert!(!analysed.contains(&bg.to_string()), "{bg} is in the RTA");
         assert!(text.contains(&format!("background: {bg} ")), "{text}");
     }
-    // The INS corrector is now the lowest real-time task on core 0:
-    // R = 500 + 50·⌈R/1000⌉ + 200·⌈R/10000⌉ + 300·⌈R/20000⌉ = 1100 µs.
-    assert_eq!(verdict("ins")["wcrt_ns"], 1_100_000);
+    // The astro sensor (C=200, T=500000) is above the INS corrector (same period, name order):
+    //   R_astro = 200 + 50·⌈R/1000⌉ + 200·⌈R/10000⌉ + 300·⌈R/20000⌉ = 750 µs;
+    // and the INS corrector is the lowest real-time task on core 0:
+    //   R = 500 + 50·⌈R/1000⌉ + 200·⌈R/10000⌉ + 300·⌈R/20000⌉ + 200·⌈R/500000⌉
+    //     = 1250 → 1300 → 1300 µs.
+    assert_eq!(verdict("astro")["wcrt_ns"], 750_000);
+    assert_eq!(verdict("ins")["wcrt_ns"], 1_300_000);
 }
 
 #[test]

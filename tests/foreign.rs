@@ -9,6 +9,26 @@ use std::time::{Duration, Instant};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
+/// Starts `skybus run … --out DIR CFG` and waits until its `connect.json` is there: what a
+/// foreign participant needs to join.
+fn start_until_connect(dir: &Path, cfg: &Path, args: &[&str]) -> std::process::Child {
+    let run = skybus()
+        .arg("run")
+        .args(args)
+        .args(["--quiet", "--out"])
+        .arg(dir)
+        .arg(cfg)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !dir.join("connect.json").exists() {
+        assert!(t0.elapsed() < Duration::from_secs(30), "no connect.json");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    run
+}
+
 #[test]
 fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
     let py = python();
@@ -99,18 +119,7 @@ fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let mut run = skybus()
-        .args(["run", "--quiet", "--duration", "12", "--out"])
-        .arg(&dir)
-        .arg(&cfg)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while !dir.join("connect.json").exists() {
-        assert!(t0.elapsed() < Duration::from_secs(30), "no connect.json");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let mut run = start_until_connect(&dir, &cfg, &["--duration", "12"]);
     // The console: one NaN, one 80° command, then 20° at 20 Hz for 7 s; then it goes quiet.
     let out = std::process::Command::new(&py)
         .arg(Path::new(ROOT).join("tests/python/command_bank.py"))
@@ -162,4 +171,48 @@ fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
         connect["topics"]["bank.command"]["writer"],
         "external/console"
     );
+}
+
+#[test]
+fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
+    let py = python();
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("foreign-sun");
+    let cfg = Path::new(ROOT).join("config/sun-hil.toml");
+    let mut run = start_until_connect(&dir, &cfg, &[]);
+    // The electronics: one sample with a NaN signal, then 20 Hz for 6 s; then they go quiet.
+    let out = std::process::Command::new(&py)
+        .arg(Path::new(ROOT).join("tests/python/sun_detectors.py"))
+        .arg(dir.join("connect.json"))
+        .args(["sun.signals", "6"])
+        .arg(Path::new(ROOT).join("config/sun-sensor-13.toml"))
+        .current_dir(Path::new(ROOT).join("tests/python"))
+        .output()
+        .unwrap();
+    assert!(run.wait().unwrap().success());
+    assert!(
+        out.status.success(),
+        "python detectors failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sent: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(sent["detectors"], 13);
+    let r = report(&dir);
+    // The NaN sample was refused and counted, never solved.
+    let t = topic(&r, "sun.signals");
+    assert_eq!(t["rejected"], 1, "{t}");
+    // Every estimate is the electronics' own direction: noise-free signals, solved exactly.
+    let estimates = record(&dir, "sun.estimate");
+    assert!(estimates.len() >= 40, "{} estimates", estimates.len());
+    for (_, _, v) in &estimates {
+        let num = |i: usize| -> f64 { v[i].parse().unwrap() };
+        let (d, truth) = ([num(0), num(1), num(2)], [num(18), num(19), num(20)]);
+        let cos: f64 = (0..3).map(|i| d[i] * truth[i]).sum();
+        assert!(cos.clamp(-1.0, 1.0).acos() < 1e-6, "direction {d:?} against {truth:?}");
+    }
+    let sun = &r["flight"]["sun"];
+    assert!(sun["rms_angle_error_rad"].as_f64().unwrap() < 1e-6, "{sun}");
+    // When the electronics went quiet, the sun sensor said so and published nothing.
+    let task = task(&r, "sun");
+    assert!(task["counters"]["stale_releases"].as_u64().unwrap() >= 10, "{task}");
 }

@@ -24,10 +24,15 @@ pub enum TaskKind {
     DeckPredictor,
     /// Checks the autopilot's closed loop against the stability domain (stability paper).
     StabilityMonitor,
-    /// Pyro-detector sun sensor with least-squares estimation and failure isolation.
+    /// Pyro-detector sun sensor with least-squares estimation and failure isolation, from the
+    /// detectors' signals on the bus.
     SunSensor,
-    /// Session processing of astro corrections of the INS (INS paper).
+    /// Session processing of astro corrections of the INS (INS paper), from the bus.
     InsCorrector,
+    /// The simulated pyro-detectors of the sun sensor: their signals (with failures).
+    SunDetectors,
+    /// The simulated astro sensor: one correction of the INS per release.
+    AstroSensor,
     /// Background identification of longitudinal dynamics by modal splitting (identification paper).
     Identifier,
 }
@@ -67,7 +72,7 @@ const fn optional(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
 
 impl TaskKind {
     /// Every kind of the flight bundle.
-    pub const ALL: [TaskKind; 11] = [
+    pub const ALL: [TaskKind; 13] = [
         TaskKind::Aircraft,
         TaskKind::Imu,
         TaskKind::GyroFilter,
@@ -79,6 +84,8 @@ impl TaskKind {
         TaskKind::SunSensor,
         TaskKind::InsCorrector,
         TaskKind::Identifier,
+        TaskKind::SunDetectors,
+        TaskKind::AstroSensor,
     ];
 
     /// The built-in kind of this name, if it is one.
@@ -126,8 +133,16 @@ impl TaskKind {
             port("gains", In, AutopilotGains),
             port("verdict", Out, StabilityVerdict),
         ];
-        const SUN: &[PortSpec] = &[port("estimate", Out, SunEstimate)];
-        const INS: &[PortSpec] = &[port("correction", Out, InsCorrection)];
+        const SUN: &[PortSpec] = &[
+            port("signals", In, SunDetectorSignals),
+            port("estimate", Out, SunEstimate),
+        ];
+        const INS: &[PortSpec] = &[
+            port("astro", In, AstroCorrection),
+            port("correction", Out, InsCorrection),
+        ];
+        const DETECTORS: &[PortSpec] = &[port("signals", Out, SunDetectorSignals)];
+        const ASTRO: &[PortSpec] = &[port("astro", Out, AstroCorrection)];
         const IDENT: &[PortSpec] = &[port("estimate", Out, IdentificationEstimate)];
         match self {
             TaskKind::Aircraft => AIRCRAFT,
@@ -141,6 +156,8 @@ impl TaskKind {
             TaskKind::SunSensor => SUN,
             TaskKind::InsCorrector => INS,
             TaskKind::Identifier => IDENT,
+            TaskKind::SunDetectors => DETECTORS,
+            TaskKind::AstroSensor => ASTRO,
         }
     }
 
@@ -158,6 +175,8 @@ impl TaskKind {
             TaskKind::SunSensor => "skybus-sun-sensor",
             TaskKind::InsCorrector => "skybus-ins-corrector",
             TaskKind::Identifier => "skybus-identifier",
+            TaskKind::SunDetectors => "skybus-sun-detectors",
+            TaskKind::AstroSensor => "skybus-astro-sensor",
         }
     }
 
@@ -175,6 +194,8 @@ impl TaskKind {
             TaskKind::SunSensor => "sun-sensor",
             TaskKind::InsCorrector => "ins-corrector",
             TaskKind::Identifier => "identifier",
+            TaskKind::SunDetectors => "sun-detectors",
+            TaskKind::AstroSensor => "astro-sensor",
         }
     }
 }

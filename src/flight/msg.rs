@@ -1,4 +1,4 @@
-//! The flight bundle's message types: the twelve payloads its services exchange, their physical
+//! The flight bundle's message types: the fourteen payloads its services exchange, their physical
 //! limits, and [`MsgKind`], the list a deployment's type names are checked against.
 //!
 //! Each is declared with [`message!`](crate::message), like any user's message: the core
@@ -25,6 +25,8 @@ pub enum MsgKind {
     SunEstimate,
     InsCorrection,
     IdentificationEstimate,
+    SunDetectorSignals,
+    AstroCorrection,
 }
 
 impl fmt::Display for MsgKind {
@@ -43,13 +45,15 @@ impl fmt::Display for MsgKind {
             MsgKind::SunEstimate => "sun-estimate",
             MsgKind::InsCorrection => "ins-correction",
             MsgKind::IdentificationEstimate => "identification-estimate",
+            MsgKind::SunDetectorSignals => "sun-detector-signals",
+            MsgKind::AstroCorrection => "astro-correction",
         };
         f.write_str(s)
     }
 }
 
 impl MsgKind {
-    pub const ALL: [MsgKind; 13] = [
+    pub const ALL: [MsgKind; 15] = [
         MsgKind::AircraftState,
         MsgKind::GyroSample,
         MsgKind::FilteredRate,
@@ -63,6 +67,8 @@ impl MsgKind {
         MsgKind::SunEstimate,
         MsgKind::InsCorrection,
         MsgKind::IdentificationEstimate,
+        MsgKind::SunDetectorSignals,
+        MsgKind::AstroCorrection,
     ];
 
     /// The built-in message of this iceoryx2 type name, if it is one.
@@ -86,6 +92,8 @@ impl MsgKind {
             MsgKind::SunEstimate => SunEstimate::layout(),
             MsgKind::InsCorrection => InsCorrection::layout(),
             MsgKind::IdentificationEstimate => IdentificationEstimate::layout(),
+            MsgKind::SunDetectorSignals => SunDetectorSignals::layout(),
+            MsgKind::AstroCorrection => AstroCorrection::layout(),
         }
     }
 }
@@ -354,6 +362,37 @@ message! {
         if m.k1_columns.iter().chain(&m.k2_columns).any(|&c| c == 0) {
             return Err(Reject::Inconsistent { what: "column numbers are 1..4" });
         }
+    }
+}
+
+message! {
+    #[type_name("skybus.SunDetectorSignals.v1")]
+    /// The sun sensor's raw measurement (sun-sensor paper): each pyro-detector's signal
+    /// normalised to the full-sun signal, u_i / u_m, as the detector electronics deliver it. The
+    /// `sun-detectors` simulator publishes it; a HIL I/O process can publish the same.
+    pub struct SunDetectorSignals {
+        /// u_i / u_m of detectors 1..=count; the rest are zero.
+        pub signals: [f64; 32] = 10.0,
+        /// How many detectors the sensor has (its layout's), at most 32.
+        pub count: u32 = 32.0,
+        pub reserved: u32,
+        /// The simulated true sun direction, body axes, for scoring; zero from real hardware.
+        pub true_direction: [f64; 3] = 1.0 + 1e-6,
+    }
+}
+
+message! {
+    #[type_name("skybus.AstroCorrection.v1")]
+    /// One astro correction of the INS (INS paper): the error angle β measured by the astro
+    /// sensor against the INS output. The `astro-sensor` simulator publishes it; a HIL I/O
+    /// process can publish the same.
+    pub struct AstroCorrection {
+        /// Scenario time of the correction, s.
+        pub t_s: f64 = 1.0e9,
+        /// The measured β, rad.
+        pub measured_beta_rad: f64 = 1.0,
+        /// The simulated true β, for scoring; zero from real hardware.
+        pub true_beta_rad: f64 = 1.0,
     }
 }
 

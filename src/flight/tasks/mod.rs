@@ -28,7 +28,9 @@ pub use autopilot::{check_bank_commands, design as autopilot_design};
 pub use filter::GyroFilterTask;
 pub use imu::ImuTask;
 pub use monitor::StabilityMonitorTask;
-pub use sensing::{IdentifierTask, InsCorrectorTask, SunSensorTask};
+pub use sensing::{
+    AstroSensorTask, IdentifierTask, InsCorrectorTask, SunDetectorsTask, SunSensorTask,
+};
 pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
 /// Builds the task `spec` (of kind `kind`) of the plan, opening its ports on `domain` as node
@@ -55,6 +57,8 @@ pub fn build(
         SunSensor => Box::new(SunSensorTask::new(ctx)?),
         InsCorrector => Box::new(InsCorrectorTask::new(ctx)?),
         Identifier => Box::new(IdentifierTask::new(ctx)?),
+        SunDetectors => Box::new(SunDetectorsTask::new(ctx)?),
+        AstroSensor => Box::new(AstroSensorTask::new(ctx)?),
     })
 }
 
