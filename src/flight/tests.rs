@@ -263,3 +263,25 @@ type = "{state_type}"
         assert!(e.contains(needle) && e.contains("t.toml"), "{needle}: {e}");
     }
 }
+
+#[test]
+fn the_deployments_own_keys_are_exactly_its_fields() {
+    // Deployment::parse refuses top-level keys outside DEPLOYMENT_KEYS and the bundle's
+    // sections, so the list must name every field the schema has, and nothing else.
+    let d = parse(&default_text()).unwrap();
+    let v = serde_json::to_value(&d).unwrap();
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    keys.retain(|k| *k != "sections");
+    keys.sort_unstable();
+    let mut listed = DEPLOYMENT_KEYS.to_vec();
+    listed.sort_unstable();
+    assert_eq!(keys, listed);
+    // And the bundle's tables landed in `sections`, checked by the bundle.
+    for s in ["aircraft", "scenario", "imu", "roll_autopilot", "sun_sensor", "ins"] {
+        assert!(d.sections.contains_key(s), "{s}");
+    }
+    let e = parse(&(default_text() + "\n[gyro_filter2]\nwindow = 3\n")).unwrap_err();
+    assert!(e.to_string().contains("key `gyro_filter2`"), "{e}");
+    let e = parse(&default_text().replacen("window = 65", "window = 0", 1)).unwrap_err();
+    assert!(e.to_string().contains("gyro_filter.window"), "{e}");
+}
