@@ -153,21 +153,36 @@ fn lockstep_releases_of_every_task_allocate_nothing() {
 
 /// All tasks of the deployment stepped from inside one real executor task (so the executor's
 /// own bookkeeping — clock, sleep, histograms, counters — is on the watched path too).
+///
+/// Every tick is stepped once, in order, whatever the host does: the ticks of releases the
+/// executor skipped after a stall are caught up at the next release. The watch starts at the
+/// first release from `watch_from` on, after the ticks before it, so the work watched is the same
+/// in every run (a stall that skipped the stability monitor's first analysis at 1 s, or the
+/// identifier's batch at 0 s, would otherwise move that allocating work into the window).
 struct Everything {
     tasks: Vec<SteppedTask>,
     watch_from: u64,
+    watching: bool,
+    next_ns: u64,
+}
+
+impl Everything {
+    fn step_until(&mut self, end_ns: u64) {
+        while self.next_ns < end_ns {
+            step_tick(&mut self.tasks, self.next_ns);
+            self.next_ns += 100_000;
+        }
+    }
 }
 
 impl Task for Everything {
     fn step(&mut self, r: &Release) {
-        if r.index == self.watch_from {
+        if r.index >= self.watch_from && !self.watching {
+            self.step_until(r.logical_ns);
             watch(true);
+            self.watching = true;
         }
-        let mut t = r.logical_ns;
-        while t < r.logical_ns + r.period_ns {
-            step_tick(&mut self.tasks, t);
-            t += 100_000;
-        }
+        self.step_until(r.logical_ns + r.period_ns);
     }
 }
 
@@ -194,6 +209,8 @@ fn executor_release_loop_allocates_nothing() {
         let mut task = Everything {
             tasks: default_tasks(&d2),
             watch_from: 1_100,
+            watching: false,
+            next_ns: 0,
         };
         let run = TaskRun::unprivileged("everything", 1_000_000);
         let mut m = TaskMetrics::new("everything", Default::default());
