@@ -103,6 +103,18 @@ pub trait Bundle: Sync {
     ) -> Option<Result<Box<dyn Task>, String>> {
         None
     }
+    /// [`Bundle::build`], with an error naming the kind when it is not the bundle's.
+    fn build_task(
+        &self,
+        plan: &Plan,
+        spec: &TaskSpec,
+        domain: &Domain,
+        node: &str,
+    ) -> Result<Box<dyn Task>, String> {
+        self.build(plan, spec, domain, node).unwrap_or_else(|| {
+            Err(format!("kind `{}` is not one of bundle `{}`'s", spec.kind, self.name()))
+        })
+    }
     /// Whether [`Bundle::build`] builds tasks of `kind`.
     fn builds(&self, kind: &str) -> bool {
         self.kinds().iter().any(|(k, _)| k.name == kind)

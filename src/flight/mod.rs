@@ -97,12 +97,7 @@ impl Bundle for Flight {
             )?
         };
         // The aircraft file must parse and be physically sensible before anything starts.
-        crate::sim::aircraft::AircraftFile::from_toml_str(&aircraft.1, &aircraft.0).map_err(|e| {
-            ConfigError::Parse {
-                file: aircraft.0.clone(),
-                message: e.to_string(),
-            }
-        })?;
+        parse_aircraft(&aircraft.0, &aircraft.1)?;
         files.insert(AIRCRAFT_FILE.into(), aircraft);
         // So must a sun-sensor layout and an identification record.
         if let Some(rel) = &s.sun_sensor.layout {
@@ -226,6 +221,14 @@ impl Evaluator for FlightEvaluation {
     }
 }
 
+/// An aircraft file, checked (it must parse and be physically sensible); errors name it.
+fn parse_aircraft(origin: &str, text: &str) -> Result<crate::sim::aircraft::AircraftFile, ConfigError> {
+    crate::sim::aircraft::AircraftFile::from_toml_str(text, origin).map_err(|e| ConfigError::Parse {
+        file: origin.into(),
+        message: e.to_string(),
+    })
+}
+
 /// `loaded` flying another aircraft file (`run --aircraft FILE`): the file is checked as any
 /// aircraft file is, and the deployment's flight condition becomes the file's own.
 pub fn with_aircraft(mut loaded: LoadedDeployment, path: &Path) -> Result<LoadedDeployment, ConfigError> {
@@ -237,12 +240,7 @@ pub fn with_aircraft(mut loaded: LoadedDeployment, path: &Path) -> Result<Loaded
         file: origin.clone(),
         reason: e.to_string(),
     })?;
-    let file = crate::sim::aircraft::AircraftFile::from_toml_str(&text, &origin).map_err(|e| {
-        ConfigError::Parse {
-            file: origin.clone(),
-            message: e.to_string(),
-        }
-    })?;
+    let file = parse_aircraft(&origin, &text)?;
     let sections = &mut loaded.deployment.sections;
     let aircraft = sections
         .entry("aircraft")
@@ -260,10 +258,8 @@ pub fn with_aircraft(mut loaded: LoadedDeployment, path: &Path) -> Result<Loaded
 pub fn service_main(kind: TaskKind) -> std::process::ExitCode {
     crate::launch::service::run(
         &kind.manifest(),
-        std::sync::Arc::new(move |plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str| {
-            let k = TaskKind::from_name(&spec.kind)
-                .ok_or_else(|| format!("kind `{}` is not one of the flight bundle's", spec.kind))?;
-            crate::flight::tasks::build(k, plan, spec, domain, node)
+        std::sync::Arc::new(|plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str| {
+            FLIGHT.build_task(plan, spec, domain, node)
         }),
     )
 }

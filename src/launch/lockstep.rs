@@ -49,9 +49,7 @@ pub struct SteppedTask {
 pub fn build_all(plan: &Plan, domain: &Domain) -> Result<Vec<SteppedTask>, String> {
     build_with(plan, |s, t| {
         let node = format!("lockstep.{}.{}", s.name, t.name);
-        plan.bundle
-            .build(plan, t, domain, &node)
-            .unwrap_or_else(|| Err(format!("kind `{}` is not one of bundle `{}`'s", t.kind, plan.bundle.name())))
+        plan.bundle.build_task(plan, t, domain, &node)
     })
 }
 

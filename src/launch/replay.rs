@@ -197,10 +197,12 @@ pub fn replay(
                     }
                     Box::new(Replayer { feeds }) as Box<dyn Task>
                 }
-                None => plan
-                    .bundle
-                    .build(&plan, t, &domain, &format!("replay.{}.{}", s.name, t.name))
-                    .unwrap_or_else(|| Err(format!("kind `{}` cannot be built here", t.kind)))?,
+                None => plan.bundle.build_task(
+                    &plan,
+                    t,
+                    &domain,
+                    &format!("replay.{}.{}", s.name, t.name),
+                )?,
             })
         })?;
         let tick = plan.deployment.base_tick_us * 1000;
