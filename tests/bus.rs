@@ -2,8 +2,8 @@
 //! readers, LET reads, validation, stale detection, safe overflow, domain isolation and cleanup.
 
 use skybus::bus::{Bus, BusError, Domain};
-use skybus::msg::{flags, Header, Reject};
 use skybus::flight::msg::GyroSample;
+use skybus::msg::{flags, Header, Reject};
 
 fn sample(logical_ns: u64, rate: f64) -> GyroSample {
     GyroSample {

@@ -342,30 +342,73 @@ fn a_deployment_of_user_binaries_only_gets_the_generic_report() {
     let relay = example("relay");
     let dir = scratch("component-generic");
     let cfg = write_deployment(&dir, "pipeline.toml", &relay_pipeline(&relay, ""));
-    let out = run_ok(skybus().args(["run", "--quiet", "--json", "--out"]).arg(&dir).arg(&cfg));
+    let out = run_ok(
+        skybus()
+            .args(["run", "--quiet", "--json", "--out"])
+            .arg(&dir)
+            .arg(&cfg),
+    );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     // Every generic section, scored by nobody's flight.
-    for key in ["tasks", "chains", "topics", "services", "health", "platform", "recording"] {
+    for key in [
+        "tasks",
+        "chains",
+        "topics",
+        "services",
+        "health",
+        "platform",
+        "recording",
+    ] {
         assert!(r.get(key).is_some(), "no `{key}` in {r}");
     }
-    assert!(r.get("flight").is_none(), "a flight section in a flight-free run: {}", r["flight"]);
+    assert!(
+        r.get("flight").is_none(),
+        "a flight section in a flight-free run: {}",
+        r["flight"]
+    );
     assert_eq!(r["tasks"].as_array().unwrap().len(), 3);
     let sink = task(&r, "t2");
-    assert!(sink["counters"]["received"].as_u64().unwrap() > 100, "{sink}");
-    let pipe = r["topics"].as_array().unwrap().iter().find(|t| t["name"] == "pipe.b").unwrap();
+    assert!(
+        sink["counters"]["received"].as_u64().unwrap() > 100,
+        "{sink}"
+    );
+    let pipe = r["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "pipe.b")
+        .unwrap();
     assert!(pipe["published"].as_u64().unwrap() > 100, "{pipe}");
     assert!(dir.join("record/pipe.b.csv").exists());
     // A flight bundle's table is still known (and checked) by name; a misspelt one is refused.
-    let with_imu = write_deployment(&dir, "imu.toml", &relay_pipeline(&relay, "[imu]\nbias_deg_s = 0.1\n"));
+    let with_imu = write_deployment(
+        &dir,
+        "imu.toml",
+        &relay_pipeline(&relay, "[imu]\nbias_deg_s = 0.1\n"),
+    );
     run_ok(skybus().arg("check").arg(&with_imu));
-    let typo = write_deployment(&dir, "typo.toml", &relay_pipeline(&relay, "[imuu]\nbias_deg_s = 0.1\n"));
+    let typo = write_deployment(
+        &dir,
+        "typo.toml",
+        &relay_pipeline(&relay, "[imuu]\nbias_deg_s = 0.1\n"),
+    );
     let out = skybus().arg("check").arg(&typo).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("typo.toml") && err.contains("key `imuu`"), "{err}");
-    let bad = write_deployment(&dir, "bad.toml", &relay_pipeline(&relay, "[imu]\nbias_deg_s = \"x\"\n"));
+    assert!(
+        err.contains("typo.toml") && err.contains("key `imuu`"),
+        "{err}"
+    );
+    let bad = write_deployment(
+        &dir,
+        "bad.toml",
+        &relay_pipeline(&relay, "[imu]\nbias_deg_s = \"x\"\n"),
+    );
     let out = skybus().arg("check").arg(&bad).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("bad.toml") && err.contains("key `imu`"), "{err}");
+    assert!(
+        err.contains("bad.toml") && err.contains("key `imu`"),
+        "{err}"
+    );
 }

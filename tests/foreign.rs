@@ -208,11 +208,17 @@ fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
         let num = |i: usize| -> f64 { v[i].parse().unwrap() };
         let (d, truth) = ([num(0), num(1), num(2)], [num(18), num(19), num(20)]);
         let cos: f64 = (0..3).map(|i| d[i] * truth[i]).sum();
-        assert!(cos.clamp(-1.0, 1.0).acos() < 1e-6, "direction {d:?} against {truth:?}");
+        assert!(
+            cos.clamp(-1.0, 1.0).acos() < 1e-6,
+            "direction {d:?} against {truth:?}"
+        );
     }
     let sun = &r["flight"]["sun"];
     assert!(sun["rms_angle_error_rad"].as_f64().unwrap() < 1e-6, "{sun}");
     // When the electronics went quiet, the sun sensor said so and published nothing.
     let task = task(&r, "sun");
-    assert!(task["counters"]["stale_releases"].as_u64().unwrap() >= 10, "{task}");
+    assert!(
+        task["counters"]["stale_releases"].as_u64().unwrap() >= 10,
+        "{task}"
+    );
 }

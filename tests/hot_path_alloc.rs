@@ -322,7 +322,14 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
             .clone(),
     );
     let mut gw = registry.build(&plan, &gw_spec, &domain, "hot.gw").unwrap();
-    let mut filter = skybus::flight::tasks::build(skybus::flight::TaskKind::GyroFilter, &plan, &filter_spec, &domain, "hot.filter").unwrap();
+    let mut filter = skybus::flight::tasks::build(
+        skybus::flight::TaskKind::GyroFilter,
+        &plan,
+        &filter_spec,
+        &domain,
+        "hot.filter",
+    )
+    .unwrap();
     gw.connect();
     filter.connect();
     gw.warm_up();

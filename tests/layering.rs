@@ -89,7 +89,10 @@ fn no_two_modules_import_each_other() {
     let bundle = ["flight", "algo", "sim", "analyze"];
     for core in MODULES.iter().filter(|m| !bundle.contains(m)) {
         for b in bundle {
-            assert!(!deps[core].contains(b), "the core module {core} imports the flight bundle's {b}");
+            assert!(
+                !deps[core].contains(b),
+                "the core module {core} imports the flight bundle's {b}"
+            );
         }
     }
 }

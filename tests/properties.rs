@@ -15,9 +15,9 @@ fn config(cases: u32) -> Config {
         ..Config::default()
     }
 }
+use skybus::flight::msg::{AircraftState, GyroSample};
 use skybus::gateway::wire::{PortSpec, Refusal, Wire};
 use skybus::msg::Message;
-use skybus::flight::msg::{AircraftState, GyroSample};
 
 fn gyro_wire() -> Wire {
     let spec: PortSpec = toml::from_str(

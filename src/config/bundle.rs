@@ -84,7 +84,12 @@ pub trait Bundle: Sync {
     }
     /// Checks the bundle's sections of `d` and reads the files they name, relative to `base`
     /// (`None`: the embedded default, whose files are embedded too).
-    fn load(&self, _d: &Deployment, _base: Option<&Path>, _origin: &str) -> Result<Files, ConfigError> {
+    fn load(
+        &self,
+        _d: &Deployment,
+        _base: Option<&Path>,
+        _origin: &str,
+    ) -> Result<Files, ConfigError> {
         Ok(Files::new())
     }
     /// Refuses a deployment the bundle's services could not fly (checked by `check` and before
@@ -112,7 +117,11 @@ pub trait Bundle: Sync {
         node: &str,
     ) -> Result<Box<dyn Task>, String> {
         self.build(plan, spec, domain, node).unwrap_or_else(|| {
-            Err(format!("kind `{}` is not one of bundle `{}`'s", spec.kind, self.name()))
+            Err(format!(
+                "kind `{}` is not one of bundle `{}`'s",
+                spec.kind,
+                self.name()
+            ))
         })
     }
     /// Whether [`Bundle::build`] builds tasks of `kind`.

@@ -152,16 +152,13 @@ pub fn describe(binary: &Path) -> Result<Manifest, String> {
 impl Catalog {
     /// The layout of message type `type_name`: a built-in message, or one a kind's port uses.
     pub fn layout_of(&self, type_name: &str) -> Option<MessageLayout> {
-        self.messages
-            .get(type_name)
-            .cloned()
-            .or_else(|| {
-                self.kinds
-                    .values()
-                    .flat_map(|k| k.ports.iter())
-                    .find(|p| p.layout.type_name == type_name)
-                    .map(|p| p.layout.clone())
-            })
+        self.messages.get(type_name).cloned().or_else(|| {
+            self.kinds
+                .values()
+                .flat_map(|k| k.ports.iter())
+                .find(|p| p.layout.type_name == type_name)
+                .map(|p| p.layout.clone())
+        })
     }
 
     /// The ports of task `t`: its kind's, or for a kind with declared ports, one per wired
@@ -224,4 +221,3 @@ impl Catalog {
         Ok(out)
     }
 }
-

@@ -8,8 +8,18 @@ use std::collections::{BTreeMap, HashMap};
 
 /// The deployment's own top-level keys (every other table belongs to a bundle, or is refused).
 pub const DEPLOYMENT_KEYS: &[&str] = &[
-    "name", "description", "cores", "duration_s", "seed", "base_tick_us", "exec", "service",
-    "external", "helper", "chain", "record",
+    "name",
+    "description",
+    "cores",
+    "duration_s",
+    "seed",
+    "base_tick_us",
+    "exec",
+    "service",
+    "external",
+    "helper",
+    "chain",
+    "record",
 ];
 
 /// Unknown top-level keys are refused by [`Deployment::parse`], which knows the bundles' sections.
@@ -365,7 +375,6 @@ impl Deployment {
         d.validate(origin)?;
         Ok(d)
     }
-
 
     pub fn duration_ns(&self) -> u64 {
         (self.duration_s * 1e9).round() as u64

@@ -54,7 +54,10 @@ pub fn load_default(bundle: &'static dyn Bundle) -> Result<LoadedDeployment, Con
     let Some((origin, text)) = bundle.default_deployment() else {
         return Err(ConfigError::Read {
             file: "<default>".into(),
-            reason: format!("bundle `{}` has no default deployment; name a file", bundle.name()),
+            reason: format!(
+                "bundle `{}` has no default deployment; name a file",
+                bundle.name()
+            ),
         });
     };
     let d = Deployment::parse(text, origin, bundle.sections())?;
@@ -63,7 +66,10 @@ pub fn load_default(bundle: &'static dyn Bundle) -> Result<LoadedDeployment, Con
 }
 
 /// Loads a deployment file; the files it names are relative to it.
-pub fn load_file(path: &Path, bundle: &'static dyn Bundle) -> Result<LoadedDeployment, ConfigError> {
+pub fn load_file(
+    path: &Path,
+    bundle: &'static dyn Bundle,
+) -> Result<LoadedDeployment, ConfigError> {
     let origin = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Read {
         file: origin.clone(),
@@ -79,7 +85,10 @@ pub fn load_file(path: &Path, bundle: &'static dyn Bundle) -> Result<LoadedDeplo
 }
 
 /// `None` → the bundle's default; `Some(path)` → that file.
-pub fn load(path: Option<&Path>, bundle: &'static dyn Bundle) -> Result<LoadedDeployment, ConfigError> {
+pub fn load(
+    path: Option<&Path>,
+    bundle: &'static dyn Bundle,
+) -> Result<LoadedDeployment, ConfigError> {
     match path {
         None => load_default(bundle),
         Some(p) => load_file(p, bundle),
@@ -102,8 +111,8 @@ pub fn catalog_for(
             .file_name()
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_default();
-        let is_bundle = s.binary.as_deref().is_none_or(|b| !b.contains('/'))
-            && c.provides.contains_key(&bare);
+        let is_bundle =
+            s.binary.as_deref().is_none_or(|b| !b.contains('/')) && c.provides.contains_key(&bare);
         let key = if is_bundle {
             bare
         } else {
@@ -160,4 +169,3 @@ fn finish(
         bundle,
     })
 }
-

@@ -55,7 +55,10 @@ impl Bundle for Flight {
     }
 
     fn kinds(&self) -> Vec<(KindInfo, &'static str)> {
-        TaskKind::ALL.iter().map(|k| (k.info(), k.binary())).collect()
+        TaskKind::ALL
+            .iter()
+            .map(|k| (k.info(), k.binary()))
+            .collect()
     }
 
     fn messages(&self) -> Vec<MessageLayout> {
@@ -70,7 +73,12 @@ impl Bundle for Flight {
         Some((DEFAULT_ORIGIN, DEFAULT_DEPLOYMENT))
     }
 
-    fn load(&self, d: &Deployment, base: Option<&Path>, origin: &str) -> Result<Files, ConfigError> {
+    fn load(
+        &self,
+        d: &Deployment,
+        base: Option<&Path>,
+        origin: &str,
+    ) -> Result<Files, ConfigError> {
         let s = FlightSettings::parse(d, origin)?;
         let mut files = Files::new();
         let read = |key: &str, rel: &str, fix: &str| -> Result<(String, String), ConfigError> {
@@ -80,7 +88,11 @@ impl Bundle for Flight {
                 problem,
                 fix: fix.into(),
             };
-            let base = base.ok_or_else(|| invalid(format!("`{rel}` cannot be read from an embedded deployment")))?;
+            let base = base.ok_or_else(|| {
+                invalid(format!(
+                    "`{rel}` cannot be read from an embedded deployment"
+                ))
+            })?;
             let p = base.join(rel);
             let text = std::fs::read_to_string(&p)
                 .map_err(|e| invalid(format!("cannot read `{}`: {e}", p.display())))?;
@@ -88,7 +100,10 @@ impl Bundle for Flight {
         };
         // The embedded deployment flies the embedded aircraft (its file names the same one).
         let aircraft = if s.aircraft.file == settings::EMBEDDED_AIRCRAFT || base.is_none() {
-            (DEFAULT_AIRCRAFT_ORIGIN.to_string(), DEFAULT_AIRCRAFT.to_string())
+            (
+                DEFAULT_AIRCRAFT_ORIGIN.to_string(),
+                DEFAULT_AIRCRAFT.to_string(),
+            )
         } else {
             read(
                 "aircraft.file",
@@ -101,7 +116,11 @@ impl Bundle for Flight {
         files.insert(AIRCRAFT_FILE.into(), aircraft);
         // So must a sun-sensor layout and an identification record.
         if let Some(rel) = &s.sun_sensor.layout {
-            let (o, t) = read(SUN_LAYOUT_FILE, rel, "give a path relative to the deployment file")?;
+            let (o, t) = read(
+                SUN_LAYOUT_FILE,
+                rel,
+                "give a path relative to the deployment file",
+            )?;
             crate::algo::sun_sensor::DetectorLayout::from_toml_str(&t, &o).map_err(|e| {
                 ConfigError::Parse {
                     file: o.clone(),
@@ -111,7 +130,11 @@ impl Bundle for Flight {
             files.insert(SUN_LAYOUT_FILE.into(), (o, t));
         }
         if let Some(rel) = &s.identification.input {
-            let (o, t) = read(IDENTIFICATION_INPUT_FILE, rel, "give a path relative to the deployment file")?;
+            let (o, t) = read(
+                IDENTIFICATION_INPUT_FILE,
+                rel,
+                "give a path relative to the deployment file",
+            )?;
             crate::algo::identification::parse_csv(&t).map_err(|e| ConfigError::Parse {
                 file: o.clone(),
                 message: e.to_string(),
@@ -125,23 +148,28 @@ impl Bundle for Flight {
     /// cannot fly, are refused.
     fn admit(&self, loaded: &LoadedDeployment) -> Result<(), BundleRefusal> {
         let d = &loaded.deployment;
-        if !d.tasks().any(|(_, t)| t.kind == TaskKind::RollAutopilot.name()) {
+        if !d
+            .tasks()
+            .any(|(_, t)| t.kind == TaskKind::RollAutopilot.name())
+        {
             return Ok(());
         }
-        let design_fix = "choose desired dynamics (time constants, damping) the aircraft can realise";
+        let design_fix =
+            "choose desired dynamics (time constants, damping) the aircraft can realise";
         let s = FlightSettings::parse(d, &loaded.origin).map_err(|e| BundleRefusal {
             file: loaded.origin.clone(),
             message: e.to_string(),
             fix: design_fix.into(),
         })?;
         let (origin, text) = &loaded.files[AIRCRAFT_FILE];
-        let file = crate::sim::aircraft::AircraftFile::from_toml_str(text, origin).map_err(|e| {
-            BundleRefusal {
-                file: origin.clone(),
-                message: e.to_string(),
-                fix: design_fix.into(),
-            }
-        })?;
+        let file =
+            crate::sim::aircraft::AircraftFile::from_toml_str(text, origin).map_err(|e| {
+                BundleRefusal {
+                    file: origin.clone(),
+                    message: e.to_string(),
+                    fix: design_fix.into(),
+                }
+            })?;
         let cond = s.flight_condition(&file);
         crate::flight::tasks::autopilot_design(&file, &cond, &s.roll_autopilot).map_err(|e| {
             BundleRefusal {
@@ -195,7 +223,9 @@ impl Evaluator for FlightEvaluation {
 
     fn sections(&self, d: &Deployment) -> Vec<Section> {
         // A deployment that flies none of the bundle's kinds has no flight to score.
-        let flies = d.tasks().any(|(_, t)| TaskKind::from_name(&t.kind).is_some());
+        let flies = d
+            .tasks()
+            .any(|(_, t)| TaskKind::from_name(&t.kind).is_some());
         let Some(s) = self.settings.as_ref().filter(|_| flies) else {
             return Vec::new();
         };
@@ -222,16 +252,24 @@ impl Evaluator for FlightEvaluation {
 }
 
 /// An aircraft file, checked (it must parse and be physically sensible); errors name it.
-fn parse_aircraft(origin: &str, text: &str) -> Result<crate::sim::aircraft::AircraftFile, ConfigError> {
-    crate::sim::aircraft::AircraftFile::from_toml_str(text, origin).map_err(|e| ConfigError::Parse {
-        file: origin.into(),
-        message: e.to_string(),
+fn parse_aircraft(
+    origin: &str,
+    text: &str,
+) -> Result<crate::sim::aircraft::AircraftFile, ConfigError> {
+    crate::sim::aircraft::AircraftFile::from_toml_str(text, origin).map_err(|e| {
+        ConfigError::Parse {
+            file: origin.into(),
+            message: e.to_string(),
+        }
     })
 }
 
 /// `loaded` flying another aircraft file (`run --aircraft FILE`): the file is checked as any
 /// aircraft file is, and the deployment's flight condition becomes the file's own.
-pub fn with_aircraft(mut loaded: LoadedDeployment, path: &Path) -> Result<LoadedDeployment, ConfigError> {
+pub fn with_aircraft(
+    mut loaded: LoadedDeployment,
+    path: &Path,
+) -> Result<LoadedDeployment, ConfigError> {
     let origin = std::fs::canonicalize(path)
         .unwrap_or_else(|_| path.to_path_buf())
         .display()
@@ -247,8 +285,14 @@ pub fn with_aircraft(mut loaded: LoadedDeployment, path: &Path) -> Result<Loaded
         .or_insert_with(|| toml::Value::Table(Default::default()));
     if let Some(a) = aircraft.as_table_mut() {
         a.insert("file".into(), toml::Value::String(origin.clone()));
-        a.insert("speed_m_s".into(), toml::Value::Float(file.flight.speed_m_s));
-        a.insert("pitch_deg".into(), toml::Value::Float(file.flight.pitch_deg));
+        a.insert(
+            "speed_m_s".into(),
+            toml::Value::Float(file.flight.speed_m_s),
+        );
+        a.insert(
+            "pitch_deg".into(),
+            toml::Value::Float(file.flight.pitch_deg),
+        );
     }
     loaded.files.insert(AIRCRAFT_FILE.into(), (origin, text));
     Ok(loaded)
@@ -258,8 +302,10 @@ pub fn with_aircraft(mut loaded: LoadedDeployment, path: &Path) -> Result<Loaded
 pub fn service_main(kind: TaskKind) -> std::process::ExitCode {
     crate::launch::service::run(
         &kind.manifest(),
-        std::sync::Arc::new(|plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str| {
-            FLIGHT.build_task(plan, spec, domain, node)
-        }),
+        std::sync::Arc::new(
+            |plan: &Plan, spec: &TaskSpec, domain: &Domain, node: &str| {
+                FLIGHT.build_task(plan, spec, domain, node)
+            },
+        ),
     )
 }

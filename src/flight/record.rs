@@ -1,8 +1,11 @@
 //! What the flight bundle's scoring keeps of a recording: attitude, surfaces, commands, ship
 //! truth, predictions and the sensing outputs, taken from the recorder's bytes by type name.
 
+use crate::flight::msg::{
+    AircraftState, DeckPrediction, IdentificationEstimate, InsCorrection, ShipState,
+    StabilityVerdict, SunEstimate, SurfaceCommand,
+};
 use crate::msg::{flags, Message};
-use crate::flight::msg::{AircraftState, DeckPrediction, IdentificationEstimate, InsCorrection, ShipState, StabilityVerdict, SunEstimate, SurfaceCommand};
 
 /// What the recorder kept for scoring.
 #[derive(Debug, Default, Clone)]

@@ -120,7 +120,6 @@ pub struct BankCapture {
     pub final_error_deg: f64,
 }
 
-
 /// Bank-capture scoring from the recorded true attitude and the scenario's bank steps.
 pub fn flight(dep: &Deployment, d: &FlightSettings, rec: &Recording) -> FlightReport {
     let steps = &d.scenario.bank_steps;
@@ -310,7 +309,6 @@ pub fn datalink_score(
         rejected_updates: rec.predictions.last().map(|p| p.7).unwrap_or(0),
     })
 }
-
 
 /// What the printed report says of a flight.
 pub fn text(f: &FlightReport) -> String {

@@ -11,8 +11,16 @@ pub const EMBEDDED_AIRCRAFT: &str = "embedded:heavy-transport";
 
 /// Every section the flight bundle owns, as in the deployment file.
 pub const SECTIONS: &[&str] = &[
-    "aircraft", "scenario", "imu", "gyro_filter", "roll_autopilot", "ship", "datalink",
-    "sun_sensor", "ins", "identification",
+    "aircraft",
+    "scenario",
+    "imu",
+    "gyro_filter",
+    "roll_autopilot",
+    "ship",
+    "datalink",
+    "sun_sensor",
+    "ins",
+    "identification",
 ];
 
 /// The flight bundle's settings of one deployment.
@@ -39,12 +47,15 @@ fn section<T: serde::de::DeserializeOwned + Default>(
 ) -> Result<T, ConfigError> {
     match sections.get(key) {
         None => Ok(T::default()),
-        Some(v) => v.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Invalid {
-            file: file.into(),
-            key: key.into(),
-            problem: e.message().trim().to_string(),
-            fix: "see the section's keys in the README (Deployment files)".into(),
-        }),
+        Some(v) => v
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid {
+                file: file.into(),
+                key: key.into(),
+                problem: e.message().trim().to_string(),
+                fix: "see the section's keys in the README (Deployment files)".into(),
+            }),
     }
 }
 
@@ -334,18 +345,18 @@ impl FlightSettings {
         for (si, s) in d.services.iter().enumerate() {
             for (ti, t) in s.tasks.iter().enumerate() {
                 let tk = format!("service[{si}] ({}).task[{ti}] ({})", s.name, t.name);
-                    if t.kind == "ship-datalink" && t.period_us != self.datalink.channel.period_us() {
-                        return Err(bad(
-                            format!("{tk}.period_us"),
-                            format!(
-                                "{} µs, but the {:?} channel updates every {} µs",
-                                t.period_us,
-                                self.datalink.channel,
-                                self.datalink.channel.period_us()
-                            ),
-                            "set the datalink task's period to its channel's update period",
-                        ));
-                    }
+                if t.kind == "ship-datalink" && t.period_us != self.datalink.channel.period_us() {
+                    return Err(bad(
+                        format!("{tk}.period_us"),
+                        format!(
+                            "{} µs, but the {:?} channel updates every {} µs",
+                            t.period_us,
+                            self.datalink.channel,
+                            self.datalink.channel.period_us()
+                        ),
+                        "set the datalink task's period to its channel's update period",
+                    ));
+                }
             }
         }
         Ok(())
@@ -840,4 +851,3 @@ pub struct IdentificationSettings {
     #[serde(default)]
     pub noise_scale: Option<f64>,
 }
-

@@ -184,10 +184,7 @@ fn externals_obey_the_single_writer_rule_and_name_known_types() {
 #[test]
 fn manifests_are_parsed_strictly() {
     let good = TaskKind::Imu.manifest().to_json();
-    assert_eq!(
-        Manifest::parse(&good).unwrap(),
-        TaskKind::Imu.manifest()
-    );
+    assert_eq!(Manifest::parse(&good).unwrap(), TaskKind::Imu.manifest());
     for bad in [
         "",
         "{}",
@@ -277,7 +274,14 @@ fn the_deployments_own_keys_are_exactly_its_fields() {
     listed.sort_unstable();
     assert_eq!(keys, listed);
     // And the bundle's tables landed in `sections`, checked by the bundle.
-    for s in ["aircraft", "scenario", "imu", "roll_autopilot", "sun_sensor", "ins"] {
+    for s in [
+        "aircraft",
+        "scenario",
+        "imu",
+        "roll_autopilot",
+        "sun_sensor",
+        "ins",
+    ] {
         assert!(d.sections.contains_key(s), "{s}");
     }
     let e = parse(&(default_text() + "\n[gyro_filter2]\nwindow = 3\n")).unwrap_err();

@@ -1,9 +1,9 @@
 //! Collecting a finished run into its report: merging the services' metrics files, the
 //! recording and the platform monitor's observations, and writing it all out.
 
-use crate::config::Evaluator;
 use super::plan::Plan;
 use super::RunOutcome;
+use crate::config::Evaluator;
 use crate::exec::monitor::{PlatformObservation, STALL_THRESHOLD_NS};
 use crate::metrics::LatencyHistogram;
 use crate::report::*;

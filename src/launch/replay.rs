@@ -110,10 +110,7 @@ pub fn replay(
     out: &Path,
 ) -> Result<ReplayReport, String> {
     let d = &loaded.deployment;
-    if !d
-        .tasks()
-        .all(|(_, t)| loaded.bundle.builds(&t.kind))
-    {
+    if !d.tasks().all(|(_, t)| loaded.bundle.builds(&t.kind)) {
         return Err(format!("replay steps the deployment in one process, so every task must be of a kind of bundle `{}` (a user binary's tasks cannot be replayed yet)", loaded.bundle.name()));
     }
     let streams = mcap_file::read(mcap)?;

@@ -8,11 +8,13 @@ use crate::algo::roll_autopilot::{AileronLimits, RollAutopilot, RollGains};
 use crate::algo::sideslip::{Decoupling, RudderLimits, SideslipGains, SideslipLoop};
 use crate::algo::wings_level::DeadReckoning;
 use crate::bus::{Reader, Writer};
+use crate::exec::{Release, StateIn, StateOut, Task};
+use crate::flight::msg::{
+    AircraftState, AutopilotGains, BankCommand, FilteredRate, SurfaceCommand,
+};
 use crate::flight::settings::BankStep;
 use crate::flight::settings::{DecouplingMode, RollAutopilotSettings};
-use crate::exec::{Release, StateIn, StateOut, Task};
 use crate::msg::{flags, Header};
-use crate::flight::msg::{AircraftState, AutopilotGains, BankCommand, FilteredRate, SurfaceCommand};
 use crate::report::PortReport;
 use crate::sim::aircraft::{
     AircraftFile, FlightCondition, LateralCoefficients, LateralState, LinearLateralModel,

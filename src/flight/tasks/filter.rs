@@ -4,10 +4,10 @@
 use super::{BuildCtx, InputHealth};
 use crate::algo::mems_filter::{FirstOrderFilter, FixedCompensationFilter, RateFilter};
 use crate::bus::{Reader, Writer};
-use crate::flight::settings::FilterKind;
 use crate::exec::{Release, StateIn, StateOut, Task};
-use crate::msg::Header;
 use crate::flight::msg::{FilteredRate, GyroSample};
+use crate::flight::settings::FilterKind;
+use crate::msg::Header;
 use crate::report::PortReport;
 
 pub struct GyroFilterTask {

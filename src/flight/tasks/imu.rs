@@ -4,11 +4,11 @@
 
 use super::{BuildCtx, InputHealth};
 use crate::bus::{Reader, Writer};
-use crate::flight::settings::{FaultKind, FaultSpec};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, Task};
-use crate::msg::Header;
 use crate::flight::msg::{AircraftState, GyroSample};
+use crate::flight::settings::{FaultKind, FaultSpec};
+use crate::msg::Header;
 use crate::report::PortReport;
 use crate::sim::gyro::{GyroNoise, GyroNoiseParams};
 

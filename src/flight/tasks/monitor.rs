@@ -14,8 +14,8 @@ use crate::algo::sideslip::{Decoupling, SideslipGains};
 use crate::algo::stability::extreme_points;
 use crate::bus::{Reader, Writer};
 use crate::exec::{Release, Task};
-use crate::msg::Header;
 use crate::flight::msg::{AutopilotGains, StabilityVerdict};
+use crate::msg::Header;
 use crate::report::PortReport;
 use crate::sim::aircraft::{AircraftFile, LateralCoefficients};
 

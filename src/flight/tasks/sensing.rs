@@ -12,13 +12,13 @@ use crate::algo::sun_sensor::{
     default_threshold, estimate_fixed, simulate_signals_into, DetectorLayout, FdiConfig,
 };
 use crate::bus::{Reader, Writer};
-use crate::flight::settings::{SunFailure, SunFailureKind};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, Task};
-use crate::msg::Header;
 use crate::flight::msg::{
     AstroCorrection, IdentificationEstimate, InsCorrection, SunDetectorSignals, SunEstimate,
 };
+use crate::flight::settings::{SunFailure, SunFailureKind};
+use crate::msg::Header;
 use crate::report::PortReport;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

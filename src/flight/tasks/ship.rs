@@ -6,11 +6,11 @@ use crate::algo::datalink::{
     ConstantVelocityPredictor, DatalinkUpdate, DeckPredictor, ManeuverAwarePredictor,
 };
 use crate::bus::{Reader, Writer};
-use crate::flight::settings::{DatalinkFault, DatalinkFaultKind, DatalinkSettings, SeaStateKind};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, StateIn, StateOut, Task};
-use crate::msg::{flags, Header};
 use crate::flight::msg::{DatalinkMessage, DeckPrediction, ShipState};
+use crate::flight::settings::{DatalinkFault, DatalinkFaultKind, DatalinkSettings, SeaStateKind};
+use crate::msg::{flags, Header};
 use crate::report::PortReport;
 use crate::sim::ship::{SeaState, ShipParams, ShipSim};
 use rand::{Rng, SeedableRng};
