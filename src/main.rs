@@ -33,8 +33,8 @@ use std::process::ExitCode;
 /// Zero-copy shared-memory real-time middleware for avionics.
 ///
 /// Without a subcommand, runs the embedded default deployment (a heavy transport's roll loop, a
-/// ship datalink and the sensing services: thirteen service processes on two cores) and prints
-/// the deadline table.
+/// ship datalink, the sensing services and the identification pipeline: fourteen service
+/// processes on two cores) and prints the deadline table.
 #[derive(Parser)]
 #[command(name = "skybus", version, about)]
 struct Cli {

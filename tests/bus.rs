@@ -316,3 +316,49 @@ fn a_rejected_sample_evicts_nothing_from_a_full_ring() {
     drop((w, r, bus));
     d.remove_all();
 }
+
+/// A queuing read hands out every sample valid at its release exactly once, oldest first; one
+/// not yet valid waits for a later drain (the LET timeline); a rejected one is counted and
+/// never handed out; more than the queue holds between drains is counted as dropped.
+#[test]
+fn a_queuing_read_hands_out_every_valid_sample_once_in_order() {
+    let d = domain();
+    let bus = Bus::open(&d, "q").unwrap();
+    let mut w = bus.writer::<GyroSample>("queue").unwrap();
+    let mut r = bus.reader::<GyroSample>("queue", 1_000, 256).unwrap();
+    w.connect();
+    // 100 samples between two drains: more than the sampling ring's 32.
+    for k in 1..=100u64 {
+        w.publish(sample(k * 1000, k as f64 * 1e-3)).unwrap();
+    }
+    let mut got = Vec::new();
+    let n = r.drain_at(60_000, |s| got.push(s.header.logical_ns));
+    assert_eq!(n, 60);
+    assert_eq!(got, (1..=60).map(|k| k * 1000).collect::<Vec<_>>());
+    // Nothing new is valid at the same time; the 61st waits in the reader, not lost.
+    assert_eq!(r.drain_at(60_500, |_| panic!("handed out twice")), 0);
+    // An invalid sample on the wire is refused and skipped.
+    let mut bad = sample(100_500, 0.0);
+    bad.roll_rate_rad_s = f64::NAN;
+    w.publish_unvalidated(bad).unwrap();
+    w.publish(sample(101_000, 0.1)).unwrap();
+    got.clear();
+    assert_eq!(r.drain_at(200_000, |s| got.push(s.header.logical_ns)), 41);
+    assert_eq!(got.first(), Some(&61_000));
+    assert_eq!(got.last(), Some(&101_000));
+    assert!(got.windows(2).all(|p| p[0] < p[1]), "in order");
+    assert_eq!(r.stats().rejected, 1);
+    assert_eq!(r.stats().dropped, 0);
+    // The latest-value read still works beside it.
+    assert_eq!(r.read_at(200_000).value.unwrap().header.logical_ns, 101_000);
+    // 300 samples into a 256-deep queue: the oldest 44 are gone, and counted.
+    for k in 0..300u64 {
+        w.publish(sample(200_000 + (k + 1) * 1000, 0.0)).unwrap();
+    }
+    got.clear();
+    assert_eq!(r.drain_at(u64::MAX, |s| got.push(s.header.logical_ns)), 256);
+    assert_eq!(r.stats().dropped, 44);
+    assert_eq!(got.last(), Some(&500_000));
+    drop((w, r, bus));
+    d.remove_all();
+}

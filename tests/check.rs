@@ -58,6 +58,11 @@ fn check_accepts_default_with_hand_computed_response_times() {
     //     = 1250 → 1300 → 1300 µs.
     assert_eq!(verdict("astro")["wcrt_ns"], 750_000);
     assert_eq!(verdict("ins")["wcrt_ns"], 1_300_000);
+    // Core 1, deadline-monotonic: gyro (50/1000), plant (100/1000), detectors (C=200, D=10000),
+    // ship (C=200, D=20000) above the longitudinal plant (C=100, D=50000):
+    //   R = 100 + 50·⌈R/1000⌉ + 100·⌈R/1000⌉ + 200·⌈R/100000⌉ + 200·⌈R/20000⌉ = 650 µs.
+    assert_eq!(verdict("longitudinal")["wcrt_ns"], 650_000);
+    assert_eq!(verdict("longitudinal")["priority"], 76);
 }
 
 #[test]

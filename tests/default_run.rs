@@ -140,6 +140,36 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
     );
     assert!(f["ins"]["sessions"].as_u64().unwrap() >= 2, "{}", f["ins"]);
     assert_eq!(f["identification"]["k1_columns"], serde_json::json!([3, 4]));
+    // The identifier collected the longitudinal plant's frames from its queuing port (151
+    // frames, the whole 240 s flight test) and identified exactly what the batch analysis
+    // computes from the same seeded flight test in one process: no sample lost, doubled or
+    // reordered on the bus, whatever the host's stalls did to the frames' timing.
+    let ident = &r["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["name"] == "identifier")
+        .expect("the identifier task")["counters"];
+    assert_eq!(ident["frames"], 151, "{ident}");
+    assert_eq!(ident["record_samples"], 4801, "{ident}");
+    let batch = skybus()
+        .args(["analyze", "identification", "--seed", "42", "--json"])
+        .output()
+        .unwrap();
+    assert!(batch.status.success());
+    let batch: serde_json::Value = serde_json::from_slice(&batch.stdout).unwrap();
+    for (i, k) in ["u24", "u31", "u33", "u34"].iter().enumerate() {
+        assert_eq!(
+            f["identification"]["estimated"][i].as_f64(),
+            batch["estimated"][k].as_f64(),
+            "{k}"
+        );
+        assert_eq!(
+            f["identification"]["std"][i].as_f64(),
+            batch["std"][k].as_f64(),
+            "{k}"
+        );
+    }
     // The deck predictors over MLS: within a tenth of a metre once an update has reported the maneuver.
     let dl = &f["datalink"];
     assert_eq!(dl["channel"], "mls");

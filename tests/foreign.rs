@@ -29,6 +29,28 @@ fn start_until_connect(dir: &Path, cfg: &Path, args: &[&str]) -> std::process::C
     run
 }
 
+/// Runs the foreign participant `script` (tests/python) with `args` beside the running `run`,
+/// waits for both, and returns what the script printed (one JSON object).
+fn participant(
+    run: &mut std::process::Child,
+    script: &str,
+    args: &[&std::ffi::OsStr],
+) -> serde_json::Value {
+    let out = std::process::Command::new(python())
+        .arg(Path::new(ROOT).join("tests/python").join(script))
+        .args(args)
+        .current_dir(Path::new(ROOT).join("tests/python"))
+        .output()
+        .unwrap();
+    assert!(run.wait().unwrap().success(), "the run failed");
+    assert!(
+        out.status.success(),
+        "{script} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
     let py = python();
@@ -102,7 +124,7 @@ fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
 
 #[test]
 fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
-    let py = python();
+    let _py = python();
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("foreign-command");
     let cfg = Path::new(ROOT).join("config/operator-console.toml");
@@ -121,20 +143,17 @@ fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
     );
     let mut run = start_until_connect(&dir, &cfg, &["--duration", "12"]);
     // The console: one NaN, one 80° command, then 20° at 20 Hz for 7 s; then it goes quiet.
-    let out = std::process::Command::new(&py)
-        .arg(Path::new(ROOT).join("tests/python/command_bank.py"))
-        .arg(dir.join("connect.json"))
-        .args(["bank.command", "20", "7"])
-        .current_dir(Path::new(ROOT).join("tests/python"))
-        .output()
-        .unwrap();
-    assert!(run.wait().unwrap().success());
-    assert!(
-        out.status.success(),
-        "python console failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    let connect = dir.join("connect.json");
+    let sent = participant(
+        &mut run,
+        "command_bank.py",
+        &[
+            connect.as_os_str(),
+            "bank.command".as_ref(),
+            "20".as_ref(),
+            "7".as_ref(),
+        ],
     );
-    let sent: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let r = report(&dir);
     // Both bad commands were rejected and counted; every good one was received.
     let t = topic(&r, "bank.command");
@@ -175,27 +194,26 @@ fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
 
 #[test]
 fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
-    let py = python();
+    let _py = python();
     let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
     let dir = scratch("foreign-sun");
     let cfg = Path::new(ROOT).join("config/sun-hil.toml");
     let mut run = start_until_connect(&dir, &cfg, &[]);
     // The electronics: one sample with a NaN signal, then 20 Hz for 6 s; then they go quiet.
-    let out = std::process::Command::new(&py)
-        .arg(Path::new(ROOT).join("tests/python/sun_detectors.py"))
-        .arg(dir.join("connect.json"))
-        .args(["sun.signals", "6"])
-        .arg(Path::new(ROOT).join("config/sun-sensor-13.toml"))
-        .current_dir(Path::new(ROOT).join("tests/python"))
-        .output()
-        .unwrap();
-    assert!(run.wait().unwrap().success());
-    assert!(
-        out.status.success(),
-        "python detectors failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    let (connect, layout) = (
+        dir.join("connect.json"),
+        Path::new(ROOT).join("config/sun-sensor-13.toml"),
     );
-    let sent: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let sent = participant(
+        &mut run,
+        "sun_detectors.py",
+        &[
+            connect.as_os_str(),
+            "sun.signals".as_ref(),
+            "6".as_ref(),
+            layout.as_os_str(),
+        ],
+    );
     assert_eq!(sent["detectors"], 13);
     let r = report(&dir);
     // The NaN sample was refused and counted, never solved.
@@ -221,4 +239,59 @@ fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
         task["counters"]["stale_releases"].as_u64().unwrap() >= 10,
         "{task}"
     );
+}
+
+/// The identifier fed by flight-test instrumentation outside skybus: a Python playback
+/// (iceoryx2 binding, connect.json only) simulates its own Tu-154B-like flight test — its own
+/// RK4, its own noise generator — and plays it in frames; the identifier refuses the NaN frame,
+/// collects every other one from its queuing port and identifies the four unknowns within three
+/// of their standard deviations of the model file's truth, which it was never told.
+#[test]
+fn a_flight_data_playback_outside_skybus_feeds_the_identifier() {
+    let _py = python();
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("foreign-ident");
+    let cfg = Path::new(ROOT).join("config/identification-hil.toml");
+    let model_file = Path::new(ROOT).join("config/aircraft/tu154b-longitudinal.toml");
+    let mut run = start_until_connect(&dir, &cfg, &[]);
+    let connect = dir.join("connect.json");
+    let sent = participant(
+        &mut run,
+        "flight_playback.py",
+        &[
+            connect.as_os_str(),
+            "longitudinal.record".as_ref(),
+            model_file.as_os_str(),
+            "7".as_ref(),
+        ],
+    );
+    assert_eq!(sent["samples"], 4801, "{sent}");
+    let r = report(&dir);
+    let t = topic(&r, "longitudinal.record");
+    assert_eq!(t["rejected"], 1, "the NaN frame: {t}");
+    let task = task(&r, "identifier");
+    let c = &task["counters"];
+    assert_eq!(c["frames"], sent["frames_sent"], "{task}");
+    assert_eq!(c["record_samples"], 4801, "{task}");
+    assert_eq!(c["record_restarts"], 0, "{task}");
+    assert_eq!(c["identification_failed"], 0, "{task}");
+    let id = &r["flight"]["identification"];
+    let model: toml::Table = std::fs::read_to_string(&model_file)
+        .unwrap()
+        .parse()
+        .unwrap();
+    for (i, k) in ["u24", "u31", "u33", "u34"].iter().enumerate() {
+        let truth = model["truth"][*k].as_float().unwrap();
+        let (e, std) = (
+            id["estimated"][i].as_f64().unwrap(),
+            id["std"][i].as_f64().unwrap(),
+        );
+        assert!(std > 0.0 && std < 0.5 * truth.abs(), "{k}: σ {std}");
+        assert!(
+            (e - truth).abs() < 3.0 * std,
+            "{k}: {e} ± {std} against the truth {truth}"
+        );
+    }
+    // Real data carries no truth: the report does not invent one.
+    assert!(id.get("truth").is_none_or(|t| t.is_null()), "{id}");
 }

@@ -275,3 +275,42 @@ fn a_killed_filter_and_deck_predictor_resume_warm() {
         "all of the first 65 outputs after the restart are raw samples: a cold start"
     );
 }
+
+/// The identification pipeline survives its plant's crash: the restarted longitudinal plant flies
+/// the (seeded) flight test again from its start, the identifier sees the break in its record,
+/// starts the record over, and still identifies — the very estimate the batch analysis computes
+/// from that flight test, since no sample of the second flight was lost or doubled.
+#[test]
+fn a_killed_longitudinal_plant_flies_its_test_again_and_the_identifier_starts_over() {
+    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("restart-longitudinal");
+    let status = skybus()
+        .args(["run", "--quiet", "--out"])
+        .arg(&dir)
+        .args(["--inject", "kill:longitudinal-plant@3"])
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let r = report(&dir);
+    assert_eq!(service(&r, "longitudinal-plant")["restarts"], 1);
+    let ident = task(&r, "identifier");
+    let c = &ident["counters"];
+    assert_eq!(c["record_restarts"], 1, "{ident}");
+    assert_eq!(c["record_samples"], 4801, "{ident}");
+    assert_eq!(c["identification_failed"], 0, "{ident}");
+    assert!(
+        c["frames"].as_u64().unwrap() > 151,
+        "frames of both flights: {ident}"
+    );
+    let batch = run_ok(skybus().args(["analyze", "identification", "--seed", "42", "--json"]));
+    let batch: serde_json::Value = serde_json::from_slice(&batch.stdout).unwrap();
+    let id = &r["flight"]["identification"];
+    for (i, k) in ["u24", "u31", "u33", "u34"].iter().enumerate() {
+        assert_eq!(
+            id["estimated"][i].as_f64(),
+            batch["estimated"][k].as_f64(),
+            "{k}"
+        );
+    }
+}

@@ -53,7 +53,7 @@ fn units_verify_and_match_the_plan() {
         .map(|e| e.path())
         .collect();
     files.sort();
-    assert_eq!(files.len(), 13 + 2, "{files:?}");
+    assert_eq!(files.len(), 14 + 2, "{files:?}");
     let verify = Command::new("systemd-analyze")
         .arg("verify")
         .args(&files)

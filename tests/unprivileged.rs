@@ -101,7 +101,7 @@ fn an_unprivileged_user_gets_a_complete_report_right_after_a_root_run() {
     }
     // A complete report: every task of every service ran its timeline or accounts for it.
     let tasks = r["tasks"].as_array().unwrap();
-    assert_eq!(tasks.len(), 13);
+    assert_eq!(tasks.len(), 14);
     for t in tasks {
         let period_us = t["period_us"].as_f64().unwrap();
         let expected = (3.0e6 / period_us).ceil() as u64;

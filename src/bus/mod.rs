@@ -233,6 +233,8 @@ impl Bus {
             last_logical: None,
             last_seq: None,
             consumed_seq: None,
+            accepted: 0,
+            drained: 0,
             stale_after_ns,
             was_stale: false,
             subsampling: false,
@@ -363,6 +365,9 @@ pub struct Reader<T: Message> {
     last_logical: Option<u64>,
     last_seq: Option<u64>,
     consumed_seq: Option<(u64, u64)>,
+    /// Samples accepted so far, and how many of them [`Reader::drain_at`] has handed out.
+    accepted: u64,
+    drained: u64,
     stale_after_ns: u64,
     was_stale: bool,
     subsampling: bool,
@@ -465,6 +470,7 @@ impl<T: Message> Reader<T> {
             return false;
         }
         self.last_logical = Some(h.logical_ns);
+        self.accepted += 1;
         self.ring_head = (self.ring_head + 1) % SLOTS;
         self.ring_len = (self.ring_len + 1).min(qos::RING);
         true
@@ -506,6 +512,67 @@ impl<T: Message> Reader<T> {
             stale,
             fresh,
         }
+    }
+
+    /// Queuing read (an ARINC 653 queuing port, where [`Reader::read_at`] is a sampling port):
+    /// calls `f` on every accepted sample valid at logical time `t` that no earlier `drain_at`
+    /// handed out, oldest first, each exactly once. A sample not yet valid at `t` stops the
+    /// drain and is handed out by a later one, so the logical timeline is kept. Samples are
+    /// queued by iceoryx2 (open the reader with a buffer that holds a release's worth); an
+    /// overflow evicts the oldest and counts as `dropped`. No allocation.
+    pub fn drain_at(&mut self, t: u64, mut f: impl FnMut(&T)) -> usize {
+        self.read_time_ns = t;
+        let mut handed = 0;
+        // Accepted earlier (by a drain that stopped at them, or by `read_at`) and still in the
+        // ring; what a `read_at` pushed out of the ring before any drain saw it is lost.
+        let oldest = self.accepted - self.ring_len as u64;
+        if self.drained < oldest {
+            self.stats.dropped += oldest - self.drained;
+            self.drained = oldest;
+        }
+        while self.drained < self.accepted {
+            let back = (self.accepted - self.drained) as usize;
+            let idx = (self.ring_head + SLOTS - back) % SLOTS;
+            if self.ring[idx].header().logical_ns > t {
+                self.stats.mirror(self.live);
+                return handed;
+            }
+            self.hand_out(idx, &mut f);
+            handed += 1;
+        }
+        loop {
+            let sample = match self.subscriber.receive() {
+                Ok(Some(s)) => s,
+                Ok(None) => break,
+                Err(_) => {
+                    self.stats.receive_errors += 1;
+                    break;
+                }
+            };
+            let slot = self.ring_head;
+            self.ring[slot] = *sample.payload();
+            drop(sample);
+            if !self.accept(slot) {
+                continue;
+            }
+            if self.ring[slot].header().logical_ns > t {
+                break;
+            }
+            self.hand_out(slot, &mut f);
+            handed += 1;
+        }
+        self.stats.mirror(self.live);
+        handed
+    }
+
+    /// Hands the ring's sample at `idx` to a drain's consumer: it is consumed.
+    fn hand_out(&mut self, idx: usize, f: &mut impl FnMut(&T)) {
+        let m = &self.ring[idx];
+        let h = m.header();
+        self.consumed_seq = Some((h.seq, h.logical_ns));
+        self.e2e.record(monotonic_ns().saturating_sub(h.origin_ns));
+        f(m);
+        self.drained += 1;
     }
 
     pub fn stats(&self) -> ReaderStats {

@@ -243,6 +243,12 @@ impl Context<'_> {
         open_reader(self.plan, self.spec, &self.bus, &topic)
     }
 
+    /// Queuing reader of input port `port`: [`Reader::drain_at`] hands out every sample once.
+    pub fn queue<M: Message>(&mut self, port: &str) -> Result<Reader<M>, String> {
+        let topic = self.declared(port, true, M::TYPE_NAME)?.to_string();
+        open_queue(self.plan, self.spec, &self.bus, &topic)
+    }
+
     /// The single writer of output port `port`.
     pub fn writer<M: Message>(&mut self, port: &str) -> Result<Writer<M>, String> {
         let topic = self.declared(port, false, M::TYPE_NAME)?.to_string();
@@ -300,18 +306,45 @@ pub fn open_reader<M: Message>(
     bus: &Bus,
     topic: &str,
 ) -> Result<Reader<M>, String> {
+    open_port(plan, spec, bus, topic, false)
+}
+
+/// A task's queuing reader of `topic` (read with [`Reader::drain_at`]): every sample counts,
+/// so a gap is a drop however slow the consumer, and iceoryx2 queues the largest buffer a
+/// topic allows (`qos::MAX_BUFFER` samples) between its releases.
+pub fn open_queue<M: Message>(
+    plan: &Plan,
+    spec: &TaskSpec,
+    bus: &Bus,
+    topic: &str,
+) -> Result<Reader<M>, String> {
+    open_port(plan, spec, bus, topic, true)
+}
+
+fn open_port<M: Message>(
+    plan: &Plan,
+    spec: &TaskSpec,
+    bus: &Bus,
+    topic: &str,
+    queue: bool,
+) -> Result<Reader<M>, String> {
     let topics = plan.deployment.topics(&plan.catalog);
     let info = topics
         .get(topic)
         .ok_or_else(|| format!("topic `{topic}` has no writer"))?;
     let producer = info.writer_period_us;
+    let buffer = if queue {
+        crate::bus::qos::MAX_BUFFER
+    } else {
+        crate::bus::qos::TASK_BUFFER
+    };
     let mut r = bus
-        .reader::<M>(topic, producer * 1000, crate::bus::qos::TASK_BUFFER)
+        .reader::<M>(topic, producer * 1000, buffer)
         .map_err(|e| e.to_string())?;
     if info.external {
         // A foreign writer's samples are stamped at the release that sees them.
         r.set_stamp_on_receipt(true);
-    } else {
+    } else if !queue {
         r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
     }
     Ok(r)

@@ -35,6 +35,9 @@ pub enum TaskKind {
     AstroSensor,
     /// Background identification of longitudinal dynamics by modal splitting (identification paper).
     Identifier,
+    /// The Tu-154B-like longitudinal flight test: the identification paper's measured record,
+    /// flown frame by frame (seeded, fixed-step RK4).
+    LongitudinalPlant,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,7 +75,7 @@ const fn optional(name: &'static str, dir: PortDir, msg: MsgKind) -> PortSpec {
 
 impl TaskKind {
     /// Every kind of the flight bundle.
-    pub const ALL: [TaskKind; 13] = [
+    pub const ALL: [TaskKind; 14] = [
         TaskKind::Aircraft,
         TaskKind::Imu,
         TaskKind::GyroFilter,
@@ -86,6 +89,7 @@ impl TaskKind {
         TaskKind::Identifier,
         TaskKind::SunDetectors,
         TaskKind::AstroSensor,
+        TaskKind::LongitudinalPlant,
     ];
 
     /// The built-in kind of this name, if it is one.
@@ -143,7 +147,13 @@ impl TaskKind {
         ];
         const DETECTORS: &[PortSpec] = &[port("signals", Out, SunDetectorSignals)];
         const ASTRO: &[PortSpec] = &[port("astro", Out, AstroCorrection)];
-        const IDENT: &[PortSpec] = &[port("estimate", Out, IdentificationEstimate)];
+        const IDENT: &[PortSpec] = &[
+            // Wired: the flight record comes frame by frame from this topic (a queuing port),
+            // instead of the deployment's CSV file.
+            optional("record", In, LongitudinalFrame),
+            port("estimate", Out, IdentificationEstimate),
+        ];
+        const LONGITUDINAL: &[PortSpec] = &[port("record", Out, LongitudinalFrame)];
         match self {
             TaskKind::Aircraft => AIRCRAFT,
             TaskKind::Imu => IMU,
@@ -158,6 +168,7 @@ impl TaskKind {
             TaskKind::Identifier => IDENT,
             TaskKind::SunDetectors => DETECTORS,
             TaskKind::AstroSensor => ASTRO,
+            TaskKind::LongitudinalPlant => LONGITUDINAL,
         }
     }
 
@@ -177,6 +188,7 @@ impl TaskKind {
             TaskKind::Identifier => "skybus-identifier",
             TaskKind::SunDetectors => "skybus-sun-detectors",
             TaskKind::AstroSensor => "skybus-astro-sensor",
+            TaskKind::LongitudinalPlant => "skybus-longitudinal-plant",
         }
     }
 
@@ -196,6 +208,7 @@ impl TaskKind {
             TaskKind::Identifier => "identifier",
             TaskKind::SunDetectors => "sun-detectors",
             TaskKind::AstroSensor => "astro-sensor",
+            TaskKind::LongitudinalPlant => "longitudinal-plant",
         }
     }
 }

@@ -1,4 +1,4 @@
-//! The flight bundle's message types: the fourteen payloads its services exchange, their physical
+//! The flight bundle's message types: the fifteen payloads its services exchange, their physical
 //! limits, and [`MsgKind`], the list a deployment's type names are checked against.
 //!
 //! Each is declared with [`message!`](crate::message), like any user's message: the core
@@ -27,6 +27,7 @@ pub enum MsgKind {
     IdentificationEstimate,
     SunDetectorSignals,
     AstroCorrection,
+    LongitudinalFrame,
 }
 
 impl fmt::Display for MsgKind {
@@ -47,13 +48,14 @@ impl fmt::Display for MsgKind {
             MsgKind::IdentificationEstimate => "identification-estimate",
             MsgKind::SunDetectorSignals => "sun-detector-signals",
             MsgKind::AstroCorrection => "astro-correction",
+            MsgKind::LongitudinalFrame => "longitudinal-frame",
         };
         f.write_str(s)
     }
 }
 
 impl MsgKind {
-    pub const ALL: [MsgKind; 15] = [
+    pub const ALL: [MsgKind; 16] = [
         MsgKind::AircraftState,
         MsgKind::GyroSample,
         MsgKind::FilteredRate,
@@ -69,6 +71,7 @@ impl MsgKind {
         MsgKind::IdentificationEstimate,
         MsgKind::SunDetectorSignals,
         MsgKind::AstroCorrection,
+        MsgKind::LongitudinalFrame,
     ];
 
     /// The built-in message of this iceoryx2 type name, if it is one.
@@ -94,6 +97,7 @@ impl MsgKind {
             MsgKind::IdentificationEstimate => IdentificationEstimate::layout(),
             MsgKind::SunDetectorSignals => SunDetectorSignals::layout(),
             MsgKind::AstroCorrection => AstroCorrection::layout(),
+            MsgKind::LongitudinalFrame => LongitudinalFrame::layout(),
         }
     }
 }
@@ -393,6 +397,45 @@ message! {
         pub measured_beta_rad: f64 = 1.0,
         /// The simulated true β, for scoring; zero from real hardware.
         pub true_beta_rad: f64 = 1.0,
+    }
+}
+
+/// Samples one [`LongitudinalFrame`] can carry.
+pub const FRAME_SAMPLES: usize = 32;
+
+message! {
+    #[type_name("skybus.LongitudinalFrame.v1")]
+    /// Consecutive samples of a longitudinal flight record (identification paper), as a flight
+    /// test instrumentation system delivers them in frames: the measured deviations from trim of
+    /// speed, flight-path angle, pitch rate and angle of attack, and the elevator held over each
+    /// sample interval. The `longitudinal-plant` simulator publishes it; a HIL I/O process or a
+    /// flight-data playback can publish the same.
+    pub struct LongitudinalFrame {
+        /// Flight time of sample 0, s (0 at the start of the flight test).
+        pub t0_s: f64 = 1.0e6,
+        /// Sample interval, s.
+        pub dt_s: f64 = 10.0,
+        /// ΔV, m/s.
+        pub speed_m_s: [f64; 32] = 200.0,
+        /// Δθ, rad.
+        pub path_angle_rad: [f64; 32] = limits::ANGLE_RAD,
+        /// Δω_z, rad/s.
+        pub pitch_rate_rad_s: [f64; 32] = limits::BODY_RATE_RAD_S,
+        /// Δα, rad.
+        pub alpha_rad: [f64; 32] = limits::ANGLE_RAD,
+        /// Elevator δ_e, rad.
+        pub elevator_rad: [f64; 32] = limits::SURFACE_RAD,
+        /// Samples 0..count are filled, at most 32.
+        pub count: u32 = 32.0,
+        /// 1 when `truth` holds the simulated aircraft's unknowns; 0 from real hardware.
+        pub has_truth: u32 = 1.0,
+        /// The simulated aircraft's (u24, u31, u33, u34), for scoring.
+        pub truth: [f64; 4] = 1.0e3,
+    }
+    validate(m) {
+        if m.count == 0 || !(m.dt_s > 0.0) || m.t0_s < 0.0 {
+            return Err(Reject::Inconsistent { what: "a frame holds 1..32 samples, dt_s > 0, t0_s >= 0" });
+        }
     }
 }
 

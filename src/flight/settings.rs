@@ -342,6 +342,15 @@ impl FlightSettings {
                 ));
             }
         }
+        if let Some(n) = self.identification.samples_per_frame {
+            if !(1..=super::msg::FRAME_SAMPLES as u32).contains(&n) {
+                return Err(bad(
+                    "identification.samples_per_frame".into(),
+                    format!("{n}"),
+                    "a frame holds 1 to 32 samples",
+                ));
+            }
+        }
         for (si, s) in d.services.iter().enumerate() {
             for (ti, t) in s.tasks.iter().enumerate() {
                 let tk = format!("service[{si}] ({}).task[{ti}] ({})", s.name, t.name);
@@ -355,6 +364,16 @@ impl FlightSettings {
                             self.datalink.channel.period_us()
                         ),
                         "set the datalink task's period to its channel's update period",
+                    ));
+                }
+                if t.kind == "identifier"
+                    && !t.inputs.contains_key("record")
+                    && self.identification.input.is_none()
+                {
+                    return Err(bad(
+                        format!("{tk}.inputs"),
+                        "no flight record to identify from".into(),
+                        "wire `inputs = { record = \"longitudinal.record\" }` (a longitudinal-plant, a playback or a HIL source) or set [identification] input = \"FILE.csv\"",
                     ));
                 }
             }
@@ -843,11 +862,17 @@ impl Default for InsSettings {
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IdentificationSettings {
-    /// Recorded flight data, CSV `t_s,x1,x2,x3,x4,u`, relative to the deployment file (default:
-    /// a seeded simulated record of the Tu-154B-like model).
+    /// Recorded flight data, CSV `t_s,x1,x2,x3,x4,u`, relative to the deployment file, for an
+    /// identifier whose `record` input is not wired.
     #[serde(default)]
     pub input: Option<String>,
-    /// Scale of the paper's measurement noise for the simulated record (default 1).
+    /// Scale of the paper's measurement noise (default 1): the `longitudinal-plant` adds it to
+    /// the flight test, and the identifier weighs the record by it.
     #[serde(default)]
     pub noise_scale: Option<f64>,
+    /// Samples of the flight test the `longitudinal-plant` flies per release, 1..=32 (default
+    /// 32): with the model's 50 ms samples and a 50 ms period, 1 flies it in real time and 32
+    /// plays it 32× faster, so a 20 s run holds the whole 240 s record.
+    #[serde(default)]
+    pub samples_per_frame: Option<u32>,
 }

@@ -40,6 +40,8 @@ pub struct SteppedTask {
     pub period_ns: u64,
     pub deadline_ns: u64,
     pub offset_ns: u64,
+    /// Background class (may allocate and run long by design; outside the response-time analysis).
+    pub background: bool,
     /// The topics it writes.
     pub outputs: Vec<String>,
     pub task: Box<dyn Task>,
@@ -73,6 +75,7 @@ pub fn build_with(
             period_ns: t.period_us * 1000,
             deadline_ns: t.deadline_us() * 1000,
             offset_ns: t.offset_us * 1000,
+            background: t.is_background(),
             outputs: t.outputs.values().cloned().collect(),
             task: make(s, t)?,
         });
@@ -93,7 +96,7 @@ pub fn step_tick(tasks: &mut [SteppedTask], t: u64) -> u64 {
 }
 
 /// Steps `st` if it is released at logical time `t`; says whether it was.
-fn step_one(st: &mut SteppedTask, t: u64) -> bool {
+pub fn step_one(st: &mut SteppedTask, t: u64) -> bool {
     if t < st.offset_ns || (t - st.offset_ns) % st.period_ns != 0 {
         return false;
     }

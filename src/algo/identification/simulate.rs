@@ -99,6 +99,98 @@ pub(super) fn rk4_discretise<const D: usize>(
     (pm, qm)
 }
 
+/// The seeded flight test flown one sample at a time: from trim (x = 0), RK4 with the input
+/// held over each sample interval, white measurement noise `sigma·noise_scale` on every
+/// measured state. The `longitudinal-plant` service flies it sample by sample; [`simulate`]
+/// collects a whole record from it. Stepping allocates nothing.
+#[derive(Debug, Clone)]
+pub struct LongitudinalFlight {
+    p: Matrix4<f64>,
+    q: Vector4<f64>,
+    x: Vector4<f64>,
+    sim: SimConfig,
+    sigma: [f64; 4],
+    noise_scale: f64,
+    rng: ChaCha8Rng,
+    std_n: Normal<f64>,
+    index: usize,
+    samples: usize,
+}
+
+/// One measured sample of the flight test.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightSample {
+    pub t_s: f64,
+    /// Measured (V, θ, ω_z, α) deviations from trim.
+    pub x: [f64; 4],
+    /// Elevator, rad, held over [t, t + dt).
+    pub u: f64,
+}
+
+impl LongitudinalFlight {
+    pub fn new(
+        k: &KnownElements,
+        truth: &Unknowns,
+        sim: &SimConfig,
+        sigma: &[f64; 4],
+        noise_scale: f64,
+        seed: u64,
+    ) -> Result<Self> {
+        sim.validate()?;
+        let samples = (sim.duration_s / sim.dt_s).round() as usize + 1;
+        if samples < MIN_SAMPLES {
+            return Err(IdError::TooShort(format!(
+                "simulation of {samples} samples"
+            )));
+        }
+        let (p, q) = rk4_discretise::<4>(
+            &k.matrix(truth),
+            &k.b_vec(),
+            sim.dt_s / sim.substeps as f64,
+            sim.substeps,
+        );
+        Ok(Self {
+            p,
+            q,
+            x: Vector4::zeros(),
+            sim: sim.clone(),
+            sigma: *sigma,
+            noise_scale,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            std_n: Normal::new(0.0, 1.0).map_err(|e| IdError::Invalid(e.to_string()))?,
+            index: 0,
+            samples,
+        })
+    }
+
+    /// How many samples the whole flight test has (`duration_s / dt_s + 1`).
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// The sample interval, s.
+    pub fn dt_s(&self) -> f64 {
+        self.sim.dt_s
+    }
+
+    /// The next sample, or `None` once the flight test is over.
+    pub fn next_sample(&mut self) -> Option<FlightSample> {
+        if self.index >= self.samples {
+            return None;
+        }
+        let t = self.index as f64 * self.sim.dt_s;
+        let u = self.sim.input(t);
+        let mut meas = [0.0; 4];
+        for j in 0..4 {
+            meas[j] =
+                self.x[j] + self.noise_scale * self.sigma[j] * self.std_n.sample(&mut self.rng);
+        }
+        self.x = self.p * self.x + self.q * u;
+        self.index += 1;
+        Some(FlightSample { t_s: t, x: meas, u })
+    }
+}
+
 /// Simulate from trim (x = 0) with RK4 and add white measurement noise `sigma·noise_scale`.
 pub fn simulate(
     k: &KnownElements,
@@ -108,37 +200,17 @@ pub fn simulate(
     noise_scale: f64,
     seed: u64,
 ) -> Result<Record> {
-    sim.validate()?;
-    let n = (sim.duration_s / sim.dt_s).round() as usize + 1;
-    if n < MIN_SAMPLES {
-        return Err(IdError::TooShort(format!("simulation of {n} samples")));
-    }
-    let u_m = k.matrix(truth);
-    let (p, q) = rk4_discretise::<4>(
-        &u_m,
-        &k.b_vec(),
-        sim.dt_s / sim.substeps as f64,
-        sim.substeps,
-    );
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let std_n = Normal::new(0.0, 1.0).map_err(|e| IdError::Invalid(e.to_string()))?;
-    let mut x = Vector4::zeros();
+    let mut flight = LongitudinalFlight::new(k, truth, sim, sigma, noise_scale, seed)?;
+    let n = flight.samples();
     let mut rec = Record {
         t: Vec::with_capacity(n),
         x: Vec::with_capacity(n),
         u: Vec::with_capacity(n),
     };
-    for i in 0..n {
-        let t = i as f64 * sim.dt_s;
-        let u = sim.input(t);
-        let mut meas = [0.0; 4];
-        for j in 0..4 {
-            meas[j] = x[j] + noise_scale * sigma[j] * std_n.sample(&mut rng);
-        }
-        rec.t.push(t);
-        rec.x.push(meas);
-        rec.u.push(u);
-        x = p * x + q * u;
+    while let Some(s) = flight.next_sample() {
+        rec.t.push(s.t_s);
+        rec.x.push(s.x);
+        rec.u.push(s.u);
     }
     Ok(rec)
 }

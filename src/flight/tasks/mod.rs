@@ -9,6 +9,7 @@
 mod aircraft;
 mod autopilot;
 mod filter;
+mod identification;
 mod imu;
 mod monitor;
 mod sensing;
@@ -26,11 +27,10 @@ pub use aircraft::AircraftTask;
 pub use autopilot::AutopilotTask;
 pub use autopilot::{check_bank_commands, design as autopilot_design};
 pub use filter::GyroFilterTask;
+pub use identification::{IdentifierTask, LongitudinalPlantTask};
 pub use imu::ImuTask;
 pub use monitor::StabilityMonitorTask;
-pub use sensing::{
-    AstroSensorTask, IdentifierTask, InsCorrectorTask, SunDetectorsTask, SunSensorTask,
-};
+pub use sensing::{AstroSensorTask, InsCorrectorTask, SunDetectorsTask, SunSensorTask};
 pub use ship::{DatalinkTask, DeckPredictorTask, ShipTask};
 
 /// Builds the task `spec` (of kind `kind`) of the plan, opening its ports on `domain` as node
@@ -59,6 +59,7 @@ pub fn build(
         Identifier => Box::new(IdentifierTask::new(ctx)?),
         SunDetectors => Box::new(SunDetectorsTask::new(ctx)?),
         AstroSensor => Box::new(AstroSensorTask::new(ctx)?),
+        LongitudinalPlant => Box::new(LongitudinalPlantTask::new(ctx)?),
     })
 }
 
@@ -78,6 +79,14 @@ impl BuildCtx<'_> {
             .get(port)
             .ok_or_else(|| format!("input port `{port}` is not wired in the plan"))?;
         crate::component::open_reader(self.plan, self.spec, &self.bus, topic)
+    }
+
+    /// Queuing reader of input port `port` (every sample once, by `drain_at`), if it is wired.
+    pub fn queue<T: Message>(&self, port: &str) -> Result<Option<Reader<T>>, String> {
+        let Some(topic) = self.spec.inputs.get(port) else {
+            return Ok(None);
+        };
+        crate::component::open_queue(self.plan, self.spec, &self.bus, topic).map(Some)
     }
 
     pub fn writer<T: Message>(&self, port: &str) -> Result<crate::bus::Writer<T>, String> {

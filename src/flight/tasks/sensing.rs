@@ -14,9 +14,7 @@ use crate::algo::sun_sensor::{
 use crate::bus::{Reader, Writer};
 use crate::exec::clock::monotonic_ns;
 use crate::exec::{Release, Task};
-use crate::flight::msg::{
-    AstroCorrection, IdentificationEstimate, InsCorrection, SunDetectorSignals, SunEstimate,
-};
+use crate::flight::msg::{AstroCorrection, InsCorrection, SunDetectorSignals, SunEstimate};
 use crate::flight::settings::{SunFailure, SunFailureKind};
 use crate::msg::Header;
 use crate::report::PortReport;
@@ -401,105 +399,5 @@ impl Task for InsCorrectorTask {
             ("sessions", self.sessions as u64),
             ("stale_releases", self.stale_releases),
         ]
-    }
-}
-
-/// Background identification (identification paper): at its first release it identifies the
-/// four unknown longitudinal elements from the recorded flight data (a CSV from the deployment,
-/// or a seeded simulated record), then republishes the estimate with its standard deviations
-/// at every release. The analysis allocates and takes a few hundred milliseconds of CPU, which
-/// is why the task runs at the lowest rate and priority of its core, with a budget to match.
-pub struct IdentifierTask {
-    out: Writer<IdentificationEstimate>,
-    input: Option<crate::algo::identification::IdentificationInput>,
-    estimate: Option<IdentificationEstimate>,
-    failure: Option<String>,
-}
-
-impl IdentifierTask {
-    pub fn new(ctx: BuildCtx<'_>) -> Result<Self, String> {
-        let fs = ctx.settings()?;
-        let d = &ctx.plan.deployment;
-        let csv = ctx
-            .plan
-            .files
-            .get(crate::flight::IDENTIFICATION_INPUT_FILE)
-            .map(|(_, t)| t.clone());
-        let input = crate::algo::identification::IdentificationInput::new(
-            crate::flight::TU154B_LONGITUDINAL,
-            csv,
-            fs.identification.noise_scale.unwrap_or(1.0),
-            0,
-            d.seed,
-        )
-        .map_err(|e| format!("identifier: {e}"))?;
-        Ok(Self {
-            out: ctx.writer("estimate")?,
-            input: Some(input),
-            estimate: None,
-            failure: None,
-        })
-    }
-
-    fn identify(
-        input: crate::algo::identification::IdentificationInput,
-    ) -> Result<IdentificationEstimate, String> {
-        let v = crate::analyze::identification::analyze_json(input).map_err(|e| e.to_string())?;
-        let four = |key: &str| -> Result<[f64; 4], String> {
-            let mut o = [0.0; 4];
-            for (i, k) in ["u24", "u31", "u33", "u34"].iter().enumerate() {
-                o[i] = v[key][k]
-                    .as_f64()
-                    .ok_or_else(|| format!("identifier: no `{key}.{k}`"))?;
-            }
-            Ok(o)
-        };
-        let cols = |key: &str| -> [u32; 2] {
-            let c = &v[key];
-            [
-                c[0].as_u64().unwrap_or(1) as u32,
-                c[1].as_u64().unwrap_or(2) as u32,
-            ]
-        };
-        let truth = four("true").ok();
-        Ok(IdentificationEstimate {
-            estimate: four("estimated")?,
-            std: four("std")?,
-            truth: truth.unwrap_or_default(),
-            has_truth: truth.is_some() as u32,
-            k1_columns: cols("k1_columns"),
-            k2_columns: cols("k2_columns"),
-            ..Default::default()
-        })
-    }
-}
-
-impl Task for IdentifierTask {
-    fn connect(&mut self) {
-        self.out.connect();
-    }
-
-    fn step(&mut self, r: &Release) {
-        if let Some(input) = self.input.take() {
-            match Self::identify(input) {
-                Ok(e) => self.estimate = Some(e),
-                Err(e) => self.failure = Some(e),
-            }
-        }
-        let Some(mut e) = self.estimate else { return };
-        e.header = Header {
-            logical_ns: r.valid_from_ns,
-            origin_ns: monotonic_ns(),
-            ..Default::default()
-        };
-        let _ = self.out.publish(e);
-    }
-
-    fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_writer(&self.out)]
-    }
-
-    fn counters(&self) -> Vec<(&'static str, u64)> {
-        vec![("identification_failed", self.failure.is_some() as u64)]
     }
 }
