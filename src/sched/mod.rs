@@ -404,10 +404,12 @@ fn analyse_core(core: usize, members: &[&TaskSpec], prio: PriorityRange) -> Core
         });
     }
 
+    // (A float sum starts at −0.0: adding 0.0 makes an empty core's utilisation print as 0.)
     let utilisation: f64 = ordered
         .iter()
         .map(|t| t.wcet_ns as f64 / t.period_ns as f64)
-        .sum();
+        .sum::<f64>()
+        + 0.0;
     let bound = liu_layland_bound(ordered.len());
     CoreAnalysis {
         core,
@@ -624,6 +626,15 @@ mod tests {
     fn with_deadline(mut t: TaskSpec, d_ms: u64) -> TaskSpec {
         t.deadline_ns = d_ms * MS;
         t
+    }
+
+    #[test]
+    fn an_empty_core_is_idle_not_negative() {
+        let s = analyse(&[task("a", 1, 10, Some(0))], 2, PRIO).unwrap();
+        let idle = &s.cores[1];
+        assert!(idle.tasks.is_empty());
+        assert!(idle.utilisation.is_sign_positive() && idle.utilisation == 0.0);
+        assert!(format!("{s}").contains("core 1: 0 task(s), U = 0.0000"), "{s}");
     }
 
     fn names(core: &CoreAnalysis) -> Vec<&str> {
