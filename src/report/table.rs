@@ -26,10 +26,15 @@ pub fn print_table(r: &Report) -> String {
                 .collect::<String>()
         );
     }
+    // Columns as wide as their longest name, so a user's long names keep the table aligned.
+    let widest =
+        |names: &mut dyn Iterator<Item = usize>, min: usize| names.max().unwrap_or(0).max(min);
+    let tw = widest(&mut r.tasks.iter().map(|t| t.name.chars().count()), 16);
+    let sw = widest(&mut r.tasks.iter().map(|t| t.service.chars().count()), 15);
     let _ = writeln!(s, "\nTASKS (times in µs)");
     let _ = writeln!(
         s,
-        "{:<16} {:<15} {:>4} {:>4} {:>8} {:>8} {:>8} {:>8} {:>6} {:>7} {:>6} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}",
+        "{:<tw$} {:<sw$} {:>4} {:>4} {:>8} {:>8} {:>8} {:>8} {:>6} {:>7} {:>6} | {:>7} {:>7} {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7} {:>7}",
         "task", "service", "core", "prio", "period", "deadline", "wcet", "wcrt", "rel", "miss*", "stale",
         "resp50", "resp99", "r99.9", "r99.99", "respmax", "jit50", "jit99.9", "jitmax", "exec99"
     );
@@ -40,7 +45,7 @@ pub fn print_table(r: &Report) -> String {
             .unwrap_or_else(|| "-".into());
         let _ = writeln!(
             s,
-            "{:<16} {:<15} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>7} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
+            "{:<tw$} {:<sw$} {:>4} {:>4} {:>8.0} {:>8.0} {:>8.0} {:>8} {:>6} {:>7} {:>6} | {:>7.1} {:>7.1} {:>7.1} {:>7.1} {:>7.1} | {:>7.1} {:>7.1} {:>7.1} {:>7.1}",
             t.name, t.service, t.core, if t.class == crate::config::TaskClass::Background { "bg".to_string() } else { t.priority.to_string() }, t.period_us, t.deadline_us, t.wcet_us, wcrt, t.releases,
             format!("{}/{}", t.own_misses, t.misses + t.skipped),
             t.stale_releases, t.response_us.p50, t.response_us.p99, t.response_us.p999, t.response_us.p9999,
@@ -103,10 +108,11 @@ longest {:.0} µs; steal {:?} ms; keep_awake {}",
             }
         }
     }
+    let pw = widest(&mut r.topics.iter().map(|t| t.name.chars().count()), 18);
     let _ = writeln!(s, "\nTOPICS");
     let _ = writeln!(
         s,
-        "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
+        "{:<pw$} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
         "topic",
         "published",
         "refused",
@@ -119,7 +125,7 @@ longest {:.0} µs; steal {:?} ms; keep_awake {}",
     for t in &r.topics {
         let _ = writeln!(
             s,
-            "{:<18} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
+            "{:<pw$} {:>9} {:>9} {:>9} {:>8} {:>8} {:>11} {:>8}",
             t.name,
             t.published,
             t.refused,
@@ -131,10 +137,11 @@ longest {:.0} µs; steal {:?} ms; keep_awake {}",
         );
     }
     let _ = writeln!(s, "\nSERVICES");
+    let vw = widest(&mut r.services.iter().map(|v| v.name.chars().count()), 16);
     for sv in &r.services {
         let _ = writeln!(
             s,
-            "{:<16} restarts {:>2}   exits: {}",
+            "{:<vw$} restarts {:>2}   exits: {}",
             sv.name,
             sv.restarts,
             sv.exits.join(", ")
@@ -168,12 +175,12 @@ longest {:.0} µs; steal {:?} ms; keep_awake {}",
                 .map(|(k, v)| format!("{k} {v}"))
                 .collect();
             if !nonzero.is_empty() {
-                let _ = writeln!(s, "{:<16} {}", t.name, nonzero.join(", "));
+                let _ = writeln!(s, "{:<tw$} {}", t.name, nonzero.join(", "));
             }
             for (k, h) in &t.histograms {
                 let _ = writeln!(
                     s,
-                    "{:<16} {k}: p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} ({} samples)",
+                    "{:<tw$} {k}: p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1} ({} samples)",
                     t.name, h.p50, h.p99, h.p999, h.max, h.count
                 );
             }

@@ -634,7 +634,10 @@ mod tests {
         let idle = &s.cores[1];
         assert!(idle.tasks.is_empty());
         assert!(idle.utilisation.is_sign_positive() && idle.utilisation == 0.0);
-        assert!(format!("{s}").contains("core 1: 0 task(s), U = 0.0000"), "{s}");
+        assert!(
+            format!("{s}").contains("core 1: 0 task(s), U = 0.0000"),
+            "{s}"
+        );
     }
 
     fn names(core: &CoreAnalysis) -> Vec<&str> {
