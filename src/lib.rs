@@ -22,7 +22,7 @@
 //! - [`report`] — report.json, the deadline table, HdrHistogram logs;
 //! - [`flight`] — the flight bundle on that API: its messages, kinds, deployment sections, task
 //!   bodies and scoring (the core above knows none of it);
-//! - [`algo`] — the seed papers' algorithms, pure and allocation-free per step;
+//! - [`algo`] — the seven papers' algorithms, pure and allocation-free per step;
 //! - [`sim`] — plants and sensors.
 
 pub mod algo;

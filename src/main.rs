@@ -60,8 +60,9 @@ enum Cmd {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
-        /// Fly the whole deployment in this process on a virtual clock (no real time): the
-        /// streams a miss-free real run must reproduce bit for bit.
+        /// Fly the whole deployment on a virtual clock (no real time): in this process, or with
+        /// user binaries as their own processes stepped by the launcher; the streams a
+        /// miss-free real run must reproduce bit for bit.
         #[arg(long)]
         lockstep: bool,
         /// Write the MCAP recording here (default: DIR/record.mcap).
@@ -80,11 +81,11 @@ enum Cmd {
         #[arg(long, value_name = "NS|+SECS", value_parser = parse_epoch)]
         epoch_realtime: Option<i64>,
         /// Inject a fault at a logical time (repeatable): kill:SERVICE, stop:SERVICE:SECS,
-        /// overrun:TASK:MICROS, garbage:TOPIC, slow-reader:TOPIC, each @SECONDS.
+        /// overrun:TASK:MICROS, garbage:TOPIC, slow-reader:TOPIC, corrupt:TOPIC, each @SECONDS.
         #[arg(long, value_name = "FAULT@SECONDS")]
         inject: Vec<skybus::config::InjectedFault>,
     },
-    /// Compute what the seed papers compute, for your inputs or (without them) the papers' own examples.
+    /// Compute what the seven papers compute, for your inputs or (without them) the papers' own examples.
     Analyze {
         #[command(subcommand)]
         what: AnalyzeCmd,

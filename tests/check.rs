@@ -363,3 +363,56 @@ fn proposed_offsets_shorten_the_chain_and_check_accepts_them() {
         .unwrap();
     assert_eq!(c["after"]["age_max_us"].as_f64(), Some(12_000.0), "{kept}");
 }
+
+/// Every built-in service binary answers `--describe` with its kind's manifest, as a user's
+/// binary does: the ports the library declares, each with a layout whose fields lie inside the
+/// message in increasing order (what a foreign reader lays out by hand).
+#[test]
+fn every_built_in_service_binary_describes_its_kind() {
+    use skybus::flight::kinds::PortDir;
+    use skybus::flight::TaskKind;
+    let dir = std::path::Path::new(env!("CARGO_BIN_EXE_skybus"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    for kind in TaskKind::ALL {
+        let out = std::process::Command::new(dir.join(kind.binary()))
+            .arg("--describe")
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{} --describe", kind.binary());
+        let m: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+        let kinds = m["kinds"].as_array().unwrap();
+        assert_eq!(kinds.len(), 1, "{m}");
+        assert_eq!(kinds[0]["name"], kind.name());
+        let ports = kinds[0]["ports"].as_array().unwrap();
+        assert_eq!(ports.len(), kind.ports().len(), "{}: {m}", kind.name());
+        for (p, spec) in ports.iter().zip(kind.ports()) {
+            let layout = spec.msg.layout();
+            assert_eq!(p["name"], spec.name);
+            let dir = if spec.dir == PortDir::In { "in" } else { "out" };
+            assert_eq!(p["dir"], dir, "{}.{}", kind.name(), spec.name);
+            assert_eq!(p["type_name"], layout.type_name.as_str());
+            let size = p["size"].as_u64().unwrap();
+            assert_eq!(size, layout.size as u64);
+            let mut end = 0;
+            for f in p["fields"].as_array().unwrap() {
+                let offset = f["offset"].as_u64().unwrap();
+                assert!(offset >= end, "{}.{}: {f} overlaps", kind.name(), spec.name);
+                let t = f["type"].as_str().unwrap();
+                let (scalar, n) = match t.split_once('[') {
+                    Some((s, n)) => (s, n.trim_end_matches(']').parse::<u64>().unwrap()),
+                    None => (t, 1),
+                };
+                let bytes: u64 = scalar[1..].parse::<u64>().unwrap() / 8;
+                end = offset + bytes * n;
+            }
+            assert!(
+                end <= size,
+                "{}.{}: fields end at {end} > {size}",
+                kind.name(),
+                spec.name
+            );
+        }
+    }
+}

@@ -27,6 +27,9 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
         ("sun", 200),
         ("ins", 40),
         ("identifier", 4),
+        ("detectors", 200),
+        ("astro", 40),
+        ("longitudinal", 400),
     ] {
         let t = task(&r, name);
         let got = t["releases"].as_u64().unwrap();
@@ -50,14 +53,27 @@ fn default_deployment_meets_deadlines_and_captures_bank() {
         assert!(t["wcrt_us"].is_null(), "not in the analysis: {t}");
     }
     assert_eq!(task(&r, "autopilot")["class"], "periodic");
-    // The hard-deadline tasks miss nothing of their own. A miss is the platform's only when the
+    // The real-time tasks miss nothing of their own. The 1 kHz plant and IMU, simulators of the
+    // world, are left out: under heavy load the plant has misses no stall explains (README,
+    // "End to end under load"). A miss is the platform's only when the
     // platform monitor (SCHED_FIFO above every task) saw the task's core stalled at that moment
     // (hypervisor steal on this shared VM); those are reported, counted apart, and printed here.
     assert_eq!(
         r["platform"]["monitored"], true,
         "the platform monitor must run at SCHED_FIFO"
     );
-    for name in ["filter", "autopilot", "deck"] {
+    for name in [
+        "filter",
+        "autopilot",
+        "deck",
+        "ship",
+        "datalink",
+        "detectors",
+        "sun",
+        "astro",
+        "ins",
+        "longitudinal",
+    ] {
         let t = task(&r, name);
         assert_eq!(
             t["own_misses"], 0,

@@ -1,4 +1,4 @@
-//! Closed-loop state matrices of Kulikov's roll autopilot (seed 002, lines 560–967): the
+//! Closed-loop state matrices of Kulikov's roll autopilot (`docs/papers.md`, paper 4): the
 //! isolated roll loop (37), the isolated yaw/sideslip loop (43) and the full 6th-order lateral
 //! loop (51), with their characteristic polynomials and roots.
 //!

@@ -1,7 +1,7 @@
 //! Ship-motion datalink: predicting the carrier's position between datalink updates.
 //!
 //! Seed paper 3 — Muzylev, Shukailo, Amelin, "MLS as a datalink for ship-motion parameters"
-//! (seed 002, lines 390–559). See `docs/datalink.md` for the English summary, the
+//! (`docs/papers.md`, paper 3). See `docs/datalink.md` for the English summary, the
 //! re-derivations and the departures from the printed text.
 //!
 //! # The paper's model

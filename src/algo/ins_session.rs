@@ -1,7 +1,7 @@
 //! Session processing of INS corrections (astro or azimuth-alignment corrections).
 //!
 //! Seed paper 6 — S. A. Cherenkov, I. L. Lisina, "Accuracy and noise immunity enhancement of
-//! the aided inertial navigation system" (seed 002, lines 1131–1320). See
+//! the aided inertial navigation system" (`docs/papers.md`, paper 6). See
 //! `docs/ins-session.md` for the English walk-through, the re-derivations, the departures from
 //! the printed text and the comparison with a Kalman filter.
 //!

@@ -1,6 +1,6 @@
 //! Rate-gyro output filters from Galkin, Vorobyov & Kondratyev, "Study of micromechanical
-//! sensors output signal filtering by its transient value fixed compensation" (seed 002,
-//! lines 968–1130; patent RU 2654941).
+//! sensors output signal filtering by its transient value fixed compensation" (`docs/papers.md`,
+//! paper 5; patent RU 2654941).
 //!
 //! Two filters live here, both pure, deterministic, allocation-free per step and O(1) per
 //! step (worst case, not amortised):

@@ -1,4 +1,4 @@
-//! The seed papers' algorithms: pure, deterministic, no allocation per step.
+//! The seven papers' algorithms (`docs/papers.md`): pure, deterministic, no allocation per step.
 
 pub mod closed_loop;
 pub mod datalink;

@@ -1,4 +1,4 @@
-//! Astatic PID-P roll autopilot of Kulikov (seed 002, lines 560–967), eq. (20), (24)–(39).
+//! Astatic PID-P roll autopilot of Kulikov (`docs/papers.md`, paper 4), eq. (20), (24)–(39).
 //!
 //! Design by the inverse-dynamics method: the closed isolated roll loop
 //! `γ̇ = ωx, ω̇x = M̄x^ωx ωx + M̄x^δa δa` (23) must obey the desired equation (27)

@@ -1,4 +1,4 @@
-//! Astatic zero-sideslip rudder loop of Kulikov (seed 002, lines 560–967), eq. (40)–(52).
+//! Astatic zero-sideslip rudder loop of Kulikov (`docs/papers.md`, paper 4), eq. (40)–(52).
 //!
 //! Design by modal control. The isolated yaw motion (40), here with the `1 + Z̄^ωy` of (15)
 //! kept (the paper drops it, (22)):

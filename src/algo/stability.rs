@@ -1,6 +1,6 @@
 //! Largest coefficients of a stable characteristic polynomial with its three leading
 //! coefficients fixed — Kuznetsov & Nikolaev, "Analysis of the geometry of multidimensional
-//! stability domains of linear feedback systems" (seed 002, lines 15–168) — plus the
+//! stability domains of linear feedback systems" (`docs/papers.md`, paper 1) — plus the
 //! classical stability tests (Hurwitz minors, Liénard–Chipart, companion-matrix roots) the
 //! stability monitor needs around it.
 //!

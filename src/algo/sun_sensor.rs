@@ -2,7 +2,7 @@
 //! detectors, and fault detection and isolation (FDI) of failed detectors.
 //!
 //! Seed paper 2 — Reutov & Shelomanov, "Reliability and robustness of navigation instruments
-//! based on multi-component optical receivers" (seed 002, lines 169–389). See
+//! based on multi-component optical receivers" (`docs/papers.md`, paper 2). See
 //! `docs/sun-sensor.md` for the English summary, the re-derivations, the departures from the
 //! printed text and the numbers reproduced.
 //!

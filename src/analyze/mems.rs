@@ -1,6 +1,6 @@
 //! Characterisation of the MEMS rate-gyro filters behind `skybus analyze mems-filter`
 //! (issue 5): Galkin, Vorobyov & Kondratyev, "Study of micromechanical sensors output signal
-//! filtering by its transient value fixed compensation" (seed 002, lines 968–1130).
+//! filtering by its transient value fixed compensation" (`docs/papers.md`, paper 5).
 //!
 //! Everything here *drives* the existing pieces — [`FixedCompensationFilter`],
 //! [`FirstOrderFilter`] (both through [`RateFilter`]) and [`GyroNoise`] — and measures them;

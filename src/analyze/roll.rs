@@ -1,4 +1,4 @@
-//! The roll-autopilot analysis behind the CLI: Kulikov's example (seed 002, lines 560–967)
+//! The roll-autopilot analysis behind the CLI: Kulikov's example (`docs/papers.md`, paper 4)
 //! recomputed for an aircraft file — trim turn (6)/(9)/(10), open-loop polynomials (17)/(21),
 //! the isolated loops (37)/(43), the full loop (51), and a 30° bank capture flown on the
 //! *nonlinear* plant ([`crate::sim::lateral_nonlinear`]).

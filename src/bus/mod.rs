@@ -409,24 +409,31 @@ impl<T: Message> Reader<T> {
     /// Like [`Reader::poll`], and calls `f` on every accepted sample in arrival order (the
     /// recorder uses this so it never loses a sample to the ring's size).
     pub fn poll_with(&mut self, mut f: impl FnMut(&T)) {
-        loop {
-            let sample = match self.subscriber.receive() {
-                Ok(Some(s)) => s,
-                Ok(None) => break,
-                Err(_) => {
-                    self.stats.receive_errors += 1;
-                    break;
-                }
-            };
-            // One copy, straight into the ring slot; it becomes a sample only if accepted.
-            let slot = self.ring_head;
-            self.ring[slot] = *sample.payload();
-            drop(sample);
-            if self.accept(slot) {
+        while let Some(received) = self.receive_one() {
+            if let Some(slot) = received {
                 f(&self.ring[slot]);
             }
         }
         self.stats.mirror(self.live);
+    }
+
+    /// Takes the next sample off the iceoryx2 queue: `None` when it is empty (or failed),
+    /// `Some(Some(slot))` when the sample was accepted into ring slot `slot`, `Some(None)` when
+    /// it was rejected (counted).
+    fn receive_one(&mut self) -> Option<Option<usize>> {
+        let sample = match self.subscriber.receive() {
+            Ok(Some(s)) => s,
+            Ok(None) => return None,
+            Err(_) => {
+                self.stats.receive_errors += 1;
+                return None;
+            }
+        };
+        // One copy, straight into the ring slot; it becomes a sample only if accepted.
+        let slot = self.ring_head;
+        self.ring[slot] = *sample.payload();
+        drop(sample);
+        Some(self.accept(slot).then_some(slot))
     }
 
     /// Validates the sample in ring slot `slot` and, if it is fit, makes it the newest.
@@ -540,21 +547,8 @@ impl<T: Message> Reader<T> {
             self.hand_out(idx, &mut f);
             handed += 1;
         }
-        loop {
-            let sample = match self.subscriber.receive() {
-                Ok(Some(s)) => s,
-                Ok(None) => break,
-                Err(_) => {
-                    self.stats.receive_errors += 1;
-                    break;
-                }
-            };
-            let slot = self.ring_head;
-            self.ring[slot] = *sample.payload();
-            drop(sample);
-            if !self.accept(slot) {
-                continue;
-            }
+        while let Some(received) = self.receive_one() {
+            let Some(slot) = received else { continue };
             if self.ring[slot].header().logical_ns > t {
                 break;
             }

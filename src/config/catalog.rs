@@ -161,6 +161,15 @@ impl Catalog {
         })
     }
 
+    /// Every message type name the catalog knows (the bundle's and its kinds' ports), sorted.
+    pub fn type_names(&self) -> Vec<String> {
+        let mut names: std::collections::BTreeSet<String> = self.messages.keys().cloned().collect();
+        for k in self.kinds.values() {
+            names.extend(k.ports.iter().map(|p| p.layout.type_name.clone()));
+        }
+        names.into_iter().collect()
+    }
+
     /// The ports of task `t`: its kind's, or for a kind with declared ports, one per wired
     /// input and output, typed by `params.ports.<port>.type`.
     pub fn ports_of(&self, t: &super::TaskSpec) -> Result<Vec<PortInfo>, String> {
@@ -188,7 +197,10 @@ impl Catalog {
                         format!("`{key}` is missing: name the message type this port carries")
                     })?;
                 let layout = self.layout_of(type_name).ok_or_else(|| {
-                    format!("`{key}`: unknown message type `{type_name}` (a type of the flight bundle or of a port some service binary describes)")
+                    format!(
+                        "`{key}`: unknown message type `{type_name}` (known: {:?})",
+                        self.type_names()
+                    )
                 })?;
                 let stale_after_us = match declared
                     .and_then(|d| d.get(port))

@@ -716,7 +716,7 @@ impl Deployment {
                     return Err(bad(
                         format!("{tk}.kind"),
                         format!("unknown kind `{}`", t.kind),
-                        &format!("use a kind of the flight bundle or of a binary named by `binary = \"PATH\"` on the service; known kinds: {known:?}"),
+                        &format!("use a kind of the deployment's bundle or of a binary named by `binary = \"PATH\"` on the service; known kinds: {known:?}"),
                     ));
                 };
                 if let Some(p) = provided {
@@ -825,7 +825,7 @@ impl Deployment {
                     ));
                 }
                 let Some(layout) = catalog.layout_of(type_name) else {
-                    return Err(bad(format!("{ek}.writes.{topic}"), format!("unknown message type `{type_name}`"), "use a type name of the flight bundle (e.g. skybus.BankCommand.v1) or one a service binary declares"));
+                    return Err(bad(format!("{ek}.writes.{topic}"), format!("unknown message type `{type_name}`"), &format!("use a message type of the deployment's bundle or one a service binary declares; known: {:?}", catalog.type_names())));
                 };
                 external_layouts.push((topic.as_str(), format!("external `{}`", e.name), layout));
             }

@@ -1,4 +1,4 @@
-//! The flight bundle's message types: the fifteen payloads its services exchange, their physical
+//! The flight bundle's message types: the sixteen payloads its services exchange, their physical
 //! limits, and [`MsgKind`], the list a deployment's type names are checked against.
 //!
 //! Each is declared with [`message!`](crate::message), like any user's message: the core

@@ -1,7 +1,7 @@
 //! Lateral (roll/yaw/sideslip) dynamics of a heavy transport aircraft.
 //!
 //! Source: V. E. Kulikov, "Analytic synthesis of a roll autopilot in the lateral motion of a
-//! heavy aircraft" (seed 002, lines 560–967). Equation numbers below are the paper's.
+//! heavy aircraft" (`docs/papers.md`, paper 4). Equation numbers below are the paper's.
 //!
 //! Contents:
 //! * [`AircraftFile`] — the TOML description of the aircraft (nondimensional derivatives,

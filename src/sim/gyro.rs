@@ -1,7 +1,7 @@
 //! MEMS rate-gyro noise model: white (angle random walk) + flicker (1/f, "bias
 //! instability") + constant bias, in rad/s.
 //!
-//! Why this shape: the fixed-compensation paper (seed 002, lines 968–1130) says MEMS gyro
+//! Why this shape: the fixed-compensation paper (`docs/papers.md`, paper 5) says MEMS gyro
 //! noise "may be white, flicker, or mixed"; the real ADXR150 record it used is not
 //! available, so services and `analyze` commands need a reproducible stand-in with both
 //! components.

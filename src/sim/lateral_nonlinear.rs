@@ -1,5 +1,5 @@
 //! Nonlinear lateral dynamics of the heavy transport: Kulikov's eq. (2) with the kinematics of
-//! (4) and the aerodynamics of (7)–(8) (seed 002, lines 560–967; equation numbers are the
+//! (4) and the aerodynamics of (7)–(8) (`docs/papers.md`, paper 4; equation numbers are the
 //! paper's). The linear model (15) of [`crate::sim::aircraft`] is its linearisation about a
 //! steady turn (5); this module is the plant the closed-loop autopilot is checked on when the
 //! angles are not small (a 30° bank: sin 30° is 4.5 % below 30° in radians).

@@ -1,6 +1,5 @@
 //! Seeded maneuvering-ship simulator: the "truth" for the ship-motion datalink predictors
-//! of `algo::datalink` (seed paper 3, Muzylev–Shukailo–Amelin, seed 002, lines
-//! 390–559).
+//! of `algo::datalink` (paper 3 of `docs/papers.md`, Muzylev–Shukailo–Amelin).
 //!
 //! # Model
 //!
