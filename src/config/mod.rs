@@ -10,6 +10,7 @@ pub mod catalog;
 mod deployment;
 pub mod fault;
 mod plan;
+mod validate;
 
 pub use bundle::{Bundle, BundleRefusal, Evaluator, Files, Section};
 pub use catalog::{Catalog, KindInfo, Manifest, PortInfo};
