@@ -317,8 +317,9 @@ message! {
         pub residual_rms: f64 = 10.0,
         /// 1 = the residuals are consistent with the noise after isolation.
         pub consistent: u32 = 1.0,
-        pub reserved: u32,
-        /// The simulated true direction (the sensor is simulated in the same task), for scoring.
+        /// 1 = `true_direction` is the truth its detector signals carried; 0 when they carried none.
+        pub has_truth: u32 = 1.0,
+        /// The true direction (from the detector signals), for scoring.
         pub true_direction: [f64; 3] = 1.0 + 1e-6,
     }
 }
@@ -341,8 +342,11 @@ message! {
         pub sessions: u32,
         /// Measurements normalised in the last session (bit i = measurement i).
         pub rejected_mask: u64,
-        /// The simulated true β (the astro sensor is simulated in the same task), for scoring.
+        /// The true β (from the astro correction), for scoring.
         pub true_beta_rad: f64 = 1.0,
+        /// 1 = `true_beta_rad` is the truth its astro correction carried; 0 when it carried none.
+        pub has_truth: u32 = 1.0,
+        pub reserved: u32,
     }
 }
 
@@ -379,9 +383,17 @@ message! {
         pub signals: [f64; 32] = 10.0,
         /// How many detectors the sensor has (its layout's), at most 32.
         pub count: u32 = 32.0,
-        pub reserved: u32,
-        /// The simulated true sun direction, body axes, for scoring; zero from real hardware.
+        /// 1 = `true_direction` is the true sun direction (a simulator's, or a test rig's that
+        /// knows it), so the run scores the estimates against it; 0 from real hardware.
+        pub has_truth: u32 = 1.0,
+        /// The true sun direction, body axes, when `has_truth` = 1.
         pub true_direction: [f64; 3] = 1.0 + 1e-6,
+    }
+    validate(m) {
+        let norm = m.true_direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if m.has_truth == 1 && (norm - 1.0).abs() > 1e-6 {
+            return Err(Reject::Inconsistent { what: "a true direction (has_truth 1) is a unit vector" });
+        }
     }
 }
 
@@ -395,8 +407,11 @@ message! {
         pub t_s: f64 = 1.0e9,
         /// The measured β, rad.
         pub measured_beta_rad: f64 = 1.0,
-        /// The simulated true β, for scoring; zero from real hardware.
+        /// The true β when `has_truth` = 1 (a simulator's), for scoring.
         pub true_beta_rad: f64 = 1.0,
+        /// 1 = `true_beta_rad` is the truth; 0 from real hardware.
+        pub has_truth: u32 = 1.0,
+        pub reserved: u32,
     }
 }
 
@@ -484,6 +499,21 @@ mod tests {
             s.validate(),
             Err(Reject::OriginAfterPublish { .. })
         ));
+    }
+
+    #[test]
+    fn a_claimed_truth_must_be_a_direction() {
+        let mut m = valid(SunDetectorSignals {
+            count: 13,
+            ..Default::default()
+        });
+        assert!(m.validate().is_ok(), "no truth claimed, none needed");
+        m.has_truth = 1;
+        assert!(matches!(m.validate(), Err(Reject::Inconsistent { .. })));
+        m.true_direction = [0.6, 0.0, 0.8];
+        assert!(m.validate().is_ok());
+        m.has_truth = 2;
+        assert!(matches!(m.validate(), Err(Reject::OutOfRange { .. })));
     }
 
     #[test]

@@ -24,10 +24,11 @@ pub struct Recording {
     pub ship: Vec<(u64, f64, f64, f64)>,
     /// Deck predictions: (t_ms, cv_x, cv_y, ma_x, ma_y, heave, stale, rejected updates).
     pub predictions: Vec<(u64, f64, f64, f64, f64, f64, bool, u32)>,
-    /// Sun estimates: (angle error rad, isolated mask).
-    pub sun: Vec<(f64, u64)>,
-    /// INS outputs with an estimate: (mode, β error rad, rejected mask, sessions).
-    pub ins: Vec<(u32, f64, u64, u32)>,
+    /// Sun estimates: (angle error rad if the signals carried the truth, isolated mask).
+    pub sun: Vec<(Option<f64>, u64)>,
+    /// INS outputs with an estimate: (mode, β error rad if the correction carried the truth,
+    /// rejected mask, sessions).
+    pub ins: Vec<(u32, Option<f64>, u64, u32)>,
     /// The last identification estimate seen.
     pub last_identification: Option<IdentificationEstimate>,
     /// The last stability verdict seen.
@@ -76,12 +77,13 @@ impl Recording {
             ));
         } else if let Some(e) = decode::<SunEstimate>(type_name, bytes) {
             let dot: f64 = (0..3).map(|i| e.direction[i] * e.true_direction[i]).sum();
-            rec.sun.push((dot.clamp(-1.0, 1.0).acos(), e.isolated_mask));
+            let error = (e.has_truth == 1).then(|| dot.clamp(-1.0, 1.0).acos());
+            rec.sun.push((error, e.isolated_mask));
         } else if let Some(c) = decode::<InsCorrection>(type_name, bytes) {
             if c.mode > 0 {
                 rec.ins.push((
                     c.mode,
-                    c.beta_rad - c.true_beta_rad,
+                    (c.has_truth == 1).then(|| c.beta_rad - c.true_beta_rad),
                     c.rejected_mask,
                     c.sessions,
                 ));

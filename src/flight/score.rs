@@ -54,8 +54,15 @@ pub struct StabilityReport {
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct SunScore {
     pub estimates: u64,
-    pub rms_angle_error_rad: f64,
-    pub max_angle_error_rad: f64,
+    /// Estimates whose detector signals carried the true direction (a simulator's or a test
+    /// rig's); real hardware's carry none, and the errors below cover only the scored ones.
+    #[serde(default)]
+    pub scored: u64,
+    /// Angle between estimate and truth over the scored estimates; absent when none was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rms_angle_error_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_angle_error_rad: Option<f64>,
     /// Detectors (1-based) the residual test isolated at some point.
     pub isolated_detectors: Vec<usize>,
 }
@@ -74,9 +81,17 @@ pub struct IdentificationScore {
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct InsScore {
     pub sessions: u32,
-    /// RMS of corrected-β error once the first session completed, rad.
-    pub beta_rms_error_rad: f64,
-    pub beta_max_error_rad: f64,
+    /// Outputs with an estimate (once the first session completed).
+    #[serde(default)]
+    pub outputs: u64,
+    /// Of those, the ones whose astro correction carried the true β (a simulator's).
+    #[serde(default)]
+    pub scored: u64,
+    /// RMS of the corrected-β error over the scored outputs, rad; absent when none was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_rms_error_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beta_max_error_rad: Option<f64>,
     /// Measurements normalised over all completed sessions.
     pub rejected_measurements: u32,
 }
@@ -177,12 +192,13 @@ pub fn flight(dep: &Deployment, d: &FlightSettings, rec: &Recording) -> FlightRe
             k2_columns: e.k2_columns,
         }),
         sun: (!rec.sun.is_empty()).then(|| {
-            let n = rec.sun.len() as f64;
             let iso = rec.sun.iter().fold(0u64, |m, s| m | s.1);
+            let errors = Errors::of(rec.sun.iter().filter_map(|s| s.0));
             SunScore {
                 estimates: rec.sun.len() as u64,
-                rms_angle_error_rad: (rec.sun.iter().map(|s| s.0 * s.0).sum::<f64>() / n).sqrt(),
-                max_angle_error_rad: rec.sun.iter().map(|s| s.0).fold(0.0, f64::max),
+                scored: errors.n,
+                rms_angle_error_rad: errors.rms(),
+                max_angle_error_rad: errors.max(),
                 isolated_detectors: (0..64)
                     .filter(|i| iso >> i & 1 == 1)
                     .map(|i| i + 1)
@@ -190,7 +206,7 @@ pub fn flight(dep: &Deployment, d: &FlightSettings, rec: &Recording) -> FlightRe
             }
         }),
         ins: (!rec.ins.is_empty()).then(|| {
-            let n = rec.ins.len() as f64;
+            let errors = Errors::of(rec.ins.iter().filter_map(|x| x.1));
             let mut rejected = 0;
             let mut last_session = 0;
             for x in &rec.ins {
@@ -201,8 +217,10 @@ pub fn flight(dep: &Deployment, d: &FlightSettings, rec: &Recording) -> FlightRe
             }
             InsScore {
                 sessions: rec.ins.last().map(|x| x.3).unwrap_or(0),
-                beta_rms_error_rad: (rec.ins.iter().map(|x| x.1 * x.1).sum::<f64>() / n).sqrt(),
-                beta_max_error_rad: rec.ins.iter().map(|x| x.1.abs()).fold(0.0, f64::max),
+                outputs: rec.ins.len() as u64,
+                scored: errors.n,
+                beta_rms_error_rad: errors.rms(),
+                beta_max_error_rad: errors.max(),
                 rejected_measurements: rejected,
             }
         }),
@@ -310,6 +328,51 @@ pub fn datalink_score(
     })
 }
 
+/// Errors of the estimates that could be scored against a truth: real hardware's carry none.
+struct Errors {
+    n: u64,
+    sum_sq: f64,
+    max_abs: f64,
+}
+
+impl Errors {
+    fn of(errors: impl Iterator<Item = f64>) -> Self {
+        errors.fold(
+            Errors {
+                n: 0,
+                sum_sq: 0.0,
+                max_abs: 0.0,
+            },
+            |e, x| Errors {
+                n: e.n + 1,
+                sum_sq: e.sum_sq + x * x,
+                max_abs: e.max_abs.max(x.abs()),
+            },
+        )
+    }
+
+    fn rms(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sum_sq / self.n as f64).sqrt())
+    }
+
+    fn max(&self) -> Option<f64> {
+        (self.n > 0).then_some(self.max_abs)
+    }
+}
+
+/// "angle error RMS …, max …" over the scored estimates, or that there was no truth to score.
+fn error_text(what: &str, scored: u64, of: u64, rms: Option<f64>, max: Option<f64>) -> String {
+    match (rms, max) {
+        (Some(rms), Some(max)) if scored == of => {
+            format!("{what} RMS {rms:.2e} rad, max {max:.2e} rad")
+        }
+        (Some(rms), Some(max)) => {
+            format!("{what} RMS {rms:.2e} rad, max {max:.2e} rad over the {scored} with a truth")
+        }
+        _ => "unscored (no truth: real measurements)".into(),
+    }
+}
+
 /// What the printed report says of a flight.
 pub fn text(f: &FlightReport) -> String {
     let mut s = String::new();
@@ -335,11 +398,14 @@ pub fn text(f: &FlightReport) -> String {
             c.from_deg, c.to_deg, c.at_s, c.overshoot_deg, settle, c.final_error_deg
         );
     }
-    let _ = writeln!(
-        s,
-        "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}, disengaged {}",
-        f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands, f.disengaged_commands
-    );
+    // An aircraft flew (or its autopilot commanded): a sensing-only deployment has no attitude.
+    if f.samples > 0 || f.held_commands > 0 || f.disengaged_commands > 0 {
+        let _ = writeln!(
+            s,
+            "max bank overshoot {:.3}°, max |sideslip| {:.3}°, held surface commands {}, disengaged {}",
+            f.bank_overshoot_deg, f.max_sideslip_deg, f.held_commands, f.disengaged_commands
+        );
+    }
     if let Some(st) = &f.stability {
         let _ = writeln!(
             s,
@@ -351,15 +417,31 @@ pub fn text(f: &FlightReport) -> String {
     if let Some(sun) = &f.sun {
         let _ = writeln!(
             s,
-            "sun sensor: {} estimates, angle error RMS {:.2e} rad, max {:.2e} rad; isolated detectors {:?}",
-            sun.estimates, sun.rms_angle_error_rad, sun.max_angle_error_rad, sun.isolated_detectors
+            "sun sensor: {} estimates, {}; isolated detectors {:?}",
+            sun.estimates,
+            error_text(
+                "angle error",
+                sun.scored,
+                sun.estimates,
+                sun.rms_angle_error_rad,
+                sun.max_angle_error_rad
+            ),
+            sun.isolated_detectors
         );
     }
     if let Some(ins) = &f.ins {
         let _ = writeln!(
             s,
-            "INS corrector: {} sessions, corrected β error RMS {:.2e} rad, max {:.2e} rad; {} measurements normalised",
-            ins.sessions, ins.beta_rms_error_rad, ins.beta_max_error_rad, ins.rejected_measurements
+            "INS corrector: {} sessions, {}; {} measurements normalised",
+            ins.sessions,
+            error_text(
+                "corrected β error",
+                ins.scored,
+                ins.outputs,
+                ins.beta_rms_error_rad,
+                ins.beta_max_error_rad
+            ),
+            ins.rejected_measurements
         );
     }
     if let Some(id) = &f.identification {
@@ -386,4 +468,112 @@ maneuver-aware {:.4}/{:.4} m; away from maneuver onsets {:.4}/{:.4} vs {:.4}/{:.
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Bundle as _;
+    use crate::flight::msg::{InsCorrection, SunEstimate};
+    use crate::flight::{DEFAULT_DEPLOYMENT, FLIGHT};
+    use crate::msg::Message;
+
+    fn observe<T: Message>(rec: &mut Recording, m: &T) {
+        // SAFETY: a message is plain old data; the slice covers exactly the value.
+        let bytes = unsafe {
+            core::slice::from_raw_parts(m as *const T as *const u8, core::mem::size_of::<T>())
+        };
+        rec.observe(T::TYPE_NAME, bytes);
+    }
+
+    fn score(rec: &Recording) -> FlightReport {
+        let dep = Deployment::parse(DEFAULT_DEPLOYMENT, "default.toml", FLIGHT.sections()).unwrap();
+        let settings = FlightSettings::parse(&dep, "default.toml").unwrap();
+        flight(&dep, &settings, rec)
+    }
+
+    fn sun(direction: [f64; 3], truth: Option<[f64; 3]>) -> SunEstimate {
+        SunEstimate {
+            direction,
+            has_truth: truth.is_some() as u32,
+            true_direction: truth.unwrap_or_default(),
+            ..Default::default()
+        }
+    }
+
+    fn ins(beta: f64, truth: Option<f64>) -> InsCorrection {
+        InsCorrection {
+            beta_rad: beta,
+            mode: 2,
+            sessions: 1,
+            has_truth: truth.is_some() as u32,
+            true_beta_rad: truth.unwrap_or_default(),
+            ..Default::default()
+        }
+    }
+
+    /// Real hardware's measurements carry no truth: the report counts their estimates and
+    /// scores none of them, where a zero "truth" would have scored a sun direction 90° off and
+    /// a β error as large as β itself.
+    #[test]
+    fn estimates_without_a_truth_are_counted_and_not_scored() {
+        let mut rec = Recording::default();
+        for _ in 0..3 {
+            observe(&mut rec, &sun([0.0, 0.0, 1.0], None));
+            observe(&mut rec, &ins(2.0e-3, None));
+        }
+        let f = score(&rec);
+        let (s, i) = (f.sun.as_ref().unwrap(), f.ins.as_ref().unwrap());
+        assert_eq!((s.estimates, s.scored), (3, 0));
+        assert_eq!((s.rms_angle_error_rad, s.max_angle_error_rad), (None, None));
+        assert_eq!((i.outputs, i.scored), (3, 0));
+        assert_eq!((i.beta_rms_error_rad, i.beta_max_error_rad), (None, None));
+        let json = serde_json::to_value(&f).unwrap();
+        assert!(json["sun"].get("rms_angle_error_rad").is_none(), "{json}");
+        assert!(json["ins"].get("beta_rms_error_rad").is_none(), "{json}");
+        let t = text(&f);
+        assert!(
+            t.contains("sun sensor: 3 estimates, unscored (no truth"),
+            "{t}"
+        );
+        assert!(
+            t.contains("INS corrector: 1 sessions, unscored (no truth"),
+            "{t}"
+        );
+        // No aircraft flew: no attitude figures of one.
+        assert!(!t.contains("max bank overshoot"), "{t}");
+    }
+
+    /// With a truth, only the estimates that carried one are scored, and the text says over how
+    /// many when some did not.
+    #[test]
+    fn only_estimates_with_a_truth_are_scored() {
+        let mut rec = Recording::default();
+        let tilt = 1.0e-3f64;
+        observe(
+            &mut rec,
+            &sun([tilt.sin(), 0.0, tilt.cos()], Some([0.0, 0.0, 1.0])),
+        );
+        observe(&mut rec, &sun([0.0, 1.0, 0.0], None));
+        observe(&mut rec, &ins(1.0e-3, Some(1.0e-3 - 3.0e-5)));
+        observe(&mut rec, &ins(2.0e-3, Some(2.0e-3 + 4.0e-5)));
+        let f = score(&rec);
+        let s = f.sun.as_ref().unwrap();
+        assert_eq!((s.estimates, s.scored), (2, 1));
+        assert!(
+            (s.rms_angle_error_rad.unwrap() - tilt).abs() < 1e-12,
+            "{s:?}"
+        );
+        let i = f.ins.as_ref().unwrap();
+        assert_eq!((i.outputs, i.scored), (2, 2));
+        assert!(
+            (i.beta_max_error_rad.unwrap() - 4.0e-5).abs() < 1e-12,
+            "{i:?}"
+        );
+        let rms = ((3.0e-5f64.powi(2) + 4.0e-5f64.powi(2)) / 2.0).sqrt();
+        assert!((i.beta_rms_error_rad.unwrap() - rms).abs() < 1e-12, "{i:?}");
+        let t = text(&f);
+        assert!(t.contains("over the 1 with a truth"), "{t}");
+        assert!(!t.contains("over the 2 with a truth"), "{t}");
+    }
 }

@@ -51,6 +51,7 @@ def main():
         p.header__seq = seq
         p.signals[: len(signals)] = signals
         p.count = len(signals)
+        p.has_truth = 1  # the rig knows the direction it simulates: score against it
         p.true_direction[:] = e
         publisher.send_copy(p)
         seq += 1

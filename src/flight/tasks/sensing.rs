@@ -3,8 +3,9 @@
 //! paper's least squares with dark-detector exclusion and residual-based isolation of stuck or
 //! biased detectors; the astro sensor (simulated) publishes corrections of the INS and the INS
 //! corrector processes them in sessions, predicting between sessions. A sensor's simulated truth
-//! travels beside its measurement, so the estimate can be scored; real hardware publishing the
-//! same message (truth zero) replaces the simulator without touching the algorithm.
+//! travels beside its measurement (`has_truth` 1), so the estimate can be scored; real hardware
+//! publishing the same message without truth (`has_truth` 0) replaces the simulator without
+//! touching the algorithm, and the run reports its estimates unscored.
 
 use super::BuildCtx;
 use crate::algo::ins_session::{Predictor, SessionParams, SessionProcessor};
@@ -102,6 +103,7 @@ impl Task for SunDetectorsTask {
                 ..Default::default()
             },
             count: n as u32,
+            has_truth: 1,
             true_direction: truth,
             ..Default::default()
         };
@@ -214,7 +216,7 @@ impl Task for SunSensorTask {
             isolated_mask: e.isolated,
             residual_rms: e.residual_rms,
             consistent: e.consistent as u32,
-            reserved: 0,
+            has_truth: m.has_truth,
             true_direction: m.true_direction,
         };
         let _ = self.out.publish(msg);
@@ -294,6 +296,8 @@ impl Task for AstroSensorTask {
             t_s: t,
             measured_beta_rad: z,
             true_beta_rad: truth,
+            has_truth: 1,
+            reserved: 0,
         });
     }
 
@@ -383,6 +387,8 @@ impl Task for InsCorrectorTask {
             sessions: self.sessions,
             rejected_mask: self.last_rejected,
             true_beta_rad: a.true_beta_rad,
+            has_truth: a.has_truth,
+            reserved: 0,
         };
         let _ = self.out.publish(msg);
     }
