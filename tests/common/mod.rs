@@ -183,13 +183,22 @@ pub const PYTHON_PACKAGES: [&str; 5] = [
 ];
 
 /// The Python with [`PYTHON_PACKAGES`]: `SKYBUS_PYTHON`, else `.venv/bin/python` (which
-/// `.ci/run` creates; made here if missing).
+/// `.ci/run` creates; made here if missing). The tests of one binary run in parallel and would
+/// all pip-install into the same venv at once: the first one makes it, under a process-wide
+/// once and a file lock (another `cargo test` may be making it too), and the others wait.
 #[allow(dead_code)]
 pub fn python() -> PathBuf {
+    static PYTHON: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PYTHON.get_or_init(set_up_python).clone()
+}
+
+fn set_up_python() -> PathBuf {
     if let Ok(p) = std::env::var("SKYBUS_PYTHON") {
         return PathBuf::from(p);
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let lock = std::fs::File::create(root.join(".venv.lock")).unwrap();
+    lock.lock().unwrap(); // released when `lock` drops, after the venv is ready
     let venv = root.join(".venv");
     let py = venv.join("bin").join("python");
     let ready = |py: &Path| {
