@@ -407,3 +407,57 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
         "{blocked} voluntary context switches on the gateway's path"
     );
 }
+
+/// A queuing read (`Reader::drain_at`, the identifier's `record` port) hands out many samples
+/// per release: receiving, validating and queuing them allocates nothing and never blocks.
+/// Only the drains are watched; the publishing side is the writer's, pinned above.
+#[test]
+fn a_queuing_read_allocates_nothing_and_never_blocks() {
+    use skybus::bus::Bus;
+    use skybus::flight::msg::GyroSample;
+    use skybus::msg::Header;
+    let domain = Domain::new_for_this_process().unwrap();
+    let bus = Bus::open(&domain, "queue").unwrap();
+    let mut w = bus.writer::<GyroSample>("queue").unwrap();
+    let mut r = bus.reader::<GyroSample>("queue", 1_000, 256).unwrap();
+    w.connect();
+    let sample = |k: u64| GyroSample {
+        header: Header {
+            logical_ns: k * 1_000,
+            origin_ns: skybus::exec::clock::monotonic_ns(),
+            ..Default::default()
+        },
+        roll_rate_rad_s: k as f64 * 1e-6,
+        yaw_rate_rad_s: 0.0,
+    };
+    let (mut k, mut drained, mut sum) = (0u64, 0usize, 0.0f64);
+    let mut switches = 0;
+    let (mut loans, mut other) = (0, 0);
+    for round in 0..200u64 {
+        for _ in 0..100 {
+            k += 1;
+            w.publish(sample(k)).unwrap();
+        }
+        // The first rounds warm up (iceoryx2 connects the ports on first use).
+        let on = round >= 20;
+        let (s0, a0, o0) = (voluntary_switches(), get(&ALLOCS), get(&OTHER));
+        watch(on);
+        drained += r.drain_at(k * 1_000 + 1_000, |s| sum += s.roll_rate_rad_s);
+        watch(false);
+        if on {
+            switches += voluntary_switches() - s0;
+            loans += get(&ALLOCS) - a0;
+            other += get(&OTHER) - o0;
+        }
+    }
+    drop((w, r));
+    domain.remove_all();
+    assert_eq!(drained, 20_000, "every sample handed out once");
+    assert!(sum > 0.0);
+    assert_eq!(
+        (loans, other),
+        (0, 0),
+        "allocations while draining 18 000 samples"
+    );
+    assert_eq!(switches, 0, "voluntary context switches while draining");
+}
