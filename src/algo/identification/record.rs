@@ -3,7 +3,7 @@
 use super::*;
 
 /// A uniformly sampled record; u is held constant over [t_k, t_k+1) (zero-order hold).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Record {
     pub t: Vec<f64>,
     pub x: Vec<[f64; 4]>,
@@ -11,6 +11,22 @@ pub struct Record {
 }
 
 impl Record {
+    /// An empty record with room for `n` samples.
+    pub fn with_capacity(n: usize) -> Self {
+        Record {
+            t: Vec::with_capacity(n),
+            x: Vec::with_capacity(n),
+            u: Vec::with_capacity(n),
+        }
+    }
+
+    /// Keeps the first `n` samples (none: `truncate(0)`).
+    pub fn truncate(&mut self, n: usize) {
+        self.t.truncate(n);
+        self.x.truncate(n);
+        self.u.truncate(n);
+    }
+
     pub fn dt(&self) -> f64 {
         self.t[1] - self.t[0]
     }
@@ -57,11 +73,7 @@ pub const MIN_SAMPLES: usize = 20;
 
 /// Parse `t_s,x1,x2,x3,x4,u` CSV (header required; `#` comments and blank lines skipped).
 pub fn parse_csv(text: &str) -> Result<Record> {
-    let mut rec = Record {
-        t: vec![],
-        x: vec![],
-        u: vec![],
-    };
+    let mut rec = Record::default();
     let mut header_seen = false;
     let mut prev_t = f64::NEG_INFINITY;
     for (idx, raw) in text.lines().enumerate() {

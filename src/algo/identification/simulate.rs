@@ -202,11 +202,7 @@ pub fn simulate(
 ) -> Result<Record> {
     let mut flight = LongitudinalFlight::new(k, truth, sim, sigma, noise_scale, seed)?;
     let n = flight.samples();
-    let mut rec = Record {
-        t: Vec::with_capacity(n),
-        x: Vec::with_capacity(n),
-        u: Vec::with_capacity(n),
-    };
+    let mut rec = Record::with_capacity(n);
     while let Some(s) = flight.next_sample() {
         rec.t.push(s.t_s);
         rec.x.push(s.x);

@@ -47,7 +47,7 @@ impl LongitudinalPlantTask {
             &cfg.truth,
             &cfg.simulation,
             &cfg.noise.sigma,
-            settings.noise_scale.unwrap_or(1.0),
+            noise_scale(&ctx)?,
             ctx.plan.deployment.seed,
         )
         .map_err(|e| format!("longitudinal plant: {e}"))?;
@@ -160,11 +160,8 @@ impl IdentifierTask {
                 let wanted = (sim.duration_s / sim.dt_s).round() as usize + 1;
                 Source::Frames {
                     queue,
-                    record: Record {
-                        t: Vec::with_capacity(wanted),
-                        x: Vec::with_capacity(wanted),
-                        u: Vec::with_capacity(wanted),
-                    },
+                    // The last frame may run past the test by up to a frame's samples.
+                    record: Record::with_capacity(wanted + FRAME_SAMPLES),
                     wanted,
                     truth: None,
                 }
@@ -236,9 +233,7 @@ fn collect(record: &mut Record, f: &LongitudinalFrame) -> Collected {
         };
         let continues = (f.t0_s - (last + dt)).abs() < 1e-6 * dt && (f.dt_s - dt).abs() < 1e-9 * dt;
         if !continues {
-            record.t.clear();
-            record.x.clear();
-            record.u.clear();
+            record.truncate(0);
             broken = true;
         }
     }
@@ -310,10 +305,8 @@ impl Task for IdentifierTask {
                     });
                     self.record_samples = record.t.len().min(*wanted) as u64;
                     if record.t.len() >= *wanted {
-                        record.t.truncate(*wanted);
-                        record.x.truncate(*wanted);
-                        record.u.truncate(*wanted);
-                        done = Some((std::mem::replace(record, empty()), *truth));
+                        record.truncate(*wanted);
+                        done = Some((std::mem::take(record), *truth));
                     }
                 } else {
                     // Keep the queue drained: the record is complete.
@@ -360,14 +353,6 @@ impl Task for IdentifierTask {
     }
 }
 
-fn empty() -> Record {
-    Record {
-        t: Vec::new(),
-        x: Vec::new(),
-        u: Vec::new(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -391,7 +376,7 @@ mod tests {
 
     #[test]
     fn frames_that_continue_the_record_are_appended_in_order() {
-        let mut r = empty();
+        let mut r = Record::default();
         assert!(matches!(
             collect(&mut r, &frame(0.0, 32)),
             Collected::Appended
@@ -416,7 +401,7 @@ mod tests {
 
     #[test]
     fn a_lost_frame_or_a_restarted_test_starts_the_record_over() {
-        let mut r = empty();
+        let mut r = Record::default();
         collect(&mut r, &frame(0.0, 32));
         collect(&mut r, &frame(1.6, 32));
         // The frame at 3.2 s was lost: the record would not be uniformly sampled.
@@ -447,9 +432,28 @@ mod tests {
         assert_eq!(r.t[0], 0.0);
     }
 
+    /// The identifier stops collecting once the record covers the test, so the last frame runs
+    /// past it by at most a frame less one sample: the storage reserved at build holds that,
+    /// and collecting never reallocates.
+    #[test]
+    fn the_reserved_record_holds_the_last_frame_past_the_test() {
+        let wanted = 100;
+        let mut r = Record::with_capacity(wanted + FRAME_SAMPLES);
+        let (p, cap) = (r.t.as_ptr(), r.t.capacity());
+        let mut t0 = 0.0;
+        while r.t.len() < wanted {
+            collect(&mut r, &frame(t0, FRAME_SAMPLES as u32));
+            t0 += FRAME_SAMPLES as f64 * 0.05;
+        }
+        assert_eq!(len(&r), 128, "four frames: 28 past the test");
+        assert_eq!((r.t.as_ptr(), r.t.capacity()), (p, cap), "no reallocation");
+        r.truncate(wanted);
+        assert_eq!((r.t.len(), r.x.len(), r.u.len()), (wanted, wanted, wanted));
+    }
+
     #[test]
     fn joining_a_test_in_its_middle_waits_for_its_start() {
-        let mut r = empty();
+        let mut r = Record::default();
         assert!(matches!(
             collect(&mut r, &frame(8.0, 32)),
             Collected::BeforeStart
