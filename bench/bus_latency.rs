@@ -12,9 +12,9 @@ use iceoryx2::prelude::*;
 use skybus::bus::{qos, Bus, Domain};
 use skybus::exec::clock::{monotonic_ns, sleep_until};
 use skybus::exec::rt::pin_to_core;
-use skybus::flight::msg::GyroSample;
 use skybus::metrics::{LatencyHistogram, Percentiles};
 use skybus::msg::Header;
+use skybus_flight::msg::GyroSample;
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 

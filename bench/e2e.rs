@@ -10,6 +10,10 @@
 //! `cargo bench --bench e2e [-- --quick] [-- --json] [-- --duration SECS] [-- --no-load]`
 //! (10 min by default, `--quick` 20 s; stress-ng: `apt install stress-ng`).
 
+#[path = "common.rs"]
+#[allow(dead_code)]
+mod common;
+
 use std::process::{Command, Stdio};
 
 fn main() {
@@ -53,6 +57,7 @@ impl Drop for Load {
 fn bench(duration: f64, load: bool) -> Result<serde_json::Value, String> {
     let load_cmd = ["--cpu", "2", "--vm", "1", "--vm-bytes", "512M"];
     let _load = if load {
+        common::ensure_installed("stress-ng", "stress-ng", "e2e");
         let child = Command::new("stress-ng")
             .args(load_cmd)
             .args(["--timeout", &format!("{}s", duration as u64 + 60), "--quiet"])

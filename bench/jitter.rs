@@ -18,6 +18,10 @@
 //! the loaded rows need stress-ng: `apt install stress-ng`, else they are left out and the
 //! output says so).
 
+#[path = "common.rs"]
+#[allow(dead_code)]
+mod common;
+
 use skybus::exec::{Executor, Release, Task, TaskFactory, TaskRun, Timeline};
 use skybus::metrics::LatencyHistogram;
 use skybus::time::monotonic_ns;
@@ -187,6 +191,7 @@ fn main() {
     let quick = args.iter().any(|a| a == "--quick");
     let json = args.iter().any(|a| a == "--json");
     let (rounds, secs) = if quick { (1, 2.0) } else { (3, 10.0) };
+    common::ensure_installed("cyclictest", "rt-tests", "jitter");
     let _ = skybus::exec::rt::lock_all();
     let loads: Vec<(&str, Vec<usize>)> = if all_cores().len() > 1 {
         vec![("idle", all_cores()), ("other CPU loaded", vec![0])]

@@ -23,7 +23,7 @@ fn main() {
     let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("bench-lockstep");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let full = skybus::flight::DEFAULT_DEPLOYMENT.replace(
+    let full = skybus_flight::DEFAULT_DEPLOYMENT.replace(
         "file = \"aircraft/heavy-transport.toml\"",
         "file = \"embedded:heavy-transport\"",
     );

@@ -22,6 +22,9 @@
 //! Needs the dora CLI (`pip install dora-rs-cli==1.1.0`; `.venv/bin/dora` is used if present);
 //! without it the dora row says so.
 
+#[path = "common.rs"]
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -199,22 +202,6 @@ fn timed(mut cmd: Command, what: &str) -> Result<(f64, std::process::Output), St
     Ok((children_cpu_us() - before, out))
 }
 
-fn cargo_build(manifest: &str, target: &Path) -> Result<(), String> {
-    let out = Command::new(env!("CARGO"))
-        .args(["build", "--release", "--quiet", "--manifest-path"])
-        .arg(Path::new(ROOT).join(manifest))
-        .env("CARGO_TARGET_DIR", target)
-        .output()
-        .map_err(|e| format!("cargo: {e}"))?;
-    if !out.status.success() {
-        return Err(format!(
-            "building {manifest}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    Ok(())
-}
-
 /// Whether `chrt -f 50` works here (root or CAP_SYS_NICE).
 fn fifo_allowed() -> bool {
     Command::new("chrt")
@@ -235,9 +222,7 @@ fn with_fifo(program: &Path, fifo: bool) -> Command {
 
 fn run_skybus(dir: &Path, secs: u64) -> Result<Row, String> {
     std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-    let target = Path::new(ROOT).join("target/examples");
-    cargo_build("examples/relay/Cargo.toml", &target)?;
-    let relay = target.join("release/relay");
+    let relay = common::workspace_binary("relay", "relay")?;
     let mut s = format!(
         "name = \"peers-pipeline\"\ncores = [0, 1]\nduration_s = {secs}\nseed = 1\nbase_tick_us = 100\n\
          [exec]\nrealtime = \"auto\"\nstart_delay_ms = 200\n"
@@ -340,25 +325,52 @@ fn peer_row(
     })
 }
 
+/// The dora CLI: `.venv/bin/dora`, else one on PATH, else installed into `.venv` with pip
+/// (`dora-rs-cli==1.1.0`, the version the dora nodes of `bench/peers/dora` are built against).
 fn dora_cli() -> Option<PathBuf> {
     let venv = Path::new(ROOT).join(".venv/bin/dora");
     if venv.exists() {
         return Some(venv);
     }
-    Command::new("dora")
+    let on_path = Command::new("dora")
         .arg("--version")
         .output()
         .ok()
         .filter(|o| o.status.success())
-        .map(|_| PathBuf::from("dora"))
+        .map(|_| PathBuf::from("dora"));
+    if on_path.is_some() {
+        return on_path;
+    }
+    eprintln!("peers: no dora CLI; installing dora-rs-cli==1.1.0 into .venv with pip");
+    let python = Path::new(ROOT).join(".venv/bin/python");
+    if !python.exists() {
+        let made = Command::new("python3")
+            .args(["-m", "venv"])
+            .arg(Path::new(ROOT).join(".venv"))
+            .status();
+        if !made.is_ok_and(|s| s.success()) {
+            eprintln!("peers: python3 -m venv .venv failed");
+            return None;
+        }
+    }
+    let installed = Command::new(&python)
+        .args(["-m", "pip", "install", "--quiet", "dora-rs-cli==1.1.0"])
+        .status();
+    if installed.is_ok_and(|s| s.success()) && venv.exists() {
+        Some(venv)
+    } else {
+        eprintln!("peers: pip install dora-rs-cli==1.1.0 failed");
+        None
+    }
 }
 
 fn run_dora(dir: &Path, secs: u64) -> Result<Row, String> {
     let cli = dora_cli().ok_or("no dora CLI: pip install dora-rs-cli==1.1.0 (into .venv)")?;
     std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-    let target = Path::new(ROOT).join("target/peers");
-    cargo_build("bench/peers/dora/Cargo.toml", &target)?;
-    let bin = |n: &str| target.join("release").join(n).display().to_string();
+    for n in ["dora-src", "dora-filter", "dora-sink"] {
+        common::workspace_binary("dora-bench", n)?;
+    }
+    let bin = |n: &str| common::bin_dir().join(n).display().to_string();
     let out = dir.display();
     let yaml = format!(
         "nodes:\n\
@@ -389,10 +401,9 @@ fn run_dora(dir: &Path, secs: u64) -> Result<Row, String> {
 
 fn run_copper(dir: &Path, secs: u64) -> Result<Row, String> {
     std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-    let target = Path::new(ROOT).join("target/peers");
-    cargo_build("bench/peers/copper/Cargo.toml", &target)?;
+    let copper = common::workspace_binary("cu-bench", "cu-bench")?;
     let fifo = fifo_allowed();
-    let mut cmd = with_fifo(&target.join("release/cu-bench"), fifo);
+    let mut cmd = with_fifo(&copper, fifo);
     cmd.env("BENCH_OUT", dir)
         .env("BENCH_SECS", secs.to_string())
         .current_dir(dir);

@@ -10,11 +10,12 @@
 //!
 //! `cargo bench --bench scale [-- --quick] [-- --json]` (`--quick`: 2 and 8 services, 3 s each).
 
+#[path = "common.rs"]
+mod common;
+
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-
-const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -86,20 +87,7 @@ struct Row {
 }
 
 fn build_relay() -> Result<PathBuf, String> {
-    let target = Path::new(ROOT).join("target").join("examples");
-    let out = Command::new(env!("CARGO"))
-        .args(["build", "--release", "--quiet", "--manifest-path"])
-        .arg(Path::new(ROOT).join("examples/relay/Cargo.toml"))
-        .env("CARGO_TARGET_DIR", &target)
-        .output()
-        .map_err(|e| format!("cargo: {e}"))?;
-    if !out.status.success() {
-        return Err(format!(
-            "building examples/relay: {}",
-            String::from_utf8_lossy(&out.stderr)
-        ));
-    }
-    Ok(target.join("release/relay"))
+    common::workspace_binary("relay", "relay")
 }
 
 /// A deployment of `n` services: a source and `n − 1` relays in a chain.

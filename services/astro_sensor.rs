@@ -1,4 +1,4 @@
-//! The `astro-sensor` service process. All logic lives in the library; see `skybus::flight::tasks`.
+//! The `astro-sensor` service process. All logic lives in the library; see `skybus_flight::tasks`.
 fn main() -> std::process::ExitCode {
-    skybus::flight::service_main(skybus::flight::TaskKind::AstroSensor)
+    skybus_flight::service_main(skybus_flight::TaskKind::AstroSensor)
 }

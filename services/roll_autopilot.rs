@@ -1,4 +1,4 @@
-//! The `roll-autopilot` service process. All logic lives in the library; see `skybus::flight::tasks`.
+//! The `roll-autopilot` service process. All logic lives in the library; see `skybus_flight::tasks`.
 fn main() -> std::process::ExitCode {
-    skybus::flight::service_main(skybus::flight::TaskKind::RollAutopilot)
+    skybus_flight::service_main(skybus_flight::TaskKind::RollAutopilot)
 }

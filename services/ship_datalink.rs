@@ -1,4 +1,4 @@
-//! The `ship-datalink` service process. All logic lives in the library; see `skybus::flight::tasks`.
+//! The `ship-datalink` service process. All logic lives in the library; see `skybus_flight::tasks`.
 fn main() -> std::process::ExitCode {
-    skybus::flight::service_main(skybus::flight::TaskKind::ShipDatalink)
+    skybus_flight::service_main(skybus_flight::TaskKind::ShipDatalink)
 }

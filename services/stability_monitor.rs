@@ -1,4 +1,4 @@
-//! The `stability-monitor` service process. All logic lives in the library; see `skybus::flight::tasks`.
+//! The `stability-monitor` service process. All logic lives in the library; see `skybus_flight::tasks`.
 fn main() -> std::process::ExitCode {
-    skybus::flight::service_main(skybus::flight::TaskKind::StabilityMonitor)
+    skybus_flight::service_main(skybus_flight::TaskKind::StabilityMonitor)
 }

@@ -1,8 +1,7 @@
 //! The `skybus analyze` commands reproduce the seed papers' numbers, with the flags and JSON keys
 //! of the CLI contract.
 
-mod common;
-use common::*;
+use crate::common::*;
 use serde_json::Value;
 
 fn analyze(args: &[&str]) -> Value {
@@ -17,6 +16,7 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
 
 #[test]
 fn roll_autopilot_reproduces_the_roll_paper() {
+    let _turn = shared();
     let v = analyze(&["roll-autopilot", "--json"]);
     let t = &v["trim"];
     // Trim example: 30° bank, 100 m/s, 8° pitch.
@@ -111,6 +111,7 @@ fn roll_autopilot_reproduces_the_roll_paper() {
 
 #[test]
 fn roll_autopilot_plots_and_refuses_bad_aircraft() {
+    let _turn = shared();
     let dir = scratch("analyze-roll");
     let plot = dir.join("capture.svg");
     run_ok(
@@ -122,7 +123,7 @@ fn roll_autopilot_plots_and_refuses_bad_aircraft() {
     let bad = dir.join("bad.toml");
     std::fs::write(
         &bad,
-        skybus::flight::DEFAULT_AIRCRAFT.replacen("my_omega_y = -", "my_omega_y = ", 1),
+        skybus_flight::DEFAULT_AIRCRAFT.replacen("my_omega_y = -", "my_omega_y = ", 1),
     )
     .unwrap();
     let out = skybus()
@@ -140,6 +141,7 @@ fn roll_autopilot_plots_and_refuses_bad_aircraft() {
 
 #[test]
 fn stability_reproduces_the_stability_paper() {
+    let _turn = shared();
     // n = 7, leading 3, 2, 1: the single extreme point (s + 2)(s² + 1)³.
     let v = analyze(&["stability", "--order", "7", "--leading", "3,2,1", "--json"]);
     let pts = v["points"].as_array().unwrap();
@@ -190,6 +192,7 @@ fn stability_reproduces_the_stability_paper() {
 
 #[test]
 fn datalink_reproduces_tables_1_and_2() {
+    let _turn = shared();
     let v = analyze(&["datalink", "--json"]);
     let got: Vec<f64> = v["cases"]
         .as_array()
@@ -229,6 +232,7 @@ fn datalink_reproduces_tables_1_and_2() {
 
 #[test]
 fn stability_refuses_coefficients_that_are_not_a_polynomial() {
+    let _turn = shared();
     for (coeffs, needle) in [
         ("1,nan,2", "not a finite number"),
         ("1,inf,2", "not a finite number"),

@@ -1,9 +1,10 @@
 //! The bus over real iceoryx2 shared memory, in-process: single writer, history for late
 //! readers, LET reads, validation, stale detection, safe overflow, domain isolation and cleanup.
 
+use crate::common::shared;
 use skybus::bus::{Bus, BusError, Domain};
-use skybus::flight::msg::GyroSample;
 use skybus::msg::{flags, Header, Reject};
+use skybus_flight::msg::GyroSample;
 
 fn sample(logical_ns: u64, rate: f64) -> GyroSample {
     GyroSample {
@@ -23,6 +24,7 @@ fn domain() -> Domain {
 
 #[test]
 fn a_second_writer_is_refused() {
+    let _turn = shared();
     let d = domain();
     let a = Bus::open(&d, "a").unwrap();
     let b = Bus::open(&d, "b").unwrap();
@@ -37,6 +39,7 @@ fn a_second_writer_is_refused() {
 
 #[test]
 fn a_late_reader_gets_the_last_value_and_reads_follow_let() {
+    let _turn = shared();
     let d = domain();
     let bus = Bus::open(&d, "n").unwrap();
     let mut w = bus.writer::<GyroSample>("t").unwrap();
@@ -67,6 +70,7 @@ fn a_late_reader_gets_the_last_value_and_reads_follow_let() {
 
 #[test]
 fn invalid_samples_are_rejected_counted_and_never_returned() {
+    let _turn = shared();
     let d = domain();
     let bus = Bus::open(&d, "n").unwrap();
     let mut w = bus.writer::<GyroSample>("t").unwrap();
@@ -115,6 +119,7 @@ fn invalid_samples_are_rejected_counted_and_never_returned() {
 
 #[test]
 fn staleness_is_the_age_of_the_newest_usable_sample() {
+    let _turn = shared();
     let d = domain();
     let bus = Bus::open(&d, "n").unwrap();
     let mut w = bus.writer::<GyroSample>("t").unwrap();
@@ -143,6 +148,7 @@ fn staleness_is_the_age_of_the_newest_usable_sample() {
 
 #[test]
 fn overflow_drops_the_oldest_and_counts_the_gap() {
+    let _turn = shared();
     let d = domain();
     let bus = Bus::open(&d, "n").unwrap();
     let mut w = bus.writer::<GyroSample>("t").unwrap();
@@ -175,6 +181,7 @@ fn overflow_drops_the_oldest_and_counts_the_gap() {
 
 #[test]
 fn domains_are_isolated_and_cleaned() {
+    let _turn = shared();
     let (d1, d2) = (domain(), domain());
     let b1 = Bus::open(&d1, "n").unwrap();
     let b2 = Bus::open(&d2, "n").unwrap();
@@ -196,6 +203,7 @@ fn domains_are_isolated_and_cleaned() {
 
 #[test]
 fn leftovers_of_a_dead_owner_are_removed_on_the_next_start() {
+    let _turn = shared();
     // A domain whose owner pid is dead: a child that has exited and been reaped.
     let mut child = std::process::Command::new("true").spawn().unwrap();
     let dead = child.id();
@@ -222,6 +230,7 @@ fn leftovers_of_a_dead_owner_are_removed_on_the_next_start() {
 /// directions, and keep the single-writer rule and validation.
 #[test]
 fn raw_ports_speak_to_typed_ports_both_ways() {
+    let _turn = shared();
     use skybus::msg::Message;
     let d = domain();
     let bus = Bus::open(&d, "raw").unwrap();
@@ -291,6 +300,7 @@ fn raw_ports_speak_to_typed_ports_both_ways() {
 /// A rejected sample never displaces an accepted one, even when the reader's ring is full.
 #[test]
 fn a_rejected_sample_evicts_nothing_from_a_full_ring() {
+    let _turn = shared();
     let d = domain();
     let bus = Bus::open(&d, "ring").unwrap();
     let mut w = bus.writer::<GyroSample>("t").unwrap();
@@ -322,6 +332,7 @@ fn a_rejected_sample_evicts_nothing_from_a_full_ring() {
 /// never handed out; more than the queue holds between drains is counted as dropped.
 #[test]
 fn a_queuing_read_hands_out_every_valid_sample_once_in_order() {
+    let _turn = shared();
     let d = domain();
     let bus = Bus::open(&d, "q").unwrap();
     let mut w = bus.writer::<GyroSample>("queue").unwrap();

@@ -1,5 +1,5 @@
 //! The open component model, tested with services written outside skybus: the crates under
-//! `examples/`, built here by cargo against the skybus library by path, as a user would.
+//! `examples/`, workspace members on the core crate alone, as a user's would be.
 //!
 //! - `examples/yaw-damper` defines its own message type and task kind; its binary describes
 //!   itself, `check` wires it like a built-in, `run` flies it, restarts it after a kill and
@@ -7,104 +7,27 @@
 //! - `examples/bad-yaw-reader` declares the same type name with another layout: `check` refuses
 //!   the wiring across the two crates, naming both sides.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 use std::time::Duration;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
-
-/// Builds an example crate (once per test binary) and returns its binary. A target directory of
-/// its own: the outer `cargo test` holds the lock on `target/` while tests run.
-fn example(name: &str) -> PathBuf {
-    static BUILT: OnceLock<std::sync::Mutex<()>> = OnceLock::new();
-    let _one = BUILT
-        .get_or_init(Default::default)
-        .lock()
-        .unwrap_or_else(|e| e.into_inner());
-    let target = Path::new(ROOT).join("target").join("examples");
-    let bin = target.join("release").join(name);
-    let out = std::process::Command::new(env!("CARGO"))
-        .args(["build", "--release", "--quiet", "--manifest-path"])
-        .arg(
-            Path::new(ROOT)
-                .join("examples")
-                .join(name)
-                .join("Cargo.toml"),
-        )
-        .env("CARGO_TARGET_DIR", &target)
-        .output()
-        .expect("run cargo");
-    assert!(
-        out.status.success(),
-        "building examples/{name} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(bin.exists(), "{} was not built", bin.display());
-    bin
-}
 
 /// The example deployment with its binary path pointing at the test-built binary.
 fn example_deployment(dir: &Path, damper: &Path, extra: &str) -> PathBuf {
     let text = std::fs::read_to_string(Path::new(ROOT).join("examples/yaw-damper/yaw-damper.toml"))
         .unwrap()
         .replace(
-            "binary = \"target/release/yaw-damper\"",
+            "binary = \"../../target/release/yaw-damper\"",
             &format!("binary = \"{}\"", damper.display()),
         );
     write_deployment(dir, "yaw.toml", &(text + extra))
 }
 
 #[test]
-fn a_binary_from_another_crate_describes_itself() {
-    let bin = example("yaw-damper");
-    let out = std::process::Command::new(&bin)
-        .arg("--describe")
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let m: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
-    let kinds = m["kinds"].as_array().unwrap();
-    assert_eq!(kinds.len(), 1);
-    assert_eq!(kinds[0]["name"], "yaw-damper");
-    let ports = kinds[0]["ports"].as_array().unwrap();
-    let state = ports.iter().find(|p| p["name"] == "state").unwrap();
-    assert_eq!(state["dir"], "in");
-    assert_eq!(state["type_name"], "skybus.AircraftState.v1");
-    let cmd = ports.iter().find(|p| p["name"] == "command").unwrap();
-    assert_eq!(cmd["dir"], "out");
-    assert_eq!(cmd["type_name"], "example.YawDamperCommand.v1");
-    // Header (40 bytes) then two f64: what a C or Python reader would lay out by hand.
-    assert_eq!(
-        (cmd["size"].as_u64(), cmd["align"].as_u64()),
-        (Some(56), Some(8))
-    );
-    let fields: Vec<(String, u64, String)> = cmd["fields"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|f| {
-            (
-                f["name"].as_str().unwrap().to_string(),
-                f["offset"].as_u64().unwrap(),
-                f["type"].as_str().unwrap().to_string(),
-            )
-        })
-        .collect();
-    assert_eq!(fields[0], ("header.seq".into(), 0, "u64".into()));
-    assert_eq!(fields[4], ("header.flags".into(), 32, "u32".into()));
-    assert_eq!(fields[6], ("rudder_rad".into(), 40, "f64".into()));
-    assert_eq!(
-        fields[7],
-        ("washed_yaw_rate_rad_s".into(), 48, "f64".into())
-    );
-}
-
-#[test]
 fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    let damper = example("yaw-damper");
+    let _turn = exclusive();
+    let damper = workspace_bin("yaw-damper");
     let dir = scratch("component-run");
     let cfg = example_deployment(&dir, &damper, "");
     // check: the user's task is in the schedule with a rate-monotonic priority and its RTA.
@@ -205,8 +128,9 @@ fn a_user_service_is_checked_run_restarted_and_reported_like_a_built_in() {
 
 #[test]
 fn a_layout_mismatch_across_two_crates_is_refused_naming_both_sides() {
-    let damper = example("yaw-damper");
-    let bad = example("bad-yaw-reader");
+    let _turn = shared();
+    let damper = workspace_bin("yaw-damper");
+    let bad = workspace_bin("bad-yaw-reader");
     let dir = scratch("component-mismatch");
     let cfg = example_deployment(
         &dir,
@@ -260,11 +184,11 @@ inputs = {{ command = "yaw.damper" }}
 
 #[test]
 fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    let damper = example("yaw-damper");
+    let _turn = exclusive();
+    let damper = workspace_bin("yaw-damper");
     let dir = scratch("component-lockstep");
     let with = example_deployment(&dir, &damper, "");
-    // The same flight loop without the damper, which nothing reads: in one process.
+    // The same flight loop without the damper, which nothing reads: one host process.
     let text = std::fs::read_to_string(&with).unwrap();
     let (a, b) = (
         text.find("[[service]]\nname = \"yaw-damper\"").unwrap(),
@@ -284,7 +208,8 @@ fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
             .arg(&with),
     );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(r["mode"], "lockstep-processes");
+    // Two host processes: a flight binary hosting the four flight services, the damper's own.
+    assert_eq!(r["hosts"], 2, "{r}");
     // 4 s: plant, imu, filter at 1 kHz, autopilot and damper at 100 Hz.
     assert_eq!(r["releases"], 3 * 4000 + 2 * 400);
     run_ok(
@@ -295,6 +220,17 @@ fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
     );
     // The user's topic was recorded in lockstep too, at every one of its releases.
     assert_eq!(record(&procs, "yaw.damper").len(), 400);
+    // And the recording replays bit for bit, the damper stepped in its own process again.
+    let replay = assert_replays(&procs);
+    assert_eq!(replay["identical"], true, "{replay}");
+    assert!(
+        replay["compared"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|c| c[0] == "yaw.damper"),
+        "{replay}"
+    );
     // Bit for bit the same flight (seq and the header's wall-clock stamps aside).
     for topic in ["aircraft.state", "surface.cmd"] {
         let (x, y) = (record(&procs, topic), record(&inproc, topic));
@@ -338,8 +274,8 @@ fn relay_pipeline(relay: &Path, extra: &str) -> String {
 
 #[test]
 fn a_deployment_of_user_binaries_only_gets_the_generic_report() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    let relay = example("relay");
+    let _turn = exclusive();
+    let relay = workspace_bin("relay");
     let dir = scratch("component-generic");
     let cfg = write_deployment(&dir, "pipeline.toml", &relay_pipeline(&relay, ""));
     let out = run_ok(
@@ -380,13 +316,20 @@ fn a_deployment_of_user_binaries_only_gets_the_generic_report() {
         .unwrap();
     assert!(pipe["published"].as_u64().unwrap() > 100, "{pipe}");
     assert!(dir.join("record/pipe.b.csv").exists());
-    // A flight bundle's table is still known (and checked) by name; a misspelt one is refused.
+    // A flight bundle's table belongs to the flight bundle: without a flight service it is
+    // nobody's, and refused by name; so is a misspelt one.
     let with_imu = write_deployment(
         &dir,
         "imu.toml",
         &relay_pipeline(&relay, "[imu]\nbias_deg_s = 0.1\n"),
     );
-    run_ok(skybus().arg("check").arg(&with_imu));
+    let out = skybus().arg("check").arg(&with_imu).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("key `imu`") && err.contains("no bundle of its services owns it"),
+        "{err}"
+    );
     let typo = write_deployment(
         &dir,
         "typo.toml",
@@ -399,16 +342,122 @@ fn a_deployment_of_user_binaries_only_gets_the_generic_report() {
         err.contains("typo.toml") && err.contains("key `imuu`"),
         "{err}"
     );
-    let bad = write_deployment(
-        &dir,
-        "bad.toml",
-        &relay_pipeline(&relay, "[imu]\nbias_deg_s = \"x\"\n"),
+}
+
+/// A bundle of the examples plugs in as the flight bundle does, through its binary: the yaw
+/// damper owns `[yaw_damper]` (its `--describe` says so, its `--check-sections` checks it, the
+/// task reads it) and writes the report's `yaw_damper` section from the recording
+/// (`--evaluate`), in a real run and in lockstep alike. `skybus` links none of it.
+#[test]
+fn a_bundle_of_the_examples_owns_its_section_and_writes_its_report_section() {
+    let _turn = exclusive();
+    let damper = workspace_bin("yaw-damper");
+    let dir = scratch("component-bundle");
+    let cfg = example_deployment(&dir, &damper, "");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    assert!(
+        text.contains("[yaw_damper]\nrudder_limit_rad = 0.4"),
+        "the example sets its section"
     );
-    let out = skybus().arg("check").arg(&bad).output().unwrap();
+    // Its section, checked by its own binary: a misspelt key, a value out of range and a
+    // misspelt section are refused, each naming the file and the key.
+    for (from, to, needle) in [
+        (
+            "rudder_limit_rad = 0.4",
+            "rudder_limt_rad = 0.4",
+            "rudder_limt_rad",
+        ),
+        (
+            "rudder_limit_rad = 0.4",
+            "rudder_limit_rad = 0.9",
+            "outside (0, 0.7]",
+        ),
+        ("[yaw_damper]", "[yaw_dampr]", "key `yaw_dampr`"),
+    ] {
+        let bad = write_deployment(&dir, "bad.toml", &text.replace(from, to));
+        let out = skybus().arg("check").arg(&bad).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{to}: {err}");
+        assert!(
+            err.contains("bad.toml") && err.contains(needle),
+            "{to}: {err}"
+        );
+        if to.starts_with("[yaw_dampr]") {
+            assert!(
+                err.contains("yaw_damper") && err.contains("roll_autopilot"),
+                "the fix lists the bundles' sections: {err}"
+            );
+        }
+    }
+    // Lockstep: both bundles score the recording; the damper flew the section's limit.
+    let out = run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--json", "--duration", "3", "--out"])
+            .arg(dir.join("lockstep"))
+            .arg(&cfg),
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let y = &r["yaw_damper"];
+    assert_eq!(y["commands"], 300, "{r}");
+    assert_eq!(y["rudder_limit_rad"], 0.4, "{y}");
+    assert!(y["max_rudder_rad"].as_f64().unwrap() <= 0.4, "{y}");
+    assert!(
+        r["flight"].is_object(),
+        "the flight bundle scored its part: {r}"
+    );
+    // A real run: the same section in report.json and in report.txt.
+    run_ok(
+        skybus()
+            .args(["run", "--quiet", "--duration", "3", "--out"])
+            .arg(dir.join("run"))
+            .arg(&cfg),
+    );
+    let r = report(&dir.join("run"));
+    assert!(
+        r["yaw_damper"]["commands"].as_u64().unwrap() > 250,
+        "{}",
+        r["yaw_damper"]
+    );
+    // The real run's recording replays (bit for bit up to its first miss, if it had one).
+    assert_replays(&dir.join("run"));
+    let txt = std::fs::read_to_string(dir.join("run/report.txt")).unwrap();
+    assert!(
+        txt.contains("yaw damper:") && txt.contains("of 0.40"),
+        "{txt}"
+    );
+}
+
+/// A user service that refuses its params stops the start: its own error, then one line of the
+/// launcher's naming the services stopped because of it, and nothing from those.
+#[test]
+fn a_failed_start_prints_the_one_real_error_and_which_services_it_stopped() {
+    let _turn = exclusive();
+    let damper = workspace_bin("yaw-damper");
+    let dir = scratch("component-failed-start");
+    let cfg = example_deployment(&dir, &damper, "");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace(
+        "params = { gain = 0.8, washout_s = 2.0 }",
+        "params = { gain = 0.8 }",
+    );
+    let cfg = write_deployment(&dir, "bad-params.toml", &text);
+    let out = skybus()
+        .args(["run", "--quiet", "--duration", "2", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 2, "the real error and one line: {err}");
     assert!(
-        err.contains("bad.toml") && err.contains("key `imu`"),
+        lines[0].contains("yaw-damper") && lines[0].contains("missing field `washout_s`"),
+        "{err}"
+    );
+    assert!(
+        lines[1].contains("did not become ready")
+            && lines[1].contains("stopped 4 other service(s)")
+            && lines[1].contains("roll-autopilot"),
         "{err}"
     );
 }

@@ -1,8 +1,7 @@
 //! The ship datalink (datalink paper) flown in lockstep: MLS and RSBN channels, the two deck
 //! predictors scored against the simulator's truth, and bad or missing updates.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn lockstep(dir: &std::path::Path, text: &str, seconds: u32) -> serde_json::Value {
     let cfg = write_deployment(dir, "d.toml", text);
@@ -33,6 +32,7 @@ fn ship_only(text: &str) -> String {
 
 #[test]
 fn mls_keeps_both_predictors_within_a_tenth_of_a_metre_away_from_maneuver_onsets() {
+    let _turn = shared();
     let dir = scratch("dl-mls");
     let r = lockstep(&dir, &ship_only(&default_toml()), 60);
     let dl = &r["flight"]["datalink"];
@@ -52,6 +52,7 @@ fn mls_keeps_both_predictors_within_a_tenth_of_a_metre_away_from_maneuver_onsets
 
 #[test]
 fn rsbn_maneuver_aware_error_is_at_most_a_tenth_of_the_constant_course_one() {
+    let _turn = shared();
     let dir = scratch("dl-rsbn");
     let text = ship_only(&default_toml())
         .replace("channel = \"mls\"", "channel = \"rsbn\"")
@@ -85,6 +86,7 @@ fn rsbn_maneuver_aware_error_is_at_most_a_tenth_of_the_constant_course_one() {
 
 #[test]
 fn bad_and_missing_updates_are_rejected_counted_and_flagged() {
+    let _turn = shared();
     let dir = scratch("dl-faults");
     let text = ship_only(&default_toml()).replace(
         "transmit_maneuver = false",

@@ -1,11 +1,10 @@
 //! The default deployment, as separate processes on two cores: deadlines, report shape, flight.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn default_deployment_meets_deadlines_and_captures_bank() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("default-run");
     let out = run_ok(skybus().args(["run", "--quiet", "--out"]).arg(&dir));
     let table = String::from_utf8_lossy(&out.stdout);

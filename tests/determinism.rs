@@ -9,23 +9,10 @@
 //! can cut the comparison short, and a pair is retried when that happens. The default
 //! deployment's 1 kHz loop is compared too, up to its first miss, however early that comes.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::path::Path;
 
 const TOPICS: [&str; 4] = ["surface.cmd", "gyro.filtered", "aircraft.state", "imu.gyro"];
-
-/// Logical time (ns) of the first miss, skip or late start in a run; `u64::MAX` if none.
-fn first_miss_ns(d: &Path) -> u64 {
-    report(d)["tasks"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|t| t["first_miss_s"].as_f64())
-        .map(|s| (s * 1e9).round() as u64)
-        .min()
-        .unwrap_or(u64::MAX)
-}
 
 /// Compares every topic's rows valid before `cutoff_ns` across the runs; returns the fewest rows
 /// compared on any topic.
@@ -66,7 +53,7 @@ fn compare(runs: &[&Path], lockstep: &Path, cutoff_ns: u64) -> usize {
 
 #[test]
 fn long_let_runs_fly_the_lockstep_streams_bit_for_bit_through_platform_stalls() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/config/determinism.toml");
     let lockstep = scratch("det-long-lockstep");
     run_ok(
@@ -105,7 +92,7 @@ fn long_let_runs_fly_the_lockstep_streams_bit_for_bit_through_platform_stalls() 
 
 #[test]
 fn the_1khz_default_loop_matches_lockstep_up_to_its_first_miss() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let lockstep = scratch("det-fast-lockstep");
     run_ok(
         skybus()
@@ -130,8 +117,9 @@ fn the_1khz_default_loop_matches_lockstep_up_to_its_first_miss() {
 
 #[test]
 fn a_different_seed_changes_the_sensor_stream() {
+    let _turn = shared();
     // The comparisons above would pass trivially if the noise ignored the seed; check it does not.
-    use skybus::sim::gyro::{GyroNoise, GyroNoiseParams};
+    use skybus_flight::sim::gyro::{GyroNoise, GyroNoiseParams};
     let p = GyroNoiseParams {
         white_sigma: 0.008,
         flicker_sigma: 0.001,

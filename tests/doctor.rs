@@ -2,8 +2,7 @@
 //! from `/proc` and `/sys` (and the kernel config through `zcat`, a tool nobody here wrote), and
 //! a run's report carries the same facts.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn file(p: &str) -> String {
     std::fs::read_to_string(p)
@@ -13,6 +12,7 @@ fn file(p: &str) -> String {
 
 #[test]
 fn doctor_reports_what_proc_and_sys_say_and_a_run_report_carries_it() {
+    let turn = shared();
     let out = run_ok(skybus().args(["doctor", "--json", "--probe-seconds", "1"]));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let h = &v["host"];
@@ -105,7 +105,8 @@ fn doctor_reports_what_proc_and_sys_say_and_a_run_report_carries_it() {
     }
 
     // A run's report says what it was measured on.
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    drop(turn);
+    let _turn = exclusive();
     let dir = scratch("doctor-run");
     run_ok(
         skybus()

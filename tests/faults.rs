@@ -1,12 +1,11 @@
 //! NaN, ±inf and out-of-range gyro samples are rejected by the filter's reader and counted;
 //! nothing derived from them is flown.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn corrupted_gyro_samples_are_rejected_and_never_flown() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("faults");
     let text = default_toml()
         + r#"
@@ -92,7 +91,7 @@ count = 3
 
 #[test]
 fn without_realtime_it_still_runs_and_says_so() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("no-rt");
     let text = default_toml().replace("realtime = \"auto\"", "realtime = \"off\"");
     let cfg = write_deployment(&dir, "no-rt.toml", &text);

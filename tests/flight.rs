@@ -1,11 +1,11 @@
 //! The default scenario flown in lockstep (deterministic): the roll paper's claims on our
 //! nonlinear plant with the full autopilot, the rudder-pulse recovery, and the monitor's verdict.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn bank_capture_meets_the_papers_overshoot_and_sideslip() {
+    let _turn = shared();
     let dir = scratch("flight");
     let out = run_ok(
         skybus()
@@ -40,9 +40,12 @@ fn bank_capture_meets_the_papers_overshoot_and_sideslip() {
 
 #[test]
 fn sideslip_returns_to_zero_after_a_rudder_pulse() {
-    let input =
-        skybus::analyze::roll::RollAnalysisInput::new(skybus::flight::DEFAULT_AIRCRAFT, "embedded");
-    let p = skybus::analyze::roll::rudder_pulse(&input).unwrap();
+    let _turn = shared();
+    let input = skybus_flight::analyze::roll::RollAnalysisInput::new(
+        skybus_flight::DEFAULT_AIRCRAFT,
+        "embedded",
+    );
+    let p = skybus_flight::analyze::roll::rudder_pulse(&input).unwrap();
     eprintln!("10° rudder pulse: {p:?}");
     assert!(
         p.max_sideslip_deg > 1.0,
@@ -60,6 +63,7 @@ fn sideslip_returns_to_zero_after_a_rudder_pulse() {
 
 #[test]
 fn the_classical_first_order_filter_is_interchangeable() {
+    let _turn = shared();
     let dir = scratch("flight-first-order");
     let text = default_toml().replace(
         "filter = \"fixed-compensation\"",

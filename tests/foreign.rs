@@ -2,8 +2,7 @@
 //! hand-written shared-memory code, joins a running deployment knowing only `DIR/connect.json`
 //! and reads a topic live. What it decodes must be, bit for bit, what the deployment recorded.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -54,7 +53,7 @@ fn participant(
 #[test]
 fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
     let py = python();
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("foreign-read");
     let mut run = skybus()
         .args(["run", "--quiet", "--duration", "4", "--out"])
@@ -125,7 +124,7 @@ fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
 #[test]
 fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
     let _py = python();
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("foreign-command");
     let cfg = Path::new(ROOT).join("config/operator-console.toml");
     // An external participant cannot follow a virtual clock: lockstep says so.
@@ -195,7 +194,7 @@ fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
 #[test]
 fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
     let _py = python();
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("foreign-sun");
     let cfg = Path::new(ROOT).join("config/sun-hil.toml");
     let mut run = start_until_connect(&dir, &cfg, &[]);
@@ -249,7 +248,7 @@ fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
 #[test]
 fn a_flight_data_playback_outside_skybus_feeds_the_identifier() {
     let _py = python();
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("foreign-ident");
     let cfg = Path::new(ROOT).join("config/identification-hil.toml");
     let model_file = Path::new(ROOT).join("config/aircraft/tu154b-longitudinal.toml");

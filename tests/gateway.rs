@@ -6,8 +6,7 @@
 //! datagram is counted under its reason exactly once, every datagram the device sent is
 //! accounted for, nothing rejected is flown, and the quiet device makes the topic stale.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -36,7 +35,7 @@ struct Sent {
 
 #[test]
 fn a_udp_device_feeds_the_bus_bad_datagrams_are_counted_by_reason_and_never_flown() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("gateway-udp");
     let (device_in, device_out) = (free_port(), free_port());
     let text =
@@ -186,6 +185,7 @@ fn a_udp_device_feeds_the_bus_bad_datagrams_are_counted_by_reason_and_never_flow
 
 #[test]
 fn a_gateway_port_without_a_message_type_is_refused_by_check_naming_the_key() {
+    let _turn = shared();
     let dir = scratch("gateway-bad");
     let text =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/udp-gyro.toml"))

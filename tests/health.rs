@@ -5,8 +5,7 @@
 //! goes on, every accepted sample is recorded, and nothing is left in shared memory. With
 //! `on_unhealthy = "fail"` the hung service is not restarted and its consumer holds.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn events<'a>(r: &'a serde_json::Value, service: &str, what: &str) -> Vec<&'a serde_json::Value> {
     r["health"]
@@ -19,7 +18,7 @@ fn events<'a>(r: &'a serde_json::Value, service: &str, what: &str) -> Vec<&'a se
 
 #[test]
 fn the_flight_goes_on_through_injected_faults() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("inject");
     let mut child = skybus()
         .args(["run", "--quiet", "--duration", "10", "--out"])
@@ -118,7 +117,7 @@ fn the_flight_goes_on_through_injected_faults() {
 
 #[test]
 fn a_service_declared_failed_stays_down_and_its_consumer_holds() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let (_, pid, r) = run_failing(
         "inject-fail",
         "roll-autopilot",
@@ -149,6 +148,7 @@ fn a_service_declared_failed_stays_down_and_its_consumer_holds() {
 
 #[test]
 fn a_fault_that_names_nothing_is_refused_before_anything_starts() {
+    let _turn = shared();
     let dir = scratch("inject-bad");
     for (bad, says) in [
         ("kill:no-such-service@1", "no service `no-such-service`"),
@@ -172,7 +172,7 @@ fn a_fault_that_names_nothing_is_refused_before_anything_starts() {
 
 #[test]
 fn an_overrunning_task_is_found_and_restarted() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("inject-overrun");
     // One miss in a row is an overrun here, so the injected 5 ms spin in the 1 ms filter is one.
     let text = default_toml().replacen(
@@ -191,7 +191,7 @@ fn an_overrunning_task_is_found_and_restarted() {
     );
     let r = report(&dir);
     // (A platform stall may make an earlier miss an overrun too; the injected one must be seen.)
-    let found = events(&r, "gyro-filter", "overrunning").iter().any(|e| {
+    let found = events(&r, "gyro-filter", "deadline_miss").iter().any(|e| {
         let t = e["logical_s"].as_f64().unwrap();
         e["task"] == "filter" && (2.0..2.2).contains(&t)
     });
@@ -213,7 +213,7 @@ fn an_overrunning_task_is_found_and_restarted() {
 /// still closing the loop), although the scenario still asks for 30°.
 #[test]
 fn an_autopilot_without_its_rates_disengages_and_rolls_wings_level() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let (dir, pid, r) = run_failing("degraded", "gyro-filter", "stop:gyro-filter:30@3", "9");
     assert_eq!(
         events(&r, "gyro-filter", "failed").len(),

@@ -1,8 +1,7 @@
 //! Bad input gets a clear error, never a panic: a service binary given a malformed plan says
 //! what is wrong and exits 2.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn service(plan: &std::path::Path) -> std::process::Output {
     std::process::Command::new(
@@ -18,7 +17,7 @@ fn service(plan: &std::path::Path) -> std::process::Output {
 
 #[test]
 fn a_service_given_a_malformed_plan_says_what_is_wrong() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("hostile-plan");
     run_ok(
         skybus()

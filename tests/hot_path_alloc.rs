@@ -13,9 +13,12 @@
 //! a lock, a blocking syscall or a sleep on the path would show up there. In lockstep there must
 //! be none; under the real executor, at most the one release sleep per release.
 
+#[path = "common/mod.rs"]
+mod common;
+
 use skybus::bus::Domain;
 use skybus::exec::{run_releases, Release, Task, TaskMetrics, TaskRun, Timeline};
-use skybus::launch::lockstep::{build_all, plan_for, step_one, SteppedTask};
+use skybus::launch::lockstep::{build_with, plan_for, step_one, SteppedTask};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -107,9 +110,14 @@ fn step_tick(tasks: &mut [SteppedTask], t: u64) -> u64 {
 }
 
 fn default_tasks(domain: &Domain) -> Vec<SteppedTask> {
-    let loaded = skybus::config::load_default(&skybus::flight::FLIGHT).unwrap();
+    let loaded = common::load(None);
     let plan = plan_for(&loaded, domain).unwrap();
-    build_all(&plan, domain).unwrap()
+    build_with(
+        &plan,
+        |_, _| true,
+        |s, t| skybus_flight::build_task(&plan, t, domain, &format!("hot.{}.{}", s.name, t.name)),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -328,7 +336,7 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
     std::fs::create_dir_all(&dir).unwrap();
     let cfg = dir.join("udp-gyro.toml");
     std::fs::write(&cfg, text).unwrap();
-    let loaded = skybus::config::load_file(&cfg, &skybus::flight::FLIGHT).unwrap();
+    let loaded = common::load(Some(&cfg));
     let domain = Domain::new_for_this_process().unwrap();
     let plan = plan_for(&loaded, &domain).unwrap();
     let registry = skybus::component::Registry::new().kind(skybus::gateway::udp::kind());
@@ -340,8 +348,8 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
             .clone(),
     );
     let mut gw = registry.build(&plan, &gw_spec, &domain, "hot.gw").unwrap();
-    let mut filter = skybus::flight::tasks::build(
-        skybus::flight::TaskKind::GyroFilter,
+    let mut filter = skybus_flight::tasks::build(
+        skybus_flight::TaskKind::GyroFilter,
         &plan,
         &filter_spec,
         &domain,
@@ -414,8 +422,8 @@ fn udp_gateway_releases_allocate_nothing_and_never_block() {
 #[test]
 fn a_queuing_read_allocates_nothing_and_never_blocks() {
     use skybus::bus::Bus;
-    use skybus::flight::msg::GyroSample;
     use skybus::msg::Header;
+    use skybus_flight::msg::GyroSample;
     let domain = Domain::new_for_this_process().unwrap();
     let bus = Bus::open(&domain, "queue").unwrap();
     let mut w = bus.writer::<GyroSample>("queue").unwrap();

@@ -3,8 +3,7 @@
 //! aircraft file; the file must pass the same physical-sign checks as the shipped one, and the
 //! roll paper's design for it must capture a 30° bank on skybus's nonlinear lateral plant.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::path::Path;
 
 fn derive(dir: &Path, model: &str, extra: &[&str]) -> std::process::Output {
@@ -19,6 +18,7 @@ fn derive(dir: &Path, model: &str, extra: &[&str]) -> std::process::Output {
 
 #[test]
 fn jsbsim_airliners_become_aircraft_files_the_papers_design_flies() {
+    let _turn = shared();
     let dir = scratch("jsbsim-derive");
     for model in ["737", "A320", "787-8"] {
         let out = derive(&dir, model, &[]);
@@ -31,7 +31,7 @@ fn jsbsim_airliners_become_aircraft_files_the_papers_design_flies() {
         let text = std::fs::read_to_string(&path).unwrap();
         // The file says where it came from, and is an aircraft file like any other.
         assert!(text.contains(&format!("source = \"jsbsim:{model}:20000ft:280kt\"")));
-        let file = skybus::sim::aircraft::AircraftFile::from_toml_str(&text, model).unwrap();
+        let file = skybus_flight::sim::aircraft::AircraftFile::from_toml_str(&text, model).unwrap();
         // 280 kt is calibrated: the true airspeed at 20 000 ft is about √(ρ0/ρ) times more.
         let tas = 280.0 * 0.514444 * (1.225 / file.flight.air_density_kg_m3).sqrt();
         let v = file.flight.speed_m_s;
@@ -61,6 +61,7 @@ fn jsbsim_airliners_become_aircraft_files_the_papers_design_flies() {
 
 #[test]
 fn a_model_that_cannot_trim_or_a_python_without_jsbsim_is_refused_clearly() {
+    let _turn = shared();
     let dir = scratch("jsbsim-refuse");
     // The C-130 cannot fly 280 kt at 20 000 ft.
     let out = derive(&dir, "C130", &[]);
@@ -114,7 +115,9 @@ fn fly_rig(dir: &Path, aircraft: Option<&Path>) -> serde_json::Value {
         .arg(dir)
         .arg(&cfg);
     if let Some(f) = aircraft {
-        cmd.arg("--aircraft").arg(f);
+        // The file's own flight condition: the rig's deployment names no speed or pitch.
+        cmd.arg("--set")
+            .arg(format!("aircraft.file={}", f.display()));
     }
     let out = cmd.output().unwrap();
     let _ = std::fs::remove_file(&cfg);
@@ -163,10 +166,28 @@ fn assert_capture_figures(r: &serde_json::Value, what: &str) {
 
 #[test]
 fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("jsbsim-rig");
     let r = fly_rig(&dir.join("737"), None);
     assert_capture_figures(&r, "737");
+    // The rig's recording carries the deployment and JSBSim's side (the gateway's
+    // aircraft.state): `skybus replay FILE.mcap` alone re-flies it, the bridge not started.
+    let replay = assert_replays(&dir.join("737"));
+    assert!(
+        replay["inputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|i| i == "aircraft.state"),
+        "the gateway's output is fed: {replay}"
+    );
+    assert!(
+        replay["notes"][0]
+            .as_str()
+            .unwrap()
+            .contains("helper `jsbsim` not started"),
+        "{replay}"
+    );
     // Any airliner JSBSim trims: derive the A320 and fly the same rig on it.
     let out = derive(&dir, "A320", &[]);
     assert!(
@@ -176,6 +197,7 @@ fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time
     );
     let r = fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")));
     assert_capture_figures(&r, "A320");
+    assert_replays(&dir.join("a320"));
 }
 
 /// The identification paper on data nobody here simulated: JSBSim's 737 flies elevator doublets
@@ -188,6 +210,7 @@ fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time
 /// within 10 %.
 #[test]
 fn the_identifier_recovers_jsbsims_737_from_its_recorded_flights() {
+    let _turn = shared();
     let dir = scratch("jsbsim-identification");
     let names = ["u24", "u31", "u33", "u34"];
     let mut est: Vec<[f64; 4]> = vec![];

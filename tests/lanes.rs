@@ -4,8 +4,7 @@
 //! isolated within one release and the flight is unaffected; with two the same fault disengages
 //! the pair within one release (fail-passive).
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::path::{Path, PathBuf};
 
 fn config(name: &str) -> PathBuf {
@@ -62,11 +61,37 @@ fn run_with(name: &str, tag: &str, fault: &str) -> (PathBuf, serde_json::Value) 
     (dir, r)
 }
 
+/// Logical time (ns) of the first miss or skip of any task but those of `killed` (a restarted
+/// lane starts late by design, and the plant flies its sibling meanwhile); `u64::MAX` if none.
+fn first_miss_but_of(r: &serde_json::Value, killed: &str) -> u64 {
+    r["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|t| t["service"] != killed)
+        .filter(|t| t["misses"].as_u64().unwrap() + t["skipped"].as_u64().unwrap() > 0)
+        .filter_map(|t| t["first_miss_s"].as_f64())
+        .map(|s| (s * 1e9).round() as u64)
+        .min()
+        .unwrap_or(u64::MAX)
+}
+
 fn lanes(r: &serde_json::Value) -> serde_json::Value {
     task(r, "plant")["counters"].clone()
 }
 
-fn assert_same(reference: &[(u64, u32, Vec<String>)], got: &[(u64, u32, Vec<String>)], what: &str) {
+/// The two streams agree on every sample valid before `cutoff_ns` (a run's first deadline miss:
+/// the one thing allowed to change what was flown).
+fn assert_same(
+    reference: &[(u64, u32, Vec<String>)],
+    got: &[(u64, u32, Vec<String>)],
+    cutoff_ns: u64,
+    what: &str,
+) {
+    let upto = |s: &[(u64, u32, Vec<String>)]| -> Vec<(u64, u32, Vec<String>)> {
+        s.iter().filter(|x| x.0 < cutoff_ns).cloned().collect()
+    };
+    let (reference, got) = (upto(reference), upto(got));
     assert_eq!(reference.len(), got.len(), "{what}: sample count");
     if let Some(i) = (0..got.len()).find(|&i| reference[i] != got[i]) {
         panic!(
@@ -78,32 +103,49 @@ fn assert_same(reference: &[(u64, u32, Vec<String>)], got: &[(u64, u32, Vec<Stri
 
 #[test]
 fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let reference = lockstep("dual-lane.toml");
     for (lane, at) in [("a", "3"), ("b", "2.45")] {
         let service = format!("roll-autopilot-{lane}");
-        let (dir, r) = run_with(
-            "dual-lane.toml",
-            &format!("kill-{lane}"),
-            &format!("kill:{service}@{at}"),
-        );
-        let misses: u64 = r["tasks"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|t| t["misses"].as_u64().unwrap())
-            .sum();
-        if misses > 0 {
+        let kill_s: f64 = at.parse().unwrap();
+        // A deadline miss is the one thing allowed to change what was flown, so the stream is
+        // compared up to the run's first miss. A platform stall longer than a 50 ms LET before
+        // the kill leaves nothing to prove; such a run is flown again (at most three times).
+        let mut attempt = 0;
+        let (dir, r, cutoff) = loop {
+            attempt += 1;
+            let (dir, r) = run_with(
+                "dual-lane.toml",
+                &format!("kill-{lane}-{attempt}"),
+                &format!("kill:{service}@{at}"),
+            );
+            let cutoff = first_miss_but_of(&r, &service);
+            if cutoff == u64::MAX || cutoff as f64 * 1e-9 > kill_s + 1.0 || attempt == 3 {
+                break (dir, r, cutoff);
+            }
             eprintln!(
-                "note: {misses} deadline misses in the run (LETs of 50/100 ms absorb stalls)"
+                "note: first miss at {:.3} s, before the kill's effect could be compared; flying again",
+                cutoff as f64 * 1e-9
+            );
+        };
+        assert!(
+            cutoff == u64::MAX || cutoff as f64 * 1e-9 > kill_s + 1.0,
+            "three runs in a row missed a deadline before {} s: the host is too loaded to test lanes",
+            kill_s + 1.0
+        );
+        if cutoff != u64::MAX {
+            eprintln!(
+                "note: first deadline miss at {:.3} s; the stream is compared up to it",
+                cutoff as f64 * 1e-9
             );
         }
         assert_same(
             &reference,
             &flown(&dir),
+            cutoff,
             &format!("lane {lane} killed at {at} s"),
         );
-        let svc = common::service(&r, &service);
+        let svc = crate::common::service(&r, &service);
         assert_eq!(svc["restarts"], 1, "{svc}");
         // The restarted lane took its sibling's state at the release before its first, was
         // compared again, agreed and rejoined.
@@ -130,7 +172,7 @@ fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
 
 #[test]
 fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     // Three lanes: the corrupted one is isolated at the first release that sees its value.
     let reference = lockstep("triple-lane.toml");
     let (dir, r) = run_with("triple-lane.toml", "corrupt-3", "corrupt:surface.cmd.c@2");
@@ -142,6 +184,7 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
     assert_same(
         &reference,
         &flown(&dir),
+        first_miss_ns(&dir),
         "three lanes, lane c corrupted at 2 s",
     );
     let note = task(&r, "plant")["notes"][0].as_str().unwrap().to_string();
@@ -174,6 +217,7 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
             .cloned()
             .collect::<Vec<_>>(),
         &before,
+        first_miss_ns(&dir),
         "two lanes, before the fault",
     );
     assert!(

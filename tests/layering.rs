@@ -1,15 +1,21 @@
-//! Dependencies point one way: no two of skybus's modules import each other. Read from the
-//! source (`crate::<module>` paths outside comments), so a new import that closes a cycle fails
-//! here, naming both modules.
+//! Dependencies point one way. Read from the source and the manifests, so a new import that
+//! closes a cycle, or a core that learns of a bundle, fails here, naming both sides:
+//!
+//! - the core crate (`crates/skybus`) depends on no bundle, and no two of its modules import
+//!   each other; the modules below the launcher know neither the launcher nor the service API;
+//! - the flight bundle's modules import each other one way only;
+//! - the `skybus` command (`src/`) uses the core alone, and its binary carries no code of the
+//!   flight bundle (no symbol of `skybus_flight`).
 
+use crate::common::shared;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-const MODULES: [&str; 17] = [
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+const CORE: [&str; 12] = [
     "msg",
     "status",
-    "top",
-    "flight",
     "time",
     "bus",
     "exec",
@@ -20,13 +26,12 @@ const MODULES: [&str; 17] = [
     "report",
     "component",
     "gateway",
-    "algo",
-    "sim",
-    "analyze",
 ];
 
-/// Cycles still to be untangled: none.
-const KNOWN: [(&str, &str); 0] = [];
+const FLIGHT: [&str; 12] = [
+    "algo", "analyze", "cli", "kinds", "msg", "plots", "record", "score", "settings", "sim",
+    "tasks", "tests",
+];
 
 fn sources(dir: &Path, out: &mut String) {
     for e in std::fs::read_dir(dir).unwrap().flatten() {
@@ -39,60 +44,119 @@ fn sources(dir: &Path, out: &mut String) {
     }
 }
 
-#[test]
-fn no_two_modules_import_each_other() {
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+/// The text of module `m` of the crate at `src`, comments dropped.
+fn module_code(src: &Path, m: &str) -> String {
+    let mut text = String::new();
+    let dir = src.join(m);
+    if dir.is_dir() {
+        sources(&dir, &mut text);
+    }
+    if let Ok(t) = std::fs::read_to_string(src.join(format!("{m}.rs"))) {
+        text.push_str(&t);
+    }
+    assert!(!text.is_empty(), "no module `{m}` in {}", src.display());
+    text.lines()
+        .filter(|l| !l.trim_start().starts_with("//"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+/// Module → the modules of the same crate it imports (`crate::<module>` paths).
+fn deps_of<'a>(src: &Path, modules: &[&'a str]) -> BTreeMap<&'a str, BTreeSet<&'a str>> {
     let mut deps: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
-    for m in MODULES {
-        let mut text = String::new();
-        let dir = src.join(m);
-        if dir.is_dir() {
-            sources(&dir, &mut text);
-        } else {
-            text = std::fs::read_to_string(src.join(format!("{m}.rs"))).unwrap();
-        }
-        let code: String = text
-            .lines()
-            .filter(|l| !l.trim_start().starts_with("//"))
-            .collect::<Vec<_>>()
-            .join("\n");
+    for &m in modules {
+        let code = module_code(src, m);
         let used = deps.entry(m).or_default();
-        for other in MODULES.iter().filter(|o| **o != m) {
+        for other in modules.iter().filter(|o| **o != m) {
             if code.contains(&format!("crate::{other}::"))
                 || code.contains(&format!("crate::{other};"))
                 || code.contains(&format!("crate::{other} "))
+                || code.contains(&format!("crate::{other}::{{"))
             {
                 used.insert(other);
             }
         }
     }
+    deps
+}
+
+fn assert_no_cycles(what: &str, deps: &BTreeMap<&str, BTreeSet<&str>>) {
     let mut cycles = Vec::new();
-    for (a, used) in &deps {
+    for (a, used) in deps {
         for b in used {
-            if a < b && deps[b].contains(a) && !KNOWN.contains(&(*a, *b)) {
+            if a < b && deps[b].contains(a) {
                 cycles.push(format!("{a} <-> {b}"));
             }
         }
     }
     assert!(
         cycles.is_empty(),
-        "modules importing each other: {cycles:?}"
+        "{what}: modules importing each other: {cycles:?}"
     );
-    // The core below the launcher knows neither the launcher nor the service API.
+}
+
+#[test]
+fn no_two_modules_of_the_core_import_each_other_and_the_base_knows_no_launcher() {
+    let _turn = shared();
+    let deps = deps_of(&Path::new(ROOT).join("crates/skybus/src"), &CORE);
+    assert_no_cycles("the core", &deps);
     for core in ["msg", "time", "bus", "exec", "sched", "metrics", "status"] {
         for up in ["launch", "component", "report", "config"] {
             assert!(!deps[core].contains(up), "{core} imports {up}");
         }
     }
-    // The core knows no flight: no module of it imports the flight bundle, whose kinds,
-    // messages, sections and scoring it is handed at run time (`config::Bundle`).
-    let bundle = ["flight", "algo", "sim", "analyze"];
-    for core in MODULES.iter().filter(|m| !bundle.contains(m)) {
-        for b in bundle {
-            assert!(
-                !deps[core].contains(b),
-                "the core module {core} imports the flight bundle's {b}"
-            );
+}
+
+#[test]
+fn the_flight_bundles_modules_import_each_other_one_way() {
+    let _turn = shared();
+    let deps = deps_of(&Path::new(ROOT).join("crates/skybus-flight/src"), &FLIGHT);
+    assert_no_cycles("the flight bundle", &deps);
+    // The algorithms and simulators are pure: they know no task, scoring or command line.
+    for low in ["algo", "sim"] {
+        for up in ["tasks", "score", "record", "cli", "analyze", "plots"] {
+            assert!(!deps[low].contains(up), "{low} imports {up}");
         }
     }
+}
+
+#[test]
+fn the_core_and_the_command_know_no_bundle() {
+    let _turn = shared();
+    let manifest =
+        std::fs::read_to_string(Path::new(ROOT).join("crates/skybus/Cargo.toml")).unwrap();
+    assert!(
+        !manifest.contains("skybus-flight"),
+        "the core crate depends on the flight bundle"
+    );
+    let mut core = String::new();
+    sources(&Path::new(ROOT).join("crates/skybus/src"), &mut core);
+    assert!(
+        !core.contains("skybus_flight"),
+        "the core names the flight bundle's crate"
+    );
+    let mut cli = String::new();
+    sources(&Path::new(ROOT).join("src"), &mut cli);
+    assert!(
+        !cli.contains("skybus_flight"),
+        "the skybus command uses the flight bundle's crate"
+    );
+}
+
+/// The `skybus` binary links no flight code: not one symbol of the `skybus_flight` crate (its
+/// mangled names carry the crate's name), while the flight binaries have thousands.
+#[test]
+fn the_skybus_binary_carries_no_symbol_of_the_flight_bundle() {
+    let _turn = shared();
+    let bin_dir = Path::new(env!("CARGO_BIN_EXE_skybus")).parent().unwrap();
+    let count = |bin: &Path| -> usize {
+        let data = std::fs::read(bin).unwrap();
+        data.windows(b"skybus_flight".len())
+            .filter(|w| *w == b"skybus_flight")
+            .count()
+    };
+    let cli = count(&bin_dir.join("skybus"));
+    let imu = count(&bin_dir.join("skybus-imu"));
+    assert!(imu > 100, "the flight binary should name its crate: {imu}");
+    assert_eq!(cli, 0, "`skybus` carries {cli} mentions of skybus_flight");
 }

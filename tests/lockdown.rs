@@ -3,12 +3,11 @@
 //! publish — nor open its shared-memory files or status pages, and is told so; and a second
 //! deployment flying beside it neither sees nor disturbs it.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn another_user_cannot_touch_a_run_and_a_second_run_cannot_disturb_it() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     if unsafe { libc::geteuid() } != 0 {
         eprintln!("SKIPPED: needs root to act as another user (CI runs as root)");
         return;

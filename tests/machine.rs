@@ -3,12 +3,11 @@
 //! fly together; one that fits alone but not beside the other is refused with the task, the
 //! core and the numbers, and admitted once the other has ended.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 #[test]
 fn two_that_fit_fly_together_and_two_that_do_not_are_refused() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     if unsafe { libc::geteuid() } != 0 {
         eprintln!("SKIPPED: without SCHED_FIFO nothing is admitted machine-wide (CI runs as root)");
         return;

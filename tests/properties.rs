@@ -2,6 +2,7 @@
 //! and numeric flags never panic, always get a clear error, and nothing validation should refuse
 //! is accepted (proptest, with fixed seeds: the same cases every run).
 
+use crate::common::shared;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
 
@@ -15,9 +16,9 @@ fn config(cases: u32) -> Config {
         ..Config::default()
     }
 }
-use skybus::flight::msg::{AircraftState, GyroSample};
 use skybus::gateway::wire::{PortSpec, Refusal, Wire};
 use skybus::msg::Message;
+use skybus_flight::msg::{AircraftState, GyroSample};
 
 fn gyro_wire() -> Wire {
     let spec: PortSpec = toml::from_str(
@@ -63,6 +64,7 @@ proptest! {
 
     #[test]
     fn any_datagram_is_decoded_or_refused_never_flown_wrong(bytes in proptest::collection::vec(any::<u8>(), 0..24)) {
+        let _turn = shared();
         let wire = gyro_wire();
         let mut msg = vec![0u8; GyroSample::layout().size];
         match wire.decode(&bytes, &mut msg) {
@@ -81,6 +83,7 @@ proptest! {
 
     #[test]
     fn a_well_sized_datagram_is_refused_exactly_when_a_value_is_bad(roll in any::<u32>(), yaw in any::<u32>()) {
+        let _turn = shared();
         let wire = gyro_wire();
         let mut d = Vec::new();
         d.extend_from_slice(&roll.to_be_bytes());
@@ -108,7 +111,8 @@ proptest! {
         line in 0usize..400,
         value in hostile_value(),
     ) {
-        let text = skybus::flight::DEFAULT_DEPLOYMENT;
+        let _turn = shared();
+        let text = skybus_flight::DEFAULT_DEPLOYMENT;
         let lines: Vec<&str> = text.lines().collect();
         let i = line % lines.len();
         let mangled: String = lines
@@ -121,9 +125,10 @@ proptest! {
             .collect::<Vec<_>>()
             .join("\n");
         use skybus::config::Bundle;
-        let flight = &skybus::flight::FLIGHT;
-        let parsed = skybus::config::Deployment::parse(&mangled, "mangled.toml", flight.sections())
-            .and_then(|d| flight.load(&d, None, "mangled.toml").map(|_| d));
+        let flight = &skybus_flight::FLIGHT;
+        let parsed = skybus::config::Deployment::parse(&mangled, "mangled.toml")
+            .and_then(|d| d.check_sections_claimed("mangled.toml", &skybus_flight::catalog()).map(|()| d))
+            .and_then(|d| flight.check(&d, None, "mangled.toml").map(|_| d));
         match parsed {
             Ok(d) => {
                 // Accepted: then it is a deployment validation is content with.
@@ -136,11 +141,13 @@ proptest! {
 
     #[test]
     fn a_hostile_manifest_is_refused_not_trusted(text in "\\PC{0,200}") {
+        let _turn = shared();
         let _ = skybus::config::Manifest::parse(&text);
     }
 
     #[test]
     fn a_manifest_with_an_inconsistent_layout_is_refused(size in 0usize..64, offset in 0usize..128) {
+        let _turn = shared();
         let text = format!(
             r#"{{"kinds": [{{"name": "k", "ports": [{{"name": "p", "dir": "in", "type_name": "x.T.v1", "size": {size}, "align": 8,
                "fields": [{{"name": "header.seq", "offset": 0, "type": "u64"}}, {{"name": "v", "offset": {offset}, "type": "f64"}}]}}]}}]}}"#
@@ -157,6 +164,7 @@ proptest! {
 
     #[test]
     fn message_bytes_validate_only_when_every_value_is_fit(bytes in proptest::collection::vec(any::<u8>(), 96)) {
+        let _turn = shared();
         let m: AircraftState = read(&bytes[..core::mem::size_of::<AircraftState>()]);
         if m.validate().is_ok() {
             for v in [m.bank_rad, m.roll_rate_rad_s, m.yaw_rate_rad_s, m.sideslip_rad, m.aileron_rad, m.rudder_rad] {
@@ -173,6 +181,7 @@ proptest! {
     /// panic (exit 101).
     #[test]
     fn analyze_flags_never_panic(coeffs in "[0-9nainf\\.\\-e,]{0,16}") {
+        let _turn = shared();
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_skybus"))
             .args(["analyze", "stability", "--coeffs", &coeffs, "--json"])
             .output()

@@ -4,8 +4,7 @@
 //! that depends on it, named by topic, logical time and field; `export csv` gives back the
 //! recorder's own CSV files byte for byte.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -83,6 +82,7 @@ fn rewrite(
 
 #[test]
 fn a_lockstep_recording_replays_bit_for_bit_and_a_changed_input_is_caught_where_it_acts() {
+    let _turn = shared();
     let dir = scratch("replay-lockstep");
     let rec = dir.join("run");
     run_ok(
@@ -132,7 +132,7 @@ fn a_lockstep_recording_replays_bit_for_bit_and_a_changed_input_is_caught_where_
 
 #[test]
 fn a_real_run_replays_identically_up_to_its_first_miss_and_exports_its_own_csv() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("replay-real");
     let rec = dir.join("run");
     run_ok(

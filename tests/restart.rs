@@ -1,13 +1,12 @@
 //! A service killed with SIGKILL mid-run is restarted; its consumer detects the stale input
 //! within two of its periods, holds its last safe output, and the run completes cleanly.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::time::Duration;
 
 #[test]
 fn killed_filter_is_restarted_and_autopilot_holds() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("restart");
     let mut child = skybus()
         .args(["run", "--quiet", "--duration", "8", "--out"])
@@ -133,39 +132,33 @@ fn capture(r: &serde_json::Value) -> (f64, Option<f64>) {
 
 #[test]
 fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
-    // The same flight without the fault, in the same minutes.
-    let calm = scratch("resume-calm");
-    run_ok(
-        skybus()
-            .args(["run", "--quiet", "--duration", "10", "--out"])
-            .arg(&calm),
-    );
-    let (calm_error, calm_settling) = capture(&report(&calm));
-
-    let dir = scratch("resume-killed");
-    let mut child = skybus()
-        .args(["run", "--quiet", "--duration", "10", "--out"])
-        .arg(&dir)
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    // Kill the autopilot 4 s into the flight: 2 s into the 30° capture, mid-manoeuvre.
-    let t0 = std::time::Instant::now();
-    while logical_now(&dir).is_none_or(|t| t < 4.0) {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the run never reached 4 s"
+    let _turn = exclusive();
+    // The same flight without the fault, in the same minutes. A deadline miss of any other task
+    // (a platform stall) changes what was flown, so a pair with one is flown again (at most
+    // three times): the comparison is of the restart, not of the host's weather.
+    let mut attempt = 0;
+    let (calm_error, calm_settling, dir, child) = loop {
+        attempt += 1;
+        let calm = scratch(&format!("resume-calm-{attempt}"));
+        run_ok(
+            skybus()
+                .args(["run", "--quiet", "--duration", "10", "--out"])
+                .arg(&calm),
         );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let pid: i32 = std::fs::read_to_string(dir.join("pids/roll-autopilot.0"))
-        .unwrap()
-        .trim()
-        .parse()
-        .unwrap();
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
-    assert!(child.wait().unwrap().success());
+        let (calm_error, calm_settling) = capture(&report(&calm));
+        let (dir, child) = fly_and_kill_the_autopilot(&format!("resume-killed-{attempt}"));
+        let stalled = |r: &serde_json::Value| {
+            r["tasks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|t| t["service"] != "roll-autopilot" && t["misses"].as_u64().unwrap() > 0)
+        };
+        if attempt == 3 || !(stalled(&report(&calm)) || stalled(&report(&dir))) {
+            break (calm_error, calm_settling, dir, child);
+        }
+        eprintln!("note: a platform miss in attempt {attempt}; flying the pair again");
+    };
 
     let r = report(&dir);
     let svc = service(&r, "roll-autopilot");
@@ -203,12 +196,40 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     assert!(leftovers_of(child.id()).is_empty());
 }
 
+/// Flies the default deployment for 10 s and SIGKILLs the autopilot 4 s in (2 s into the 30°
+/// capture, mid-manoeuvre); returns the run directory and the finished launcher.
+fn fly_and_kill_the_autopilot(name: &str) -> (std::path::PathBuf, std::process::Child) {
+    let dir = scratch(name);
+    let mut child = skybus()
+        .args(["run", "--quiet", "--duration", "10", "--out"])
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while logical_now(&dir).is_none_or(|t| t < 4.0) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the run never reached 4 s"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let pid: i32 = std::fs::read_to_string(dir.join("pids/roll-autopilot.0"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    assert!(child.wait().unwrap().success());
+    (dir, child)
+}
+
 /// The gyro filter and the deck predictor checkpoint too: a killed filter's successor goes on
 /// with a warm window (no second warm-up passing raw samples through), and a killed deck
 /// predictor's successor predicts at its first release from the update its predecessor had.
 #[test]
 fn a_killed_filter_and_deck_predictor_resume_warm() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("resume-warm");
     let status = skybus()
         .args(["run", "--quiet", "--duration", "8", "--out"])
@@ -282,7 +303,7 @@ fn a_killed_filter_and_deck_predictor_resume_warm() {
 /// from that flight test, since no sample of the second flight was lost or doubled.
 #[test]
 fn a_killed_longitudinal_plant_flies_its_test_again_and_the_identifier_starts_over() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     let dir = scratch("restart-longitudinal");
     let status = skybus()
         .args(["run", "--quiet", "--out"])

@@ -1,8 +1,7 @@
 //! The sensing papers: the sun sensor and the INS corrector as services (lockstep), and their
 //! `analyze` commands against the papers' numbers.
 
-mod common;
-use common::*;
+use crate::common::*;
 use serde_json::Value;
 
 fn analyze(args: &[&str]) -> Value {
@@ -12,6 +11,7 @@ fn analyze(args: &[&str]) -> Value {
 
 #[test]
 fn sun_sensor_service_excludes_the_dark_detector_and_isolates_the_stuck_one() {
+    let _turn = shared();
     let dir = scratch("sensing-run");
     let out = run_ok(
         skybus()
@@ -41,6 +41,7 @@ fn sun_sensor_service_excludes_the_dark_detector_and_isolates_the_stuck_one() {
 
 #[test]
 fn ins_sessions_survive_gross_astro_failures() {
+    let _turn = shared();
     let dir = scratch("ins-outliers");
     let text = default_toml().replace("outlier_probability = 0.05", "outlier_probability = 0.2");
     let cfg = write_deployment(&dir, "d.toml", &text);
@@ -63,6 +64,7 @@ fn ins_sessions_survive_gross_astro_failures() {
 
 #[test]
 fn analyze_sun_sensor_reproduces_the_papers_matrices() {
+    let _turn = shared();
     let v = analyze(&["sun-sensor", "--json"]);
     let c = &v["covariance"];
     for (i, want) in [3.333e-7, 1.429e-7, 3.333e-7].iter().enumerate() {
@@ -124,6 +126,7 @@ fn analyze_sun_sensor_reproduces_the_papers_matrices() {
 
 #[test]
 fn analyze_sun_sensor_refuses_bad_layouts() {
+    let _turn = shared();
     let dir = scratch("sun-bad");
     let zero = dir.join("zero.toml");
     std::fs::write(&zero, "[[detector]]\nnormal = [0.0, 0.0, 0.0]\n[[detector]]\nnormal = [0.0, 1.0, 0.0]\n[[detector]]\nnormal = [1.0, 0.0, 0.0]\n[[detector]]\nnormal = [0.0, 0.0, 1.0]\n").unwrap();
@@ -155,6 +158,7 @@ fn analyze_sun_sensor_refuses_bad_layouts() {
 
 #[test]
 fn analyze_ins_processes_files_and_compares_with_kalman() {
+    let _turn = shared();
     let dir = scratch("ins-analyze");
     let csv = dir.join("s.csv");
     let mut text = String::from("t_s,beta_rad\n");
@@ -210,6 +214,7 @@ fn analyze_ins_processes_files_and_compares_with_kalman() {
 
 #[test]
 fn analyze_mems_filter_has_the_contract_keys_and_the_papers_shape() {
+    let _turn = shared();
     let v = analyze(&["mems-filter", "--samples", "50000", "--json"]);
     let fc = v["noise_ratio"]["fixed_compensation"].as_f64().unwrap();
     let fo = v["noise_ratio"]["first_order"].as_f64().unwrap();
@@ -261,6 +266,7 @@ fn analyze_mems_filter_has_the_contract_keys_and_the_papers_shape() {
 
 #[test]
 fn analyze_identification_recovers_the_unknowns_with_the_least_trace_splitting() {
+    let _turn = shared();
     let v = analyze(&["identification", "--json"]);
     for k in ["u24", "u31", "u33", "u34"] {
         let t = v["true"][k].as_f64().unwrap();

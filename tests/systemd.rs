@@ -3,8 +3,7 @@
 //! would start them, with a notify socket of our own standing in for systemd's — fly the
 //! deployment to a complete report, a service killed and restarted by its unit included.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::collections::{BTreeMap, BTreeSet};
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
@@ -42,6 +41,7 @@ fn short_deployment(dir: &Path, seconds: f64) -> PathBuf {
 
 #[test]
 fn units_verify_and_match_the_plan() {
+    let _turn = shared();
     let dir = scratch("systemd-verify");
     let config = short_deployment(&dir, 20.0);
     let units = dir.join("units");
@@ -79,7 +79,7 @@ fn units_verify_and_match_the_plan() {
             *p = (*p).max(t["priority"].as_u64().unwrap());
         }
     }
-    let loaded = skybus::config::load(Some(&config), &skybus::flight::FLIGHT).unwrap();
+    let loaded = crate::common::load(Some(&config));
     for s in &loaded.deployment.services {
         let u = unit(&units, &format!("skybus-default-{}.service", s.name));
         let background = s.tasks.iter().all(|t| t.is_background());
@@ -163,7 +163,7 @@ fn wait_ready(sock: &UnixDatagram, n: usize, what: &str) {
 
 #[test]
 fn the_units_fly_the_deployment() {
-    let _g = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = exclusive();
     let dir = scratch("systemd-fly");
     let config = short_deployment(&dir, 6.0);
     let units = dir.join("units");
@@ -178,7 +178,7 @@ fn the_units_fly_the_deployment() {
     let mut run = start(&units, "skybus-default-run.service", &notify_path);
     wait_ready(&sock, 1, "the run unit");
     assert!(run_dir.join("plan.json").is_file());
-    let loaded = skybus::config::load(Some(&config), &skybus::flight::FLIGHT).unwrap();
+    let loaded = crate::common::load(Some(&config));
     let mut services: Vec<Child> = loaded
         .deployment
         .services

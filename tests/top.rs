@@ -2,8 +2,7 @@
 //! and topic with live rates, quits on `q` without disturbing the run, and a second one leaves
 //! by itself when the deployment ends.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -45,6 +44,7 @@ fn task_row(pane: &str, key: &str) -> Option<(f64, String)> {
 
 #[test]
 fn nothing_running_is_said_clearly() {
+    let _turn = shared();
     let root = scratch("top-empty-root");
     let out = skybus()
         .arg("top")
@@ -66,7 +66,7 @@ fn nothing_running_is_said_clearly() {
 
 #[test]
 fn top_in_a_real_terminal() {
-    let _g = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = exclusive();
     let dir = scratch("top-run");
     let root = scratch("top-root");
     let socket = format!("skybus-top-{}", std::process::id());

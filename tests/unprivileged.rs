@@ -6,8 +6,7 @@
 //! and RLIMIT_RTPRIO at 0 — what a fresh user account has. Run as any other user it runs skybus
 //! as that user, with whatever limits it has.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::os::unix::process::CommandExt;
 use std::path::Path;
@@ -48,7 +47,7 @@ fn unprivileged(args: &[&str], out: &Path) -> std::process::Output {
 
 #[test]
 fn an_unprivileged_user_gets_a_complete_report_right_after_a_root_run() {
-    let _turn = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _turn = exclusive();
     if is_root() {
         // Root runs first and leaves its iceoryx2 root behind, as on any shared box; the
         // iceoryx2 default root, owner-only, is what broke other users before.

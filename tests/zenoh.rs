@@ -5,10 +5,9 @@
 //! times; the gateway's hop histogram and the cross-box chain are in the report; and an
 //! independent client — the `eclipse-zenoh` Python package — decodes a bridged sample.
 //!
-//! The gateway is its own crate (gateways/zenoh), built here as a user builds it.
+//! The gateway is a crate of its own (gateways/zenoh) on the core's public API, a workspace member.
 
-mod common;
-use common::*;
+use crate::common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -16,19 +15,7 @@ use std::time::Duration;
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 fn build_gateway() -> PathBuf {
-    let target = Path::new(ROOT).join("target").join("gateways");
-    let out = Command::new(env!("CARGO"))
-        .args(["build", "--release", "--quiet", "--manifest-path"])
-        .arg(Path::new(ROOT).join("gateways/zenoh/Cargo.toml"))
-        .env("CARGO_TARGET_DIR", &target)
-        .output()
-        .expect("run cargo");
-    assert!(
-        out.status.success(),
-        "building gateways/zenoh failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    target.join("release").join("skybus-zenoh-gateway")
+    workspace_bin("skybus-zenoh-gateway")
 }
 
 fn ip(args: &[&str]) -> Result<(), String> {
@@ -99,7 +86,7 @@ fn deployment(dir: &Path, name: &str, gateway: &Path, boxes: &Boxes) -> PathBuf 
     let text = std::fs::read_to_string(Path::new(ROOT).join("config").join(name))
         .unwrap()
         .replace(
-            "binary = \"../target/gateways/release/skybus-zenoh-gateway\"",
+            "binary = \"../target/release/skybus-zenoh-gateway\"",
             &format!("binary = \"{}\"", gateway.display()),
         )
         .replace("10.77.0.1", &boxes.addr_a)
@@ -116,7 +103,7 @@ fn counter(r: &serde_json::Value, task_name: &str, name: &str) -> u64 {
 
 #[test]
 fn the_deck_predictor_flies_on_another_box() {
-    let _g = RUNS.lock().unwrap_or_else(|e| e.into_inner());
+    let _g = exclusive();
     if unsafe { libc::geteuid() } != 0 {
         eprintln!("SKIPPED: network namespaces need root (CI runs as root)");
         return;

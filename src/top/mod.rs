@@ -1,5 +1,5 @@
 //! `skybus top`: a live view of a running deployment, read from its status pages
-//! ([`crate::status`]) — no subscriber, no port, nothing on any real-time path.
+//! ([`skybus::status`]) — no subscriber, no port, nothing on any real-time path.
 //!
 //! [`Attached`] finds a run (its directory, or the only one this user has running), maps the
 //! launcher's and every service incarnation's page, and turns them into a [`Snapshot`]: per task
@@ -20,9 +20,9 @@ pub(crate) const TOPIC_COLUMNS: [&str; 9] = [
 ];
 pub mod ui;
 
-use crate::config::Plan;
-use crate::exec::clock::monotonic_ns;
-use crate::status::{self, LauncherPage, Mapped, ServicePage};
+use skybus::config::Plan;
+use skybus::exec::clock::monotonic_ns;
+use skybus::status::{self, LauncherPage, Mapped, ServicePage};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
@@ -87,7 +87,6 @@ pub struct TaskRow {
     pub task: String,
     pub core: u64,
     pub priority: u64,
-    pub period_us: f64,
     pub releases: u64,
     pub rate_hz: f64,
     pub last_us: f64,
@@ -130,7 +129,6 @@ pub struct Snapshot {
 
 /// A running deployment, attached.
 pub struct Attached {
-    pub run_dir: PathBuf,
     plan: Plan,
     launcher: Mapped<LauncherPage>,
     pages: BTreeMap<PathBuf, Mapped<ServicePage>>,
@@ -171,7 +169,6 @@ impl Attached {
             return Err(not("the run has ended".into()));
         }
         Ok(Self {
-            run_dir: run_dir.to_path_buf(),
             plan,
             launcher,
             pages: BTreeMap::new(),
@@ -188,6 +185,24 @@ impl Attached {
     /// Reads every page now.
     pub fn sample(&mut self) -> Snapshot {
         let now = monotonic_ns();
+        self.map_new_pages();
+        let epoch = self.launcher.get().epoch_ns.load(Relaxed);
+        let mut snap = self.launcher_summary(now, epoch);
+        let dt_s = self
+            .previous
+            .as_ref()
+            .map(|(t, _, _)| (now - t) as f64 / 1e9)
+            .filter(|&d| d > 0.0);
+        let (tasks, releases_now) = self.task_rows(now, epoch, snap.ended, dt_s);
+        let (topics, published_now) = self.topic_rows(dt_s);
+        snap.tasks = tasks;
+        snap.topics = topics;
+        self.previous = Some((now, releases_now, published_now));
+        snap
+    }
+
+    /// Maps the service pages that appeared since the last sample.
+    fn map_new_pages(&mut self) {
         let prefix = self.plan.domain_prefix.clone();
         for (_, _, path) in status::service_pages(&prefix) {
             if !self.pages.contains_key(&path) {
@@ -196,13 +211,17 @@ impl Attached {
                 }
             }
         }
+    }
+
+    /// The launcher's part of the snapshot (no task or topic rows yet): logical time from
+    /// `epoch`, whether the run ended, the platform's stalls.
+    fn launcher_summary(&self, now: u64, epoch: u64) -> Snapshot {
         let l = self.launcher.get();
-        let epoch = l.epoch_ns.load(Relaxed);
         let end_ns = l.end_ns.load(Relaxed);
         let ended = self.ended();
         let n_cores = (l.n_cores.load(Acquire) as usize).min(status::MAX_CORES);
         let cores = &l.cores[..n_cores];
-        let mut snap = Snapshot {
+        Snapshot {
             deployment: l.deployment.get(),
             launcher_pid: l.pid.load(Relaxed) as u32,
             logical_s: if epoch == 0 || now < epoch {
@@ -221,9 +240,11 @@ impl Attached {
                 / 1e3,
             tasks: Vec::new(),
             topics: Vec::new(),
-        };
+        }
+    }
 
-        // Every incarnation's page, by service, newest last.
+    /// Every incarnation's page, by service, newest last.
+    fn pages_by_service(&self) -> BTreeMap<String, Vec<&ServicePage>> {
         let mut by_service: BTreeMap<String, Vec<&ServicePage>> = BTreeMap::new();
         let mut incarnations: Vec<(&ServicePage, u64)> = self
             .pages
@@ -235,21 +256,20 @@ impl Attached {
         for (p, _) in incarnations {
             by_service.entry(p.name.get()).or_default().push(p);
         }
+        by_service
+    }
 
+    /// A row per planned task, and each task's releases by its key (for the next rates).
+    fn task_rows(
+        &self,
+        now: u64,
+        epoch: u64,
+        ended: bool,
+        dt_s: Option<f64>,
+    ) -> (Vec<TaskRow>, BTreeMap<String, u64>) {
+        let by_service = self.pages_by_service();
+        let mut rows = Vec::new();
         let mut releases_now = BTreeMap::new();
-        let mut published_now = BTreeMap::new();
-        let dt_s = self
-            .previous
-            .as_ref()
-            .map(|(t, _, _)| (now - t) as f64 / 1e9)
-            .filter(|&d| d > 0.0);
-        let rate = |key: &str, count: u64, prev: Option<&BTreeMap<String, u64>>| -> f64 {
-            match (dt_s, prev.and_then(|m| m.get(key))) {
-                (Some(dt), Some(&before)) => count.saturating_sub(before) as f64 / dt,
-                _ => 0.0,
-            }
-        };
-
         for svc in &self.plan.deployment.services {
             let pages = by_service.get(&svc.name).cloned().unwrap_or_default();
             let restarts = pages
@@ -259,87 +279,20 @@ impl Attached {
                 .unwrap_or(0) as u32;
             for t in &svc.tasks {
                 let key = format!("{}/{}", svc.name, t.name);
-                let mut row = TaskRow {
-                    service: svc.name.clone(),
-                    task: t.name.clone(),
-                    core: 0,
-                    priority: 0,
-                    period_us: t.period_us as f64,
-                    releases: 0,
-                    rate_hz: 0.0,
-                    last_us: 0.0,
-                    peak_us: 0.0,
-                    p99_us: None,
-                    misses: 0,
-                    platform_misses: 0,
-                    stale_reads: 0,
-                    restarts,
-                    health: Health::Starting,
-                };
-                let mut buckets = [0u64; status::BUCKETS];
-                let mut health = Health::Starting;
-                for p in &pages {
-                    let n = (p.claimed_tasks.load(Relaxed) as usize).min(status::MAX_TASKS);
-                    let Some((ti, s)) = p.tasks[..n]
-                        .iter()
-                        .enumerate()
-                        .find(|(_, s)| s.ready.load(Acquire) == 1 && s.name.get() == t.name)
-                    else {
-                        continue;
-                    };
-                    row.core = s.core.load(Relaxed);
-                    row.priority = s.priority.load(Relaxed);
-                    row.releases += s.releases.load(Relaxed);
-                    row.misses += s.misses.load(Relaxed);
-                    row.platform_misses += s.platform_misses.load(Relaxed);
-                    row.last_us = s.last_response_ns.load(Relaxed) as f64 / 1e3;
-                    row.peak_us = row
-                        .peak_us
-                        .max(s.peak_response_ns.load(Relaxed) as f64 / 1e3);
-                    for (b, c) in buckets.iter_mut().zip(s.buckets()) {
-                        *b += c;
-                    }
-                    let np = (p.claimed_ports.load(Relaxed) as usize).min(status::MAX_PORTS);
-                    row.stale_reads += p.ports[..np]
-                        .iter()
-                        .filter(|q| q.ready.load(Acquire) == 1)
-                        .filter(|q| q.task.load(Relaxed) == ti as u64)
-                        .map(|q| q.stale_reads.load(Relaxed))
-                        .sum::<u64>();
-                    // The newest incarnation decides the health.
-                    let last = s.last_release_ns.load(Relaxed);
-                    let period = s.period_ns.load(Relaxed).max(1);
-                    health = match p.state.load(Acquire) {
-                        status::STATE_FINISHED => Health::Done,
-                        _ if !alive(p.pid.load(Relaxed)) => Health::Dead,
-                        status::STATE_BUILT => Health::Starting,
-                        _ if epoch == 0 || now < epoch => Health::Starting,
-                        // Not released yet: starting within its first period, late after it.
-                        _ if s.releases.load(Relaxed) == 0 => {
-                            if now - epoch > period + 50_000_000 {
-                                Health::Late
-                            } else {
-                                Health::Starting
-                            }
-                        }
-                        _ if now.saturating_sub(last) > (4 * period).max(50_000_000) => {
-                            Health::Late
-                        }
-                        _ => Health::Ok,
-                    };
-                }
-                row.health = if ended && health != Health::Done {
-                    Health::Done
-                } else {
-                    health
-                };
-                row.p99_us = status::quantile_ns(&buckets, 0.99).map(|v| v as f64 / 1e3);
-                row.rate_hz = rate(&key, row.releases, self.previous.as_ref().map(|p| &p.1));
+                let mut row = task_row(&svc.name, &t.name, &pages, restarts, now, epoch, ended);
+                let previous = self.previous.as_ref().map(|p| &p.1);
+                row.rate_hz = rate(dt_s, &key, row.releases, previous);
                 releases_now.insert(key, row.releases);
-                snap.tasks.push(row);
+                rows.push(row);
             }
         }
+        (rows, releases_now)
+    }
 
+    /// A row per topic of the plan, and each topic's published count (for the next rates).
+    fn topic_rows(&self, dt_s: Option<f64>) -> (Vec<TopicRow>, BTreeMap<String, u64>) {
+        let mut rows = Vec::new();
+        let mut published_now = BTreeMap::new();
         for (name, info) in self.plan.deployment.topics(&self.plan.catalog) {
             let mut row = TopicRow {
                 topic: name.clone(),
@@ -353,28 +306,144 @@ impl Attached {
                 stale_reads: 0,
             };
             for m in self.pages.values() {
-                let p = m.get();
-                let np = (p.claimed_ports.load(Relaxed) as usize).min(status::MAX_PORTS);
-                for q in p.ports[..np]
-                    .iter()
-                    .filter(|q| q.ready.load(Acquire) == 1 && q.topic.get() == name)
-                {
-                    if q.output.load(Relaxed) == 1 {
-                        row.published += q.published.load(Relaxed);
-                    } else {
-                        row.received += q.received.load(Relaxed);
-                        row.dropped += q.dropped.load(Relaxed);
-                        row.rejected += q.rejected.load(Relaxed);
-                        row.stale_reads += q.stale_reads.load(Relaxed);
-                    }
-                }
+                add_topic_ports(&mut row, m.get(), &name);
             }
-            row.rate_hz = rate(&name, row.published, self.previous.as_ref().map(|p| &p.2));
+            let previous = self.previous.as_ref().map(|p| &p.2);
+            row.rate_hz = rate(dt_s, &name, row.published, previous);
             published_now.insert(name, row.published);
-            snap.topics.push(row);
+            rows.push(row);
         }
-        self.previous = Some((now, releases_now, published_now));
-        snap
+        (rows, published_now)
+    }
+}
+
+/// Per second since the previous sample (`dt_s` ago) of a counter now at `count`: 0 without a
+/// previous sample or without `key` in it.
+fn rate(dt_s: Option<f64>, key: &str, count: u64, prev: Option<&BTreeMap<String, u64>>) -> f64 {
+    match (dt_s, prev.and_then(|m| m.get(key))) {
+        (Some(dt), Some(&before)) => count.saturating_sub(before) as f64 / dt,
+        _ => 0.0,
+    }
+}
+
+/// The row of task `task` of `service` from its incarnations' `pages` (oldest first).
+fn task_row(
+    service: &str,
+    task: &str,
+    pages: &[&ServicePage],
+    restarts: u32,
+    now: u64,
+    epoch: u64,
+    ended: bool,
+) -> TaskRow {
+    let mut row = TaskRow {
+        service: service.to_string(),
+        task: task.to_string(),
+        core: 0,
+        priority: 0,
+        releases: 0,
+        rate_hz: 0.0,
+        last_us: 0.0,
+        peak_us: 0.0,
+        p99_us: None,
+        misses: 0,
+        platform_misses: 0,
+        stale_reads: 0,
+        restarts,
+        health: Health::Starting,
+    };
+    let mut buckets = [0u64; status::BUCKETS];
+    let mut health = Health::Starting;
+    for p in pages {
+        let n = (p.claimed_tasks.load(Relaxed) as usize).min(status::MAX_TASKS);
+        let Some((ti, s)) = p.tasks[..n]
+            .iter()
+            .enumerate()
+            .find(|(_, s)| s.ready.load(Acquire) == 1 && s.name.get() == task)
+        else {
+            continue;
+        };
+        add_task_slot(&mut row, &mut buckets, p, ti, s);
+        // The newest incarnation decides the health.
+        health = task_health(p, s, now, epoch);
+    }
+    row.health = if ended && health != Health::Done {
+        Health::Done
+    } else {
+        health
+    };
+    row.p99_us = status::quantile_ns(&buckets, 0.99).map(|v| v as f64 / 1e3);
+    row
+}
+
+/// Adds one incarnation's slot `s` (task `ti` of page `p`) to the task's row and response
+/// histogram.
+fn add_task_slot(
+    row: &mut TaskRow,
+    buckets: &mut [u64; status::BUCKETS],
+    p: &ServicePage,
+    ti: usize,
+    s: &status::TaskSlot,
+) {
+    row.core = s.core.load(Relaxed);
+    row.priority = s.priority.load(Relaxed);
+    row.releases += s.releases.load(Relaxed);
+    row.misses += s.misses.load(Relaxed);
+    row.platform_misses += s.platform_misses.load(Relaxed);
+    row.last_us = s.last_response_ns.load(Relaxed) as f64 / 1e3;
+    row.peak_us = row
+        .peak_us
+        .max(s.peak_response_ns.load(Relaxed) as f64 / 1e3);
+    for (b, c) in buckets.iter_mut().zip(s.buckets()) {
+        *b += c;
+    }
+    let np = (p.claimed_ports.load(Relaxed) as usize).min(status::MAX_PORTS);
+    row.stale_reads += p.ports[..np]
+        .iter()
+        .filter(|q| q.ready.load(Acquire) == 1)
+        .filter(|q| q.task.load(Relaxed) == ti as u64)
+        .map(|q| q.stale_reads.load(Relaxed))
+        .sum::<u64>();
+}
+
+/// The health of task slot `s` of incarnation `p` at `now`.
+fn task_health(p: &ServicePage, s: &status::TaskSlot, now: u64, epoch: u64) -> Health {
+    let last = s.last_release_ns.load(Relaxed);
+    let period = s.period_ns.load(Relaxed).max(1);
+    match p.state.load(Acquire) {
+        status::STATE_FINISHED => Health::Done,
+        _ if !alive(p.pid.load(Relaxed)) => Health::Dead,
+        status::STATE_BUILT => Health::Starting,
+        _ if epoch == 0 || now < epoch => Health::Starting,
+        // Not released yet: starting within its first period, late after it.
+        _ if s.releases.load(Relaxed) == 0 => {
+            if now - epoch > period + 50_000_000 {
+                Health::Late
+            } else {
+                Health::Starting
+            }
+        }
+        _ if now.saturating_sub(last) > (4 * period).max(50_000_000) => Health::Late,
+        _ => Health::Ok,
+    }
+}
+
+/// Adds page `p`'s ports on topic `name` to the topic's row: the writer's published count,
+/// the readers' received, dropped, rejected and stale reads.
+fn add_topic_ports(row: &mut TopicRow, p: &ServicePage, name: &str) {
+    let np = (p.claimed_ports.load(Relaxed) as usize).min(status::MAX_PORTS);
+    for q in p.ports[..np]
+        .iter()
+        .filter(|q| q.ready.load(Acquire) == 1 && q.topic.get() == name)
+    {
+        if q.output.load(Relaxed) == 1 {
+            row.published += q.published.load(Relaxed);
+        } else {
+            row.received += q.received.load(Relaxed);
+            row.dropped += q.dropped.load(Relaxed);
+            row.rejected += q.rejected.load(Relaxed);
+            row.stale_reads += q.stale_reads.load(Relaxed);
+        }
     }
 }
 

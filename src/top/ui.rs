@@ -2,7 +2,7 @@
 //! table, refreshed twice a second; `q`, Esc or Ctrl-C quits, and it leaves by itself when the
 //! deployment ends.
 
-use super::{Attached, Health, Snapshot};
+use super::{Attached, Health, Snapshot, TaskRow, TopicRow};
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::layout::{Constraint, Layout};
 use ratatui::style::{Color, Modifier, Style};
@@ -71,35 +71,14 @@ fn draw(f: &mut Frame, s: &Snapshot) {
         Paragraph::new(Line::from(head_text)).style(Style::new().add_modifier(Modifier::BOLD)),
         head,
     );
+    f.render_widget(task_table(s), tasks);
+    f.render_widget(topic_table(s), topics);
+}
 
-    let bold = Style::new().add_modifier(Modifier::BOLD);
-    let task_rows = s.tasks.iter().map(|t| {
-        let style = match t.health {
-            Health::Late | Health::Dead => Style::new().fg(Color::Red),
-            _ if t.misses > t.platform_misses => Style::new().fg(Color::Yellow),
-            _ => Style::new(),
-        };
-        Row::new(vec![
-            Cell::from(format!("{}/{}", t.service, t.task)),
-            Cell::from(t.core.to_string()),
-            Cell::from(t.priority.to_string()),
-            Cell::from(format!("{:.1}", t.rate_hz)),
-            Cell::from(format!("{:.1}", t.last_us)),
-            Cell::from(format!("{:.1}", t.peak_us)),
-            Cell::from(t.p99_us.map_or("-".into(), |v| format!("≤{v:.0}"))),
-            Cell::from(format!(
-                "{}/{}",
-                t.misses - t.platform_misses.min(t.misses),
-                t.platform_misses
-            )),
-            Cell::from(t.stale_reads.to_string()),
-            Cell::from(t.restarts.to_string()),
-            Cell::from(t.health.label()),
-        ])
-        .style(style)
-    });
-    let task_table = Table::new(
-        task_rows,
+/// The task table: a row per task, red when late or dead, yellow with misses of its own.
+fn task_table(s: &Snapshot) -> Table<'static> {
+    Table::new(
+        s.tasks.iter().map(task_row),
         [
             Constraint::Length(32),
             Constraint::Length(4),
@@ -119,32 +98,42 @@ fn draw(f: &mut Frame, s: &Snapshot) {
             "TASK", "CORE", "PRIO", "RATE Hz", "LAST µs", "PEAK µs", "P99 µs", "MISS o/p", "STALE",
             "RST", "HEALTH",
         ])
-        .style(bold),
+        .style(Style::new().add_modifier(Modifier::BOLD)),
     )
-    .block(Block::bordered().title(" tasks "));
-    f.render_widget(task_table, tasks);
+    .block(Block::bordered().title(" tasks "))
+}
 
-    let topic_rows = s.topics.iter().map(|t| {
-        let style = if t.dropped + t.rejected > 0 {
-            Style::new().fg(Color::Yellow)
-        } else {
-            Style::new()
-        };
-        Row::new(vec![
-            Cell::from(t.topic.clone()),
-            Cell::from(t.writer.clone()),
-            Cell::from(format!("{:.1}", t.rate_hz)),
-            Cell::from(t.published.to_string()),
-            Cell::from(t.readers.to_string()),
-            Cell::from(t.received.to_string()),
-            Cell::from(t.dropped.to_string()),
-            Cell::from(t.rejected.to_string()),
-            Cell::from(t.stale_reads.to_string()),
-        ])
-        .style(style)
-    });
-    let topic_table = Table::new(
-        topic_rows,
+/// One task's row of the task table.
+fn task_row(t: &TaskRow) -> Row<'static> {
+    let style = match t.health {
+        Health::Late | Health::Dead => Style::new().fg(Color::Red),
+        _ if t.misses > t.platform_misses => Style::new().fg(Color::Yellow),
+        _ => Style::new(),
+    };
+    Row::new(vec![
+        Cell::from(format!("{}/{}", t.service, t.task)),
+        Cell::from(t.core.to_string()),
+        Cell::from(t.priority.to_string()),
+        Cell::from(format!("{:.1}", t.rate_hz)),
+        Cell::from(format!("{:.1}", t.last_us)),
+        Cell::from(format!("{:.1}", t.peak_us)),
+        Cell::from(t.p99_us.map_or("-".into(), |v| format!("≤{v:.0}"))),
+        Cell::from(format!(
+            "{}/{}",
+            t.misses - t.platform_misses.min(t.misses),
+            t.platform_misses
+        )),
+        Cell::from(t.stale_reads.to_string()),
+        Cell::from(t.restarts.to_string()),
+        Cell::from(t.health.label()),
+    ])
+    .style(style)
+}
+
+/// The topic table: a row per topic, yellow when messages were dropped or rejected.
+fn topic_table(s: &Snapshot) -> Table<'static> {
+    Table::new(
+        s.topics.iter().map(topic_row),
         [
             Constraint::Length(26),
             Constraint::Length(30),
@@ -157,7 +146,27 @@ fn draw(f: &mut Frame, s: &Snapshot) {
             Constraint::Length(7),
         ],
     )
-    .header(Row::new(super::TOPIC_COLUMNS).style(bold))
-    .block(Block::bordered().title(" topics "));
-    f.render_widget(topic_table, topics);
+    .header(Row::new(super::TOPIC_COLUMNS).style(Style::new().add_modifier(Modifier::BOLD)))
+    .block(Block::bordered().title(" topics "))
+}
+
+/// One topic's row of the topic table.
+fn topic_row(t: &TopicRow) -> Row<'static> {
+    let style = if t.dropped + t.rejected > 0 {
+        Style::new().fg(Color::Yellow)
+    } else {
+        Style::new()
+    };
+    Row::new(vec![
+        Cell::from(t.topic.clone()),
+        Cell::from(t.writer.clone()),
+        Cell::from(format!("{:.1}", t.rate_hz)),
+        Cell::from(t.published.to_string()),
+        Cell::from(t.readers.to_string()),
+        Cell::from(t.received.to_string()),
+        Cell::from(t.dropped.to_string()),
+        Cell::from(t.rejected.to_string()),
+        Cell::from(t.stale_reads.to_string()),
+    ])
+    .style(style)
 }

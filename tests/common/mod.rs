@@ -4,10 +4,22 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::sync::Mutex;
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 
-/// Multi-process runs in one test binary take turns: each uses both cores at SCHED_FIFO.
-pub static RUNS: Mutex<()> = Mutex::new(());
+/// Every test of the system binary takes this: a real-time run exclusively (it uses both cores
+/// at SCHED_FIFO, and a test beside it would be the weather it must not depend on), every other
+/// test shared with the others like it.
+static TURNS: RwLock<()> = RwLock::new(());
+
+/// The whole machine, for a test that flies in real time.
+pub fn exclusive() -> RwLockWriteGuard<'static, ()> {
+    TURNS.write().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A turn beside other tests that do not fly in real time.
+pub fn shared() -> RwLockReadGuard<'static, ()> {
+    TURNS.read().unwrap_or_else(|e| e.into_inner())
+}
 
 pub fn skybus() -> Command {
     Command::new(env!("CARGO_BIN_EXE_skybus"))
@@ -24,7 +36,7 @@ pub fn scratch(name: &str) -> PathBuf {
 
 /// The default deployment text, pointing at the embedded aircraft so it works from any dir.
 pub fn default_toml() -> String {
-    skybus::flight::DEFAULT_DEPLOYMENT.replace(
+    skybus_flight::DEFAULT_DEPLOYMENT.replace(
         "file = \"aircraft/heavy-transport.toml\"",
         "file = \"embedded:heavy-transport\"",
     )
@@ -174,10 +186,11 @@ pub fn leftovers_of(pid: u32) -> Vec<PathBuf> {
 
 /// Python packages the tests use as participants and readers nobody here wrote (`.ci/run`
 /// installs the same ones).
-pub const PYTHON_PACKAGES: [&str; 5] = [
+pub const PYTHON_PACKAGES: [&str; 6] = [
     "iceoryx2==0.10.0",
     "mcap==1.6.0",
     "jsonschema==4.23.0",
+    "junitparser==3.2.0",
     "jsbsim==1.3.3",
     "eclipse-zenoh==1.10.2",
 ];
@@ -203,7 +216,10 @@ fn set_up_python() -> PathBuf {
     let py = venv.join("bin").join("python");
     let ready = |py: &Path| {
         Command::new(py)
-            .args(["-c", "import iceoryx2, mcap, jsonschema, jsbsim, zenoh"])
+            .args([
+                "-c",
+                "import iceoryx2, mcap, jsonschema, junitparser, jsbsim, zenoh",
+            ])
             .output()
             .is_ok_and(|o| o.status.success())
     };
@@ -227,4 +243,103 @@ fn set_up_python() -> PathBuf {
         );
     }
     py
+}
+
+/// Makes this test process find the service binaries beside the built `skybus` (a test binary
+/// runs from `target/<profile>/deps/`, where `config::catalog::default_bin_dir` would look).
+pub fn use_built_binaries() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let dir = Path::new(env!("CARGO_BIN_EXE_skybus")).parent().unwrap();
+        // SAFETY: set once, before any thread of this test process reads the environment for it.
+        unsafe { std::env::set_var("SKYBUS_BIN_DIR", dir) };
+    });
+}
+
+/// Loads deployment `path` (None: the default deployment, as `skybus` embeds it) in this
+/// process, as `skybus` does: asking the binaries beside the built `skybus`.
+pub fn load(path: Option<&Path>) -> skybus::config::LoadedDeployment {
+    use_built_binaries();
+    let opts = skybus::config::LoadOptions::default();
+    match path {
+        Some(p) => skybus::config::load_file(p, &opts),
+        None => skybus::config::load_text(
+            skybus_flight::DEFAULT_DEPLOYMENT,
+            "<embedded>/config/default.toml",
+            None,
+            &opts,
+        ),
+    }
+    .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A binary of another workspace crate (`yaw-damper`, `relay`, `skybus-zenoh-gateway`), beside
+/// the built `skybus`: `cargo test` builds it because its crate has tests of its own.
+pub fn workspace_bin(name: &str) -> PathBuf {
+    let bin = Path::new(env!("CARGO_BIN_EXE_skybus"))
+        .parent()
+        .unwrap()
+        .join(name);
+    assert!(
+        bin.exists(),
+        "{} is not built: run the workspace's tests (`cargo test --release` at the root) or `cargo build --release --workspace`",
+        bin.display()
+    );
+    bin
+}
+
+/// Replays the recording of the run in `dir` (`skybus replay DIR/record.mcap`, the deployment
+/// taken from the recording) and checks it: bit for bit, or, where the run missed a deadline,
+/// identical up to its first miss (the only thing allowed to break determinism). Returns the
+/// replay's report.
+pub fn assert_replays(dir: &Path) -> serde_json::Value {
+    let out = skybus()
+        .args(["replay", "--json", "--out"])
+        .arg(dir.join("replay"))
+        .arg(dir.join("record.mcap"))
+        .output()
+        .unwrap();
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|_| panic!("replay failed: {}", String::from_utf8_lossy(&out.stderr)));
+    // A lockstep run (lockstep.json, no report.json) misses nothing.
+    let first_miss = if dir.join("report.json").exists() {
+        report(dir)["tasks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|t| t["first_miss_s"].as_f64())
+            .fold(f64::INFINITY, f64::min)
+    } else {
+        f64::INFINITY
+    };
+    if let Some(d) = r["first_difference"].as_object() {
+        let at = d["logical_s"].as_f64().unwrap();
+        assert!(
+            at >= first_miss,
+            "the replay differs at {at} s, before the run's first miss ({first_miss} s): {r}"
+        );
+        eprintln!("note: replay identical up to the run's first miss at {first_miss} s (differs at {at} s)");
+    } else {
+        assert_eq!(r["identical"], true, "{r}");
+    }
+    let compared: u64 = r["compared"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c[1].as_u64().unwrap())
+        .sum();
+    assert!(compared > 0, "nothing compared: {r}");
+    r
+}
+
+/// Logical time (ns) of the first miss, skip or late start in a run; `u64::MAX` if none.
+pub fn first_miss_ns(d: &Path) -> u64 {
+    report(d)["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|t| t["first_miss_s"].as_f64())
+        .map(|s| (s * 1e9).round() as u64)
+        .min()
+        .unwrap_or(u64::MAX)
 }

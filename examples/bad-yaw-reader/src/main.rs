@@ -23,8 +23,10 @@ impl Task for Reads {
 fn main() -> std::process::ExitCode {
     Registry::new()
         .kind(
-            Kind::new("stale-yaw-reader", |ctx: &mut Context| Ok(Reads(ctx.reader("command")?)))
-                .input::<StaleYawDamperCommand>("command"),
+            Kind::new("stale-yaw-reader", |ctx: &mut Context| {
+                Ok(Reads(ctx.reader("command")?))
+            })
+            .input::<StaleYawDamperCommand>("command"),
         )
         .main()
 }

@@ -39,7 +39,8 @@ impl Task for Source {
     fn step(&mut self, r: &Release) {
         let now = monotonic_ns();
         if self.last_ns != 0 {
-            self.interval.record((now - self.last_ns).abs_diff(r.period_ns));
+            self.interval
+                .record((now - self.last_ns).abs_diff(r.period_ns));
         }
         self.last_ns = now;
         let _ = self.out.publish(RelayToken {
@@ -76,10 +77,17 @@ impl Task for Relay {
 
     fn step(&mut self, r: &Release) {
         let i = self.input.read_at(r.logical_ns);
-        let Some(t) = i.value.filter(|_| i.fresh) else { return };
-        self.hop.record(monotonic_ns().saturating_sub(t.header.publish_ns));
+        let Some(t) = i.value.filter(|_| i.fresh) else {
+            return;
+        };
+        self.hop
+            .record(monotonic_ns().saturating_sub(t.header.publish_ns));
         let _ = self.out.publish(RelayToken {
-            header: Header { logical_ns: r.valid_from_ns, origin_ns: t.header.origin_ns, ..Default::default() },
+            header: Header {
+                logical_ns: r.valid_from_ns,
+                origin_ns: t.header.origin_ns,
+                ..Default::default()
+            },
             hops: t.hops + 1,
             index: t.index,
             reserved: 0,
@@ -87,7 +95,10 @@ impl Task for Relay {
     }
 
     fn ports(&self) -> Vec<PortReport> {
-        vec![PortReport::of_reader(&self.input), PortReport::of_writer(&self.out)]
+        vec![
+            PortReport::of_reader(&self.input),
+            PortReport::of_writer(&self.out),
+        ]
     }
 
     fn histograms(&self) -> Vec<(String, LatencyHistogram)> {
@@ -107,7 +118,9 @@ struct Sink {
 impl Task for Sink {
     fn step(&mut self, r: &Release) {
         let i = self.input.read_at(r.logical_ns);
-        let Some(t) = i.value.filter(|_| i.fresh) else { return };
+        let Some(t) = i.value.filter(|_| i.fresh) else {
+            return;
+        };
         if self.last_index == Some(t.index) {
             return;
         }
@@ -130,7 +143,10 @@ impl Task for Sink {
     }
 
     fn histograms(&self) -> Vec<(String, LatencyHistogram)> {
-        vec![("hop".into(), self.hop.clone()), ("e2e".into(), self.e2e.clone())]
+        vec![
+            ("hop".into(), self.hop.clone()),
+            ("e2e".into(), self.e2e.clone()),
+        ]
     }
 }
 
@@ -138,13 +154,21 @@ fn main() -> std::process::ExitCode {
     Registry::new()
         .kind(
             Kind::new("relay-source", |ctx: &mut Context| {
-                Ok(Source { out: ctx.writer("out")?, last_ns: 0, interval: LatencyHistogram::new() })
+                Ok(Source {
+                    out: ctx.writer("out")?,
+                    last_ns: 0,
+                    interval: LatencyHistogram::new(),
+                })
             })
             .output::<RelayToken>("out"),
         )
         .kind(
             Kind::new("relay", |ctx: &mut Context| {
-                Ok(Relay { input: ctx.reader("in")?, out: ctx.writer("out")?, hop: LatencyHistogram::new() })
+                Ok(Relay {
+                    input: ctx.reader("in")?,
+                    out: ctx.writer("out")?,
+                    hop: LatencyHistogram::new(),
+                })
             })
             .input::<RelayToken>("in")
             .output::<RelayToken>("out"),

@@ -21,6 +21,7 @@ use crossbeam_queue::ArrayQueue;
 use serde::Deserialize;
 use skybus::bus::{header_of, PortReport, RawReader, RawWriter};
 use skybus::component::{Context, Kind, Registry};
+use skybus::config::PortInfo;
 use skybus::exec::{Release, Task};
 use skybus::metrics::LatencyHistogram;
 use skybus::msg::{Header, MessageLayout};
@@ -40,7 +41,11 @@ const QUEUE: usize = 64;
 
 fn main() -> ExitCode {
     Registry::new()
-        .kind(Kind::new("zenoh-gateway", ZenohGateway::build).declared_ports())
+        .kind(
+            Kind::new("zenoh-gateway", ZenohGateway::build)
+                .declared_ports()
+                .boundary(),
+        )
         .main()
 }
 
@@ -97,7 +102,6 @@ fn word(b: &[u8], i: usize) -> u64 {
 }
 
 use skybus::time::realtime_ns;
-
 
 /// CLOCK_REALTIME − CLOCK_MONOTONIC now (ns).
 fn realtime_offset() -> i64 {
@@ -200,12 +204,18 @@ fn quoted(s: &str) -> String {
 }
 
 fn list(v: &[String]) -> String {
-    format!("[{}]", v.iter().map(|s| quoted(s)).collect::<Vec<_>>().join(","))
+    format!(
+        "[{}]",
+        v.iter().map(|s| quoted(s)).collect::<Vec<_>>().join(",")
+    )
 }
 
 fn zenoh_config(p: &Params) -> Result<zenoh::Config, String> {
     if !matches!(p.mode.as_str(), "peer" | "client") {
-        return Err(format!("params.mode: `{}` is not \"peer\" or \"client\"", p.mode));
+        return Err(format!(
+            "params.mode: `{}` is not \"peer\" or \"client\"",
+            p.mode
+        ));
     }
     let mut c = zenoh::Config::default();
     for (key, value) in [
@@ -230,7 +240,11 @@ fn zenoh_config(p: &Params) -> Result<zenoh::Config, String> {
 
 /// The I/O thread: normal priority, on any CPU, so Zenoh's own runtime threads (spawned from
 /// it) never inherit a real-time task's policy or core.
-fn io_thread(plan: IoPlan, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender<Result<(), String>>) {
+fn io_thread(
+    plan: IoPlan,
+    stop: Arc<AtomicBool>,
+    ready: std::sync::mpsc::Sender<Result<(), String>>,
+) {
     skybus::exec::rt::set_normal();
     skybus::exec::rt::unpin();
     let session = match zenoh::open(plan.config).wait() {
@@ -245,7 +259,9 @@ fn io_thread(plan: IoPlan, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender
         match session.declare_publisher(key.clone()).wait() {
             Ok(p) => publishers.push((p, frames, errors)),
             Err(e) => {
-                let _ = ready.send(Err(format!("cannot declare a Zenoh publisher on `{key}`: {e}")));
+                let _ = ready.send(Err(format!(
+                    "cannot declare a Zenoh publisher on `{key}`: {e}"
+                )));
                 return;
             }
         }
@@ -270,7 +286,9 @@ fn io_thread(plan: IoPlan, stop: Arc<AtomicBool>, ready: std::sync::mpsc::Sender
         match sub {
             Ok(s) => subscribers.push(s),
             Err(e) => {
-                let _ = ready.send(Err(format!("cannot declare a Zenoh subscriber on `{key}`: {e}")));
+                let _ = ready.send(Err(format!(
+                    "cannot declare a Zenoh subscriber on `{key}`: {e}"
+                )));
                 return;
             }
         }
@@ -298,7 +316,9 @@ impl ZenohGateway {
         let ports = ctx.ports().to_vec();
         for name in p.ports.keys() {
             if !ports.iter().any(|q| &q.name == name) {
-                return Err(format!("params.ports.{name} describes a port that is not wired"));
+                return Err(format!(
+                    "params.ports.{name} describes a port that is not wired"
+                ));
             }
         }
         let mut inbound = Vec::new();
@@ -313,77 +333,273 @@ impl ZenohGateway {
                 .ports
                 .get(&info.name)
                 .ok_or_else(|| format!("params.ports.{} is missing", info.name))?;
-            if spec.type_name != info.layout.type_name {
-                return Err(format!("params.ports.{}.type: `{}` is not the port's `{}`", info.name, spec.type_name, info.layout.type_name));
-            }
-            if info.layout.size > MAX_MESSAGE {
-                return Err(format!("params.ports.{}: a {}-byte message is larger than a frame carries ({MAX_MESSAGE} bytes)", info.name, info.layout.size));
-            }
-            zenoh::key_expr::KeyExpr::try_from(spec.key.clone())
-                .map_err(|e| format!("params.ports.{}.key: `{}` is not a Zenoh key: {e}", info.name, spec.key))?;
+            check_port(&info, spec)?;
             let frames = Arc::new(ArrayQueue::new(QUEUE));
             let count = Arc::new(AtomicU64::new(0));
             if info.is_input() {
                 if spec.stale_after_ms.is_some() {
                     return Err(format!("params.ports.{}.stale_after_ms belongs to ports that bring a remote topic in", info.name));
                 }
-                io.out.push((spec.key.clone(), frames.clone(), count.clone()));
-                outbound.push(Outbound {
-                    reader: ctx.raw_reader(&info.name)?,
-                    layout_id: layout_id(&info.layout),
-                    frames,
-                    put_errors: count,
-                    frame: Frame::EMPTY,
-                    counts: [0; 4],
-                    names: names(&info.name, &OUT_COUNTERS),
-                });
+                io.out
+                    .push((spec.key.clone(), frames.clone(), count.clone()));
+                outbound.push(Outbound::new(ctx, &info, frames, count)?);
             } else {
-                io.inn.push((spec.key.clone(), frames.clone(), count.clone()));
-                inbound.push(Inbound {
-                    port: info.name.clone(),
-                    writer: ctx.raw_writer(&info.name)?,
-                    layout_id: layout_id(&info.layout),
-                    frames,
-                    overflow: count,
-                    msg: vec![0; info.layout.size],
-                    writer_id: None,
-                    stale_after_ns: info.stale_after_us.unwrap_or(1_000_000) * 1000,
-                    last_logical: None,
-                    last_accept_mono: None,
-                    counts: [0; 9],
-                    names: names(&info.name, &IN_COUNTERS),
-                    hop: LatencyHistogram::new(),
-                    wait: LatencyHistogram::new(),
-                });
+                io.inn
+                    .push((spec.key.clone(), frames.clone(), count.clone()));
+                inbound.push(Inbound::new(ctx, &info, frames, count)?);
             }
         }
         let stop = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = std::sync::mpsc::channel();
-        let s = stop.clone();
-        let handle = std::thread::Builder::new()
-            .name("zenoh-io".into())
-            .spawn(move || io_thread(io, s, tx))
-            .map_err(|e| format!("cannot start the Zenoh I/O thread: {e}"))?;
-        rx.recv_timeout(Duration::from_secs(20))
-            .map_err(|_| "the Zenoh session did not open within 20 s".to_string())??;
-        // Who writes: this deployment's task, the same across its restarts, different for any
-        // other deployment or task publishing on the key.
-        let writer_id = {
-            let who = format!("{}/{}", ctx.deployment_name(), ctx.spec().name);
-            let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-            for b in who.bytes() {
-                h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
-            }
-            h | 1
-        };
+        let io = start_io(io, stop.clone())?;
         Ok(Self {
             inbound,
             outbound,
-            writer_id,
-            io: handle.thread().clone(),
+            writer_id: writer_id(ctx),
+            io,
             stop,
         })
     }
+}
+
+/// The port's params agree with its wiring: the same type, a message that fits a frame, and
+/// a valid Zenoh key.
+fn check_port(info: &PortInfo, spec: &PortSpec) -> Result<(), String> {
+    if spec.type_name != info.layout.type_name {
+        return Err(format!(
+            "params.ports.{}.type: `{}` is not the port's `{}`",
+            info.name, spec.type_name, info.layout.type_name
+        ));
+    }
+    if info.layout.size > MAX_MESSAGE {
+        return Err(format!("params.ports.{}: a {}-byte message is larger than a frame carries ({MAX_MESSAGE} bytes)", info.name, info.layout.size));
+    }
+    zenoh::key_expr::KeyExpr::try_from(spec.key.clone()).map_err(|e| {
+        format!(
+            "params.ports.{}.key: `{}` is not a Zenoh key: {e}",
+            info.name, spec.key
+        )
+    })?;
+    Ok(())
+}
+
+/// Starts the I/O thread on `io` and waits until its session and keys are declared: the
+/// thread's handle, to wake it.
+fn start_io(io: IoPlan, stop: Arc<AtomicBool>) -> Result<std::thread::Thread, String> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let handle = std::thread::Builder::new()
+        .name("zenoh-io".into())
+        .spawn(move || io_thread(io, stop, tx))
+        .map_err(|e| format!("cannot start the Zenoh I/O thread: {e}"))?;
+    rx.recv_timeout(Duration::from_secs(20))
+        .map_err(|_| "the Zenoh session did not open within 20 s".to_string())??;
+    Ok(handle.thread().clone())
+}
+
+/// Who writes: this deployment's task, the same across its restarts, different for any
+/// other deployment or task publishing on the key.
+fn writer_id(ctx: &Context) -> u64 {
+    let who = format!("{}/{}", ctx.deployment_name(), ctx.spec().name);
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in who.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+    }
+    h | 1
+}
+
+impl Outbound {
+    /// The local topic of input port `info`, sent through `frames`.
+    fn new(
+        ctx: &mut Context,
+        info: &PortInfo,
+        frames: Arc<ArrayQueue<Frame>>,
+        put_errors: Arc<AtomicU64>,
+    ) -> Result<Self, String> {
+        Ok(Outbound {
+            reader: ctx.raw_reader(&info.name)?,
+            layout_id: layout_id(&info.layout),
+            frames,
+            put_errors,
+            frame: Frame::EMPTY,
+            counts: [0; 4],
+            names: names(&info.name, &OUT_COUNTERS),
+        })
+    }
+
+    /// Puts the sample valid at `logical_ns`, if new, on the queue as one frame: whether it
+    /// was queued.
+    fn send(&mut self, logical_ns: u64, writer_id: u64, c: &Clocks) -> bool {
+        self.counts[2] = self.put_errors.load(Relaxed);
+        let input = self.reader.read_at(logical_ns);
+        if input.stale {
+            self.counts[3] += 1;
+        }
+        let (Some((h, bytes)), true) = (input.value, input.fresh) else {
+            return false;
+        };
+        let f = &mut self.frame;
+        f.len = HEAD + bytes.len();
+        f.bytes[..8].copy_from_slice(&MAGIC);
+        let head = [
+            writer_id,
+            self.layout_id,
+            c.epoch_rt as u64,
+            c.now_rt as u64,
+            (h.origin_ns as i64 + c.offset) as u64,
+        ];
+        for (i, w) in head.iter().enumerate() {
+            f.bytes[8 + i * 8..16 + i * 8].copy_from_slice(&w.to_le_bytes());
+        }
+        f.bytes[HEAD..f.len].copy_from_slice(bytes);
+        if self.frames.push(*f).is_err() {
+            self.counts[1] += 1;
+            false
+        } else {
+            self.counts[0] += 1;
+            true
+        }
+    }
+}
+
+impl Inbound {
+    /// The remote topic of output port `info`, received through `frames`.
+    fn new(
+        ctx: &mut Context,
+        info: &PortInfo,
+        frames: Arc<ArrayQueue<Frame>>,
+        overflow: Arc<AtomicU64>,
+    ) -> Result<Self, String> {
+        Ok(Inbound {
+            port: info.name.clone(),
+            writer: ctx.raw_writer(&info.name)?,
+            layout_id: layout_id(&info.layout),
+            frames,
+            overflow,
+            msg: vec![0; info.layout.size],
+            writer_id: None,
+            stale_after_ns: info.stale_after_us.unwrap_or(1_000_000) * 1000,
+            last_logical: None,
+            last_accept_mono: None,
+            counts: [0; 9],
+            names: names(&info.name, &IN_COUNTERS),
+            hop: LatencyHistogram::new(),
+            wait: LatencyHistogram::new(),
+        })
+    }
+
+    /// Publishes every frame received since the last release that passes the checks; counts
+    /// a stale release when none did and the last accepted one is older than the stale limit.
+    fn receive(&mut self, c: &Clocks) {
+        self.counts[6] = self.overflow.load(Relaxed);
+        let mut published = false;
+        while let Some(f) = self.frames.pop() {
+            if let Some(a) = self.admit(&f, c.epoch_rt) {
+                published |= self.publish(&f, a, c);
+            }
+        }
+        if !published
+            && self
+                .last_accept_mono
+                .is_none_or(|t| c.now_mono - t > self.stale_after_ns)
+        {
+            self.counts[8] += 1;
+        }
+    }
+
+    /// The checks of a received frame (magic and length, layout, single writer, logical time
+    /// on this box's timeline, after the last published), each refusal counted.
+    fn admit(&mut self, f: &Frame, epoch_rt: i64) -> Option<Admitted> {
+        if f.len != HEAD + self.msg.len() || f.bytes[..8] != MAGIC {
+            self.counts[1] += 1;
+            return None;
+        }
+        let b = &f.bytes[..f.len];
+        let (id, layout, remote_epoch, sent_rt, origin_rt) = (
+            word(b, 1),
+            word(b, 2),
+            word(b, 3) as i64,
+            word(b, 4) as i64,
+            word(b, 5) as i64,
+        );
+        if layout != self.layout_id {
+            self.counts[2] += 1;
+            return None;
+        }
+        // One writer per key: another is refused while the first is alive (a restart of
+        // the first is the same writer); after the first has been quiet beyond the stale
+        // limit, another may take over (a standby box).
+        match self.writer_id {
+            Some((w, last)) if w != id && sent_rt - last < self.stale_after_ns as i64 => {
+                self.counts[3] += 1;
+                return None;
+            }
+            _ => self.writer_id = Some((id, sent_rt)),
+        }
+        let h = header_of(&b[HEAD..]);
+        // The sender's logical time on this box's timeline.
+        let logical = h.logical_ns as i64 + (remote_epoch - epoch_rt);
+        if logical < 0 {
+            self.counts[4] += 1;
+            return None;
+        }
+        let logical = logical as u64;
+        if self.last_logical.is_some_and(|l| logical <= l) {
+            self.counts[5] += 1;
+            return None;
+        }
+        Some(Admitted {
+            logical,
+            header: h,
+            sent_rt,
+            origin_rt,
+        })
+    }
+
+    /// Publishes an admitted frame's message with its logical and origin times on this box's
+    /// timeline: whether it was published.
+    fn publish(&mut self, f: &Frame, a: Admitted, c: &Clocks) -> bool {
+        self.msg.copy_from_slice(&f.bytes[HEAD..f.len]);
+        let local = Header {
+            logical_ns: a.logical,
+            origin_ns: (a.origin_rt - c.offset).clamp(0, c.now_mono as i64) as u64,
+            flags: a.header.flags,
+            ..Default::default()
+        };
+        // SAFETY: every skybus message starts with its Header.
+        unsafe { core::ptr::write_unaligned(self.msg.as_mut_ptr() as *mut Header, local) };
+        match self.writer.publish(&mut self.msg) {
+            Ok(()) => {
+                self.counts[0] += 1;
+                self.last_logical = Some(a.logical);
+                self.last_accept_mono = Some(c.now_mono);
+                self.hop.record((f.received_rt - a.sent_rt).max(0) as u64);
+                self.wait.record((c.now_rt - f.received_rt).max(0) as u64);
+                true
+            }
+            Err(_) => {
+                self.counts[7] += 1;
+                false
+            }
+        }
+    }
+}
+
+/// A received frame that passed the checks: its logical time here, its message's header, and
+/// its send and origin times (CLOCK_REALTIME ns).
+struct Admitted {
+    logical: u64,
+    header: Header,
+    sent_rt: i64,
+    origin_rt: i64,
+}
+
+/// The clocks of one release.
+struct Clocks {
+    /// CLOCK_REALTIME − CLOCK_MONOTONIC, ns.
+    offset: i64,
+    now_mono: u64,
+    now_rt: i64,
+    /// This box's epoch on CLOCK_REALTIME, as its launcher set it.
+    epoch_rt: i64,
 }
 
 impl Task for ZenohGateway {
@@ -402,111 +618,19 @@ impl Task for ZenohGateway {
     fn step(&mut self, r: &Release) {
         let offset = realtime_offset();
         let now_mono = skybus::exec::clock::monotonic_ns();
-        let now_rt = now_mono as i64 + offset;
-        // This box's epoch on CLOCK_REALTIME, as its launcher set it.
-        let epoch_rt = skybus::exec::epoch_realtime_ns().unwrap_or(0);
+        let clocks = Clocks {
+            offset,
+            now_mono,
+            now_rt: now_mono as i64 + offset,
+            // This box's epoch on CLOCK_REALTIME, as its launcher set it.
+            epoch_rt: skybus::exec::epoch_realtime_ns().unwrap_or(0),
+        };
         for port in &mut self.inbound {
-            port.counts[6] = port.overflow.load(Relaxed);
-            let mut published = false;
-            while let Some(f) = port.frames.pop() {
-                if f.len != HEAD + port.msg.len() || f.bytes[..8] != MAGIC {
-                    port.counts[1] += 1;
-                    continue;
-                }
-                let b = &f.bytes[..f.len];
-                let (id, layout, remote_epoch, sent_rt, origin_rt) = (
-                    word(b, 1),
-                    word(b, 2),
-                    word(b, 3) as i64,
-                    word(b, 4) as i64,
-                    word(b, 5) as i64,
-                );
-                if layout != port.layout_id {
-                    port.counts[2] += 1;
-                    continue;
-                }
-                // One writer per key: another is refused while the first is alive (a restart of
-                // the first is the same writer); after the first has been quiet beyond the stale
-                // limit, another may take over (a standby box).
-                match port.writer_id {
-                    Some((w, last)) if w != id && sent_rt - last < port.stale_after_ns as i64 => {
-                        port.counts[3] += 1;
-                        continue;
-                    }
-                    _ => port.writer_id = Some((id, sent_rt)),
-                }
-                let message = &b[HEAD..];
-                let h = header_of(message);
-                // The sender's logical time on this box's timeline.
-                let logical = h.logical_ns as i64 + (remote_epoch - epoch_rt);
-                if logical < 0 {
-                    port.counts[4] += 1;
-                    continue;
-                }
-                let logical = logical as u64;
-                if port.last_logical.is_some_and(|l| logical <= l) {
-                    port.counts[5] += 1;
-                    continue;
-                }
-                port.msg.copy_from_slice(message);
-                let local = Header {
-                    logical_ns: logical,
-                    origin_ns: (origin_rt - offset).clamp(0, now_mono as i64) as u64,
-                    flags: h.flags,
-                    ..Default::default()
-                };
-                // SAFETY: every skybus message starts with its Header.
-                unsafe { core::ptr::write_unaligned(port.msg.as_mut_ptr() as *mut Header, local) };
-                match port.writer.publish(&mut port.msg) {
-                    Ok(()) => {
-                        port.counts[0] += 1;
-                        port.last_logical = Some(logical);
-                        port.last_accept_mono = Some(now_mono);
-                        published = true;
-                        port.hop.record((f.received_rt - sent_rt).max(0) as u64);
-                        port.wait.record((now_rt - f.received_rt).max(0) as u64);
-                    }
-                    Err(_) => port.counts[7] += 1,
-                }
-            }
-            if !published
-                && port
-                    .last_accept_mono
-                    .is_none_or(|t| now_mono - t > port.stale_after_ns)
-            {
-                port.counts[8] += 1;
-            }
+            port.receive(&clocks);
         }
         let mut sent = false;
         for port in &mut self.outbound {
-            port.counts[2] = port.put_errors.load(Relaxed);
-            let input = port.reader.read_at(r.logical_ns);
-            if input.stale {
-                port.counts[3] += 1;
-            }
-            let (Some((h, bytes)), true) = (input.value, input.fresh) else {
-                continue;
-            };
-            let f = &mut port.frame;
-            f.len = HEAD + bytes.len();
-            f.bytes[..8].copy_from_slice(&MAGIC);
-            let head = [
-                self.writer_id,
-                port.layout_id,
-                epoch_rt as u64,
-                now_rt as u64,
-                (h.origin_ns as i64 + offset) as u64,
-            ];
-            for (i, w) in head.iter().enumerate() {
-                f.bytes[8 + i * 8..16 + i * 8].copy_from_slice(&w.to_le_bytes());
-            }
-            f.bytes[HEAD..f.len].copy_from_slice(bytes);
-            if port.frames.push(*f).is_err() {
-                port.counts[1] += 1;
-            } else {
-                port.counts[0] += 1;
-                sent = true;
-            }
+            sent |= port.send(r.logical_ns, self.writer_id, &clocks);
         }
         if sent {
             // The hand-off to the I/O thread (one futex wake): the gateway's IPC.
@@ -520,7 +644,11 @@ impl Task for ZenohGateway {
             .iter()
             .map(|i| PortReport::of_raw_writer(&i.writer))
             .collect();
-        v.extend(self.outbound.iter().map(|o| PortReport::of_raw_reader(&o.reader)));
+        v.extend(
+            self.outbound
+                .iter()
+                .map(|o| PortReport::of_raw_reader(&o.reader)),
+        );
         v
     }
 

@@ -8,7 +8,10 @@ use std::time::{Duration, Instant};
 struct BenchApp {}
 
 fn main() -> CuResult<()> {
-    let secs: u64 = std::env::var("BENCH_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    let secs: u64 = std::env::var("BENCH_SECS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10);
 
     // builder() defaults to NoopLogger/NoopSectionStorage: no unified log file, no helpers.
     // (For a real log: .with_log_path("logs/bench.copper", Some(100 * 1024 * 1024))?)

@@ -6,7 +6,9 @@ use cu29::bincode::{Decode, Encode};
 use cu29::prelude::*;
 use serde::{Deserialize, Serialize};
 
-#[derive(Default, Debug, Clone, Copy, PartialEq, Encode, Decode, Serialize, Deserialize, Reflect)]
+#[derive(
+    Default, Debug, Clone, Copy, PartialEq, Encode, Decode, Serialize, Deserialize, Reflect,
+)]
 #[bincode(crate = "cu29::bincode")]
 pub struct Msg64 {
     pub seq: u64,
@@ -18,7 +20,10 @@ const _: () = assert!(core::mem::size_of::<Msg64>() == 64);
 
 /// CLOCK_MONOTONIC, ns: the clock the skybus and dora runs are measured with.
 pub fn now_ns() -> u64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
     t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
@@ -34,7 +39,12 @@ pub fn write_samples(node: &str, series: &[(&str, &[u64])], extra: &[(&str, u64)
             s.push(',');
         }
         s.push_str(&format!("\"{name}\":["));
-        s.push_str(&v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(","));
+        s.push_str(
+            &v.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
         s.push(']');
     }
     for (name, v) in extra {
@@ -58,7 +68,10 @@ impl CuSrcTask for Src64 {
     where
         Self: Sized,
     {
-        Ok(Self { intervals: Vec::with_capacity(1 << 20), ..Default::default() })
+        Ok(Self {
+            intervals: Vec::with_capacity(1 << 20),
+            ..Default::default()
+        })
     }
     fn process(&mut self, _ctx: &CuContext, output: &mut Self::Output<'_>) -> CuResult<()> {
         let now = now_ns();
@@ -66,12 +79,20 @@ impl CuSrcTask for Src64 {
             self.intervals.push(now - l);
         }
         self.last = Some(now);
-        output.set_payload(Msg64 { seq: self.seq, src_ns: now_ns(), ..Default::default() });
+        output.set_payload(Msg64 {
+            seq: self.seq,
+            src_ns: now_ns(),
+            ..Default::default()
+        });
         self.seq += 1;
         Ok(())
     }
     fn stop(&mut self, _ctx: &CuContext) -> CuResult<()> {
-        write_samples("src", &[("interval_ns", &self.intervals)], &[("sent", self.seq)]);
+        write_samples(
+            "src",
+            &[("interval_ns", &self.intervals)],
+            &[("sent", self.seq)],
+        );
         Ok(())
     }
 }
@@ -89,7 +110,9 @@ impl CuTask for Filter64 {
     where
         Self: Sized,
     {
-        Ok(Self { hop: Vec::with_capacity(1 << 20) })
+        Ok(Self {
+            hop: Vec::with_capacity(1 << 20),
+        })
     }
     fn process(
         &mut self,
@@ -131,7 +154,11 @@ impl CuSinkTask for Sink64 {
     where
         Self: Sized,
     {
-        Ok(Self { hop: Vec::with_capacity(1 << 20), e2e: Vec::with_capacity(1 << 20), ..Default::default() })
+        Ok(Self {
+            hop: Vec::with_capacity(1 << 20),
+            e2e: Vec::with_capacity(1 << 20),
+            ..Default::default()
+        })
     }
     fn process(&mut self, _ctx: &CuContext, input: &Self::Input<'_>) -> CuResult<()> {
         if let Some(m) = input.payload() {

@@ -3,7 +3,10 @@
 
 /// CLOCK_MONOTONIC, ns.
 pub fn now_ns() -> u64 {
-    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut t) };
     t.tv_sec as u64 * 1_000_000_000 + t.tv_nsec as u64
 }
@@ -29,7 +32,12 @@ pub fn write_samples(node: &str, series: &[(&str, &[u64])], extra: &[(&str, u64)
             s.push(',');
         }
         s.push_str(&format!("\"{name}\":["));
-        s.push_str(&v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(","));
+        s.push_str(
+            &v.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+        );
         s.push(']');
     }
     for (name, v) in extra {

@@ -1,0 +1,157 @@
+//! SCHED_DEADLINE for a task thread: a reservation (runtime = the task's WCET budget, deadline,
+//! period) that the kernel's constant-bandwidth server enforces. A thread that spends its
+//! runtime is throttled until its next period, so it cannot take another task's time; with
+//! `SCHED_FLAG_DL_OVERRUN` the kernel also sends SIGXCPU, which is counted here as the task's
+//! `budget_overruns`.
+//!
+//! A step that runs through [`RUNAWAY_BUDGETS`] budgets without returning is a runaway: the
+//! handler ends the process with [`EXIT_RUNAWAY`] (async-signal-safe `_exit`), and the launcher
+//! restarts it from its checkpoints — found within that many of its periods, by the kernel's
+//! accounting rather than a heartbeat timeout.
+//!
+//! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
+//! gets up to one tick (1–4 ms) beyond its runtime before it is throttled; `skybus doctor`
+//! says whether this kernel has `HRTICK_DL`.
+
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The exit status of a service whose task ran away (a step through [`RUNAWAY_BUDGETS`]
+/// budgets without returning).
+pub const EXIT_RUNAWAY: i32 = 86;
+
+/// Budgets a single step may run through before it is taken for a runaway.
+pub const RUNAWAY_BUDGETS: u32 = 3;
+
+thread_local! {
+    /// SIGXCPUs since this thread's current step began.
+    static STEP_OVERRUNS: Cell<u32> = const { Cell::new(0) };
+    /// SIGXCPUs over the thread's life.
+    static OVERRUNS: Cell<u64> = const { Cell::new(0) };
+    /// The thread is a deadline task thread (other threads block SIGXCPU).
+    static RESERVED: Cell<bool> = const { Cell::new(false) };
+    /// The task's live slot, for `top` and the launcher's health monitor.
+    static SLOT: Cell<Option<&'static AtomicU64>> = const { Cell::new(None) };
+}
+
+/// Whether a runaway ends its process (the health table's `budget_overrun` action is not
+/// `log`); else the kernel's throttling alone holds it to its budget.
+static RUNAWAY_EXIT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Sets whether a runaway ends its process (see [`RUNAWAY_EXIT`]).
+pub fn set_runaway_exit(exit: bool) {
+    RUNAWAY_EXIT.store(exit, Ordering::Relaxed);
+}
+
+/// SIGXCPUs that reached a thread without a reservation (the kernel sends the signal to the
+/// process; it is meant for the overrunning thread, which is the one running).
+pub static UNATTRIBUTED_OVERRUNS: AtomicU64 = AtomicU64::new(0);
+
+extern "C" fn on_sigxcpu(_: libc::c_int) {
+    // Only thread-locals of plain cells and atomics: nothing here allocates or locks.
+    if !RESERVED.with(|r| r.get()) {
+        UNATTRIBUTED_OVERRUNS.fetch_add(1, Ordering::Relaxed);
+        return;
+    }
+    OVERRUNS.with(|c| c.set(c.get() + 1));
+    if let Some(slot) = SLOT.with(|s| s.get()) {
+        slot.fetch_add(1, Ordering::Relaxed);
+    }
+    let n = STEP_OVERRUNS.with(|c| {
+        c.set(c.get() + 1);
+        c.get()
+    });
+    if n >= RUNAWAY_BUDGETS && RUNAWAY_EXIT.load(Ordering::Relaxed) {
+        // SAFETY: _exit is async-signal-safe; the launcher restarts the service.
+        unsafe { libc::_exit(EXIT_RUNAWAY) };
+    }
+}
+
+/// Installs the SIGXCPU handler for the process and blocks SIGXCPU on the calling thread, so
+/// that every thread spawned from it blocks it too and only deadline task threads (which
+/// unblock it in [`reserve`]) receive it. Call first in a service's `main`, before any thread.
+pub fn prepare_process() {
+    // SAFETY: a zeroed sigaction with a plain handler; sigset operations on local sets.
+    unsafe {
+        let mut sa: libc::sigaction = core::mem::zeroed();
+        sa.sa_sigaction = on_sigxcpu as *const () as usize;
+        sa.sa_flags = libc::SA_RESTART;
+        libc::sigemptyset(&mut sa.sa_mask);
+        libc::sigaction(libc::SIGXCPU, &sa, core::ptr::null_mut());
+        let mut set: libc::sigset_t = core::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGXCPU);
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, core::ptr::null_mut());
+    }
+}
+
+/// Makes the calling thread a SCHED_DEADLINE reservation of `runtime_ns` per `deadline_ns`
+/// (a task's period is at least its deadline; see the comment on the kernel's period), with
+/// `SCHED_FLAG_RESET_ON_FORK | SCHED_FLAG_DL_OVERRUN`, and unblocks SIGXCPU on it. The thread must already be confined to
+/// one core's exclusive cpuset: the kernel refuses a reservation whose affinity is narrower
+/// than its root domain (`Documentation/scheduler/sched-deadline.rst` §5).
+pub fn reserve(
+    runtime_ns: u64,
+    deadline_ns: u64,
+    slot: Option<&'static AtomicU64>,
+) -> Result<(), std::io::Error> {
+    let attr = libc::sched_attr {
+        size: core::mem::size_of::<libc::sched_attr>() as u32,
+        sched_policy: libc::SCHED_DEADLINE as u32,
+        sched_flags: (libc::SCHED_FLAG_RESET_ON_FORK | libc::SCHED_FLAG_DL_OVERRUN) as u64,
+        sched_nice: 0,
+        sched_priority: 0,
+        // The kernel's granularity: at least 1024 ns.
+        sched_runtime: runtime_ns.max(1024),
+        sched_deadline: deadline_ns,
+        // The kernel's period is the deadline: a sporadic reservation of `runtime` per
+        // deadline. With a kernel period of the task's own (longer) period, the kernel's
+        // constrained-deadline rule throttles a wake-up that falls between its deadline and its
+        // own next period, which its own phase (set by the first wake-up) does not keep aligned
+        // with the timeline's releases (measured: a 10 ms deadline, 100 ms period task woke
+        // 50 ms late at every release). The task sleeps between its releases, every period.
+        sched_period: deadline_ns,
+    };
+    // SAFETY: a valid sched_attr for the calling thread (pid 0).
+    let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const _, 0u32) };
+    if r != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    RESERVED.with(|c| c.set(true));
+    SLOT.with(|c| c.set(slot));
+    // SAFETY: sigset operations on a local set, for the calling thread.
+    unsafe {
+        let mut set: libc::sigset_t = core::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGXCPU);
+        libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, core::ptr::null_mut());
+    }
+    Ok(())
+}
+
+/// A new step begins: its budget count starts again. A thread-local store, no syscall.
+#[inline]
+pub fn step_begins() {
+    STEP_OVERRUNS.with(|c| c.set(0));
+}
+
+/// Budget overruns the kernel reported on the calling thread so far.
+#[inline]
+pub fn overruns() -> u64 {
+    OVERRUNS.with(|c| c.get())
+}
+
+/// Back from a reservation: SIGXCPU blocked again (the thread's teardown is no task's step).
+pub fn release() {
+    RESERVED.with(|c| c.set(false));
+    SLOT.with(|c| c.set(None));
+}
+
+/// Whether this kernel has `HRTICK_DL` on (runtime charged at a high-resolution timer, not
+/// only at the tick): `None` when `/sys/kernel/debug/sched/features` cannot be read.
+pub fn hrtick_dl() -> Option<bool> {
+    let f = std::fs::read_to_string("/sys/kernel/debug/sched/features")
+        .or_else(|_| std::fs::read_to_string("/sys/kernel/debug/sched_features"))
+        .ok()?;
+    Some(f.split_whitespace().any(|w| w == "HRTICK_DL"))
+}

@@ -1,0 +1,211 @@
+//! The platform monitor: one high-priority SCHED_FIFO thread per deployment core that sleeps to
+//! an absolute release every millisecond and records every wake-up later than a threshold.
+//!
+//! Nothing skybus schedules outranks it, so when *it* is late the core was not available at all:
+//! the hypervisor stole the vCPU, or a non-preemptible kernel section held it. A task's deadline
+//! miss that overlaps such a stall on its own core is the platform's, not the schedule's; the
+//! report counts the two apart. This is cyclictest/hwlatdetect's idea, built into every run.
+
+use super::clock::{monotonic_ns, sleep_until};
+use super::rt;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// Priority of the monitor threads: above every task band, below the kernel's own (99).
+pub const MONITOR_PRIORITY: i32 = 95;
+/// Wake-up period: short enough that any stall long enough to push a 1 ms task past its
+/// deadline (≳ 0.9 ms) covers at least one monitor wake-up by ≥ 0.4 ms.
+pub(crate) const PERIOD_NS: u64 = 500_000;
+/// A wake-up later than this is a stall.
+pub const STALL_THRESHOLD_NS: u64 = 100_000;
+/// Stalls kept per core (24 bytes each, allocated before the run): a loaded host stalls tens of
+/// times a second, so this covers about an hour of the worst seen here. Stalls past it are
+/// counted, and the report says the log was full.
+const MAX_STALLS: usize = 1 << 16;
+
+/// A time during which a core could run nothing we scheduled.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Stall {
+    /// The stalled core.
+    pub core: usize,
+    /// CLOCK_MONOTONIC: when the monitor should have woken, and when it did.
+    pub start_ns: u64,
+    /// CLOCK_MONOTONIC when the monitor did wake, ns.
+    pub end_ns: u64,
+}
+
+/// One monitor thread per core.
+pub struct PlatformMonitor {
+    stop: Arc<AtomicBool>,
+    threads: Vec<(usize, JoinHandle<(Vec<Stall>, bool, u64)>)>,
+    steal_before: Vec<u64>,
+}
+
+/// What the monitor saw.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct PlatformObservation {
+    /// Every stall recorded, all cores.
+    pub stalls: Vec<Stall>,
+    /// Monitor threads that got SCHED_FIFO (without it the monitor proves nothing).
+    pub realtime: bool,
+    /// Hypervisor steal time per core during the run, ms (from /proc/stat).
+    pub steal_ms: Vec<(usize, f64)>,
+    /// Stalls past the log's capacity: seen, not kept (misses during them count as the task's).
+    pub unrecorded_stalls: u64,
+}
+
+impl PlatformMonitor {
+    /// Starts one monitor thread per core; each stall is also recorded live in `status` (the
+    /// launcher's page, read by `skybus top` and by the services' live miss classification).
+    pub fn start(cores: &[usize], status: Option<Arc<crate::status::LauncherStatus>>) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let steal_before = cores.iter().map(|&c| steal_ticks(c)).collect();
+        let threads = cores
+            .iter()
+            .map(|&core| {
+                let stop = stop.clone();
+                let status = status.clone();
+                let h = std::thread::Builder::new()
+                    .name(format!("monitor-{core}"))
+                    .spawn(move || {
+                        rt::pin_to_core(core);
+                        let fifo = rt::set_fifo(MONITOR_PRIORITY).is_ok();
+                        let mut stalls = Vec::with_capacity(MAX_STALLS);
+                        let mut unrecorded = 0u64;
+                        // Half a period out of phase with whole-millisecond task releases.
+                        let mut next = (monotonic_ns() / PERIOD_NS + 1) * PERIOD_NS + PERIOD_NS / 2;
+                        while !stop.load(Ordering::Relaxed) {
+                            sleep_until(next);
+                            let now = monotonic_ns();
+                            if now > next + STALL_THRESHOLD_NS && stalls.len() == MAX_STALLS {
+                                unrecorded += 1;
+                            } else if now > next + STALL_THRESHOLD_NS {
+                                stalls.push(Stall {
+                                    core,
+                                    start_ns: next,
+                                    end_ns: now,
+                                });
+                                if let Some(s) = &status {
+                                    s.record_stall(core, next, now);
+                                }
+                            }
+                            next += PERIOD_NS;
+                            if now >= next {
+                                next = (now / PERIOD_NS + 1) * PERIOD_NS + PERIOD_NS / 2;
+                            }
+                        }
+                        (stalls, fifo, unrecorded)
+                    })
+                    .expect("spawn monitor thread");
+                (core, h)
+            })
+            .collect();
+        Self {
+            stop,
+            threads,
+            steal_before,
+        }
+    }
+
+    /// Stops and joins the monitor threads and returns what they saw, with each core's steal
+    /// time since [`PlatformMonitor::start`].
+    pub fn finish(self) -> PlatformObservation {
+        self.stop.store(true, Ordering::Relaxed);
+        let mut obs = PlatformObservation {
+            realtime: true,
+            ..Default::default()
+        };
+        for ((core, h), before) in self.threads.into_iter().zip(self.steal_before) {
+            let (stalls, fifo, unrecorded) = h.join().unwrap_or_default();
+            obs.realtime &= fifo;
+            obs.unrecorded_stalls += unrecorded;
+            obs.stalls.extend(stalls);
+            let ticks = steal_ticks(core).saturating_sub(before);
+            obs.steal_ms
+                .push((core, ticks as f64 * 1000.0 / clock_ticks_per_s()));
+        }
+        obs.stalls.sort_by_key(|s| s.start_ns);
+        obs
+    }
+}
+
+impl PlatformObservation {
+    /// At most how long `core` was stalled within [from, to] (CLOCK_MONOTONIC ns). A stall is
+    /// seen when the monitor wakes late; it may have begun any time after the monitor's wake
+    /// before, so each counts from one monitor period before its late wake-up (the bound is the
+    /// platform's benefit of the doubt, never more than one period per stall).
+    pub fn stalled_ns(&self, core: usize, from: u64, to: u64) -> u64 {
+        crate::status::stalled_time(
+            self.stalls
+                .iter()
+                .filter(|s| s.core == core)
+                .map(|s| (s.start_ns, s.end_ns)),
+            from,
+            to,
+            PERIOD_NS,
+        )
+    }
+}
+
+fn clock_ticks_per_s() -> f64 {
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 {
+        t as f64
+    } else {
+        100.0
+    }
+}
+
+/// The `steal` column of `/proc/stat` for one CPU, in clock ticks.
+fn steal_ticks(core: usize) -> u64 {
+    let Ok(text) = std::fs::read_to_string("/proc/stat") else {
+        return 0;
+    };
+    let key = format!("cpu{core} ");
+    text.lines()
+        .find(|l| l.starts_with(&key))
+        .and_then(|l| l.split_whitespace().nth(8))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stalled_time_is_per_core() {
+        let obs = PlatformObservation {
+            stalls: vec![Stall {
+                core: 1,
+                start_ns: PERIOD_NS + 100,
+                end_ns: PERIOD_NS + 200,
+            }],
+            realtime: true,
+            steal_ms: vec![],
+            unrecorded_stalls: 0,
+        };
+        // Counted from one monitor period before the late wake-up.
+        assert_eq!(obs.stalled_ns(1, 0, 10 * PERIOD_NS), PERIOD_NS + 100);
+        assert_eq!(obs.stalled_ns(1, PERIOD_NS + 201, 10 * PERIOD_NS), 0);
+        assert_eq!(
+            obs.stalled_ns(0, 0, 10 * PERIOD_NS),
+            0,
+            "a stall on another core does not explain a miss"
+        );
+    }
+
+    #[test]
+    fn monitor_runs_and_stops() {
+        let m = PlatformMonitor::start(&[0], None);
+        std::thread::sleep(std::time::Duration::from_millis(30));
+        let obs = m.finish();
+        assert_eq!(obs.steal_ms.len(), 1);
+        assert!(obs
+            .stalls
+            .iter()
+            .all(|s| s.end_ns > s.start_ns + STALL_THRESHOLD_NS));
+    }
+}

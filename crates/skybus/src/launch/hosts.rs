@@ -1,0 +1,249 @@
+//! The launcher's side of stepped runs: the host processes (see [`super::host`]), started one
+//! per group of services that one binary can build, and stepped on the launcher's clock.
+
+use super::host::HostArgs;
+use super::lockstep::released_at;
+use crate::config::{Catalog, Plan};
+use crate::report::RecordingReport;
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+/// How long a host may take to build its tasks, or one tick.
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(120);
+
+struct Host {
+    binary: PathBuf,
+    services: Vec<String>,
+    /// (offset, period) of every task it steps.
+    timings: Vec<(u64, u64)>,
+    child: Child,
+    stdin: Option<ChildStdin>,
+}
+
+/// The running hosts of one stepped run.
+pub struct Hosts {
+    hosts: Vec<Host>,
+    /// (host, line) from every host's stdout; `None` when its stdout closed.
+    rx: mpsc::Receiver<(usize, Option<String>)>,
+}
+
+/// The services of `plan` grouped by the binary that hosts them: a service joins the first
+/// group whose binary builds all of its kinds (a bundle's binaries build every kind of the
+/// bundle), else it starts a group with its own binary.
+pub fn groups(plan: &Plan) -> Vec<(String, Vec<String>)> {
+    let mut out: Vec<(String, Vec<String>)> = Vec::new();
+    for s in &plan.deployment.services {
+        let builds = |binary: &str| {
+            let kinds = plan.catalog.provides.get(binary);
+            s.tasks
+                .iter()
+                .all(|t| kinds.is_some_and(|k| k.contains(&t.kind)))
+        };
+        match out.iter_mut().find(|(b, _)| builds(b)) {
+            Some((_, services)) => services.push(s.name.clone()),
+            None => out.push((plan.catalog.binaries[&s.name].clone(), vec![s.name.clone()])),
+        }
+    }
+    out
+}
+
+impl Hosts {
+    /// Starts the hosts of `plan` (written at `plan_path`), without the tasks in `skip`, and
+    /// waits until every one has built and connected its tasks. `mcap` is where a host alone
+    /// records.
+    pub fn start(
+        plan: &Plan,
+        plan_path: &Path,
+        skip: &[(String, String)],
+        mcap: Option<&Path>,
+    ) -> Result<Self, String> {
+        let bin_dir = crate::config::catalog::default_bin_dir();
+        let (tx, rx) = mpsc::channel();
+        let mut hosts = Vec::new();
+        for (binary, services) in groups(plan) {
+            let timings: Vec<(u64, u64)> = plan
+                .deployment
+                .tasks()
+                .filter(|(s, t)| {
+                    services.contains(&s.name) && !skip.contains(&(s.name.clone(), t.name.clone()))
+                })
+                .map(|(_, t)| (t.offset_us * 1000, t.period_us * 1000))
+                .collect();
+            if timings.is_empty() {
+                continue;
+            }
+            let args = HostArgs {
+                plan: plan_path.to_path_buf(),
+                services: services.clone(),
+                skip: skip.to_vec(),
+                mcap: mcap.map(Path::to_path_buf),
+            };
+            let path = Catalog::binary_path(&binary, &bin_dir);
+            let mut child = Command::new(&path)
+                .args(args.to_args())
+                .stdin(Stdio::piped())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .map_err(|e| format!("cannot start host `{}`: {e}", path.display()))?;
+            let stdout = child.stdout.take().expect("piped");
+            let stdin = child.stdin.take();
+            let i = hosts.len();
+            let tx = tx.clone();
+            std::thread::spawn(move || {
+                for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                    let _ = tx.send((i, Some(line)));
+                }
+                let _ = tx.send((i, None));
+            });
+            hosts.push(Host {
+                binary: path,
+                services,
+                timings,
+                child,
+                stdin,
+            });
+        }
+        let mut me = Self { hosts, rx };
+        let all: Vec<usize> = (0..me.hosts.len()).collect();
+        me.wait_for(&all, |_| "CONNECTED".into())?;
+        Ok(me)
+    }
+
+    /// How many hosts there are.
+    pub fn len(&self) -> usize {
+        self.hosts.len()
+    }
+
+    /// Whether there are none (every task was skipped).
+    pub fn is_empty(&self) -> bool {
+        self.hosts.is_empty()
+    }
+
+    fn say(&mut self, i: usize, text: &str) -> Result<(), String> {
+        let h = &mut self.hosts[i];
+        let s = h
+            .stdin
+            .as_mut()
+            .ok_or_else(|| format!("host {:?} has no stdin", h.services))?;
+        writeln!(s, "{text}").and_then(|()| s.flush()).map_err(|e| {
+            format!(
+                "host `{}` {:?} is gone: {e}",
+                h.binary.display(),
+                h.services
+            )
+        })
+    }
+
+    /// Waits until every host in `who` has said a line starting with `word(host)`; returns the
+    /// rest of each such line, in `who`'s order.
+    fn wait_for(
+        &mut self,
+        who: &[usize],
+        word: impl Fn(usize) -> String,
+    ) -> Result<Vec<String>, String> {
+        let mut answers: Vec<Option<String>> = vec![None; self.hosts.len()];
+        let mut pending: Vec<usize> = who.to_vec();
+        while !pending.is_empty() {
+            match self.rx.recv_timeout(ANSWER_TIMEOUT) {
+                Ok((i, Some(line))) => {
+                    let w = word(i);
+                    if let Some(rest) = line.strip_prefix(&w) {
+                        if pending.contains(&i) {
+                            answers[i] = Some(rest.trim().to_string());
+                            pending.retain(|&p| p != i);
+                        }
+                    }
+                }
+                Ok((i, None)) => {
+                    let h = &mut self.hosts[i];
+                    let status = h.child.wait().map(|s| s.to_string()).unwrap_or_default();
+                    return Err(format!(
+                        "host `{}` {:?} exited ({status}) instead of answering `{}`",
+                        h.binary.display(),
+                        h.services,
+                        word(i)
+                    ));
+                }
+                Err(_) => {
+                    let names: Vec<_> = pending.iter().map(|&i| &self.hosts[i].services).collect();
+                    return Err(format!(
+                        "hosts {names:?} did not answer `{}` within {ANSWER_TIMEOUT:?} (hung)",
+                        word(pending[0])
+                    ));
+                }
+            }
+        }
+        Ok(who
+            .iter()
+            .map(|&i| answers[i].take().unwrap_or_default())
+            .collect())
+    }
+
+    /// Steps every host with a task released at `t`; returns the releases.
+    pub fn step(&mut self, t: u64) -> Result<u64, String> {
+        let due: Vec<usize> = (0..self.hosts.len())
+            .filter(|&i| {
+                self.hosts[i]
+                    .timings
+                    .iter()
+                    .any(|&(o, p)| released_at(o, p, t))
+            })
+            .collect();
+        if due.is_empty() {
+            return Ok(0);
+        }
+        for &i in &due {
+            self.say(i, &format!("STEP {t}"))?;
+        }
+        let done = self.wait_for(&due, |_| format!("DONE {t} "))?;
+        Ok(done.iter().map(|n| n.parse::<u64>().unwrap_or(0)).sum())
+    }
+
+    /// The one host steps the whole run to `end` and records it: (releases, what it recorded).
+    pub fn run_alone(&mut self, end: u64) -> Result<(u64, RecordingReport), String> {
+        assert_eq!(self.hosts.len(), 1, "run_alone needs exactly one host");
+        self.say(0, &format!("RUN {end}"))?;
+        let n = self.wait_for(&[0], |_| format!("DONE {end} "))?;
+        let rec = self.wait_for(&[0], |_| "RECORDED ".into())?;
+        let report: RecordingReport =
+            serde_json::from_str(&rec[0]).map_err(|e| format!("host's recording report: {e}"))?;
+        Ok((n[0].parse().unwrap_or(0), report))
+    }
+
+    /// Ends every host and waits for it; a host that failed is an error.
+    pub fn end(mut self) -> Result<(), String> {
+        for i in 0..self.hosts.len() {
+            let _ = self.say(i, "END");
+            self.hosts[i].stdin = None;
+        }
+        let mut first = Ok(());
+        for h in &mut self.hosts {
+            match h.child.wait() {
+                Ok(s) if s.success() => {}
+                Ok(s) => {
+                    first = first.and(Err(format!(
+                        "host `{}` {:?} ended with {s}",
+                        h.binary.display(),
+                        h.services
+                    )))
+                }
+                Err(e) => first = first.and(Err(e.to_string())),
+            }
+        }
+        self.hosts.clear();
+        first
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for h in &mut self.hosts {
+            let _ = h.child.kill();
+            let _ = h.child.wait();
+        }
+    }
+}
