@@ -50,6 +50,26 @@ fn participant(
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// `skybus replay DIR/record.mcap` feeds the external participant's `topic` back to its
+/// consumers from their receipts, at the releases that saw each sample, and every recomputed
+/// topic is what was flown (see `common::assert_replays`).
+fn replays_feeding(dir: &Path, topic: &str) {
+    let r = assert_replays(dir);
+    assert!(
+        r["inputs"].as_array().unwrap().iter().any(|i| i == topic),
+        "`{topic}` not fed: {r}"
+    );
+    let receipts = std::fs::read_dir(dir.join("record"))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .any(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(&format!("{topic}@"))
+        });
+    assert!(receipts, "no receipts of `{topic}` recorded");
+}
+
 #[test]
 fn the_iceoryx2_python_binding_reads_a_live_topic_from_connect_json() {
     let py = python();
@@ -189,6 +209,8 @@ fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
         connect["topics"]["bank.command"]["writer"],
         "external/console"
     );
+    // The console's commands replay as the autopilot saw them.
+    replays_feeding(&dir, "bank.command");
 }
 
 #[test]
@@ -238,6 +260,7 @@ fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
         task["counters"]["stale_releases"].as_u64().unwrap() >= 10,
         "{task}"
     );
+    replays_feeding(&dir, "sun.signals");
 }
 
 /// The identifier fed by flight-test instrumentation outside skybus: a Python playback
@@ -293,4 +316,6 @@ fn a_flight_data_playback_outside_skybus_feeds_the_identifier() {
     }
     // Real data carries no truth: the report does not invent one.
     assert!(id.get("truth").is_none_or(|t| t.is_null()), "{id}");
+    // Every frame replays to the identifier's queuing port at the release that drained it.
+    replays_feeding(&dir, "longitudinal.record");
 }

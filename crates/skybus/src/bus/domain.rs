@@ -97,6 +97,17 @@ pub struct Domain {
     config: Config,
 }
 
+/// iceoryx2 logs at `Info` by default, and warns (two lines on stderr) whenever a peer vanishes
+/// mid-connection, which every process of a run sees when one service fails to start or is
+/// killed: the launcher reports those events itself, once. So a skybus process logs iceoryx2's
+/// errors only, unless `IOX2_LOG_LEVEL` (iceoryx2's own variable) asks for more.
+fn quiet_iceoryx2() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error)
+    });
+}
+
 impl Domain {
     /// A fresh domain owned by the current process (its pid is part of the prefix, so a later
     /// start can tell whether the owner is still alive).
@@ -113,6 +124,7 @@ impl Domain {
 
     /// Joins the domain with the given prefix (a service process joining its launcher's run).
     pub fn with_prefix(prefix: &str) -> Result<Self, DomainError> {
+        quiet_iceoryx2();
         let mut config: Config =
             toml::from_str(ICEORYX2_TOML).map_err(|e| DomainError::Config(e.to_string()))?;
         config.global.prefix = FileName::new(prefix.as_bytes())

@@ -27,10 +27,13 @@ mod stats;
 
 mod port_report;
 mod raw;
+mod receipt;
 pub use domain::{user_root, Domain, DomainError};
 pub use lanes::{LaneStats, Lanes, LANE_NAMES};
 pub use port_report::PortReport;
+pub(crate) use raw::write_header;
 pub use raw::{header_of, RawInput, RawReader, RawWriter};
+pub use receipt::{is_receipt_topic, receipt_topic, ReceiptLog};
 pub use stats::{ReaderStats, WriterStats};
 
 use crate::metrics::LatencyHistogram;
@@ -281,6 +284,12 @@ impl Bus {
         })
     }
 
+    /// The log of one consumer's receipts of a foreign topic, on the receipt topic `topic`
+    /// (see [`receipt_topic`]).
+    pub fn receipt_log<T: Message>(&self, topic: &str) -> Result<ReceiptLog<T>, BusError> {
+        ReceiptLog::open(&self.node, topic)
+    }
+
     /// A reader of `topic` whose producer publishes every `period_ns`; the input counts as stale
     /// when its newest usable sample is older than `stale_after_ns`.
     pub fn reader<T: Message>(
@@ -316,6 +325,7 @@ impl Bus {
             was_stale: false,
             subsampling: false,
             stamp_on_receipt: false,
+            receipts: None,
             read_time_ns: 0,
             stats: ReaderStats::default(),
             e2e: LatencyHistogram::new(),
@@ -466,6 +476,8 @@ pub struct Reader<T: Message> {
     /// The topic is written by a foreign participant that cannot know the logical timeline:
     /// samples are stamped with the logical time of the release that first sees them.
     stamp_on_receipt: bool,
+    /// Where every sample stamped on receipt is logged, as stamped (see [`ReceiptLog`]).
+    receipts: Option<ReceiptLog<T>>,
     /// Logical time of the current `read_at` (what `stamp_on_receipt` stamps).
     read_time_ns: u64,
     stats: ReaderStats,
@@ -498,6 +510,13 @@ impl<T: Message> Reader<T> {
     /// sees it. Payload validation is unchanged; logical time cannot go backwards by construction.
     pub fn set_stamp_on_receipt(&mut self, yes: bool) {
         self.stamp_on_receipt = yes;
+    }
+
+    /// Logs every sample this reader stamps on receipt and accepts to `log`, as stamped, so a
+    /// replay can feed the consumer what it saw when it saw it. Only for a reader that stamps
+    /// on receipt ([`Reader::set_stamp_on_receipt`]).
+    pub fn set_receipt_log(&mut self, log: ReceiptLog<T>) {
+        self.receipts = Some(log);
     }
 
     /// Drains the iceoryx2 queue: validates each sample, counts rejects and gaps, and keeps the
@@ -578,6 +597,9 @@ impl<T: Message> Reader<T> {
             return false;
         }
         self.last_logical = Some(h.logical_ns);
+        if let Some(log) = &mut self.receipts {
+            log.log(&self.ring[slot]);
+        }
         self.accepted += 1;
         self.ring_head = (self.ring_head + 1) % SLOTS;
         self.ring_len = (self.ring_len + 1).min(qos::RING);

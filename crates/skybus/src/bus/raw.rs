@@ -58,7 +58,7 @@ pub fn header_of(bytes: &[u8]) -> Header {
     unsafe { core::ptr::read_unaligned(bytes.as_ptr() as *const Header) }
 }
 
-fn write_header(bytes: &mut [u8], h: &Header) {
+pub(crate) fn write_header(bytes: &mut [u8], h: &Header) {
     assert!(bytes.len() >= core::mem::size_of::<Header>());
     // SAFETY: as above.
     unsafe { core::ptr::write_unaligned(bytes.as_mut_ptr() as *mut Header, *h) }
@@ -75,6 +75,9 @@ pub struct RawReader {
     _service: RawFactory<()>,
     last_seq: Option<u64>,
     last_logical: Option<u64>,
+    /// Samples may share a logical time (a consumer's receipts: two foreign samples seen at
+    /// one release); it still may not go backwards.
+    equal_logical_ok: bool,
     /// Accepted samples for LET reads: `qos::RING` messages of the layout's size, and headers.
     ring: Vec<u8>,
     ring_headers: [Header; qos::RING],
@@ -145,6 +148,7 @@ impl super::Bus {
             _service: service,
             last_seq: None,
             last_logical: None,
+            equal_logical_ok: false,
             ring: vec![0; qos::RING * layout.size],
             ring_headers: [Header::default(); qos::RING],
             ring_len: 0,
@@ -256,6 +260,13 @@ impl RawReader {
         self.poll_with(|_, _| {});
     }
 
+    /// Accepts samples that share a logical time (never one that goes back): what a reader of
+    /// a consumer's receipts ([`super::ReceiptLog`]) needs, as two foreign samples seen at one
+    /// release carry that release's time.
+    pub fn accept_equal_logical_times(&mut self) {
+        self.equal_logical_ok = true;
+    }
+
     /// The newest accepted sample valid at logical time `t`, after polling.
     pub fn read_at(&mut self, t: u64) -> RawInput<'_> {
         self.poll();
@@ -322,7 +333,10 @@ impl RawReader {
             self.last_seq = Some(h.seq);
             let verdict = check_bytes(&self.layout, &self.names, bytes).and_then(|()| {
                 match self.last_logical {
-                    Some(prev) if h.logical_ns <= prev => {
+                    Some(prev)
+                        if h.logical_ns < prev
+                            || (h.logical_ns == prev && !self.equal_logical_ok) =>
+                    {
                         Err(crate::msg::Reject::LogicalTimeBackwards {
                             previous_ns: prev,
                             logical_ns: h.logical_ns,

@@ -422,6 +422,23 @@ pub fn open_queue<M: Message>(
     open_port(plan, spec, bus, topic, true)
 }
 
+/// The service of task `spec`: every runtime builds a task from a reference into its plan;
+/// failing that, the one service with a task of that name.
+fn service_of<'p>(plan: &'p Plan, spec: &TaskSpec) -> Result<&'p str, String> {
+    let tasks = || plan.deployment.tasks();
+    if let Some((s, _)) = tasks().find(|(_, t)| std::ptr::eq(*t, spec)) {
+        return Ok(&s.name);
+    }
+    let mut named = tasks().filter(|(_, t)| t.name == spec.name);
+    match (named.next(), named.next()) {
+        (Some((s, _)), None) => Ok(&s.name),
+        _ => Err(format!(
+            "task `{}` is not one of the plan's own (build it from a reference into the plan)",
+            spec.name
+        )),
+    }
+}
+
 fn open_port<M: Message>(
     plan: &Plan,
     spec: &TaskSpec,
@@ -439,15 +456,29 @@ fn open_port<M: Message>(
     } else {
         crate::bus::qos::TASK_BUFFER
     };
+    // A replay feeds a foreign topic's consumer the receipts it logged when it was flown.
+    let receipts = match info.external {
+        true => crate::bus::receipt_topic(topic, service_of(plan, spec)?, &spec.name),
+        false => String::new(),
+    };
+    let port_topic = if info.external && plan.externals_from_receipts {
+        receipts.as_str()
+    } else {
+        topic
+    };
     let mut r = bus
-        .reader::<M>(topic, producer * 1000, buffer)
+        .reader::<M>(port_topic, producer * 1000, buffer)
         .map_err(|e| e.to_string())?;
     if continues_a_chain(plan, spec, topic) {
         r.set_path_origin(bus.path_origin(topic));
     }
     if info.external {
-        // A foreign writer's samples are stamped at the release that sees them.
+        // A foreign writer's samples are stamped at the release that sees them, and logged
+        // as stamped, for a replay.
         r.set_stamp_on_receipt(true);
+        if !plan.externals_from_receipts {
+            r.set_receipt_log(bus.receipt_log::<M>(&receipts).map_err(|e| e.to_string())?);
+        }
     } else if !queue {
         r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
     }

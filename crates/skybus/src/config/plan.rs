@@ -46,6 +46,10 @@ pub struct Plan {
     /// The `--set` overrides the deployment was loaded with, as given.
     #[serde(default)]
     pub overrides: Vec<String>,
+    /// A replay: the consumers of external participants' topics read their own receipts of
+    /// them, fed from the recording (see `bus::ReceiptLog`), instead of the topics themselves.
+    #[serde(default)]
+    pub externals_from_receipts: bool,
 }
 
 impl Plan {

@@ -141,6 +141,7 @@ pub fn plan_for(loaded: &LoadedDeployment, domain: &Domain) -> Result<Plan, Refu
         assignments: assignments(&schedule, &loaded.deployment),
         faults: Vec::new(),
         overrides: loaded.overrides.clone(),
+        externals_from_receipts: false,
     })
 }
 
@@ -280,16 +281,23 @@ pub fn recorded_topics(plan: &Plan) -> Vec<(String, crate::msg::MessageLayout)> 
         .into_iter()
         .chain(expected)
     {
-        // An external participant's samples have no logical time of their own (TODO receipts).
+        // An external participant's samples have no logical time of their own: its
+        // consumers' receipts (below) are what a replay needs.
         let external = topics.get(&t).is_some_and(|i| i.external);
         if !names.contains(&t) && !external {
             names.push(t);
         }
     }
-    names
+    let mut recorded: Vec<(String, crate::msg::MessageLayout)> = names
         .into_iter()
         .filter_map(|t| topics.get(&t).map(|i| (t, i.layout.clone())))
-        .collect()
+        .collect();
+    recorded.extend(
+        super::replay::receipts(&plan.deployment, &plan.catalog)
+            .into_iter()
+            .map(|r| (r.receipt, r.layout)),
+    );
+    recorded
 }
 
 /// Plots, the bundles' sections and the report of a finished stepped run.

@@ -155,6 +155,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         assignments: assignments(&schedule, &loaded.deployment),
         faults: opts.inject.clone(),
         overrides: loaded.overrides.clone(),
+        externals_from_receipts: false,
     };
     let result = (|| {
         let plan_path = prepare(&plan, &domain, &run_dir)?;

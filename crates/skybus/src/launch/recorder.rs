@@ -188,9 +188,12 @@ fn open_tap(
     layout: &MessageLayout,
     dir: &Path,
 ) -> Result<(Tap, TapFile), String> {
-    let reader = bus
+    let mut reader = bus
         .raw_reader(topic, layout, qos::MAX_BUFFER)
         .map_err(|e| e.to_string())?;
+    if crate::bus::is_receipt_topic(topic) {
+        reader.accept_equal_logical_times();
+    }
     let path = dir.join(format!("{topic}.csv"));
     let mut csv = BufWriter::with_capacity(
         1 << 22,

@@ -64,13 +64,26 @@ pub struct Difference {
 /// them: before each tick, every sample valid by then.
 struct Replayer {
     feeds: Vec<(RawWriter, Vec<Vec<u8>>, usize)>,
+    /// Recorded samples the bus refused to publish (with the first reason).
+    refused: u64,
+    first_refusal: Option<String>,
 }
 
 impl Replayer {
     fn publish_until(&mut self, t: u64) {
         for (writer, samples, next) in &mut self.feeds {
             while *next < samples.len() && header_of(&samples[*next]).logical_ns <= t {
-                let _ = writer.publish(&mut samples[*next]);
+                let bytes = &mut samples[*next];
+                // The wall-clock stamps are the recording machine's: this one's replace them
+                // (they are never compared), or a recording made on a box up longer than
+                // this one would be refused as published before its origin.
+                let mut h = header_of(bytes);
+                h.origin_ns = crate::time::monotonic_ns();
+                crate::bus::write_header(bytes, &h);
+                if let Err(e) = writer.publish(bytes) {
+                    self.refused += 1;
+                    self.first_refusal.get_or_insert_with(|| e.to_string());
+                }
                 *next += 1;
             }
         }
@@ -110,6 +123,36 @@ pub fn boundary_topics(
     v.into_iter().collect()
 }
 
+/// One consumer's receipts of an external participant's topic (see [`crate::bus::ReceiptLog`]):
+/// what the recorder records in place of the topic, and what a replay feeds that consumer.
+#[derive(Debug, Clone)]
+pub struct Receipts {
+    /// The receipt topic, `<topic>@<service>.<task>`.
+    pub receipt: String,
+    /// The external participant's topic.
+    pub topic: String,
+    /// The consuming task (service, task).
+    pub consumer: (String, String),
+    /// The topic's layout.
+    pub layout: MessageLayout,
+}
+
+/// Every consumer's receipts of every external participant's topic of `d`.
+pub fn receipts(d: &crate::config::Deployment, catalog: &crate::config::Catalog) -> Vec<Receipts> {
+    let mut v = Vec::new();
+    for info in d.topics(catalog).into_values().filter(|i| i.external) {
+        for (s, t) in &info.readers {
+            v.push(Receipts {
+                receipt: crate::bus::receipt_topic(&info.name, s, t),
+                topic: info.name.clone(),
+                consumer: (s.clone(), t.clone()),
+                layout: info.layout.clone(),
+            });
+        }
+    }
+    v
+}
+
 /// The topics a replay feeds by default: the [`boundary_topics`], and, where the recording has
 /// every output of their writer, the sensor end of every chain and the outputs of tasks that
 /// read nothing (a simulator whose outputs were not recorded runs again instead: it is
@@ -133,6 +176,8 @@ pub fn default_inputs(
 /// What a replay of `d` feeds and compares, checked against the recording.
 struct ReplayPlan {
     inputs: Vec<String>,
+    /// The recorded streams published: the inputs, an external topic as its receipts.
+    feeds: Vec<String>,
     /// (service, task) replaced by the feed.
     replaced: Vec<(String, String)>,
     compared: Vec<(String, MessageLayout)>,
@@ -149,10 +194,17 @@ fn replay_plan(
         inputs.unwrap_or_else(|| default_inputs(d, &loaded.catalog, |t| streams.contains_key(t)));
     let topics = d.topics(&loaded.catalog);
     let mut replaced: BTreeMap<(String, String), Vec<String>> = BTreeMap::new();
+    let receipts = receipts(d, &loaded.catalog);
+    let mut feeds = Vec::new();
     for i in &inputs {
         let info = topics
             .get(i)
             .ok_or_else(|| format!("input `{i}`: the deployment has no such topic"))?;
+        if info.external {
+            feeds.extend(external_feeds(i, &receipts, streams, mcap)?);
+            continue;
+        }
+        feeds.push(i.clone());
         let s = streams.get(i).ok_or_else(|| {
             format!(
                 "input `{i}` is not in {} (it has {:?})",
@@ -165,12 +217,10 @@ fn replay_plan(
                 "input `{i}`: the recording and the deployment disagree: {why}"
             ));
         }
-        if !info.external {
-            replaced
-                .entry(info.writer.clone())
-                .or_default()
-                .push(i.clone());
-        }
+        replaced
+            .entry(info.writer.clone())
+            .or_default()
+            .push(i.clone());
     }
     // A replaced task must have every output fed, or something downstream would go silent.
     for ((s, t), fed) in &replaced {
@@ -196,9 +246,40 @@ fn replay_plan(
     }
     Ok(ReplayPlan {
         inputs,
+        feeds,
         replaced: replaced.into_keys().collect(),
         compared,
     })
+}
+
+/// The receipt streams that feed the consumers of the external topic `topic`: every consumer's
+/// must be recorded (a consumer fed nothing would fly without its input).
+fn external_feeds(
+    topic: &str,
+    receipts: &[Receipts],
+    streams: &BTreeMap<String, Stream>,
+    mcap: &Path,
+) -> Result<Vec<String>, String> {
+    let mut v = Vec::new();
+    for r in receipts.iter().filter(|r| r.topic == topic) {
+        let s = streams.get(&r.receipt).ok_or_else(|| {
+            format!(
+                "input `{topic}` is an external participant's, and {} has no receipts of it for                  {}/{} (`{}`): only a recording of a run that kept its consumers' receipts can                  feed it back",
+                mcap.display(),
+                r.consumer.0,
+                r.consumer.1,
+                r.receipt
+            )
+        })?;
+        if let Some(why) = s.layout.mismatch(&r.layout) {
+            return Err(format!(
+                "input `{topic}` ({}): the recording and the deployment disagree: {why}",
+                r.receipt
+            ));
+        }
+        v.push(r.receipt.clone());
+    }
+    Ok(v)
 }
 
 /// Replays the recording at `mcap` into `loaded`, writing `out/replay.json` and the recomputed
@@ -233,6 +314,7 @@ pub fn replay(
     let result = (|| {
         let mut plan = plan_for(loaded, &domain).map_err(|e| e.to_string())?;
         plan.run_dir = run_dir.display().to_string();
+        plan.externals_from_receipts = true;
         let plan_path = super::lockstep::write_plan(&plan, &domain, &run_dir)?;
         let mut obs = Collect::default();
         let mut taps = Taps::open(
@@ -243,8 +325,12 @@ pub fn replay(
             &run_dir.join("replay.mcap"),
         )?;
         let bus = Bus::open(&domain, "replay.feed").map_err(|e| e.to_string())?;
-        let mut feed = Replayer { feeds: Vec::new() };
-        for topic in &rp.inputs {
+        let mut feed = Replayer {
+            feeds: Vec::new(),
+            refused: 0,
+            first_refusal: None,
+        };
+        for topic in &rp.feeds {
             let st: &Stream = &streams[topic];
             let w = bus
                 .raw_writer(topic, &st.layout)
@@ -266,10 +352,16 @@ pub fn replay(
         }
         hosts.end()?;
         let _ = taps.finish(&mut obs);
-        Ok::<_, String>(obs)
+        Ok::<_, String>((obs, feed.refused, feed.first_refusal))
     })();
     domain.remove_all();
-    let obs = result?;
+    let (obs, refused, first_refusal) = result?;
+    let mut notes = notes;
+    if let Some(why) = first_refusal {
+        notes.push(format!(
+            "{refused} recorded input sample(s) refused by the bus, not fed (first: {why})"
+        ));
+    }
     let (counts, first) = compare(&streams, &rp.compared, &obs);
     let report = ReplayReport {
         deployment: d.name.clone(),

@@ -595,10 +595,18 @@ fn task_runs(
                 _ => None,
             }),
         };
-        let (plan_c, task_c, domain_c) = (plan.clone(), t.clone(), domain.clone());
+        let (plan_c, domain_c) = (plan.clone(), domain.clone());
+        let (service_c, task_c) = (spec.name.clone(), t.name.clone());
         let node = format!("{}.{}.{}", spec.name, t.name, incarnation);
         let build = build.clone();
-        let factory: TaskFactory = Box::new(move || build(&plan_c, &task_c, &domain_c, &node));
+        // The task is built from a reference into its plan, so its ports know their service.
+        let factory: TaskFactory = Box::new(move || {
+            let task = plan_c
+                .deployment
+                .find_task(&service_c, &task_c)
+                .ok_or_else(|| format!("no task {service_c}/{task_c} in the plan"))?;
+            build(&plan_c, task, &domain_c, &node)
+        });
         tasks.push((run, factory));
     }
     Ok(tasks)
