@@ -113,6 +113,11 @@ struct Containment {
     filter_budget_overruns: u64,
     final_error_deg: f64,
     reserved: bool,
+    /// Of `lost`, what the report attributes to others' overruns, and to the tasks themselves.
+    interference: u64,
+    own: u64,
+    /// The culprits the report names.
+    culprits: Vec<String>,
 }
 
 fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
@@ -155,6 +160,19 @@ fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
             .as_f64()
             .unwrap(),
         reserved: task(&r, "autopilot")["deadline_reservation"] == true,
+        interference: others.iter().map(|t| n(t, "misses_interference")).sum(),
+        own: others.iter().map(|t| n(t, "own_misses")).sum(),
+        culprits: others
+            .iter()
+            .filter_map(|t| t["interference_from"].as_array())
+            .flatten()
+            .map(|c| c.as_str().unwrap().to_string())
+            .fold(Vec::new(), |mut v, c| {
+                if !v.contains(&c) {
+                    v.push(c);
+                }
+                v
+            }),
     }
 }
 
@@ -168,6 +186,19 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     // Under fifo the runaway, at the core's highest priority, starves every task below it until
     // the heartbeat timeout (500 ms): the autopilot alone has 50 releases in that time.
     assert!(fifo.lost >= 50, "{fifo:?}");
+    // Those releases are the runaway's, not the victims': the report attributes them to it by
+    // name, and the health monitor acts on the runaway, not on the tasks it starved.
+    assert_eq!(
+        fifo.culprits,
+        vec!["gyro-filter/filter".to_string()],
+        "{fifo:?}"
+    );
+    assert!(fifo.interference >= 50, "{fifo:?}");
+    assert!(fifo.others_restarted.is_empty(), "{fifo:?}");
+    assert!(
+        fifo.filter_exits.len() >= 2,
+        "the runaway was not restarted: {fifo:?}"
+    );
     // Under deadline the kernel throttles it at its budget; it is found running away within
     // three of its periods and restarted, and no other task of its core misses a deadline. A
     // platform stall may still cost a release, so a run with one is flown again (at most 3).
@@ -187,7 +218,8 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         "containment (default deployment, runaway filter at 3 s, 6 s):\n\
          policy    releases lost by CPU 0's other tasks  other services restarted  filter exits  capture final error\n\
          fifo      {:>6}                                {:<24?}  {:?}  {:.3}°\n\
-         deadline  {:>6}                                {:<24?}  {:?}  {:.3}°",
+         deadline  {:>6}                                {:<24?}  {:?}  {:.3}°\n\
+         fifo: {} of them the filter's interference, {} the victims' own",
         fifo.lost,
         fifo.others_restarted,
         fifo.filter_exits,
@@ -195,7 +227,9 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         dl.lost,
         dl.others_restarted,
         dl.filter_exits,
-        dl.final_error_deg
+        dl.final_error_deg,
+        fifo.interference,
+        fifo.own
     );
     assert!(
         dl.reserved,

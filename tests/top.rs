@@ -38,7 +38,7 @@ fn task_row(pane: &str, key: &str) -> Option<(f64, String)> {
         .lines()
         .find(|l| l.trim_start_matches(['│', ' ']).starts_with(key))?;
     let cells: Vec<&str> = line.trim_matches(['│', ' ']).split_whitespace().collect();
-    // TASK CORE PRIO RATE LAST PEAK P99 MISS STALE RST HEALTH
+    // TASK CORE PRIO RATE LAST PEAK P99 MISS BUDGET STALE RST HEALTH
     Some((cells.get(3)?.parse().ok()?, cells.last()?.to_string()))
 }
 

@@ -94,6 +94,8 @@ pub struct TaskRow {
     pub p99_us: Option<f64>,
     pub misses: u64,
     pub platform_misses: u64,
+    /// Times the kernel throttled it at its budget (the deadline policy's SIGXCPU).
+    pub budget_overruns: u64,
     pub stale_reads: u64,
     pub restarts: u32,
     pub health: Health,
@@ -348,6 +350,7 @@ fn task_row(
         p99_us: None,
         misses: 0,
         platform_misses: 0,
+        budget_overruns: 0,
         stale_reads: 0,
         restarts,
         health: Health::Starting,
@@ -390,6 +393,7 @@ fn add_task_slot(
     row.releases += s.releases.load(Relaxed);
     row.misses += s.misses.load(Relaxed);
     row.platform_misses += s.platform_misses.load(Relaxed);
+    row.budget_overruns += s.budget_overruns.load(Relaxed);
     row.last_us = s.last_response_ns.load(Relaxed) as f64 / 1e3;
     row.peak_us = row
         .peak_us
@@ -461,7 +465,7 @@ impl Snapshot {
             if self.ended { "  ENDED" } else { "" }
         );
         s += &format!(
-            "{:<34} {:>4} {:>4} {:>9} {:>9} {:>9} {:>9} {:>10} {:>8} {:>7} {:>3} {:<8}\n",
+            "{:<34} {:>4} {:>4} {:>9} {:>9} {:>9} {:>9} {:>10} {:>6} {:>8} {:>7} {:>3} {:<8}\n",
             "TASK",
             "CORE",
             "PRIO",
@@ -470,6 +474,7 @@ impl Snapshot {
             "PEAK µs",
             "P99 µs",
             "MISS o/p",
+            "BUDGET",
             "STALE",
             "RELS",
             "RST",
@@ -478,7 +483,7 @@ impl Snapshot {
         for t in &self.tasks {
             s +=
                 &format!(
-                "{:<34} {:>4} {:>4} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>10} {:>8} {:>7} {:>3} {:<8}\n",
+                "{:<34} {:>4} {:>4} {:>9.1} {:>9.1} {:>9.1} {:>9} {:>10} {:>6} {:>8} {:>7} {:>3} {:<8}\n",
                 format!("{}/{}", t.service, t.task),
                 t.core,
                 t.priority,
@@ -487,6 +492,7 @@ impl Snapshot {
                 t.peak_us,
                 t.p99_us.map_or("-".into(), |v| format!("≤{v:.0}")),
                 format!("{}/{}", t.misses - t.platform_misses.min(t.misses), t.platform_misses),
+                t.budget_overruns,
                 t.stale_reads,
                 t.releases,
                 t.restarts,

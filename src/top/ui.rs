@@ -88,6 +88,7 @@ fn task_table(s: &Snapshot) -> Table<'static> {
             Constraint::Length(9),
             Constraint::Length(8),
             Constraint::Length(9),
+            Constraint::Length(6),
             Constraint::Length(7),
             Constraint::Length(4),
             Constraint::Length(8),
@@ -95,8 +96,8 @@ fn task_table(s: &Snapshot) -> Table<'static> {
     )
     .header(
         Row::new([
-            "TASK", "CORE", "PRIO", "RATE Hz", "LAST µs", "PEAK µs", "P99 µs", "MISS o/p", "STALE",
-            "RST", "HEALTH",
+            "TASK", "CORE", "PRIO", "RATE Hz", "LAST µs", "PEAK µs", "P99 µs", "MISS o/p",
+            "BUDGET", "STALE", "RST", "HEALTH",
         ])
         .style(Style::new().add_modifier(Modifier::BOLD)),
     )
@@ -123,6 +124,7 @@ fn task_row(t: &TaskRow) -> Row<'static> {
             t.misses - t.platform_misses.min(t.misses),
             t.platform_misses
         )),
+        Cell::from(t.budget_overruns.to_string()),
         Cell::from(t.stale_reads.to_string()),
         Cell::from(t.restarts.to_string()),
         Cell::from(t.health.label()),

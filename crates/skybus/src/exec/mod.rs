@@ -305,6 +305,9 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
             }
         }
         let start = monotonic_ns();
+        if let Some(l) = m.live {
+            l.running_since_ns.store(release, Ordering::Relaxed);
+        }
         deadline::step_begins();
         task.step(&Release {
             index: k,
@@ -340,6 +343,7 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
             m.overruns += 1;
         }
         if let Some(l) = m.live {
+            l.running_since_ns.store(0, Ordering::Relaxed);
             mirror_release(l, run, release, response);
         }
         if let Some(c) = m.checkpoint {
@@ -534,6 +538,7 @@ fn task_thread(
         deadline_ns: run.deadline_ns,
         core: run.core,
         priority: run.priority,
+        budget_ns: run.budget_ns,
     });
     let mut task = factory().map_err(fail)?;
     let checkpoint = crate::status::checkpoint_page(&run.name);

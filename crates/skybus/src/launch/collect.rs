@@ -122,6 +122,7 @@ fn task_from_page(
         late_start: slot.late_start.load(Relaxed),
         first_miss_ns: None,
         miss_log: Vec::new(),
+        unfinished_since_ns: Some(slot.running_since_ns.load(Relaxed)).filter(|&t| t != 0),
         rt: crate::exec::RtStatus {
             fifo: bits & 1 != 0,
             pinned: bits & 2 != 0,
@@ -164,7 +165,7 @@ pub fn platform_misses(
 
 /// Releases the executor skipped after a release at `release` that ended at `end` (it resumes
 /// at the next release still ahead, see `exec::run_releases`).
-fn skipped_after(release: u64, end: u64, period_ns: u64) -> u64 {
+pub(crate) fn skipped_after(release: u64, end: u64, period_ns: u64) -> u64 {
     let next = release + period_ns;
     if period_ns == 0 || end <= next + period_ns {
         0
@@ -189,9 +190,15 @@ pub fn build(
     let mut tasks = Vec::new();
     let mut all_ports: Vec<PortReport> = Vec::new();
     let mut realtime = true;
+    let overruns = super::interference::overruns(plan, &metrics, outcome.epoch_ns, d.duration_ns());
+    let judge = Judge {
+        schedule,
+        platform,
+        overruns: &overruns,
+    };
     for (s, t) in d.tasks() {
         let records = records_of(&metrics, &s.name, &t.name);
-        let (task, ports) = task_report(plan, schedule, platform, &records, s, t);
+        let (task, ports) = task_report(plan, &judge, &records, s, t);
         realtime &= !records.is_empty() && task.realtime;
         tasks.push(task);
         all_ports.extend(ports);
@@ -219,11 +226,18 @@ pub fn build(
     .with_sections(sections))
 }
 
+/// What a task's misses are judged against: the analysis, the platform's stalls, and every
+/// task's overruns.
+struct Judge<'a> {
+    schedule: &'a Schedule,
+    platform: &'a PlatformObservation,
+    overruns: &'a [super::interference::Overrun],
+}
+
 /// Task `t` of service `s` over every incarnation's `records`: its report and its ports.
 fn task_report(
     plan: &Plan,
-    schedule: &Schedule,
-    platform: &PlatformObservation,
+    judge: &Judge,
     records: &[&TaskRecord],
     s: &crate::config::ServiceSpec,
     t: &crate::config::TaskSpec,
@@ -239,7 +253,7 @@ fn task_report(
             r.rt.realtime()
         }
     };
-    let v = schedule.verdict(&t.name);
+    let v = judge.schedule.verdict(&t.name);
     let a = plan.assignment(&s.name, &t.name);
     let core = a.map(|a| a.core).unwrap_or(0);
     // Under the deadline policy every reservation preempts the SCHED_FIFO platform monitor, so
@@ -252,17 +266,37 @@ fn task_report(
                     && plan.assignment(&s.name, &t.name).map(|a| a.core) == Some(core)
             })
     });
+    let stalled = |from: u64, to: u64| {
+        if reserved_core {
+            0
+        } else {
+            judge.platform.stalled_ns(core, from, to)
+        }
+    };
     let in_stalls = if reserved_core {
         0
     } else {
         platform_misses(
-            platform,
+            judge.platform,
             core,
             &m.miss_log,
             t.deadline_us() * 1000,
             t.period_us * 1000,
         )
     };
+    let name = format!("{}/{}", s.name, t.name);
+    let interference = super::interference::interference(
+        judge.overruns,
+        &super::interference::Victim {
+            name: &name,
+            core,
+            priority: a.map(|a| a.priority).unwrap_or(0),
+            deadline_ns: t.deadline_us() * 1000,
+            period_ns: t.period_us * 1000,
+        },
+        &m.miss_log,
+        stalled,
+    );
     let max_stale = ports
         .iter()
         .map(|p| p.max_stale_detect_us)
@@ -281,7 +315,11 @@ fn task_report(
         misses: m.misses,
         misses_in_stalls: in_stalls,
         misses_unclassified: m.misses.saturating_sub(m.miss_log.len() as u64),
-        own_misses: (m.misses + m.skipped).saturating_sub(in_stalls),
+        misses_interference: interference.misses,
+        interference_from: interference.culprits,
+        own_misses: (m.misses + m.skipped)
+            .saturating_sub(in_stalls)
+            .saturating_sub(interference.misses),
         overruns: m.overruns,
         skipped: m.skipped,
         budget_overruns: m.budget_overruns,

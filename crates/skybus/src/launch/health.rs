@@ -72,14 +72,22 @@ impl HealthMonitor {
             let period_us = slot.period_ns.load(Relaxed) / 1000;
             let heard = slot.last_release_ns.load(Relaxed).max(since_ns);
             let silent = now.saturating_sub(heard);
-            if silent > spec.heartbeat_timeout_ns(period_us) {
+            let misses = slot.longest_miss_run.load(Relaxed);
+            let hung = silent > spec.heartbeat_timeout_ns(period_us);
+            let overrunning =
+                spec.max_consecutive_misses > 0 && misses >= spec.max_consecutive_misses;
+            // A task starved by a task above it on its core that is past its own deadline is
+            // that task's victim: the culprit is found by its own heartbeat, and acted on.
+            if (hung || overrunning) && self.late_above(slot, now).is_some() {
+                continue;
+            }
+            if hung {
                 return Some(Unhealthy::Hung {
                     task: name,
                     silent_ns: silent,
                 });
             }
-            let misses = slot.longest_miss_run.load(Relaxed);
-            if spec.max_consecutive_misses > 0 && misses >= spec.max_consecutive_misses {
+            if overrunning {
                 return Some(Unhealthy::Overrunning { task: name, misses });
             }
         }
@@ -111,6 +119,42 @@ impl HealthMonitor {
             }
         }
         None
+    }
+
+    /// Starts watching incarnation `inc` of service `i` (its page, once it exists), so that
+    /// [`HealthMonitor::late_above`] sees its tasks before the first [`HealthMonitor::check`].
+    pub fn watch(&mut self, plan: &Plan, i: usize, inc: u32) {
+        if !self.pages.contains_key(&(i, inc)) {
+            let spec = &plan.deployment.services[i];
+            let path = status::service_path(&plan.domain_prefix, &spec.name, inc);
+            if let Ok(page) = Mapped::<ServicePage>::open(&path) {
+                self.pages.insert((i, inc), page);
+            }
+        }
+    }
+
+    /// The task on `victim`'s core, above its priority, whose release in progress is past its
+    /// deadline at `now` (its name), if any: under SCHED_FIFO it takes every lower task's time.
+    pub fn late_above(&self, victim: &status::TaskSlot, now: u64) -> Option<String> {
+        let (core, priority) = (victim.core.load(Relaxed), victim.priority.load(Relaxed));
+        self.pages.values().find_map(|page| {
+            let p = page.get();
+            if p.magic.load(Acquire) != status::MAGIC
+                || p.state.load(Acquire) != status::STATE_FLYING
+            {
+                return None;
+            }
+            let n = (p.claimed_tasks.load(Relaxed) as usize).min(status::MAX_TASKS);
+            p.tasks[..n].iter().find_map(|s| {
+                let since = s.running_since_ns.load(Relaxed);
+                let late = since != 0 && now > since + s.deadline_ns.load(Relaxed);
+                (s.ready.load(Acquire) == 1
+                    && late
+                    && s.core.load(Relaxed) == core
+                    && s.priority.load(Relaxed) > priority)
+                    .then(|| s.name.get())
+            })
+        })
     }
 
     /// Forgets an incarnation that ended.

@@ -13,6 +13,7 @@ pub mod helper;
 pub mod host;
 pub mod hosts;
 pub mod inject;
+pub mod interference;
 pub mod limits;
 pub mod lockstep;
 pub mod machine;

@@ -406,6 +406,13 @@ impl<'a> Supervisor<'a> {
         if !(now > self.epoch && now < self.epoch + self.end_ns && !self.interrupted) {
             return;
         }
+        // Every flying incarnation first, so a victim is never judged before its culprit is
+        // seen (HealthMonitor::late_above).
+        for i in 0..self.running.len() {
+            if let Some(r) = self.running[i].as_ref().filter(|r| r.started) {
+                self.health.watch(self.plan, i, r.incarnation);
+            }
+        }
         for i in 0..self.running.len() {
             let Some(r) = self.running[i].as_ref() else {
                 continue;

@@ -35,6 +35,9 @@ pub struct TaskRecord {
     /// (release, end) CLOCK_MONOTONIC times of the first misses, ns.
     #[serde(default)]
     pub miss_log: Vec<(u64, u64)>,
+    /// A killed incarnation's release that never ended: when it began (CLOCK_MONOTONIC).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unfinished_since_ns: Option<u64>,
     /// What the task thread got of SCHED_FIFO, affinity and memory locking.
     pub rt: RtStatus,
     /// Release jitter (release → start), HdrHistogram V2 base64, ns.
@@ -79,6 +82,7 @@ impl TaskRecord {
             late_start: m.late_start,
             first_miss_ns: m.first_miss_ns,
             miss_log: m.miss_log.clone(),
+            unfinished_since_ns: None,
             rt: m.rt,
             jitter_hdr: m.jitter.to_base64(),
             exec_hdr: m.exec.to_base64(),
@@ -363,8 +367,15 @@ pub struct TaskReport {
     /// classified, so counted as the task's own.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub misses_unclassified: u64,
-    /// `misses + skipped − misses_in_stalls`: misses (and skipped releases) nothing outside
-    /// skybus explains.
+    /// Misses, and the releases skipped after them, that tasks above it on its core caused by
+    /// running past their WCET budgets (see [`crate::launch::interference`]): theirs.
+    #[serde(default)]
+    pub misses_interference: u64,
+    /// Those tasks (`service/task`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub interference_from: Vec<String>,
+    /// `misses + skipped − misses_in_stalls − misses_interference`: misses (and skipped
+    /// releases) that nothing outside the task explains.
     pub own_misses: u64,
     /// Releases whose response time exceeded the period.
     pub overruns: u64,

@@ -77,6 +77,18 @@ fn tasks(s: &mut String, r: &Report) {
             t.response_us.max, t.jitter_us.p50, t.jitter_us.p999, t.jitter_us.max, t.exec_us.p99
         );
     }
+    for t in r.tasks.iter().filter(|t| t.misses_interference > 0) {
+        let _ = writeln!(
+            s,
+            "* {}/{}: {} of its misses (skipped releases included) are interference from {}, \
+             past its budget above it on core {}",
+            t.service,
+            t.name,
+            t.misses_interference,
+            t.interference_from.join(", "),
+            t.core
+        );
+    }
 }
 
 /// What the platform monitor saw, and the host's facts.
@@ -85,7 +97,7 @@ fn platform(s: &mut String, r: &Report) {
     let _ = writeln!(
         s,
         "* misses: own/total (skipped releases included) — a miss is the platform's when the release would have \
-met its deadline without its core's stalled time (monitor at SCHED_FIFO {}, stall = wake-up > {:.0} µs): {} stalls, \
+met its deadline without its core's stalled time, another task's (interference) when without the time tasks above it spent past their budgets (monitor at SCHED_FIFO {}, stall = wake-up > {:.0} µs): {} stalls, \
 longest {:.0} µs; steal {:?} ms; keep_awake {}",
         crate::exec::monitor::MONITOR_PRIORITY, p.stall_threshold_us, p.stall_count, p.max_stall_us,
         p.steal_ms.iter().map(|(c, ms)| format!("cpu{c} {ms:.0}")).collect::<Vec<_>>(), p.keep_awake

@@ -8,7 +8,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// `SKYSTAT` + layout version.
-pub const MAGIC: u64 = u64::from_le_bytes(*b"SKYSTAT2");
+pub const MAGIC: u64 = u64::from_le_bytes(*b"SKYSTAT3");
 /// Task slots in a service's page.
 pub const MAX_TASKS: usize = 16;
 /// Port slots in a service's page.
@@ -112,6 +112,12 @@ pub struct TaskSlot {
     pub budget_overruns: AtomicU64,
     /// CLOCK_MONOTONIC time of the last release that ran: the task's heartbeat.
     pub last_release_ns: AtomicU64,
+    /// CLOCK_MONOTONIC time of the release being stepped now, 0 between releases: who is past
+    /// its budget at this moment (the health monitor's and the report's interference
+    /// attribution).
+    pub running_since_ns: AtomicU64,
+    /// Its WCET budget (what the analysis assumed it takes).
+    pub budget_ns: AtomicU64,
     /// Response time (release → end of work) of the last release.
     pub last_response_ns: AtomicU64,
     /// Largest response time so far.
