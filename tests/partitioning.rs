@@ -130,6 +130,18 @@ fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
             .arg(&dir),
     );
     let r = report(&dir);
+    // The override the run was flown with is in its report, as given.
+    assert_eq!(
+        r["overrides"],
+        serde_json::json!([format!("exec.policy={policy}")]),
+        "{}",
+        r["overrides"]
+    );
+    let txt = std::fs::read_to_string(dir.join("report.txt")).unwrap();
+    assert!(
+        txt.contains(&format!("--set exec.policy={policy}")),
+        "{txt}"
+    );
     let others: Vec<&serde_json::Value> = r["tasks"]
         .as_array()
         .unwrap()

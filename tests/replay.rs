@@ -128,6 +128,27 @@ fn a_lockstep_recording_replays_bit_for_bit_and_a_changed_input_is_caught_where_
         (d["logical_s"].as_f64().unwrap() - expected).abs() < 1e-9,
         "{d}, changed input valid at {at} ns"
     );
+
+    // Replayed into a deployment that differs from the one flown (a filter gain, by --set):
+    // the difference is named, by key and both values, before the replay finds what it changed.
+    let o = skybus()
+        .args(["replay", "--json", "--out"])
+        .arg(dir.join("other-gain"))
+        .arg(&mcap)
+        .arg(CONFIG)
+        .args(["--set", "gyro_filter.compensation_k=0.9"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("differs from the recorded deployment")
+            && err.contains("gyro_filter.compensation_k")
+            && err.contains("0.9"),
+        "{err}"
+    );
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["first_difference"]["topic"], "gyro.filtered", "{r}");
 }
 
 #[test]

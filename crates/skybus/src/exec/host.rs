@@ -164,6 +164,15 @@ impl HostFacts {
     /// Each fact with its verdict and what to change: (check, value, ok, advice).
     pub fn advice(&self) -> Vec<(String, String, bool, String)> {
         let mut v = Vec::new();
+        self.kernel_advice(&mut v);
+        self.privilege_advice(&mut v);
+        self.cpu_advice(&mut v);
+        self.memory_and_timer_advice(&mut v);
+        v
+    }
+
+    /// Preemption and real-time throttling.
+    fn kernel_advice(&self, v: &mut Vec<(String, String, bool, String)>) {
         let preempt_ok = matches!(self.preemption.as_str(), "full" | "rt" | "lazy");
         v.push((
             "preemption".into(),
@@ -188,6 +197,10 @@ impl HostFacts {
                 "no cap on real-time tasks".into()
             },
         ));
+    }
+
+    /// Memory locking and CAP_SYS_NICE.
+    fn privilege_advice(&self, v: &mut Vec<(String, String, bool, String)>) {
         let memlock_ok = self.memlock_limit_bytes.is_none() || self.cap_ipc_lock;
         v.push((
             "memory lock".into(),
@@ -212,6 +225,10 @@ impl HostFacts {
                 "run as root or grant CAP_SYS_NICE (AmbientCapabilities=CAP_SYS_NICE in a unit): without it tasks run at normal priority and the report says realtime: false".into()
             },
         ));
+    }
+
+    /// Isolated CPUs, interrupts and the frequency governor.
+    fn cpu_advice(&self, v: &mut Vec<(String, String, bool, String)>) {
         let isolated = !self.isolated_cpus.is_empty();
         v.push((
             "isolated CPUs".into(),
@@ -247,6 +264,10 @@ impl HostFacts {
                 "set the governor to performance (cpupower frequency-set -g performance)".into()
             },
         ));
+    }
+
+    /// Transparent huge pages and the timer frequency.
+    fn memory_and_timer_advice(&self, v: &mut Vec<(String, String, bool, String)>) {
         let thp_ok = self.transparent_hugepages != "always";
         v.push((
             "transparent huge pages".into(),
@@ -264,7 +285,6 @@ impl HostFacts {
             true,
             "high-resolution timers wake tasks independently of HZ; HZ matters for the kernel's own tick work".into(),
         ));
-        v
     }
 }
 

@@ -290,16 +290,7 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         let release = tl.epoch_ns + t;
         wait_for_release(release, run.spin_margin_ns);
         if let Some(r) = resync.as_mut() {
-            // A restarted lane: a sibling's state after the release just before this one makes
-            // this release compute what the sibling computes; taken again until its own state
-            // is found equal to the sibling's.
-            let before = t - run.period_ns;
-            if let Some(bytes) = r.before_release(before) {
-                if task.restore(&mut StateIn::new(bytes)).is_ok() {
-                    m.restored_from_ns = Some(before);
-                }
-            }
-            if r.finished() {
+            if resync_before(r, task, t - run.period_ns, m) {
                 m.resync = Some(r.outcome());
                 resync = None;
             }
@@ -318,50 +309,13 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         if let Some((at, spin)) = overrun {
             // The one release due at that time: a later incarnation (a restart) is spared.
             if t >= at && t - at < run.period_ns {
-                // The injected overrun: busy past the work, as a runaway computation would be
-                // (a runaway, `spin = u64::MAX`, until the run stops).
-                while monotonic_ns() < start.saturating_add(spin) && !STOP.load(Ordering::Relaxed) {
-                    std::hint::spin_loop();
-                }
+                inject_overrun(start, spin);
                 overrun = None;
             }
         }
         let end = monotonic_ns();
-        let response = end - release;
-        m.releases += 1;
-        m.jitter.record(start.saturating_sub(release));
-        m.exec.record(end - start);
-        m.response.record(response);
-        if response > run.deadline_ns {
-            m.misses += 1;
-            m.first_miss_ns.get_or_insert(t);
-            if m.miss_log.len() < m.miss_log.capacity() {
-                m.miss_log.push((release, end));
-            }
-        }
-        if response > run.period_ns {
-            m.overruns += 1;
-        }
-        if let Some(l) = m.live {
-            l.running_since_ns.store(0, Ordering::Relaxed);
-            mirror_release(l, run, release, response);
-        }
-        if let Some(c) = m.checkpoint {
-            let mut buf = [0u8; crate::status::CHECKPOINT_BYTES];
-            let mut out = StateOut::new(&mut buf);
-            if task.checkpoint(&mut out) {
-                if let Some(n) = out.len() {
-                    c.write(t, &buf[..n]);
-                } else {
-                    // More state than a checkpoint page holds: said in the report, not retried.
-                    m.checkpoint_overflow = true;
-                    m.checkpoint = None;
-                }
-            } else {
-                // A stateless task: no buffer to fill at its later releases.
-                m.checkpoint = None;
-            }
-        }
+        record_release(m, run, t, release, start, end);
+        checkpoint_after(task, m, t);
         k += 1;
         // Do not try to catch up a backlog: resume at the next release that is still ahead.
         let next = tl.epoch_ns + run.offset_ns + k * run.period_ns;
@@ -380,6 +334,71 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         m.resync = Some(r.outcome());
     }
     m.budget_overruns = deadline::overruns();
+}
+
+/// A restarted lane, before the release after `before`: a sibling's state after that release
+/// makes this release compute what the sibling computes; taken again until its own state is
+/// found equal to the sibling's. True once the resync is finished.
+fn resync_before(r: &mut Resync, task: &mut dyn Task, before: u64, m: &mut TaskMetrics) -> bool {
+    if let Some(bytes) = r.before_release(before) {
+        if task.restore(&mut StateIn::new(bytes)).is_ok() {
+            m.restored_from_ns = Some(before);
+        }
+    }
+    r.finished()
+}
+
+/// The injected overrun: busy past the work from `start` for `spin` ns, as a runaway
+/// computation would be (a runaway, `spin = u64::MAX`, until the run stops).
+fn inject_overrun(start: u64, spin: u64) {
+    while monotonic_ns() < start.saturating_add(spin) && !STOP.load(Ordering::Relaxed) {
+        std::hint::spin_loop();
+    }
+}
+
+/// Counts one release at logical `t` (absolute `release`), stepped from `start` to `end`.
+fn record_release(m: &mut TaskMetrics, run: &TaskRun, t: u64, release: u64, start: u64, end: u64) {
+    let response = end - release;
+    m.releases += 1;
+    m.jitter.record(start.saturating_sub(release));
+    m.exec.record(end - start);
+    m.response.record(response);
+    if response > run.deadline_ns {
+        m.misses += 1;
+        m.first_miss_ns.get_or_insert(t);
+        if m.miss_log.len() < m.miss_log.capacity() {
+            m.miss_log.push((release, end));
+        }
+    }
+    if response > run.period_ns {
+        m.overruns += 1;
+    }
+    if let Some(l) = m.live {
+        l.running_since_ns.store(0, Ordering::Relaxed);
+        mirror_release(l, run, release, response);
+    }
+}
+
+/// Writes the task's state after the release at logical `t` to its checkpoint page, if it has
+/// one and the task keeps state.
+fn checkpoint_after(task: &mut dyn Task, m: &mut TaskMetrics, t: u64) {
+    let Some(c) = m.checkpoint else {
+        return;
+    };
+    let mut buf = [0u8; crate::status::CHECKPOINT_BYTES];
+    let mut out = StateOut::new(&mut buf);
+    if task.checkpoint(&mut out) {
+        if let Some(n) = out.len() {
+            c.write(t, &buf[..n]);
+        } else {
+            // More state than a checkpoint page holds: said in the report, not retried.
+            m.checkpoint_overflow = true;
+            m.checkpoint = None;
+        }
+    } else {
+        // A stateless task: no buffer to fill at its later releases.
+        m.checkpoint = None;
+    }
 }
 
 /// The first releases of an incarnation (a fresh process faulting its pages in, mapping its

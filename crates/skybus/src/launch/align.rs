@@ -64,39 +64,63 @@ pub fn propose(
     current: &Schedule,
     opts: AlignOptions,
 ) -> Result<(AlignmentProposal, Deployment), String> {
+    let (decided, notes) = decide(d, catalog, current, opts);
+    let (proposed, changes) = apply(d, &decided);
+    proposed
+        .validate("<proposal>")
+        .map_err(|e| format!("the proposal is not a valid deployment: {e}"))?;
+    let after = schedule(&proposed).map_err(|e| format!("the proposal cannot be analysed: {e}"))?;
+    if let Some(v) = after.first_failure() {
+        return Err(format!(
+            "the proposal fails the response-time analysis: task `{}` on CPU {} (deadline {} µs)",
+            v.name,
+            v.core,
+            v.deadline_ns / 1000
+        ));
+    }
+    let before: BTreeMap<_, _> = chain_intervals(d, catalog, current).into_iter().collect();
+    let chains = chain_intervals(&proposed, catalog, &after)
+        .into_iter()
+        .map(|(chain, after)| ChainChange {
+            before: before.get(&chain).cloned().flatten(),
+            chain,
+            after,
+        })
+        .collect();
+    Ok((
+        AlignmentProposal {
+            margin_us: opts.margin_ns / 1000,
+            shrink_lets: opts.shrink_lets,
+            changes,
+            chains,
+            notes,
+        },
+        proposed,
+    ))
+}
+
+/// The stage each chained task is given: (service, task) → (its release and LET, the chain that
+/// decided it), the first chain to reach a task deciding it; and why chains or tasks were left.
+type Decided = BTreeMap<(String, String), (Stage, String)>;
+
+fn decide(
+    d: &Deployment,
+    catalog: &Catalog,
+    current: &Schedule,
+    opts: AlignOptions,
+) -> (Decided, Vec<String>) {
     let topics = d.topics(catalog);
     let wcrt = |task: &str| current.verdict(task).and_then(|v| v.wcrt_ns);
     let stage = |service: &str, task: &str| chain_stage(d, service, task);
-    let mut decided: BTreeMap<(String, String), (Stage, String)> = BTreeMap::new();
+    let mut decided = Decided::new();
     let mut notes = Vec::new();
     for c in &d.chains {
-        if c.remote {
-            notes.push(format!(
-                "chain {}: it starts on another box; not aligned",
-                c.name
-            ));
+        let Some(path) = chain_writers(c, &topics, &mut notes) else {
             continue;
-        }
-        let mut path = Vec::new();
-        for t in &c.topics {
-            match topics.get(t) {
-                Some(info) if !info.external => path.push(info.writer.clone()),
-                _ => {
-                    notes.push(format!(
-                        "chain {}: topic `{t}` has no task of this deployment as its writer; not aligned",
-                        c.name
-                    ));
-                    path.clear();
-                    break;
-                }
-            }
-        }
+        };
         let Some(last) = c.topics.last().and_then(|t| topics.get(t)) else {
             continue;
         };
-        if path.is_empty() {
-            continue;
-        }
         let stages: Option<Vec<Stage>> = path.iter().map(|(s, t)| stage(s, t)).collect();
         let wcrts: Option<Vec<u64>> = path.iter().map(|(_, t)| wcrt(t)).collect();
         let (Some(stages), Some(wcrts)) = (stages, wcrts) else {
@@ -131,21 +155,47 @@ pub fn propose(
             }
         }
     }
+    (decided, notes)
+}
 
-    // The proposal as a deployment: lanes of a group move together.
+/// The writers of chain `c`'s topics, in order; `None` (with a note) for a chain that starts on
+/// another box or has a topic no task of this deployment writes.
+fn chain_writers(
+    c: &crate::config::ChainSpec,
+    topics: &BTreeMap<String, crate::config::TopicInfo>,
+    notes: &mut Vec<String>,
+) -> Option<Vec<(String, String)>> {
+    if c.remote {
+        notes.push(format!(
+            "chain {}: it starts on another box; not aligned",
+            c.name
+        ));
+        return None;
+    }
+    let mut path = Vec::new();
+    for t in &c.topics {
+        match topics.get(t) {
+            Some(info) if !info.external => path.push(info.writer.clone()),
+            _ => {
+                notes.push(format!(
+                    "chain {}: topic `{t}` has no task of this deployment as its writer; not aligned",
+                    c.name
+                ));
+                return None;
+            }
+        }
+    }
+    (!path.is_empty()).then_some(path)
+}
+
+/// The proposal as a deployment, and what it changes: lanes of a group move together.
+fn apply(d: &Deployment, decided: &Decided) -> (Deployment, Vec<TimingChange>) {
     let mut proposed = d.clone();
     let mut changes = Vec::new();
-    for ((service, task), (s, _)) in &decided {
-        let index = d
-            .services
-            .iter()
-            .find(|x| &x.name == service)
-            .and_then(|x| x.tasks.iter().position(|t| &t.name == task));
-        let group = d
-            .services
-            .iter()
-            .find(|x| &x.name == service)
-            .and_then(|x| x.lane_group.clone());
+    for ((service, task), (s, _)) in decided {
+        let own = d.services.iter().find(|x| &x.name == service);
+        let index = own.and_then(|x| x.tasks.iter().position(|t| &t.name == task));
+        let group = own.and_then(|x| x.lane_group.clone());
         for svc in proposed
             .services
             .iter_mut()
@@ -171,37 +221,7 @@ pub fn propose(
         }
     }
     changes.sort_by(|a, b| (&a.service, &a.task).cmp(&(&b.service, &b.task)));
-    proposed
-        .validate("<proposal>")
-        .map_err(|e| format!("the proposal is not a valid deployment: {e}"))?;
-    let after = schedule(&proposed).map_err(|e| format!("the proposal cannot be analysed: {e}"))?;
-    if let Some(v) = after.first_failure() {
-        return Err(format!(
-            "the proposal fails the response-time analysis: task `{}` on CPU {} (deadline {} µs)",
-            v.name,
-            v.core,
-            v.deadline_ns / 1000
-        ));
-    }
-    let before: BTreeMap<_, _> = chain_intervals(d, catalog, current).into_iter().collect();
-    let chains = chain_intervals(&proposed, catalog, &after)
-        .into_iter()
-        .map(|(chain, after)| ChainChange {
-            before: before.get(&chain).cloned().flatten(),
-            chain,
-            after,
-        })
-        .collect();
-    Ok((
-        AlignmentProposal {
-            margin_us: opts.margin_ns / 1000,
-            shrink_lets: opts.shrink_lets,
-            changes,
-            chains,
-            notes,
-        },
-        proposed,
-    ))
+    (proposed, changes)
 }
 
 impl std::fmt::Display for AlignmentProposal {

@@ -94,6 +94,14 @@ pub fn differences(recorded: &Deployment, given: &Deployment) -> Vec<String> {
     out
 }
 
+/// A TOML table's text as JSON, if it is one (and not a bare word).
+fn as_table(text: &str) -> Option<serde_json::Value> {
+    let t: toml::Table = toml::from_str(text)
+        .ok()
+        .filter(|t: &toml::Table| !t.is_empty())?;
+    serde_json::to_value(t).ok()
+}
+
 fn diff_values(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
     use serde_json::Value;
     let join = |k: &str| {
@@ -124,7 +132,34 @@ fn diff_values(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &m
                 diff_values(&format!("{path}[{i}]"), p, q, out);
             }
         }
+        // The bundles' sections are kept as TOML text: compared key by key, not as one string.
+        (Value::String(x), Value::String(y)) if x != y => match (as_table(x), as_table(y)) {
+            (Some(p), Some(q)) => diff_values(path, &p, &q, out),
+            _ => out.push(format!("{path}: recorded {a}, given {b}")),
+        },
         _ if a != b => out.push(format!("{path}: recorded {a}, given {b}")),
         _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sections are TOML text in a deployment's JSON: a changed value is named by its key.
+    #[test]
+    fn a_changed_section_value_is_named_by_its_key() {
+        let a = serde_json::json!({"duration_s": 4.0, "sections": "[gyro_filter]\nwindow = 5\nk = 1.0\n"});
+        let b = serde_json::json!({"duration_s": 4.0, "sections": "[gyro_filter]\nwindow = 5\nk = 0.9\n"});
+        let mut out = Vec::new();
+        diff_values("", &a, &b, &mut out);
+        assert_eq!(out, vec!["sections.gyro_filter.k: recorded 1.0, given 0.9"]);
+        let mut out = Vec::new();
+        let (c, d) = (
+            serde_json::json!({"name": "a"}),
+            serde_json::json!({"name": "b"}),
+        );
+        diff_values("", &c, &d, &mut out);
+        assert_eq!(out, vec![r#"name: recorded "a", given "b""#]);
     }
 }

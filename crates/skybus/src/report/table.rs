@@ -35,6 +35,10 @@ fn header(s: &mut String, r: &Report) {
         "skybus run `{}`: {:.1} s, cores {:?}, seed {}, realtime: {}",
         r.deployment, r.duration_s, r.cores, r.seed, r.realtime
     );
+    if !r.overrides.is_empty() {
+        let set: Vec<String> = r.overrides.iter().map(|o| format!("--set {o}")).collect();
+        let _ = writeln!(s, "overrides: {}", set.join(" "));
+    }
     if !r.realtime {
         let p = &r.privileges;
         let yes = |b: bool| if b { "yes" } else { "no" };
