@@ -287,7 +287,7 @@ impl Bus {
     /// The log of one consumer's receipts of a foreign topic, on the receipt topic `topic`
     /// (see [`receipt_topic`]).
     pub fn receipt_log<T: Message>(&self, topic: &str) -> Result<ReceiptLog<T>, BusError> {
-        ReceiptLog::open(&self.node, topic)
+        ReceiptLog::new(self.service::<T>(topic)?, topic)
     }
 
     /// A reader of `topic` whose producer publishes every `period_ns`; the input counts as stale

@@ -8,7 +8,7 @@
 //! it, and a replay feeds each consumer its receipts at their logical times. Two consumers of
 //! one foreign topic each get theirs: they may have seen a sample at different releases.
 
-use super::{service_name, with_qos, BusError};
+use super::BusError;
 use crate::msg::Message;
 use iceoryx2::prelude::*;
 
@@ -34,18 +34,15 @@ pub struct ReceiptLog<T: Message> {
 }
 
 impl<T: Message> ReceiptLog<T> {
-    /// Opens the receipt topic `topic` (see [`receipt_topic`]) on `node`.
-    pub(crate) fn open(node: &Node<ipc::Service>, topic: &str) -> Result<Self, BusError> {
-        let name = ServiceName::new(&service_name(topic)).map_err(|e| BusError::BadName {
-            topic: topic.into(),
-            reason: format!("{e:?}"),
-        })?;
-        let service = with_qos(node.service_builder(&name).publish_subscribe::<T>())
-            .open_or_create()
-            .map_err(|e| BusError::Service {
-                topic: topic.into(),
-                reason: format!("{e:?}"),
-            })?;
+    /// The log on the receipt topic `topic` (see [`receipt_topic`]), whose service is `service`.
+    pub(crate) fn new(
+        service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            ipc::Service,
+            T,
+            (),
+        >,
+        topic: &str,
+    ) -> Result<Self, BusError> {
         let publisher = service
             .publisher_builder()
             .create()

@@ -38,7 +38,9 @@ thread_local! {
 /// `log`); else the kernel's throttling alone holds it to its budget.
 static RUNAWAY_EXIT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
 
-/// Sets whether a runaway ends its process (see [`RUNAWAY_EXIT`]).
+/// Sets whether a runaway ends its process (exit [`EXIT_RUNAWAY`] after [`RUNAWAY_BUDGETS`]
+/// budgets in one step: the health table's `budget_overrun` action is not `log`), or is left
+/// to the kernel's throttling alone.
 pub fn set_runaway_exit(exit: bool) {
     RUNAWAY_EXIT.store(exit, Ordering::Relaxed);
 }
