@@ -219,6 +219,8 @@ fn the_deck_predictor_flies_on_another_box() {
     ] {
         assert_eq!(counter(&rb, "zenoh", &format!("link.{bad}")), 0, "{bad}");
     }
+    // The restarted sender may re-send the one sample its history held: dropped as a duplicate.
+    assert!(counter(&rb, "zenoh", "link.duplicates") <= 1);
     // Logical times crossed unchanged: the same instants on both boxes' recordings.
     let times = |dir: &Path| -> Vec<u64> { record(dir, "ship.link").iter().map(|r| r.0).collect() };
     let (ta, tb) = (times(&out_a), times(&out_b));

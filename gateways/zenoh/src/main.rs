@@ -126,7 +126,7 @@ fn layout_id(l: &MessageLayout) -> u64 {
     h
 }
 
-const IN_COUNTERS: [&str; 9] = [
+const IN_COUNTERS: [&str; 10] = [
     "accepted",
     "bad_frame",
     "bad_layout",
@@ -136,6 +136,9 @@ const IN_COUNTERS: [&str; 9] = [
     "overflow",
     "publish_errors",
     "stale_releases",
+    // The last accepted frame again, byte for byte: a restarted sender re-sends the sample
+    // iceoryx2's history gives it. Dropped, and not a clock going backwards.
+    "duplicates",
 ];
 const OUT_COUNTERS: [&str; 4] = ["sent", "overflow", "put_errors", "stale_releases"];
 
@@ -158,7 +161,9 @@ struct Inbound {
     stale_after_ns: u64,
     last_logical: Option<u64>,
     last_accept_mono: Option<u64>,
-    counts: [u64; 9],
+    /// The message bytes of the last accepted frame, as received (to tell a duplicate).
+    last_received: Vec<u8>,
+    counts: [u64; 10],
     names: Vec<&'static str>,
     hop: LatencyHistogram,
     wait: LatencyHistogram,
@@ -479,7 +484,8 @@ impl Inbound {
             stale_after_ns: info.stale_after_us.unwrap_or(1_000_000) * 1000,
             last_logical: None,
             last_accept_mono: None,
-            counts: [0; 9],
+            last_received: vec![0; info.layout.size],
+            counts: [0; 10],
             names: names(&info.name, &IN_COUNTERS),
             hop: LatencyHistogram::new(),
             wait: LatencyHistogram::new(),
@@ -543,7 +549,9 @@ impl Inbound {
         }
         let logical = logical as u64;
         if self.last_logical.is_some_and(|l| logical <= l) {
-            self.counts[5] += 1;
+            let duplicate =
+                self.last_logical == Some(logical) && b[HEAD..] == self.last_received[..];
+            self.counts[if duplicate { 9 } else { 5 }] += 1;
             return None;
         }
         Some(Admitted {
@@ -569,6 +577,7 @@ impl Inbound {
         match self.writer.publish(&mut self.msg) {
             Ok(()) => {
                 self.counts[0] += 1;
+                self.last_received.copy_from_slice(&f.bytes[HEAD..f.len]);
                 self.last_logical = Some(a.logical);
                 self.last_accept_mono = Some(c.now_mono);
                 self.hop.record((f.received_rt - a.sent_rt).max(0) as u64);
