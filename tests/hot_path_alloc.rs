@@ -230,7 +230,6 @@ fn executor_release_loop_allocates_nothing() {
             deadline_ns: 1_000_000,
             core: 0,
             priority: 1,
-            budget_ns: 100_000,
         })
         .expect("a task slot");
         let mut task = Everything {

@@ -26,7 +26,6 @@ pub fn is_receipt_topic(topic: &str) -> bool {
 /// The publisher of one consumer's receipts of a foreign topic. It claims no status-page slot
 /// (it is the consumer's bookkeeping, not a port of the deployment).
 pub struct ReceiptLog<T: Message> {
-    topic: String,
     publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
     _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     seq: u64,
@@ -48,17 +47,11 @@ impl<T: Message> ReceiptLog<T> {
             .create()
             .map_err(|e| super::writer_error(topic, "receipt log", e))?;
         Ok(Self {
-            topic: topic.to_string(),
             publisher,
             _service: service,
             seq: 0,
             failed: 0,
         })
-    }
-
-    /// The receipt topic.
-    pub fn topic(&self) -> &str {
-        &self.topic
     }
 
     /// Sends `msg` as the consumer stamped it, numbered in the log's own sequence (so a reader

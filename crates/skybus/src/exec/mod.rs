@@ -557,7 +557,6 @@ fn task_thread(
         deadline_ns: run.deadline_ns,
         core: run.core,
         priority: run.priority,
-        budget_ns: run.budget_ns,
     });
     let mut task = factory().map_err(fail)?;
     let checkpoint = crate::status::checkpoint_page(&run.name);

@@ -232,8 +232,6 @@ pub struct TaskIdentity<'a> {
     pub core: usize,
     /// Its SCHED_FIFO priority (stored as 0 when negative).
     pub priority: i32,
-    /// Its WCET budget.
-    pub budget_ns: u64,
 }
 
 /// Claims the calling thread's task slot; ports created on this thread afterwards count for it.
@@ -244,7 +242,6 @@ pub fn claim_task(id: &TaskIdentity) -> Option<&'static TaskSlot> {
     slot.name.set(id.name);
     slot.period_ns.store(id.period_ns, Ordering::Relaxed);
     slot.deadline_ns.store(id.deadline_ns, Ordering::Relaxed);
-    slot.budget_ns.store(id.budget_ns, Ordering::Relaxed);
     slot.core.store(id.core as u64, Ordering::Relaxed);
     slot.priority
         .store(id.priority.max(0) as u64, Ordering::Relaxed);

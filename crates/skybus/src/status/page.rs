@@ -116,8 +116,6 @@ pub struct TaskSlot {
     /// its budget at this moment (the health monitor's and the report's interference
     /// attribution).
     pub running_since_ns: AtomicU64,
-    /// Its WCET budget (what the analysis assumed it takes).
-    pub budget_ns: AtomicU64,
     /// Response time (release → end of work) of the last release.
     pub last_response_ns: AtomicU64,
     /// Largest response time so far.
