@@ -97,7 +97,8 @@ fn free_port() -> u16 {
 }
 
 /// `config/hil-jsbsim.toml` with its own ports, flying `aircraft` (or the shipped 737 file).
-fn fly_rig(dir: &Path, aircraft: Option<&Path>) -> serde_json::Value {
+/// Flies the rig for the deployment's 30 s (two captures), or for `duration_s`.
+fn fly_rig(dir: &Path, aircraft: Option<&Path>, duration_s: Option<&str>) -> serde_json::Value {
     let (a, b) = (free_port(), free_port());
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(root.join("config/hil-jsbsim.toml"))
@@ -114,6 +115,9 @@ fn fly_rig(dir: &Path, aircraft: Option<&Path>) -> serde_json::Value {
         .args(["run", "--quiet", "--out"])
         .arg(dir)
         .arg(&cfg);
+    if let Some(d) = duration_s {
+        cmd.args(["--duration", d]);
+    }
     if let Some(f) = aircraft {
         // The file's own flight condition: the rig's deployment names no speed or pitch.
         cmd.arg("--set")
@@ -129,10 +133,10 @@ fn fly_rig(dir: &Path, aircraft: Option<&Path>) -> serde_json::Value {
     report(dir)
 }
 
-fn assert_capture_figures(r: &serde_json::Value, what: &str) {
+fn assert_capture_figures(r: &serde_json::Value, what: &str, captures: usize) {
     let f = &r["flight"];
     let caps = f["captures"].as_array().unwrap();
-    assert_eq!(caps.len(), 2, "{what}: {f}");
+    assert_eq!(caps.len(), captures, "{what}: {f}");
     for c in caps {
         assert!(c["overshoot_deg"].as_f64().unwrap() < 2.0, "{what}: {c}");
         assert!(
@@ -168,8 +172,8 @@ fn assert_capture_figures(r: &serde_json::Value, what: &str) {
 fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time() {
     let _turn = exclusive();
     let dir = scratch("jsbsim-rig");
-    let r = fly_rig(&dir.join("737"), None);
-    assert_capture_figures(&r, "737");
+    let r = fly_rig(&dir.join("737"), None, None);
+    assert_capture_figures(&r, "737", 2);
     // The rig's recording carries the deployment and JSBSim's side (the gateway's
     // aircraft.state): `skybus replay FILE.mcap` alone re-flies it, the bridge not started.
     let replay = assert_replays(&dir.join("737"));
@@ -188,15 +192,16 @@ fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time
             .contains("helper `jsbsim` not started"),
         "{replay}"
     );
-    // Any airliner JSBSim trims: derive the A320 and fly the same rig on it.
+    // Any airliner JSBSim trims: derive the A320 and fly the same rig on it, its first capture
+    // (30° at 2 s, settled by about 13 s; the step back at 17 s is the 737's second capture).
     let out = derive(&dir, "A320", &[]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let r = fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")));
-    assert_capture_figures(&r, "A320");
+    let r = fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")), Some("16"));
+    assert_capture_figures(&r, "A320", 1);
     assert_replays(&dir.join("a320"));
 }
 

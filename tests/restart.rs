@@ -133,31 +133,31 @@ fn capture(r: &serde_json::Value) -> (f64, Option<f64>) {
 #[test]
 fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
     let _turn = exclusive();
-    // The same flight without the fault, in the same minutes. A deadline miss of any other task
-    // (a platform stall) changes what was flown, so a pair with one is flown again (at most
-    // three times): the comparison is of the restart, not of the host's weather.
+    // The same flight without the fault, flown in lockstep: a real run without a miss flies
+    // exactly the lockstep stream (tests/determinism.rs), so this is the fault-free flight
+    // without the host's weather. A deadline miss of any other task (a platform stall) changes
+    // what the killed run flew, so such a run is flown again (at most three times): the
+    // comparison is of the restart, not of the weather.
+    let calm = scratch("resume-calm");
+    run_ok(
+        skybus()
+            .args(["run", "--lockstep", "--quiet", "--duration", "10", "--out"])
+            .arg(&calm),
+    );
+    let (calm_error, calm_settling) = capture(&report(&calm));
     let mut attempt = 0;
-    let (calm_error, calm_settling, dir, child) = loop {
+    let (dir, child) = loop {
         attempt += 1;
-        let calm = scratch(&format!("resume-calm-{attempt}"));
-        run_ok(
-            skybus()
-                .args(["run", "--quiet", "--duration", "10", "--out"])
-                .arg(&calm),
-        );
-        let (calm_error, calm_settling) = capture(&report(&calm));
         let (dir, child) = fly_and_kill_the_autopilot(&format!("resume-killed-{attempt}"));
-        let stalled = |r: &serde_json::Value| {
-            r["tasks"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .any(|t| t["service"] != "roll-autopilot" && t["misses"].as_u64().unwrap() > 0)
-        };
-        if attempt == 3 || !(stalled(&report(&calm)) || stalled(&report(&dir))) {
-            break (calm_error, calm_settling, dir, child);
+        let stalled = report(&dir)["tasks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|t| t["service"] != "roll-autopilot" && t["misses"].as_u64().unwrap() > 0);
+        if attempt == 3 || !stalled {
+            break (dir, child);
         }
-        eprintln!("note: a platform miss in attempt {attempt}; flying the pair again");
+        eprintln!("note: a platform miss in attempt {attempt}; flying it again");
     };
 
     let r = report(&dir);

@@ -4,21 +4,54 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
+use std::io::Write;
 use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
+use std::time::Instant;
 
 /// Every test of the system binary takes this: a real-time run exclusively (it uses both cores
 /// at SCHED_FIFO, and a test beside it would be the weather it must not depend on), every other
 /// test shared with the others like it.
 static TURNS: RwLock<()> = RwLock::new(());
 
+/// A turn on the machine. When it ends it appends one line to `turns.log` in the tests' scratch
+/// directory (kind, test, seconds waited, seconds held), so a slow suite says which tests its
+/// time went to: `sort -k4 -n target/release/tmp/turns.log` (or under `$CARGO_TARGET_DIR`).
+pub struct Turn<G> {
+    _guard: G,
+    kind: &'static str,
+    asked: Instant,
+    got: Instant,
+}
+
+impl<G> Drop for Turn<G> {
+    fn drop(&mut self) {
+        let name = std::thread::current().name().unwrap_or("?").to_string();
+        let line = format!(
+            "{} {} {:.1} {:.1}\n",
+            self.kind,
+            name,
+            (self.got - self.asked).as_secs_f64(),
+            self.got.elapsed().as_secs_f64()
+        );
+        let log = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("turns.log");
+        if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(log) {
+            let _ = f.write_all(line.as_bytes());
+        }
+    }
+}
+
 /// The whole machine, for a test that flies in real time.
-pub fn exclusive() -> RwLockWriteGuard<'static, ()> {
-    TURNS.write().unwrap_or_else(|e| e.into_inner())
+pub fn exclusive() -> Turn<RwLockWriteGuard<'static, ()>> {
+    let asked = Instant::now();
+    let guard = TURNS.write().unwrap_or_else(|e| e.into_inner());
+    Turn { _guard: guard, kind: "exclusive", asked, got: Instant::now() }
 }
 
 /// A turn beside other tests that do not fly in real time.
-pub fn shared() -> RwLockReadGuard<'static, ()> {
-    TURNS.read().unwrap_or_else(|e| e.into_inner())
+pub fn shared() -> Turn<RwLockReadGuard<'static, ()>> {
+    let asked = Instant::now();
+    let guard = TURNS.read().unwrap_or_else(|e| e.into_inner());
+    Turn { _guard: guard, kind: "shared", asked, got: Instant::now() }
 }
 
 pub fn skybus() -> Command {
