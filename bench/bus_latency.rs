@@ -146,6 +146,11 @@ fn main() {
     drop((writer, raw, svc, node, bus));
     domain.remove_all();
 
+    report(samples, &result);
+}
+
+/// Both paths' percentiles and their ratios, on the terminal and in target/bench/bus_latency.json.
+fn report(samples: u64, result: &serde_json::Value) {
     let s: Percentiles = serde_json::from_value(result["skybus"].clone()).unwrap();
     let r: Percentiles = serde_json::from_value(result["raw"].clone()).unwrap();
     println!("\none-way latency, 56-byte sample, two processes on two cores (µs)");

@@ -93,6 +93,38 @@ fn bench(duration: f64, load: bool) -> Result<serde_json::Value, String> {
     let text = std::fs::read_to_string(out_dir.join("report.json")).map_err(|e| e.to_string())?;
     let r: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
 
+    let (tasks, chains) = rows_of(&r)?;
+    let hard = ["filter", "autopilot", "deck"];
+    let own_free = tasks
+        .iter()
+        .filter(|t| hard.iter().any(|h| t["task"] == *h))
+        .all(|t| t["own_misses"] == 0);
+    let within = chains.iter().all(|c| c["within_bound"] == true);
+    Ok(serde_json::json!({
+        "duration_s": duration,
+        "load": if load { format!("stress-ng {}", load_cmd.join(" ")) } else { "none".into() },
+        "host": r["platform"]["host"],
+        "platform": {
+            "stall_count": r["platform"]["stall_count"],
+            "max_stall_us": r["platform"]["max_stall_us"],
+            "unrecorded_stalls": r["platform"]["unrecorded_stalls"],
+            "steal_ms": r["platform"]["steal_ms"],
+        },
+        "realtime": r["realtime"],
+        "tasks": tasks,
+        "chains": chains,
+        "goals": {
+            "zero_own_misses_filter_autopilot_deck": own_free,
+            "chains_within_bound": within,
+        },
+    }))
+}
+
+/// The run's task and chain rows, as the bench reports them.
+#[allow(clippy::type_complexity)]
+fn rows_of(
+    r: &serde_json::Value,
+) -> Result<(Vec<serde_json::Value>, Vec<serde_json::Value>), String> {
     let tasks: Vec<serde_json::Value> = r["tasks"]
         .as_array()
         .ok_or("report without tasks")?
@@ -126,30 +158,7 @@ fn bench(duration: f64, load: bool) -> Result<serde_json::Value, String> {
             })
         })
         .collect();
-    let hard = ["filter", "autopilot", "deck"];
-    let own_free = tasks
-        .iter()
-        .filter(|t| hard.iter().any(|h| t["task"] == *h))
-        .all(|t| t["own_misses"] == 0);
-    let within = chains.iter().all(|c| c["within_bound"] == true);
-    Ok(serde_json::json!({
-        "duration_s": duration,
-        "load": if load { format!("stress-ng {}", load_cmd.join(" ")) } else { "none".into() },
-        "host": r["platform"]["host"],
-        "platform": {
-            "stall_count": r["platform"]["stall_count"],
-            "max_stall_us": r["platform"]["max_stall_us"],
-            "unrecorded_stalls": r["platform"]["unrecorded_stalls"],
-            "steal_ms": r["platform"]["steal_ms"],
-        },
-        "realtime": r["realtime"],
-        "tasks": tasks,
-        "chains": chains,
-        "goals": {
-            "zero_own_misses_filter_autopilot_deck": own_free,
-            "chains_within_bound": within,
-        },
-    }))
+    Ok((tasks, chains))
 }
 
 fn f(v: &serde_json::Value) -> String {

@@ -397,6 +397,9 @@ fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogr
     LatencyHistogram::from_base64(line.trim()).unwrap()
 }
 
+/// transport, payload bytes, paced, latency.
+type Rows = Vec<(&'static str, usize, bool, LatencyHistogram)>;
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if let Some(i) = args.iter().position(|a| a == "--child") {
@@ -420,6 +423,26 @@ fn main() {
     realtime(0, false);
     let rt = skybus::exec::rt::set_fifo(50).is_ok();
     skybus::exec::rt::set_normal();
+    let results = measure(paced_n, b2b_n, rounds, json);
+    let out = summary(&results, quick, rt);
+    if json {
+        println!("{}", serde_json::to_string(&out).unwrap());
+        return;
+    }
+    print_table(&results, &out, rt);
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("target")
+        .join("bench");
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = std::fs::write(
+        dir.join("ipc.json"),
+        serde_json::to_string_pretty(&out).unwrap(),
+    );
+}
+
+/// One histogram per transport, payload and pacing, over `rounds` interleaved rounds (so a
+/// noisy minute is shared by every row, not one row's).
+fn measure(paced_n: u64, b2b_n: u64, rounds: usize, json: bool) -> Rows {
     let mut results: Vec<(&str, usize, bool, LatencyHistogram)> = Vec::new();
     for &t in &TRANSPORTS {
         for bytes in [64usize, 4096] {
@@ -453,6 +476,11 @@ fn main() {
     if !json {
         eprintln!();
     }
+    results
+}
+
+/// Every row's percentiles and the ratios the goals are stated in, as the JSON the bench writes.
+fn summary(results: &Rows, quick: bool, rt: bool) -> serde_json::Value {
     let find = |t: &str, b: usize, p: bool| {
         results
             .iter()
@@ -489,22 +517,23 @@ fn main() {
                 "p999_us": s.p999, "p9999_us": s.p9999, "max_us": s.max, "samples": s.count})
         })
         .collect();
-    let out = serde_json::json!({
+    serde_json::json!({
         "bench": "ipc", "quick": quick, "blocking_receivers_sched_fifo": rt,
         "machine": format!("{} CPUs, kernel {}", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
             std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default().trim()),
         "results": rows, "ratios": ratios,
-    });
-    if json {
-        println!("{}", serde_json::to_string(&out).unwrap());
-        return;
-    }
+    })
+}
+
+/// The table and the ratios, for a terminal.
+fn print_table(results: &Rows, out: &serde_json::Value, rt: bool) {
+    let ratios = out["ratios"].as_object().unwrap();
     println!("one-way latency between two processes on two cores, µs (blocking receivers at SCHED_FIFO: {rt})");
     println!(
         "{:<18} {:>6} {:<12} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
         "transport", "bytes", "mode", "p50", "p99", "p99.9", "p99.99", "max", "n"
     );
-    for (t, b, p, h) in &results {
+    for (t, b, p, h) in results {
         let s = h.summary_us();
         println!(
             "{:<18} {:>6} {:<12} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>7}",
@@ -519,15 +548,7 @@ fn main() {
             s.count
         );
     }
-    for (k, v) in &ratios {
+    for (k, v) in ratios {
         println!("{k:<40} {:.2}", v.as_f64().unwrap_or(f64::NAN));
     }
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("target")
-        .join("bench");
-    let _ = std::fs::create_dir_all(&dir);
-    let _ = std::fs::write(
-        dir.join("ipc.json"),
-        serde_json::to_string_pretty(&out).unwrap(),
-    );
 }

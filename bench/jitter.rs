@@ -198,6 +198,33 @@ fn main() {
     } else {
         vec![("idle", all_cores())]
     };
+    let (h, measured, notes) = measure(&loads, rounds, secs);
+    let (results, ratios) = summary(&loads, &h, &measured);
+    let host = skybus::exec::host::HostFacts::probe();
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "bench": "jitter", "rounds": rounds, "seconds_per_round": secs, "host": host,
+                "results": results, "ratios": ratios, "notes": notes,
+            })
+        );
+        return;
+    }
+    print_table(&results, &ratios, rounds, secs);
+    for n in &notes {
+        println!("note: {n}");
+    }
+}
+
+/// One histogram per load and configuration, the configurations alternating within each round;
+/// which loads could be measured, and why not.
+#[allow(clippy::type_complexity)]
+fn measure(
+    loads: &[(&str, Vec<usize>)],
+    rounds: usize,
+    secs: f64,
+) -> (Vec<Vec<LatencyHistogram>>, Vec<bool>, Vec<String>) {
     let mut h: Vec<Vec<LatencyHistogram>> = loads
         .iter()
         .map(|_| {
@@ -232,6 +259,18 @@ fn main() {
             }
         }
     }
+    (h, measured, notes)
+}
+
+/// Each measured row's percentiles, and skybus over cyclictest for every pair of `PAIRS`.
+fn summary(
+    loads: &[(&str, Vec<usize>)],
+    h: &[Vec<LatencyHistogram>],
+    measured: &[bool],
+) -> (
+    Vec<serde_json::Value>,
+    serde_json::Map<String, serde_json::Value>,
+) {
     let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { f64::NAN };
     let mut results = vec![];
     let mut ratios = serde_json::Map::new();
@@ -259,17 +298,16 @@ fn main() {
             );
         }
     }
-    let host = skybus::exec::host::HostFacts::probe();
-    if json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "bench": "jitter", "rounds": rounds, "seconds_per_round": secs, "host": host,
-                "results": results, "ratios": ratios, "notes": notes,
-            })
-        );
-        return;
-    }
+    (results, ratios)
+}
+
+/// The rows and ratios, for a terminal.
+fn print_table(
+    results: &[serde_json::Value],
+    ratios: &serde_json::Map<String, serde_json::Value>,
+    rounds: usize,
+    secs: f64,
+) {
     println!(
         "wake-up latency, 1 kHz, SCHED_FIFO 80, {rounds} round(s) of {secs} s per configuration, alternating"
     );
@@ -277,7 +315,7 @@ fn main() {
         "{:<12} {:<32} {:<17} {:>8} {:>8} {:>9} {:>9} {:>8}",
         "tool", "mode", "load", "p50 µs", "p99 µs", "p99.9 µs", "max µs", "samples"
     );
-    for r in &results {
+    for r in results {
         println!(
             "{:<12} {:<32} {:<17} {:>8.1} {:>8.1} {:>9.1} {:>9.1} {:>8}",
             r["tool"].as_str().unwrap(),
@@ -290,7 +328,7 @@ fn main() {
             r["samples"]
         );
     }
-    for (k, v) in &ratios {
+    for (k, v) in ratios {
         println!(
             "{k:<70} {:>6.2} {:>6.2} {:>6.2} {:>6.2}",
             v["p50"].as_f64().unwrap(),
@@ -298,8 +336,5 @@ fn main() {
             v["p999"].as_f64().unwrap(),
             v["max"].as_f64().unwrap()
         );
-    }
-    for n in &notes {
-        println!("note: {n}");
     }
 }

@@ -144,7 +144,10 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
             .args(["run", "--lockstep", "--quiet", "--duration", "10", "--out"])
             .arg(&calm),
     );
-    let (calm_error, calm_settling) = capture(&report(&calm));
+    let calm: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(calm.join("lockstep.json")).unwrap())
+            .unwrap();
+    let (calm_error, calm_settling) = capture(&calm);
     let mut attempt = 0;
     let (dir, child) = loop {
         attempt += 1;

@@ -2,9 +2,9 @@
 //! service binaries as processes) on variants of the default deployment.
 #![allow(dead_code)]
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-use std::io::Write;
 use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 use std::time::Instant;
 
@@ -34,7 +34,11 @@ impl<G> Drop for Turn<G> {
             self.got.elapsed().as_secs_f64()
         );
         let log = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("turns.log");
-        if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(log) {
+        if let Ok(mut f) = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log)
+        {
             let _ = f.write_all(line.as_bytes());
         }
     }
@@ -44,14 +48,24 @@ impl<G> Drop for Turn<G> {
 pub fn exclusive() -> Turn<RwLockWriteGuard<'static, ()>> {
     let asked = Instant::now();
     let guard = TURNS.write().unwrap_or_else(|e| e.into_inner());
-    Turn { _guard: guard, kind: "exclusive", asked, got: Instant::now() }
+    Turn {
+        _guard: guard,
+        kind: "exclusive",
+        asked,
+        got: Instant::now(),
+    }
 }
 
 /// A turn beside other tests that do not fly in real time.
 pub fn shared() -> Turn<RwLockReadGuard<'static, ()>> {
     let asked = Instant::now();
     let guard = TURNS.read().unwrap_or_else(|e| e.into_inner());
-    Turn { _guard: guard, kind: "shared", asked, got: Instant::now() }
+    Turn {
+        _guard: guard,
+        kind: "shared",
+        asked,
+        got: Instant::now(),
+    }
 }
 
 pub fn skybus() -> Command {

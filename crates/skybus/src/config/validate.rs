@@ -423,6 +423,26 @@ impl Deployment {
         t: &TaskSpec,
         tk: &str,
     ) -> Result<(), ConfigError> {
+        Self::check_task_kind(file, catalog, s, t, tk)?;
+        let ports = catalog.ports_of(t).map_err(|e| {
+            invalid(
+                file,
+                format!("{tk}.params"),
+                e,
+                &format!("kind `{}` carries the types its task declares", t.kind),
+            )
+        })?;
+        Self::check_wiring(file, t, tk, &ports)
+    }
+
+    /// Task `t`'s kind is one of the catalog's, and one its service's binary runs.
+    fn check_task_kind(
+        file: &str,
+        catalog: &Catalog,
+        s: &ServiceSpec,
+        t: &TaskSpec,
+        tk: &str,
+    ) -> Result<(), ConfigError> {
         let binary = catalog.binaries.get(&s.name).cloned().unwrap_or_default();
         if !catalog.kinds.contains_key(&t.kind) {
             let known: Vec<_> = catalog.kinds.keys().collect();
@@ -441,15 +461,18 @@ impl Deployment {
                 ));
             }
         }
-        let ports = catalog.ports_of(t).map_err(|e| {
-            invalid(
-                file,
-                format!("{tk}.params"),
-                e,
-                &format!("kind `{}` carries the types its task declares", t.kind),
-            )
-        })?;
-        for p in &ports {
+        Ok(())
+    }
+
+    /// Every port of task `t`'s kind is wired to a topic name (or optional), and the task wires
+    /// no port its kind lacks.
+    fn check_wiring(
+        file: &str,
+        t: &TaskSpec,
+        tk: &str,
+        ports: &[PortInfo],
+    ) -> Result<(), ConfigError> {
+        for p in ports {
             let (map, table) = if p.is_input() {
                 (&t.inputs, "inputs")
             } else {

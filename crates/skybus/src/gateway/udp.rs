@@ -18,6 +18,7 @@
 use super::wire::{PortSpec, Refusal, Wire};
 use crate::bus::{header_of, PortReport, RawReader, RawWriter};
 use crate::component::{Context, Kind};
+use crate::config::PortInfo;
 use crate::exec::{Release, Task};
 use crate::metrics::LatencyHistogram;
 use crate::msg::Header;
@@ -132,59 +133,9 @@ impl UdpGateway {
             let wire = Wire::compile(spec, &info.layout)
                 .map_err(|e| format!("params.ports.{}: {e}", info.name))?;
             if info.is_input() {
-                let Some(to) = &spec.send_to else {
-                    return Err(format!("params.ports.{}.send_to is missing: an input of the gateway leaves as datagrams to that address", info.name));
-                };
-                if spec.listen.is_some() {
-                    return Err(format!("params.ports.{}.listen: an input port sends; `listen` belongs to output ports", info.name));
-                }
-                let to = addr(&info.name, "send_to", to)?;
-                let local: SocketAddr = if to.is_ipv4() {
-                    "0.0.0.0:0".parse().unwrap()
-                } else {
-                    "[::]:0".parse().unwrap()
-                };
-                let socket = UdpSocket::bind(local).map_err(|e| {
-                    format!("params.ports.{}: cannot open a socket: {e}", info.name)
-                })?;
-                socket.set_nonblocking(true).map_err(|e| e.to_string())?;
-                outbound.push(Outbound {
-                    reader: ctx.raw_reader(&info.name)?,
-                    socket,
-                    to,
-                    datagram: vec![0; wire.len()],
-                    wire,
-                    counts: [0; 5],
-                    names: names(&info.name, &OUT_COUNTERS),
-                });
+                outbound.push(Self::outbound(ctx, &info, spec, wire)?);
             } else {
-                let Some(listen) = &spec.listen else {
-                    return Err(format!("params.ports.{}.listen is missing: an output of the gateway is fed by datagrams arriving at that address", info.name));
-                };
-                if spec.send_to.is_some() {
-                    return Err(format!("params.ports.{}.send_to: an output port receives; `send_to` belongs to input ports", info.name));
-                }
-                let at = addr(&info.name, "listen", listen)?;
-                let socket = UdpSocket::bind(at).map_err(|e| {
-                    format!("params.ports.{}.listen: cannot bind {at}: {e}", info.name)
-                })?;
-                socket.set_nonblocking(true).map_err(|e| e.to_string())?;
-                enable_timestamps(&socket);
-                outbound_guard(&wire)?;
-                inbound.push(Inbound {
-                    writer: ctx.raw_writer(&info.name)?,
-                    port: info.name.clone(),
-                    socket,
-                    msg: vec![0; info.layout.size],
-                    scratch: vec![0; info.layout.size],
-                    // Room for a datagram longer than the layout, so "long" is seen as such.
-                    datagram: vec![0; wire.len() + 64],
-                    wire,
-                    pending: None,
-                    counts: [0; 9],
-                    names: names(&info.name, &IN_COUNTERS),
-                    latency: LatencyHistogram::new(),
-                });
+                inbound.push(Self::inbound(ctx, &info, spec, wire)?);
             }
         }
         for name in p.ports.keys() {
@@ -198,6 +149,77 @@ impl UdpGateway {
             inbound,
             outbound,
             max_per_release: p.max_datagrams_per_release,
+        })
+    }
+
+    /// An input port of the gateway: its samples leave as datagrams to `send_to`.
+    fn outbound(
+        ctx: &mut Context,
+        info: &PortInfo,
+        spec: &PortSpec,
+        wire: Wire,
+    ) -> Result<Outbound, String> {
+        let Some(to) = &spec.send_to else {
+            return Err(format!("params.ports.{}.send_to is missing: an input of the gateway leaves as datagrams to that address", info.name));
+        };
+        if spec.listen.is_some() {
+            return Err(format!(
+                "params.ports.{}.listen: an input port sends; `listen` belongs to output ports",
+                info.name
+            ));
+        }
+        let to = addr(&info.name, "send_to", to)?;
+        let local: SocketAddr = if to.is_ipv4() {
+            "0.0.0.0:0".parse().unwrap()
+        } else {
+            "[::]:0".parse().unwrap()
+        };
+        let socket = UdpSocket::bind(local)
+            .map_err(|e| format!("params.ports.{}: cannot open a socket: {e}", info.name))?;
+        socket.set_nonblocking(true).map_err(|e| e.to_string())?;
+        Ok(Outbound {
+            reader: ctx.raw_reader(&info.name)?,
+            socket,
+            to,
+            datagram: vec![0; wire.len()],
+            wire,
+            counts: [0; 5],
+            names: names(&info.name, &OUT_COUNTERS),
+        })
+    }
+
+    /// An output port of the gateway: datagrams arriving at `listen` become its samples.
+    fn inbound(
+        ctx: &mut Context,
+        info: &PortInfo,
+        spec: &PortSpec,
+        wire: Wire,
+    ) -> Result<Inbound, String> {
+        let Some(listen) = &spec.listen else {
+            return Err(format!("params.ports.{}.listen is missing: an output of the gateway is fed by datagrams arriving at that address", info.name));
+        };
+        if spec.send_to.is_some() {
+            return Err(format!("params.ports.{}.send_to: an output port receives; `send_to` belongs to input ports", info.name));
+        }
+        let at = addr(&info.name, "listen", listen)?;
+        let socket = UdpSocket::bind(at)
+            .map_err(|e| format!("params.ports.{}.listen: cannot bind {at}: {e}", info.name))?;
+        socket.set_nonblocking(true).map_err(|e| e.to_string())?;
+        enable_timestamps(&socket);
+        outbound_guard(&wire)?;
+        Ok(Inbound {
+            writer: ctx.raw_writer(&info.name)?,
+            port: info.name.clone(),
+            socket,
+            msg: vec![0; info.layout.size],
+            scratch: vec![0; info.layout.size],
+            // Room for a datagram longer than the layout, so "long" is seen as such.
+            datagram: vec![0; wire.len() + 64],
+            wire,
+            pending: None,
+            counts: [0; 9],
+            names: names(&info.name, &IN_COUNTERS),
+            latency: LatencyHistogram::new(),
         })
     }
 }

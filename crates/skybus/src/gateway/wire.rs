@@ -148,92 +148,116 @@ const HEADER: usize = core::mem::size_of::<Header>();
 impl Wire {
     /// Compiles `spec` against the port's message layout; the error names the key.
     pub fn compile(spec: &PortSpec, layout: &MessageLayout) -> Result<Wire, String> {
-        let payload = layout
+        match spec.format {
+            Format::Message => Self::message(spec, layout),
+            Format::Fields => Self::fields(spec, layout),
+        }
+    }
+
+    /// `format = "message"`: the payload as the bus lays it out, every scalar verbatim.
+    fn message(spec: &PortSpec, layout: &MessageLayout) -> Result<Wire, String> {
+        if !spec.fields.is_empty() || spec.byte_order.is_some() {
+            return Err("`fields` and `byte_order` belong to `format = \"fields\"`; `format = \"message\"` is the payload as the bus lays it out".into());
+        }
+        let mut items = Vec::new();
+        for f in layout
             .fields
             .iter()
-            .filter(|f| !f.name.starts_with("header."));
-        match spec.format {
-            Format::Message => {
-                if !spec.fields.is_empty() || spec.byte_order.is_some() {
-                    return Err("`fields` and `byte_order` belong to `format = \"fields\"`; `format = \"message\"` is the payload as the bus lays it out".into());
-                }
-                let mut items = Vec::new();
-                for f in payload {
-                    for i in 0..f.ty.len {
-                        let off = f.offset + i * f.ty.scalar.size();
-                        items.push(Item {
-                            wire: f.ty.scalar,
-                            wire_offset: off - HEADER,
-                            msg: f.ty.scalar,
-                            msg_offset: off,
-                            scale: 1.0,
-                            min: f64::NEG_INFINITY,
-                            max: f64::INFINITY,
-                        });
-                    }
-                }
-                Ok(Wire {
-                    items,
-                    len: layout.size - HEADER,
-                    big: false,
-                    verbatim: true,
-                    msg_size: layout.size,
-                })
-            }
-            Format::Fields => {
-                let order = spec.byte_order.ok_or(
-                    "`byte_order` is missing: say whether the device sends \"little\" or \"big\" endian",
-                )?;
-                if spec.fields.is_empty() {
-                    return Err(
-                        "`fields` is empty: list the datagram's fields in wire order".into(),
-                    );
-                }
-                let mut items = Vec::new();
-                let mut at = 0;
-                for (i, f) in spec.fields.iter().enumerate() {
-                    let key = format!("fields[{i}]");
-                    match (&f.field, &f.wire_type) {
-                        (None, None) if f.skip > 0 => at += f.skip,
-                        (Some(name), Some(ty)) if f.skip == 0 => {
-                            let wire = Scalar::parse(ty).ok_or_else(|| {
-                                format!("{key}.type: `{ty}` is not a scalar type (u8…u64, i8…i64, f32, f64)")
-                            })?;
-                            let (msg, msg_offset) = element(layout, name)
-                                .ok_or_else(|| format!("{key}.field: `{name}` is not a payload field of `{}` (an array element is written `name[i]`)", layout.type_name))?;
-                            if !(f.scale.is_finite() && f.scale != 0.0) {
-                                return Err(format!("{key}.scale: must be finite and non-zero"));
-                            }
-                            if items.iter().any(|it: &Item| it.msg_offset == msg_offset) {
-                                return Err(format!("{key}.field: `{name}` is listed twice"));
-                            }
-                            items.push(Item {
-                                wire,
-                                wire_offset: at,
-                                msg,
-                                msg_offset,
-                                scale: f.scale,
-                                min: f.min.unwrap_or(f64::NEG_INFINITY),
-                                max: f.max.unwrap_or(f64::INFINITY),
-                            });
-                            at += wire.size();
-                        }
-                        _ => {
-                            return Err(format!(
-                                "{key}: give either `field` and `type`, or `skip = BYTES`"
-                            ))
-                        }
-                    }
-                }
-                Ok(Wire {
-                    items,
-                    len: at,
-                    big: order == ByteOrder::Big,
-                    verbatim: false,
-                    msg_size: layout.size,
-                })
+            .filter(|f| !f.name.starts_with("header."))
+        {
+            for i in 0..f.ty.len {
+                let off = f.offset + i * f.ty.scalar.size();
+                items.push(Item {
+                    wire: f.ty.scalar,
+                    wire_offset: off - HEADER,
+                    msg: f.ty.scalar,
+                    msg_offset: off,
+                    scale: 1.0,
+                    min: f64::NEG_INFINITY,
+                    max: f64::INFINITY,
+                });
             }
         }
+        Ok(Wire {
+            items,
+            len: layout.size - HEADER,
+            big: false,
+            verbatim: true,
+            msg_size: layout.size,
+        })
+    }
+
+    /// `format = "fields"`: the device's fields in wire order, each scaled and range-checked.
+    fn fields(spec: &PortSpec, layout: &MessageLayout) -> Result<Wire, String> {
+        let order = spec.byte_order.ok_or(
+            "`byte_order` is missing: say whether the device sends \"little\" or \"big\" endian",
+        )?;
+        if spec.fields.is_empty() {
+            return Err("`fields` is empty: list the datagram's fields in wire order".into());
+        }
+        let mut items = Vec::new();
+        let mut at = 0;
+        for (i, f) in spec.fields.iter().enumerate() {
+            let key = format!("fields[{i}]");
+            match (&f.field, &f.wire_type) {
+                (None, None) if f.skip > 0 => at += f.skip,
+                (Some(name), Some(ty)) if f.skip == 0 => {
+                    let item = Self::field_item(&key, f, name, ty, at, layout)?;
+                    if items
+                        .iter()
+                        .any(|it: &Item| it.msg_offset == item.msg_offset)
+                    {
+                        return Err(format!("{key}.field: `{name}` is listed twice"));
+                    }
+                    at += item.wire.size();
+                    items.push(item);
+                }
+                _ => {
+                    return Err(format!(
+                        "{key}: give either `field` and `type`, or `skip = BYTES`"
+                    ))
+                }
+            }
+        }
+        Ok(Wire {
+            items,
+            len: at,
+            big: order == ByteOrder::Big,
+            verbatim: false,
+            msg_size: layout.size,
+        })
+    }
+
+    /// One `fields[i]` entry, at byte `at` of the datagram.
+    fn field_item(
+        key: &str,
+        f: &FieldSpec,
+        name: &str,
+        ty: &str,
+        at: usize,
+        layout: &MessageLayout,
+    ) -> Result<Item, String> {
+        let wire = Scalar::parse(ty).ok_or_else(|| {
+            format!("{key}.type: `{ty}` is not a scalar type (u8…u64, i8…i64, f32, f64)")
+        })?;
+        let (msg, msg_offset) = element(layout, name).ok_or_else(|| {
+            format!(
+                "{key}.field: `{name}` is not a payload field of `{}` (an array element is written `name[i]`)",
+                layout.type_name
+            )
+        })?;
+        if !(f.scale.is_finite() && f.scale != 0.0) {
+            return Err(format!("{key}.scale: must be finite and non-zero"));
+        }
+        Ok(Item {
+            wire,
+            wire_offset: at,
+            msg,
+            msg_offset,
+            scale: f.scale,
+            min: f.min.unwrap_or(f64::NEG_INFINITY),
+            max: f.max.unwrap_or(f64::INFINITY),
+        })
     }
 
     /// Bytes of a datagram.

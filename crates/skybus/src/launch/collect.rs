@@ -234,6 +234,66 @@ struct Judge<'a> {
     overruns: &'a [super::interference::Overrun],
 }
 
+/// Whether a deadline reservation runs on `core`. Under the deadline policy every reservation
+/// preempts the SCHED_FIFO platform monitor, so a stall it saw on such a core may be a
+/// reservation's own runtime: no miss on it is excused as the platform's (strict: the policy is
+/// judged on its own misses).
+fn on_reserved_core(plan: &Plan, core: usize) -> bool {
+    plan.deployment.services.iter().any(|s| {
+        plan.deployment.policy_of(s) == crate::config::Policy::Deadline
+            && s.tasks.iter().any(|t| {
+                !t.is_background()
+                    && plan.assignment(&s.name, &t.name).map(|a| a.core) == Some(core)
+            })
+    })
+}
+
+/// Task `t`'s logged misses split by cause: how many fell in a platform stall on its core, and
+/// which overlapped another task's overrun (with the culprits).
+fn attribute_misses(
+    plan: &Plan,
+    judge: &Judge,
+    miss_log: &[(u64, u64)],
+    s: &crate::config::ServiceSpec,
+    t: &crate::config::TaskSpec,
+    a: Option<&crate::config::Assignment>,
+) -> (u64, super::interference::Interference) {
+    let core = a.map(|a| a.core).unwrap_or(0);
+    let reserved_core = on_reserved_core(plan, core);
+    let stalled = |from: u64, to: u64| {
+        if reserved_core {
+            0
+        } else {
+            judge.platform.stalled_ns(core, from, to)
+        }
+    };
+    let in_stalls = if reserved_core {
+        0
+    } else {
+        platform_misses(
+            judge.platform,
+            core,
+            miss_log,
+            t.deadline_us() * 1000,
+            t.period_us * 1000,
+        )
+    };
+    let name = format!("{}/{}", s.name, t.name);
+    let interference = super::interference::interference(
+        judge.overruns,
+        &super::interference::Victim {
+            name: &name,
+            core,
+            priority: a.map(|a| a.priority).unwrap_or(0),
+            deadline_ns: t.deadline_us() * 1000,
+            period_ns: t.period_us * 1000,
+        },
+        miss_log,
+        stalled,
+    );
+    (in_stalls, interference)
+}
+
 /// Task `t` of service `s` over every incarnation's `records`: its report and its ports.
 fn task_report(
     plan: &Plan,
@@ -256,47 +316,7 @@ fn task_report(
     let v = judge.schedule.verdict(&t.name);
     let a = plan.assignment(&s.name, &t.name);
     let core = a.map(|a| a.core).unwrap_or(0);
-    // Under the deadline policy every reservation preempts the SCHED_FIFO platform monitor, so
-    // a stall it saw on such a core may be a reservation's own runtime: no miss on it is
-    // excused as the platform's (strict: the policy is judged on its own misses).
-    let reserved_core = plan.deployment.services.iter().any(|s| {
-        plan.deployment.policy_of(s) == crate::config::Policy::Deadline
-            && s.tasks.iter().any(|t| {
-                !t.is_background()
-                    && plan.assignment(&s.name, &t.name).map(|a| a.core) == Some(core)
-            })
-    });
-    let stalled = |from: u64, to: u64| {
-        if reserved_core {
-            0
-        } else {
-            judge.platform.stalled_ns(core, from, to)
-        }
-    };
-    let in_stalls = if reserved_core {
-        0
-    } else {
-        platform_misses(
-            judge.platform,
-            core,
-            &m.miss_log,
-            t.deadline_us() * 1000,
-            t.period_us * 1000,
-        )
-    };
-    let name = format!("{}/{}", s.name, t.name);
-    let interference = super::interference::interference(
-        judge.overruns,
-        &super::interference::Victim {
-            name: &name,
-            core,
-            priority: a.map(|a| a.priority).unwrap_or(0),
-            deadline_ns: t.deadline_us() * 1000,
-            period_ns: t.period_us * 1000,
-        },
-        &m.miss_log,
-        stalled,
-    );
+    let (in_stalls, interference) = attribute_misses(plan, judge, &m.miss_log, s, t, a);
     let max_stale = ports
         .iter()
         .map(|p| p.max_stale_detect_us)

@@ -264,7 +264,9 @@ fn external_feeds(
     for r in receipts.iter().filter(|r| r.topic == topic) {
         let s = streams.get(&r.receipt).ok_or_else(|| {
             format!(
-                "input `{topic}` is an external participant's, and {} has no receipts of it for                  {}/{} (`{}`): only a recording of a run that kept its consumers' receipts can                  feed it back",
+                "input `{topic}` is an external participant's, and {} has no receipts of it for \
+                 {}/{} (`{}`): only a recording of a run that kept its consumers' receipts can \
+                 feed it back",
                 mcap.display(),
                 r.consumer.0,
                 r.consumer.1,
@@ -311,49 +313,7 @@ pub fn replay(
     let run_dir = std::fs::canonicalize(out).map_err(|e| e.to_string())?;
     let domain = Domain::new_for_this_process().map_err(|e| e.to_string())?;
     domain.remove_leftovers();
-    let result = (|| {
-        let mut plan = plan_for(loaded, &domain).map_err(|e| e.to_string())?;
-        plan.run_dir = run_dir.display().to_string();
-        plan.externals_from_receipts = true;
-        let plan_path = super::lockstep::write_plan(&plan, &domain, &run_dir)?;
-        let mut obs = Collect::default();
-        let mut taps = Taps::open(
-            &domain,
-            "replay.recorder",
-            &rp.compared,
-            &run_dir.join("record"),
-            &run_dir.join("replay.mcap"),
-        )?;
-        let bus = Bus::open(&domain, "replay.feed").map_err(|e| e.to_string())?;
-        let mut feed = Replayer {
-            feeds: Vec::new(),
-            refused: 0,
-            first_refusal: None,
-        };
-        for topic in &rp.feeds {
-            let st: &Stream = &streams[topic];
-            let w = bus
-                .raw_writer(topic, &st.layout)
-                .map_err(|e| e.to_string())?;
-            w.connect();
-            feed.feeds
-                .push((w, st.samples.iter().map(|(_, b)| b.clone()).collect(), 0));
-        }
-        let mut hosts = Hosts::start(&plan, &plan_path, &rp.replaced, None)?;
-        let tick = plan.deployment.base_tick_us * 1000;
-        let end = plan.deployment.duration_ns();
-        let mut t = 0;
-        while t < end {
-            feed.publish_until(t);
-            if hosts.step(t)? > 0 {
-                taps.poll(&mut obs);
-            }
-            t += tick;
-        }
-        hosts.end()?;
-        let _ = taps.finish(&mut obs);
-        Ok::<_, String>((obs, feed.refused, feed.first_refusal))
-    })();
+    let result = fly_replay(loaded, &domain, &run_dir, &streams, &rp);
     domain.remove_all();
     let (obs, refused, first_refusal) = result?;
     let mut notes = notes;
@@ -378,6 +338,59 @@ pub fn replay(
     )
     .map_err(|e| format!("{}: {e}", out.display()))?;
     Ok(report)
+}
+
+/// Flies the replay tick by tick: the recording's feeds published up to each tick, the hosted
+/// services stepped, the recomputed topics tapped. Returns what was tapped, and how many fed
+/// samples the bus refused (with the first reason).
+fn fly_replay(
+    loaded: &LoadedDeployment,
+    domain: &Domain,
+    run_dir: &Path,
+    streams: &BTreeMap<String, Stream>,
+    rp: &ReplayPlan,
+) -> Result<(Collect, u64, Option<String>), String> {
+    let mut plan = plan_for(loaded, domain).map_err(|e| e.to_string())?;
+    plan.run_dir = run_dir.display().to_string();
+    plan.externals_from_receipts = true;
+    let plan_path = super::lockstep::write_plan(&plan, domain, run_dir)?;
+    let mut obs = Collect::default();
+    let mut taps = Taps::open(
+        domain,
+        "replay.recorder",
+        &rp.compared,
+        &run_dir.join("record"),
+        &run_dir.join("replay.mcap"),
+    )?;
+    let bus = Bus::open(domain, "replay.feed").map_err(|e| e.to_string())?;
+    let mut feed = Replayer {
+        feeds: Vec::new(),
+        refused: 0,
+        first_refusal: None,
+    };
+    for topic in &rp.feeds {
+        let st: &Stream = &streams[topic];
+        let w = bus
+            .raw_writer(topic, &st.layout)
+            .map_err(|e| e.to_string())?;
+        w.connect();
+        feed.feeds
+            .push((w, st.samples.iter().map(|(_, b)| b.clone()).collect(), 0));
+    }
+    let mut hosts = Hosts::start(&plan, &plan_path, &rp.replaced, None)?;
+    let tick = plan.deployment.base_tick_us * 1000;
+    let end = plan.deployment.duration_ns();
+    let mut t = 0;
+    while t < end {
+        feed.publish_until(t);
+        if hosts.step(t)? > 0 {
+            taps.poll(&mut obs);
+        }
+        t += tick;
+    }
+    hosts.end()?;
+    let _ = taps.finish(&mut obs);
+    Ok((obs, feed.refused, feed.first_refusal))
 }
 
 /// Compares every recomputed topic with the recording over their common logical span: the

@@ -381,21 +381,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
         );
     }
     Domain::use_global(&run_dir.join("iceoryx2.toml")).map_err(|e| e.to_string())?;
-    crate::bus::plan_corruption(
-        plan.faults
-            .iter()
-            .filter_map(|f| match &f.what {
-                crate::config::Injection::Corrupt { topic } => Some((topic.clone(), f.at_ns)),
-                _ => None,
-            })
-            .collect(),
-    );
-    // A runaway under `log` is left to the kernel's throttling instead of ending the process.
-    crate::exec::deadline::set_runaway_exit(
-        d.health_rule(&spec, crate::config::ErrorKind::BudgetOverrun)
-            .action
-            != crate::config::HealthAction::Log,
-    );
+    arm_faults_and_overrun_rule(&plan, &spec);
     let mut tasks = task_runs(
         &plan,
         &spec,
@@ -436,13 +422,38 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     start_leaking(&plan, &spec.name, incarnation, &tl);
     let outcomes = fly(exec, tl);
     let code = write_metrics(&plan, &spec.name, incarnation, memory, outcomes)?;
+    exit_after_teardown(&spec.name, code)
+}
+
+/// The plan's corruptions for this process's readers, and whether a runaway ends the process:
+/// under `log` it is left to the kernel's throttling.
+fn arm_faults_and_overrun_rule(plan: &Plan, spec: &crate::config::ServiceSpec) {
+    crate::bus::plan_corruption(
+        plan.faults
+            .iter()
+            .filter_map(|f| match &f.what {
+                crate::config::Injection::Corrupt { topic } => Some((topic.clone(), f.at_ns)),
+                _ => None,
+            })
+            .collect(),
+    );
+    crate::exec::deadline::set_runaway_exit(
+        plan.deployment
+            .health_rule(spec, crate::config::ErrorKind::BudgetOverrun)
+            .action
+            != crate::config::HealthAction::Log,
+    );
+}
+
+/// The exit once the metrics are written: a task thread stuck in its ports' teardown must not
+/// hold the process.
+fn exit_after_teardown(service: &str, code: i32) -> Result<ExitCode, String> {
     let stuck = crate::exec::teardown_unfinished();
     if stuck > 0 {
         // Everything is reported; the kernel frees the rest. Skipping the exit-time
         // destructors keeps a thread stuck in its ports' teardown from holding the process.
         eprintln!(
-            "skybus {}: {stuck} task thread(s) still tearing down after {:?}; exiting without them",
-            spec.name,
+            "skybus {service}: {stuck} task thread(s) still tearing down after {:?}; exiting without them",
             crate::exec::TEARDOWN_WAIT
         );
         // SAFETY: _exit ends the process at once; nothing after this point needs to run.

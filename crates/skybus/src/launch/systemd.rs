@@ -105,6 +105,35 @@ fn run_unit(dep: &str, o: &SystemdOptions) -> String {
     run
 }
 
+/// The service's binary: the catalog's path, or its name in the units' binary directory.
+fn service_binary(loaded: &LoadedDeployment, o: &SystemdOptions, service: &str) -> PathBuf {
+    let key = loaded
+        .catalog
+        .binaries
+        .get(service)
+        .cloned()
+        .unwrap_or_default();
+    if key.contains('/') {
+        PathBuf::from(key)
+    } else {
+        o.bin_dir.join(key)
+    }
+}
+
+/// The unit's description of its tasks: each with its CPU and priority.
+fn task_list(mine: &[&crate::config::Assignment]) -> String {
+    mine.iter()
+        .map(|a| {
+            if a.priority > 0 {
+                format!("{} (CPU {}, priority {})", a.task, a.core, a.priority)
+            } else {
+                format!("{} (CPU {}, background)", a.task, a.core)
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// One service's unit: its binary on the plan, its cores, scheduling, limits and restart policy.
 fn service_unit(
     loaded: &LoadedDeployment,
@@ -121,28 +150,8 @@ fn service_unit(
     cores.sort();
     cores.dedup();
     let top = mine.iter().map(|a| a.priority).max().unwrap_or(0);
-    let key = loaded
-        .catalog
-        .binaries
-        .get(&s.name)
-        .cloned()
-        .unwrap_or_default();
-    let binary = if key.contains('/') {
-        PathBuf::from(key)
-    } else {
-        o.bin_dir.join(key)
-    };
-    let tasks = mine
-        .iter()
-        .map(|a| {
-            if a.priority > 0 {
-                format!("{} (CPU {}, priority {})", a.task, a.core, a.priority)
-            } else {
-                format!("{} (CPU {}, background)", a.task, a.core)
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(", ");
+    let binary = service_binary(loaded, o, &s.name);
+    let tasks = task_list(&mine);
     let restart = match s.restart {
         RestartPolicy::Never => "no",
         RestartPolicy::OnFailure => "on-failure",
