@@ -192,6 +192,10 @@ struct FlightEvaluation {
 }
 
 impl Evaluator for FlightEvaluation {
+    fn wants(&self, _topic: &str, type_name: &str) -> bool {
+        record::Recording::wants(type_name)
+    }
+
     fn observe(&mut self, _topic: &str, type_name: &str, bytes: &[u8]) {
         self.rec.observe(type_name, bytes);
     }

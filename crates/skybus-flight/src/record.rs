@@ -44,6 +44,21 @@ fn decode<T: Message>(type_name: &str, bytes: &[u8]) -> Option<T> {
 }
 
 impl Recording {
+    /// Whether scoring needs samples of type `type_name` (those [`Recording::observe`] keeps).
+    pub fn wants(type_name: &str) -> bool {
+        [
+            AircraftState::TYPE_NAME,
+            SurfaceCommand::TYPE_NAME,
+            ShipState::TYPE_NAME,
+            DeckPrediction::TYPE_NAME,
+            SunEstimate::TYPE_NAME,
+            InsCorrection::TYPE_NAME,
+            IdentificationEstimate::TYPE_NAME,
+            StabilityVerdict::TYPE_NAME,
+        ]
+        .contains(&type_name)
+    }
+
     /// Keeps what scoring needs of one recorded sample (of type `type_name`).
     pub fn observe(&mut self, type_name: &str, bytes: &[u8]) {
         let rec = self;

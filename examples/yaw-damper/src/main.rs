@@ -192,6 +192,10 @@ struct YawScore {
 }
 
 impl Evaluator for YawScore {
+    fn wants(&self, _topic: &str, type_name: &str) -> bool {
+        type_name == YawDamperCommand::TYPE_NAME
+    }
+
     fn observe(&mut self, _topic: &str, type_name: &str, bytes: &[u8]) {
         if type_name != YawDamperCommand::TYPE_NAME
             || bytes.len() != std::mem::size_of::<YawDamperCommand>()

@@ -79,6 +79,12 @@ pub struct Section {
 /// Scores a run from what it recorded: sees every recorded sample, topic by topic in order,
 /// then writes its report sections and plots.
 pub trait Evaluator: Send {
+    /// Whether it observes `topic` (message type `type_name`) at all. The recording's other
+    /// topics are then not decoded for it: a 120 s lockstep recording is a million samples, and
+    /// decoding the ones nobody scores was most of a lockstep run's time. Default: every topic.
+    fn wants(&self, _topic: &str, _type_name: &str) -> bool {
+        true
+    }
     /// One recorded sample of `topic` (message type `type_name`), as its bytes.
     fn observe(&mut self, topic: &str, type_name: &str, bytes: &[u8]);
     /// The report sections of deployment `d` (none if the run had nothing to score).
@@ -93,6 +99,9 @@ pub trait Evaluator: Send {
 pub struct NoEvaluation;
 
 impl Evaluator for NoEvaluation {
+    fn wants(&self, _: &str, _: &str) -> bool {
+        false
+    }
     fn observe(&mut self, _: &str, _: &str, _: &[u8]) {}
     fn sections(&self, _: &Deployment) -> Vec<Section> {
         Vec::new()
@@ -275,10 +284,16 @@ pub fn answer_check(bundle: &dyn Bundle, req: &CheckRequest) -> CheckResponse {
 pub fn answer_evaluate(
     bundle: &dyn Bundle,
     req: &EvaluateRequest,
-    read_recording: impl FnOnce(&Path) -> Result<Vec<RecordedTopic>, String>,
+    read_recording: impl FnOnce(
+        &Path,
+        &dyn Fn(&str, &str) -> bool,
+    ) -> Result<Vec<RecordedTopic>, String>,
 ) -> Result<EvaluateResponse, String> {
     let mut eval = bundle.evaluator(&req.deployment, &req.files);
-    for t in read_recording(&req.recording)? {
+    let topics = read_recording(&req.recording, &|topic, type_name| {
+        eval.wants(topic, type_name)
+    })?;
+    for t in topics {
         for bytes in &t.samples {
             eval.observe(&t.topic, &t.type_name, bytes);
         }

@@ -2,7 +2,7 @@
 //! its JSON Schema, and every message as the bytes the bus carried.
 
 use crate::msg::{MessageLayout, LAYOUT_KEYWORD};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 /// One topic of a recording: its layout and its samples in order, as (log time, bytes).
@@ -18,59 +18,86 @@ pub struct Stream {
 /// that is not MCAP, a channel that is not a skybus recording, or a message that does not match
 /// its layout.
 pub fn read(path: &Path) -> Result<BTreeMap<String, Stream>, String> {
+    read_matching(path, |_, _| true)
+}
+
+/// The topics of the MCAP file at `path` that `keep` selects (by topic and layout, decided once
+/// per channel); the others' messages are skipped undecoded. Fails as [`read`] does, for the
+/// channels kept.
+pub fn read_matching(
+    path: &Path,
+    keep: impl Fn(&str, &MessageLayout) -> bool,
+) -> Result<BTreeMap<String, Stream>, String> {
     let name = path.display();
     let data = std::fs::read(path).map_err(|e| format!("{name}: {e}"))?;
     let mut out: BTreeMap<String, Stream> = BTreeMap::new();
+    // Per channel id: the topic and its layout if kept, None if skipped.
+    let mut channels: HashMap<u16, Option<(String, MessageLayout)>> = HashMap::new();
+    let mut bytes_of: HashMap<u16, Vec<(u64, Vec<u8>)>> = HashMap::new();
     let stream = mcap::MessageStream::new(&data).map_err(|e| format!("{name}: not MCAP: {e}"))?;
     for m in stream {
         let m = m.map_err(|e| format!("{name}: {e}"))?;
-        let topic = &m.channel.topic;
-        if !out.contains_key(topic) {
-            let schema = m
-                .channel
-                .schema
-                .as_ref()
-                .ok_or_else(|| format!("{name}: channel `{topic}` has no schema"))?;
-            if schema.encoding != super::recorder::MCAP_SCHEMA_ENCODING
-                || m.channel.message_encoding != super::recorder::MCAP_MESSAGE_ENCODING
-            {
-                return Err(format!(
-                    "{name}: channel `{topic}` is `{}`/`{}`, not a skybus recording (`{}`/`{}`)",
-                    schema.encoding,
-                    m.channel.message_encoding,
-                    super::recorder::MCAP_SCHEMA_ENCODING,
-                    super::recorder::MCAP_MESSAGE_ENCODING
-                ));
-            }
-            let s: serde_json::Value = serde_json::from_slice(&schema.data)
-                .map_err(|e| format!("{name}: channel `{topic}`: schema is not JSON: {e}"))?;
-            let layout: MessageLayout =
-                serde_json::from_value(s[LAYOUT_KEYWORD].clone()).map_err(|e| {
-                    format!("{name}: channel `{topic}`: schema has no `{LAYOUT_KEYWORD}`: {e}")
-                })?;
-            layout
-                .check()
-                .map_err(|e| format!("{name}: channel `{topic}`: {e}"))?;
-            out.insert(
-                topic.clone(),
-                Stream {
-                    layout,
-                    samples: Vec::new(),
-                },
-            );
+        let id = m.channel.id;
+        if !channels.contains_key(&id) {
+            let layout = channel_layout(&name, &m.channel)?;
+            let kept = keep(&m.channel.topic, &layout).then(|| (m.channel.topic.clone(), layout));
+            channels.insert(id, kept);
         }
-        let s = out.get_mut(topic).expect("inserted above");
+        let Some((topic, layout)) = &channels[&id] else {
+            continue;
+        };
         let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| {
             format!(
                 "{name}: `{topic}` message at log time {}: not JSON: {e}",
                 m.log_time
             )
         })?;
-        let mut bytes = vec![0u8; s.layout.size];
-        s.layout
+        let mut bytes = vec![0u8; layout.size];
+        layout
             .bytes_from_json(&v, &mut bytes)
             .map_err(|e| format!("{name}: `{topic}` message at log time {}: {e}", m.log_time))?;
-        s.samples.push((m.log_time, bytes));
+        bytes_of.entry(id).or_default().push((m.log_time, bytes));
+    }
+    for (id, kept) in channels {
+        if let Some((topic, layout)) = kept {
+            let samples = bytes_of.remove(&id).unwrap_or_default();
+            let s = out.entry(topic).or_insert_with(|| Stream {
+                layout,
+                samples: Vec::new(),
+            });
+            s.samples.extend(samples);
+        }
     }
     Ok(out)
+}
+
+/// A channel's message layout, from its JSON Schema; the error names the file and the topic.
+fn channel_layout(
+    name: &std::path::Display,
+    channel: &mcap::Channel,
+) -> Result<MessageLayout, String> {
+    let topic = &channel.topic;
+    let schema = channel
+        .schema
+        .as_ref()
+        .ok_or_else(|| format!("{name}: channel `{topic}` has no schema"))?;
+    if schema.encoding != super::recorder::MCAP_SCHEMA_ENCODING
+        || channel.message_encoding != super::recorder::MCAP_MESSAGE_ENCODING
+    {
+        return Err(format!(
+            "{name}: channel `{topic}` is `{}`/`{}`, not a skybus recording (`{}`/`{}`)",
+            schema.encoding,
+            channel.message_encoding,
+            super::recorder::MCAP_SCHEMA_ENCODING,
+            super::recorder::MCAP_MESSAGE_ENCODING
+        ));
+    }
+    let s: serde_json::Value = serde_json::from_slice(&schema.data)
+        .map_err(|e| format!("{name}: channel `{topic}`: schema is not JSON: {e}"))?;
+    let layout: MessageLayout = serde_json::from_value(s[LAYOUT_KEYWORD].clone())
+        .map_err(|e| format!("{name}: channel `{topic}`: schema has no `{LAYOUT_KEYWORD}`: {e}"))?;
+    layout
+        .check()
+        .map_err(|e| format!("{name}: channel `{topic}`: {e}"))?;
+    Ok(layout)
 }

@@ -551,6 +551,16 @@ mod tests {
             let mcap = super::super::mcap_file::read(&dir.join("record.mcap")).unwrap();
             let samples = &mcap["sun.estimate"].samples;
             assert_eq!(samples.len(), 3000);
+            // A reader that keeps a topic gets exactly what `read` gets; one that keeps none
+            // gets nothing (and decodes nothing).
+            let path = dir.join("record.mcap");
+            let kept = super::super::mcap_file::read_matching(&path, |t, l| {
+                t == "sun.estimate" && l.type_name == SunEstimate::TYPE_NAME
+            })
+            .unwrap();
+            assert_eq!(&kept["sun.estimate"].samples, samples);
+            let none = super::super::mcap_file::read_matching(&path, |_, _| false).unwrap();
+            assert!(none.is_empty());
             let payloads: Vec<(u64, Vec<u8>)> = samples
                 .iter()
                 .map(|(t, b)| (*t, b[std::mem::size_of::<Header>()..].to_vec()))

@@ -318,8 +318,11 @@ impl ServiceBinary {
     fn evaluate(&self) -> Result<ExitCode, String> {
         let b = self.bundle_or_err()?;
         let req: EvaluateRequest = read_request()?;
-        let resp = crate::config::bundle::answer_evaluate(b, &req, |p| {
-            Ok(super::mcap_file::read(p)?
+        let resp =
+            crate::config::bundle::answer_evaluate(b, &req, |p, wants| {
+                Ok(super::mcap_file::read_matching(p, |topic, layout| {
+                    wants(topic, &layout.type_name)
+                })?
                 .into_iter()
                 .map(|(topic, s)| RecordedTopic {
                     topic,
@@ -327,7 +330,7 @@ impl ServiceBinary {
                     samples: s.samples.into_iter().map(|(_, b)| b).collect(),
                 })
                 .collect())
-        })?;
+            })?;
         write_response(&resp)
     }
 }
