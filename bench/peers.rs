@@ -83,36 +83,44 @@ fn main() {
         );
         return;
     }
+    print_table(&rows, secs);
+    for (k, v) in &ratios {
+        println!("{k}: {:.2}", v.as_f64().unwrap());
+    }
+    for n in &notes {
+        println!("note: {n}");
+    }
+}
+
+/// The rows, for a terminal. `late` (skybus): the source's and filter's releases that missed
+/// their LET, the cause of the tokens lost (see [`Row::late`]).
+fn print_table(rows: &[Row], secs: u64) {
     println!("{secs} s per framework, 1 kHz, 64 B; µs (p50 / p99 / p99.9 / max)");
     println!(
-        "{:<9} {:>7} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8}",
+        "{:<9} {:>7} {:>5} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8}",
         "",
         "msgs",
         "lost",
+        "late",
         "source period error",
         "hop 1 (src → filter)",
         "hop 2 (filter → sink)",
         "end to end",
         "CPU/msg"
     );
-    for r in &rows {
+    for r in rows {
         println!(
-            "{:<9} {:>7} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8.1}",
+            "{:<9} {:>7} {:>5} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8.1}",
             r.framework,
             r.received,
             r.lost,
+            r.late.map_or("—".to_string(), |n| n.to_string()),
             r.period_error.text(),
             r.hop1.text(),
             r.hop2.text(),
             r.e2e.text(),
             r.cpu_us_per_msg
         );
-    }
-    for (k, v) in &ratios {
-        println!("{k}: {:.2}", v.as_f64().unwrap());
-    }
-    for n in &notes {
-        println!("note: {n}");
     }
 }
 
@@ -165,6 +173,13 @@ struct Row {
     hops: &'static str,
     received: u64,
     lost: u64,
+    /// skybus: releases of the source and the filter that ended past their LET or were skipped
+    /// (their deadline misses), counted apart from the tokens lost. A late release's token is
+    /// not passed on as on time: the next stage, released before it was written, takes a newer
+    /// one at its next release (lost) or, if none is newer yet, this one then (delivered late).
+    /// So `late` is the cause of what is lost, not a share of it. (The peers have no LET:
+    /// `None`.)
+    late: Option<u64>,
     period_error: Pcts,
     hop1: Pcts,
     hop2: Pcts,
@@ -271,6 +286,12 @@ fn run_skybus(dir: &Path, secs: u64) -> Result<Row, String> {
         hops: "between processes (iceoryx2), read at the next stage's release",
         received,
         lost: sink["counters"]["lost"].as_u64().unwrap_or(0),
+        late: Some(
+            [&src, &filter]
+                .iter()
+                .map(|t| t["misses"].as_u64().unwrap_or(0) + t["skipped"].as_u64().unwrap_or(0))
+                .sum(),
+        ),
         period_error: Pcts::of_report(&src["histograms"]["period_error"]),
         hop1: Pcts::of_report(&filter["histograms"]["hop"]),
         hop2: Pcts::of_report(&sink["histograms"]["hop"]),
@@ -311,6 +332,7 @@ fn peer_row(
         hops,
         received,
         lost: sink["lost"].as_u64().unwrap_or(0),
+        late: None,
         period_error: Pcts::of_ns(
             series(&src, "interval_ns")
                 .iter()
