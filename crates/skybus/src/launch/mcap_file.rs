@@ -1,7 +1,7 @@
 //! Reading back a recording's MCAP file (see [`super::recorder`]): every channel's layout from
 //! its JSON Schema, and every message as the bytes the bus carried.
 
-use crate::msg::{MessageLayout, LAYOUT_KEYWORD};
+use crate::msg::{JsonReader, MessageLayout, LAYOUT_KEYWORD};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -31,8 +31,9 @@ pub fn read_matching(
     let name = path.display();
     let data = std::fs::read(path).map_err(|e| format!("{name}: {e}"))?;
     let mut out: BTreeMap<String, Stream> = BTreeMap::new();
-    // Per channel id: the topic and its layout if kept, None if skipped.
-    let mut channels: HashMap<u16, Option<(String, MessageLayout)>> = HashMap::new();
+    // Per channel id: the topic, its layout and its compiled JSON reader if kept, None if
+    // skipped.
+    let mut channels: HashMap<u16, Option<(String, MessageLayout, JsonReader)>> = HashMap::new();
     let mut bytes_of: HashMap<u16, Vec<(u64, Vec<u8>)>> = HashMap::new();
     let stream = mcap::MessageStream::new(&data).map_err(|e| format!("{name}: not MCAP: {e}"))?;
     for m in stream {
@@ -40,26 +41,23 @@ pub fn read_matching(
         let id = m.channel.id;
         if !channels.contains_key(&id) {
             let layout = channel_layout(&name, &m.channel)?;
-            let kept = keep(&m.channel.topic, &layout).then(|| (m.channel.topic.clone(), layout));
+            let kept = keep(&m.channel.topic, &layout).then(|| {
+                let reader = layout.json_reader();
+                (m.channel.topic.clone(), layout, reader)
+            });
             channels.insert(id, kept);
         }
-        let Some((topic, layout)) = &channels[&id] else {
+        let Some((topic, layout, reader)) = &channels[&id] else {
             continue;
         };
-        let v: serde_json::Value = serde_json::from_slice(&m.data).map_err(|e| {
-            format!(
-                "{name}: `{topic}` message at log time {}: not JSON: {e}",
-                m.log_time
-            )
-        })?;
         let mut bytes = vec![0u8; layout.size];
-        layout
-            .bytes_from_json(&v, &mut bytes)
+        reader
+            .read(&m.data, &mut bytes)
             .map_err(|e| format!("{name}: `{topic}` message at log time {}: {e}", m.log_time))?;
         bytes_of.entry(id).or_default().push((m.log_time, bytes));
     }
     for (id, kept) in channels {
-        if let Some((topic, layout)) = kept {
+        if let Some((topic, layout, _)) = kept {
             let samples = bytes_of.remove(&id).unwrap_or_default();
             let s = out.entry(topic).or_insert_with(|| Stream {
                 layout,

@@ -321,5 +321,49 @@ mod tests {
         missing["header"].as_object_mut().unwrap().remove("seq");
         let e = layout.bytes_from_json(&missing, &mut again).unwrap_err();
         assert!(e.contains("header.seq"), "{e}");
+        // The reader that walks the text gives back the same bytes, and refuses what
+        // `bytes_from_json` refuses, naming the field.
+        let reader = layout.json_reader();
+        let mut walked = vec![0xAAu8; layout.size];
+        reader.read(text.as_bytes(), &mut walked).unwrap();
+        assert_eq!(walked, bytes);
+        let e = reader
+            .read(missing.to_string().as_bytes(), &mut walked)
+            .unwrap_err();
+        assert!(e.contains("header.seq") && e.contains("missing"), "{e}");
+        let mut extra = v.clone();
+        extra["note"] = serde_json::json!({"any": [1, "thing"]});
+        reader
+            .read(extra.to_string().as_bytes(), &mut walked)
+            .unwrap();
+        assert_eq!(walked, bytes, "a key the layout lacks is ignored");
+        for (bad, why) in [
+            (serde_json::json!(-1), "out of range"),
+            (serde_json::json!(1.5), "not an integer"),
+            (serde_json::json!("7"), "not a number"),
+        ] {
+            let mut b = v.clone();
+            b["used_mask"] = bad.clone();
+            assert!(layout.bytes_from_json(&b, &mut again).is_err(), "{bad}");
+            let e = reader
+                .read(b.to_string().as_bytes(), &mut walked)
+                .unwrap_err();
+            assert!(e.contains("used_mask") && e.contains(why), "{bad}: {e}");
+        }
+        let mut short = v.clone();
+        short["direction"] = serde_json::json!([1.0, 2.0]);
+        assert!(layout.bytes_from_json(&short, &mut again).is_err());
+        let e = reader
+            .read(short.to_string().as_bytes(), &mut walked)
+            .unwrap_err();
+        assert!(e.contains("direction"), "{e}");
+        let mut nan = v.clone();
+        nan["direction"] = serde_json::json!([null, 0.0, 0.0]);
+        reader
+            .read(nan.to_string().as_bytes(), &mut walked)
+            .unwrap();
+        layout.bytes_from_json(&nan, &mut again).unwrap();
+        assert_eq!(walked, again, "null is a NaN float in both");
+        assert!(reader.read(b"{\"header\":", &mut walked).is_err());
     }
 }

@@ -8,12 +8,14 @@
 //! before sending, so that a NaN or an out-of-range value is rejected and counted, never flown.
 
 mod json;
+mod json_reader;
 mod layout;
 #[macro_use]
 mod macros;
 
 pub use iceoryx2::prelude::ZeroCopySend;
 pub use json::{JsonText, LAYOUT_KEYWORD};
+pub use json_reader::JsonReader;
 pub use layout::{Field, FieldLayout, FieldType, LayoutField, MessageLayout, Scalar};
 
 use core::fmt;
