@@ -15,7 +15,7 @@ static TURNS: RwLock<()> = RwLock::new(());
 
 /// A turn on the machine. When it ends it appends one line to `turns.log` in the tests' scratch
 /// directory (kind, test, seconds waited, seconds held), so a slow suite says which tests its
-/// time went to: `sort -k4 -n target/release/tmp/turns.log` (or under `$CARGO_TARGET_DIR`).
+/// time went to: `sort -k4 -n target/tmp/turns.log` (or `$CARGO_TARGET_DIR/tmp/`).
 pub struct Turn<G> {
     _guard: G,
     kind: &'static str,

@@ -2,6 +2,7 @@
 //! its JSON Schema, and every message as the bytes the bus carried.
 
 use crate::msg::{JsonReader, MessageLayout, LAYOUT_KEYWORD};
+use std::collections::hash_map::Entry;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
@@ -30,40 +31,41 @@ pub fn read_matching(
 ) -> Result<BTreeMap<String, Stream>, String> {
     let name = path.display();
     let data = std::fs::read(path).map_err(|e| format!("{name}: {e}"))?;
-    let mut out: BTreeMap<String, Stream> = BTreeMap::new();
-    // Per channel id: the topic, its layout and its compiled JSON reader if kept, None if
+    // Per channel id: the topic, its compiled JSON reader and its stream if kept, None if
     // skipped.
-    let mut channels: HashMap<u16, Option<(String, MessageLayout, JsonReader)>> = HashMap::new();
-    let mut bytes_of: HashMap<u16, Vec<(u64, Vec<u8>)>> = HashMap::new();
+    let mut channels: HashMap<u16, Option<(String, JsonReader, Stream)>> = HashMap::new();
     let stream = mcap::MessageStream::new(&data).map_err(|e| format!("{name}: not MCAP: {e}"))?;
     for m in stream {
         let m = m.map_err(|e| format!("{name}: {e}"))?;
-        let id = m.channel.id;
-        if !channels.contains_key(&id) {
-            let layout = channel_layout(&name, &m.channel)?;
-            let kept = keep(&m.channel.topic, &layout).then(|| {
-                let reader = layout.json_reader();
-                (m.channel.topic.clone(), layout, reader)
-            });
-            channels.insert(id, kept);
-        }
-        let Some((topic, layout, reader)) = &channels[&id] else {
+        let kept = match channels.entry(m.channel.id) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(e) => {
+                let layout = channel_layout(&name, &m.channel)?;
+                e.insert(keep(&m.channel.topic, &layout).then(|| {
+                    let reader = layout.json_reader();
+                    let samples = Vec::new();
+                    (m.channel.topic.clone(), reader, Stream { layout, samples })
+                }))
+            }
+        };
+        let Some((topic, reader, s)) = kept else {
             continue;
         };
-        let mut bytes = vec![0u8; layout.size];
+        let mut bytes = vec![0u8; s.layout.size];
         reader
             .read(&m.data, &mut bytes)
             .map_err(|e| format!("{name}: `{topic}` message at log time {}: {e}", m.log_time))?;
-        bytes_of.entry(id).or_default().push((m.log_time, bytes));
+        s.samples.push((m.log_time, bytes));
     }
-    for (id, kept) in channels {
-        if let Some((topic, layout, _)) = kept {
-            let samples = bytes_of.remove(&id).unwrap_or_default();
-            let s = out.entry(topic).or_insert_with(|| Stream {
-                layout,
-                samples: Vec::new(),
-            });
-            s.samples.extend(samples);
+    let mut out: BTreeMap<String, Stream> = BTreeMap::new();
+    for (topic, _, s) in channels.into_values().flatten() {
+        match out.entry(topic) {
+            std::collections::btree_map::Entry::Occupied(mut e) => {
+                e.get_mut().samples.extend(s.samples)
+            }
+            std::collections::btree_map::Entry::Vacant(e) => {
+                e.insert(s);
+            }
         }
     }
     Ok(out)

@@ -130,15 +130,7 @@ impl MessageLayout {
     /// and in range of its scalar type; numbers parse exactly (shortest round-trip text gives
     /// back the bits).
     pub fn bytes_from_json(&self, msg: &Value, out: &mut [u8]) -> Result<(), String> {
-        if out.len() != self.size {
-            return Err(format!(
-                "{} bytes for `{}` of {}",
-                out.len(),
-                self.type_name,
-                self.size
-            ));
-        }
-        out.fill(0);
+        super::json_reader::check_len(&self.type_name, self.size, out)?;
         for f in &self.fields {
             let mut v = msg;
             for part in f.name.split('.') {
@@ -171,35 +163,19 @@ impl MessageLayout {
 }
 
 fn put_json(v: &Value, s: Scalar, out: &mut [u8]) -> Result<(), String> {
-    fn int<T: TryFrom<i128>>(v: &Value) -> Result<T, String> {
-        let n: i128 = if let Some(u) = v.as_u64() {
-            u as i128
-        } else if let Some(i) = v.as_i64() {
-            i as i128
-        } else {
-            return Err(format!("`{v}` is not an integer"));
-        };
-        T::try_from(n).map_err(|_| format!("{n} is out of range"))
-    }
-    let float = |v: &Value| -> Result<f64, String> {
-        match v {
-            Value::Null => Ok(f64::NAN),
-            _ => v.as_f64().ok_or_else(|| format!("`{v}` is not a number")),
-        }
+    use super::json_reader::Number;
+    let n = if v.is_null() {
+        Number::Null
+    } else if let Some(u) = v.as_u64() {
+        Number::U(u)
+    } else if let Some(i) = v.as_i64() {
+        Number::I(i)
+    } else if let Some(f) = v.as_f64() {
+        Number::F(f)
+    } else {
+        return Err(format!("`{v}` is not a number"));
     };
-    match s {
-        Scalar::U8 => out.copy_from_slice(&int::<u8>(v)?.to_ne_bytes()),
-        Scalar::I8 => out.copy_from_slice(&int::<i8>(v)?.to_ne_bytes()),
-        Scalar::U16 => out.copy_from_slice(&int::<u16>(v)?.to_ne_bytes()),
-        Scalar::I16 => out.copy_from_slice(&int::<i16>(v)?.to_ne_bytes()),
-        Scalar::U32 => out.copy_from_slice(&int::<u32>(v)?.to_ne_bytes()),
-        Scalar::I32 => out.copy_from_slice(&int::<i32>(v)?.to_ne_bytes()),
-        Scalar::U64 => out.copy_from_slice(&int::<u64>(v)?.to_ne_bytes()),
-        Scalar::I64 => out.copy_from_slice(&int::<i64>(v)?.to_ne_bytes()),
-        Scalar::F32 => out.copy_from_slice(&(float(v)? as f32).to_ne_bytes()),
-        Scalar::F64 => out.copy_from_slice(&float(v)?.to_ne_bytes()),
-    }
-    Ok(())
+    super::json_reader::put(n, s, out)
 }
 
 fn scalar_schema(s: Scalar) -> Value {

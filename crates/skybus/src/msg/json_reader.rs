@@ -2,7 +2,7 @@
 //! fields compiled once into a tree of keys ([`JsonReader`]), and each message's text walked
 //! against it, every value written straight into the message. It accepts and refuses exactly
 //! what [`MessageLayout::bytes_from_json`] does (every field present, of its type and in range;
-//! other keys ignored; `null` a NaN float), so replay and the bundles' evaluators can read a
+//! other keys ignored; `null` a NaN float: both write values with [`put`]), so replay and the bundles' evaluators can read a
 //! long recording's JSON messages several times faster.
 
 use super::{MessageLayout, Scalar};
@@ -65,15 +65,7 @@ fn insert(level: &mut Vec<(String, Node)>, name: &str, leaf: Node) {
 impl JsonReader {
     /// Fills `out` (a whole message of this layout, zeroed first) from one JSON message's text.
     pub fn read(&self, text: &[u8], out: &mut [u8]) -> Result<(), String> {
-        if out.len() != self.size {
-            return Err(format!(
-                "{} bytes for `{}` of {}",
-                out.len(),
-                self.type_name,
-                self.size
-            ));
-        }
-        out.fill(0);
+        check_len(&self.type_name, self.size, out)?;
         let mut seen = vec![false; self.names.len()];
         let mut de = serde_json::Deserializer::from_slice(text);
         let walk = Walk {
@@ -93,6 +85,15 @@ impl JsonReader {
             None => Ok(()),
         }
     }
+}
+
+/// `out` must be a whole message of `type_name` (`size` bytes); it is zeroed.
+pub(super) fn check_len(type_name: &str, size: usize, out: &mut [u8]) -> Result<(), String> {
+    if out.len() != size {
+        return Err(format!("{} bytes for `{type_name}` of {size}", out.len()));
+    }
+    out.fill(0);
+    Ok(())
 }
 
 /// One node of the key tree against the JSON value at hand.
@@ -226,7 +227,7 @@ impl<'de> Visitor<'de> for Key<'_> {
 
 /// A JSON number (or `null`) as the parser gave it.
 #[derive(Clone, Copy)]
-enum Number {
+pub(super) enum Number {
     U(u64),
     I(i64),
     F(f64),
@@ -258,9 +259,9 @@ impl<'de> serde::Deserialize<'de> for Number {
     }
 }
 
-/// Writes `v` as scalar `s`, exactly as `bytes_from_json` does: integers must be integers in
-/// range, floats take any number, `null` is a NaN float.
-fn put(v: Number, s: Scalar, out: &mut [u8]) -> Result<(), String> {
+/// Writes `v` as scalar `s` (both JSON readers): integers must be integers in range, floats
+/// take any number, `null` is a NaN float.
+pub(super) fn put(v: Number, s: Scalar, out: &mut [u8]) -> Result<(), String> {
     fn int<T: TryFrom<i128>>(v: Number) -> Result<T, String> {
         let n: i128 = match v {
             Number::U(u) => u as i128,
