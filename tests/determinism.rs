@@ -53,15 +53,19 @@ fn compare(runs: &[&Path], lockstep: &Path, cutoff_ns: u64) -> usize {
 
 #[test]
 fn long_let_runs_fly_the_lockstep_streams_bit_for_bit_through_platform_stalls() {
-    let _turn = exclusive();
     let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/config/determinism.toml");
     let lockstep = scratch("det-long-lockstep");
-    run_ok(
-        skybus()
-            .args(["run", "--lockstep", "--out"])
-            .arg(&lockstep)
-            .arg(cfg),
-    );
+    {
+        // Not real time: flown beside other tests.
+        let _turn = shared();
+        run_ok(
+            skybus()
+                .args(["run", "--lockstep", "--out"])
+                .arg(&lockstep)
+                .arg(cfg),
+        );
+    }
+    let _turn = exclusive();
     let a = scratch("det-long-a");
     let b = scratch("det-long-b");
     // Only a stall longer than 50 ms can cause a miss here; retry a pair that met one early.
@@ -92,13 +96,16 @@ fn long_let_runs_fly_the_lockstep_streams_bit_for_bit_through_platform_stalls() 
 
 #[test]
 fn the_1khz_default_loop_matches_lockstep_up_to_its_first_miss() {
-    let _turn = exclusive();
     let lockstep = scratch("det-fast-lockstep");
-    run_ok(
-        skybus()
-            .args(["run", "--lockstep", "--duration", "4", "--out"])
-            .arg(&lockstep),
-    );
+    {
+        let _turn = shared();
+        run_ok(
+            skybus()
+                .args(["run", "--lockstep", "--duration", "4", "--out"])
+                .arg(&lockstep),
+        );
+    }
+    let _turn = exclusive();
     let a = scratch("det-fast-a");
     let b = scratch("det-fast-b");
     for d in [&a, &b] {

@@ -210,6 +210,8 @@ fn a_python_console_commands_the_bank_angle_and_bad_commands_are_refused() {
         "external/console"
     );
     // The console's commands replay as the autopilot saw them.
+    drop(_turn); // the replay is not real time: beside other tests
+    let _turn = shared();
     replays_feeding(&dir, "bank.command");
 }
 
@@ -260,6 +262,8 @@ fn detector_electronics_outside_skybus_feed_the_sun_sensor() {
         task["counters"]["stale_releases"].as_u64().unwrap() >= 10,
         "{task}"
     );
+    drop(_turn); // the replay is not real time: beside other tests
+    let _turn = shared();
     replays_feeding(&dir, "sun.signals");
 }
 
@@ -317,5 +321,7 @@ fn a_flight_data_playback_outside_skybus_feeds_the_identifier() {
     // Real data carries no truth: the report does not invent one.
     assert!(id.get("truth").is_none_or(|t| t.is_null()), "{id}");
     // Every frame replays to the identifier's queuing port at the release that drained it.
+    drop(_turn); // the replay is not real time: beside other tests
+    let _turn = shared();
     replays_feeding(&dir, "longitudinal.record");
 }

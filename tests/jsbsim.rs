@@ -97,7 +97,7 @@ fn free_port() -> u16 {
 }
 
 /// `config/hil-jsbsim.toml` with its own ports, flying `aircraft` (or the shipped 737 file).
-/// Flies the rig for the deployment's 30 s (two captures), or for `duration_s`.
+/// Flies the rig for the deployment's 30 s (two captures), or for `duration_s`; returns its report.
 fn fly_rig(dir: &Path, aircraft: Option<&Path>, duration_s: Option<&str>) -> serde_json::Value {
     let (a, b) = (free_port(), free_port());
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -170,10 +170,30 @@ fn assert_capture_figures(r: &serde_json::Value, what: &str, captures: usize) {
 
 #[test]
 fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time() {
-    let _turn = exclusive();
     let dir = scratch("jsbsim-rig");
-    let r = fly_rig(&dir.join("737"), None, None);
-    assert_capture_figures(&r, "737", 2);
+    // Any airliner JSBSim trims: derive the A320 (JSBSim's own trim, not real time, so beside
+    // other tests) and fly the same rig on it.
+    {
+        let _turn = shared();
+        let out = derive(&dir, "A320", &[]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    // Each aircraft flies the rig's first capture (30° at 2 s, settled by about 13 s; the step
+    // back at 17 s is the same manoeuvre mirrored), the machine to itself.
+    let (r737, a320) = {
+        let _turn = exclusive();
+        (
+            fly_rig(&dir.join("737"), None, Some("16")),
+            fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")), Some("16")),
+        )
+    };
+    let _turn = shared();
+    assert_capture_figures(&r737, "737", 1);
+    assert_capture_figures(&a320, "A320", 1);
     // The rig's recording carries the deployment and JSBSim's side (the gateway's
     // aircraft.state): `skybus replay FILE.mcap` alone re-flies it, the bridge not started.
     let replay = assert_replays(&dir.join("737"));
@@ -192,16 +212,6 @@ fn the_rig_flies_the_capture_on_jsbsims_737_and_on_another_airliner_in_real_time
             .contains("helper `jsbsim` not started"),
         "{replay}"
     );
-    // Any airliner JSBSim trims: derive the A320 and fly the same rig on it, its first capture
-    // (30° at 2 s, settled by about 13 s; the step back at 17 s is the 737's second capture).
-    let out = derive(&dir, "A320", &[]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r = fly_rig(&dir.join("a320"), Some(&dir.join("A320.toml")), Some("16"));
-    assert_capture_figures(&r, "A320", 1);
     assert_replays(&dir.join("a320"));
 }
 

@@ -103,8 +103,12 @@ fn assert_same(
 
 #[test]
 fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
+    // The reference is not real time: it is flown beside other tests, the kills alone.
+    let reference = {
+        let _turn = shared();
+        lockstep("dual-lane.toml")
+    };
     let _turn = exclusive();
-    let reference = lockstep("dual-lane.toml");
     for (lane, at) in [("a", "3"), ("b", "2.45")] {
         let service = format!("roll-autopilot-{lane}");
         let kill_s: f64 = at.parse().unwrap();
@@ -172,9 +176,13 @@ fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
 
 #[test]
 fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
+    let (reference_3, reference_2) = {
+        let _turn = shared();
+        (lockstep("triple-lane.toml"), lockstep("dual-lane.toml"))
+    };
     let _turn = exclusive();
     // Three lanes: the corrupted one is isolated at the first release that sees its value.
-    let reference = lockstep("triple-lane.toml");
+    let reference = reference_3;
     let (dir, r) = run_with("triple-lane.toml", "corrupt-3", "corrupt:surface.cmd.c@2");
     let c = lanes(&r);
     assert_eq!(c["lanes.isolations"], 1, "{c}");
@@ -194,7 +202,7 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
     );
 
     // Two lanes: the same fault disengages the pair at the same release; the surfaces hold.
-    let reference = lockstep("dual-lane.toml");
+    let reference = reference_2;
     let (dir, r) = run_with("dual-lane.toml", "corrupt-2", "corrupt:surface.cmd.b@2");
     let c = lanes(&r);
     assert_eq!(c["lanes.disengaged"], 1, "{c}");

@@ -132,18 +132,23 @@ fn capture(r: &serde_json::Value) -> (f64, Option<f64>) {
 
 #[test]
 fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
-    let _turn = exclusive();
     // The same flight without the fault, flown in lockstep: a real run without a miss flies
     // exactly the lockstep stream (tests/determinism.rs), so this is the fault-free flight
-    // without the host's weather. A deadline miss of any other task (a platform stall) changes
-    // what the killed run flew, so such a run is flown again (at most three times): the
-    // comparison is of the restart, not of the weather.
+    // without the host's weather (and flown beside other tests). A platform stall that costs
+    // another task more than a few releases changes what the killed run flew, so such a run is
+    // flown again (at most three times): the comparison is of the restart, not of the weather.
+    // A few missed 1 kHz releases (a 1 ms LET outlasts few stalls here; nearly every run has
+    // one) hold a sample for a millisecond: far inside the 0.1° and 0.5 s compared.
     let calm = scratch("resume-calm");
-    run_ok(
-        skybus()
-            .args(["run", "--lockstep", "--quiet", "--duration", "10", "--out"])
-            .arg(&calm),
-    );
+    {
+        let _turn = shared();
+        run_ok(
+            skybus()
+                .args(["run", "--lockstep", "--quiet", "--duration", "10", "--out"])
+                .arg(&calm),
+        );
+    }
+    let _turn = exclusive();
     let calm: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(calm.join("lockstep.json")).unwrap())
             .unwrap();
@@ -156,7 +161,7 @@ fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
             .as_array()
             .unwrap()
             .iter()
-            .any(|t| t["service"] != "roll-autopilot" && t["misses"].as_u64().unwrap() > 0);
+            .any(|t| t["service"] != "roll-autopilot" && t["misses"].as_u64().unwrap() > 10);
         if attempt == 3 || !stalled {
             break (dir, child);
         }
@@ -316,6 +321,8 @@ fn a_killed_longitudinal_plant_flies_its_test_again_and_the_identifier_starts_ov
         .status()
         .unwrap();
     assert!(status.success());
+    drop(_turn); // the rest reads files and computes
+    let _turn = shared();
     let r = report(&dir);
     assert_eq!(service(&r, "longitudinal-plant")["restarts"], 1);
     let ident = task(&r, "identifier");
