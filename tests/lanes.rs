@@ -31,13 +31,17 @@ fn lockstep(name: &str) -> Vec<(u64, u32, Vec<String>)> {
 
 /// Runs `name` with one injected fault; the run must complete, lose no accepted sample from
 /// its recording, and leave nothing in shared memory.
-fn run_with(name: &str, tag: &str, fault: &str) -> (PathBuf, serde_json::Value) {
+fn run_with(name: &str, tag: &str, fault: &str, sets: &[String]) -> (PathBuf, serde_json::Value) {
     let dir = scratch(&format!("lanes-{tag}"));
-    let out = skybus()
-        .args(["run", "--quiet", "--out"])
+    let mut cmd = skybus();
+    cmd.args(["run", "--quiet", "--out"])
         .arg(&dir)
         .arg(config(name))
-        .args(["--inject", fault])
+        .args(["--inject", fault]);
+    for s in sets {
+        cmd.arg("--set").arg(s);
+    }
+    let out = cmd
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -118,10 +122,13 @@ fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
         let mut attempt = 0;
         let (dir, r, cutoff) = loop {
             attempt += 1;
+            // Restarted at once, a lane is back before its 100 ms release goes stale (the stream
+            // stays the same, nothing to isolate); kept down 300 ms, it is isolated and rejoins.
             let (dir, r) = run_with(
                 "dual-lane.toml",
                 &format!("kill-{lane}-{attempt}"),
                 &format!("kill:{service}@{at}"),
+                &[format!("service.{service}.backoff_ms=300")],
             );
             let cutoff = first_miss_but_of(&r, &service);
             if cutoff == u64::MAX || cutoff as f64 * 1e-9 > kill_s + 1.0 || attempt == 3 {
@@ -183,7 +190,12 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
     let _turn = exclusive();
     // Three lanes: the corrupted one is isolated at the first release that sees its value.
     let reference = reference_3;
-    let (dir, r) = run_with("triple-lane.toml", "corrupt-3", "corrupt:surface.cmd.c@2");
+    let (dir, r) = run_with(
+        "triple-lane.toml",
+        "corrupt-3",
+        "corrupt:surface.cmd.c@2",
+        &[],
+    );
     let c = lanes(&r);
     assert_eq!(c["lanes.isolations"], 1, "{c}");
     assert_eq!(c["lanes.disengaged"], 0, "{c}");
@@ -203,7 +215,12 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
 
     // Two lanes: the same fault disengages the pair at the same release; the surfaces hold.
     let reference = reference_2;
-    let (dir, r) = run_with("dual-lane.toml", "corrupt-2", "corrupt:surface.cmd.b@2");
+    let (dir, r) = run_with(
+        "dual-lane.toml",
+        "corrupt-2",
+        "corrupt:surface.cmd.b@2",
+        &[],
+    );
     let c = lanes(&r);
     assert_eq!(c["lanes.disengaged"], 1, "{c}");
     assert_eq!(c["lanes.disengaged_at_ns"], 2_000_000_000u64, "{c}");

@@ -111,6 +111,8 @@ struct Containment {
     /// How the filter's incarnations ended.
     filter_exits: Vec<String>,
     filter_budget_overruns: u64,
+    /// From the runaway's release to the filter's exit, s (logical time).
+    found_after_s: f64,
     final_error_deg: f64,
     reserved: bool,
     /// Of `lost`, what the report attributes to others' overruns, and to the tasks themselves.
@@ -124,7 +126,7 @@ fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
     let dir = scratch(&format!("runaway-{tag}"));
     run_ok(
         skybus()
-            .args(["run", "--quiet", "--duration", "6", "--set"])
+            .args(["run", "--quiet", "--duration", "10", "--set"])
             .arg(format!("exec.policy={policy}"))
             .args(["--inject", "runaway:filter@3", "--out"])
             .arg(&dir),
@@ -168,6 +170,7 @@ fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
             .map(|e| e.as_str().unwrap().to_string())
             .collect(),
         filter_budget_overruns: n(task(&r, "filter"), "budget_overruns"),
+        found_after_s: health_event_s(&r, "exited") - 3.0,
         final_error_deg: r["flight"]["captures"][0]["final_error_deg"]
             .as_f64()
             .unwrap(),
@@ -188,12 +191,40 @@ fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
     }
 }
 
+/// When the filter's first health event `event` happened, logical s (infinite: never).
+fn health_event_s(r: &serde_json::Value, event: &str) -> f64 {
+    r["health"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|e| e["service"] == "gyro-filter" && e["event"] == event)
+        .map_or(f64::INFINITY, |e| e["logical_s"].as_f64().unwrap())
+}
+
 #[test]
 fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_policy() {
-    let _turn = exclusive();
     if !can_partition() {
         return;
     }
+    // The capture without the fault: the same 10 s in lockstep, which a miss-free real run
+    // flies bit for bit (tests/determinism.rs), so without the host's weather (and beside
+    // other tests).
+    let calm = scratch("runaway-calm");
+    {
+        let _turn = shared();
+        run_ok(
+            skybus()
+                .args(["run", "--lockstep", "--quiet", "--duration", "10", "--out"])
+                .arg(&calm),
+        );
+    }
+    let calm: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(calm.join("lockstep.json")).unwrap())
+            .unwrap();
+    let calm_error = calm["flight"]["captures"][0]["final_error_deg"]
+        .as_f64()
+        .unwrap();
+    let _turn = exclusive();
     let fifo = fly_a_runaway("fifo", "fifo");
     // Under fifo the runaway, at the core's highest priority, starves every task below it until
     // the heartbeat timeout (500 ms): the autopilot alone has 50 releases in that time.
@@ -227,17 +258,20 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         );
     };
     eprintln!(
-        "containment (default deployment, runaway filter at 3 s, 6 s):\n\
-         policy    releases lost by CPU 0's other tasks  other services restarted  filter exits  capture final error\n\
-         fifo      {:>6}                                {:<24?}  {:?}  {:.3}°\n\
-         deadline  {:>6}                                {:<24?}  {:?}  {:.3}°\n\
+        "containment (default deployment, runaway filter at 3 s, 10 s):\n\
+         policy    releases lost by CPU 0's other tasks  other services restarted  filter found after  filter exits  capture final error\n\
+         fifo      {:>6}                                {:<24?}  {:>6.1} ms  {:?}  {:.3}°\n\
+         deadline  {:>6}                                {:<24?}  {:>6.1} ms  {:?}  {:.3}°\n\
+         without the fault (lockstep): {calm_error:.3}°\n\
          fifo: {} of them the filter's interference, {} the victims' own",
         fifo.lost,
         fifo.others_restarted,
+        fifo.found_after_s * 1e3,
         fifo.filter_exits,
         fifo.final_error_deg,
         dl.lost,
         dl.others_restarted,
+        dl.found_after_s * 1e3,
         dl.filter_exits,
         dl.final_error_deg,
         fifo.interference,
@@ -253,8 +287,22 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         dl.filter_exits[0].starts_with("exit 86 (runaway"),
         "the runaway was not found by its budget: {dl:?}"
     );
-    assert!(dl.filter_budget_overruns >= 3, "{dl:?}");
+    assert!(dl.filter_budget_overruns >= 1, "{dl:?}");
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
+    // Found by the kernel's accounting at the first tick three deadlines in (the filter's are
+    // 1 ms; HZ=250 here), not after three throttled budgets (130 ms before) or a heartbeat
+    // timeout; and restarted at once from its checkpoint, so the autopilot held its last rate
+    // for about 100 ms and the capture ends as the fault-free one does.
+    assert!(
+        dl.found_after_s < 0.1,
+        "found after {} s: {dl:?}",
+        dl.found_after_s
+    );
+    assert!(
+        (dl.final_error_deg - calm_error).abs() < 0.1,
+        "capture final error {:.3}° with the runaway, {calm_error:.3}° without: {dl:?}",
+        dl.final_error_deg
+    );
 }
 
 #[test]

@@ -203,7 +203,10 @@ pub struct ServiceSpec {
     /// Restarts allowed over a run.
     #[serde(default = "default_max_restarts")]
     pub max_restarts: u32,
-    /// Delay between an exit and the restart, ms.
+    /// Delay between an exit and the restart, ms. None by default: a partition found failed is
+    /// restarted at once (ARINC 653's warm start), while its consumers hold; `max_restarts`
+    /// bounds a crash loop. A 100 ms backoff cost a runaway filter's autopilot its inputs for
+    /// 250 ms (disengaged) where at once it lost 100 ms and held.
     #[serde(default = "default_backoff")]
     pub backoff_ms: u64,
     /// The binary that runs this service: a path relative to the deployment file, a bare name
@@ -275,7 +278,7 @@ fn default_max_restarts() -> u32 {
     3
 }
 fn default_backoff() -> u64 {
-    100
+    0
 }
 
 /// When an exited process is restarted (within its limit, and while the run has time left).

@@ -4,10 +4,14 @@
 //! `SCHED_FLAG_DL_OVERRUN` the kernel also sends SIGXCPU, which is counted here as the task's
 //! `budget_overruns`.
 //!
-//! A step that runs through [`RUNAWAY_BUDGETS`] budgets without returning is a runaway: the
-//! handler ends the process with [`EXIT_RUNAWAY`] (async-signal-safe `_exit`), and the launcher
-//! restarts it from its checkpoints — found within that many of its periods, by the kernel's
-//! accounting rather than a heartbeat timeout.
+//! A step still running at a SIGXCPU [`RUNAWAY_DEADLINES`] deadlines after it began, or that
+//! runs through [`RUNAWAY_BUDGETS`] budgets without returning, is a runaway: the handler ends
+//! the process with [`EXIT_RUNAWAY`] (async-signal-safe `_exit`), and the launcher restarts it
+//! from its checkpoints — found by the kernel's accounting rather than a heartbeat timeout.
+//! Counting signals alone is slow: each throttles the runaway for about (charged overrun /
+//! budget) periods, so three signals took 130 ms for the 1 kHz filter; the elapsed time since
+//! the step began is known at the first signal that comes three deadlines in, typically the
+//! first (one tick, 4 ms at HZ=250).
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
 //! gets up to one tick (1–4 ms) beyond its runtime before it is throttled; `skybus doctor`
@@ -16,16 +20,24 @@
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// The exit status of a service whose task ran away (a step through [`RUNAWAY_BUDGETS`]
-/// budgets without returning).
+/// The exit status of a service whose task ran away (a step past [`RUNAWAY_DEADLINES`]
+/// deadlines, or through [`RUNAWAY_BUDGETS`] budgets, without returning).
 pub const EXIT_RUNAWAY: i32 = 86;
 
 /// Budgets a single step may run through before it is taken for a runaway.
 pub const RUNAWAY_BUDGETS: u32 = 3;
 
+/// Deadlines after its start by which a step that is still running at a SIGXCPU is taken for
+/// a runaway (its release missed its deadline that many times over).
+pub const RUNAWAY_DEADLINES: u64 = 3;
+
 thread_local! {
     /// SIGXCPUs since this thread's current step began.
     static STEP_OVERRUNS: Cell<u32> = const { Cell::new(0) };
+    /// CLOCK_MONOTONIC when the current step began, ns; 0 between steps.
+    static STEP_STARTED_NS: Cell<u64> = const { Cell::new(0) };
+    /// The reservation's deadline, ns.
+    static DEADLINE_NS: Cell<u64> = const { Cell::new(0) };
     /// SIGXCPUs over the thread's life.
     static OVERRUNS: Cell<u64> = const { Cell::new(0) };
     /// The thread is a deadline task thread (other threads block SIGXCPU).
@@ -63,7 +75,12 @@ extern "C" fn on_sigxcpu(_: libc::c_int) {
         c.set(c.get() + 1);
         c.get()
     });
-    if n >= RUNAWAY_BUDGETS && RUNAWAY_EXIT.load(Ordering::Relaxed) {
+    let started = STEP_STARTED_NS.with(|c| c.get());
+    // clock_gettime is async-signal-safe.
+    let long_past = started != 0
+        && crate::time::monotonic_ns().saturating_sub(started)
+            >= RUNAWAY_DEADLINES * DEADLINE_NS.with(|c| c.get());
+    if (n >= RUNAWAY_BUDGETS || long_past) && RUNAWAY_EXIT.load(Ordering::Relaxed) {
         // SAFETY: _exit is async-signal-safe; the launcher restarts the service.
         unsafe { libc::_exit(EXIT_RUNAWAY) };
     }
@@ -121,6 +138,7 @@ pub fn reserve(
     }
     RESERVED.with(|c| c.set(true));
     SLOT.with(|c| c.set(slot));
+    DEADLINE_NS.with(|c| c.set(deadline_ns));
     // SAFETY: sigset operations on a local set, for the calling thread.
     unsafe {
         let mut set: libc::sigset_t = core::mem::zeroed();
@@ -131,10 +149,19 @@ pub fn reserve(
     Ok(())
 }
 
-/// A new step begins: its budget count starts again. A thread-local store, no syscall.
+/// A new step begins at `started_ns` (CLOCK_MONOTONIC): its budget count starts again.
+/// Thread-local stores, no syscall.
 #[inline]
-pub fn step_begins() {
+pub fn step_begins(started_ns: u64) {
     STEP_OVERRUNS.with(|c| c.set(0));
+    STEP_STARTED_NS.with(|c| c.set(started_ns));
+}
+
+/// The step returned: a SIGXCPU before the next one (the kernel charges at the tick, after the
+/// step) finds no step running long.
+#[inline]
+pub fn step_ends() {
+    STEP_STARTED_NS.with(|c| c.set(0));
 }
 
 /// Budget overruns the kernel reported on the calling thread so far.
@@ -147,6 +174,7 @@ pub fn overruns() -> u64 {
 pub fn release() {
     RESERVED.with(|c| c.set(false));
     SLOT.with(|c| c.set(None));
+    STEP_STARTED_NS.with(|c| c.set(0));
 }
 
 /// Whether this kernel has `HRTICK_DL` on (runtime charged at a high-resolution timer, not

@@ -299,7 +299,7 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         if let Some(l) = m.live {
             l.running_since_ns.store(release, Ordering::Relaxed);
         }
-        deadline::step_begins();
+        deadline::step_begins(start);
         task.step(&Release {
             index: k,
             logical_ns: t,
@@ -313,6 +313,7 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
                 overrun = None;
             }
         }
+        deadline::step_ends();
         let end = monotonic_ns();
         record_release(m, run, t, release, start, end);
         checkpoint_after(task, m, t);

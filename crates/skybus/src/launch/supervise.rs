@@ -529,7 +529,8 @@ impl<'a> Supervisor<'a> {
                     (None, Some(crate::exec::deadline::EXIT_RUNAWAY)) => (
                         ErrorKind::BudgetOverrun,
                         format!(
-                            "a step ran through {} budgets without returning",
+                            "a step ran past {} deadlines or through {} budgets without returning",
+                            crate::exec::deadline::RUNAWAY_DEADLINES,
                             crate::exec::deadline::RUNAWAY_BUDGETS
                         ),
                     ),
