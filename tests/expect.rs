@@ -72,9 +72,16 @@ fn a_run_checks_its_expectations_and_writes_junit_that_an_independent_reader_rea
     let e = r["expectations"].as_array().unwrap();
     assert_eq!(e.len(), 3);
     assert_eq!(e[0]["passed"], true, "{}", e[0]);
+    // A sample per ms of the 1.9 s, but for the plant's releases the report counts as lost (a
+    // platform stall, a late start).
+    let plant = task(&r, "plant");
+    let lost: u64 = ["misses", "skipped", "late_start"]
+        .iter()
+        .map(|k| plant[*k].as_u64().unwrap())
+        .sum();
     assert!(
-        e[0]["checked"].as_u64().unwrap() > 1800,
-        "a sample per ms: {}",
+        e[0]["checked"].as_u64().unwrap() + lost >= 1890,
+        "a sample per ms: {}, {lost} plant releases lost",
         e[0]
     );
     assert_eq!(e[1]["passed"], true, "{}", e[1]);

@@ -91,7 +91,13 @@ fn deployment(dir: &Path, name: &str, gateway: &Path, boxes: &Boxes) -> PathBuf 
         )
         .replace("10.77.0.1", &boxes.addr_a)
         .replace("10.77.0.2", &boxes.addr_b)
-        .replace("duration_s = 10.0", "duration_s = 8.0");
+        .replace("duration_s = 10.0", "duration_s = 8.0")
+        // Restarted at once, the killed gateway can be back inside the 100 ms stale limit; kept
+        // down 300 ms, the other box sees the quiet remote.
+        .replace(
+            "restart = \"on-failure\"",
+            "restart = \"on-failure\"\nbackoff_ms = 300",
+        );
     write_deployment(dir, name, &text)
 }
 
