@@ -289,12 +289,13 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     );
     assert!(dl.filter_budget_overruns >= 1, "{dl:?}");
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
-    // Found by the kernel's accounting at the first tick three deadlines in (the filter's are
-    // 1 ms; HZ=250 here), not after three throttled budgets (130 ms before) or a heartbeat
-    // timeout; and restarted at once from its checkpoint, so the autopilot held its last rate
-    // for about 100 ms and the capture ends as the fault-free one does.
+    // Found by the kernel's accounting at the first tick past its deadline (the filter's is
+    // 1 ms; HZ=250 here: 5-10 ms, about 25 ms when the first tick came within the first
+    // millisecond), not after three throttled budgets (130 ms before) or a heartbeat timeout;
+    // and restarted at once from its checkpoint, so the autopilot held its last rate for about
+    // 50 ms and the capture ends as the fault-free one does.
     assert!(
-        dl.found_after_s < 0.1,
+        dl.found_after_s < 0.05,
         "found after {} s: {dl:?}",
         dl.found_after_s
     );

@@ -4,14 +4,17 @@
 //! `SCHED_FLAG_DL_OVERRUN` the kernel also sends SIGXCPU, which is counted here as the task's
 //! `budget_overruns`.
 //!
-//! A step still running at a SIGXCPU [`RUNAWAY_DEADLINES`] deadlines after it began, or that
-//! runs through [`RUNAWAY_BUDGETS`] budgets without returning, is a runaway: the handler ends
+//! A step still running at a SIGXCPU past its deadline ([`RUNAWAY_DEADLINES`] of them after it
+//! began), or that runs through [`RUNAWAY_BUDGETS`] budgets without returning, is a runaway: the handler ends
 //! the process with [`EXIT_RUNAWAY`] (async-signal-safe `_exit`), and the launcher restarts it
 //! from its checkpoints — found by the kernel's accounting rather than a heartbeat timeout.
 //! Counting signals alone is slow: each throttles the runaway for about (charged overrun /
-//! budget) periods, so three signals took 130 ms for the 1 kHz filter; the elapsed time since
-//! the step began is known at the first signal that comes three deadlines in, typically the
-//! first (one tick, 4 ms at HZ=250).
+//! budget) periods, so three signals took 130 ms for the 1 kHz filter. The elapsed time since
+//! the step began is known at each signal: the first that finds the step past its deadline
+//! ends it, usually the first signal (one tick, 4 ms at HZ=250); when that tick came within the
+//! step's first deadline, the next signal does, after the throttling (about 20 ms for the
+//! filter; with three deadlines instead of one, 58-63 ms). A step still running past its
+//! deadline with its budget spent has lost its release under LET already.
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
 //! gets up to one tick (1–4 ms) beyond its runtime before it is throttled; `skybus doctor`
@@ -28,8 +31,8 @@ pub const EXIT_RUNAWAY: i32 = 86;
 pub const RUNAWAY_BUDGETS: u32 = 3;
 
 /// Deadlines after its start by which a step that is still running at a SIGXCPU is taken for
-/// a runaway (its release missed its deadline that many times over).
-pub const RUNAWAY_DEADLINES: u64 = 3;
+/// a runaway: one, its release has missed its deadline with its budget spent.
+pub const RUNAWAY_DEADLINES: u64 = 1;
 
 thread_local! {
     /// SIGXCPUs since this thread's current step began.
@@ -81,8 +84,24 @@ extern "C" fn on_sigxcpu(_: libc::c_int) {
         && crate::time::monotonic_ns().saturating_sub(started)
             >= RUNAWAY_DEADLINES * DEADLINE_NS.with(|c| c.get());
     if (n >= RUNAWAY_BUDGETS || long_past) && RUNAWAY_EXIT.load(Ordering::Relaxed) {
-        // SAFETY: _exit is async-signal-safe; the launcher restarts the service.
-        unsafe { libc::_exit(EXIT_RUNAWAY) };
+        // The process's teardown runs on this thread: still a reservation, it would be
+        // throttled to its budget per period (measured: exit took 68 ms for the 1 kHz filter's
+        // 50 µs budget, 3 ms of work). Leave the reservation first. A raw syscall, and _exit,
+        // are async-signal-safe; the launcher restarts the service.
+        let normal = libc::sched_attr {
+            size: core::mem::size_of::<libc::sched_attr>() as u32,
+            sched_policy: libc::SCHED_OTHER as u32,
+            sched_flags: 0,
+            sched_nice: 0,
+            sched_priority: 0,
+            sched_runtime: 0,
+            sched_deadline: 0,
+            sched_period: 0,
+        };
+        unsafe {
+            libc::syscall(libc::SYS_sched_setattr, 0, &normal as *const _, 0u32);
+            libc::_exit(EXIT_RUNAWAY)
+        };
     }
 }
 

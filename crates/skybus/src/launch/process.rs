@@ -137,14 +137,13 @@ pub(crate) fn send_start(r: &mut Running, epoch: Epoch, end: u64) {
     }
 }
 
-/// How a process ended: `exit N` or `signal N` (`exit 86 (runaway: a step ran past 3
-/// deadlines or through 3 budgets)` for a task the kernel's reservation found running away).
+/// How a process ended: `exit N` or `signal N` (`exit 86 (runaway: a step ran past its
+/// deadline or through 3 budgets)` for a task the kernel's reservation found running away).
 pub(crate) fn describe(status: std::process::ExitStatus) -> String {
     match (status.code(), status.signal()) {
         (Some(crate::exec::deadline::EXIT_RUNAWAY), _) => format!(
-            "exit {} (runaway: a step ran past {} deadlines or through {} budgets)",
+            "exit {} (runaway: a step ran past its deadline or through {} budgets)",
             crate::exec::deadline::EXIT_RUNAWAY,
-            crate::exec::deadline::RUNAWAY_DEADLINES,
             crate::exec::deadline::RUNAWAY_BUDGETS
         ),
         (Some(c), _) => format!("exit {c}"),

@@ -529,8 +529,7 @@ impl<'a> Supervisor<'a> {
                     (None, Some(crate::exec::deadline::EXIT_RUNAWAY)) => (
                         ErrorKind::BudgetOverrun,
                         format!(
-                            "a step ran past {} deadlines or through {} budgets without returning",
-                            crate::exec::deadline::RUNAWAY_DEADLINES,
+                            "a step ran past its deadline or through {} budgets without returning",
                             crate::exec::deadline::RUNAWAY_BUDGETS
                         ),
                     ),
