@@ -149,6 +149,47 @@ impl PlatformObservation {
     }
 }
 
+impl PlatformObservation {
+    /// The stalls on `core` that the core's SCHED_DEADLINE reservations, `(runtime, deadline)`
+    /// ns each, cannot explain. Every reservation preempts the monitor, so a late wake-up on
+    /// such a core may be their runtime: each stall (counted from one monitor period before its
+    /// late wake-up, as [`PlatformObservation::stalled_ns`] does) loses, from its start, all
+    /// the runtime the kernel lets them take in a window of its length — at most
+    /// `(⌊len / D⌋ + 2) · C` for each, the carried-in period included — and what is left is the
+    /// platform's. Strict: the reservations are taken to have run first and in full. (A task
+    /// that overruns its runtime by up to a tick before the kernel throttles it is not bounded
+    /// so; its overruns are the interference the report names.)
+    pub fn beyond_reservations(&self, core: usize, reservations: &[(u64, u64)]) -> Self {
+        let demand = |len: u64| -> u64 {
+            reservations
+                .iter()
+                .map(|&(c, d)| (len / d.max(1) + 2) * c)
+                .sum()
+        };
+        let stalls = self
+            .stalls
+            .iter()
+            .filter(|s| s.core == core)
+            .filter_map(|s| {
+                let len = s.end_ns - s.start_ns + PERIOD_NS;
+                let taken = demand(len);
+                // The start moves by what they took; the lead still counts before it, so a
+                // stall left shorter than the lead may start after its end here (only this
+                // observation's `stalled_ns` reads it).
+                (taken < len).then_some(Stall {
+                    core,
+                    start_ns: s.start_ns + taken,
+                    end_ns: s.end_ns,
+                })
+            })
+            .collect();
+        Self {
+            stalls,
+            ..self.clone()
+        }
+    }
+}
+
 fn clock_ticks_per_s() -> f64 {
     let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
     if t > 0 {
@@ -195,6 +236,44 @@ mod tests {
             0,
             "a stall on another core does not explain a miss"
         );
+    }
+
+    #[test]
+    fn reservations_take_their_runtime_out_of_a_stall() {
+        const MS: u64 = 1_000_000;
+        let obs = PlatformObservation {
+            stalls: vec![
+                // Seen 0.2 ms late: 0.7 ms counted with the lead.
+                Stall {
+                    core: 0,
+                    start_ns: 10 * MS,
+                    end_ns: 10 * MS + MS / 5,
+                },
+                // Seen 5 ms late: 5.5 ms counted.
+                Stall {
+                    core: 0,
+                    start_ns: 20 * MS,
+                    end_ns: 25 * MS,
+                },
+                Stall {
+                    core: 1,
+                    start_ns: 20 * MS,
+                    end_ns: 25 * MS,
+                },
+            ],
+            realtime: true,
+            steal_ms: vec![],
+            unrecorded_stalls: 0,
+        };
+        // 50 µs per 1 ms and 200 µs per 10 ms: in 0.7 ms up to 2·50 + 2·200 = 500 µs, in
+        // 5.5 ms up to 7·50 + 2·200 = 750 µs.
+        let r = obs.beyond_reservations(0, &[(50_000, MS), (200_000, 10 * MS)]);
+        assert_eq!(r.stalled_ns(0, 0, 11 * MS), 200_000);
+        assert_eq!(r.stalled_ns(0, 19 * MS, 30 * MS), 5_500_000 - 750_000);
+        assert_eq!(r.stalled_ns(1, 0, 30 * MS), 0, "only the core asked for");
+        // Reservations that could fill a stall leave nothing of it.
+        let r = obs.beyond_reservations(0, &[(MS, MS)]);
+        assert_eq!(r.stalled_ns(0, 0, 30 * MS), 0);
     }
 
     #[test]

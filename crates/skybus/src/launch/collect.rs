@@ -234,18 +234,23 @@ struct Judge<'a> {
     overruns: &'a [super::interference::Overrun],
 }
 
-/// Whether a deadline reservation runs on `core`. Under the deadline policy every reservation
-/// preempts the SCHED_FIFO platform monitor, so a stall it saw on such a core may be a
-/// reservation's own runtime: no miss on it is excused as the platform's (strict: the policy is
-/// judged on its own misses).
-fn on_reserved_core(plan: &Plan, core: usize) -> bool {
-    plan.deployment.services.iter().any(|s| {
-        plan.deployment.policy_of(s) == crate::config::Policy::Deadline
-            && s.tasks.iter().any(|t| {
+/// The deadline reservations on `core`, `(runtime, deadline)` ns each (none: no service there
+/// flies under the deadline policy). Every reservation preempts the SCHED_FIFO platform
+/// monitor, so a stall it saw on such a core may be their runtime: only what they cannot have
+/// taken is excused as the platform's ([`PlatformObservation::beyond_reservations`]).
+fn reservations_on(plan: &Plan, core: usize) -> Vec<(u64, u64)> {
+    plan.deployment
+        .services
+        .iter()
+        .filter(|s| plan.deployment.policy_of(s) == crate::config::Policy::Deadline)
+        .flat_map(|s| {
+            s.tasks.iter().filter(move |t| {
                 !t.is_background()
                     && plan.assignment(&s.name, &t.name).map(|a| a.core) == Some(core)
             })
-    })
+        })
+        .map(|t| (t.wcet_us * 1000, t.deadline_us() * 1000))
+        .collect()
 }
 
 /// Task `t`'s logged misses split by cause: how many fell in a platform stall on its core, and
@@ -259,25 +264,22 @@ fn attribute_misses(
     a: Option<&crate::config::Assignment>,
 ) -> (u64, super::interference::Interference) {
     let core = a.map(|a| a.core).unwrap_or(0);
-    let reserved_core = on_reserved_core(plan, core);
-    let stalled = |from: u64, to: u64| {
-        if reserved_core {
-            0
-        } else {
-            judge.platform.stalled_ns(core, from, to)
-        }
-    };
-    let in_stalls = if reserved_core {
-        0
+    let reservations = reservations_on(plan, core);
+    let beyond;
+    let platform = if reservations.is_empty() {
+        judge.platform
     } else {
-        platform_misses(
-            judge.platform,
-            core,
-            miss_log,
-            t.deadline_us() * 1000,
-            t.period_us * 1000,
-        )
+        beyond = judge.platform.beyond_reservations(core, &reservations);
+        &beyond
     };
+    let stalled = |from: u64, to: u64| platform.stalled_ns(core, from, to);
+    let in_stalls = platform_misses(
+        platform,
+        core,
+        miss_log,
+        t.deadline_us() * 1000,
+        t.period_us * 1000,
+    );
     let name = format!("{}/{}", s.name, t.name);
     let interference = super::interference::interference(
         judge.overruns,
