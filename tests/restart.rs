@@ -270,10 +270,12 @@ fn a_killed_filter_and_deck_predictor_resume_warm() {
     }
 
     // The deck: the first prediction after the gap comes from an update older than the kill.
+    // Predictions are 20 ms apart on the logical timeline; the restart (at once) costs one or
+    // more of them.
     let preds = record(&dir, "deck.prediction");
     let gap = preds
         .windows(2)
-        .position(|w| w[0].0 >= 2_900_000_000 && w[1].0 - w[0].0 > 40_000_000)
+        .position(|w| w[0].0 >= 2_900_000_000 && w[1].0 - w[0].0 > 20_000_000)
         .expect("the restart left a gap in the predictions");
     let first = &preds[gap + 1];
     let (t1, age) = (first.0 as f64 * 1e-9, first.2[8].parse::<f64>().unwrap());
