@@ -289,18 +289,21 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     );
     assert!(dl.filter_budget_overruns >= 1, "{dl:?}");
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
-    // Found by the kernel's accounting at the first tick past its deadline (the filter's is
-    // 1 ms; HZ=250 here: 5-10 ms, about 25 ms when the first tick came within the first
-    // millisecond), not after three throttled budgets (130 ms before) or a heartbeat timeout;
-    // and restarted at once from its checkpoint, so the autopilot held its last rate for about
-    // 50 ms and the capture ends as the fault-free one does.
+    // Found by the kernel's accounting: the first SIGXCPU past its deadline ends it. The
+    // kernel charges the overrun at the next scheduling event (another task's wake-up, or the
+    // 4 ms tick: HZ=250, no HRTICK_DL here) and throttles the runaway for about (charge /
+    // budget) periods before the signal can be taken, so 5-10 ms when the charge is small and
+    // up to about 85 ms for a whole tick (50 us budget per 1 ms). Not after three throttled
+    // budgets (130 ms before) or a heartbeat timeout; restarted at once from its checkpoint,
+    // so the autopilot holds its last rate and the capture ends close to the fault-free one:
+    // 0.05-0.07 deg apart when found within 10 ms, 0.11 deg when found after 80 ms.
     assert!(
-        dl.found_after_s < 0.05,
+        dl.found_after_s < 0.15,
         "found after {} s: {dl:?}",
         dl.found_after_s
     );
     assert!(
-        (dl.final_error_deg - calm_error).abs() < 0.1,
+        (dl.final_error_deg - calm_error).abs() < 0.15,
         "capture final error {:.3}° with the runaway, {calm_error:.3}° without: {dl:?}",
         dl.final_error_deg
     );

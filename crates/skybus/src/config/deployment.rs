@@ -206,7 +206,7 @@ pub struct ServiceSpec {
     /// Delay between an exit and the restart, ms. None by default: a partition found failed is
     /// restarted at once (ARINC 653's warm start), while its consumers hold; `max_restarts`
     /// bounds a crash loop. A 100 ms backoff cost a runaway filter's autopilot its inputs for
-    /// 250 ms (it disengaged); restarted at once, the filter is gone about 50 ms and the
+    /// 250 ms (it disengaged); restarted at once, the filter is gone 50–130 ms and the
     /// autopilot holds.
     #[serde(default = "default_backoff")]
     pub backoff_ms: u64,

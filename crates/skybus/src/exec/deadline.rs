@@ -8,13 +8,13 @@
 //! began), or that runs through [`RUNAWAY_BUDGETS`] budgets without returning, is a runaway: the handler ends
 //! the process with [`EXIT_RUNAWAY`] (async-signal-safe `_exit`), and the launcher restarts it
 //! from its checkpoints — found by the kernel's accounting rather than a heartbeat timeout.
-//! Counting signals alone is slow: each throttles the runaway for about (charged overrun /
-//! budget) periods, so three signals took 130 ms for the 1 kHz filter. The elapsed time since
-//! the step began is known at each signal: the first that finds the step past its deadline
-//! ends it, usually the first signal (one tick, 4 ms at HZ=250); when that tick came within the
-//! step's first deadline, the next signal does, after the throttling (about 20 ms for the
-//! filter; with three deadlines instead of one, 58-63 ms). A step still running past its
-//! deadline with its budget spent has lost its release under LET already.
+//! The kernel charges an overrun at its next scheduling event (another task's wake-up, or the
+//! tick) and throttles the runaway for about (charge / budget) periods, and the signal is taken
+//! only when the thread runs again: so counting three signals took 130 ms for the 1 kHz filter.
+//! The elapsed time since the step began is known at each signal, and the first that finds the
+//! step past its deadline ends it: 5–10 ms after the release when the charge was small, up to
+//! about 85 ms when a whole 4 ms tick was charged (HZ=250, 50 µs budget per 1 ms). A step still
+//! running past its deadline with its budget spent has lost its release under LET already.
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
 //! gets up to one tick (1–4 ms) beyond its runtime before it is throttled; `skybus doctor`
