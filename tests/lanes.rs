@@ -183,13 +183,12 @@ fn killing_either_lane_leaves_the_flown_stream_bit_identical() {
 
 #[test]
 fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
-    let (reference_3, reference_2) = {
+    let (three, two) = {
         let _turn = shared();
         (lockstep("triple-lane.toml"), lockstep("dual-lane.toml"))
     };
     let _turn = exclusive();
     // Three lanes: the corrupted one is isolated at the first release that sees its value.
-    let reference = reference_3;
     let (dir, r) = run_with(
         "triple-lane.toml",
         "corrupt-3",
@@ -202,7 +201,7 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
     assert_eq!(c["lanes.first_disagreement_ns"], 2_000_000_000u64, "{c}");
     assert_eq!(c["lanes.flown_c"], 0, "{c}");
     assert_same(
-        &reference,
+        &three,
         &flown(&dir),
         first_miss_ns(&dir),
         "three lanes, lane c corrupted at 2 s",
@@ -214,7 +213,6 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
     );
 
     // Two lanes: the same fault disengages the pair at the same release; the surfaces hold.
-    let reference = reference_2;
     let (dir, r) = run_with(
         "dual-lane.toml",
         "corrupt-2",
@@ -236,8 +234,7 @@ fn three_lanes_isolate_a_corrupted_lane_and_two_disengage() {
         .cloned()
         .collect();
     assert_same(
-        &reference
-            .iter()
+        &two.iter()
             .filter(|s| s.0 <= 2_000_000_000)
             .cloned()
             .collect::<Vec<_>>(),

@@ -206,21 +206,8 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     if !can_partition() {
         return;
     }
-    // The capture without the fault: the same 10 s in lockstep, which a miss-free real run
-    // flies bit for bit (tests/determinism.rs), so without the host's weather (and beside
-    // other tests).
-    let calm = scratch("runaway-calm");
-    {
-        let _turn = shared();
-        run_ok(
-            skybus()
-                .args(["run", "--lockstep", "--quiet", "--duration", "10", "--out"])
-                .arg(&calm),
-        );
-    }
-    let calm: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(calm.join("lockstep.json")).unwrap())
-            .unwrap();
+    // The capture without the fault: the same 10 s in lockstep.
+    let calm = fault_free_lockstep("runaway-calm", "10");
     let calm_error = calm["flight"]["captures"][0]["final_error_deg"]
         .as_f64()
         .unwrap();

@@ -132,26 +132,13 @@ fn capture(r: &serde_json::Value) -> (f64, Option<f64>) {
 
 #[test]
 fn a_killed_autopilot_resumes_from_its_checkpoint_and_its_counters_survive() {
-    // The same flight without the fault, flown in lockstep: a real run without a miss flies
-    // exactly the lockstep stream (tests/determinism.rs), so this is the fault-free flight
-    // without the host's weather (and flown beside other tests). A platform stall that costs
+    // The same flight without the fault, flown in lockstep. A platform stall that costs
     // another task more than a few releases changes what the killed run flew, so such a run is
     // flown again (at most three times): the comparison is of the restart, not of the weather.
     // A few missed 1 kHz releases (a 1 ms LET outlasts few stalls here; nearly every run has
     // one) hold a sample for a millisecond: far inside the 0.1° and 0.5 s compared.
-    let calm = scratch("resume-calm");
-    {
-        let _turn = shared();
-        run_ok(
-            skybus()
-                .args(["run", "--lockstep", "--quiet", "--duration", "10", "--out"])
-                .arg(&calm),
-        );
-    }
+    let calm = fault_free_lockstep("resume-calm", "10");
     let _turn = exclusive();
-    let calm: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(calm.join("lockstep.json")).unwrap())
-            .unwrap();
     let (calm_error, calm_settling) = capture(&calm);
     let mut attempt = 0;
     let (dir, child) = loop {

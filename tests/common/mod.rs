@@ -390,3 +390,24 @@ pub fn first_miss_ns(d: &Path) -> u64 {
         .min()
         .unwrap_or(u64::MAX)
 }
+
+/// The default deployment flown `seconds` in lockstep, fault-free: its `lockstep.json`. A
+/// real run without a miss flies exactly this stream (tests/determinism.rs), so it is a
+/// fault-free flight without the host's weather; not real time, so flown beside other tests.
+pub fn fault_free_lockstep(name: &str, seconds: &str) -> serde_json::Value {
+    let _turn = shared();
+    let dir = scratch(name);
+    run_ok(
+        skybus()
+            .args([
+                "run",
+                "--lockstep",
+                "--quiet",
+                "--duration",
+                seconds,
+                "--out",
+            ])
+            .arg(&dir),
+    );
+    serde_json::from_str(&std::fs::read_to_string(dir.join("lockstep.json")).unwrap()).unwrap()
+}
