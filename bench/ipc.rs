@@ -2,11 +2,15 @@
 //! otherwise pick, in one run: a skybus topic (the full path: validation, LET ring, statistics),
 //! raw iceoryx2 polled, iceoryx2 with event wake-up, a Unix-domain datagram socket (blocking and
 //! busy-polling), UDP on loopback, and crossbeam between two threads as the in-process floor.
-//! Payloads of 64 B and 4 KiB, back to back (a message every 20 µs) and paced at 1 kHz with
-//! the receiver idle between messages.
+//! Payloads of 64 B, 4 KiB, 64 KiB (a terrain tile) and 1 MiB (a camera frame), back to back (a
+//! message every 20 µs, or as fast as the sender builds them) and paced at 1 kHz with the
+//! receiver idle between messages; sockets carry the first two only.
 //!
-//! The sender (this process, CPU 0) stamps CLOCK_MONOTONIC into each message; the receiver (a
-//! child process, CPU 1; a thread for crossbeam) records `receive − send`. Both sides are pinned.
+//! The sender (this process, CPU 0) builds each message where its transport takes it (in the
+//! loaned shared-memory sample for skybus, `Writer::publish_with`, and for raw iceoryx2; on the
+//! stack for the others), then stamps CLOCK_MONOTONIC into it and sends; the receiver (a child
+//! process, CPU 1; a thread for crossbeam) records `receive − send`, reading the stamp where the
+//! sample lies. Both sides are pinned.
 //! Receivers that block (event wake-up, sockets) run at SCHED_FIFO 50 when permitted, which is
 //! their best case; receivers that busy-poll, and the sender, stay at normal priority: a
 //! SCHED_FIFO thread that spins for seconds meets the kernel's RT throttling (95 % of each
@@ -54,40 +58,72 @@ const TRANSPORTS: [&str; 7] = [
 const WARMUP: u64 = 200;
 const STOP: u64 = u64::MAX;
 
+skybus::message! {
+    #[type_name("bench.Tile.v1")]
+    /// 64 KiB on the wire (a terrain tile).
+    pub struct Tile {
+        pub sent_ns: u64,
+        pub pad: [[[u64; 31]; 11]; 24],
+        pub pad2: [u64; 2],
+    }
+}
+
+skybus::message! {
+    #[type_name("bench.Frame.v1")]
+    /// 1 MiB on the wire (a camera frame).
+    pub struct Frame {
+        pub sent_ns: u64,
+        pub pad: [[[[u64; 32]; 32]; 32]; 3],
+        pub pad2: [[[u64; 32]; 32]; 31],
+        pub pad3: [[u64; 32]; 31],
+        pub pad4: [u64; 26],
+    }
+}
+
 trait Msg: skybus::msg::Message + Send + 'static {
     const BYTES: usize;
-    fn with(sent_ns: u64, logical: u64) -> Self;
+    fn sent_ns_mut(&mut self) -> &mut u64;
     fn sent(&self) -> u64;
-}
-impl Msg for Small {
-    const BYTES: usize = 64;
-    fn with(sent_ns: u64, logical: u64) -> Self {
-        let mut m = Self {
-            sent_ns,
-            ..Default::default()
-        };
-        m.header.logical_ns = logical;
+    /// Stamps the logical time, and the send time as late as the payload allows: now.
+    fn stamp(&mut self, stop: bool, logical: u64) {
+        let sent = if stop { STOP } else { monotonic_ns() };
+        *self.sent_ns_mut() = sent;
+        self.header_mut().logical_ns = logical;
+        if !stop {
+            self.header_mut().origin_ns = sent;
+        }
+    }
+    /// A message built on the stack (for transports that copy it in).
+    fn stamped(stop: bool, logical: u64) -> Self {
+        let mut m = Self::default();
+        m.stamp(stop, logical);
         m
     }
-    fn sent(&self) -> u64 {
-        self.sent_ns
-    }
 }
-impl Msg for Large {
-    const BYTES: usize = 4096;
-    fn with(sent_ns: u64, logical: u64) -> Self {
-        let mut m = Self {
-            sent_ns,
-            ..Default::default()
-        };
-        m.header.logical_ns = logical;
-        m
-    }
-    fn sent(&self) -> u64 {
-        self.sent_ns
-    }
+macro_rules! msg {
+    ($($t:ty => $b:expr),*) => {$(
+        impl Msg for $t {
+            const BYTES: usize = $b;
+            fn sent_ns_mut(&mut self) -> &mut u64 {
+                &mut self.sent_ns
+            }
+            fn sent(&self) -> u64 {
+                self.sent_ns
+            }
+        }
+        const _: () = assert!(core::mem::size_of::<$t>() == $b);
+    )*};
 }
-const _: () = assert!(core::mem::size_of::<Small>() == 64 && core::mem::size_of::<Large>() == 4096);
+msg!(Small => 64, Large => 4096, Tile => 64 << 10, Frame => 1 << 20);
+
+/// Payload sizes, bytes: every transport carries the first two; sockets are left out of the
+/// larger ones (a UDP datagram ends at 65 507 bytes, and a Unix datagram of 1 MiB exceeds the
+/// default socket buffer), where the choice is shared memory or nothing.
+const PAYLOADS: [usize; 4] = [64, 4096, 64 << 10, 1 << 20];
+
+fn carries(transport: &str, bytes: usize) -> bool {
+    bytes <= 4096 || matches!(transport, "skybus" | "iceoryx2-poll" | "iceoryx2-event" | "crossbeam-threads")
+}
 
 /// Pins to `core`; SCHED_FIFO 50 only for a thread that blocks between messages.
 fn realtime(core: usize, blocks: bool) {
@@ -146,7 +182,7 @@ fn raw_service<M: Msg>(
 ) -> iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, M, ()> {
     node.service_builder(&ServiceName::new(&format!("bench/raw{}", M::BYTES)).unwrap())
         .publish_subscribe::<M>()
-        .subscriber_max_buffer_size(qos::MAX_BUFFER)
+        .subscriber_max_buffer_size(qos::depth(M::BYTES).max_buffer)
         .history_size(0)
         .enable_safe_overflow(true)
         .open_or_create()
@@ -195,7 +231,7 @@ fn child<M: Msg>(transport: &str, prefix: &str, sock: &str) -> LatencyHistogram 
             let svc = raw_service::<M>(&n);
             let sub = svc
                 .subscriber_builder()
-                .buffer_size(qos::MAX_BUFFER)
+                .buffer_size(qos::depth(M::BYTES).max_buffer)
                 .create()
                 .unwrap();
             let ev = event_service(&n);
@@ -247,8 +283,9 @@ fn child<M: Msg>(transport: &str, prefix: &str, sock: &str) -> LatencyHistogram 
     rec.h
 }
 
-/// The sending side of one transport: `send(sent_ns, logical)`.
-type Sender = Box<dyn FnMut(u64, u64)>;
+/// The sending side of one transport: `send(stop, logical)`; each stamps the send time once the
+/// payload is built, in shared memory where the transport allows it.
+type Sender = Box<dyn FnMut(bool, u64)>;
 
 fn sender<M: Msg>(
     transport: &str,
@@ -262,12 +299,8 @@ fn sender<M: Msg>(
             let mut w = bus.writer::<M>("bench.topic").unwrap();
             w.connect();
             (
-                Box::new(move |sent, logical| {
-                    let mut m = M::with(sent, logical);
-                    if sent != STOP {
-                        m.header_mut().origin_ns = sent;
-                    }
-                    w.publish(m).unwrap();
+                Box::new(move |stop, logical| {
+                    w.publish_with(|m| m.stamp(stop, logical)).unwrap();
                 }),
                 Box::new(bus),
             )
@@ -282,8 +315,10 @@ fn sender<M: Msg>(
             let notifier = ev.notifier_builder().create().unwrap();
             let event = transport == "iceoryx2-event";
             (
-                Box::new(move |sent, logical| {
-                    p.send_copy(M::with(sent, logical)).unwrap();
+                Box::new(move |stop, logical| {
+                    let mut sample = p.loan_uninit().unwrap().write_payload(M::default());
+                    sample.payload_mut().stamp(stop, logical);
+                    sample.send().unwrap();
                     if event {
                         let _ = notifier.notify();
                     }
@@ -295,8 +330,8 @@ fn sender<M: Msg>(
             let s = UnixDatagram::unbound().unwrap();
             let to = sock.to_string();
             (
-                Box::new(move |sent, logical| {
-                    let m = M::with(sent, logical);
+                Box::new(move |stop, logical| {
+                    let m = M::stamped(stop, logical);
                     s.send_to(bytes_of(&m), &to).unwrap();
                 }),
                 Box::new(()),
@@ -306,8 +341,8 @@ fn sender<M: Msg>(
             let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
             let to = format!("127.0.0.1:{port}");
             (
-                Box::new(move |sent, logical| {
-                    let m = M::with(sent, logical);
+                Box::new(move |stop, logical| {
+                    let m = M::stamped(stop, logical);
                     s.send_to(bytes_of(&m), &to).unwrap();
                 }),
                 Box::new(()),
@@ -331,8 +366,8 @@ fn wait_until(t: u64, paced: bool) {
 fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogram {
     let gap = if paced { 1_000_000 } else { 20_000 };
     if transport == "crossbeam-threads" {
-        let (tx, rx) = crossbeam_channel::bounded::<M>(1024);
-        let h = std::thread::spawn(move || {
+        let (tx, rx) = crossbeam_channel::bounded::<M>(((64 << 20) / M::BYTES).min(1024));
+        let h = std::thread::Builder::new().stack_size(16 << 20).spawn(move || {
             realtime(1, false);
             let mut rec = Rec::new();
             loop {
@@ -347,15 +382,15 @@ fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogr
                 }
             }
             rec.h
-        });
+        }).unwrap();
         std::thread::sleep(std::time::Duration::from_millis(20));
         let mut t = monotonic_ns() + 1_000_000;
         for k in 0..samples + WARMUP {
             wait_until(t, paced);
-            tx.send(M::with(monotonic_ns(), k + 1)).unwrap();
+            tx.send(M::stamped(false, k + 1)).unwrap();
             t += gap;
         }
-        tx.send(M::with(STOP, samples + WARMUP + 1)).unwrap();
+        tx.send(M::stamped(true, samples + WARMUP + 1)).unwrap();
         return h.join().unwrap();
     }
     let domain = Domain::new_for_this_process().unwrap();
@@ -384,11 +419,11 @@ fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogr
     let mut t = monotonic_ns() + 1_000_000;
     for k in 0..samples + WARMUP {
         wait_until(t, paced);
-        send(monotonic_ns(), k + 1);
+        send(false, k + 1);
         t += gap;
     }
     std::thread::sleep(std::time::Duration::from_millis(5));
-    send(STOP, samples + WARMUP + 1);
+    send(true, samples + WARMUP + 1);
     let line = lines.next().unwrap().unwrap();
     let _ = child.wait();
     drop(send);
@@ -405,10 +440,11 @@ fn main() {
     if let Some(i) = args.iter().position(|a| a == "--child") {
         let (transport, bytes, prefix, sock) =
             (&args[i + 1], &args[i + 2], &args[i + 3], &args[i + 4]);
-        let h = if bytes == "64" {
-            child::<Small>(transport, prefix, sock)
-        } else {
-            child::<Large>(transport, prefix, sock)
+        let h = match bytes.as_str() {
+            "64" => child::<Small>(transport, prefix, sock),
+            "4096" => child::<Large>(transport, prefix, sock),
+            "65536" => child::<Tile>(transport, prefix, sock),
+            _ => child::<Frame>(transport, prefix, sock),
         };
         println!("{}", h.to_base64());
         return;
@@ -445,7 +481,7 @@ fn main() {
 fn measure(paced_n: u64, b2b_n: u64, rounds: usize, json: bool) -> Rows {
     let mut results: Vec<(&str, usize, bool, LatencyHistogram)> = Vec::new();
     for &t in &TRANSPORTS {
-        for bytes in [64usize, 4096] {
+        for bytes in PAYLOADS.into_iter().filter(|&b| carries(t, b)) {
             for paced in [false, true] {
                 results.push((t, bytes, paced, LatencyHistogram::new()));
             }
@@ -455,7 +491,7 @@ fn measure(paced_n: u64, b2b_n: u64, rounds: usize, json: bool) -> Rows {
         for (t, bytes, paced, h) in results.iter_mut() {
             if !json {
                 eprint!(
-                    "\rround {}/{rounds}: {t:<18} {bytes:>4} B {:<12}",
+                    "\rround {}/{rounds}: {t:<18} {bytes:>7} B {:<12}",
                     round + 1,
                     if *paced {
                         "paced 1 kHz"
@@ -465,10 +501,11 @@ fn measure(paced_n: u64, b2b_n: u64, rounds: usize, json: bool) -> Rows {
                 );
             }
             let n = if *paced { paced_n } else { b2b_n } / rounds as u64;
-            let got = if *bytes == 64 {
-                run_one::<Small>(t, *paced, n)
-            } else {
-                run_one::<Large>(t, *paced, n)
+            let got = match *bytes {
+                64 => run_one::<Small>(t, *paced, n),
+                4096 => run_one::<Large>(t, *paced, n),
+                65536 => run_one::<Tile>(t, *paced, n),
+                _ => run_one::<Frame>(t, *paced, n),
             };
             h.merge(&got);
         }
@@ -486,7 +523,6 @@ fn summary(results: &Rows, quick: bool, rt: bool) -> serde_json::Value {
             .iter()
             .find(|r| r.0 == t && r.1 == b && r.2 == p)
             .map(|r| r.3.summary_us())
-            .unwrap()
     };
     let mut ratios = serde_json::Map::new();
     for (b, p, tag) in [
@@ -494,10 +530,13 @@ fn summary(results: &Rows, quick: bool, rt: bool) -> serde_json::Value {
         (64, false, "64B_b2b"),
         (4096, true, "4KiB_paced"),
         (4096, false, "4KiB_b2b"),
+        (64 << 10, true, "64KiB_paced"),
+        (64 << 10, false, "64KiB_b2b"),
+        (1 << 20, true, "1MiB_paced"),
+        (1 << 20, false, "1MiB_b2b"),
     ] {
-        let s = find("skybus", b, p);
-        let i = find("iceoryx2-poll", b, p);
-        let u = find("uds-blocking", b, p);
+        let s = find("skybus", b, p).unwrap();
+        let i = find("iceoryx2-poll", b, p).unwrap();
         ratios.insert(
             format!("skybus_over_iceoryx2_p50_{tag}"),
             (s.p50 / i.p50).into(),
@@ -506,8 +545,10 @@ fn summary(results: &Rows, quick: bool, rt: bool) -> serde_json::Value {
             format!("skybus_over_iceoryx2_p99_{tag}"),
             (s.p99 / i.p99).into(),
         );
-        ratios.insert(format!("uds_over_skybus_p50_{tag}"), (u.p50 / s.p50).into());
-        ratios.insert(format!("uds_over_skybus_p99_{tag}"), (u.p99 / s.p99).into());
+        if let Some(u) = find("uds-blocking", b, p) {
+            ratios.insert(format!("uds_over_skybus_p50_{tag}"), (u.p50 / s.p50).into());
+            ratios.insert(format!("uds_over_skybus_p99_{tag}"), (u.p99 / s.p99).into());
+        }
     }
     let rows: Vec<serde_json::Value> = results
         .iter()
@@ -530,13 +571,13 @@ fn print_table(results: &Rows, out: &serde_json::Value, rt: bool) {
     let ratios = out["ratios"].as_object().unwrap();
     println!("one-way latency between two processes on two cores, µs (blocking receivers at SCHED_FIFO: {rt})");
     println!(
-        "{:<18} {:>6} {:<12} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
+        "{:<18} {:>8} {:<12} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}",
         "transport", "bytes", "mode", "p50", "p99", "p99.9", "p99.99", "max", "n"
     );
     for (t, b, p, h) in results {
         let s = h.summary_us();
         println!(
-            "{:<18} {:>6} {:<12} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>7}",
+            "{:<18} {:>8} {:<12} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.1} {:>7}",
             t,
             b,
             if *p { "paced 1 kHz" } else { "back to back" },

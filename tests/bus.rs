@@ -373,3 +373,87 @@ fn a_queuing_read_hands_out_every_valid_sample_once_in_order() {
     drop((w, r, bus));
     d.remove_all();
 }
+
+skybus::message! {
+    #[type_name("test.Frame.v1")]
+    /// A 1 MiB camera frame: an exposure time and 1 MiB − 48 bytes of pixels.
+    pub struct Frame {
+        pub exposure_s: f64 = 1.0,
+        pub pixels: [[[[u8; 32]; 32]; 32]; 31],
+        pub more: [[[u8; 32]; 32]; 31],
+        pub tail: [[u8; 32]; 30],
+        pub last: [u8; 16],
+    }
+}
+
+/// The shared-memory mapping (`/proc/self/maps`) that holds address `at`, if one does.
+fn shared_mapping_of(at: usize) -> Option<String> {
+    std::fs::read_to_string("/proc/self/maps")
+        .unwrap()
+        .lines()
+        .find_map(|l| {
+            let mut parts = l.split_whitespace();
+            let (lo, hi) = parts.next()?.split_once('-')?;
+            let (lo, hi) = (
+                usize::from_str_radix(lo, 16).ok()?,
+                usize::from_str_radix(hi, 16).ok()?,
+            );
+            let path = parts.nth(4).unwrap_or("");
+            (lo <= at && at < hi).then(|| path.to_string())
+        })
+        .filter(|p| p.starts_with("/dev/shm/"))
+}
+
+/// A 1 MiB frame is built in the writer's loaned sample and read where it lies: the reader's
+/// reference points into the iceoryx2 segment in /dev/shm, not into a copy; the topic gets the
+/// shallower queue and ring its size allows; a frame the writer's validation refuses is not sent.
+#[test]
+fn a_large_frame_is_read_in_place_from_shared_memory() {
+    let _turn = shared();
+    assert_eq!(core::mem::size_of::<Frame>(), 1 << 20);
+    let depth = skybus::bus::qos::depth(1 << 20);
+    assert_eq!((depth.max_buffer, depth.ring), (5, 2));
+    let d = domain();
+    let bus = Bus::open(&d, "frames").unwrap();
+    let mut w = bus.writer::<Frame>("camera.frame").unwrap();
+    let mut r = bus.reader::<Frame>("camera.frame", u64::MAX, 32).unwrap();
+    assert_eq!(r.depth(), 2);
+    w.connect();
+    for k in 1..=10u64 {
+        w.publish_with(|f| {
+            f.header.logical_ns = k * 1000;
+            f.exposure_s = 1e-3;
+            f.pixels[30][31][31][31] = k as u8;
+            f.last[15] = 0xa5;
+        })
+        .unwrap();
+        let got = r.read_ref_at(k * 1000);
+        let frame = got.value.expect("the frame just sent");
+        assert_eq!(frame.header.logical_ns, k * 1000);
+        assert_eq!((frame.pixels[30][31][31][31], frame.last[15]), (k as u8, 0xa5));
+        let at = frame as *const Frame as usize;
+        let map = shared_mapping_of(at);
+        assert!(map.is_some(), "frame {k} at {at:#x} is not in a /dev/shm mapping");
+        // The whole frame lies in that mapping: the last byte too.
+        assert_eq!(shared_mapping_of(at + (1 << 20) - 1), map);
+    }
+    // The ring keeps two frames: the one before the newest is still readable, not older ones.
+    assert_eq!(r.read_ref_at(9_000).value.unwrap().header.logical_ns, 9_000);
+    assert!(r.read_ref_at(8_000).value.is_none());
+    // Writing more frames than the queue holds between two reads loses the oldest, counted.
+    for k in 11..=30u64 {
+        w.publish_with(|f| f.header.logical_ns = k * 1000).unwrap();
+    }
+    let newest = r.read_ref_at(u64::MAX).value.unwrap().header.logical_ns;
+    assert_eq!(newest, 30_000);
+    assert_eq!(r.stats().dropped, 20 - 5, "a queue of 5 between the reads");
+    // Validation runs on the frame in place: a NaN exposure is refused and never sent.
+    let refused = w.publish_with(|f| {
+        f.header.logical_ns = 31_000;
+        f.exposure_s = f64::NAN;
+    });
+    assert!(matches!(refused, Err(BusError::Refused { .. })), "{refused:?}");
+    assert_eq!(r.read_ref_at(u64::MAX).value.unwrap().header.logical_ns, 30_000);
+    drop((w, r, bus));
+    d.remove_all();
+}

@@ -469,3 +469,54 @@ fn a_queuing_read_allocates_nothing_and_never_blocks() {
     );
     assert_eq!(switches, 0, "voluntary context switches while draining");
 }
+
+skybus::message! {
+    #[type_name("test.Tile.v1")]
+    /// A 64 KiB terrain tile: an elevation scale and 64 KiB − 48 bytes of heights.
+    pub struct Tile {
+        pub scale_m: f64 = 1e4,
+        pub heights: [[[u16; 32]; 32]; 31],
+        pub more: [[u16; 32]; 31],
+        pub last: [u16; 8],
+    }
+}
+
+/// A large payload built in place (`Writer::publish_with`) and read where it lies
+/// (`Reader::read_ref_at`): no allocation but iceoryx2's one loan `Rc` per sample sent, and
+/// no voluntary context switch, with both sides watched.
+#[test]
+fn large_samples_are_sent_and_read_in_place_without_allocating() {
+    use skybus::bus::Bus;
+    assert_eq!(core::mem::size_of::<Tile>(), 64 << 10);
+    let domain = Domain::new_for_this_process().unwrap();
+    let bus = Bus::open(&domain, "tiles").unwrap();
+    let mut w = bus.writer::<Tile>("terrain.tile").unwrap();
+    let mut r = bus.reader::<Tile>("terrain.tile", u64::MAX, 32).unwrap();
+    w.connect();
+    let (mut switches, mut loans, mut other, mut sent, mut sum) = (0, 0, 0, 0u64, 0u64);
+    for k in 1..=2_000u64 {
+        let on = k > 100;
+        let (s0, a0, o0) = (voluntary_switches(), get(&ALLOCS), get(&OTHER));
+        watch(on);
+        w.publish_with(|t| {
+            t.header.logical_ns = k * 1_000;
+            t.scale_m = 1.0;
+            t.last[7] = k as u16;
+        })
+        .unwrap();
+        let got = r.read_ref_at(k * 1_000);
+        sum += got.value.map_or(0, |t| t.last[7] as u64);
+        watch(false);
+        if on {
+            sent += 1;
+            switches += voluntary_switches() - s0;
+            loans += get(&ALLOCS) - a0;
+            other += get(&OTHER) - o0;
+        }
+    }
+    drop((w, r));
+    domain.remove_all();
+    assert_eq!(sum, (1..=2_000u64).map(|k| k as u16 as u64).sum::<u64>());
+    assert_eq!((loans, other), (sent, 0), "one loan Rc per tile sent, nothing else");
+    assert_eq!(switches, 0, "voluntary context switches while sending and reading tiles");
+}

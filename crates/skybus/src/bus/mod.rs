@@ -27,16 +27,17 @@ mod stats;
 
 mod port_report;
 mod raw;
+mod reader;
 mod receipt;
 pub use domain::{user_root, Domain, DomainError};
 pub use lanes::{LaneStats, Lanes, LANE_NAMES};
 pub use port_report::PortReport;
 pub(crate) use raw::write_header;
 pub use raw::{header_of, RawInput, RawReader, RawWriter};
+pub use reader::{Input, InputRef, Reader};
 pub use receipt::{is_receipt_topic, receipt_topic, ReceiptLog};
 pub use stats::{ReaderStats, WriterStats};
 
-use crate::metrics::LatencyHistogram;
 use crate::msg::{flags, Message, Reject};
 use crate::time::monotonic_ns;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -54,27 +55,77 @@ pub mod qos {
     pub const MAX_SUBSCRIBERS: usize = 8;
     /// Nodes that may open a topic's service.
     pub const MAX_NODES: usize = 16;
-    /// Readers' local ring of accepted samples (must hold every sample between two releases of a
+    /// Readers' ring of accepted samples (must hold every sample between two releases of a
     /// 10× slower consumer plus the not-yet-valid ones).
     pub const RING: usize = 32;
+    /// Shared memory a topic's publisher may set aside for its samples: every subscriber's
+    /// queue and held samples, the history and the publisher's loans. Payloads up to about
+    /// 29 KiB get the full depths above within it; larger ones shallower queues and rings.
+    pub const SEGMENT_BUDGET_BYTES: usize = 64 << 20;
+
+    /// The depths of a topic, by its payload's size ([`depth`]).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub struct Depth {
+        /// The largest queue a subscriber may ask for.
+        pub max_buffer: usize,
+        /// Accepted samples a reader holds for LET reads.
+        pub ring: usize,
+    }
+
+    impl Depth {
+        /// Samples a subscriber may hold at once: its ring and the one being received.
+        pub const fn borrowed(&self) -> usize {
+            self.ring + 1
+        }
+    }
+
+    /// The depths of a topic whose payload is `bytes` long: [`MAX_BUFFER`] and [`RING`] while
+    /// [`MAX_SUBSCRIBERS`] subscribers' worth fits [`SEGMENT_BUDGET_BYTES`]; past that, what
+    /// fits, a quarter of it for the ring, never below 2 each (a 1 MiB frame: a queue of 5,
+    /// a ring of 2).
+    pub const fn depth(bytes: usize) -> Depth {
+        let bytes = if bytes == 0 { 1 } else { bytes };
+        let per_subscriber = SEGMENT_BUDGET_BYTES / (MAX_SUBSCRIBERS * bytes);
+        if per_subscriber >= MAX_BUFFER + RING + 1 {
+            return Depth {
+                max_buffer: MAX_BUFFER,
+                ring: RING,
+            };
+        }
+        let ring = clamp(per_subscriber / 4, 2, RING);
+        let max_buffer = clamp(per_subscriber.saturating_sub(ring + 1), 2, MAX_BUFFER);
+        Depth { max_buffer, ring }
+    }
+
+    const fn clamp(v: usize, lo: usize, hi: usize) -> usize {
+        if v < lo {
+            lo
+        } else if v > hi {
+            hi
+        } else {
+            v
+        }
+    }
 }
 
-/// A reader's ring storage: `qos::RING` samples plus the receiving slot.
-const SLOTS: usize = qos::RING + 1;
-
 /// Applies the QoS every topic is created and opened with (typed and raw ports alike).
+/// Applies the QoS every topic is created and opened with (typed and raw ports alike), for a
+/// payload of `bytes`.
 pub(crate) fn with_qos<P, H>(
     b: iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service>,
+    bytes: usize,
 ) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, ipc::Service>
 where
     P: core::fmt::Debug + iceoryx2::prelude::IceoryxSend + ?Sized,
     H: core::fmt::Debug + ZeroCopySend,
 {
+    let depth = qos::depth(bytes);
     b.max_publishers(1)
         .max_subscribers(qos::MAX_SUBSCRIBERS)
         .max_nodes(qos::MAX_NODES)
         .history_size(qos::HISTORY)
-        .subscriber_max_buffer_size(qos::MAX_BUFFER)
+        .subscriber_max_buffer_size(depth.max_buffer)
+        .subscriber_max_borrowed_samples(depth.borrowed())
         .enable_safe_overflow(true)
 }
 
@@ -257,7 +308,10 @@ impl Bus {
             topic: topic.into(),
             reason: format!("{e:?}"),
         })?;
-        with_qos(self.node.service_builder(&name).publish_subscribe::<T>())
+        with_qos(
+            self.node.service_builder(&name).publish_subscribe::<T>(),
+            core::mem::size_of::<T>(),
+        )
             .open_or_create()
             .map_err(|e| BusError::Service {
                 topic: topic.into(),
@@ -301,7 +355,7 @@ impl Bus {
         let service = self.service::<T>(topic)?;
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(buffer.min(qos::MAX_BUFFER))
+            .buffer_size(buffer.min(qos::depth(core::mem::size_of::<T>()).max_buffer))
             .history_request(qos::HISTORY)
             .create()
             .map_err(|e| BusError::Port {
@@ -309,29 +363,7 @@ impl Bus {
                 port: "reader",
                 reason: format!("{e:?}"),
             })?;
-        Ok(Reader {
-            topic: topic.to_string(),
-            subscriber,
-            _service: service,
-            ring: [T::default(); SLOTS],
-            ring_len: 0,
-            ring_head: 0,
-            last_logical: None,
-            last_seq: None,
-            consumed_seq: None,
-            accepted: 0,
-            drained: 0,
-            stale_after_ns,
-            was_stale: false,
-            subsampling: false,
-            stamp_on_receipt: false,
-            receipts: None,
-            read_time_ns: 0,
-            stats: ReaderStats::default(),
-            e2e: LatencyHistogram::new(),
-            live: crate::status::claim_port(topic, false),
-            path: None,
-        })
+        Ok(Reader::new(topic, subscriber, service, stale_after_ns))
     }
 }
 
@@ -371,6 +403,13 @@ impl<T: Message> Writer<T> {
     /// Stamps the header (seq, publish time, VALID unless other flags were set), validates and
     /// sends `msg` zero-copy. The caller sets `logical_ns` and `origin_ns`.
     pub fn publish(&mut self, mut msg: T) -> Result<(), BusError> {
+        self.stamp_and_check(&mut msg)?;
+        self.send_unchecked(msg)
+    }
+
+    /// Stamps the header of `msg` (seq, publish time, VALID, the chain's origin), validates
+    /// it, and corrupts it when an injected fault says so.
+    fn stamp_and_check(&mut self, msg: &mut T) -> Result<(), BusError> {
         let h = msg.header_mut();
         h.seq = self.seq;
         h.publish_ns = monotonic_ns();
@@ -390,9 +429,31 @@ impl<T: Message> Writer<T> {
             .corrupt_from
             .is_some_and(|at| msg.header().logical_ns >= at)
         {
-            corrupt(&mut msg);
+            corrupt(msg);
         }
-        self.send_unchecked(msg)
+        Ok(())
+    }
+
+    /// Like [`Writer::publish`], with the message built in place in shared memory: the loaned
+    /// sample starts as `T::default()` and `fill` writes it (for a large payload, where
+    /// building it on the stack and copying it in would cost a memcpy). Stamped, validated and
+    /// corrupted (when a fault says so) as `publish` does; a refused sample is not sent.
+    pub fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), BusError> {
+        let sample = self.publisher.loan_uninit().map_err(|e| BusError::Send {
+            topic: self.topic.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        let mut sample = sample.write_payload(T::default());
+        fill(sample.payload_mut());
+        self.stamp_and_check(sample.payload_mut())?;
+        sample.send().map_err(|e| BusError::Send {
+            topic: self.topic.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        self.seq += 1;
+        self.stats.published += 1;
+        self.stats.mirror(self.live);
+        Ok(())
     }
 
     /// Sends without validation: only for fault-injection tests that must put a bad sample on
@@ -437,274 +498,5 @@ fn corrupt<T: Message>(msg: &mut T) {
             let p = (msg as *mut T as *mut u8).add(at) as *mut f64;
             p.write_unaligned(p.read_unaligned() + 1e-3);
         }
-    }
-}
-
-/// What a task sees of one input at its release.
-#[derive(Debug, Clone, Copy)]
-pub struct Input<T> {
-    /// The newest valid sample with `logical_ns ≤ t`, if any ever arrived.
-    pub value: Option<T>,
-    /// `t − value.logical_ns` (u64::MAX when there is no value).
-    pub age_ns: u64,
-    /// No value, or the value is older than the reader's `stale_after_ns`, or its producer was
-    /// itself holding (flag HOLD).
-    pub stale: bool,
-    /// This sample was not returned by an earlier `read_at` (first consumption).
-    pub fresh: bool,
-}
-
-/// A validating, latest-value reader of one topic.
-pub struct Reader<T: Message> {
-    topic: String,
-    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-    /// `qos::RING` accepted samples before `ring_head`, and the slot at `ring_head`, where the
-    /// next sample is received and checked before it counts (so a rejected one evicts nothing).
-    ring: [T; SLOTS],
-    ring_len: usize,
-    ring_head: usize,
-    last_logical: Option<u64>,
-    last_seq: Option<u64>,
-    consumed_seq: Option<(u64, u64)>,
-    /// Samples accepted so far, and how many of them [`Reader::drain_at`] has handed out.
-    accepted: u64,
-    drained: u64,
-    stale_after_ns: u64,
-    was_stale: bool,
-    subsampling: bool,
-    /// The topic is written by a foreign participant that cannot know the logical timeline:
-    /// samples are stamped with the logical time of the release that first sees them.
-    stamp_on_receipt: bool,
-    /// Where every sample stamped on receipt is logged, as stamped (see [`ReceiptLog`]).
-    receipts: Option<ReceiptLog<T>>,
-    /// Logical time of the current `read_at` (what `stamp_on_receipt` stamps).
-    read_time_ns: u64,
-    stats: ReaderStats,
-    e2e: LatencyHistogram,
-    live: Option<&'static crate::status::PortSlot>,
-    /// A declared chain continues from this input: the origin of what is read is kept here.
-    path: Option<PathOrigin>,
-}
-
-impl<T: Message> Reader<T> {
-    /// The topic this reader reads.
-    pub fn topic(&self) -> &str {
-        &self.topic
-    }
-
-    /// A declared chain continues from this input: the origin of every sample read is stored
-    /// into `origin`, for the writer of the chain's next topic.
-    pub fn set_path_origin(&mut self, origin: PathOrigin) {
-        self.path = Some(origin);
-    }
-
-    /// Declares that this reader samples a faster producer (its consumer's period is longer):
-    /// sequence gaps then count as `overwritten`, not `dropped`.
-    pub fn set_subsampling(&mut self, yes: bool) {
-        self.subsampling = yes;
-    }
-
-    /// Declares that a foreign participant writes this topic, as a gateway would: it fills the
-    /// payload, and each sample is stamped VALID at the logical time of the release that first
-    /// sees it. Payload validation is unchanged; logical time cannot go backwards by construction.
-    pub fn set_stamp_on_receipt(&mut self, yes: bool) {
-        self.stamp_on_receipt = yes;
-    }
-
-    /// Logs every sample this reader stamps on receipt and accepts to `log`, as stamped, so a
-    /// replay can feed the consumer what it saw when it saw it. Only for a reader that stamps
-    /// on receipt ([`Reader::set_stamp_on_receipt`]).
-    pub fn set_receipt_log(&mut self, log: ReceiptLog<T>) {
-        self.receipts = Some(log);
-    }
-
-    /// Drains the iceoryx2 queue: validates each sample, counts rejects and gaps, and keeps the
-    /// accepted ones in the ring. No allocation (iceoryx2 may allocate once after a peer restart,
-    /// when it maps the new peer's segment).
-    pub fn poll(&mut self) {
-        self.poll_with(|_| {});
-    }
-
-    /// Like [`Reader::poll`], and calls `f` on every accepted sample in arrival order (the
-    /// recorder uses this so it never loses a sample to the ring's size).
-    pub fn poll_with(&mut self, mut f: impl FnMut(&T)) {
-        while let Some(received) = self.receive_one() {
-            if let Some(slot) = received {
-                f(&self.ring[slot]);
-            }
-        }
-        self.stats.mirror(self.live);
-    }
-
-    /// Takes the next sample off the iceoryx2 queue: `None` when it is empty (or failed),
-    /// `Some(Some(slot))` when the sample was accepted into ring slot `slot`, `Some(None)` when
-    /// it was rejected (counted).
-    fn receive_one(&mut self) -> Option<Option<usize>> {
-        let sample = match self.subscriber.receive() {
-            Ok(Some(s)) => s,
-            Ok(None) => return None,
-            Err(_) => {
-                self.stats.receive_errors += 1;
-                return None;
-            }
-        };
-        // One copy, straight into the ring slot; it becomes a sample only if accepted.
-        let slot = self.ring_head;
-        self.ring[slot] = *sample.payload();
-        drop(sample);
-        Some(self.accept(slot).then_some(slot))
-    }
-
-    /// Validates the sample in ring slot `slot` and, if it is fit, makes it the newest.
-    fn accept(&mut self, slot: usize) -> bool {
-        self.stats.received += 1;
-        let stamp = self.stamp_on_receipt;
-        let read_time = self.read_time_ns;
-        let msg = &mut self.ring[slot];
-        if stamp {
-            let h = msg.header_mut();
-            h.logical_ns = read_time;
-            h.flags = flags::VALID;
-            // The foreign clock is not ours: a sample is as old as the release that saw it.
-            h.origin_ns = monotonic_ns();
-            h.publish_ns = h.origin_ns;
-        }
-        let h = *msg.header();
-        let verdict = msg.validate();
-        // Sequence gaps are drops (queue overflow); a reset means the writer restarted.
-        match self.last_seq {
-            Some(prev) if h.seq > prev + 1 && self.subsampling => {
-                self.stats.overwritten += h.seq - prev - 1
-            }
-            Some(prev) if h.seq > prev + 1 => self.stats.dropped += h.seq - prev - 1,
-            Some(prev) if h.seq <= prev => self.stats.writer_restarts += 1,
-            _ => {}
-        }
-        self.last_seq = Some(h.seq);
-        let verdict = verdict.and_then(|()| match self.last_logical {
-            Some(prev) if h.logical_ns <= prev && !self.stamp_on_receipt => {
-                Err(Reject::LogicalTimeBackwards {
-                    previous_ns: prev,
-                    logical_ns: h.logical_ns,
-                })
-            }
-            _ => Ok(()),
-        });
-        if let Err(reject) = verdict {
-            self.stats.rejected += 1;
-            self.stats.last_reject = Some(reject);
-            return false;
-        }
-        self.last_logical = Some(h.logical_ns);
-        if let Some(log) = &mut self.receipts {
-            log.log(&self.ring[slot]);
-        }
-        self.accepted += 1;
-        self.ring_head = (self.ring_head + 1) % SLOTS;
-        self.ring_len = (self.ring_len + 1).min(qos::RING);
-        true
-    }
-
-    /// The newest accepted sample valid at logical time `t` (ns since epoch), after polling.
-    pub fn read_at(&mut self, t: u64) -> Input<T> {
-        self.read_time_ns = t;
-        self.poll();
-        // Scan by reference; copy only the sample returned.
-        let best: Option<T> = (0..self.ring_len)
-            .map(|i| (self.ring_head + SLOTS - 1 - i) % SLOTS)
-            .find(|&idx| self.ring[idx].header().logical_ns <= t)
-            .map(|idx| self.ring[idx]);
-        let (age_ns, stale, fresh) = match best {
-            None => (u64::MAX, true, false),
-            Some(m) => {
-                let h = m.header();
-                if let Some(p) = &self.path {
-                    p.set(h.origin_ns);
-                }
-                let age = t - h.logical_ns;
-                let key = (h.seq, h.logical_ns);
-                let fresh = self.consumed_seq != Some(key);
-                if fresh {
-                    self.consumed_seq = Some(key);
-                    let now = monotonic_ns();
-                    self.e2e.record(now.saturating_sub(h.origin_ns));
-                }
-                (
-                    age,
-                    age > self.stale_after_ns || h.flags & flags::HOLD != 0,
-                    fresh,
-                )
-            }
-        };
-        self.stats.count_read(&mut self.was_stale, stale, age_ns);
-        self.stats.mirror(self.live);
-        Input {
-            value: best,
-            age_ns,
-            stale,
-            fresh,
-        }
-    }
-
-    /// Queuing read (an ARINC 653 queuing port, where [`Reader::read_at`] is a sampling port):
-    /// calls `f` on every accepted sample valid at logical time `t` that no earlier `drain_at`
-    /// handed out, oldest first, each exactly once. A sample not yet valid at `t` stops the
-    /// drain and is handed out by a later one, so the logical timeline is kept. Samples are
-    /// queued by iceoryx2 (open the reader with a buffer that holds a release's worth); an
-    /// overflow evicts the oldest and counts as `dropped`. No allocation.
-    pub fn drain_at(&mut self, t: u64, mut f: impl FnMut(&T)) -> usize {
-        self.read_time_ns = t;
-        let mut handed = 0;
-        // Accepted earlier (by a drain that stopped at them, or by `read_at`) and still in the
-        // ring; what a `read_at` pushed out of the ring before any drain saw it is lost.
-        let oldest = self.accepted - self.ring_len as u64;
-        if self.drained < oldest {
-            self.stats.dropped += oldest - self.drained;
-            self.drained = oldest;
-        }
-        while self.drained < self.accepted {
-            let back = (self.accepted - self.drained) as usize;
-            let idx = (self.ring_head + SLOTS - back) % SLOTS;
-            if self.ring[idx].header().logical_ns > t {
-                self.stats.mirror(self.live);
-                return handed;
-            }
-            self.hand_out(idx, &mut f);
-            handed += 1;
-        }
-        while let Some(received) = self.receive_one() {
-            let Some(slot) = received else { continue };
-            if self.ring[slot].header().logical_ns > t {
-                break;
-            }
-            self.hand_out(slot, &mut f);
-            handed += 1;
-        }
-        self.stats.mirror(self.live);
-        handed
-    }
-
-    /// Hands the ring's sample at `idx` to a drain's consumer: it is consumed.
-    fn hand_out(&mut self, idx: usize, f: &mut impl FnMut(&T)) {
-        let m = &self.ring[idx];
-        let h = m.header();
-        self.consumed_seq = Some((h.seq, h.logical_ns));
-        self.e2e.record(monotonic_ns().saturating_sub(h.origin_ns));
-        if let Some(p) = &self.path {
-            p.set(h.origin_ns);
-        }
-        f(m);
-        self.drained += 1;
-    }
-
-    /// This reader's counters so far.
-    pub fn stats(&self) -> ReaderStats {
-        self.stats
-    }
-
-    /// End-to-end latency (`origin_ns` → first consumption) of the samples this reader consumed.
-    pub fn e2e(&self) -> &LatencyHistogram {
-        &self.e2e
     }
 }

@@ -78,9 +78,12 @@ pub struct RawReader {
     /// Samples may share a logical time (a consumer's receipts: two foreign samples seen at
     /// one release); it still may not go backwards.
     equal_logical_ok: bool,
-    /// Accepted samples for LET reads: `qos::RING` messages of the layout's size, and headers.
+    /// Accepted samples for LET reads: `ring_depth` (`qos::depth(layout.size).ring`) messages
+    /// of the layout's size, and headers. (Copies: a raw reader serves the recorder and
+    /// layout-only consumers, which write or look at every byte anyway.)
     ring: Vec<u8>,
     ring_headers: [Header; qos::RING],
+    ring_depth: usize,
     ring_len: usize,
     ring_head: usize,
     consumed: Option<(u64, u64)>,
@@ -114,7 +117,7 @@ impl super::Bus {
                 .service_builder(&name(topic)?)
                 .publish_subscribe::<[CustomPayloadMarker]>()
                 .__internal_set_payload_type_details(&detail)
-        })
+        }, layout.size)
         .open_or_create()
         .map_err(|e| BusError::Service {
             topic: topic.into(),
@@ -132,7 +135,7 @@ impl super::Bus {
         let service = self.raw_service(topic, layout)?;
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(buffer.min(qos::MAX_BUFFER))
+            .buffer_size(buffer.min(qos::depth(layout.size).max_buffer))
             .history_request(qos::HISTORY)
             .create()
             .map_err(|e| BusError::Port {
@@ -149,8 +152,9 @@ impl super::Bus {
             last_seq: None,
             last_logical: None,
             equal_logical_ok: false,
-            ring: vec![0; qos::RING * layout.size],
+            ring: vec![0; qos::depth(layout.size).ring * layout.size],
             ring_headers: [Header::default(); qos::RING],
+            ring_depth: qos::depth(layout.size).ring,
             ring_len: 0,
             ring_head: 0,
             consumed: None,
@@ -174,7 +178,7 @@ impl super::Bus {
                 .user_header::<CustomHeaderMarker>()
                 .__internal_set_user_header_type_details(&unit)
                 .__internal_set_payload_type_details(&detail)
-        })
+        }, layout.size)
         .open_or_create()
         .map_err(|e| BusError::Service {
             topic: topic.into(),
@@ -272,7 +276,7 @@ impl RawReader {
         self.poll();
         let size = self.layout.size;
         let found = (0..self.ring_len)
-            .map(|i| (self.ring_head + qos::RING - 1 - i) % qos::RING)
+            .map(|i| (self.ring_head + self.ring_depth - 1 - i) % self.ring_depth)
             .find(|&idx| self.ring_headers[idx].logical_ns <= t);
         let (value, age_ns, stale, fresh) = match found {
             None => (None, u64::MAX, true, false),
@@ -355,8 +359,8 @@ impl RawReader {
             let at = self.ring_head * size;
             self.ring[at..at + size].copy_from_slice(bytes);
             self.ring_headers[self.ring_head] = h;
-            self.ring_head = (self.ring_head + 1) % qos::RING;
-            self.ring_len = (self.ring_len + 1).min(qos::RING);
+            self.ring_head = (self.ring_head + 1) % self.ring_depth;
+            self.ring_len = (self.ring_len + 1).min(self.ring_depth);
             f(&h, bytes);
         }
         self.stats.mirror(self.live);

@@ -18,7 +18,9 @@ pub struct Connect {
     pub deployment: String,
     /// The launcher's pid: the deployment runs while it lives.
     pub launcher_pid: u32,
-    /// The QoS every skybus topic is created with; an opener must not ask for more.
+    /// The QoS every skybus topic is created with (a topic's own `subscriber_max_buffer_size`
+    /// and `subscriber_max_borrowed_samples` say what its payload's size gets); an opener must
+    /// not ask for more.
     pub qos: ConnectQos,
     /// Every topic of the deployment, by name.
     pub topics: BTreeMap<String, ConnectTopic>,
@@ -35,8 +37,10 @@ pub struct ConnectQos {
     pub max_nodes: usize,
     /// Samples a late subscriber receives.
     pub history_size: usize,
-    /// Samples a subscriber buffers.
+    /// Samples a subscriber buffers (payloads up to about 29 KiB; see each topic's).
     pub subscriber_max_buffer_size: usize,
+    /// Samples a subscriber may hold at once (payloads up to about 29 KiB; see each topic's).
+    pub subscriber_max_borrowed_samples: usize,
     /// A full buffer drops its oldest sample instead of blocking the writer.
     pub enable_safe_overflow: bool,
 }
@@ -48,6 +52,10 @@ pub struct ConnectTopic {
     pub service_name: String,
     /// Who writes it (`service/task`).
     pub writer: String,
+    /// Samples a subscriber of this topic may buffer (by its payload's size).
+    pub subscriber_max_buffer_size: usize,
+    /// Samples a subscriber of this topic may hold at once.
+    pub subscriber_max_borrowed_samples: usize,
     #[serde(flatten)]
     /// Type name, size, alignment and fields.
     pub layout: MessageLayout,
@@ -64,11 +72,14 @@ impl Connect {
             .topics(catalog)
             .into_iter()
             .map(|(name, info)| {
+                let depth = qos::depth(info.layout.size);
                 (
                     name.clone(),
                     ConnectTopic {
                         service_name: service_name(&name),
                         writer: format!("{}/{}", info.writer.0, info.writer.1),
+                        subscriber_max_buffer_size: depth.max_buffer,
+                        subscriber_max_borrowed_samples: depth.borrowed(),
                         layout: info.layout,
                     },
                 )
@@ -84,6 +95,7 @@ impl Connect {
                 max_nodes: qos::MAX_NODES,
                 history_size: qos::HISTORY,
                 subscriber_max_buffer_size: qos::MAX_BUFFER,
+                subscriber_max_borrowed_samples: qos::RING + 1,
                 enable_safe_overflow: true,
             },
             topics,

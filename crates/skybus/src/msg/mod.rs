@@ -211,16 +211,21 @@ pub trait Message: Copy + Default + fmt::Debug + ZeroCopySend + Send + 'static {
 
     /// Header sanity plus payload validity.
     fn validate(&self) -> Result<(), Reject> {
-        let h = self.header();
-        if h.flags & !flags::KNOWN != 0 || h.flags & flags::VALID == 0 {
-            return Err(Reject::BadFlags { flags: h.flags });
-        }
-        if h.origin_ns > h.publish_ns {
-            return Err(Reject::OriginAfterPublish {
-                origin_ns: h.origin_ns,
-                publish_ns: h.publish_ns,
-            });
-        }
+        validate_header(self.header())?;
         self.validate_payload()
     }
+}
+
+/// Header sanity: known flags, VALID set, and no origin after the publish time.
+pub fn validate_header(h: &Header) -> Result<(), Reject> {
+    if h.flags & !flags::KNOWN != 0 || h.flags & flags::VALID == 0 {
+        return Err(Reject::BadFlags { flags: h.flags });
+    }
+    if h.origin_ns > h.publish_ns {
+        return Err(Reject::OriginAfterPublish {
+            origin_ns: h.origin_ns,
+            publish_ns: h.publish_ns,
+        });
+    }
+    Ok(())
 }
