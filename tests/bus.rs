@@ -412,7 +412,7 @@ fn a_large_frame_is_read_in_place_from_shared_memory() {
     let _turn = shared();
     assert_eq!(core::mem::size_of::<Frame>(), 1 << 20);
     let depth = skybus::bus::qos::depth(1 << 20);
-    assert_eq!((depth.max_buffer, depth.ring), (5, 2));
+    assert_eq!((depth.max_buffer, depth.ring), (4, 2));
     let d = domain();
     let bus = Bus::open(&d, "frames").unwrap();
     let mut w = bus.writer::<Frame>("camera.frame").unwrap();
@@ -446,7 +446,7 @@ fn a_large_frame_is_read_in_place_from_shared_memory() {
     }
     let newest = r.read_ref_at(u64::MAX).value.unwrap().header.logical_ns;
     assert_eq!(newest, 30_000);
-    assert_eq!(r.stats().dropped, 20 - 5, "a queue of 5 between the reads");
+    assert_eq!(r.stats().dropped, 20 - 4, "a queue of 4 between the reads");
     // Validation runs on the frame in place: a NaN exposure is refused and never sent.
     let refused = w.publish_with(|f| {
         f.header.logical_ns = 31_000;

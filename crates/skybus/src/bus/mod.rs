@@ -73,27 +73,28 @@ pub mod qos {
     }
 
     impl Depth {
-        /// Samples a subscriber may hold at once: its ring and the one being received.
+        /// Samples a subscriber may hold at once: its ring, the one that last fell out of it
+        /// (released once the new one is handed out) and the one being received.
         pub const fn borrowed(&self) -> usize {
-            self.ring + 1
+            self.ring + 2
         }
     }
 
     /// The depths of a topic whose payload is `bytes` long: [`MAX_BUFFER`] and [`RING`] while
     /// [`MAX_SUBSCRIBERS`] subscribers' worth fits [`SEGMENT_BUDGET_BYTES`]; past that, what
-    /// fits, a quarter of it for the ring, never below 2 each (a 1 MiB frame: a queue of 5,
+    /// fits, a quarter of it for the ring, never below 2 each (a 1 MiB frame: a queue of 4,
     /// a ring of 2).
     pub const fn depth(bytes: usize) -> Depth {
         let bytes = if bytes == 0 { 1 } else { bytes };
         let per_subscriber = SEGMENT_BUDGET_BYTES / (MAX_SUBSCRIBERS * bytes);
-        if per_subscriber >= MAX_BUFFER + RING + 1 {
+        if per_subscriber >= MAX_BUFFER + RING + 2 {
             return Depth {
                 max_buffer: MAX_BUFFER,
                 ring: RING,
             };
         }
         let ring = clamp(per_subscriber / 4, 2, RING);
-        let max_buffer = clamp(per_subscriber.saturating_sub(ring + 1), 2, MAX_BUFFER);
+        let max_buffer = clamp(per_subscriber.saturating_sub(ring + 2), 2, MAX_BUFFER);
         Depth { max_buffer, ring }
     }
 

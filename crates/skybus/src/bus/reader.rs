@@ -27,7 +27,8 @@ struct Held<T: Message> {
     header: Header,
 }
 
-/// Slots of the ring: the deepest ring any payload gets, plus the receiving slot.
+/// Slots of the ring: the deepest ring any payload gets, plus the receiving slot (which may
+/// still hold the sample that last fell out of the ring).
 const SLOTS: usize = qos::RING + 1;
 
 /// What a task sees of one input at its release.
@@ -64,8 +65,9 @@ pub struct Reader<T: Message> {
     pub(super) subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
     pub(super) _service:
         iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
-    /// `depth` accepted samples before `head`, oldest first; the slot at `head` is free (the
-    /// next sample is checked before it takes it, so a rejected one evicts nothing).
+    /// `depth` accepted samples before `head`, oldest first; the slot at `head` holds nothing
+    /// that counts (the next sample is checked before it takes it, so a rejected one evicts
+    /// nothing; until then it may hold the last evicted sample, not yet released).
     ring: [Option<Held<T>>; SLOTS],
     /// Accepted samples the ring keeps (`qos::depth(size_of::<T>()).ring`), and its slots in use.
     depth: usize,
@@ -191,6 +193,7 @@ impl<T: Message> Reader<T> {
         while let Some(received) = self.receive_one() {
             if let Some(slot) = received {
                 f(self.view(slot));
+                self.release_evicted();
             }
         }
         self.stats.mirror(self.live);
@@ -228,9 +231,16 @@ impl<T: Message> Reader<T> {
         self.accepted += 1;
         self.head = (self.head + 1) % self.slots;
         self.len = (self.len + 1).min(self.depth);
-        // The slot now at `head` held the sample that fell out of the ring: release it.
-        self.ring[self.head] = None;
+        // The slot now at `head` holds the sample that fell out of the ring, if one did: it is
+        // released once the new one has been handed out ([`Reader::release_evicted`]), or at
+        // the latest when the next sample takes the slot.
         Some(Some(slot))
+    }
+
+    /// Releases the sample that last fell out of the ring. Called after a received sample was
+    /// handed out, so that the release's write to the publisher's queue is not on the way.
+    fn release_evicted(&mut self) {
+        self.ring[self.head] = None;
     }
 
     /// Validates one received sample (its header as this reader sees it, then the payload in
@@ -372,9 +382,11 @@ impl<T: Message> Reader<T> {
         while let Some(received) = self.receive_one() {
             let Some(slot) = received else { continue };
             if self.header_at(slot).logical_ns > t {
+                self.release_evicted();
                 break;
             }
             self.hand_out(slot, &mut f);
+            self.release_evicted();
             handed += 1;
         }
         self.stats.mirror(self.live);
