@@ -122,7 +122,11 @@ msg!(Small => 64, Large => 4096, Tile => 64 << 10, Frame => 1 << 20);
 const PAYLOADS: [usize; 4] = [64, 4096, 64 << 10, 1 << 20];
 
 fn carries(transport: &str, bytes: usize) -> bool {
-    bytes <= 4096 || matches!(transport, "skybus" | "iceoryx2-poll" | "iceoryx2-event" | "crossbeam-threads")
+    bytes <= 4096
+        || matches!(
+            transport,
+            "skybus" | "iceoryx2-poll" | "iceoryx2-event" | "crossbeam-threads"
+        )
 }
 
 /// Pins to `core`; SCHED_FIFO 50 only for a thread that blocks between messages.
@@ -367,22 +371,25 @@ fn run_one<M: Msg>(transport: &str, paced: bool, samples: u64) -> LatencyHistogr
     let gap = if paced { 1_000_000 } else { 20_000 };
     if transport == "crossbeam-threads" {
         let (tx, rx) = crossbeam_channel::bounded::<M>(((64 << 20) / M::BYTES).min(1024));
-        let h = std::thread::Builder::new().stack_size(16 << 20).spawn(move || {
-            realtime(1, false);
-            let mut rec = Rec::new();
-            loop {
-                match rx.try_recv() {
-                    Ok(m) => {
-                        if !rec.take(m.sent()) {
-                            break;
+        let h = std::thread::Builder::new()
+            .stack_size(16 << 20)
+            .spawn(move || {
+                realtime(1, false);
+                let mut rec = Rec::new();
+                loop {
+                    match rx.try_recv() {
+                        Ok(m) => {
+                            if !rec.take(m.sent()) {
+                                break;
+                            }
                         }
+                        Err(crossbeam_channel::TryRecvError::Empty) => std::hint::spin_loop(),
+                        Err(_) => break,
                     }
-                    Err(crossbeam_channel::TryRecvError::Empty) => std::hint::spin_loop(),
-                    Err(_) => break,
                 }
-            }
-            rec.h
-        }).unwrap();
+                rec.h
+            })
+            .unwrap();
         std::thread::sleep(std::time::Duration::from_millis(20));
         let mut t = monotonic_ns() + 1_000_000;
         for k in 0..samples + WARMUP {

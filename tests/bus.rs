@@ -430,10 +430,16 @@ fn a_large_frame_is_read_in_place_from_shared_memory() {
         let got = r.read_ref_at(k * 1000);
         let frame = got.value.expect("the frame just sent");
         assert_eq!(frame.header.logical_ns, k * 1000);
-        assert_eq!((frame.pixels[30][31][31][31], frame.last[15]), (k as u8, 0xa5));
+        assert_eq!(
+            (frame.pixels[30][31][31][31], frame.last[15]),
+            (k as u8, 0xa5)
+        );
         let at = frame as *const Frame as usize;
         let map = shared_mapping_of(at);
-        assert!(map.is_some(), "frame {k} at {at:#x} is not in a /dev/shm mapping");
+        assert!(
+            map.is_some(),
+            "frame {k} at {at:#x} is not in a /dev/shm mapping"
+        );
         // The whole frame lies in that mapping: the last byte too.
         assert_eq!(shared_mapping_of(at + (1 << 20) - 1), map);
     }
@@ -452,8 +458,14 @@ fn a_large_frame_is_read_in_place_from_shared_memory() {
         f.header.logical_ns = 31_000;
         f.exposure_s = f64::NAN;
     });
-    assert!(matches!(refused, Err(BusError::Refused { .. })), "{refused:?}");
-    assert_eq!(r.read_ref_at(u64::MAX).value.unwrap().header.logical_ns, 30_000);
+    assert!(
+        matches!(refused, Err(BusError::Refused { .. })),
+        "{refused:?}"
+    );
+    assert_eq!(
+        r.read_ref_at(u64::MAX).value.unwrap().header.logical_ns,
+        30_000
+    );
     drop((w, r, bus));
     d.remove_all();
 }

@@ -33,7 +33,7 @@ fn the_flight_goes_on_through_injected_faults() {
             "--inject",
             "kill:gyro-filter@5",
             "--inject",
-            "overrun:filter:20000@6",
+            "overrun:filter:200000@6",
         ])
         .stdout(std::process::Stdio::null())
         .spawn()
@@ -71,8 +71,14 @@ fn the_flight_goes_on_through_injected_faults() {
         "{all}"
     );
     assert!(!events(&r, "gyro-filter", "restarted").is_empty(), "{all}");
-    // The overrun is a miss of the filter (20 ms of spinning in a 1 ms release).
-    assert!(task(&r, "filter")["misses"].as_u64().unwrap() >= 1);
+    // The overrun (200 ms of spinning in a 1 ms release) is found by its thread's CPU time,
+    // long before it ends or a heartbeat timeout: a budget overrun of the filter, restarted.
+    let overrun = events(&r, "gyro-filter", "budget_overrun");
+    assert_eq!(overrun.len(), 1, "{all}");
+    assert_eq!(overrun[0]["task"], "filter", "{all}");
+    let at = overrun[0]["logical_s"].as_f64().unwrap();
+    assert!((6.0..6.15).contains(&at), "found at {at} s: {all}");
+    assert_eq!(events(&r, "gyro-filter", "restarted").len(), 2, "{all}");
 
     // The foreign writer was refused; the slow reader lost only its own samples.
     let injected = events(&r, "(injected)", "injected");

@@ -230,6 +230,7 @@ fn executor_release_loop_allocates_nothing() {
             deadline_ns: 1_000_000,
             core: 0,
             priority: 1,
+            budget_ns: 1_000_000,
         })
         .expect("a task slot");
         let mut task = Everything {
@@ -517,6 +518,13 @@ fn large_samples_are_sent_and_read_in_place_without_allocating() {
     drop((w, r));
     domain.remove_all();
     assert_eq!(sum, (1..=2_000u64).map(|k| k as u16 as u64).sum::<u64>());
-    assert_eq!((loans, other), (sent, 0), "one loan Rc per tile sent, nothing else");
-    assert_eq!(switches, 0, "voluntary context switches while sending and reading tiles");
+    assert_eq!(
+        (loans, other),
+        (sent, 0),
+        "one loan Rc per tile sent, nothing else"
+    );
+    assert_eq!(
+        switches, 0,
+        "voluntary context switches while sending and reading tiles"
+    );
 }

@@ -4,7 +4,8 @@
 //!
 //! `check` and the kernel agree on what fits (the kernel's bandwidth limit, less the fair
 //! server's share on kernels ≥ 6.12); a runaway filter costs the other tasks of its core
-//! nothing under `deadline`, where under `fifo` it starves them until the heartbeat timeout.
+//! nothing under `deadline`, where under `fifo` it starves them until the health monitor sees
+//! its thread use more than its budget past its deadline (milliseconds) and kills it.
 //! Where the machine cannot (no root, no cgroup v1 cpuset), the tests say so and check only
 //! what does not need it.
 
@@ -38,7 +39,7 @@ fn hold(
     let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
     let h = std::thread::spawn(move || {
         let r = cpuset::join(0).and_then(|()| {
-            deadline::reserve(runtime_us * 1000, deadline_us * 1000, None)
+            deadline::reserve(runtime_us * 1000, deadline_us * 1000, 0, None)
                 .map_err(|e| e.to_string())
         });
         answer_tx.send(r).unwrap();
@@ -214,16 +215,20 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     let _turn = exclusive();
     let fifo = fly_a_runaway("fifo", "fifo");
     // Under fifo the runaway, at the core's highest priority, starves every task below it until
-    // the heartbeat timeout (500 ms): the autopilot alone has 50 releases in that time.
-    assert!(fifo.lost >= 50, "{fifo:?}");
-    // Those releases are the runaway's, not the victims': the report attributes them to it by
-    // name, and the health monitor acts on the runaway, not on the tasks it starved.
-    assert_eq!(
-        fifo.culprits,
-        vec!["gyro-filter/filter".to_string()],
+    // the health monitor finds it: a release past its deadline whose thread used more than its
+    // budget of CPU between two looks (5 ms apart), not a heartbeat timeout (500 ms). It is
+    // killed and restarted; what its victims lost meanwhile is attributed to it by name, and
+    // the health monitor acts on the runaway, not on the tasks it starved.
+    assert!(
+        fifo.found_after_s < 0.15,
+        "found after {} s: {fifo:?}",
+        fifo.found_after_s
+    );
+    assert_eq!(fifo.filter_exits[0], "signal 9", "{fifo:?}");
+    assert!(
+        fifo.culprits.iter().all(|c| c == "gyro-filter/filter"),
         "{fifo:?}"
     );
-    assert!(fifo.interference >= 50, "{fifo:?}");
     assert!(fifo.others_restarted.is_empty(), "{fifo:?}");
     assert!(
         fifo.filter_exits.len() >= 2,
@@ -270,20 +275,25 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     );
     assert!(dl.others_restarted.is_empty(), "{dl:?}");
     assert_eq!(dl.lost, 0, "{dl:?}");
+    // Found by its budget: by the kernel's SIGXCPU (the process ends itself, exit 86) or, if
+    // the health monitor's look at its CPU time comes first, killed by the launcher.
     assert!(
-        dl.filter_exits[0].starts_with("exit 86 (runaway"),
+        dl.filter_exits[0].starts_with("exit 86 (runaway") || dl.filter_exits[0] == "signal 9",
         "the runaway was not found by its budget: {dl:?}"
     );
-    assert!(dl.filter_budget_overruns >= 1, "{dl:?}");
+    assert!(
+        dl.filter_budget_overruns >= 1 || dl.filter_exits[0] == "signal 9",
+        "{dl:?}"
+    );
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
-    // Found by the kernel's accounting: the first SIGXCPU past its deadline ends it. The
-    // kernel charges the overrun at the next scheduling event (another task's wake-up, or the
-    // 4 ms tick: HZ=250, no HRTICK_DL here) and throttles the runaway for about (charge /
-    // budget) periods before the signal can be taken, so 5-10 ms when the charge is small and
-    // up to about 85 ms for a whole tick (50 us budget per 1 ms). Not after three throttled
-    // budgets (130 ms before) or a heartbeat timeout; restarted at once from its checkpoint,
-    // so the autopilot holds its last rate and the capture ends close to the fault-free one:
-    // 0.05-0.07 deg apart when found within 10 ms, 0.11 deg when found after 80 ms.
+    // Found by its budget: the health monitor sees the release past its deadline and its
+    // thread's CPU time grow by more than its budget between two looks 5 ms apart (the kernel
+    // throttles it to 50 us per ms, so that holds at the second look), or the kernel's third
+    // SIGXCPU in the step ends it. The kernel charges an overrun at its next scheduling event
+    // (another task's wake-up, or the 4 ms tick: HZ=250, no HRTICK_DL here) and may throttle
+    // the runaway for about (charge / budget) periods, up to about 80 ms for a whole tick, in
+    // which neither can see it use CPU. Restarted at once from its checkpoint, so the
+    // autopilot holds its last rate and the capture ends close to the fault-free one.
     assert!(
         dl.found_after_s < 0.15,
         "found after {} s: {dl:?}",

@@ -313,11 +313,11 @@ impl Bus {
             self.node.service_builder(&name).publish_subscribe::<T>(),
             core::mem::size_of::<T>(),
         )
-            .open_or_create()
-            .map_err(|e| BusError::Service {
-                topic: topic.into(),
-                reason: format!("{e:?}"),
-            })
+        .open_or_create()
+        .map_err(|e| BusError::Service {
+            topic: topic.into(),
+            reason: format!("{e:?}"),
+        })
     }
 
     /// The single writer of `topic`.

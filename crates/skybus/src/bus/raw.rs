@@ -112,12 +112,15 @@ impl super::Bus {
         let detail = payload_detail(topic, layout)?;
         // SAFETY: `detail` describes the fixed-size message every port of this topic exchanges;
         // iceoryx2 refuses to open the service if an existing one says otherwise.
-        super::with_qos(unsafe {
-            self.node
-                .service_builder(&name(topic)?)
-                .publish_subscribe::<[CustomPayloadMarker]>()
-                .__internal_set_payload_type_details(&detail)
-        }, layout.size)
+        super::with_qos(
+            unsafe {
+                self.node
+                    .service_builder(&name(topic)?)
+                    .publish_subscribe::<[CustomPayloadMarker]>()
+                    .__internal_set_payload_type_details(&detail)
+            },
+            layout.size,
+        )
         .open_or_create()
         .map_err(|e| BusError::Service {
             topic: topic.into(),
@@ -171,14 +174,17 @@ impl super::Bus {
         let unit = TypeDetail::new::<()>(TypeVariant::FixedSize);
         // SAFETY: as in `raw_service`; the user header is declared as the `()` every typed port
         // uses, so typed and raw ports open the same service.
-        let service = super::with_qos(unsafe {
-            self.node
-                .service_builder(&name(topic)?)
-                .publish_subscribe::<[CustomPayloadMarker]>()
-                .user_header::<CustomHeaderMarker>()
-                .__internal_set_user_header_type_details(&unit)
-                .__internal_set_payload_type_details(&detail)
-        }, layout.size)
+        let service = super::with_qos(
+            unsafe {
+                self.node
+                    .service_builder(&name(topic)?)
+                    .publish_subscribe::<[CustomPayloadMarker]>()
+                    .user_header::<CustomHeaderMarker>()
+                    .__internal_set_user_header_type_details(&unit)
+                    .__internal_set_payload_type_details(&detail)
+            },
+            layout.size,
+        )
         .open_or_create()
         .map_err(|e| BusError::Service {
             topic: topic.into(),

@@ -279,7 +279,10 @@ impl<T: Message> Reader<T> {
 
     /// The header of the held sample in ring slot `idx`, as this reader sees it.
     fn header_at(&self, idx: usize) -> &Header {
-        &self.ring[idx].as_ref().expect("an occupied ring slot").header
+        &self.ring[idx]
+            .as_ref()
+            .expect("an occupied ring slot")
+            .header
     }
 
     /// The held sample in ring slot `idx` as this reader hands it out: in place, or (stamped
@@ -288,7 +291,11 @@ impl<T: Message> Reader<T> {
         if self.stamp_on_receipt {
             Self::stamped_copy(&mut self.stamped, self.ring[idx].as_ref())
         } else {
-            self.ring[idx].as_ref().expect("an occupied ring slot").sample.payload()
+            self.ring[idx]
+                .as_ref()
+                .expect("an occupied ring slot")
+                .sample
+                .payload()
         }
     }
 

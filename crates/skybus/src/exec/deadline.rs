@@ -4,17 +4,21 @@
 //! `SCHED_FLAG_DL_OVERRUN` the kernel also sends SIGXCPU, which is counted here as the task's
 //! `budget_overruns`.
 //!
-//! A step still running at a SIGXCPU past its deadline ([`RUNAWAY_DEADLINES`] of them after it
-//! began), or that runs through [`RUNAWAY_BUDGETS`] budgets without returning, is a runaway: the handler ends
-//! the process with [`EXIT_RUNAWAY`] (async-signal-safe `_exit`), and the launcher restarts it
-//! from its checkpoints — found by the kernel's accounting rather than a heartbeat timeout.
+//! A step still running at a SIGXCPU past its deadline — by the time it had, less what the
+//! platform monitor saw its core stalled meanwhile — or that runs through [`RUNAWAY_BUDGETS`]
+//! budgets without returning, is a runaway: the handler ends the process with [`EXIT_RUNAWAY`]
+//! (async-signal-safe `_exit`), and the launcher restarts it from its checkpoints. A SIGXCPU
+//! means the step spent its budget by the kernel's account, which a host stall cannot make;
+//! taking the stalls out of its elapsed time keeps a healthy step that a stall pushed past its
+//! deadline from counting as one (before, that ended the longitudinal plant in one run). The
+//! launcher's health monitor is a second detector, outside the process: it sees the release
+//! past its deadline and its thread's CPU time grow by more than a budget between two looks
+//! 5 ms apart (`launch/health.rs`), which under `fifo` is the only one.
 //! The kernel charges an overrun at its next scheduling event (another task's wake-up, or the
 //! tick) and throttles the runaway for about (charge / budget) periods, and the signal is taken
-//! only when the thread runs again: so counting three signals took 130 ms for the 1 kHz filter.
-//! The elapsed time since the step began is known at each signal, and the first that finds the
-//! step past its deadline ends it: 5–10 ms after the release when the charge was small, up to
-//! about 85 ms when a whole 4 ms tick was charged (HZ=250, 50 µs budget per 1 ms). A step still
-//! running past its deadline with its budget spent has lost its release under LET already.
+//! only when the thread runs again: 5–10 ms after the release when the charge was small, up to
+//! about 85 ms when a whole 4 ms tick was charged (HZ=250, 50 µs budget per 1 ms); counting
+//! three signals alone took 130 ms.
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
 //! gets up to one tick (1–4 ms) beyond its runtime before it is throttled; `skybus doctor`
@@ -23,24 +27,21 @@
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// The exit status of a service whose task ran away (a step past [`RUNAWAY_DEADLINES`]
-/// deadlines, or through [`RUNAWAY_BUDGETS`] budgets, without returning).
+/// The exit status of a service whose task ran away (a step through [`RUNAWAY_BUDGETS`]
+/// budgets without returning).
 pub const EXIT_RUNAWAY: i32 = 86;
 
 /// Budgets a single step may run through before it is taken for a runaway.
 pub const RUNAWAY_BUDGETS: u32 = 3;
-
-/// Deadlines after its start by which a step that is still running at a SIGXCPU is taken for
-/// a runaway: one, its release has missed its deadline with its budget spent.
-pub const RUNAWAY_DEADLINES: u64 = 1;
 
 thread_local! {
     /// SIGXCPUs since this thread's current step began.
     static STEP_OVERRUNS: Cell<u32> = const { Cell::new(0) };
     /// CLOCK_MONOTONIC when the current step began, ns; 0 between steps.
     static STEP_STARTED_NS: Cell<u64> = const { Cell::new(0) };
-    /// The reservation's deadline, ns.
+    /// The reservation's deadline, ns, and the core it runs on.
     static DEADLINE_NS: Cell<u64> = const { Cell::new(0) };
+    static CORE: Cell<usize> = const { Cell::new(0) };
     /// SIGXCPUs over the thread's life.
     static OVERRUNS: Cell<u64> = const { Cell::new(0) };
     /// The thread is a deadline task thread (other threads block SIGXCPU).
@@ -79,11 +80,10 @@ extern "C" fn on_sigxcpu(_: libc::c_int) {
         c.get()
     });
     let started = STEP_STARTED_NS.with(|c| c.get());
-    // clock_gettime is async-signal-safe.
-    let long_past = started != 0
-        && crate::time::monotonic_ns().saturating_sub(started)
-            >= RUNAWAY_DEADLINES * DEADLINE_NS.with(|c| c.get());
-    if (n >= RUNAWAY_BUDGETS || long_past) && RUNAWAY_EXIT.load(Ordering::Relaxed) {
+    if started != 0
+        && (n >= RUNAWAY_BUDGETS || past_its_deadline(started))
+        && RUNAWAY_EXIT.load(Ordering::Relaxed)
+    {
         // The process's teardown runs on this thread: still a reservation, it would be
         // throttled to its budget per period (measured: exit took 68 ms for the 1 kHz filter's
         // 50 µs budget, 3 ms of work). Leave the reservation first. A raw syscall, and _exit,
@@ -103,6 +103,21 @@ extern "C" fn on_sigxcpu(_: libc::c_int) {
             libc::_exit(EXIT_RUNAWAY)
         };
     }
+}
+
+/// Whether the step that began at `started` is past its deadline by the time it had: the
+/// time since it began, less what the platform monitor saw its core stalled meanwhile (the live
+/// stall log on the launcher's page). A step a host stall pushed past its deadline is not a
+/// runaway for that. Atomic loads and `clock_gettime` only: async-signal-safe.
+fn past_its_deadline(started: u64) -> bool {
+    let now = crate::time::monotonic_ns();
+    let stalled = crate::status::core_stalled_within(
+        CORE.with(|c| c.get()),
+        started,
+        now,
+        super::monitor::PERIOD_NS,
+    );
+    now.saturating_sub(started).saturating_sub(stalled) >= DEADLINE_NS.with(|c| c.get())
 }
 
 /// Installs the SIGXCPU handler for the process and blocks SIGXCPU on the calling thread, so
@@ -131,6 +146,7 @@ pub fn prepare_process() {
 pub fn reserve(
     runtime_ns: u64,
     deadline_ns: u64,
+    core: usize,
     slot: Option<&'static AtomicU64>,
 ) -> Result<(), std::io::Error> {
     let attr = libc::sched_attr {
@@ -158,6 +174,7 @@ pub fn reserve(
     RESERVED.with(|c| c.set(true));
     SLOT.with(|c| c.set(slot));
     DEADLINE_NS.with(|c| c.set(deadline_ns));
+    CORE.with(|c| c.set(core));
     // SAFETY: sigset operations on a local set, for the calling thread.
     unsafe {
         let mut set: libc::sigset_t = core::mem::zeroed();
@@ -194,6 +211,33 @@ pub fn release() {
     RESERVED.with(|c| c.set(false));
     SLOT.with(|c| c.set(None));
     STEP_STARTED_NS.with(|c| c.set(0));
+}
+
+/// Takes every thread of process `pid` out of its real-time class (SCHED_OTHER), before the
+/// launcher kills it: a reservation the kernel is throttling would otherwise run its share of
+/// the process's exit only at its budget per period (measured: a runaway filter killed by the
+/// health monitor took 148 ms to exit). Best effort: a thread that is gone is skipped.
+pub fn leave_realtime(pid: u32) {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return;
+    };
+    let normal = libc::sched_attr {
+        size: core::mem::size_of::<libc::sched_attr>() as u32,
+        sched_policy: libc::SCHED_OTHER as u32,
+        sched_flags: 0,
+        sched_nice: 0,
+        sched_priority: 0,
+        sched_runtime: 0,
+        sched_deadline: 0,
+        sched_period: 0,
+    };
+    for tid in tasks
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<i64>().ok())
+    {
+        // SAFETY: a valid sched_attr for thread `tid`.
+        unsafe { libc::syscall(libc::SYS_sched_setattr, tid, &normal as *const _, 0u32) };
+    }
 }
 
 /// Whether this kernel has `HRTICK_DL` on (runtime charged at a high-resolution timer, not

@@ -349,7 +349,7 @@ pub fn wakeup_probe(cpus: &[usize], secs: f64) -> Vec<(usize, bool, Percentiles)
 pub fn partitioning_checks() -> Vec<(String, String, bool, String)> {
     let mut v = Vec::new();
     let probe = std::thread::spawn(|| {
-        let r = super::deadline::reserve(100_000, 10_000_000, None);
+        let r = super::deadline::reserve(100_000, 10_000_000, 0, None);
         super::deadline::release();
         super::rt::set_normal();
         r

@@ -558,6 +558,7 @@ fn task_thread(
         deadline_ns: run.deadline_ns,
         core: run.core,
         priority: run.priority,
+        budget_ns: run.budget_ns,
     });
     let mut task = factory().map_err(fail)?;
     let checkpoint = crate::status::checkpoint_page(&run.name);
@@ -620,6 +621,7 @@ fn reserve(run: &TaskRun, live: Option<&'static crate::status::TaskSlot>) -> boo
     match deadline::reserve(
         run.budget_ns,
         run.deadline_ns,
+        run.core,
         live.map(|l| &l.budget_overruns),
     ) {
         Ok(()) => true,

@@ -1,7 +1,16 @@
 //! The launcher's health monitor: reads every flying service's status page (its heartbeat is
 //! each task's last release) and says when a task is hung — no release for its service's
 //! heartbeat timeout: stopped, dead in a loop, starved — or overrunning — more deadline misses
-//! in a row than the service allows. The supervisor then acts per `on_unhealthy`.
+//! in a row than the service allows — or running away: a release in progress past its deadline
+//! that, by the kernel's account of its thread's CPU time, has used more than its whole budget
+//! since the monitor first saw it late. The supervisor then acts by the health table.
+//!
+//! The runaway check is what finds a task that never returns under SCHED_FIFO in milliseconds
+//! instead of a heartbeat timeout, and under SCHED_DEADLINE it bounds the kernel's own
+//! detection. It cannot be fooled by the host: a vCPU the hypervisor took gives its thread no
+//! CPU time (`/proc/…/schedstat` runs on the scheduler's task clock, which leaves stolen time
+//! out where the kernel has paravirtual steal accounting), and a task preempted by higher
+//! priorities gets none either; only a step that is computing past its deadline is charged.
 
 use crate::config::Plan;
 use crate::status::{self, Mapped, ServicePage};
@@ -25,6 +34,18 @@ pub enum Unhealthy {
         /// Rejections over the last second.
         per_second: u64,
     },
+    /// A release of the task is running past its deadline and used more CPU than its budget
+    /// since it was first seen late: it is overrunning its budget (or never returns).
+    Runaway {
+        /// The task.
+        task: String,
+        /// How far past its deadline the release is.
+        late_ns: u64,
+        /// CPU time its thread used between the two looks.
+        cpu_ns: u64,
+        /// Its budget.
+        budget_ns: u64,
+    },
     /// The task missed its deadline more times in a row than the deployment allows.
     Overrunning {
         /// The task.
@@ -40,6 +61,18 @@ pub struct HealthMonitor {
     pages: HashMap<(usize, u32), Mapped<ServicePage>>,
     /// Per incarnation and task slot: (start of the current second, rejections at its start).
     rejections: HashMap<(usize, u32, usize), (u64, u64)>,
+    /// Tasks seen past their deadline.
+    late: Late,
+}
+
+/// CPU time thread `tid` of process `pid` has run, ns (the first field of its `schedstat`).
+fn thread_cpu_ns(pid: u32, tid: u64) -> Option<u64> {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/schedstat"))
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }
 
 impl HealthMonitor {
@@ -48,10 +81,10 @@ impl HealthMonitor {
     pub fn check(
         &mut self,
         plan: &Plan,
-        i: usize,
-        inc: u32,
+        (i, inc, pid): (usize, u32, u32),
         since_ns: u64,
         now: u64,
+        stalls: Option<&status::LauncherStatus>,
     ) -> Option<Unhealthy> {
         let spec = &plan.deployment.services[i];
         if !self.pages.contains_key(&(i, inc)) {
@@ -64,9 +97,14 @@ impl HealthMonitor {
             return None;
         }
         let n = (p.claimed_tasks.load(Relaxed) as usize).min(status::MAX_TASKS);
-        for slot in &p.tasks[..n] {
+        for (t, slot) in p.tasks[..n].iter().enumerate() {
             if slot.ready.load(Acquire) != 1 {
                 continue;
+            }
+            if let Some(runaway) =
+                running_away(&mut self.late, slot, (i, inc, t), pid, (now, stalls))
+            {
+                return Some(runaway);
             }
             let name = slot.name.get();
             let period_us = slot.period_ns.load(Relaxed) / 1000;
@@ -161,5 +199,139 @@ impl HealthMonitor {
     pub fn forget(&mut self, i: usize, inc: u32) {
         self.pages.remove(&(i, inc));
         self.rejections.retain(|k, _| (k.0, k.1) != (i, inc));
+        self.late.retain(|k, _| (k.0, k.1) != (i, inc));
+    }
+}
+
+/// Per incarnation and task slot seen past its deadline: (that release, its thread's CPU time
+/// then, when).
+type Late = HashMap<(usize, u32, usize), (u64, u64, u64)>;
+
+/// The runaway check of one task: its release in progress is past its deadline, was so at
+/// an earlier look too, and its thread used more than the task's budget in between.
+fn running_away(
+    late: &mut Late,
+    slot: &status::TaskSlot,
+    key: (usize, u32, usize),
+    pid: u32,
+    (now, stalls): (u64, Option<&status::LauncherStatus>),
+) -> Option<Unhealthy> {
+    let release = slot.running_since_ns.load(Relaxed);
+    let deadline = slot.deadline_ns.load(Relaxed);
+    if release == 0 || now <= release + deadline {
+        late.remove(&key);
+        return None;
+    }
+    let cpu = thread_cpu_ns(pid, slot.tid.load(Relaxed))?;
+    match late.get(&key) {
+        Some(&(seen, first, at)) if seen == release => {
+            let budget = slot.budget_ns.load(Relaxed).max(1);
+            // What the platform monitor saw the core stalled meanwhile is not the task's, on
+            // a host whose kernel charges stolen time to the thread that was running.
+            let core = slot.core.load(Relaxed) as usize;
+            let stalled = stalls.map_or(0, |s| {
+                s.stalled_within(core, at, now, crate::exec::monitor::PERIOD_NS)
+            });
+            let used = cpu.saturating_sub(first).saturating_sub(stalled);
+            (used > budget).then(|| Unhealthy::Runaway {
+                task: slot.name.get(),
+                late_ns: now - release - deadline,
+                cpu_ns: used,
+                budget_ns: budget,
+            })
+        }
+        _ => {
+            late.insert(key, (release, cpu, now));
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::time::monotonic_ns;
+
+    /// A slot for a task of 1 ms deadline and budget whose release at `release` is in progress
+    /// on thread `tid`.
+    fn slot(name: &str, tid: u64, release: u64) -> status::TaskSlot {
+        // SAFETY: a slot is atomics only, and all-zero is its empty state.
+        let s: status::TaskSlot = unsafe { core::mem::zeroed() };
+        s.name.set(name);
+        s.deadline_ns.store(1_000_000, Relaxed);
+        s.budget_ns.store(1_000_000, Relaxed);
+        s.tid.store(tid, Relaxed);
+        s.running_since_ns.store(release, Relaxed);
+        s
+    }
+
+    /// Two real threads in a release 1 ms long that never returns: one computes, one is off
+    /// the CPU (asleep, as a task is when its vCPU is stolen or a task above it runs). Only the
+    /// one that computes is running away; a release that ends is forgotten. The looks are 60 ms
+    /// apart, so a host stall shorter than 55 ms cannot take the spinner's millisecond.
+    #[test]
+    fn only_a_release_that_computes_past_its_deadline_is_running_away() {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (tx, rx) = std::sync::mpsc::channel();
+        let spawn = |spin: bool| {
+            let (stop, tx) = (stop.clone(), tx.clone());
+            std::thread::spawn(move || {
+                tx.send(unsafe { libc::gettid() } as u64).unwrap();
+                while !stop.load(Relaxed) {
+                    if spin {
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::sleep(std::time::Duration::from_millis(1));
+                    }
+                }
+            })
+        };
+        let threads = [spawn(true), spawn(false)];
+        let (spinner, sleeper) = (rx.recv().unwrap(), rx.recv().unwrap());
+        let release = monotonic_ns();
+        let pid = std::process::id();
+        let (a, b) = (
+            slot("spins", spinner, release),
+            slot("sleeps", sleeper, release),
+        );
+        let mut late = Late::new();
+        let look = |late: &mut Late, s: &status::TaskSlot, k: usize| {
+            running_away(late, s, (0, 0, k), pid, (monotonic_ns(), None))
+        };
+        // Not yet past the deadline: nothing is remembered.
+        assert_eq!(look(&mut late, &a, 0), None);
+        assert!(late.is_empty());
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        // First look past the deadline: remembered, not judged.
+        assert_eq!(look(&mut late, &a, 0), None);
+        assert_eq!(look(&mut late, &b, 1), None);
+        assert_eq!(late.len(), 2);
+        std::thread::sleep(std::time::Duration::from_millis(60));
+        match look(&mut late, &a, 0) {
+            Some(Unhealthy::Runaway {
+                task,
+                cpu_ns,
+                budget_ns,
+                late_ns,
+            }) => {
+                assert_eq!(task, "spins");
+                assert!(cpu_ns > budget_ns, "{cpu_ns} ns of CPU");
+                assert!(late_ns >= 60_000_000, "{late_ns}");
+            }
+            other => panic!("the spinner was not found: {other:?}"),
+        }
+        assert_eq!(
+            look(&mut late, &b, 1),
+            None,
+            "the sleeper is not running away"
+        );
+        // Its release ends: forgotten.
+        b.running_since_ns.store(0, Relaxed);
+        assert_eq!(look(&mut late, &b, 1), None);
+        assert!(!late.contains_key(&(0, 0, 1)));
+        stop.store(true, Relaxed);
+        for t in threads {
+            t.join().unwrap();
+        }
     }
 }

@@ -50,7 +50,7 @@ pub(super) fn supervise(
         let now = monotonic_ns();
         s.inject_due(now);
         s.resume_stopped(now);
-        s.check_health(now);
+        s.check_health(now, status);
         if let Some(b) = &bar {
             b.set_position(now.saturating_sub(s.epoch).min(s.end_ns) / 1_000_000);
             let r: u32 = s.restarts.iter().sum();
@@ -306,6 +306,7 @@ impl<'a> Supervisor<'a> {
             }
         }
         if let Some((pid, key)) = alive {
+            crate::exec::deadline::leave_realtime(pid);
             // SAFETY: a signal to a child of ours.
             unsafe { libc::kill(pid as i32, libc::SIGKILL) };
             self.condemned.insert(key);
@@ -402,7 +403,7 @@ impl<'a> Supervisor<'a> {
     }
 
     /// Kills every incarnation the health monitor finds hung or overrunning, during the run.
-    fn check_health(&mut self, now: u64) {
+    fn check_health(&mut self, now: u64, status: Option<&crate::status::LauncherStatus>) {
         if !(now > self.epoch && now < self.epoch + self.end_ns && !self.interrupted) {
             return;
         }
@@ -423,7 +424,10 @@ impl<'a> Supervisor<'a> {
             }
             let since = r.started_ns.max(self.epoch);
             let (pid, incarnation) = (r.child.id(), r.incarnation);
-            let Some(bad) = self.health.check(self.plan, i, incarnation, since, now) else {
+            let Some(bad) = self
+                .health
+                .check(self.plan, (i, incarnation, pid), since, now, status)
+            else {
                 continue;
             };
             let (task, kind, detail) = self.describe_unhealthy(i, bad);
@@ -453,6 +457,21 @@ impl<'a> Supervisor<'a> {
                 task,
                 ErrorKind::InputRejections,
                 format!("its readers rejected {per_second} samples in the last second"),
+            ),
+            health::Unhealthy::Runaway {
+                task,
+                late_ns,
+                cpu_ns,
+                budget_ns,
+            } => (
+                task,
+                ErrorKind::BudgetOverrun,
+                format!(
+                    "a release {:.1} ms past its deadline used {:.1} ms of CPU since it was first seen late (budget {:.3} ms)",
+                    late_ns as f64 / 1e6,
+                    cpu_ns as f64 / 1e6,
+                    budget_ns as f64 / 1e6
+                ),
             ),
             health::Unhealthy::Overrunning { task, misses } => (
                 task,

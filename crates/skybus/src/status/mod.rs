@@ -232,6 +232,8 @@ pub struct TaskIdentity<'a> {
     pub core: usize,
     /// Its SCHED_FIFO priority (stored as 0 when negative).
     pub priority: i32,
+    /// Its WCET budget.
+    pub budget_ns: u64,
 }
 
 /// Claims the calling thread's task slot; ports created on this thread afterwards count for it.
@@ -245,6 +247,10 @@ pub fn claim_task(id: &TaskIdentity) -> Option<&'static TaskSlot> {
     slot.core.store(id.core as u64, Ordering::Relaxed);
     slot.priority
         .store(id.priority.max(0) as u64, Ordering::Relaxed);
+    slot.budget_ns.store(id.budget_ns, Ordering::Relaxed);
+    // SAFETY: gettid has no preconditions; the calling thread is the task's.
+    slot.tid
+        .store(unsafe { libc::gettid() } as u64, Ordering::Relaxed);
     slot.ready.store(1, Ordering::Release);
     CURRENT_TASK.with(|c| c.set(i as u64));
     Some(slot)
@@ -269,7 +275,14 @@ pub fn claim_port(topic: &str, output: bool) -> Option<&'static PortSlot> {
 /// underestimate, never more than the release's own length.
 #[inline]
 pub fn core_stalled_within(core: usize, from: u64, to: u64, lead_ns: u64) -> u64 {
-    let Some(c) = LAUNCHER.get().and_then(|l| l.get().core(core)) else {
+    LAUNCHER
+        .get()
+        .map_or(0, |l| stalled_within(l.get(), core, from, to, lead_ns))
+}
+
+/// [`core_stalled_within`], on the launcher page `page`.
+fn stalled_within(page: &LauncherPage, core: usize, from: u64, to: u64, lead_ns: u64) -> u64 {
+    let Some(c) = page.core(core) else {
         return 0;
     };
     if c.last_stall_end_ns.load(Ordering::Acquire) < from {
@@ -352,6 +365,12 @@ impl LauncherStatus {
     /// The run has ended (state `RUN_ENDED`).
     pub fn set_ended(&self) {
         self.page().state.store(RUN_ENDED, Ordering::Release);
+    }
+
+    /// At most how long `core` was stalled within [from, to], from the stalls recorded live
+    /// (as [`core_stalled_within`] answers a service).
+    pub fn stalled_within(&self, core: usize, from: u64, to: u64, lead_ns: u64) -> u64 {
+        stalled_within(self.page(), core, from, to, lead_ns)
     }
 
     /// The platform monitor saw `core` stalled over [start, end].

@@ -8,7 +8,7 @@
 use std::sync::atomic::{AtomicU64, Ordering};
 
 /// `SKYSTAT` + layout version.
-pub const MAGIC: u64 = u64::from_le_bytes(*b"SKYSTAT3");
+pub const MAGIC: u64 = u64::from_le_bytes(*b"SKYSTAT4");
 /// Task slots in a service's page.
 pub const MAX_TASKS: usize = 16;
 /// Port slots in a service's page.
@@ -90,6 +90,10 @@ pub struct TaskSlot {
     pub core: AtomicU64,
     /// Its SCHED_FIFO priority.
     pub priority: AtomicU64,
+    /// Its WCET budget.
+    pub budget_ns: AtomicU64,
+    /// The kernel's id of its thread (where the health monitor reads what CPU it got).
+    pub tid: AtomicU64,
     /// Releases run.
     pub releases: AtomicU64,
     /// Releases whose response time exceeded the deadline.
