@@ -353,7 +353,7 @@ impl<T: Message> Reader<T> {
         self.stats.count_read(&mut self.was_stale, stale, age_ns);
         self.stats.mirror(self.live);
         InputRef {
-            value: best.map(|idx| &*self.view(idx)),
+            value: best.map(|idx| self.view(idx)),
             age_ns,
             stale,
             fresh,

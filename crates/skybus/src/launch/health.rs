@@ -281,7 +281,7 @@ mod tests {
                     if spin {
                         std::hint::spin_loop();
                     } else {
-                        std::thread::sleep(std::time::Duration::from_millis(1));
+                        std::thread::park();
                     }
                 }
             })
@@ -331,6 +331,7 @@ mod tests {
         assert!(!late.contains_key(&(0, 0, 1)));
         stop.store(true, Relaxed);
         for t in threads {
+            t.thread().unpark();
             t.join().unwrap();
         }
     }
