@@ -286,14 +286,14 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         "{dl:?}"
     );
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
-    // Found by its budget: the health monitor sees the release past its deadline and its
-    // thread's CPU time grow by more than its budget between two looks 5 ms apart (the kernel
-    // throttles it to 50 us per ms, so that holds at the second look), or the kernel's third
-    // SIGXCPU in the step ends it. The kernel charges an overrun at its next scheduling event
-    // (another task's wake-up, or the 4 ms tick: HZ=250, no HRTICK_DL here) and may throttle
-    // the runaway for about (charge / budget) periods, up to about 80 ms for a whole tick, in
-    // which neither can see it use CPU. Restarted at once from its checkpoint, so the
-    // autopilot holds its last rate and the capture ends close to the fault-free one.
+    // Found by its budget: the kernel's SIGXCPU that finds the step ten deadlines old (the
+    // core's stalls taken out), or its third in the step, ends it; or the health monitor sees
+    // its thread compute most of the 5 ms between two looks. The kernel charges an overrun at
+    // its next scheduling event (another task's wake-up, or the 4 ms tick: HZ=250, no
+    // HRTICK_DL here) and may throttle the runaway for about (charge / budget) periods, up to
+    // about 80 ms for a whole tick, before the signal can be taken: 15-70 ms measured.
+    // Restarted at once from its checkpoint, so the autopilot holds its last rate and the
+    // capture ends close to the fault-free one.
     assert!(
         dl.found_after_s < 0.15,
         "found after {} s: {dl:?}",

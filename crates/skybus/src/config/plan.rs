@@ -59,4 +59,24 @@ impl Plan {
             .iter()
             .find(|a| a.service == service && a.task == task)
     }
+
+    /// The deadline reservations on `core`, `(runtime, deadline)` ns each (none: no service
+    /// there flies under the deadline policy). Every reservation preempts the SCHED_FIFO
+    /// platform monitor, so a stall it saw on such a core may be their runtime: only what they
+    /// cannot have taken is excused as the platform's, in the report
+    /// (`PlatformObservation::beyond_reservations`) and live (`status::core_stalled_within`).
+    pub fn reservations_on(&self, core: usize) -> Vec<(u64, u64)> {
+        self.deployment
+            .services
+            .iter()
+            .filter(|s| self.deployment.policy_of(s) == super::Policy::Deadline)
+            .flat_map(|s| {
+                s.tasks.iter().filter(move |t| {
+                    !t.is_background()
+                        && self.assignment(&s.name, &t.name).map(|a| a.core) == Some(core)
+                })
+            })
+            .map(|t| (t.wcet_us * 1000, t.deadline_us() * 1000))
+            .collect()
+    }
 }

@@ -4,16 +4,16 @@
 //! `SCHED_FLAG_DL_OVERRUN` the kernel also sends SIGXCPU, which is counted here as the task's
 //! `budget_overruns`.
 //!
-//! A step still running at a SIGXCPU past its deadline — by the time it had, less what the
-//! platform monitor saw its core stalled meanwhile — or that runs through [`RUNAWAY_BUDGETS`]
-//! budgets without returning, is a runaway: the handler ends the process with [`EXIT_RUNAWAY`]
-//! (async-signal-safe `_exit`), and the launcher restarts it from its checkpoints. A SIGXCPU
-//! means the step spent its budget by the kernel's account, which a host stall cannot make;
-//! taking the stalls out of its elapsed time keeps a healthy step that a stall pushed past its
-//! deadline from counting as one (before, that ended the longitudinal plant in one run). The
-//! launcher's health monitor is a second detector, outside the process: it sees the release
-//! past its deadline and its thread's CPU time grow by more than a budget between two looks
-//! 5 ms apart (`launch/health.rs`), which under `fifo` is the only one.
+//! A step still running at a SIGXCPU [`RUNAWAY_DEADLINES`] deadlines after it began — by the
+//! time it had, less what the platform monitor saw its core stalled meanwhile — or that runs
+//! through [`RUNAWAY_BUDGETS`] budgets without returning, is a runaway: the handler ends the
+//! process with [`EXIT_RUNAWAY`] (async-signal-safe `_exit`), and the launcher restarts it from
+//! its checkpoints. A SIGXCPU means the step spent its budget by the kernel's account, which a
+//! host stall cannot make; taking the stalls out of its elapsed time, and asking for ten
+//! deadlines, keeps a healthy step that overran once and was pushed past its deadline from
+//! counting as one (with one deadline and the wall clock, a stall ended the longitudinal plant
+//! in one run, and a fault-free run lost its gyro filter). Under `fifo` the launcher's health
+//! monitor finds a runaway instead (`launch/health.rs`).
 //! The kernel charges an overrun at its next scheduling event (another task's wake-up, or the
 //! tick) and throttles the runaway for about (charge / budget) periods, and the signal is taken
 //! only when the thread runs again: 5–10 ms after the release when the charge was small, up to
@@ -33,6 +33,13 @@ pub const EXIT_RUNAWAY: i32 = 86;
 
 /// Budgets a single step may run through before it is taken for a runaway.
 pub const RUNAWAY_BUDGETS: u32 = 3;
+
+/// Deadlines of its own time (the core's stalls taken out) past which a step still running
+/// at a SIGXCPU is taken for a runaway. Not one: a healthy step that overran its budget once
+/// (a peer's restart makes a writer map a new connection; this VM's noise) and that a stall
+/// or the kernel's throttling pushed past its deadline is a deadline miss, not a runaway;
+/// with one, a fault-free run under `deadline` lost its gyro filter to it.
+pub const RUNAWAY_DEADLINES: u64 = 10;
 
 thread_local! {
     /// SIGXCPUs since this thread's current step began.
@@ -105,19 +112,21 @@ extern "C" fn on_sigxcpu(_: libc::c_int) {
     }
 }
 
-/// Whether the step that began at `started` is past its deadline by the time it had: the
-/// time since it began, less what the platform monitor saw its core stalled meanwhile (the live
-/// stall log on the launcher's page). A step a host stall pushed past its deadline is not a
-/// runaway for that. Atomic loads and `clock_gettime` only: async-signal-safe.
+/// Whether the step that began at `started` is [`RUNAWAY_DEADLINES`] deadlines old by the time
+/// it had: the time since it began, less what the platform monitor saw its core stalled
+/// meanwhile (the live stall log on the launcher's page). A step a host stall pushed past its
+/// deadline is not a runaway for that. Atomic loads and `clock_gettime` only:
+/// async-signal-safe.
 fn past_its_deadline(started: u64) -> bool {
     let now = crate::time::monotonic_ns();
     let stalled = crate::status::core_stalled_within(
         CORE.with(|c| c.get()),
-        started,
-        now,
+        (started, now),
         super::monitor::PERIOD_NS,
+        &[],
     );
-    now.saturating_sub(started).saturating_sub(stalled) >= DEADLINE_NS.with(|c| c.get())
+    now.saturating_sub(started).saturating_sub(stalled)
+        >= RUNAWAY_DEADLINES * DEADLINE_NS.with(|c| c.get())
 }
 
 /// Installs the SIGXCPU handler for the process and blocks SIGXCPU on the calling thread, so

@@ -158,6 +158,9 @@ pub struct TaskRun {
     pub policy: Policy,
     /// The WCET budget: the reservation's runtime under the deadline policy.
     pub budget_ns: u64,
+    /// The SCHED_DEADLINE reservations on its core, `(runtime, deadline)` ns each: the live
+    /// miss count excuses only what of a stall they cannot have run in.
+    pub core_reservations: Vec<(u64, u64)>,
     /// Start without the predecessor's checkpoint (a `restart_cold`).
     pub cold: bool,
 }
@@ -182,6 +185,7 @@ impl TaskRun {
             resync_from: Vec::new(),
             policy: Policy::Fifo,
             budget_ns: period_ns,
+            core_reservations: Vec::new(),
             cold: false,
         }
     }
@@ -416,9 +420,9 @@ fn mirror_release(l: &crate::status::TaskSlot, run: &TaskRun, release: u64, resp
         bump(&l.misses, 1);
         let stalled = crate::status::core_stalled_within(
             run.core,
-            release,
-            release + response,
+            (release, release + response),
             monitor::PERIOD_NS,
+            &run.core_reservations,
         );
         if response - stalled <= run.deadline_ns {
             // The platform's miss, not the task's (it would have met its deadline without the

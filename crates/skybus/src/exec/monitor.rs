@@ -160,25 +160,23 @@ impl PlatformObservation {
     /// that overruns its runtime by up to a tick before the kernel throttles it is not bounded
     /// so; its overruns are the interference the report names.)
     pub fn beyond_reservations(&self, core: usize, reservations: &[(u64, u64)]) -> Self {
-        let demand = |len: u64| -> u64 {
-            reservations
-                .iter()
-                .map(|&(c, d)| (len / d.max(1) + 2) * c)
-                .sum()
-        };
         let stalls = self
             .stalls
             .iter()
             .filter(|s| s.core == core)
             .filter_map(|s| {
-                let len = s.end_ns - s.start_ns + PERIOD_NS;
-                let taken = demand(len);
                 // The start moves by what they took; the lead still counts before it, so a
                 // stall left shorter than the lead may start after its end here (only this
                 // observation's `stalled_ns` reads it).
-                (taken < len).then_some(Stall {
+                let start_ns = crate::status::beyond_reservations(
+                    s.start_ns,
+                    s.end_ns,
+                    PERIOD_NS,
+                    reservations,
+                )?;
+                Some(Stall {
                     core,
-                    start_ns: s.start_ns + taken,
+                    start_ns,
                     end_ns: s.end_ns,
                 })
             })
@@ -274,6 +272,55 @@ mod tests {
         // Reservations that could fill a stall leave nothing of it.
         let r = obs.beyond_reservations(0, &[(MS, MS)]);
         assert_eq!(r.stalled_ns(0, 0, 30 * MS), 0);
+    }
+
+    /// The live count (a service's, from the launcher page's recent stalls) and the report's
+    /// excuse the same part of a stall on a core with reservations.
+    #[test]
+    fn the_live_count_takes_the_reservations_out_as_the_report_does() {
+        const MS: u64 = 1_000_000;
+        let prefix = format!("skybusmonitortest{}_", std::process::id());
+        let live = crate::status::LauncherStatus::create(&prefix, "t", &[0]).unwrap();
+        let stalls = [(10 * MS, 10 * MS + MS / 5), (20 * MS, 25 * MS)];
+        for (a, b) in stalls {
+            live.record_stall(0, a, b);
+        }
+        let obs = PlatformObservation {
+            stalls: stalls
+                .iter()
+                .map(|&(start_ns, end_ns)| Stall {
+                    core: 0,
+                    start_ns,
+                    end_ns,
+                })
+                .collect(),
+            realtime: true,
+            ..Default::default()
+        };
+        let reservations = [(50_000, MS), (200_000, 10 * MS)];
+        let report = obs.beyond_reservations(0, &reservations);
+        for (from, to) in [
+            (0, 11 * MS),
+            (19 * MS, 30 * MS),
+            (21 * MS, 23 * MS),
+            (0, 30 * MS),
+        ] {
+            assert_eq!(
+                live.stalled_within(0, (from, to), PERIOD_NS, &reservations),
+                report.stalled_ns(0, from, to),
+                "[{from}, {to}]"
+            );
+        }
+        assert_eq!(
+            live.stalled_within(0, (19 * MS, 30 * MS), PERIOD_NS, &reservations),
+            4_750_000
+        );
+        assert_eq!(
+            live.stalled_within(0, (19 * MS, 30 * MS), PERIOD_NS, &[]),
+            5_500_000
+        );
+        drop(live);
+        let _ = std::fs::remove_file(crate::status::launcher_path(&prefix));
     }
 
     #[test]

@@ -234,25 +234,6 @@ struct Judge<'a> {
     overruns: &'a [super::interference::Overrun],
 }
 
-/// The deadline reservations on `core`, `(runtime, deadline)` ns each (none: no service there
-/// flies under the deadline policy). Every reservation preempts the SCHED_FIFO platform
-/// monitor, so a stall it saw on such a core may be their runtime: only what they cannot have
-/// taken is excused as the platform's ([`PlatformObservation::beyond_reservations`]).
-fn reservations_on(plan: &Plan, core: usize) -> Vec<(u64, u64)> {
-    plan.deployment
-        .services
-        .iter()
-        .filter(|s| plan.deployment.policy_of(s) == crate::config::Policy::Deadline)
-        .flat_map(|s| {
-            s.tasks.iter().filter(move |t| {
-                !t.is_background()
-                    && plan.assignment(&s.name, &t.name).map(|a| a.core) == Some(core)
-            })
-        })
-        .map(|t| (t.wcet_us * 1000, t.deadline_us() * 1000))
-        .collect()
-}
-
 /// Task `t`'s logged misses split by cause: how many fell in a platform stall on its core, and
 /// which overlapped another task's overrun (with the culprits).
 fn attribute_misses(
@@ -264,7 +245,7 @@ fn attribute_misses(
     a: Option<&crate::config::Assignment>,
 ) -> (u64, super::interference::Interference) {
     let core = a.map(|a| a.core).unwrap_or(0);
-    let reservations = reservations_on(plan, core);
+    let reservations = plan.reservations_on(core);
     let beyond;
     let platform = if reservations.is_empty() {
         judge.platform

@@ -2,15 +2,19 @@
 //! each task's last release) and says when a task is hung — no release for its service's
 //! heartbeat timeout: stopped, dead in a loop, starved — or overrunning — more deadline misses
 //! in a row than the service allows — or running away: a release in progress past its deadline
-//! that, by the kernel's account of its thread's CPU time, has used more than its whole budget
-//! since the monitor first saw it late. The supervisor then acts by the health table.
+//! whose thread, by the kernel's account of its CPU time, computed most of the time since the
+//! monitor first saw it late, and more than its whole budget. The supervisor then acts by the
+//! health table.
 //!
 //! The runaway check is what finds a task that never returns under SCHED_FIFO in milliseconds
-//! instead of a heartbeat timeout, and under SCHED_DEADLINE it bounds the kernel's own
-//! detection. It cannot be fooled by the host: a vCPU the hypervisor took gives its thread no
-//! CPU time (`/proc/…/schedstat` runs on the scheduler's task clock, which leaves stolen time
-//! out where the kernel has paravirtual steal accounting), and a task preempted by higher
-//! priorities gets none either; only a step that is computing past its deadline is charged.
+//! instead of a heartbeat timeout. It cannot be fooled by the host: a vCPU the hypervisor took
+//! gives its thread no CPU time (`/proc/…/schedstat` runs on the scheduler's task clock, which
+//! leaves stolen time out where the kernel has paravirtual steal accounting; the platform
+//! monitor's stalls are taken out too), and a task preempted by higher priorities gets none
+//! either; only a release that is computing past its deadline is charged. Under SCHED_DEADLINE
+//! a runaway is throttled to its budget per period, so it does not compute most of the time:
+//! the kernel's SIGXCPU finds it there (`exec::deadline`), and a reservation that overran once
+//! and finishes late is a miss, not a runaway.
 
 use crate::config::Plan;
 use crate::status::{self, Mapped, ServicePage};
@@ -101,9 +105,13 @@ impl HealthMonitor {
             if slot.ready.load(Acquire) != 1 {
                 continue;
             }
-            if let Some(runaway) =
-                running_away(&mut self.late, slot, (i, inc, t), pid, (now, stalls))
-            {
+            if let Some(runaway) = running_away(
+                &mut self.late,
+                slot,
+                (i, inc, t),
+                pid,
+                (now, stalls.map(|s| (s, plan))),
+            ) {
                 return Some(runaway);
             }
             let name = slot.name.get();
@@ -214,7 +222,7 @@ fn running_away(
     slot: &status::TaskSlot,
     key: (usize, u32, usize),
     pid: u32,
-    (now, stalls): (u64, Option<&status::LauncherStatus>),
+    (now, stalls): (u64, Option<(&status::LauncherStatus, &Plan)>),
 ) -> Option<Unhealthy> {
     let release = slot.running_since_ns.load(Relaxed);
     let deadline = slot.deadline_ns.load(Relaxed);
@@ -229,11 +237,19 @@ fn running_away(
             // What the platform monitor saw the core stalled meanwhile is not the task's, on
             // a host whose kernel charges stolen time to the thread that was running.
             let core = slot.core.load(Relaxed) as usize;
-            let stalled = stalls.map_or(0, |s| {
-                s.stalled_within(core, at, now, crate::exec::monitor::PERIOD_NS)
+            let stalled = stalls.map_or(0, |(s, plan)| {
+                let reservations = plan.reservations_on(core);
+                s.stalled_within(
+                    core,
+                    (at, now),
+                    crate::exec::monitor::PERIOD_NS,
+                    &reservations,
+                )
             });
             let used = cpu.saturating_sub(first).saturating_sub(stalled);
-            (used > budget).then(|| Unhealthy::Runaway {
+            // Computing most of the time: a reservation that overran once is throttled to its
+            // budget per period and finishes its release late, which is a miss, not this.
+            (used > budget.max((now - at) / 2)).then(|| Unhealthy::Runaway {
                 task: slot.name.get(),
                 late_ns: now - release - deadline,
                 cpu_ns: used,

@@ -583,6 +583,7 @@ fn task_runs(
             cold: false,
             policy,
             budget_ns: t.wcet_us * 1000,
+            core_reservations: plan.reservations_on(a.core),
             name: t.name.clone(),
             period_ns: t.period_us * 1000,
             deadline_ns: t.deadline_us() * 1000,

@@ -273,15 +273,48 @@ pub fn claim_port(topic: &str, output: bool) -> Option<&'static PortSlot> {
 /// [`page::RECENT_STALLS`] stalls the platform monitor recorded live. Read only on a missed
 /// release: a few relaxed loads, no lock. A stall overwritten while being read can make this an
 /// underestimate, never more than the release's own length.
+/// On a core with SCHED_DEADLINE reservations, `(runtime, deadline)` ns each, only what of each
+/// stall they cannot have run in counts ([`beyond_reservations`]).
 #[inline]
-pub fn core_stalled_within(core: usize, from: u64, to: u64, lead_ns: u64) -> u64 {
-    LAUNCHER
-        .get()
-        .map_or(0, |l| stalled_within(l.get(), core, from, to, lead_ns))
+pub fn core_stalled_within(
+    core: usize,
+    (from, to): (u64, u64),
+    lead_ns: u64,
+    reservations: &[(u64, u64)],
+) -> u64 {
+    LAUNCHER.get().map_or(0, |l| {
+        stalled_within(l.get(), core, (from, to), lead_ns, reservations)
+    })
+}
+
+/// Where a stall seen over [start, end] (counted from `lead_ns` before its start) begins once
+/// the SCHED_DEADLINE reservations of its core, `(runtime, deadline)` ns each, are taken to
+/// have run first and in full: each can take at most `(⌊len / D⌋ + 2) · C` of a window of
+/// length `len`, the carried-in period included. `None` when they can have taken all of it.
+/// Every reservation preempts the SCHED_FIFO platform monitor, so that is what is left that
+/// only the platform can explain. The one rule for the report and the live count.
+pub fn beyond_reservations(
+    start: u64,
+    end: u64,
+    lead_ns: u64,
+    reservations: &[(u64, u64)],
+) -> Option<u64> {
+    let len = end - start + lead_ns;
+    let taken: u64 = reservations
+        .iter()
+        .map(|&(c, d)| (len / d.max(1) + 2) * c)
+        .sum();
+    (taken < len).then_some(start + taken)
 }
 
 /// [`core_stalled_within`], on the launcher page `page`.
-fn stalled_within(page: &LauncherPage, core: usize, from: u64, to: u64, lead_ns: u64) -> u64 {
+fn stalled_within(
+    page: &LauncherPage,
+    core: usize,
+    (from, to): (u64, u64),
+    lead_ns: u64,
+    reservations: &[(u64, u64)],
+) -> u64 {
     let Some(c) = page.core(core) else {
         return 0;
     };
@@ -291,12 +324,15 @@ fn stalled_within(page: &LauncherPage, core: usize, from: u64, to: u64, lead_ns:
     let n = c.stalls.load(Ordering::Acquire);
     let first = n.saturating_sub(page::RECENT_STALLS as u64);
     stalled_time(
-        (first..n).map(|k| {
+        (first..n).filter_map(|k| {
             let e = &c.recent[(k % page::RECENT_STALLS as u64) as usize];
-            (
+            let (start, end) = (
                 e.start_ns.load(Ordering::Relaxed),
                 e.end_ns.load(Ordering::Relaxed),
-            )
+            );
+            // An entry being overwritten may read end before start: skip it.
+            let start = beyond_reservations(start, end.max(start), lead_ns, reservations)?;
+            Some((start, end))
         }),
         from,
         to,
@@ -369,8 +405,14 @@ impl LauncherStatus {
 
     /// At most how long `core` was stalled within [from, to], from the stalls recorded live
     /// (as [`core_stalled_within`] answers a service).
-    pub fn stalled_within(&self, core: usize, from: u64, to: u64, lead_ns: u64) -> u64 {
-        stalled_within(self.page(), core, from, to, lead_ns)
+    pub fn stalled_within(
+        &self,
+        core: usize,
+        (from, to): (u64, u64),
+        lead_ns: u64,
+        reservations: &[(u64, u64)],
+    ) -> u64 {
+        stalled_within(self.page(), core, (from, to), lead_ns, reservations)
     }
 
     /// The platform monitor saw `core` stalled over [start, end].
