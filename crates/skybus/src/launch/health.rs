@@ -142,29 +142,7 @@ impl HealthMonitor {
             .health_rule(spec, crate::config::ErrorKind::InputRejections)
             .per_second
             .unwrap_or(u64::MAX);
-        let n_ports = (p.claimed_ports.load(Relaxed) as usize).min(status::MAX_PORTS);
-        for (t, slot) in p.tasks[..n].iter().enumerate() {
-            let rejected: u64 = p.ports[..n_ports]
-                .iter()
-                .filter(|q| q.ready.load(Acquire) == 1 && q.task.load(Relaxed) == t as u64)
-                .map(|q| q.rejected.load(Relaxed))
-                .sum();
-            let window = self
-                .rejections
-                .entry((i, inc, t))
-                .or_insert((now, rejected));
-            if now - window.0 >= 1_000_000_000 {
-                let per_second = rejected - window.1;
-                *window = (now, rejected);
-                if per_second > limit {
-                    return Some(Unhealthy::Rejecting {
-                        task: slot.name.get(),
-                        per_second,
-                    });
-                }
-            }
-        }
-        None
+        rejecting(&mut self.rejections, p, (i, inc), limit, now)
     }
 
     /// Starts watching incarnation `inc` of service `i` (its page, once it exists), so that
@@ -209,6 +187,38 @@ impl HealthMonitor {
         self.rejections.retain(|k, _| (k.0, k.1) != (i, inc));
         self.late.retain(|k, _| (k.0, k.1) != (i, inc));
     }
+}
+
+/// The input-rejections check of one incarnation's tasks: a task whose readers rejected more
+/// than `limit` samples over the last second (a window per task, in `rejections`).
+fn rejecting(
+    rejections: &mut HashMap<(usize, u32, usize), (u64, u64)>,
+    p: &ServicePage,
+    (i, inc): (usize, u32),
+    limit: u64,
+    now: u64,
+) -> Option<Unhealthy> {
+    let n = (p.claimed_tasks.load(Relaxed) as usize).min(status::MAX_TASKS);
+    let n_ports = (p.claimed_ports.load(Relaxed) as usize).min(status::MAX_PORTS);
+    for (t, slot) in p.tasks[..n].iter().enumerate() {
+        let rejected: u64 = p.ports[..n_ports]
+            .iter()
+            .filter(|q| q.ready.load(Acquire) == 1 && q.task.load(Relaxed) == t as u64)
+            .map(|q| q.rejected.load(Relaxed))
+            .sum();
+        let window = rejections.entry((i, inc, t)).or_insert((now, rejected));
+        if now - window.0 >= 1_000_000_000 {
+            let per_second = rejected - window.1;
+            *window = (now, rejected);
+            if per_second > limit {
+                return Some(Unhealthy::Rejecting {
+                    task: slot.name.get(),
+                    per_second,
+                });
+            }
+        }
+    }
+    None
 }
 
 /// Per incarnation and task slot seen past its deadline: (that release, its thread's CPU time
