@@ -2,9 +2,10 @@
 //!
 //! * **Single writer**: every topic's service is created with `max_publishers = 1`; a second
 //!   [`Writer`] is refused with [`BusError::SecondWriter`].
-//! * **Latest value, LET reads**: a [`Reader`] drains its iceoryx2 queue into a small fixed ring and
-//!   answers "the newest valid sample whose `logical_ns` ≤ t" ([`Reader::read_at`]), so a consumer
-//!   sees exactly what the logical timeline allows, however early the producer ran.
+//! * **Latest value, LET reads**: a [`Reader`] drains its iceoryx2 queue into a small fixed ring
+//!   of the samples themselves (held, not copied: `reader.rs`) and answers "the newest valid
+//!   sample whose `logical_ns` ≤ t" ([`Reader::read_at`], or [`Reader::read_ref_at`] in place),
+//!   so a consumer sees exactly what the logical timeline allows, however early the producer ran.
 //! * **Safe overflow + history**: the queue overwrites its oldest entry instead of blocking the
 //!   writer; a late subscriber gets the last value from the service's history.
 //! * **Validation**: every received payload goes through [`Message::validate`]; rejected samples
