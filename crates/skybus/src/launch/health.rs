@@ -221,6 +221,13 @@ fn rejecting(
     None
 }
 
+/// Whether a thread that used `used_ns` of CPU in `window_ns` computed most of the time, and
+/// more than its budget: a runaway. A reservation that overran once is throttled to its budget
+/// per period and finishes its release late, which is a miss, not this.
+fn computing(used_ns: u64, window_ns: u64, budget_ns: u64) -> bool {
+    used_ns > budget_ns.max(window_ns / 2)
+}
+
 /// Per incarnation and task slot seen past its deadline: (that release, its thread's CPU time
 /// then, when).
 type Late = HashMap<(usize, u32, usize), (u64, u64, u64)>;
@@ -257,9 +264,7 @@ fn running_away(
                 )
             });
             let used = cpu.saturating_sub(first).saturating_sub(stalled);
-            // Computing most of the time: a reservation that overran once is throttled to its
-            // budget per period and finishes its release late, which is a miss, not this.
-            (used > budget.max((now - at) / 2)).then(|| Unhealthy::Runaway {
+            computing(used, now - at, budget).then(|| Unhealthy::Runaway {
                 task: slot.name.get(),
                 late_ns: now - release - deadline,
                 cpu_ns: used,
@@ -291,10 +296,30 @@ mod tests {
         s
     }
 
+    #[test]
+    fn a_runaway_computes_most_of_the_time_and_more_than_its_budget() {
+        const MS: u64 = 1_000_000;
+        assert!(computing(4 * MS, 5 * MS, 50_000), "a SCHED_FIFO runaway");
+        assert!(
+            !computing(250_000, 5 * MS, 50_000),
+            "throttled to 50 us per ms"
+        );
+        assert!(
+            !computing(MS / 2, 600_000, MS),
+            "most of the time, not a budget"
+        );
+        assert!(
+            !computing(0, 80 * MS, 50_000),
+            "throttled for a whole tick's overrun"
+        );
+    }
+
     /// Two real threads in a release 1 ms long that never returns: one computes, one is off
-    /// the CPU (asleep, as a task is when its vCPU is stolen or a task above it runs). Only the
-    /// one that computes is running away; a release that ends is forgotten. The looks are 60 ms
-    /// apart, so a host stall shorter than 55 ms cannot take the spinner's millisecond.
+    /// the CPU (parked, as a task is when its vCPU is stolen or a task above it runs). The
+    /// monitor reads each one's CPU time by the thread id on its slot; the one off the CPU is
+    /// never running away, and the spinner is exactly when it computed most of the 60 ms
+    /// between the looks (on a loaded host it may not have: then it is not, and that is said);
+    /// a release that ends is forgotten.
     #[test]
     fn only_a_release_that_computes_past_its_deadline_is_running_away() {
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -302,7 +327,7 @@ mod tests {
         let spawn = |spin: bool| {
             let (stop, tx) = (stop.clone(), tx.clone());
             std::thread::spawn(move || {
-                tx.send(unsafe { libc::gettid() } as u64).unwrap();
+                tx.send((spin, unsafe { libc::gettid() } as u64)).unwrap();
                 while !stop.load(Relaxed) {
                     if spin {
                         std::hint::spin_loop();
@@ -313,7 +338,9 @@ mod tests {
             })
         };
         let threads = [spawn(true), spawn(false)];
-        let (spinner, sleeper) = (rx.recv().unwrap(), rx.recv().unwrap());
+        let tids: Vec<(bool, u64)> = vec![rx.recv().unwrap(), rx.recv().unwrap()];
+        let tid = |spin: bool| tids.iter().find(|t| t.0 == spin).unwrap().1;
+        let (spinner, sleeper) = (tid(true), tid(false));
         let release = monotonic_ns();
         let pid = std::process::id();
         let (a, b) = (
@@ -332,8 +359,17 @@ mod tests {
         assert_eq!(look(&mut late, &a, 0), None);
         assert_eq!(look(&mut late, &b, 1), None);
         assert_eq!(late.len(), 2);
+        let (cpu0, t0) = (thread_cpu_ns(pid, spinner).unwrap(), monotonic_ns());
         std::thread::sleep(std::time::Duration::from_millis(60));
-        match look(&mut late, &a, 0) {
+        let verdict = look(&mut late, &a, 0);
+        let (cpu1, t1) = (thread_cpu_ns(pid, spinner).unwrap(), monotonic_ns());
+        // The spinner's CPU time is read: it grew (a sixth of a core over 60 ms at least).
+        assert!(
+            cpu1 - cpu0 > 10_000_000,
+            "the spinner ran {} ns",
+            cpu1 - cpu0
+        );
+        match verdict {
             Some(Unhealthy::Runaway {
                 task,
                 cpu_ns,
@@ -341,10 +377,20 @@ mod tests {
                 late_ns,
             }) => {
                 assert_eq!(task, "spins");
-                assert!(cpu_ns > budget_ns, "{cpu_ns} ns of CPU");
+                assert!(cpu_ns > budget_ns.max(30_000_000), "{cpu_ns} ns of CPU");
                 assert!(late_ns >= 60_000_000, "{late_ns}");
             }
-            other => panic!("the spinner was not found: {other:?}"),
+            None => {
+                // Only if the host gave it less than half of the window (measured around it).
+                assert!(
+                    (cpu1 - cpu0) < (t1 - t0) / 2 + 5_000_000,
+                    "the spinner computed {} of {} ns and was not found",
+                    cpu1 - cpu0,
+                    t1 - t0
+                );
+                eprintln!("note: the spinner got under half of a core: not a runaway");
+            }
+            other => panic!("{other:?}"),
         }
         assert_eq!(
             look(&mut late, &b, 1),
