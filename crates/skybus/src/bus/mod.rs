@@ -441,21 +441,10 @@ impl<T: Message> Writer<T> {
     /// building it on the stack and copying it in would cost a memcpy). Stamped, validated and
     /// corrupted (when a fault says so) as `publish` does; a refused sample is not sent.
     pub fn publish_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<(), BusError> {
-        let sample = self.publisher.loan_uninit().map_err(|e| BusError::Send {
-            topic: self.topic.clone(),
-            reason: format!("{e:?}"),
-        })?;
-        let mut sample = sample.write_payload(T::default());
+        let mut sample = self.loan(T::default())?;
         fill(sample.payload_mut());
         self.stamp_and_check(sample.payload_mut())?;
-        sample.send().map_err(|e| BusError::Send {
-            topic: self.topic.clone(),
-            reason: format!("{e:?}"),
-        })?;
-        self.seq += 1;
-        self.stats.published += 1;
-        self.stats.mirror(self.live);
-        Ok(())
+        self.send(sample)
     }
 
     /// Sends without validation: only for fault-injection tests that must put a bad sample on
@@ -469,11 +458,27 @@ impl<T: Message> Writer<T> {
     }
 
     fn send_unchecked(&mut self, msg: T) -> Result<(), BusError> {
+        let sample = self.loan(msg)?;
+        self.send(sample)
+    }
+
+    /// A loaned sample of shared memory holding `msg`.
+    fn loan(
+        &self,
+        msg: T,
+    ) -> Result<iceoryx2::sample_mut::SampleMut<ipc::Service, T, ()>, BusError> {
         let sample = self.publisher.loan_uninit().map_err(|e| BusError::Send {
             topic: self.topic.clone(),
             reason: format!("{e:?}"),
         })?;
-        let sample = sample.write_payload(msg);
+        Ok(sample.write_payload(msg))
+    }
+
+    /// Sends a loaned sample and counts it.
+    fn send(
+        &mut self,
+        sample: iceoryx2::sample_mut::SampleMut<ipc::Service, T, ()>,
+    ) -> Result<(), BusError> {
         sample.send().map_err(|e| BusError::Send {
             topic: self.topic.clone(),
             reason: format!("{e:?}"),

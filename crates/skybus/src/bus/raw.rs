@@ -335,12 +335,7 @@ impl RawReader {
                 continue;
             }
             let h = header_of(bytes);
-            match self.last_seq {
-                Some(prev) if h.seq > prev + 1 => self.stats.dropped += h.seq - prev - 1,
-                Some(prev) if h.seq <= prev => self.stats.writer_restarts += 1,
-                _ => {}
-            }
-            self.last_seq = Some(h.seq);
+            self.stats.count_sequence(&mut self.last_seq, h.seq, false);
             let verdict = check_bytes(&self.layout, &self.names, bytes).and_then(|()| {
                 match self.last_logical {
                     Some(prev)

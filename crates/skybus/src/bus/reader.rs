@@ -69,9 +69,9 @@ pub struct Reader<T: Message> {
     /// that counts (the next sample is checked before it takes it, so a rejected one evicts
     /// nothing; until then it may hold the last evicted sample, not yet released).
     ring: [Option<Held<T>>; SLOTS],
-    /// Accepted samples the ring keeps (`qos::depth(size_of::<T>()).ring`), and its slots in use.
+    /// Accepted samples the ring keeps (`qos::depth(size_of::<T>()).ring`); it uses one slot
+    /// more ([`Reader::slots`]).
     depth: usize,
-    slots: usize,
     len: usize,
     head: usize,
     last_logical: Option<u64>,
@@ -117,7 +117,6 @@ impl<T: Message> Reader<T> {
             _service: service,
             ring: core::array::from_fn(|_| None),
             depth,
-            slots: depth + 1,
             len: 0,
             head: 0,
             last_logical: None,
@@ -142,6 +141,11 @@ impl<T: Message> Reader<T> {
     /// The topic this reader reads.
     pub fn topic(&self) -> &str {
         &self.topic
+    }
+
+    /// Ring slots in use: the accepted samples and the receiving slot.
+    fn slots(&self) -> usize {
+        self.depth + 1
     }
 
     /// Accepted samples this reader keeps for reads at earlier logical times: `qos::RING` for
@@ -229,7 +233,7 @@ impl<T: Message> Reader<T> {
             log.log(stamped);
         }
         self.accepted += 1;
-        self.head = (self.head + 1) % self.slots;
+        self.head = (self.head + 1) % self.slots();
         self.len = (self.len + 1).min(self.depth);
         // The slot now at `head` holds the sample that fell out of the ring, if one did: it is
         // released once the new one has been handed out ([`Reader::release_evicted`]), or at
@@ -247,16 +251,8 @@ impl<T: Message> Reader<T> {
     /// place) and counts it; true when it is fit to become the newest.
     fn accept(&mut self, h: &Header, msg: &T) -> bool {
         self.stats.received += 1;
-        // Sequence gaps are drops (queue overflow); a reset means the writer restarted.
-        match self.last_seq {
-            Some(prev) if h.seq > prev + 1 && self.subsampling => {
-                self.stats.overwritten += h.seq - prev - 1
-            }
-            Some(prev) if h.seq > prev + 1 => self.stats.dropped += h.seq - prev - 1,
-            Some(prev) if h.seq <= prev => self.stats.writer_restarts += 1,
-            _ => {}
-        }
-        self.last_seq = Some(h.seq);
+        self.stats
+            .count_sequence(&mut self.last_seq, h.seq, self.subsampling);
         let verdict = validate_header(h)
             .and_then(|()| msg.validate_payload())
             .and_then(|()| match self.last_logical {
@@ -326,7 +322,7 @@ impl<T: Message> Reader<T> {
         self.read_time_ns = t;
         self.poll();
         let best = (0..self.len)
-            .map(|i| (self.head + self.slots - 1 - i) % self.slots)
+            .map(|i| (self.head + self.slots() - 1 - i) % self.slots())
             .find(|&idx| self.header_at(idx).logical_ns <= t);
         let (age_ns, stale, fresh) = match best {
             None => (u64::MAX, true, false),
@@ -378,7 +374,7 @@ impl<T: Message> Reader<T> {
         }
         while self.drained < self.accepted {
             let back = (self.accepted - self.drained) as usize;
-            let idx = (self.head + self.slots - back) % self.slots;
+            let idx = (self.head + self.slots() - back) % self.slots();
             if self.header_at(idx).logical_ns > t {
                 self.stats.mirror(self.live);
                 return handed;

@@ -40,6 +40,24 @@ pub struct ReaderStats {
 }
 
 impl ReaderStats {
+    /// Counts one received sample's sequence number against the last one (`last_seq`, then
+    /// updated): a gap is a drop (queue overflow), or superseded samples on a reader that
+    /// `subsamples` a faster producer; a reset means the writer restarted.
+    pub(crate) fn count_sequence(
+        &mut self,
+        last_seq: &mut Option<u64>,
+        seq: u64,
+        subsamples: bool,
+    ) {
+        match *last_seq {
+            Some(prev) if seq > prev + 1 && subsamples => self.overwritten += seq - prev - 1,
+            Some(prev) if seq > prev + 1 => self.dropped += seq - prev - 1,
+            Some(prev) if seq <= prev => self.writer_restarts += 1,
+            _ => {}
+        }
+        *last_seq = Some(seq);
+    }
+
     /// Counts one read: a stale one, and the start of a stale episode with the age at which it
     /// was detected. `was_stale` is the reader's state from its previous read.
     pub(crate) fn count_read(&mut self, was_stale: &mut bool, stale: bool, age_ns: u64) {

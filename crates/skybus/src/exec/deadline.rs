@@ -68,6 +68,19 @@ pub fn set_runaway_exit(exit: bool) {
     RUNAWAY_EXIT.store(exit, Ordering::Relaxed);
 }
 
+/// The `sched_attr` of SCHED_OTHER at nice 0: what a runaway's thread, and a condemned
+/// process's threads, are moved to before they exit.
+const NORMAL: libc::sched_attr = libc::sched_attr {
+    size: core::mem::size_of::<libc::sched_attr>() as u32,
+    sched_policy: libc::SCHED_OTHER as u32,
+    sched_flags: 0,
+    sched_nice: 0,
+    sched_priority: 0,
+    sched_runtime: 0,
+    sched_deadline: 0,
+    sched_period: 0,
+};
+
 /// SIGXCPUs that reached a thread without a reservation (the kernel sends the signal to the
 /// process; it is meant for the overrunning thread, which is the one running).
 pub static UNATTRIBUTED_OVERRUNS: AtomicU64 = AtomicU64::new(0);
@@ -95,18 +108,8 @@ extern "C" fn on_sigxcpu(_: libc::c_int) {
         // throttled to its budget per period (measured: exit took 68 ms for the 1 kHz filter's
         // 50 µs budget, 3 ms of work). Leave the reservation first. A raw syscall, and _exit,
         // are async-signal-safe; the launcher restarts the service.
-        let normal = libc::sched_attr {
-            size: core::mem::size_of::<libc::sched_attr>() as u32,
-            sched_policy: libc::SCHED_OTHER as u32,
-            sched_flags: 0,
-            sched_nice: 0,
-            sched_priority: 0,
-            sched_runtime: 0,
-            sched_deadline: 0,
-            sched_period: 0,
-        };
         unsafe {
-            libc::syscall(libc::SYS_sched_setattr, 0, &normal as *const _, 0u32);
+            libc::syscall(libc::SYS_sched_setattr, 0, &NORMAL as *const _, 0u32);
             libc::_exit(EXIT_RUNAWAY)
         };
     }
@@ -230,22 +233,12 @@ pub fn leave_realtime(pid: u32) {
     let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
         return;
     };
-    let normal = libc::sched_attr {
-        size: core::mem::size_of::<libc::sched_attr>() as u32,
-        sched_policy: libc::SCHED_OTHER as u32,
-        sched_flags: 0,
-        sched_nice: 0,
-        sched_priority: 0,
-        sched_runtime: 0,
-        sched_deadline: 0,
-        sched_period: 0,
-    };
     for tid in tasks
         .flatten()
         .filter_map(|e| e.file_name().to_str()?.parse::<i64>().ok())
     {
         // SAFETY: a valid sched_attr for thread `tid`.
-        unsafe { libc::syscall(libc::SYS_sched_setattr, tid, &normal as *const _, 0u32) };
+        unsafe { libc::syscall(libc::SYS_sched_setattr, tid, &NORMAL as *const _, 0u32) };
     }
 }
 

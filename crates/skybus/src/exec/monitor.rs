@@ -132,6 +132,23 @@ impl PlatformMonitor {
 }
 
 impl PlatformObservation {
+    /// An observation of `stalls`, `(start, end)` ns, on core 0 (for tests).
+    #[cfg(test)]
+    pub(crate) fn of_core_0(stalls: &[(u64, u64)]) -> Self {
+        Self {
+            stalls: stalls
+                .iter()
+                .map(|&(start_ns, end_ns)| Stall {
+                    core: 0,
+                    start_ns,
+                    end_ns,
+                })
+                .collect(),
+            realtime: true,
+            ..Default::default()
+        }
+    }
+
     /// At most how long `core` was stalled within [from, to] (CLOCK_MONOTONIC ns). A stall is
     /// seen when the monitor wakes late; it may have begun any time after the monitor's wake
     /// before, so each counts from one monitor period before its late wake-up (the bound is the
@@ -285,18 +302,7 @@ mod tests {
         for (a, b) in stalls {
             live.record_stall(0, a, b);
         }
-        let obs = PlatformObservation {
-            stalls: stalls
-                .iter()
-                .map(|&(start_ns, end_ns)| Stall {
-                    core: 0,
-                    start_ns,
-                    end_ns,
-                })
-                .collect(),
-            realtime: true,
-            ..Default::default()
-        };
+        let obs = PlatformObservation::of_core_0(&stalls);
         let reservations = [(50_000, MS), (200_000, 10 * MS)];
         let report = obs.beyond_reservations(0, &reservations);
         for (from, to) in [

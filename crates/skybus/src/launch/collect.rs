@@ -618,24 +618,11 @@ fn write_hlogs(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::exec::monitor::Stall;
 
     const MS: u64 = 1_000_000;
 
     fn platform(stalls: &[(u64, u64)]) -> PlatformObservation {
-        PlatformObservation {
-            stalls: stalls
-                .iter()
-                .map(|&(start_ns, end_ns)| Stall {
-                    core: 0,
-                    start_ns,
-                    end_ns,
-                })
-                .collect(),
-            realtime: true,
-            steal_ms: Vec::new(),
-            unrecorded_stalls: 0,
-        }
+        PlatformObservation::of_core_0(stalls)
     }
 
     #[test]

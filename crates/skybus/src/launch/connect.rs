@@ -94,7 +94,7 @@ impl Connect {
                 max_subscribers: qos::MAX_SUBSCRIBERS,
                 max_nodes: qos::MAX_NODES,
                 history_size: qos::HISTORY,
-                subscriber_max_buffer_size: qos::MAX_BUFFER,
+                subscriber_max_buffer_size: qos::depth(0).max_buffer,
                 subscriber_max_borrowed_samples: qos::depth(0).borrowed(),
                 enable_safe_overflow: true,
             },
