@@ -5,6 +5,11 @@
 //!   process, released by the executor at absolute times on SCHED_FIFO, phase-aligned: the
 //!   source at 0 with a 100 µs LET, the filter at 100 µs (core 1), the sink at 200 µs. A
 //!   stage reads its input at its release, so its hop latency is the designed phase step.
+//! * **skybus-group**: the same three tasks as one service whose tasks are a task group on
+//!   core 0 (`group = "pipe"`): one thread wakes once per period and steps source, filter and
+//!   sink in order, the filter and sink right after their producers, each under its own LET.
+//!   The deployment uses one core, so the launcher monitors one. Its hops are function calls
+//!   in one thread and iceoryx2 topics inside one process — comparable with Copper's.
 //! * **dora-rs** 1.1 (`bench/peers/dora`, Rust nodes on `dora-node-api`): three processes under
 //!   `dora run`, the source on dora's 1 ms timer, filter and sink woken by each message.
 //! * **Copper** 1.3 (`bench/peers/copper`): one process; its runtime calls the three tasks one
@@ -43,9 +48,13 @@ fn main() {
     std::fs::create_dir_all(&base).unwrap();
     let mut rows = vec![];
     let mut notes = vec![];
-    match run_skybus(&base.join("skybus"), secs) {
+    match run_skybus(&base.join("skybus"), secs, false) {
         Ok(r) => rows.push(r),
         Err(e) => notes.push(format!("skybus: {e}")),
+    }
+    match run_skybus(&base.join("skybus-group"), secs, true) {
+        Ok(r) => rows.push(r),
+        Err(e) => notes.push(format!("skybus-group: {e}")),
     }
     match run_dora(&base.join("dora"), secs) {
         Ok(r) => rows.push(r),
@@ -55,10 +64,10 @@ fn main() {
         Ok(r) => rows.push(r),
         Err(e) => notes.push(format!("Copper: {e}")),
     }
-    let sky = rows.iter().find(|r| r.framework == "skybus").cloned();
     let mut ratios = serde_json::Map::new();
-    if let Some(s) = &sky {
-        for r in rows.iter().filter(|r| r.framework != "skybus") {
+    for s in rows.iter().filter(|r| r.framework.starts_with("skybus")) {
+        let sky = s.framework.replace('-', "_");
+        for r in rows.iter().filter(|r| !r.framework.starts_with("skybus")) {
             let name = r.framework.to_lowercase().replace('-', "_");
             for (fig, a, b) in [
                 ("period_error_p99", r.period_error.p99, s.period_error.p99),
@@ -68,7 +77,7 @@ fn main() {
                 ("e2e_max", r.e2e.max, s.e2e.max),
             ] {
                 if b > 0.0 {
-                    ratios.insert(format!("{name}_over_skybus_{fig}"), (a / b).into());
+                    ratios.insert(format!("{name}_over_{sky}_{fig}"), (a / b).into());
                 }
             }
         }
@@ -97,7 +106,7 @@ fn main() {
 fn print_table(rows: &[Row], secs: u64) {
     println!("{secs} s per framework, 1 kHz, 64 B; µs (p50 / p99 / p99.9 / max)");
     println!(
-        "{:<9} {:>7} {:>5} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8}",
+        "{:<12} {:>7} {:>5} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8}",
         "",
         "msgs",
         "lost",
@@ -110,7 +119,7 @@ fn print_table(rows: &[Row], secs: u64) {
     );
     for r in rows {
         println!(
-            "{:<9} {:>7} {:>5} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8.1}",
+            "{:<12} {:>7} {:>5} {:>5} {:>30} {:>30} {:>30} {:>30} {:>8.1}",
             r.framework,
             r.received,
             r.lost,
@@ -235,13 +244,22 @@ fn with_fifo(program: &Path, fifo: bool) -> Command {
     }
 }
 
-fn run_skybus(dir: &Path, secs: u64) -> Result<Row, String> {
+/// The skybus pipeline: three services (`grouped = false`) or one service whose three tasks are
+/// a task group on core 0.
+fn run_skybus(dir: &Path, secs: u64, grouped: bool) -> Result<Row, String> {
     std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
     let relay = common::workspace_binary("relay", "relay")?;
     let mut s = format!(
-        "name = \"peers-pipeline\"\ncores = [0, 1]\nduration_s = {secs}\nseed = 1\nbase_tick_us = 100\n\
-         [exec]\nrealtime = \"auto\"\nstart_delay_ms = 200\n"
+        "name = \"peers-pipeline\"\ncores = {}\nduration_s = {secs}\nseed = 1\nbase_tick_us = 100\n\
+         [exec]\nrealtime = \"auto\"\nstart_delay_ms = 200\n",
+        if grouped { "[0]" } else { "[0, 1]" }
     );
+    if grouped {
+        s += &format!(
+            "[[service]]\nname = \"pipeline\"\nbinary = \"{}\"\n",
+            relay.display()
+        );
+    }
     for (i, (name, kind, core, offset, input, output)) in [
         ("source", "relay-source", 0, 0, None, Some("pipe.a")),
         ("filter", "relay", 1, 100, Some("pipe.a"), Some("pipe.b")),
@@ -250,11 +268,18 @@ fn run_skybus(dir: &Path, secs: u64) -> Result<Row, String> {
     .into_iter()
     .enumerate()
     {
-        s += &format!(
-            "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n[[service.task]]\nname = \"t{i}\"\n\
-             kind = \"{kind}\"\nperiod_us = 1000\ndeadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = {core}\n",
-            relay.display()
-        );
+        if grouped {
+            s += &format!(
+                "[[service.task]]\nname = \"t{i}\"\nkind = \"{kind}\"\nperiod_us = 1000\n\
+                 deadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = 0\ngroup = \"pipe\"\n"
+            );
+        } else {
+            s += &format!(
+                "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n[[service.task]]\nname = \"t{i}\"\n\
+                 kind = \"{kind}\"\nperiod_us = 1000\ndeadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = {core}\n",
+                relay.display()
+            );
+        }
         if let Some(t) = input {
             s += &format!("inputs = {{ in = \"{t}\" }}\n");
         }
@@ -282,8 +307,12 @@ fn run_skybus(dir: &Path, secs: u64) -> Result<Row, String> {
     let (src, filter, sink) = (task("t0"), task("t1"), task("t2"));
     let received = sink["counters"]["received"].as_u64().unwrap_or(0);
     Ok(Row {
-        framework: "skybus".into(),
-        hops: "between processes (iceoryx2), read at the next stage's release",
+        framework: if grouped { "skybus-group" } else { "skybus" }.into(),
+        hops: if grouped {
+            "one thread, iceoryx2 topics in one process, each stage right after its producer"
+        } else {
+            "between processes (iceoryx2), read at the next stage's release"
+        },
         received,
         lost: sink["counters"]["lost"].as_u64().unwrap_or(0),
         late: Some(

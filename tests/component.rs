@@ -461,3 +461,72 @@ fn a_failed_start_prints_the_one_real_error_and_which_services_it_stopped() {
         "{err}"
     );
 }
+
+/// The relay pipeline as one service whose three tasks are a task group: one thread steps
+/// source, filter and sink each millisecond, the filter and sink right after their producers
+/// (each still under its own LET), so only a round skipped whole can lose a token.
+#[test]
+fn a_task_group_runs_a_pipeline_on_one_thread() {
+    let _turn = exclusive();
+    let relay = workspace_bin("relay");
+    let dir = scratch("component-group");
+    let mut s = String::from(
+        "name = \"grouped\"\ncores = [0, 1]\nduration_s = 3\nseed = 1\nbase_tick_us = 100\n\
+         [exec]\nrealtime = \"auto\"\n",
+    );
+    s += &format!(
+        "[[service]]\nname = \"pipeline\"\nbinary = \"{}\"\n",
+        relay.display()
+    );
+    // Listed out of order: the group runs them by release.
+    for (i, (kind, offset, input, output)) in [
+        ("relay-sink", 200, Some("pipe.b"), None),
+        ("relay-source", 0, None, Some("pipe.a")),
+        ("relay", 100, Some("pipe.a"), Some("pipe.b")),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        s += &format!(
+            "[[service.task]]\nname = \"t{i}\"\nkind = \"{kind}\"\nperiod_us = 1000\n\
+             deadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = 0\ngroup = \"pipe\"\n"
+        );
+        if let Some(t) = input {
+            s += &format!("inputs = {{ in = \"{t}\" }}\n");
+        }
+        if let Some(t) = output {
+            s += &format!("outputs = {{ out = \"{t}\" }}\n");
+        }
+    }
+    s += "[record]\ntopics = []\n";
+    let cfg = write_deployment(&dir, "grouped.toml", &s);
+    let check = run_ok(skybus().args(["check", "--json"]).arg(&cfg));
+    let c: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
+    let text = c.to_string();
+    assert!(text.contains("\"wcet_before_ns\":60000"), "the sink waits for two budgets: {text}");
+    let out = run_ok(
+        skybus()
+            .args(["run", "--quiet", "--json", "--out"])
+            .arg(&dir)
+            .arg(&cfg),
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (sink, source, filter) = (task(&r, "t0"), task(&r, "t1"), task(&r, "t2"));
+    let thread = |t: &serde_json::Value| t["threads"][0].as_u64().unwrap();
+    assert!(thread(&sink) != 0);
+    assert_eq!(thread(&sink), thread(&source), "{sink}\n{source}");
+    assert_eq!(thread(&sink), thread(&filter));
+    for t in [&sink, &source, &filter] {
+        assert_eq!(t["group"], "pipeline/pipe", "{t}");
+        assert_eq!(t["priority"], sink["priority"]);
+    }
+    let received = sink["counters"]["received"].as_u64().unwrap();
+    let lost = sink["counters"]["lost"].as_u64().unwrap();
+    assert!(received > 2_500, "{sink}");
+    // Only a round skipped whole (the host stalled the thread past a period) loses a token.
+    assert!(lost <= source["skipped"].as_u64().unwrap(), "{sink}\n{source}");
+    // The sink reads the source's token the microseconds after it was made, not one phase
+    // step (200 µs) later: a median of 100 µs would take a stall in every other round.
+    let e2e = sink["histograms"]["e2e"]["p50"].as_f64().unwrap();
+    assert!(e2e < 100.0, "{e2e} µs: {sink}");
+}

@@ -331,6 +331,10 @@ pub struct TaskSpec {
     /// Parameters for the task's kind (`[service.task.params]`), handed to its constructor.
     #[serde(default)]
     pub params: Option<toml::Table>,
+    /// A task group of its service: the group's tasks (same period, same core) run on one
+    /// thread, one wake-up per period, in release order ([`super::group`]).
+    #[serde(default)]
+    pub group: Option<String>,
 }
 
 /// A task's scheduling class.

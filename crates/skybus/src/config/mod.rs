@@ -10,6 +10,7 @@ pub mod bundle;
 pub mod catalog;
 mod deployment;
 pub mod fault;
+pub mod group;
 pub mod health;
 mod overrides;
 mod plan;

@@ -232,6 +232,7 @@ impl Deployment {
                 }
                 self.check_task(file, &tk, t)?;
             }
+            super::group::check(file, &sk, s, self.policy_of(s))?;
         }
         Ok(())
     }

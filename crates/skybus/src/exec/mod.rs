@@ -163,6 +163,9 @@ pub struct TaskRun {
     pub core_reservations: Vec<(u64, u64)>,
     /// Start without the predecessor's checkpoint (a `restart_cold`).
     pub cold: bool,
+    /// In a task group, stepped right after the member before it instead of at its release:
+    /// every input it has is written by an earlier member ([`crate::config::group`]).
+    pub early: bool,
 }
 
 impl TaskRun {
@@ -187,6 +190,7 @@ impl TaskRun {
             budget_ns: period_ns,
             core_reservations: Vec::new(),
             cold: false,
+            early: false,
         }
     }
 }
@@ -236,6 +240,8 @@ pub struct TaskMetrics {
     pub resync: Option<ResyncOutcome>,
     /// The task's state did not fit a checkpoint page: it is not checkpointed.
     pub checkpoint_overflow: bool,
+    /// The kernel thread id it runs on.
+    pub tid: u64,
 }
 
 /// How many misses a task remembers in detail.
@@ -268,17 +274,93 @@ fn first_release_index(run: &TaskRun, tl: &Timeline, now: u64) -> u64 {
 /// The release loop of one task, on the calling thread. Returns when the logical end is reached
 /// or [`STOP`] is set.
 pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut TaskMetrics) {
-    // A restarted task joins at a release at least 1 ms ahead, after connecting.
-    let mut k = first_release_index(run, tl, monotonic_ns() + 1_000_000);
-    // Releases of the whole timeline: nothing is counted past its end.
+    run_group(&mut [Member { task, run, metrics: m }], tl);
+}
+
+/// One task of a thread's group: its work, how it runs and what it measures.
+pub struct Member<'a> {
+    /// The work.
+    pub task: &'a mut dyn Task,
+    /// How it runs (all members of a group share period, core and priority).
+    pub run: &'a TaskRun,
+    /// Its counters and histograms.
+    pub metrics: &'a mut TaskMetrics,
+}
+
+/// What a member carries from release to release.
+struct MemberState {
+    /// Releases of the whole timeline: nothing is counted past its end.
+    total: u64,
+    /// The injected overrun not yet run.
+    overrun: Option<(u64, u64)>,
+    /// A restarted lane's resync with its siblings, until finished.
+    resync: Option<Resync>,
+}
+
+/// The release loop of a task group on the calling thread (a task alone is a group of one):
+/// round k steps every member in order, each at its own release `offset + k·period` — or right
+/// after the member before it if it is [`TaskRun::early`]. Returns when the logical end is
+/// reached or [`STOP`] is set.
+pub fn run_group(members: &mut [Member<'_>], tl: &Timeline) {
+    let (period, first_offset) = (members[0].run.period_ns, members[0].run.offset_ns);
+    // A restarted group joins at a round at least 1 ms ahead, after connecting.
+    let mut k = first_release_index(members[0].run, tl, monotonic_ns() + 1_000_000);
+    let mut states: Vec<MemberState> = members
+        .iter_mut()
+        .map(|mb| begin_member(mb, tl, k))
+        .collect();
+    loop {
+        if first_offset + k * period >= tl.end_ns || STOP.load(Ordering::Relaxed) {
+            break;
+        }
+        let mut round_end = 0;
+        for (j, (mb, st)) in members.iter_mut().zip(states.iter_mut()).enumerate() {
+            let t = mb.run.offset_ns + k * period;
+            if t >= tl.end_ns || STOP.load(Ordering::Relaxed) {
+                break;
+            }
+            let release = tl.epoch_ns + t;
+            if !(j > 0 && mb.run.early) {
+                wait_for_release(release, mb.run.spin_margin_ns);
+            }
+            round_end = step_member(mb, st, k, t, release);
+        }
+        k += 1;
+        // Do not try to catch up a backlog: resume at the next round that is still ahead.
+        let next = tl.epoch_ns + first_offset + k * period;
+        if round_end > next + period {
+            let behind = (round_end - next) / period;
+            for (mb, st) in members.iter_mut().zip(states.iter()) {
+                // Only releases that the timeline still has count as skipped.
+                let n = behind.min(st.total.saturating_sub(k));
+                mb.metrics.skipped += n;
+                if let Some(l) = mb.metrics.live {
+                    crate::status::bump(&l.skipped, n);
+                }
+                mb.metrics
+                    .first_miss_ns
+                    .get_or_insert(mb.run.offset_ns + (k - 1) * period);
+            }
+            k += behind;
+        }
+    }
+    for (mb, st) in members.iter_mut().zip(states) {
+        if let Some(r) = st.resync {
+            mb.metrics.resync = Some(r.outcome());
+        }
+        mb.metrics.budget_overruns = deadline::overruns();
+    }
+}
+
+/// A member about to join the timeline at round `k`: what it missed before, its fault and its
+/// resync.
+fn begin_member(mb: &mut Member<'_>, tl: &Timeline, k: u64) -> MemberState {
+    let (run, m) = (mb.run, &mut *mb.metrics);
     let total = tl
         .end_ns
         .saturating_sub(run.offset_ns)
         .div_ceil(run.period_ns);
     m.late_start = k.min(total);
-    let mut overrun = run.overrun;
-    let mut resync =
-        (k > 0 && !m.siblings.is_empty()).then(|| Resync::new(&m.siblings, m.checkpoint));
     if let Some(l) = m.live {
         l.late_start.store(m.late_start, Ordering::Relaxed);
     }
@@ -286,59 +368,46 @@ pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut T
         // The releases it never ran break determinism from the start of the timeline.
         m.first_miss_ns.get_or_insert(run.offset_ns);
     }
-    loop {
-        let t = run.offset_ns + k * run.period_ns;
-        if t >= tl.end_ns || STOP.load(Ordering::Relaxed) {
-            break;
-        }
-        let release = tl.epoch_ns + t;
-        wait_for_release(release, run.spin_margin_ns);
-        if let Some(r) = resync.as_mut() {
-            if resync_before(r, task, t - run.period_ns, m) {
-                m.resync = Some(r.outcome());
-                resync = None;
-            }
-        }
-        let start = monotonic_ns();
-        if let Some(l) = m.live {
-            l.running_since_ns.store(release, Ordering::Relaxed);
-        }
-        deadline::step_begins(start);
-        task.step(&Release {
-            index: k,
-            logical_ns: t,
-            valid_from_ns: t + run.deadline_ns,
-            period_ns: run.period_ns,
-        });
-        if let Some((at, spin)) = overrun {
-            // The one release due at that time: a later incarnation (a restart) is spared.
-            if t >= at && t - at < run.period_ns {
-                inject_overrun(start, spin);
-                overrun = None;
-            }
-        }
-        deadline::step_ends();
-        let end = monotonic_ns();
-        record_release(m, run, t, release, start, end);
-        checkpoint_after(task, m, t);
-        k += 1;
-        // Do not try to catch up a backlog: resume at the next release that is still ahead.
-        let next = tl.epoch_ns + run.offset_ns + k * run.period_ns;
-        if end > next + run.period_ns {
-            // Only releases that the timeline still has count as skipped.
-            let behind = ((end - next) / run.period_ns).min(total.saturating_sub(k));
-            k += behind;
-            m.skipped += behind;
-            if let Some(l) = m.live {
-                crate::status::bump(&l.skipped, behind);
-            }
-            m.first_miss_ns.get_or_insert(t);
+    MemberState {
+        total,
+        overrun: run.overrun,
+        resync: (k > 0 && !m.siblings.is_empty()).then(|| Resync::new(&m.siblings, m.checkpoint)),
+    }
+}
+
+/// Release `k` of a member, at logical `t` (absolute `release`): its step, measured, mirrored
+/// and checkpointed. Returns when it ended.
+fn step_member(mb: &mut Member<'_>, st: &mut MemberState, k: u64, t: u64, release: u64) -> u64 {
+    let (run, m) = (mb.run, &mut *mb.metrics);
+    if let Some(r) = st.resync.as_mut() {
+        if resync_before(r, mb.task, t - run.period_ns, m) {
+            m.resync = Some(r.outcome());
+            st.resync = None;
         }
     }
-    if let Some(r) = resync {
-        m.resync = Some(r.outcome());
+    let start = monotonic_ns();
+    if let Some(l) = m.live {
+        l.running_since_ns.store(release, Ordering::Relaxed);
     }
-    m.budget_overruns = deadline::overruns();
+    deadline::step_begins(start);
+    mb.task.step(&Release {
+        index: k,
+        logical_ns: t,
+        valid_from_ns: t + run.deadline_ns,
+        period_ns: run.period_ns,
+    });
+    if let Some((at, spin)) = st.overrun {
+        // The one release due at that time: a later incarnation (a restart) is spared.
+        if t >= at && t - at < run.period_ns {
+            inject_overrun(start, spin);
+            st.overrun = None;
+        }
+    }
+    deadline::step_ends();
+    let end = monotonic_ns();
+    record_release(m, run, t, release, start, end);
+    checkpoint_after(mb.task, m, t);
+    end
 }
 
 /// A restarted lane, before the release after `before`: a sibling's state after that release
@@ -363,7 +432,8 @@ fn inject_overrun(start: u64, spin: u64) {
 
 /// Counts one release at logical `t` (absolute `release`), stepped from `start` to `end`.
 fn record_release(m: &mut TaskMetrics, run: &TaskRun, t: u64, release: u64, start: u64, end: u64) {
-    let response = end - release;
+    // An early member of a group can end before its release: it met its deadline at once.
+    let response = end.saturating_sub(release);
     m.releases += 1;
     m.jitter.record(start.saturating_sub(release));
     m.exec.record(end - start);
@@ -540,22 +610,18 @@ pub struct Executor {
     outcomes: Vec<mpsc::Receiver<Result<TaskOutcome, String>>>,
 }
 
-/// One task's thread: enter real time, build the task, resume it from a predecessor's
-/// checkpoint, say ready, then fly its releases on the timeline it is given and deliver its
-/// outcome (before the task and its ports are torn down).
-fn task_thread(
-    run: &TaskRun,
-    factory: TaskFactory,
-    ready_tx: &mpsc::Sender<Result<(), String>>,
-    start_rx: &mpsc::Receiver<Go>,
-    out_tx: &mpsc::Sender<Result<TaskOutcome, String>>,
-) -> Result<(), String> {
-    let fail = |e: String| {
-        let _ = ready_tx.send(Err(e.clone()));
-        e
-    };
-    let rt = enter_realtime(run).map_err(fail)?;
-    // Claimed before the factory runs: the ports it opens count for this task.
+/// A task built in its thread, waiting for the timeline.
+struct Built {
+    run: TaskRun,
+    task: Box<dyn Task>,
+    live: Option<&'static crate::status::TaskSlot>,
+    checkpoint: Option<&'static crate::status::CheckpointPage>,
+    restored: Option<u64>,
+}
+
+/// Builds one task in the calling thread: claims its live slot (the ports its factory opens
+/// count for it), builds it, and resumes it from a predecessor's checkpoint.
+fn build_task(run: TaskRun, factory: TaskFactory) -> Result<Built, String> {
     let live = crate::status::claim_task(&crate::status::TaskIdentity {
         name: &run.name,
         period_ns: run.period_ns,
@@ -564,59 +630,114 @@ fn task_thread(
         priority: run.priority,
         budget_ns: run.budget_ns,
     });
-    let mut task = factory().map_err(fail)?;
+    let mut task = factory()?;
     let checkpoint = crate::status::checkpoint_page(&run.name);
     let restored = if run.cold {
         None
     } else {
-        resume(run, task.as_mut(), checkpoint)
+        resume(&run, task.as_mut(), checkpoint)
     };
-    let _ = ready_tx.send(Ok(()));
+    Ok(Built {
+        run,
+        task,
+        live,
+        checkpoint,
+        restored,
+    })
+}
+
+/// One thread — one task, or a task group's members in their order: enter real time, build
+/// each task, say ready (once per task), then fly their releases on the timeline it is given
+/// and deliver each outcome (before the tasks and their ports are torn down).
+fn task_thread(
+    tasks: Vec<(TaskRun, TaskFactory)>,
+    ready_tx: &mpsc::Sender<Result<(), String>>,
+    start_rx: &mpsc::Receiver<Go>,
+    out_tx: &[mpsc::Sender<Result<TaskOutcome, String>>],
+) -> Result<(), String> {
+    let fail = |e: String| {
+        let _ = ready_tx.send(Err(e.clone()));
+        e
+    };
+    let rt = enter_realtime(&tasks[0].0).map_err(fail)?;
+    let mut built = Vec::with_capacity(tasks.len());
+    for (run, factory) in tasks {
+        built.push(build_task(run, factory).map_err(fail)?);
+        let _ = ready_tx.send(Ok(()));
+    }
     let Go::Timeline(tl) = start_rx
         .recv()
         .map_err(|_| "executor dropped before start".to_string())?;
-    let mut metrics = TaskMetrics::new(&run.name, rt);
-    metrics.live = live;
-    if let Some(l) = live {
+    let mut metrics: Vec<TaskMetrics> = built.iter().map(|b| prepared_metrics(b, rt)).collect();
+    for b in &mut built {
+        b.task.connect();
+    }
+    clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
+    for b in &mut built {
+        b.task.warm_up();
+    }
+    let lone = built.len() == 1;
+    if lone && built[0].run.policy == Policy::Deadline && !built[0].run.background && rt.pinned {
+        // Built and warmed at SCHED_FIFO; the reservation starts with the releases.
+        metrics[0].rt.deadline = reserve(&built[0].run, built[0].live);
+        if let Some(l) = built[0].live {
+            l.rt_bits
+                .fetch_or((metrics[0].rt.deadline as u64) << 2, Ordering::Relaxed);
+        }
+    }
+    {
+        let mut members: Vec<Member<'_>> = built
+            .iter_mut()
+            .zip(metrics.iter_mut())
+            .map(|(b, m)| Member {
+                task: b.task.as_mut(),
+                run: &b.run,
+                metrics: m,
+            })
+            .collect();
+        run_group(&mut members, &tl);
+    }
+    deadline::release();
+    rt::set_normal();
+    for ((b, m), tx) in built.iter().zip(metrics).zip(out_tx) {
+        let outcome = TaskOutcome {
+            metrics: m,
+            ports: b.task.ports(),
+            counters: b
+                .task
+                .counters()
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            histograms: b.task.histograms(),
+            notes: b.task.notes(),
+        };
+        // Deliver first, then tear the tasks (and their ports) down.
+        let _ = tx.send(Ok(outcome));
+    }
+    drop(built);
+    Ok(())
+}
+
+/// A built task's metrics before its first release: its slot, checkpoint and siblings.
+fn prepared_metrics(b: &Built, rt: RtStatus) -> TaskMetrics {
+    let mut metrics = TaskMetrics::new(&b.run.name, rt);
+    // SAFETY: gettid has no preconditions; this is the task's thread.
+    metrics.tid = unsafe { libc::gettid() } as u64;
+    metrics.live = b.live;
+    if let Some(l) = b.live {
         l.rt_bits
             .store(rt.fifo as u64 | (rt.pinned as u64) << 1, Ordering::Relaxed);
     }
-    metrics.checkpoint = checkpoint;
-    metrics.restored_from_ns = restored;
-    metrics.siblings = run
+    metrics.checkpoint = b.checkpoint;
+    metrics.restored_from_ns = b.restored;
+    metrics.siblings = b
+        .run
         .resync_from
         .iter()
         .filter_map(|(s, t)| crate::status::sibling_checkpoint(s, t))
         .collect();
-    task.connect();
-    clock::sleep_until(tl.epoch_ns.saturating_sub(WARM_UP_LEAD_NS));
-    task.warm_up();
-    if run.policy == Policy::Deadline && !run.background && rt.pinned {
-        // Built and warmed at SCHED_FIFO; the reservation starts with the releases.
-        metrics.rt.deadline = reserve(run, live);
-        if let Some(l) = live {
-            l.rt_bits
-                .fetch_or((metrics.rt.deadline as u64) << 2, Ordering::Relaxed);
-        }
-    }
-    run_releases(task.as_mut(), run, &tl, &mut metrics);
-    deadline::release();
-    rt::set_normal();
-    let outcome = TaskOutcome {
-        metrics,
-        ports: task.ports(),
-        counters: task
-            .counters()
-            .into_iter()
-            .map(|(k, v)| (k.to_string(), v))
-            .collect(),
-        histograms: task.histograms(),
-        notes: task.notes(),
-    };
-    // Deliver first, then tear the task (and its ports) down.
-    let _ = out_tx.send(Ok(outcome));
-    drop(task);
-    Ok(())
+    metrics
 }
 
 /// The task's SCHED_DEADLINE reservation: whether the kernel took it (if not, it is said once
@@ -665,30 +786,36 @@ fn resume(
 }
 
 impl Executor {
-    /// Spawns every task thread, builds each task inside it and waits until all are built (or one
+    /// Spawns one thread per entry of `threads` (a task, or a task group's members in their
+    /// order), builds each task inside its thread and waits until all are built (or one
     /// failed). The threads then wait for [`Executor::start`].
-    pub fn spawn(tasks: Vec<(TaskRun, TaskFactory)>) -> Result<Self, String> {
+    pub fn spawn(threads: Vec<Vec<(TaskRun, TaskFactory)>>) -> Result<Self, String> {
         let (ready_tx, ready_rx) = mpsc::channel::<Result<(), String>>();
         let mut starts = Vec::new();
         let mut handles = Vec::new();
         let mut outcomes = Vec::new();
-        let n = tasks.len();
-        for (run, factory) in tasks {
+        let n: usize = threads.iter().map(Vec::len).sum();
+        for tasks in threads.into_iter().filter(|t| !t.is_empty()) {
             let (start_tx, start_rx) = mpsc::channel::<Go>();
-            let (out_tx, out_rx) = mpsc::channel::<Result<TaskOutcome, String>>();
+            let (out_tx, out_rx): (Vec<_>, Vec<_>) = tasks
+                .iter()
+                .map(|_| mpsc::channel::<Result<TaskOutcome, String>>())
+                .unzip();
             let ready_tx = ready_tx.clone();
             let h = std::thread::Builder::new()
-                .name(run.name.clone())
+                .name(tasks[0].0.name.clone())
                 .stack_size(1024 * 1024)
                 .spawn(move || {
-                    if let Err(e) = task_thread(&run, factory, &ready_tx, &start_rx, &out_tx) {
-                        let _ = out_tx.send(Err(e));
+                    if let Err(e) = task_thread(tasks, &ready_tx, &start_rx, &out_tx) {
+                        for tx in &out_tx {
+                            let _ = tx.send(Err(e.clone()));
+                        }
                     }
                 })
                 .map_err(|e| format!("cannot spawn task thread: {e}"))?;
             starts.push(start_tx);
             handles.push(h);
-            outcomes.push(out_rx);
+            outcomes.extend(out_rx);
         }
         drop(ready_tx);
         for _ in 0..n {
@@ -715,7 +842,7 @@ impl Executor {
         }
     }
 
-    /// Every task's outcome, in spawn order. Waits for each thread's outcome, then for its
+    /// Every task's outcome, in spawn order (the members of a group in their order). Waits for each thread's outcome, then for its
     /// teardown at most [`TEARDOWN_WAIT`]: a thread still tearing down after that is left to the
     /// process's exit, and its outcome is kept.
     pub fn join(self) -> Vec<Result<TaskOutcome, String>> {
@@ -808,6 +935,75 @@ mod tests {
         run_releases(&mut Stall, &r, &tl, &mut m);
         assert_eq!(m.releases + m.skipped + m.late_start, 5, "{m:?}");
         assert!(m.releases >= 1 && m.misses >= 1);
+    }
+
+    /// A member of a group: when (CLOCK_MONOTONIC) and on which thread each release ran.
+    struct Probe(Vec<(u64, u64, std::thread::ThreadId)>);
+    impl Task for Probe {
+        fn step(&mut self, r: &Release) {
+            if self.0.len() < self.0.capacity() {
+                self.0
+                    .push((r.logical_ns, monotonic_ns(), std::thread::current().id()));
+            }
+        }
+    }
+
+    /// One thread steps the group's members in order each round; a member that waits for its
+    /// release never starts before it, an early one follows its predecessor at once.
+    #[test]
+    fn a_group_steps_its_members_in_order_on_one_thread() {
+        let ms = 1_000_000;
+        let runs = [
+            run(20 * ms, 0),
+            TaskRun {
+                name: "b".into(),
+                ..run(20 * ms, ms)
+            },
+            TaskRun {
+                name: "c".into(),
+                early: true,
+                ..run(20 * ms, 15 * ms)
+            },
+        ];
+        let tl = Timeline {
+            epoch_ns: monotonic_ns() + 50 * ms,
+            end_ns: 200 * ms,
+        };
+        let mut probes: Vec<Probe> = (0..3).map(|_| Probe(Vec::with_capacity(16))).collect();
+        let mut metrics: Vec<TaskMetrics> = (0..3).map(|_| TaskMetrics::default()).collect();
+        let mut members: Vec<Member<'_>> = probes
+            .iter_mut()
+            .zip(&runs)
+            .zip(metrics.iter_mut())
+            .map(|((p, r), m)| Member {
+                task: p,
+                run: r,
+                metrics: m,
+            })
+            .collect();
+        run_group(&mut members, &tl);
+        let [a, b, c] = [&probes[0].0, &probes[1].0, &probes[2].0];
+        let me = std::thread::current().id();
+        assert!(a.iter().chain(b).chain(c).all(|x| x.2 == me));
+        // Every round a member ran in is on the grid, in order, and the waiting member b never
+        // started before its release.
+        for (i, p) in [a, b, c].iter().enumerate() {
+            assert_eq!(
+                p.len() as u64 + metrics[i].skipped + metrics[i].late_start,
+                10
+            );
+            assert!(p.iter().all(|x| (x.0 - runs[i].offset_ns) % (20 * ms) == 0));
+        }
+        assert!(b.iter().all(|x| x.1 >= tl.epoch_ns + x.0));
+        for x in c {
+            let round = x.0 / (20 * ms) * (20 * ms);
+            let before = b.iter().find(|y| y.0 / (20 * ms) * (20 * ms) == round);
+            assert!(before.is_none_or(|y| y.1 <= x.1), "c ran before b in its round");
+        }
+        // c followed b at once in (at least) one round: 14 ms before its release. Only a stall
+        // of 14 ms in every one of ten rounds could hide it.
+        assert!(c.iter().any(|x| x.1 < tl.epoch_ns + x.0), "{c:?}");
+        assert!(metrics[2].response.len() == c.len() as u64);
     }
 
     #[test]

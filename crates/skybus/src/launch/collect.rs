@@ -139,6 +139,7 @@ fn task_from_page(
         resync: None,
         from_status_page: true,
         notes: Vec::new(),
+        tid: slot.tid.load(Relaxed),
     }
 }
 
@@ -268,6 +269,7 @@ fn attribute_misses(
             name: &name,
             core,
             priority: a.map(|a| a.priority).unwrap_or(0),
+            position: crate::config::group::position(s, &t.name).map_or(0, |(_, p)| p),
             deadline_ns: t.deadline_us() * 1000,
             period_ns: t.period_us * 1000,
         },
@@ -310,6 +312,8 @@ fn task_report(
         core,
         priority: a.map(|a| a.priority).unwrap_or(0),
         class: t.class,
+        group: crate::config::group::position(s, &t.name).map(|(g, _)| g),
+        threads: records.iter().map(|r| r.tid).collect(),
         period_us: t.period_us as f64,
         deadline_us: t.deadline_us() as f64,
         wcet_us: t.wcet_us as f64,

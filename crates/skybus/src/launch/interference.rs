@@ -7,7 +7,8 @@
 //! process was killed) — are laid beside every other task's misses. A miss is **interference**
 //! when the release would have met its deadline without the time that tasks above it on its
 //! core spent past their budgets (and the time the platform stalled the core), and its culprit
-//! is the highest-priority of them. Otherwise it stays the task's own.
+//! is the highest-priority of them. Otherwise it stays the task's own. In a task group (one
+//! thread, one priority) the members stepped before the victim are above it.
 //!
 //! Under the deadline policy the kernel throttles a reservation at its budget, so an overrun
 //! there steals nothing; an overrun that ended within its own deadline is not in the miss log
@@ -25,6 +26,8 @@ pub struct Overrun {
     pub core: usize,
     /// Its priority.
     pub priority: i32,
+    /// Its position in its task group (0 outside one).
+    pub position: usize,
     /// CLOCK_MONOTONIC span past its budget.
     pub from_ns: u64,
     /// End of the span.
@@ -44,6 +47,7 @@ pub fn overruns(
             continue;
         };
         let budget = t.wcet_us * 1000;
+        let position = crate::config::group::position(s, &t.name).map_or(0, |(_, p)| p);
         let mut incarnations: Vec<(u32, &crate::report::TaskRecord)> = metrics
             .iter()
             .filter(|m| m.service == s.name)
@@ -57,6 +61,7 @@ pub fn overruns(
                     culprit: format!("{}/{}", s.name, t.name),
                     core: a.core,
                     priority: a.priority,
+                    position,
                     from_ns: from,
                     to_ns: to,
                 });
@@ -99,6 +104,8 @@ pub struct Victim<'a> {
     pub core: usize,
     /// Its priority.
     pub priority: i32,
+    /// Its position in its task group (0 outside one).
+    pub position: usize,
     /// Its relative deadline.
     pub deadline_ns: u64,
     /// Its period.
@@ -124,7 +131,7 @@ pub fn interference(
             .iter()
             .filter(|o| {
                 o.core == victim.core
-                    && o.priority > victim.priority
+                    && above_on_its_core(o, victim)
                     && o.culprit != victim.name
                     && o.from_ns < end
                     && o.to_ns > release
@@ -142,6 +149,12 @@ pub fn interference(
         }
     }
     out
+}
+
+/// The overrun's task runs before the victim on their core: at a higher priority, or at the
+/// same one (a priority on a core is one task or one group) earlier in the group.
+fn above_on_its_core(o: &Overrun, victim: &Victim) -> bool {
+    (o.priority, std::cmp::Reverse(o.position)) > (victim.priority, std::cmp::Reverse(victim.position))
 }
 
 /// Length of the union of the overruns' spans within `[from, to]`.
@@ -173,6 +186,7 @@ mod tests {
             culprit: "gyro-filter/filter".into(),
             core: 0,
             priority: 80,
+            position: 0,
             from_ns: from,
             to_ns: to,
         }
@@ -183,6 +197,7 @@ mod tests {
             name: "roll-autopilot/autopilot",
             core: 0,
             priority: 70,
+            position: 0,
             deadline_ns: 10 * MS,
             period_ns: 10 * MS,
         }
@@ -211,6 +226,20 @@ mod tests {
             interference(&[below], &autopilot(), &log, |_, _| 0).misses,
             0
         );
+    }
+
+    /// In a task group, a member stepped earlier on the thread is above the victim; a later one
+    /// is not.
+    #[test]
+    fn an_earlier_member_of_the_victims_group_is_above_it() {
+        let log = [(3_000 * MS, 3_405 * MS)];
+        let mut victim = autopilot();
+        victim.priority = 80;
+        victim.position = 1;
+        let mut earlier = filter(3_000 * MS, 3_400 * MS);
+        assert_eq!(interference(&[earlier.clone()], &victim, &log, |_, _| 0).misses, 1 + skipped(3_000 * MS, 3_405 * MS, 10 * MS));
+        earlier.position = 2;
+        assert_eq!(interference(&[earlier], &victim, &log, |_, _| 0).misses, 0);
     }
 
     /// A miss that the overrun only partly explains (it would still have been late) stays the

@@ -34,6 +34,9 @@ pub struct AdmittedTask {
     pub deadline_ns: u64,
     /// WCET budget, as analysed.
     pub wcet_ns: u64,
+    /// The budgets its task group steps before it on its thread (0 outside a group).
+    #[serde(default)]
+    pub wcet_before_ns: u64,
 }
 
 /// Why the machine cannot take the deployment.
@@ -82,6 +85,7 @@ pub fn tasks_of(deployment: &str, schedule: &Schedule) -> Vec<AdmittedTask> {
             period_ns: t.period_ns,
             deadline_ns: t.deadline_ns,
             wcet_ns: t.wcet_ns,
+            wcet_before_ns: t.wcet_before_ns,
         })
         .collect()
 }
@@ -108,7 +112,7 @@ pub fn check_union(mine: &[AdmittedTask], theirs: &[AdmittedTask]) -> Result<(),
             continue;
         }
         if let ResponseTime::DeadlineExceeded(bound) =
-            response_time(v.wcet_ns, v.deadline_ns, &higher)
+            response_time(v.wcet_before_ns + v.wcet_ns, v.deadline_ns, &higher)
         {
             let mut others: Vec<String> = all
                 .iter()
@@ -249,6 +253,7 @@ mod tests {
             period_ns: period_us * 1000,
             deadline_ns: period_us * 1000,
             wcet_ns: wcet_us * 1000,
+            wcet_before_ns: 0,
         }
     }
 

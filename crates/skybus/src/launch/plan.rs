@@ -24,6 +24,8 @@ pub fn schedule(d: &Deployment) -> Result<Schedule, SchedError> {
                     .position(|&c| c == cpu)
                     .expect("validated core")
             }),
+            group: crate::config::group::position(s, &t.name)
+                .map(|(group, position)| crate::sched::GroupPlace { group, position }),
         })
         .collect();
     let prio = PriorityRange {
@@ -252,9 +254,10 @@ pub fn deadline_admission(
                 period_ns: t.deadline_ns,
             })
             .collect();
-        for t in fifo {
+        for (i, t) in fifo.iter().enumerate() {
+            // A group's member also waits for the members stepped before it on its thread.
             if let ResponseTime::DeadlineExceeded(r) =
-                response_time(t.wcet_ns, t.deadline_ns, &higher)
+                response_time(t.wcet_before_ns + t.wcet_ns, t.deadline_ns, &higher)
             {
                 return Err(ReservationRefusal::Fifo {
                     task: t.name.clone(),
@@ -263,10 +266,17 @@ pub fn deadline_admission(
                     deadline_ns: t.deadline_ns,
                 });
             }
-            higher.push(Interferer {
-                wcet_ns: t.wcet_ns,
-                period_ns: t.period_ns,
-            });
+            // A group interferes below it as one task, once its last member is counted.
+            let group_goes_on = t.group.is_some()
+                && fifo.get(i + 1).is_some_and(|n| {
+                    n.group.as_ref().map(|g| &g.group) == t.group.as_ref().map(|g| &g.group)
+                });
+            if !group_goes_on {
+                higher.push(Interferer {
+                    wcet_ns: t.wcet_before_ns + t.wcet_ns,
+                    period_ns: t.period_ns,
+                });
+            }
         }
         out.push(ReservedCore {
             core: c.core,

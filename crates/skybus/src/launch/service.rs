@@ -397,7 +397,7 @@ fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, Stri
     for (run, _) in &mut tasks {
         run.cold = args.cold;
     }
-    let exec = Executor::spawn(tasks)?;
+    let exec = Executor::spawn(threads_of(&spec, tasks))?;
     if let Err(e) = memory.after_build() {
         abort(exec);
         return Err(e);
@@ -579,7 +579,12 @@ fn task_runs(
             .assignment(&spec.name, &t.name)
             .ok_or_else(|| format!("no assignment for task `{}`", t.name))?;
         let policy = d.policy_of(spec);
+        let early = crate::config::group::groups(spec)
+            .iter()
+            .flat_map(|g| g.members.iter())
+            .any(|m| m.task.name == t.name && m.early);
         let run = TaskRun {
+            early,
             cold: false,
             policy,
             budget_ns: t.wcet_us * 1000,
@@ -625,6 +630,27 @@ fn task_runs(
         tasks.push((run, factory));
     }
     Ok(tasks)
+}
+
+/// The service's tasks by thread: a task group's members on one, in their order; every other
+/// task on its own.
+fn threads_of(
+    spec: &crate::config::ServiceSpec,
+    tasks: Vec<(TaskRun, TaskFactory)>,
+) -> Vec<Vec<(TaskRun, TaskFactory)>> {
+    let mut slots: Vec<Option<(TaskRun, TaskFactory)>> = tasks.into_iter().map(Some).collect();
+    let mut take = |name: &str| {
+        slots
+            .iter_mut()
+            .find(|s| s.as_ref().is_some_and(|(r, _)| r.name == name))
+            .and_then(Option::take)
+    };
+    let mut threads: Vec<Vec<(TaskRun, TaskFactory)>> = crate::config::group::groups(spec)
+        .iter()
+        .map(|g| g.members.iter().filter_map(|m| take(&m.task.name)).collect())
+        .collect();
+    threads.extend(slots.into_iter().flatten().map(|t| vec![t]));
+    threads
 }
 
 /// Says READY on stdout; a service started by a unit also announces itself in the run

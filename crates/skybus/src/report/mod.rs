@@ -67,6 +67,9 @@ pub struct TaskRecord {
     /// What the task had to say (a fault it saw, in words).
     #[serde(default)]
     pub notes: Vec<String>,
+    /// The kernel thread id it ran on (a task group's members share one).
+    #[serde(default)]
+    pub tid: u64,
 }
 
 impl TaskRecord {
@@ -94,6 +97,7 @@ impl TaskRecord {
             resync: m.resync,
             from_status_page: false,
             notes: Vec::new(),
+            tid: m.tid,
         }
     }
 }
@@ -347,6 +351,12 @@ pub struct TaskReport {
     /// Its scheduling class.
     #[serde(default)]
     pub class: crate::config::TaskClass,
+    /// Its task group (`service/group`): one thread steps the group's members each period.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub group: Option<String>,
+    /// The kernel thread ids its incarnations ran on, in order (0: not known).
+    #[serde(default)]
+    pub threads: Vec<u64>,
     /// Period, µs.
     pub period_us: f64,
     /// Relative deadline (LET), µs.

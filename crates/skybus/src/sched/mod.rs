@@ -28,6 +28,14 @@
 //!   and therefore safe. Offsets are still carried into the verdicts.
 //! * Blocking, release jitter and kernel overheads are not modelled; fold
 //!   them into the WCET budget.
+//! * **Task groups** ([`TaskSpec::group`]): the members of a group are one
+//!   thread, stepped in their order each period. The group takes one
+//!   priority level (that of its most urgent member) and is placed as one
+//!   unit; to lower priorities it interferes as one task of C = Σ C_i. Member
+//!   j's response is bounded by the RTA of `Σ_{i ≤ j} C_i` (the members before
+//!   it and itself, all taken as released with it), checked against its own
+//!   deadline. Rounds do not overlap (each member's LET ends within the
+//!   group's period, `config::group`), so no earlier round adds to it.
 //!
 //! The response time of task *i* is the least fixed point of
 //! `R = C_i + Σ_{j ∈ hp(i)} ⌈R / T_j⌉ · C_j` (Joseph & Pandya; Audsley et
@@ -50,6 +58,7 @@
 //!     wcet_ns: c * ms,
 //!     offset_ns: 0,
 //!     core: Some(0),
+//!     group: None,
 //! };
 //! let tasks = [task("fast", 1, 4), task("mid", 2, 6), task("slow", 3, 12)];
 //! let schedule = analyse(&tasks, 1, PriorityRange { highest: 80, lowest: 10 }).unwrap();
@@ -88,6 +97,17 @@ pub struct TaskSpec {
     pub offset_ns: u64,
     /// `Some(c)` pins to core `c`; `None` lets the partitioner choose.
     pub core: Option<usize>,
+    /// The task group it belongs to, if any (members share a period and a core).
+    pub group: Option<GroupPlace>,
+}
+
+/// A task's place in its task group: one thread steps the group's members in `position` order.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct GroupPlace {
+    /// The group's name, unique in the task set.
+    pub group: String,
+    /// 0 for the member stepped first.
+    pub position: usize,
 }
 
 /// The band of `SCHED_FIFO` priorities the analysis may hand out, e.g. 80
@@ -170,6 +190,12 @@ pub struct TaskVerdict {
     pub response_bound_ns: u64,
     /// `wcrt_ns ≤ deadline_ns`.
     pub schedulable: bool,
+    /// Its task group, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub group: Option<GroupPlace>,
+    /// The WCET budgets of the group's members stepped before it (0 outside a group): its
+    /// thread runs them first, so its response bound includes them.
+    pub wcet_before_ns: u64,
 }
 
 /// Why a task set could not be analysed or partitioned. A set that *can* be
@@ -252,6 +278,16 @@ pub enum SchedError {
         tasks: usize,
         /// Priority levels in the band.
         levels: usize,
+    },
+    /// Members of one task group differ in period or core.
+    #[error("task '{task}' differs from task '{other}' of its group '{group}' in period or core (a group is one thread)")]
+    GroupMismatch {
+        /// The task.
+        task: String,
+        /// The group's first member.
+        other: String,
+        /// The group.
+        group: String,
     },
     /// An unpinned task fits on no core without a deadline miss or running out of levels.
     #[error("task '{task}' (C = {wcet_ns} ns, T = {period_ns} ns, D = {deadline_ns} ns) fits on none of {n_cores} core(s) without a deadline miss or running out of priority levels")]
@@ -370,13 +406,6 @@ fn urgency(a: &TaskSpec, b: &TaskSpec) -> Ordering {
         .then_with(|| a.name.cmp(&b.name))
 }
 
-/// Exact comparison of C/T, larger first (for first-fit *decreasing*), ties by name.
-fn by_utilisation_desc(a: &TaskSpec, b: &TaskSpec) -> Ordering {
-    let ua = u128::from(a.wcet_ns) * u128::from(b.period_ns);
-    let ub = u128::from(b.wcet_ns) * u128::from(a.period_ns);
-    ub.cmp(&ua).then_with(|| a.name.cmp(&b.name))
-}
-
 fn validate(tasks: &[TaskSpec], n_cores: usize, prio: PriorityRange) -> Result<(), SchedError> {
     if n_cores == 0 {
         return Err(SchedError::NoCores);
@@ -416,6 +445,19 @@ fn validate(tasks: &[TaskSpec], n_cores: usize, prio: PriorityRange) -> Result<(
         if !seen.insert(t.name.as_str()) {
             return Err(SchedError::DuplicateTask { task: task() });
         }
+        if let Some(g) = &t.group {
+            let first = tasks
+                .iter()
+                .find(|o| o.group.as_ref().is_some_and(|x| x.group == g.group))
+                .expect("t itself");
+            if first.period_ns != t.period_ns || first.core != t.core {
+                return Err(SchedError::GroupMismatch {
+                    task: task(),
+                    other: first.name.clone(),
+                    group: g.group.clone(),
+                });
+            }
+        }
         if let Some(core) = t.core {
             if core >= n_cores {
                 return Err(SchedError::CoreOutOfRange {
@@ -429,44 +471,86 @@ fn validate(tasks: &[TaskSpec], n_cores: usize, prio: PriorityRange) -> Result<(
     Ok(())
 }
 
-/// Assigns priorities and runs RTA for the tasks on one core.
+/// What takes one priority level and one core: a task, or a task group's members in their order.
+type Unit<'a> = Vec<&'a TaskSpec>;
+
+/// The task set as units: ungrouped tasks alone, each group's members together, in position
+/// order. Units keep the order of their first task in `tasks`.
+fn units(tasks: &[TaskSpec]) -> Vec<Unit<'_>> {
+    let mut out: Vec<Unit<'_>> = Vec::new();
+    for t in tasks {
+        match &t.group {
+            None => out.push(vec![t]),
+            Some(g) => {
+                let same = |u: &Unit<'_>| {
+                    u[0].group.as_ref().is_some_and(|x| x.group == g.group)
+                };
+                match out.iter_mut().find(|u| same(u)) {
+                    Some(u) => u.push(t),
+                    None => out.push(vec![t]),
+                }
+            }
+        }
+    }
+    for u in &mut out {
+        u.sort_by_key(|t| t.group.as_ref().map_or(0, |g| g.position));
+    }
+    out
+}
+
+/// A unit's place in the deadline-monotonic order: that of its most urgent member.
+fn most_urgent<'a>(u: &Unit<'a>) -> &'a TaskSpec {
+    u.iter()
+        .copied()
+        .min_by(|a, b| urgency(a, b))
+        .expect("a unit has a task")
+}
+
+/// Assigns priorities and runs RTA for the units on one core.
 /// Caller guarantees `members.len() <= prio.levels()`.
-fn analyse_core(core: usize, members: &[&TaskSpec], prio: PriorityRange) -> CoreAnalysis {
-    let mut ordered: Vec<&TaskSpec> = members.to_vec();
-    ordered.sort_by(|a, b| urgency(a, b));
+fn analyse_core(core: usize, members: &[Unit<'_>], prio: PriorityRange) -> CoreAnalysis {
+    let mut ordered: Vec<&Unit<'_>> = members.iter().collect();
+    ordered.sort_by(|a, b| urgency(most_urgent(a), most_urgent(b)));
 
     let mut higher: Vec<Interferer> = Vec::with_capacity(ordered.len());
-    let mut verdicts = Vec::with_capacity(ordered.len());
-    for (rank, t) in ordered.iter().enumerate() {
-        let rt = response_time(t.wcet_ns, t.deadline_ns, &higher);
-        let schedulable = matches!(rt, ResponseTime::Converged(_));
-        verdicts.push(TaskVerdict {
-            name: t.name.clone(),
-            service: t.service.clone(),
-            core,
-            // rank < levels ≤ highest − lowest + 1, so this stays ≥ lowest.
-            priority: (i64::from(prio.highest) - rank as i64) as i32,
-            period_ns: t.period_ns,
-            deadline_ns: t.deadline_ns,
-            wcet_ns: t.wcet_ns,
-            offset_ns: t.offset_ns,
-            wcrt_ns: schedulable.then_some(rt.bound_ns()),
-            response_bound_ns: rt.bound_ns(),
-            schedulable,
-        });
+    let mut verdicts = Vec::new();
+    for (rank, unit) in ordered.iter().enumerate() {
+        let mut before = 0u64;
+        for t in unit.iter() {
+            let rt = response_time(before + t.wcet_ns, t.deadline_ns, &higher);
+            let schedulable = matches!(rt, ResponseTime::Converged(_));
+            verdicts.push(TaskVerdict {
+                name: t.name.clone(),
+                service: t.service.clone(),
+                core,
+                // rank < levels ≤ highest − lowest + 1, so this stays ≥ lowest.
+                priority: (i64::from(prio.highest) - rank as i64) as i32,
+                period_ns: t.period_ns,
+                deadline_ns: t.deadline_ns,
+                wcet_ns: t.wcet_ns,
+                offset_ns: t.offset_ns,
+                wcrt_ns: schedulable.then_some(rt.bound_ns()),
+                response_bound_ns: rt.bound_ns(),
+                schedulable,
+                group: t.group.clone(),
+                wcet_before_ns: before,
+            });
+            before += t.wcet_ns;
+        }
         higher.push(Interferer {
-            wcet_ns: t.wcet_ns,
-            period_ns: t.period_ns,
+            wcet_ns: before,
+            period_ns: unit[0].period_ns,
         });
     }
 
     // (A float sum starts at −0.0: adding 0.0 makes an empty core's utilisation print as 0.)
     let utilisation: f64 = ordered
         .iter()
+        .flat_map(|u| u.iter())
         .map(|t| t.wcet_ns as f64 / t.period_ns as f64)
         .sum::<f64>()
         + 0.0;
-    let bound = liu_layland_bound(ordered.len());
+    let bound = liu_layland_bound(verdicts.len());
     CoreAnalysis {
         core,
         utilisation,
@@ -475,6 +559,14 @@ fn analyse_core(core: usize, members: &[&TaskSpec], prio: PriorityRange) -> Core
         schedulable: verdicts.iter().all(|v| v.schedulable),
         tasks: verdicts,
     }
+}
+
+/// Exact comparison of a unit's Σ C / T, larger first, ties by its first task's name.
+fn unit_by_utilisation_desc(a: &Unit<'_>, b: &Unit<'_>) -> Ordering {
+    let c = |u: &Unit<'_>| u.iter().map(|t| t.wcet_ns).sum::<u64>();
+    let ua = u128::from(c(a)) * u128::from(b[0].period_ns);
+    let ub = u128::from(c(b)) * u128::from(a[0].period_ns);
+    ub.cmp(&ua).then_with(|| a[0].name.cmp(&b[0].name))
 }
 
 /// Validates `tasks`, places them on `n_cores` cores, assigns deadline-monotonic
@@ -486,7 +578,8 @@ fn analyse_core(core: usize, members: &[&TaskSpec], prio: PriorityRange) -> Core
 /// then taken in decreasing utilisation (ties by name) and each goes to the
 /// lowest-numbered core on which *every* task, old and new, still meets its
 /// deadline and a priority level is free. If no core admits a task the whole
-/// call fails with [`SchedError::Unplaceable`].
+/// call fails with [`SchedError::Unplaceable`]. A task group is placed, and
+/// takes a level, as one unit.
 ///
 /// `Ok` therefore does not mean "schedulable": check
 /// [`Schedule::is_schedulable`].
@@ -498,10 +591,11 @@ pub fn analyse(
     validate(tasks, n_cores, prio)?;
     let levels = prio.levels();
 
-    let mut members: Vec<Vec<&TaskSpec>> = vec![Vec::new(); n_cores];
-    for t in tasks {
-        if let Some(c) = t.core {
-            members[c].push(t);
+    let all = units(tasks);
+    let mut members: Vec<Vec<Unit<'_>>> = vec![Vec::new(); n_cores];
+    for u in &all {
+        if let Some(c) = u[0].core {
+            members[c].push(u.clone());
         }
     }
     for (core, m) in members.iter().enumerate() {
@@ -514,27 +608,28 @@ pub fn analyse(
         }
     }
 
-    let mut unpinned: Vec<&TaskSpec> = tasks.iter().filter(|t| t.core.is_none()).collect();
-    unpinned.sort_by(|a, b| by_utilisation_desc(a, b));
-    for t in unpinned {
+    let mut unpinned: Vec<&Unit<'_>> = all.iter().filter(|u| u[0].core.is_none()).collect();
+    unpinned.sort_by(|a, b| unit_by_utilisation_desc(a, b));
+    for u in unpinned {
         let admitted = (0..n_cores).find(|&c| {
             if members[c].len() >= levels {
                 return false;
             }
             let mut trial = members[c].clone();
-            trial.push(t);
+            trial.push(u.clone());
             analyse_core(c, &trial, prio).schedulable
         });
         match admitted {
-            Some(c) => members[c].push(t),
+            Some(c) => members[c].push(u.clone()),
             None => {
+                let t = u.iter().max_by_key(|t| t.wcet_ns).expect("a unit has a task");
                 return Err(SchedError::Unplaceable {
                     task: t.name.clone(),
                     wcet_ns: t.wcet_ns,
                     period_ns: t.period_ns,
                     deadline_ns: t.deadline_ns,
                     n_cores,
-                })
+                });
             }
         }
     }
@@ -638,9 +733,12 @@ impl fmt::Display for Schedule {
                     Some(r) => micros(r),
                     None => format!(">{}", micros(v.response_bound_ns)),
                 };
+                let group = v.group.as_ref().map_or(String::new(), |g| {
+                    format!("  (group {}, step {})", g.group, g.position + 1)
+                });
                 writeln!(
                     f,
-                    "  {:<name_w$}  {:<svc_w$}  {:>4}  {:>14}  {:>14}  {:>15}  {:>14}  {}",
+                    "  {:<name_w$}  {:<svc_w$}  {:>4}  {:>14}  {:>14}  {:>15}  {:>14}  {}{group}",
                     v.name,
                     v.service,
                     v.priority,
@@ -676,6 +774,7 @@ mod tests {
             wcet_ns: c_ms * MS,
             offset_ns: 0,
             core,
+            group: None,
         }
     }
 
@@ -1095,6 +1194,63 @@ mod tests {
         let json = serde_json::to_string(&s).unwrap();
         assert!(json.contains("\"wcrt_ns\":1000000"), "{json}");
         assert!(json.contains("\"liu_layland_bound\":1.0"), "{json}");
+    }
+
+    fn member(name: &str, c_ms: u64, d_ms: u64, position: usize, core: Option<usize>) -> TaskSpec {
+        let mut t = with_deadline(task(name, c_ms, 10, core), d_ms);
+        t.service = "svc".into();
+        t.group = Some(GroupPlace {
+            group: "svc/g".into(),
+            position,
+        });
+        t
+    }
+
+    /// A group is one thread: one priority (its most urgent member's place), each member's
+    /// response over the budgets stepped before it, and one interferer of Σ C below it.
+    #[test]
+    fn a_group_takes_one_priority_and_its_members_wait_for_each_other() {
+        let tasks = [
+            task("x", 2, 6, Some(0)),
+            member("g0", 1, 10, 0, Some(0)),
+            member("g1", 2, 4, 1, Some(0)),
+        ];
+        let s = analyse(&tasks, 1, PRIO).unwrap();
+        let (g0, g1, x) = (s.verdict("g0").unwrap(), s.verdict("g1").unwrap(), s.verdict("x").unwrap());
+        assert_eq!((g0.priority, g1.priority, x.priority), (80, 80, 79));
+        assert_eq!((g0.wcrt_ns, g1.wcrt_ns), (Some(MS), Some(3 * MS)));
+        assert_eq!((g0.wcet_before_ns, g1.wcet_before_ns), (0, MS));
+        // x waits for the whole group (C = 3 ms) once in 6 ms.
+        assert_eq!(x.wcrt_ns, Some(5 * MS));
+        assert_eq!(names(&s.cores[0]), ["g0", "g1", "x"]);
+        // A longer first member makes the second miss, though it alone would fit.
+        let tasks = [member("g0", 3, 10, 0, Some(0)), member("g1", 2, 4, 1, Some(0))];
+        let s = analyse(&tasks, 1, PRIO).unwrap();
+        assert!(!s.verdict("g1").unwrap().schedulable);
+        assert_eq!(s.verdict("g1").unwrap().response_bound_ns, 5 * MS);
+    }
+
+    /// Unpinned, a group is placed as one unit and takes one level.
+    #[test]
+    fn a_group_is_placed_whole() {
+        let tasks = [
+            task("busy", 7, 10, Some(0)),
+            member("g0", 1, 10, 0, None),
+            member("g1", 2, 10, 1, None),
+            member("g2", 1, 10, 2, None),
+        ];
+        // Only 2 levels: the group takes one.
+        let prio = PriorityRange { highest: 80, lowest: 79 };
+        let s = analyse(&tasks, 2, prio).unwrap();
+        assert!(s.is_schedulable(), "{s}");
+        // 7 + 4 > 10 on core 0: the whole group goes to core 1.
+        assert_eq!(names(&s.cores[1]), ["g0", "g1", "g2"]);
+        let mut split = tasks.clone();
+        split[2].core = Some(1);
+        assert!(matches!(
+            analyse(&split, 2, PRIO),
+            Err(SchedError::GroupMismatch { .. })
+        ));
     }
 }
 pub mod align;
