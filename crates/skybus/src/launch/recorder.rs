@@ -40,12 +40,35 @@ impl Observer for () {
     fn observe(&mut self, _: &str, _: &str, _: &[u8]) {}
 }
 
+/// The recorder's shortest pause between polls.
+const POLL_PAUSE_MIN_NS: u64 = 2_000_000;
+/// Its longest: what `finish` may have to drain at the end, and how stale a live observer gets.
+const POLL_PAUSE_MAX_NS: u64 = 50_000_000;
+
+/// The pause before the next poll: halved (down to 2 ms) when the fullest queue was more than
+/// a quarter full, doubled (up to 50 ms) when it was under an eighth, so that the recorder
+/// wakes as rarely as its queues allow (a 1 kHz topic's 256 samples: every 32–64 ms) and never
+/// lets one overflow; with nothing to record, the longest.
+fn next_pause(pause: u64, fill: f64, nothing: bool) -> u64 {
+    if nothing {
+        POLL_PAUSE_MAX_NS
+    } else if fill > 0.25 {
+        (pause / 2).max(POLL_PAUSE_MIN_NS)
+    } else if fill < 1.0 / 8.0 {
+        (pause * 2).min(POLL_PAUSE_MAX_NS)
+    } else {
+        pause
+    }
+}
+
 /// The reading side of one recorded topic.
 struct Tap {
     reader: RawReader,
     topic: String,
     type_name: String,
     rows: u64,
+    /// Samples its subscriber queue holds before the oldest is lost.
+    capacity: usize,
 }
 
 /// The writing side of one recorded topic: its CSV file and MCAP channel.
@@ -220,6 +243,7 @@ fn open_tap(
             topic: topic.to_string(),
             type_name: layout.type_name.clone(),
             rows: 0,
+            capacity: qos::MAX_BUFFER.min(qos::depth(layout.size).max_buffer),
         },
         TapFile {
             topic: topic.to_string(),
@@ -359,10 +383,17 @@ impl Taps {
     }
 
     /// Takes every new sample of every tapped topic (never blocks), hands each to `obs`, and queues it for the file.
-    pub fn poll(&mut self, obs: &mut dyn Observer) {
+    /// Takes every sample waiting; returns the fullest queue's fill before it (samples taken
+    /// over what the queue holds; 0 with no taps).
+    pub fn poll(&mut self, obs: &mut dyn Observer) -> f64 {
+        let mut fullest = 0.0f64;
         for i in 0..self.taps.len() {
+            let before = self.taps[i].rows;
             self.poll_tap(i, obs);
+            let taken = (self.taps[i].rows - before) as f64;
+            fullest = fullest.max(taken / self.taps[i].capacity.max(1) as f64);
         }
+        fullest
     }
 
     /// Polls only the taps `which` (indices from [`Taps::index_of`]) — in lockstep, the topics
@@ -385,6 +416,7 @@ impl Taps {
             topic,
             type_name,
             rows,
+            ..
         } = &mut taps[i];
         reader.poll_with(|_, bytes| {
             out.write(i, bytes);
@@ -462,9 +494,11 @@ impl<O: Observer + Send + 'static> Recorder<O> {
                             return (obs, failed);
                         }
                     };
+                let mut pause = POLL_PAUSE_MIN_NS;
                 while !stop_c.load(Ordering::Relaxed) {
-                    taps.poll(&mut obs);
-                    std::thread::sleep(std::time::Duration::from_millis(2));
+                    let fill = taps.poll(&mut obs);
+                    pause = next_pause(pause, fill, taps.taps.is_empty());
+                    std::thread::sleep(std::time::Duration::from_nanos(pause));
                 }
                 let done = taps.finish(&mut obs);
                 (obs, done)
@@ -488,6 +522,31 @@ impl<O: Observer + Send + 'static> Recorder<O> {
 mod tests {
     use super::*;
     use crate::msg::{Header, Message};
+
+    /// The recorder backs off to what its queues allow and never lets one fill: a 1 kHz topic's
+    /// 256-sample queue settles at 32–64 ms, a 1 MiB frame's 4-sample queue at 2 ms.
+    #[test]
+    fn the_recorder_polls_as_rarely_as_its_queues_allow() {
+        let settle = |rate_per_ms: f64, capacity: f64| {
+            let mut pause = POLL_PAUSE_MIN_NS;
+            let mut worst: f64 = 0.0;
+            for _ in 0..50 {
+                let fill = (pause as f64 / 1e6 * rate_per_ms / capacity).min(1.0);
+                worst = worst.max(fill);
+                pause = next_pause(pause, fill, false);
+            }
+            (pause, worst)
+        };
+        let (pause, worst) = settle(1.0, 256.0);
+        assert!((32_000_000..=64_000_000).contains(&pause), "{pause}");
+        assert!(worst <= 0.25, "{worst}");
+        let (pause, worst) = settle(1.0, 4.0);
+        assert_eq!(pause, POLL_PAUSE_MIN_NS);
+        assert!(worst <= 0.5, "{worst}");
+        assert_eq!(next_pause(POLL_PAUSE_MIN_NS, 0.0, true), POLL_PAUSE_MAX_NS);
+        // A burst halves it at once.
+        assert_eq!(next_pause(32_000_000, 0.6, false), 16_000_000);
+    }
 
     crate::message! {
         #[type_name("test.Direction.v1")]
