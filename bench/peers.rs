@@ -244,11 +244,8 @@ fn with_fifo(program: &Path, fifo: bool) -> Command {
     }
 }
 
-/// The skybus pipeline: three services (`grouped = false`) or one service whose three tasks are
-/// a task group on core 0.
-fn run_skybus(dir: &Path, secs: u64, grouped: bool) -> Result<Row, String> {
-    std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
-    let relay = common::workspace_binary("relay", "relay")?;
+/// The pipeline's deployment: three services, or one whose tasks are a task group on core 0.
+fn pipeline_toml(relay: &Path, secs: u64, grouped: bool) -> String {
     let mut s = format!(
         "name = \"peers-pipeline\"\ncores = {}\nduration_s = {secs}\nseed = 1\nbase_tick_us = 100\n\
          [exec]\nrealtime = \"auto\"\nstart_delay_ms = 200\n",
@@ -288,6 +285,15 @@ fn run_skybus(dir: &Path, secs: u64, grouped: bool) -> Result<Row, String> {
         }
     }
     s += "[[chain]]\nname = \"pipeline\"\ntopics = [\"pipe.a\", \"pipe.b\"]\n[record]\ntopics = []\n";
+    s
+}
+
+/// The skybus pipeline: three services (`grouped = false`) or one service whose three tasks are
+/// a task group on core 0.
+fn run_skybus(dir: &Path, secs: u64, grouped: bool) -> Result<Row, String> {
+    std::fs::create_dir_all(dir).map_err(|e| e.to_string())?;
+    let relay = common::workspace_binary("relay", "relay")?;
+    let s = pipeline_toml(&relay, secs, grouped);
     let cfg = dir.join("pipeline.toml");
     std::fs::write(&cfg, s).map_err(|e| e.to_string())?;
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_skybus"));

@@ -503,7 +503,10 @@ fn a_task_group_runs_a_pipeline_on_one_thread() {
     let check = run_ok(skybus().args(["check", "--json"]).arg(&cfg));
     let c: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
     let text = c.to_string();
-    assert!(text.contains("\"wcet_before_ns\":60000"), "the sink waits for two budgets: {text}");
+    assert!(
+        text.contains("\"wcet_before_ns\":60000"),
+        "the sink waits for two budgets: {text}"
+    );
     let out = run_ok(
         skybus()
             .args(["run", "--quiet", "--json", "--out"])
@@ -524,7 +527,10 @@ fn a_task_group_runs_a_pipeline_on_one_thread() {
     let lost = sink["counters"]["lost"].as_u64().unwrap();
     assert!(received > 2_500, "{sink}");
     // Only a round skipped whole (the host stalled the thread past a period) loses a token.
-    assert!(lost <= source["skipped"].as_u64().unwrap(), "{sink}\n{source}");
+    assert!(
+        lost <= source["skipped"].as_u64().unwrap(),
+        "{sink}\n{source}"
+    );
     // The sink reads the source's token the microseconds after it was made, not one phase
     // step (200 µs) later: a median of 100 µs would take a stall in every other round.
     let e2e = sink["histograms"]["e2e"]["p50"].as_f64().unwrap();

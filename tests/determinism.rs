@@ -122,6 +122,112 @@ fn the_1khz_default_loop_matches_lockstep_up_to_its_first_miss() {
     eprintln!("note: compared {n}+ samples per topic, up to {cutoff} ns");
 }
 
+/// `config/determinism.toml` with plant, IMU and gyro filter as one service whose tasks are a
+/// task group on CPU 1, phase-aligned (offsets 0, 15 and 30 ms, LETs 15, 15 and 20 ms), so that
+/// the IMU and the filter are each stepped right after their producer, before their own release.
+fn grouped_determinism() -> String {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/determinism.toml"
+    ))
+    .unwrap();
+    let (a, b) = (
+        text.find("[[service]]\nname = \"aircraft\"").unwrap(),
+        text.find("[[service]]\nname = \"roll-autopilot\"").unwrap(),
+    );
+    let task = |name: &str, kind: &str, offset: u32, let_ms: u32, wiring: &str| {
+        format!(
+            "[[service.task]]\nname = \"{name}\"\nkind = \"{kind}\"\nperiod_us = 50000\n\
+             offset_us = {}\ndeadline_us = {}\nwcet_us = 200\ncore = 1\ngroup = \"loop\"\n{wiring}\n",
+            offset * 1000,
+            let_ms * 1000
+        )
+    };
+    let grouped = String::from("[[service]]\nname = \"fast-loop\"\nrestart = \"on-failure\"\n")
+        + &task(
+            "plant",
+            "aircraft",
+            0,
+            15,
+            "inputs = { surfaces = \"surface.cmd\" }\noutputs = { state = \"aircraft.state\" }",
+        )
+        + &task(
+            "gyro",
+            "imu",
+            15,
+            15,
+            "inputs = { truth = \"aircraft.state\" }\noutputs = { gyro = \"imu.gyro\" }",
+        )
+        + &task(
+            "filter",
+            "gyro-filter",
+            30,
+            20,
+            "inputs = { raw = \"imu.gyro\" }\noutputs = { filtered = \"gyro.filtered\" }",
+        );
+    // Written elsewhere: its aircraft file is found beside the original.
+    format!("{}{grouped}\n{}", &text[..a], &text[b..]).replace(
+        "file = \"aircraft/",
+        concat!("file = \"", env!("CARGO_MANIFEST_DIR"), "/config/aircraft/"),
+    )
+}
+
+/// A task group keeps LET: its members, stepped on one thread each before their own release,
+/// fly the lockstep streams bit for bit up to a run's first miss (only a stall longer than a
+/// 15 ms LET makes one, and a run that met one early is flown again).
+#[test]
+fn a_task_group_flies_the_lockstep_streams_bit_for_bit() {
+    let dir = scratch("det-group");
+    let cfg = write_deployment(&dir, "grouped.toml", &grouped_determinism());
+    let lockstep = dir.join("lockstep");
+    {
+        let _turn = shared();
+        run_ok(
+            skybus()
+                .args(["run", "--lockstep", "--duration", "5", "--out"])
+                .arg(&lockstep)
+                .arg(&cfg),
+        );
+    }
+    let _turn = exclusive();
+    let real = dir.join("real");
+    let mut cutoff = 0;
+    for attempt in 1..=3 {
+        run_ok(
+            skybus()
+                .args(["run", "--quiet", "--duration", "5", "--out"])
+                .arg(&real)
+                .arg(&cfg),
+        );
+        cutoff = first_miss_ns(&real);
+        if cutoff >= 3_000_000_000 {
+            break;
+        }
+        eprintln!("note: attempt {attempt}: a miss at {cutoff} ns (a stall over 15 ms); again");
+    }
+    assert!(
+        cutoff >= 3_000_000_000,
+        "three runs never had 3 s without a miss"
+    );
+    let r = report(&real);
+    let tasks = r["tasks"].as_array().unwrap();
+    let threads: Vec<_> = tasks
+        .iter()
+        .filter(|t| t["group"] == "fast-loop/loop")
+        .map(|t| t["threads"][0].clone())
+        .collect();
+    assert_eq!(threads.len(), 3, "{r}");
+    assert!(threads.iter().all(|t| *t == threads[0]), "{threads:?}");
+    // The IMU and the filter ended before their own releases (a response of 0) in most rounds:
+    // they were stepped right after their producers, 15 and 30 ms early.
+    for name in ["gyro", "filter"] {
+        let t = tasks.iter().find(|t| t["name"] == name).unwrap();
+        assert!(t["response_us"]["p50"].as_f64().unwrap() < 1.0, "{t}");
+    }
+    let n = compare(&[&real], &lockstep, cutoff);
+    assert!(n >= 40, "only {n} samples compared");
+}
+
 #[test]
 fn a_different_seed_changes_the_sensor_stream() {
     let _turn = shared();

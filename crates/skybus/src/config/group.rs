@@ -70,7 +70,9 @@ pub fn groups(s: &ServiceSpec) -> Vec<TaskGroup<'_>> {
                     early: i > 0
                         && !t.inputs.is_empty()
                         && t.inputs.values().all(|topic| {
-                            tasks[..i].iter().any(|p| p.outputs.values().any(|o| o == topic))
+                            tasks[..i]
+                                .iter()
+                                .any(|p| p.outputs.values().any(|o| o == topic))
                         }),
                 })
                 .collect();
@@ -105,7 +107,10 @@ pub fn check(file: &str, sk: &str, s: &ServiceSpec, policy: Policy) -> Result<()
             format!("{sk}.task[{i}] ({}).group", t.name)
         };
         let first = g.members[0].task;
-        if !g.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        if !g
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
             || g.name.is_empty()
         {
             return Err(bad(
@@ -204,10 +209,17 @@ wcet_us = 10
         let s = service(PIPELINE);
         let g = groups(&s);
         assert_eq!(g.len(), 1);
-        let order: Vec<_> = g[0].members.iter().map(|m| (m.task.name.as_str(), m.early)).collect();
+        let order: Vec<_> = g[0]
+            .members
+            .iter()
+            .map(|m| (m.task.name.as_str(), m.early))
+            .collect();
         // The filter also reads `x`, which no member writes: it waits for its release. The sink
         // reads only the filter's output: it follows the filter at once. The source has no input.
-        assert_eq!(order, [("source", false), ("filter", false), ("sink", true)]);
+        assert_eq!(
+            order,
+            [("source", false), ("filter", false), ("sink", true)]
+        );
         assert_eq!(position(&s, "sink"), Some(("svc/pipe".into(), 2)));
         assert_eq!(position(&s, "alone"), None);
         check("f.toml", "service[0]", &s, Policy::Fifo).unwrap();
@@ -216,10 +228,17 @@ wcet_us = 10
     #[test]
     fn a_group_one_thread_cannot_run_is_refused_with_its_key() {
         let s = service(&PIPELINE.replace("offset_us = 200", "offset_us = 950"));
-        let e = check("f.toml", "service[0]", &s, Policy::Fifo).unwrap_err().to_string();
-        assert!(e.contains("service[0].task[0] (sink).group") && e.contains("past its period"), "{e}");
+        let e = check("f.toml", "service[0]", &s, Policy::Fifo)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("service[0].task[0] (sink).group") && e.contains("past its period"),
+            "{e}"
+        );
         let s = service(&PIPELINE.replacen("period_us = 1000", "period_us = 2000", 1));
-        let e = check("f.toml", "service[0]", &s, Policy::Fifo).unwrap_err().to_string();
+        let e = check("f.toml", "service[0]", &s, Policy::Fifo)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("share one period"), "{e}");
         let e = check("f.toml", "service[0]", &service(PIPELINE), Policy::Deadline)
             .unwrap_err()

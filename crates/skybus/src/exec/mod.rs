@@ -274,7 +274,14 @@ fn first_release_index(run: &TaskRun, tl: &Timeline, now: u64) -> u64 {
 /// The release loop of one task, on the calling thread. Returns when the logical end is reached
 /// or [`STOP`] is set.
 pub fn run_releases(task: &mut dyn Task, run: &TaskRun, tl: &Timeline, m: &mut TaskMetrics) {
-    run_group(&mut [Member { task, run, metrics: m }], tl);
+    run_group(
+        &mut [Member {
+            task,
+            run,
+            metrics: m,
+        }],
+        tl,
+    );
 }
 
 /// One task of a thread's group: its work, how it runs and what it measures.
@@ -998,7 +1005,10 @@ mod tests {
         for x in c {
             let round = x.0 / (20 * ms) * (20 * ms);
             let before = b.iter().find(|y| y.0 / (20 * ms) * (20 * ms) == round);
-            assert!(before.is_none_or(|y| y.1 <= x.1), "c ran before b in its round");
+            assert!(
+                before.is_none_or(|y| y.1 <= x.1),
+                "c ran before b in its round"
+            );
         }
         // c followed b at once in (at least) one round: 14 ms before its release. Only a stall
         // of 14 ms in every one of ten rounds could hide it.

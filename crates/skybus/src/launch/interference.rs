@@ -154,7 +154,8 @@ pub fn interference(
 /// The overrun's task runs before the victim on their core: at a higher priority, or at the
 /// same one (a priority on a core is one task or one group) earlier in the group.
 fn above_on_its_core(o: &Overrun, victim: &Victim) -> bool {
-    (o.priority, std::cmp::Reverse(o.position)) > (victim.priority, std::cmp::Reverse(victim.position))
+    (o.priority, std::cmp::Reverse(o.position))
+        > (victim.priority, std::cmp::Reverse(victim.position))
 }
 
 /// Length of the union of the overruns' spans within `[from, to]`.
@@ -237,7 +238,10 @@ mod tests {
         victim.priority = 80;
         victim.position = 1;
         let mut earlier = filter(3_000 * MS, 3_400 * MS);
-        assert_eq!(interference(&[earlier.clone()], &victim, &log, |_, _| 0).misses, 1 + skipped(3_000 * MS, 3_405 * MS, 10 * MS));
+        assert_eq!(
+            interference(&[earlier.clone()], &victim, &log, |_, _| 0).misses,
+            1 + skipped(3_000 * MS, 3_405 * MS, 10 * MS)
+        );
         earlier.position = 2;
         assert_eq!(interference(&[earlier], &victim, &log, |_, _| 0).misses, 0);
     }

@@ -647,7 +647,12 @@ fn threads_of(
     };
     let mut threads: Vec<Vec<(TaskRun, TaskFactory)>> = crate::config::group::groups(spec)
         .iter()
-        .map(|g| g.members.iter().filter_map(|m| take(&m.task.name)).collect())
+        .map(|g| {
+            g.members
+                .iter()
+                .filter_map(|m| take(&m.task.name))
+                .collect()
+        })
         .collect();
     threads.extend(slots.into_iter().flatten().map(|t| vec![t]));
     threads

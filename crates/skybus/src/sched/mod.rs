@@ -482,9 +482,7 @@ fn units(tasks: &[TaskSpec]) -> Vec<Unit<'_>> {
         match &t.group {
             None => out.push(vec![t]),
             Some(g) => {
-                let same = |u: &Unit<'_>| {
-                    u[0].group.as_ref().is_some_and(|x| x.group == g.group)
-                };
+                let same = |u: &Unit<'_>| u[0].group.as_ref().is_some_and(|x| x.group == g.group);
                 match out.iter_mut().find(|u| same(u)) {
                     Some(u) => u.push(t),
                     None => out.push(vec![t]),
@@ -622,7 +620,10 @@ pub fn analyse(
         match admitted {
             Some(c) => members[c].push(u.clone()),
             None => {
-                let t = u.iter().max_by_key(|t| t.wcet_ns).expect("a unit has a task");
+                let t = u
+                    .iter()
+                    .max_by_key(|t| t.wcet_ns)
+                    .expect("a unit has a task");
                 return Err(SchedError::Unplaceable {
                     task: t.name.clone(),
                     wcet_ns: t.wcet_ns,
@@ -1216,7 +1217,11 @@ mod tests {
             member("g1", 2, 4, 1, Some(0)),
         ];
         let s = analyse(&tasks, 1, PRIO).unwrap();
-        let (g0, g1, x) = (s.verdict("g0").unwrap(), s.verdict("g1").unwrap(), s.verdict("x").unwrap());
+        let (g0, g1, x) = (
+            s.verdict("g0").unwrap(),
+            s.verdict("g1").unwrap(),
+            s.verdict("x").unwrap(),
+        );
         assert_eq!((g0.priority, g1.priority, x.priority), (80, 80, 79));
         assert_eq!((g0.wcrt_ns, g1.wcrt_ns), (Some(MS), Some(3 * MS)));
         assert_eq!((g0.wcet_before_ns, g1.wcet_before_ns), (0, MS));
@@ -1224,7 +1229,10 @@ mod tests {
         assert_eq!(x.wcrt_ns, Some(5 * MS));
         assert_eq!(names(&s.cores[0]), ["g0", "g1", "x"]);
         // A longer first member makes the second miss, though it alone would fit.
-        let tasks = [member("g0", 3, 10, 0, Some(0)), member("g1", 2, 4, 1, Some(0))];
+        let tasks = [
+            member("g0", 3, 10, 0, Some(0)),
+            member("g1", 2, 4, 1, Some(0)),
+        ];
         let s = analyse(&tasks, 1, PRIO).unwrap();
         assert!(!s.verdict("g1").unwrap().schedulable);
         assert_eq!(s.verdict("g1").unwrap().response_bound_ns, 5 * MS);
@@ -1240,7 +1248,10 @@ mod tests {
             member("g2", 1, 10, 2, None),
         ];
         // Only 2 levels: the group takes one.
-        let prio = PriorityRange { highest: 80, lowest: 79 };
+        let prio = PriorityRange {
+            highest: 80,
+            lowest: 79,
+        };
         let s = analyse(&tasks, 2, prio).unwrap();
         assert!(s.is_schedulable(), "{s}");
         // 7 + 4 > 10 on core 0: the whole group goes to core 1.
