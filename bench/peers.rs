@@ -4,7 +4,10 @@
 //! * **skybus**: three services (`examples/relay`: relay-source, relay, relay-sink), each its own
 //!   process, released by the executor at absolute times on SCHED_FIFO, phase-aligned: the
 //!   source at 0 with a 100 µs LET, the filter at 100 µs (core 1), the sink at 200 µs. A
-//!   stage reads its input at its release, so its hop latency is the designed phase step.
+//!   stage reads its input at its release, so its hop latency is the designed phase step. The
+//!   filter and sink *await* their inputs (`await_inputs`): a stage whose producer is late waits
+//!   for the token due, up to its own deadline less its budget, instead of reading the one
+//!   before.
 //! * **skybus-group**: the same three tasks as one service whose tasks are a task group on
 //!   core 0 (`group = "pipe"`): one thread wakes once per period and steps source, filter and
 //!   sink in order, the filter and sink right after their producers, each under its own LET.
@@ -273,7 +276,8 @@ fn pipeline_toml(relay: &Path, secs: u64, grouped: bool) -> String {
         } else {
             s += &format!(
                 "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n[[service.task]]\nname = \"t{i}\"\n\
-                 kind = \"{kind}\"\nperiod_us = 1000\ndeadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = {core}\n",
+                 kind = \"{kind}\"\nperiod_us = 1000\ndeadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = {core}\n\
+                 await_inputs = true\n",
                 relay.display()
             );
         }

@@ -536,3 +536,92 @@ fn a_task_group_runs_a_pipeline_on_one_thread() {
     let e2e = sink["histograms"]["e2e"]["p50"].as_f64().unwrap();
     assert!(e2e < 100.0, "{e2e} µs: {sink}");
 }
+
+/// An awaited input (`await_inputs`): a filter whose producer was held (SIGSTOP) until 10 ms
+/// past its LET still reads the token the timeline says, by waiting for it within its own
+/// deadline; without it, the filter reads the token before, and that one is lost at the sink.
+/// 100 ms periods and about 20 ms of slack either side: a platform stall of 10 ms (or the
+/// launcher's 5 ms tick, which sends the signals) changes neither outcome.
+#[test]
+fn an_awaited_input_waits_for_a_late_producers_token() {
+    let _turn = exclusive();
+    let relay = workspace_bin("relay");
+    let dir = scratch("component-await");
+    let deployment = |awaited: bool| {
+        let mut s = String::from(
+            "name = \"awaited\"\ncores = [0, 1]\nduration_s = 3\nseed = 1\nbase_tick_us = 100\n\
+             [exec]\nrealtime = \"auto\"\n",
+        );
+        for (i, (name, kind, core, offset, input, output)) in [
+            ("source", "relay-source", 0, 0, None, Some("pipe.a")),
+            ("filter", "relay", 1, 20_000, Some("pipe.a"), Some("pipe.b")),
+            ("sink", "relay-sink", 0, 60_000, Some("pipe.b"), None),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let let_us = if i == 0 { 20_000 } else { 40_000 };
+            s += &format!(
+                "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n[[service.task]]\nname = \"t{i}\"\n\
+                 kind = \"{kind}\"\nperiod_us = 100000\ndeadline_us = {let_us}\noffset_us = {offset}\n\
+                 wcet_us = 1000\ncore = {core}\nawait_inputs = {awaited}\n",
+                relay.display()
+            );
+            if let Some(t) = input {
+                s += &format!("inputs = {{ in = \"{t}\" }}\n");
+            }
+            if let Some(t) = output {
+                s += &format!("outputs = {{ out = \"{t}\" }}\n");
+            }
+        }
+        s + "[record]\ntopics = []\n"
+    };
+    let fly = |awaited: bool| {
+        let cfg = write_deployment(&dir, &format!("await-{awaited}.toml"), &deployment(awaited));
+        let out = run_ok(
+            skybus()
+                .args([
+                    "run",
+                    "--quiet",
+                    "--json",
+                    "--inject",
+                    "stop:source:0.08@0.95",
+                    "--out",
+                ])
+                .arg(dir.join(format!("out-{awaited}")))
+                .arg(&cfg),
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let port = |r: &serde_json::Value| {
+        r["topics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == "pipe.a")
+            .cloned()
+            .unwrap()
+    };
+    let with = fly(true);
+    assert!(
+        task(&with, "t0")["misses"].as_u64().unwrap() >= 1,
+        "the stop made no miss"
+    );
+    let p = port(&with);
+    assert!(p["awaited"].as_u64().unwrap() >= 1, "{p}");
+    assert_eq!(p["await_missed"], 0, "{p}");
+    assert_eq!(
+        task(&with, "t2")["counters"]["lost"],
+        0,
+        "{}",
+        task(&with, "t2")
+    );
+    assert_eq!(task(&with, "t1")["own_misses"], 0, "{}", task(&with, "t1"));
+    let without = fly(false);
+    assert_eq!(port(&without)["awaited"], 0);
+    assert!(
+        task(&without, "t2")["counters"]["lost"].as_u64().unwrap() >= 1,
+        "{}",
+        task(&without, "t2")
+    );
+}

@@ -25,6 +25,25 @@ pub fn realtime_ns() -> i64 {
     ts.tv_sec * 1_000_000_000 + ts.tv_nsec
 }
 
+std::thread_local! {
+    /// Until when (CLOCK_MONOTONIC) a read of the calling task's release may wait for a sample
+    /// the timeline says is due: the latest start that still meets its deadline. 0: never.
+    static WAIT_LIMIT_NS: core::cell::Cell<u64> = const { core::cell::Cell::new(0) };
+}
+
+/// Sets how long reads of the release about to run may wait for a due sample (the executor
+/// sets it before every step; see [`wait_limit_ns`]).
+#[inline]
+pub fn set_wait_limit_ns(until: u64) {
+    WAIT_LIMIT_NS.with(|c| c.set(until));
+}
+
+/// Until when a read of the calling thread's current release may wait (0: it may not).
+#[inline]
+pub fn wait_limit_ns() -> u64 {
+    WAIT_LIMIT_NS.with(core::cell::Cell::get)
+}
+
 /// Sleeps until the absolute CLOCK_MONOTONIC time `t_ns` (TIMER_ABSTIME, so the release does not
 /// drift with the time spent computing it). Retries on EINTR.
 pub fn sleep_until(t_ns: u64) {

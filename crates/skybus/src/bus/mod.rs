@@ -35,7 +35,7 @@ pub use lanes::{LaneStats, Lanes, LANE_NAMES};
 pub use port_report::PortReport;
 pub(crate) use raw::write_header;
 pub use raw::{header_of, RawInput, RawReader, RawWriter};
-pub use reader::{Input, InputRef, Reader};
+pub use reader::{Input, InputRef, ProducerTimeline, Reader};
 pub use receipt::{is_receipt_topic, receipt_topic, ReceiptLog};
 pub use stats::{ReaderStats, WriterStats};
 

@@ -36,6 +36,12 @@ pub struct PortReport {
     /// End-to-end latency (sensor origin → consumption) of samples this reader consumed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub e2e_hdr: Option<String>,
+    /// Reads that waited for a late producer's due sample and got it (an awaited input).
+    #[serde(default)]
+    pub awaited: u64,
+    /// Reads whose due sample had not come by the latest start that still meets the deadline.
+    #[serde(default)]
+    pub await_missed: u64,
 }
 
 impl PortReport {
@@ -61,6 +67,8 @@ impl PortReport {
             stale_reads: s.stale_reads,
             stale_episodes: s.stale_episodes,
             max_stale_detect_us: s.max_stale_detect_ns as f64 / 1000.0,
+            awaited: s.awaited,
+            await_missed: s.await_missed,
             ..Default::default()
         }
     }

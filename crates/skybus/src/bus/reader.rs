@@ -97,7 +97,37 @@ pub struct Reader<T: Message> {
     live: Option<&'static crate::status::PortSlot>,
     /// A declared chain continues from this input: the origin of what is read is kept here.
     path: Option<PathOrigin>,
+    /// An awaited input: its producer's timeline, to know which sample is due at a read.
+    due: Option<ProducerTimeline>,
+    /// The newest logical time when a wait last ran out: no read waits again until a newer
+    /// sample shows the producer alive (a dead producer costs one wait, not one per release).
+    await_gave_up_at: Option<Option<u64>>,
 }
+
+/// When a periodic producer's samples become valid: `offset + k·period + let` (its release k
+/// plus its LET, the `logical_ns` it stamps).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ProducerTimeline {
+    /// Its first release, ns after the epoch.
+    pub offset_ns: u64,
+    /// Its period.
+    pub period_ns: u64,
+    /// Its LET (deadline).
+    pub let_ns: u64,
+}
+
+impl ProducerTimeline {
+    /// The logical time of the newest sample valid at `t` in a run without misses (none
+    /// before the first is valid).
+    pub fn due_at(&self, t: u64) -> Option<u64> {
+        let first = self.offset_ns + self.let_ns;
+        (t >= first && self.period_ns > 0)
+            .then(|| first + (t - first) / self.period_ns * self.period_ns)
+    }
+}
+
+/// How long an awaited read sleeps between two looks at its queue.
+const AWAIT_POLL_NS: u64 = 20_000;
 
 impl<T: Message> Reader<T> {
     pub(super) fn new(
@@ -135,6 +165,45 @@ impl<T: Message> Reader<T> {
             e2e: LatencyHistogram::new(),
             live: crate::status::claim_port(topic, false),
             path: None,
+            due: None,
+            await_gave_up_at: None,
+        }
+    }
+
+    /// Makes this an *awaited* input of a producer on `timeline`: a read at logical `t` whose
+    /// due sample (the one a miss-free run would read) has not arrived waits for it, sleeping
+    /// between looks, until the release's wait limit (the latest start that still meets the
+    /// consumer's deadline, set by the executor), then reads what is there. What is read is
+    /// still chosen by logical time; waiting only lets a late producer's sample be the one the
+    /// timeline says, instead of its predecessor.
+    pub fn await_producer(&mut self, timeline: ProducerTimeline) {
+        self.due = Some(timeline);
+    }
+
+    /// Waits, within the release's limit, until the sample due at `t` has been accepted.
+    fn await_due(&mut self, t: u64) {
+        let Some(due) = self.due.and_then(|d| d.due_at(t)) else {
+            return;
+        };
+        let arrived = |r: &Self| r.last_logical.is_some_and(|l| l >= due);
+        if arrived(self) || self.await_gave_up_at == Some(self.last_logical) {
+            return;
+        }
+        self.await_gave_up_at = None;
+        let limit = crate::time::wait_limit_ns();
+        loop {
+            let now = monotonic_ns();
+            if now >= limit {
+                self.stats.await_missed += 1;
+                self.await_gave_up_at = Some(self.last_logical);
+                return;
+            }
+            crate::time::sleep_until((now + AWAIT_POLL_NS).min(limit));
+            self.poll();
+            if arrived(self) {
+                self.stats.awaited += 1;
+                return;
+            }
         }
     }
 
@@ -321,6 +390,7 @@ impl<T: Message> Reader<T> {
     pub fn read_ref_at(&mut self, t: u64) -> InputRef<'_, T> {
         self.read_time_ns = t;
         self.poll();
+        self.await_due(t);
         let best = (0..self.len)
             .map(|i| (self.head + self.slots() - 1 - i) % self.slots())
             .find(|&idx| self.header_at(idx).logical_ns <= t);
@@ -416,5 +486,26 @@ impl<T: Message> Reader<T> {
     /// End-to-end latency (`origin_ns` → first consumption) of the samples this reader consumed.
     pub fn e2e(&self) -> &LatencyHistogram {
         &self.e2e
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ProducerTimeline;
+
+    /// The sample due at a read is the producer's newest release whose LET has ended.
+    #[test]
+    fn the_due_sample_is_the_newest_whose_let_has_ended() {
+        let ms = 1_000_000;
+        let p = ProducerTimeline {
+            offset_ns: 5 * ms,
+            period_ns: 10 * ms,
+            let_ns: 3 * ms,
+        };
+        assert_eq!(p.due_at(7 * ms), None, "nothing is valid before 8 ms");
+        assert_eq!(p.due_at(8 * ms), Some(8 * ms));
+        assert_eq!(p.due_at(17 * ms), Some(8 * ms));
+        assert_eq!(p.due_at(18 * ms), Some(18 * ms));
+        assert_eq!(p.due_at(1_000 * ms + 7 * ms), Some(998 * ms));
     }
 }

@@ -37,6 +37,11 @@ pub struct ReaderStats {
     pub max_stale_detect_ns: u64,
     /// The reason for the last rejection, for diagnostics.
     pub last_reject: Option<Reject>,
+    /// Reads that waited for the sample the timeline said was due (an awaited input whose
+    /// producer was late), and got it.
+    pub awaited: u64,
+    /// Reads whose due sample had still not come when the wait had to end.
+    pub await_missed: u64,
 }
 
 impl ReaderStats {

@@ -481,6 +481,20 @@ fn open_port<M: Message>(
         }
     } else if !queue {
         r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
+        if spec.await_inputs {
+            let (ws, wt) = &info.writer;
+            if let Some(w) = plan
+                .deployment
+                .find_task(ws, wt)
+                .filter(|w| !w.is_background())
+            {
+                r.await_producer(crate::bus::ProducerTimeline {
+                    offset_ns: w.offset_us * 1000,
+                    period_ns: w.period_us * 1000,
+                    let_ns: w.deadline_us() * 1000,
+                });
+            }
+        }
     }
     Ok(r)
 }

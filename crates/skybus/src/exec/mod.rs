@@ -397,6 +397,8 @@ fn step_member(mb: &mut Member<'_>, st: &mut MemberState, k: u64, t: u64, releas
         l.running_since_ns.store(release, Ordering::Relaxed);
     }
     deadline::step_begins(start);
+    // A read that awaits its due sample may wait as long as the step can still end in time.
+    clock::set_wait_limit_ns((release + run.deadline_ns).saturating_sub(run.budget_ns));
     mb.task.step(&Release {
         index: k,
         logical_ns: t,

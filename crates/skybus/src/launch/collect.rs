@@ -376,6 +376,8 @@ fn topic_reports(plan: &Plan, all_ports: &[PortReport]) -> Vec<TopicReport> {
         };
         t.published += p.published;
         t.refused += p.refused;
+        t.awaited += p.awaited;
+        t.await_missed += p.await_missed;
         t.received += p.received;
         t.rejected += p.rejected;
         t.dropped += p.dropped;

@@ -494,6 +494,12 @@ pub struct TopicReport {
     pub overwritten: u64,
     /// Tasks that read it.
     pub readers: usize,
+    /// Reads of awaited inputs that waited for a late writer's due sample and got it.
+    #[serde(default)]
+    pub awaited: u64,
+    /// Reads of awaited inputs whose due sample had not come when the wait had to end.
+    #[serde(default)]
+    pub await_missed: u64,
 }
 
 /// A service's row of the report.
@@ -559,6 +565,8 @@ pub fn merge_task(records: &[&TaskRecord]) -> (TaskMetrics, Vec<PortReport>, u64
                     q.overwritten += p.overwritten;
                     q.writer_restarts += p.writer_restarts;
                     q.stale_reads += p.stale_reads;
+                    q.awaited += p.awaited;
+                    q.await_missed += p.await_missed;
                     q.stale_episodes += p.stale_episodes;
                     q.max_stale_detect_us = q.max_stale_detect_us.max(p.max_stale_detect_us);
                     if let (Some(a), Some(b)) = (&q.e2e_hdr, &p.e2e_hdr) {
