@@ -62,7 +62,8 @@ fn skybus_round(
             (run, f)
         })
         .collect();
-    let exec = Executor::spawn(tasks)?;
+    // One thread per task: no task groups here.
+    let exec = Executor::spawn(tasks.into_iter().map(|t| vec![t]).collect())?;
     exec.start(Timeline {
         epoch_ns: monotonic_ns() + 100_000_000,
         end_ns: (secs * 1e9) as u64,
