@@ -126,8 +126,18 @@ pub fn check(file: &str, sk: &str, s: &ServiceSpec, policy: Policy) -> Result<()
                 "leave `group` out under policy = \"deadline\", or give the service policy = \"fifo\"",
             ));
         }
-        for m in &g.members {
+        for (i, m) in g.members.iter().enumerate() {
             let t = m.task;
+            if t.await_inputs && i + 1 < g.members.len() {
+                return Err(bad(
+                    key(t).replace(".group", ".await_inputs"),
+                    format!(
+                        "`{}` awaits its inputs in group `{}`, before `{}`: its waits would delay the members after it, which the analysis does not count",
+                        t.name, g.name, g.members[i + 1].task.name
+                    ),
+                    "await inputs only in a group's last member, or take the task out of the group",
+                ));
+            }
             if t.is_background() {
                 return Err(bad(
                     key(t),
@@ -244,5 +254,22 @@ wcet_us = 10
             .unwrap_err()
             .to_string();
         assert!(e.contains("deadline policy"), "{e}");
+        // The filter (not last) may not wait; the sink (last) may.
+        let s = service(&PIPELINE.replace(
+            "inputs = { in = \"a\", other = \"x\" }",
+            "inputs = { in = \"a\", other = \"x\" }\nawait_inputs = true",
+        ));
+        let e = check("f.toml", "service[0]", &s, Policy::Fifo)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("(filter).await_inputs") && e.contains("delay the members after it"),
+            "{e}"
+        );
+        let s = service(&PIPELINE.replace(
+            "inputs = { in = \"b\" }",
+            "inputs = { in = \"b\" }\nawait_inputs = true",
+        ));
+        check("f.toml", "service[0]", &s, Policy::Fifo).unwrap();
     }
 }
