@@ -498,7 +498,7 @@ fn a_task_group_runs_a_pipeline_on_one_thread() {
             s += &format!("outputs = {{ out = \"{t}\" }}\n");
         }
     }
-    s += "[record]\ntopics = []\n";
+    s += "[[chain]]\nname = \"pipeline\"\ntopics = [\"pipe.a\", \"pipe.b\"]\n[record]\ntopics = []\n";
     let cfg = write_deployment(&dir, "grouped.toml", &s);
     let check = run_ok(skybus().args(["check", "--json"]).arg(&cfg));
     let c: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
@@ -535,6 +535,11 @@ fn a_task_group_runs_a_pipeline_on_one_thread() {
     // step (200 µs) later: a median of 100 µs would take a stall in every other round.
     let e2e = sink["histograms"]["e2e"]["p50"].as_f64().unwrap();
     assert!(e2e < 100.0, "{e2e} µs: {sink}");
+    // The chain's interval knows the sink may read as soon as its group's round starts.
+    let chain = &r["chains"][0];
+    assert_eq!(chain["analytical"]["age_min_us"], 200.0, "{chain}");
+    assert_eq!(chain["analytical"]["bound_min_us"], 0.0, "{chain}");
+    assert!(chain["e2e_us"]["p50"].as_f64().unwrap() < 100.0, "{chain}");
 }
 
 /// An awaited input (`await_inputs`): a filter whose producer was held (SIGSTOP) until 10 ms

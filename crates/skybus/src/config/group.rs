@@ -81,6 +81,21 @@ pub fn groups(s: &ServiceSpec) -> Vec<TaskGroup<'_>> {
         .collect()
 }
 
+/// How long before its own release task `task` of service `s` may start: an early member of a
+/// group can follow its predecessors from the group's first release on (0 for any other task).
+pub fn advance_us(s: &ServiceSpec, task: &str) -> u64 {
+    groups(s)
+        .iter()
+        .find_map(|g| {
+            let first = g.members[0].task.offset_us;
+            g.members
+                .iter()
+                .find(|m| m.task.name == task && m.early)
+                .map(|m| m.task.offset_us - first)
+        })
+        .unwrap_or(0)
+}
+
 /// Where task `task` of service `s` stands: its group's name and its position in it.
 pub fn position(s: &ServiceSpec, task: &str) -> Option<(String, usize)> {
     groups(s).into_iter().find_map(|g| {
@@ -232,6 +247,8 @@ wcet_us = 10
         );
         assert_eq!(position(&s, "sink"), Some(("svc/pipe".into(), 2)));
         assert_eq!(position(&s, "alone"), None);
+        // The sink may read 200 µs before its release; the filter waits for its own.
+        assert_eq!((advance_us(&s, "sink"), advance_us(&s, "filter")), (200, 0));
         check("f.toml", "service[0]", &s, Policy::Fifo).unwrap();
     }
 

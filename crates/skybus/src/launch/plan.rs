@@ -358,10 +358,17 @@ pub fn chain_intervals(
                 for (rs, rt) in &last.readers {
                     let (lo, hi) = data_age(&stages, &stage(rs, rt)?)?;
                     let (lo, hi) = (lo as f64 / 1000.0, hi as f64 / 1000.0);
+                    // A consumer stepped early in its task group reads up to that much sooner.
+                    let early = d
+                        .services
+                        .iter()
+                        .find(|s| s.name == *rs)
+                        .map_or(0, |s| crate::config::group::advance_us(s, rt))
+                        as f64;
                     let i = crate::report::ChainInterval {
                         age_min_us: lo,
                         age_max_us: hi,
-                        bound_min_us: (lo - wcrt(sensor)).max(0.0),
+                        bound_min_us: (lo - wcrt(sensor) - early).max(0.0),
                         bound_max_us: hi + wcrt(rt),
                     };
                     out = Some(match out {
