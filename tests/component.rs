@@ -242,6 +242,23 @@ fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
     }
 }
 
+/// Task `t{i}` of a relay kind: its `timing` keys (one per line) and its ports.
+fn relay_task(
+    i: usize,
+    kind: &str,
+    timing: &str,
+    (input, output): (Option<&str>, Option<&str>),
+) -> String {
+    let mut s = format!("[[service.task]]\nname = \"t{i}\"\nkind = \"{kind}\"\n{timing}\n");
+    if let Some(t) = input {
+        s += &format!("inputs = {{ in = \"{t}\" }}\n");
+    }
+    if let Some(t) = output {
+        s += &format!("outputs = {{ out = \"{t}\" }}\n");
+    }
+    s
+}
+
 /// Three relay services of the user's crate and nothing of the flight bundle.
 fn relay_pipeline(relay: &Path, extra: &str) -> String {
     let mut s = String::from(
@@ -258,16 +275,15 @@ fn relay_pipeline(relay: &Path, extra: &str) -> String {
     .enumerate()
     {
         s += &format!(
-            "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n[[service.task]]\nname = \"t{i}\"\n\
-             kind = \"{kind}\"\nperiod_us = 10000\ndeadline_us = 2000\noffset_us = {offset}\nwcet_us = 100\ncore = {core}\n",
+            "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n",
             relay.display()
         );
-        if let Some(t) = input {
-            s += &format!("inputs = {{ in = \"{t}\" }}\n");
-        }
-        if let Some(t) = output {
-            s += &format!("outputs = {{ out = \"{t}\" }}\n");
-        }
+        s += &relay_task(
+            i,
+            kind,
+            &format!("period_us = 10000\ndeadline_us = 2000\noffset_us = {offset}\nwcet_us = 100\ncore = {core}"),
+            (input, output),
+        );
     }
     s + "[[chain]]\nname = \"pipeline\"\ntopics = [\"pipe.a\", \"pipe.b\"]\n[record]\ntopics = [\"pipe.b\"]\n"
 }
@@ -487,16 +503,12 @@ fn a_task_group_runs_a_pipeline_on_one_thread() {
     .into_iter()
     .enumerate()
     {
-        s += &format!(
-            "[[service.task]]\nname = \"t{i}\"\nkind = \"{kind}\"\nperiod_us = 1000\n\
-             deadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = 0\ngroup = \"pipe\"\n"
+        s += &relay_task(
+            i,
+            kind,
+            &format!("period_us = 1000\ndeadline_us = 100\noffset_us = {offset}\nwcet_us = 30\ncore = 0\ngroup = \"pipe\""),
+            (input, output),
         );
-        if let Some(t) = input {
-            s += &format!("inputs = {{ in = \"{t}\" }}\n");
-        }
-        if let Some(t) = output {
-            s += &format!("outputs = {{ out = \"{t}\" }}\n");
-        }
     }
     s += "[[chain]]\nname = \"pipeline\"\ntopics = [\"pipe.a\", \"pipe.b\"]\n[record]\ntopics = []\n";
     let cfg = write_deployment(&dir, "grouped.toml", &s);
@@ -567,17 +579,18 @@ fn an_awaited_input_waits_for_a_late_producers_token() {
         {
             let let_us = if i == 0 { 20_000 } else { 40_000 };
             s += &format!(
-                "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n[[service.task]]\nname = \"t{i}\"\n\
-                 kind = \"{kind}\"\nperiod_us = 100000\ndeadline_us = {let_us}\noffset_us = {offset}\n\
-                 wcet_us = 1000\ncore = {core}\nawait_inputs = {awaited}\n",
+                "[[service]]\nname = \"{name}\"\nbinary = \"{}\"\n",
                 relay.display()
             );
-            if let Some(t) = input {
-                s += &format!("inputs = {{ in = \"{t}\" }}\n");
-            }
-            if let Some(t) = output {
-                s += &format!("outputs = {{ out = \"{t}\" }}\n");
-            }
+            s += &relay_task(
+                i,
+                kind,
+                &format!(
+                    "period_us = 100000\ndeadline_us = {let_us}\noffset_us = {offset}\nwcet_us = 1000\n\
+                     core = {core}\nawait_inputs = {awaited}"
+                ),
+                (input, output),
+            );
         }
         s + "[record]\ntopics = []\n"
     };
