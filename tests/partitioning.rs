@@ -112,7 +112,8 @@ struct Containment {
     /// How the filter's incarnations ended.
     filter_exits: Vec<String>,
     filter_budget_overruns: u64,
-    /// From the runaway's release to the filter's exit, s (logical time).
+    /// From the runaway's release to the health monitor's action on it (or the filter's exit,
+    /// when the process ended itself first), s (logical time).
     found_after_s: f64,
     final_error_deg: f64,
     reserved: bool,
@@ -171,7 +172,7 @@ fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
             .map(|e| e.as_str().unwrap().to_string())
             .collect(),
         filter_budget_overruns: n(task(&r, "filter"), "budget_overruns"),
-        found_after_s: health_event_s(&r, "exited") - 3.0,
+        found_after_s: health_event_s(&r, "budget_overrun").min(health_event_s(&r, "exited")) - 3.0,
         final_error_deg: r["flight"]["captures"][0]["final_error_deg"]
             .as_f64()
             .unwrap(),
@@ -215,12 +216,14 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     let _turn = exclusive();
     let fifo = fly_a_runaway("fifo", "fifo");
     // Under fifo the runaway, at the core's highest priority, starves every task below it until
-    // the health monitor finds it: a release past its deadline whose thread used more than its
-    // budget of CPU between two looks (5 ms apart), not a heartbeat timeout (500 ms). It is
-    // killed and restarted; what its victims lost meanwhile is attributed to it by name, and
-    // the health monitor acts on the runaway, not on the tasks it starved.
+    // the health monitor finds it: a release past its deadline whose thread computed most of
+    // the time, and more than its budget, between two looks 1 ms apart (the platform monitor
+    // wakes the supervisor, moved off the runaway's core, when it sees the release late), not a
+    // heartbeat timeout (500 ms): 2-5 ms measured. It is killed and restarted; what its victims
+    // lost meanwhile is attributed to it by name, and the health monitor acts on the runaway,
+    // not on the tasks it starved. The bound leaves room for platform stalls of 10 ms.
     assert!(
-        fifo.found_after_s < 0.15,
+        fifo.found_after_s < 0.06,
         "found after {} s: {fifo:?}",
         fifo.found_after_s
     );
@@ -275,8 +278,9 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     );
     assert!(dl.others_restarted.is_empty(), "{dl:?}");
     assert_eq!(dl.lost, 0, "{dl:?}");
-    // Found by its budget: by the kernel's SIGXCPU (the process ends itself, exit 86) or, if
-    // the health monitor's look at its CPU time comes first, killed by the launcher.
+    // Found by its budget: killed by the launcher when the health monitor's look at the
+    // kernel's books finds it, or by the kernel's SIGXCPU if that comes first (the process
+    // ends itself, exit 86).
     assert!(
         dl.filter_exits[0].starts_with("exit 86 (runaway") || dl.filter_exits[0] == "signal 9",
         "the runaway was not found by its budget: {dl:?}"
@@ -286,16 +290,17 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         "{dl:?}"
     );
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
-    // Found by its budget: the kernel's SIGXCPU that finds the step ten deadlines old (the
-    // core's stalls taken out), or its third in the step, ends it; or the health monitor sees
-    // its thread compute most of the 5 ms between two looks. The kernel charges an overrun at
-    // its next scheduling event (another task's wake-up, or the 4 ms tick: HZ=250, no
-    // HRTICK_DL here) and may throttle the runaway for about (charge / budget) periods, up to
-    // about 80 ms for a whole tick, before the signal can be taken: 15-70 ms measured.
-    // Restarted at once from its checkpoint, so the autopilot holds its last rate and the
-    // capture ends close to the fault-free one.
+    // Found by its budget, within about three of its periods: the kernel charges a
+    // reservation's CPU time at its next scheduling event, which the core's platform monitor
+    // (a reservation of the nearer deadline) makes every 0.5 ms, else at the 4 ms tick (HZ=250,
+    // no HRTICK_DL here); the health monitor, woken by the platform monitor when the release is
+    // late, reads the kernel's books (the runtime it owes, or the CPU time it used since) and
+    // acts: 1.2-4.1 ms measured. The kernel's SIGXCPU, taken only when the throttled thread
+    // runs again, may end it first. Restarted at once from its checkpoint, so the autopilot
+    // holds its last rate and the capture ends close to the fault-free one. The bound leaves
+    // room for platform stalls of 10 ms.
     assert!(
-        dl.found_after_s < 0.15,
+        dl.found_after_s < 0.06,
         "found after {} s: {dl:?}",
         dl.found_after_s
     );

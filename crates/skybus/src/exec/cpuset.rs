@@ -102,6 +102,11 @@ impl Partitions {
         Ok(made)
     }
 
+    /// The cores partitioned.
+    pub fn cores(&self) -> &[usize] {
+        &self.cores
+    }
+
     /// Removes partitions a previous run left (a SIGKILLed launcher) if nothing is in them, and
     /// gives the root domain back; partitions in use by a live run are kept.
     pub fn remove_stale() {

@@ -161,23 +161,8 @@ pub fn reserve(
     core: usize,
     slot: Option<&'static AtomicU64>,
 ) -> Result<(), std::io::Error> {
-    let attr = libc::sched_attr {
-        size: core::mem::size_of::<libc::sched_attr>() as u32,
-        sched_policy: libc::SCHED_DEADLINE as u32,
-        sched_flags: (libc::SCHED_FLAG_RESET_ON_FORK | libc::SCHED_FLAG_DL_OVERRUN) as u64,
-        sched_nice: 0,
-        sched_priority: 0,
-        // The kernel's granularity: at least 1024 ns.
-        sched_runtime: runtime_ns.max(1024),
-        sched_deadline: deadline_ns,
-        // The kernel's period is the deadline: a sporadic reservation of `runtime` per
-        // deadline. With a kernel period of the task's own (longer) period, the kernel's
-        // constrained-deadline rule throttles a wake-up that falls between its deadline and its
-        // own next period, which its own phase (set by the first wake-up) does not keep aligned
-        // with the timeline's releases (measured: a 10 ms deadline, 100 ms period task woke
-        // 50 ms late at every release). The task sleeps between its releases, every period.
-        sched_period: deadline_ns,
-    };
+    let flags = libc::SCHED_FLAG_RESET_ON_FORK | libc::SCHED_FLAG_DL_OVERRUN;
+    let attr = reservation(runtime_ns, deadline_ns, flags as u64);
     // SAFETY: a valid sched_attr for the calling thread (pid 0).
     let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const _, 0u32) };
     if r != 0 {
@@ -193,6 +178,42 @@ pub fn reserve(
         libc::sigemptyset(&mut set);
         libc::sigaddset(&mut set, libc::SIGXCPU);
         libc::pthread_sigmask(libc::SIG_UNBLOCK, &set, core::ptr::null_mut());
+    }
+    Ok(())
+}
+
+/// The `sched_attr` of a reservation of `runtime_ns` per `deadline_ns`, with `flags`.
+fn reservation(runtime_ns: u64, deadline_ns: u64, flags: u64) -> libc::sched_attr {
+    libc::sched_attr {
+        size: core::mem::size_of::<libc::sched_attr>() as u32,
+        sched_policy: libc::SCHED_DEADLINE as u32,
+        sched_flags: flags,
+        sched_nice: 0,
+        sched_priority: 0,
+        // The kernel's granularity: at least 1024 ns.
+        sched_runtime: runtime_ns.max(1024),
+        sched_deadline: deadline_ns,
+        // The kernel's period is the deadline: a sporadic reservation of `runtime` per
+        // deadline. With a kernel period of the task's own (longer) period, the kernel's
+        // constrained-deadline rule throttles a wake-up that falls between its deadline and its
+        // own next period, which its own phase (set by the first wake-up) does not keep aligned
+        // with the timeline's releases (measured: a 10 ms deadline, 100 ms period task woke
+        // 50 ms late at every release). The task sleeps between its releases, every period.
+        sched_period: deadline_ns,
+    }
+}
+
+/// Makes the calling thread a reservation of `runtime_ns` per `period_ns` that is throttled
+/// at its runtime but not told (no SIGXCPU): the platform monitor's thread under the deadline
+/// policy, already in its core's partition. Its wake-ups preempt a runaway reservation on the
+/// core (its deadline is the nearer) and so make the kernel charge the runaway's CPU time there
+/// and then, not at the next tick.
+pub fn reserve_untold(runtime_ns: u64, period_ns: u64) -> Result<(), std::io::Error> {
+    let attr = reservation(runtime_ns, period_ns, libc::SCHED_FLAG_RESET_ON_FORK as u64);
+    // SAFETY: a valid sched_attr for the calling thread (pid 0).
+    let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const _, 0u32) };
+    if r != 0 {
+        return Err(std::io::Error::last_os_error());
     }
     Ok(())
 }

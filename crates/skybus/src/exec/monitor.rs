@@ -1,10 +1,13 @@
 //! The platform monitor: one high-priority SCHED_FIFO thread per deployment core that sleeps to
-//! an absolute release every millisecond and records every wake-up later than a threshold.
+//! an absolute release every half millisecond and records every wake-up later than a threshold.
 //!
 //! Nothing skybus schedules outranks it, so when *it* is late the core was not available at all:
-//! the hypervisor stole the vCPU, or a non-preemptible kernel section held it. A task's deadline
-//! miss that overlaps such a stall on its own core is the platform's, not the schedule's; the
-//! report counts the two apart. This is cyclictest/hwlatdetect's idea, built into every run.
+//! the hypervisor stole the vCPU, or a non-preemptible kernel section held it. On a core of the
+//! deadline policy it is a reservation itself (every reservation outranks SCHED_FIFO) with a
+//! 0.5 ms deadline, and what the core's other reservations may have delayed it by is not
+//! counted as a stall (`stalled_within`'s reservations). A task's deadline miss that overlaps
+//! a stall on its own core is the platform's, not the schedule's; the report counts the two
+//! apart. This is cyclictest/hwlatdetect's idea, built into every run.
 
 use super::clock::{monotonic_ns, sleep_until};
 use super::rt;
@@ -18,6 +21,10 @@ pub const MONITOR_PRIORITY: i32 = 95;
 /// Wake-up period: short enough that any stall long enough to push a 1 ms task past its
 /// deadline (≳ 0.9 ms) covers at least one monitor wake-up by ≥ 0.4 ms.
 pub(crate) const PERIOD_NS: u64 = 500_000;
+/// The monitor thread's reservation per [`PERIOD_NS`] on a core of the deadline policy, ns:
+/// about twice what a wake-up costs here (10–12 µs measured: the timer, the switch, the look
+/// through the late watch), 5 % of the core, which `check` counts in the core's admission.
+pub const MONITOR_RUNTIME_NS: u64 = 25_000;
 /// A wake-up later than this is a stall.
 pub const STALL_THRESHOLD_NS: u64 = 100_000;
 /// Stalls kept per core (24 bytes each, allocated before the run): a loaded host stalls tens of
@@ -56,10 +63,53 @@ pub struct PlatformObservation {
     pub unrecorded_stalls: u64,
 }
 
+/// Makes the calling thread core `core`'s monitor: a reservation in the core's partition if it
+/// is `partitioned` and the kernel admits it, else pinned at [`MONITOR_PRIORITY`] (said once).
+/// Whether it got either.
+fn take_the_core(core: usize, partitioned: bool) -> bool {
+    if partitioned {
+        let joined = super::cpuset::join(core);
+        let reserved = joined
+            .clone()
+            .and_then(|()| {
+                super::deadline::reserve_untold(MONITOR_RUNTIME_NS, PERIOD_NS)
+                    .map_err(|e| format!("sched_setattr: {e}"))
+            });
+        match reserved {
+            Ok(()) => return true,
+            Err(e) => eprintln!(
+                "skybus: warning: the platform monitor of CPU {core} is no reservation ({e}): \
+                 it runs at SCHED_FIFO {MONITOR_PRIORITY}, below the core's reservations"
+            ),
+        }
+        if joined.is_ok() {
+            return rt::set_fifo(MONITOR_PRIORITY).is_ok();
+        }
+    }
+    rt::pin_to_core(core);
+    rt::set_fifo(MONITOR_PRIORITY).is_ok()
+}
+
 impl PlatformMonitor {
     /// Starts one monitor thread per core; each stall is also recorded live in `status` (the
     /// launcher's page, read by `skybus top` and by the services' live miss classification).
-    pub fn start(cores: &[usize], status: Option<Arc<crate::status::LauncherStatus>>) -> Self {
+    /// At each wake-up a thread also looks through `late` for a release (of any core) past its
+    /// deadline, and wakes the health monitor if it finds one.
+    ///
+    /// On the cores in `partitioned` (the deadline policy's per-core cpusets) the thread joins
+    /// the core's partition and is a SCHED_DEADLINE reservation of [`MONITOR_RUNTIME_NS`] per
+    /// [`PERIOD_NS`]: a reservation preempts every SCHED_FIFO thread, so a FIFO monitor there
+    /// would take a runaway reservation's time for a host stall and wake only when the kernel
+    /// throttled it. As a reservation of the nearest deadline it runs on time, and each of its
+    /// wake-ups makes the kernel charge the task it preempts: a runaway is throttled within
+    /// half a millisecond of spending its budget, not at the next tick (4 ms, without
+    /// `HRTICK_DL`).
+    pub fn start(
+        cores: &[usize],
+        status: Option<Arc<crate::status::LauncherStatus>>,
+        late: Option<Arc<crate::status::LateWatch>>,
+        partitioned: &[usize],
+    ) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let steal_before = cores.iter().map(|&c| steal_ticks(c)).collect();
         let threads = cores
@@ -67,11 +117,12 @@ impl PlatformMonitor {
             .map(|&core| {
                 let stop = stop.clone();
                 let status = status.clone();
+                let late = late.clone();
+                let partitioned = partitioned.contains(&core);
                 let h = std::thread::Builder::new()
                     .name(format!("monitor-{core}"))
                     .spawn(move || {
-                        rt::pin_to_core(core);
-                        let fifo = rt::set_fifo(MONITOR_PRIORITY).is_ok();
+                        let fifo = take_the_core(core, partitioned);
                         let mut stalls = Vec::with_capacity(MAX_STALLS);
                         let mut unrecorded = 0u64;
                         // Half a period out of phase with whole-millisecond task releases.
@@ -90,6 +141,9 @@ impl PlatformMonitor {
                                 if let Some(s) = &status {
                                     s.record_stall(core, next, now);
                                 }
+                            }
+                            if let Some(l) = &late {
+                                l.look(core, now);
                             }
                             next += PERIOD_NS;
                             if now >= next {
@@ -331,7 +385,7 @@ mod tests {
 
     #[test]
     fn monitor_runs_and_stops() {
-        let m = PlatformMonitor::start(&[0], None);
+        let m = PlatformMonitor::start(&[0], None, None, &[]);
         std::thread::sleep(std::time::Duration::from_millis(30));
         let obs = m.finish();
         assert_eq!(obs.steal_ms.len(), 1);

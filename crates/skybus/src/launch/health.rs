@@ -12,14 +12,26 @@
 //! leaves stolen time out where the kernel has paravirtual steal accounting; the platform
 //! monitor's stalls are taken out too), and a task preempted by higher priorities gets none
 //! either; only a release that is computing past its deadline is charged. Under SCHED_DEADLINE
-//! a runaway is throttled to its budget per period, so it does not compute most of the time:
-//! the kernel's SIGXCPU finds it there (`exec::deadline`), and a reservation that overran once
-//! and finishes late is a miss, not a runaway.
+//! a runaway is throttled to its budget per period, so it does not compute most of the time;
+//! there the kernel's own books on the reservation find it (`/proc/…/sched`: its runtime
+//! overdrawn by more than two budgets while it is throttled), and
+//! a reservation that overran once and finishes late is a miss, not a runaway. The kernel's
+//! SIGXCPU finds it too (`exec::deadline`), but only when the throttled thread runs again.
+//!
+//! The platform monitor's threads wake the supervisor as soon as a release is past its
+//! deadline (`status::LateWatch`), and every millisecond while it stays late, so a runaway is
+//! looked at about a millisecond after its deadline, not at the supervisor's next 5 ms tick.
 
 use crate::config::Plan;
 use crate::status::{self, Mapped, ServicePage};
+use crate::exec::deadline::RUNAWAY_BUDGETS;
 use std::collections::HashMap;
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
+use std::sync::Arc;
+
+/// The shortest time between the two looks of the SCHED_FIFO runaway check: the thread must
+/// compute most of it past its deadline (a healthy release that overran a little has ended).
+const RUNAWAY_WINDOW_NS: u64 = 1_000_000;
 
 /// Why a task is unhealthy.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,6 +62,19 @@ pub enum Unhealthy {
         /// Its budget.
         budget_ns: u64,
     },
+    /// A release of the task, a SCHED_DEADLINE reservation, is running past its deadline and
+    /// has run through [`RUNAWAY_BUDGETS`] budgets: the kernel's books show it throttled
+    /// owing two budgets or more, or its thread used three budgets since it was seen late.
+    Throttled {
+        /// The task.
+        task: String,
+        /// How far past its deadline the release is.
+        late_ns: u64,
+        /// CPU time it was charged past its budget, at least.
+        past_budget_ns: u64,
+        /// Its budget.
+        budget_ns: u64,
+    },
     /// The task missed its deadline more times in a row than the deployment allows.
     Overrunning {
         /// The task.
@@ -62,7 +87,9 @@ pub enum Unhealthy {
 /// The pages of the incarnations being watched.
 #[derive(Default)]
 pub struct HealthMonitor {
-    pages: HashMap<(usize, u32), Mapped<ServicePage>>,
+    pages: HashMap<(usize, u32), Arc<Mapped<ServicePage>>>,
+    /// Where the platform monitor watches the pages for a late release.
+    late_watch: Option<Arc<status::LateWatch>>,
     /// Per incarnation and task slot: (start of the current second, rejections at its start).
     rejections: HashMap<(usize, u32, usize), (u64, u64)>,
     /// Tasks seen past their deadline.
@@ -80,6 +107,33 @@ fn thread_cpu_ns(pid: u32, tid: u64) -> Option<u64> {
 }
 
 impl HealthMonitor {
+    /// Lets the platform monitor watch the pages for a release past its deadline.
+    pub fn set_late_watch(&mut self, watch: Arc<status::LateWatch>) {
+        self.late_watch = Some(watch);
+        self.share_pages();
+    }
+
+    /// Hands the pages being watched to the late watch.
+    fn share_pages(&self) {
+        if let Some(w) = &self.late_watch {
+            w.set_pages(self.pages.values().cloned().collect());
+        }
+    }
+
+    /// Maps the page of incarnation `inc` of service `i` if it exists and is not mapped yet.
+    fn map(&mut self, plan: &Plan, i: usize, inc: u32) -> bool {
+        if !self.pages.contains_key(&(i, inc)) {
+            let spec = &plan.deployment.services[i];
+            let path = status::service_path(&plan.domain_prefix, &spec.name, inc);
+            let Ok(page) = Mapped::<ServicePage>::open(&path) else {
+                return false;
+            };
+            self.pages.insert((i, inc), Arc::new(page));
+            self.share_pages();
+        }
+        true
+    }
+
     /// Checks incarnation `inc` of service `i`, flying since `since_ns` (CLOCK_MONOTONIC: the
     /// later of its start and the epoch), at `now`.
     pub fn check(
@@ -90,13 +144,12 @@ impl HealthMonitor {
         now: u64,
         stalls: Option<&status::LauncherStatus>,
     ) -> Option<Unhealthy> {
-        let spec = &plan.deployment.services[i];
-        if !self.pages.contains_key(&(i, inc)) {
-            let path = status::service_path(&plan.domain_prefix, &spec.name, inc);
-            let page = Mapped::<ServicePage>::open(&path).ok()?;
-            self.pages.insert((i, inc), page);
+        if !self.map(plan, i, inc) {
+            return None;
         }
-        let p = self.pages[&(i, inc)].get();
+        let spec = &plan.deployment.services[i];
+        let page = self.pages[&(i, inc)].clone();
+        let p = page.get();
         if p.magic.load(Acquire) != status::MAGIC || p.state.load(Acquire) != status::STATE_FLYING {
             return None;
         }
@@ -148,13 +201,7 @@ impl HealthMonitor {
     /// Starts watching incarnation `inc` of service `i` (its page, once it exists), so that
     /// [`HealthMonitor::late_above`] sees its tasks before the first [`HealthMonitor::check`].
     pub fn watch(&mut self, plan: &Plan, i: usize, inc: u32) {
-        if !self.pages.contains_key(&(i, inc)) {
-            let spec = &plan.deployment.services[i];
-            let path = status::service_path(&plan.domain_prefix, &spec.name, inc);
-            if let Ok(page) = Mapped::<ServicePage>::open(&path) {
-                self.pages.insert((i, inc), page);
-            }
-        }
+        self.map(plan, i, inc);
     }
 
     /// The task on `victim`'s core, above its priority, whose release in progress is past its
@@ -183,7 +230,9 @@ impl HealthMonitor {
 
     /// Forgets an incarnation that ended.
     pub fn forget(&mut self, i: usize, inc: u32) {
-        self.pages.remove(&(i, inc));
+        if self.pages.remove(&(i, inc)).is_some() {
+            self.share_pages();
+        }
         self.rejections.retain(|k, _| (k.0, k.1) != (i, inc));
         self.late.retain(|k, _| (k.0, k.1) != (i, inc));
     }
@@ -232,8 +281,42 @@ fn computing(used_ns: u64, window_ns: u64, budget_ns: u64) -> bool {
 /// then, when).
 type Late = HashMap<(usize, u32, usize), (u64, u64, u64)>;
 
-/// The runaway check of one task: its release in progress is past its deadline, was so at
-/// an earlier look too, and its thread used more than the task's budget in between.
+/// The runtime a SCHED_DEADLINE thread has left in its current period by the kernel's books
+/// (`dl.runtime` of `/proc/<pid>/task/<tid>/sched`, on kernels with scheduler debugging), ns:
+/// negative while it is throttled for CPU time charged past its budget, by that much. The
+/// kernel charges at its tick, or when the thread sleeps, the CPU time it really ran, so the
+/// debt is exact once charged. (Its `dl.deadline` is pushed a period per budget overrun too,
+/// but it counts in the run queue's clock while `se.exec_start` counts in its task clock, which
+/// leaves out the time stolen from the CPU since boot: they cannot be compared.)
+fn reservation_runtime_ns(pid: u32, tid: u64) -> Option<i64> {
+    parse_reservation(&std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/sched")).ok()?)
+}
+
+/// `dl.runtime` from the text of a `sched` file; none unless its policy is SCHED_DEADLINE.
+fn parse_reservation(text: &str) -> Option<i64> {
+    let field = |key: &str| {
+        text.lines()
+            .find(|l| l.split_whitespace().next() == Some(key))
+            .and_then(|l| l.rsplit(':').next())
+            .map(str::trim)
+    };
+    if field("policy")? != libc::SCHED_DEADLINE.to_string() {
+        return None;
+    }
+    field("dl.runtime")?.parse::<i64>().ok()
+}
+
+/// The runaway check of one task: its release in progress is past its deadline, and
+/// - under the deadline policy, the kernel's books show it throttled owing two budgets or
+///   more (one look), or its thread used [`RUNAWAY_BUDGETS`] budgets since the release was
+///   first seen late: it ran through three budgets without returning, which the kernel's
+///   throttling stretches over three periods;
+/// - under either policy, it was past its deadline at an earlier look too, at least
+///   [`RUNAWAY_WINDOW_NS`] before, and its thread computed more than the task's budget and
+///   most of the time in between.
+///
+/// What the platform monitor saw the core stalled meanwhile is taken out of both, for a host
+/// whose kernel charges stolen time to the thread that was running.
 fn running_away(
     late: &mut Late,
     slot: &status::TaskSlot,
@@ -247,23 +330,41 @@ fn running_away(
         late.remove(&key);
         return None;
     }
-    let cpu = thread_cpu_ns(pid, slot.tid.load(Relaxed))?;
+    let tid = slot.tid.load(Relaxed);
+    let budget = slot.budget_ns.load(Relaxed).max(1);
+    let core = slot.core.load(Relaxed) as usize;
+    let stalled = |from: u64| {
+        stalls.map_or(0, |(s, plan)| {
+            let reservations = plan.reservations_on(core);
+            s.stalled_within(core, (from, now), crate::exec::monitor::PERIOD_NS, &reservations)
+        })
+    };
+    let limit = u64::from(RUNAWAY_BUDGETS - 1) * budget;
+    let throttled = |past_budget_ns: u64| Unhealthy::Throttled {
+        task: slot.name.get(),
+        late_ns: now - release - deadline,
+        past_budget_ns,
+        budget_ns: budget,
+    };
+    let reserved = reservation_runtime_ns(pid, tid);
+    if let Some(runtime) = reserved {
+        let owed = ((-runtime).max(0) as u64).saturating_sub(stalled(release));
+        if owed >= limit {
+            return Some(throttled(owed));
+        }
+    }
+    let cpu = thread_cpu_ns(pid, tid)?;
     match late.get(&key) {
         Some(&(seen, first, at)) if seen == release => {
-            let budget = slot.budget_ns.load(Relaxed).max(1);
-            // What the platform monitor saw the core stalled meanwhile is not the task's, on
-            // a host whose kernel charges stolen time to the thread that was running.
-            let core = slot.core.load(Relaxed) as usize;
-            let stalled = stalls.map_or(0, |(s, plan)| {
-                let reservations = plan.reservations_on(core);
-                s.stalled_within(
-                    core,
-                    (at, now),
-                    crate::exec::monitor::PERIOD_NS,
-                    &reservations,
-                )
-            });
-            let used = cpu.saturating_sub(first).saturating_sub(stalled);
+            let used = cpu.saturating_sub(first).saturating_sub(stalled(at));
+            // At least this much past its budget: the release used `used` since, and no more
+            // than its budget is its own.
+            if reserved.is_some() && used.saturating_sub(budget) >= limit {
+                return Some(throttled(used - budget));
+            }
+            if now < at + RUNAWAY_WINDOW_NS {
+                return None;
+            }
             computing(used, now - at, budget).then(|| Unhealthy::Runaway {
                 task: slot.name.get(),
                 late_ns: now - release - deadline,
@@ -406,5 +507,133 @@ mod tests {
             t.thread().unpark();
             t.join().unwrap();
         }
+    }
+
+    /// The `sched` file of a SCHED_DEADLINE thread, as kernel 7.3 writes it (trimmed).
+    const DEADLINE_SCHED: &str = "\
+python3 (1927, #threads: 1)
+-------------------------------------------------------------------
+se.exec_start                                :        125949.882109
+se.sum_exec_runtime                          :            56.850287
+nr_switches                                  :                   97
+policy                                       :                    6
+prio                                         :                   -1
+dl.runtime                                   :             -2036742
+dl.deadline                                  :         126019165145
+clock-delta                                  :                   54
+";
+
+    #[test]
+    fn the_kernels_books_give_a_deadline_threads_runtime_left() {
+        assert_eq!(parse_reservation(DEADLINE_SCHED), Some(-2_036_742));
+        let fifo = DEADLINE_SCHED.replace(":                    6", ":                    1");
+        assert_eq!(parse_reservation(&fifo), None, "not a reservation");
+        let cut = DEADLINE_SCHED.replace("dl.runtime", "dl.other");
+        assert_eq!(parse_reservation(&cut), None, "no runtime shown");
+    }
+
+    /// Makes the calling thread a reservation of 50 µs per 1 ms (without the overrun signal,
+    /// which this test process does not handle).
+    fn reserve_50us_per_ms() -> std::io::Result<()> {
+        let attr = libc::sched_attr {
+            size: core::mem::size_of::<libc::sched_attr>() as u32,
+            sched_policy: libc::SCHED_DEADLINE as u32,
+            sched_flags: libc::SCHED_FLAG_RESET_ON_FORK as u64,
+            sched_nice: 0,
+            sched_priority: 0,
+            sched_runtime: 50_000,
+            sched_deadline: 1_000_000,
+            sched_period: 1_000_000,
+        };
+        // SAFETY: a valid sched_attr for the calling thread.
+        let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const _, 0u32) };
+        if r == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
+        }
+    }
+
+    #[test]
+    fn a_throttled_deadline_runaway_is_found_at_one_look_and_a_sleeping_one_is_not() {
+        use std::sync::atomic::AtomicBool;
+        use std::sync::mpsc;
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let (tx, rx) = mpsc::channel();
+        let spawn = |spin: bool| {
+            let (stop, tx) = (stop.clone(), tx.clone());
+            std::thread::spawn(move || {
+                let reserved = reserve_50us_per_ms();
+                // SAFETY: gettid has no preconditions.
+                tx.send((spin, unsafe { libc::gettid() } as u64, reserved.err()))
+                    .unwrap();
+                while !stop.load(Relaxed) {
+                    if spin {
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::sleep(std::time::Duration::from_micros(300));
+                    }
+                }
+            })
+        };
+        let threads = [spawn(true), spawn(false)];
+        let started: Vec<_> = (0..2).map(|_| rx.recv().unwrap()).collect();
+        let release_all = || {
+            for &(_, tid, _) in &started {
+                // SAFETY: a valid sched_attr for thread `tid`.
+                let normal = libc::sched_attr {
+                    size: core::mem::size_of::<libc::sched_attr>() as u32,
+                    ..unsafe { core::mem::zeroed() }
+                };
+                unsafe { libc::syscall(libc::SYS_sched_setattr, tid, &normal as *const _, 0u32) };
+            }
+            stop.store(true, Relaxed);
+        };
+        if let Some((_, _, Some(e))) = started.iter().find(|s| s.2.is_some()) {
+            release_all();
+            eprintln!("note: no SCHED_DEADLINE here ({e}): the kernel's books are not checked");
+            threads.into_iter().for_each(|t| t.join().unwrap());
+            return;
+        }
+        let tid = |spin: bool| started.iter().find(|t| t.0 == spin).unwrap().1;
+        let pid = std::process::id();
+        // Both releases began long ago (a 1 ms deadline): past their deadlines at every look.
+        let release = monotonic_ns() - 10_000_000;
+        let budget = |s: status::TaskSlot| {
+            s.budget_ns.store(50_000, Relaxed);
+            s
+        };
+        let spins = budget(slot("spins", tid(true), release));
+        let sleeps = budget(slot("sleeps", tid(false), release));
+        // One look at a time, each with nothing remembered: only the kernel's books can
+        // answer, not the CPU time between two looks.
+        let look = |s: &status::TaskSlot| {
+            running_away(&mut Late::new(), s, (0, 0, 0), pid, (monotonic_ns(), None))
+        };
+        let t0 = monotonic_ns();
+        let mut found = None;
+        let mut sleeper_flagged = None;
+        while monotonic_ns() - t0 < 3_000_000_000 && found.is_none() {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+            found = look(&spins);
+            sleeper_flagged = sleeper_flagged.or(look(&sleeps));
+        }
+        let (sleeper_last, spinner_runtime) =
+            (look(&sleeps), reservation_runtime_ns(pid, tid(true)));
+        release_all();
+        threads.into_iter().for_each(|t| t.join().unwrap());
+        match found {
+            Some(Unhealthy::Throttled {
+                task, past_budget_ns, ..
+            }) => {
+                assert_eq!(task, "spins");
+                assert!(past_budget_ns >= 100_000, "charged {past_budget_ns} ns past its budget");
+            }
+            other => panic!(
+                "the spinning reservation was not found in 3 s: {other:?} (runtime {spinner_runtime:?})"
+            ),
+        }
+        assert_eq!(sleeper_flagged, None, "a reservation that sleeps is no runaway");
+        assert_eq!(sleeper_last, None);
     }
 }

@@ -272,13 +272,22 @@ fn fly(
     };
     let status = launcher_status(domain, d);
     let listed = crate::status::RunIndexEntry::create(&crate::bus::user_root(), run_dir).ok();
-    let monitor = crate::exec::monitor::PlatformMonitor::start(&d.cores, status.clone());
-    let result = if opts.external_services {
-        // The domain, the plan and the pages exist: the units may start.
-        service::notify_systemd("READY=1");
-        external::supervise_external(plan, opts, status.as_deref())
-    } else {
-        supervise::supervise(plan, plan_path, opts, status.as_deref())
+    // The health monitor's pages, watched by the platform monitor between its looks (systemd
+    // supervises external services).
+    let late = (!opts.external_services).then(crate::status::LateWatch::new);
+    let monitor = crate::exec::monitor::PlatformMonitor::start(
+        &d.cores,
+        status.clone(),
+        late.clone(),
+        partitions.as_ref().map_or(&[], |p| p.cores()),
+    );
+    let result = match &late {
+        None => {
+            // The domain, the plan and the pages exist: the units may start.
+            service::notify_systemd("READY=1");
+            external::supervise_external(plan, opts, status.as_deref())
+        }
+        Some(late) => supervise::supervise(plan, plan_path, opts, (status.as_deref(), late)),
     };
     if let Some(s) = &status {
         s.set_ended();

@@ -162,7 +162,7 @@ pub fn admit(loaded: &LoadedDeployment) -> Result<Schedule, RefusalError> {
 pub struct ReservedCore {
     /// The CPU.
     pub core: usize,
-    /// Its reservations' tasks, in the schedule's order.
+    /// Its reservations' tasks, in the schedule's order, and last its platform monitor.
     pub tasks: Vec<String>,
     /// Σ runtime/period.
     pub bandwidth: f64,
@@ -235,6 +235,12 @@ pub fn deadline_admission(
         if dl.is_empty() {
             continue;
         }
+        // The core's platform monitor is a reservation too (exec::monitor).
+        let monitor = Reservation {
+            runtime_ns: crate::exec::monitor::MONITOR_RUNTIME_NS,
+            deadline_ns: crate::exec::monitor::PERIOD_NS,
+            period_ns: crate::exec::monitor::PERIOD_NS,
+        };
         let set: Vec<Reservation> = dl
             .iter()
             // What the kernel enforces: `runtime` per deadline (exec::deadline::reserve), which
@@ -244,14 +250,15 @@ pub fn deadline_admission(
                 deadline_ns: t.deadline_ns,
                 period_ns: t.deadline_ns,
             })
+            .chain([monitor])
             .collect();
         check_core(&set, limit.per_core()).map_err(|f| ReservationRefusal::Edf(c.core, f))?;
         // The FIFO tasks in priority order, each under the reservations and those above it.
-        let mut higher: Vec<Interferer> = dl
+        let mut higher: Vec<Interferer> = set
             .iter()
-            .map(|t| Interferer {
-                wcet_ns: t.wcet_ns,
-                period_ns: t.deadline_ns,
+            .map(|r| Interferer {
+                wcet_ns: r.runtime_ns,
+                period_ns: r.period_ns,
             })
             .collect();
         for (i, t) in fifo.iter().enumerate() {
@@ -280,7 +287,11 @@ pub fn deadline_admission(
         }
         out.push(ReservedCore {
             core: c.core,
-            tasks: dl.iter().map(|t| t.name.clone()).collect(),
+            tasks: dl
+                .iter()
+                .map(|t| t.name.clone())
+                .chain(["(platform monitor)".to_string()])
+                .collect(),
             bandwidth: utilisation(&set),
             limit: limit.per_core(),
         });

@@ -46,6 +46,7 @@ pub(crate) fn spawn_service(
         bin_dir.join(key)
     };
     let mut cmd = Command::new(&binary);
+    keep_launch_affinity(&mut cmd);
     if let Some(l) = limits {
         l.attach(&mut cmd);
     }
@@ -196,5 +197,30 @@ pub(crate) fn stop_all(running: &mut [Option<Running>]) {
                 Ok(None) => std::thread::sleep(Duration::from_millis(10)),
             }
         }
+    }
+}
+
+/// Gives `cmd`'s child the CPUs the launcher started with: the supervisor that spawns a restart
+/// may have been pinned to one core since (`status::LateWatch` moves it off a core where a
+/// release runs late), and a child inherits its parent thread's affinity.
+fn keep_launch_affinity(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    static AT_LAUNCH: std::sync::OnceLock<Option<libc::cpu_set_t>> = std::sync::OnceLock::new();
+    let Some(set) = *AT_LAUNCH.get_or_init(|| {
+        // SAFETY: a zeroed cpu_set_t filled by the kernel for the calling thread.
+        unsafe {
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            (libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0)
+                .then_some(set)
+        }
+    }) else {
+        return;
+    };
+    // SAFETY: between fork and exec, one raw system call on a set copied before the fork.
+    unsafe {
+        cmd.pre_exec(move || {
+            libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set);
+            Ok(())
+        });
     }
 }

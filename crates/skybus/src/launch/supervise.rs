@@ -19,6 +19,7 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::sync::mpsc;
+use std::sync::Arc;
 use std::time::Duration;
 
 /// How long every service may take to build its ports before the epoch.
@@ -33,9 +34,15 @@ pub(super) fn supervise(
     plan: &Plan,
     plan_path: &Path,
     opts: &RunOptions,
-    status: Option<&crate::status::LauncherStatus>,
+    (status, late): (
+        Option<&crate::status::LauncherStatus>,
+        &Arc<crate::status::LateWatch>,
+    ),
 ) -> Result<RunOutcome, LaunchError> {
     let mut s = Supervisor::spawn(plan, plan_path, opts)?;
+    // A late release wakes the loop before its tick (the platform monitor looks for one).
+    late.wake_me();
+    s.health.set_late_watch(late.clone());
     s.wait_ready()?;
     let start = match choose_epoch(&plan.deployment, opts) {
         Ok(e) => e,
@@ -69,7 +76,7 @@ pub(super) fn supervise(
             s.terminate_stuck();
             break;
         }
-        std::thread::sleep(TICK);
+        std::thread::park_timeout(TICK);
     }
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -470,6 +477,21 @@ impl<'a> Supervisor<'a> {
                     "a release {:.1} ms past its deadline used {:.1} ms of CPU since it was first seen late (budget {:.3} ms)",
                     late_ns as f64 / 1e6,
                     cpu_ns as f64 / 1e6,
+                    budget_ns as f64 / 1e6
+                ),
+            ),
+            health::Unhealthy::Throttled {
+                task,
+                late_ns,
+                past_budget_ns,
+                budget_ns,
+            } => (
+                task,
+                ErrorKind::BudgetOverrun,
+                format!(
+                    "a release {:.1} ms past its deadline was charged at least {:.2} ms of CPU past its budget of {:.3} ms by the kernel, and throttled",
+                    late_ns as f64 / 1e6,
+                    past_budget_ns as f64 / 1e6,
                     budget_ns as f64 / 1e6
                 ),
             ),

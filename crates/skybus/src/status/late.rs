@@ -1,0 +1,202 @@
+//! The late watch: the flying services' task slots, handed by the launcher's health monitor to
+//! the platform monitor's threads, which wake every half millisecond anyway. A thread that sees
+//! a release of any core past its deadline wakes the supervisor at once, so the health monitor
+//! looks at a runaway within about a millisecond of its deadline instead of at its next 5 ms
+//! tick, and again every millisecond while it stays late. No wake-up is added: the looks ride
+//! on the monitor's own. Every thread looks at every core.
+//!
+//! The supervisor is an ordinary thread, and a runaway on its CPU starves it: SCHED_FIFO and
+//! SCHED_DEADLINE outrank it, the kernel's fair server lets it run 50 ms a second, and under the
+//! deadline policy the per-core partitions stop the load balancer from moving it (measured:
+//! looks 120–160 ms apart under fifo, 107 ms under deadline). So a monitor thread that sees a
+//! release late on another core first moves the supervisor onto its own core, then wakes it.
+
+use super::{Mapped, ServicePage, MAGIC, MAX_TASKS, STATE_FLYING};
+use std::sync::atomic::Ordering::{Acquire, Relaxed};
+use std::sync::atomic::{AtomicI32, AtomicU64, AtomicUsize};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::thread::Thread;
+
+/// How often at most a late release wakes the supervisor.
+pub const LOOK_GAP_NS: u64 = 1_000_000;
+
+/// The pages to watch and whom to wake.
+#[derive(Default)]
+pub struct LateWatch {
+    /// Replaced whole by the health monitor when an incarnation starts or ends; a monitor
+    /// thread that finds it locked skips that look (it never blocks).
+    pages: Mutex<Vec<Arc<Mapped<ServicePage>>>>,
+    /// The supervisor's thread.
+    waker: OnceLock<Thread>,
+    /// When a late release last woke it (CLOCK_MONOTONIC ns).
+    woken_ns: AtomicU64,
+    /// The supervisor's thread id (0: not known yet).
+    supervisor_tid: AtomicI32,
+    /// The core the supervisor was last moved to (`usize::MAX`: never moved).
+    moved_to: AtomicUsize,
+}
+
+impl LateWatch {
+    /// A watch of nothing yet.
+    pub fn new() -> Arc<Self> {
+        Arc::new(Self {
+            moved_to: AtomicUsize::new(usize::MAX),
+            ..Self::default()
+        })
+    }
+
+    /// Wakes the calling thread (the supervisor, which parks between its ticks) on a late
+    /// release, and moves it off a core where a release is late.
+    pub fn wake_me(&self) {
+        let _ = self.waker.set(std::thread::current());
+        // SAFETY: gettid has no preconditions.
+        self.supervisor_tid
+            .store(unsafe { libc::gettid() }, Relaxed);
+    }
+
+    /// Watches `pages` from now on.
+    pub fn set_pages(&self, pages: Vec<Arc<Mapped<ServicePage>>>) {
+        if let Ok(mut p) = self.pages.lock() {
+            *p = pages;
+        }
+    }
+
+    /// One look by core `own`'s monitor thread at `now`: if a release on any core is past its
+    /// deadline and the supervisor was not woken in the last [`LOOK_GAP_NS`], wakes it, after
+    /// moving it onto core `own` if the late release is on another core. Returns whether it
+    /// woke it. Atomic loads, a lock it only tries, and on a late release `sched_setaffinity`
+    /// once per move.
+    pub fn look(&self, own: usize, now: u64) -> bool {
+        if now < self.woken_ns.load(Relaxed) + LOOK_GAP_NS {
+            return false;
+        }
+        let Ok(pages) = self.pages.try_lock() else {
+            return false;
+        };
+        let late = pages.iter().fold(0u64, |m, page| m | late_cores(page.get(), now));
+        drop(pages);
+        if late == 0 {
+            return false;
+        }
+        self.woken_ns.store(now, Relaxed);
+        if late & !core_bit(own) != 0 && self.moved_to.load(Relaxed) != own {
+            self.move_supervisor(own);
+        }
+        if let Some(t) = self.waker.get() {
+            t.unpark();
+        }
+        true
+    }
+
+    /// Pins the supervisor to core `core`.
+    fn move_supervisor(&self, core: usize) {
+        let tid = self.supervisor_tid.load(Relaxed);
+        if tid == 0 {
+            return;
+        }
+        // SAFETY: a zeroed cpu_set_t with one CPU set, for thread `tid`.
+        let moved = unsafe {
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            libc::CPU_SET(core, &mut set);
+            libc::sched_setaffinity(tid, core::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+        };
+        if moved {
+            self.moved_to.store(core, Relaxed);
+        }
+    }
+
+    /// The core the supervisor was last moved to, if any.
+    pub fn moved_to(&self) -> Option<usize> {
+        Some(self.moved_to.load(Relaxed)).filter(|&c| c != usize::MAX)
+    }
+}
+
+/// Core `core`'s bit in a mask of cores (the last bit stands for every core past 63).
+fn core_bit(core: usize) -> u64 {
+    1 << core.min(63)
+}
+
+/// The cores on which a flying task of page `p` is stepping a release past its deadline at
+/// `now`, as a mask.
+fn late_cores(p: &ServicePage, now: u64) -> u64 {
+    if p.magic.load(Acquire) != MAGIC || p.state.load(Acquire) != STATE_FLYING {
+        return 0;
+    }
+    let n = (p.claimed_tasks.load(Relaxed) as usize).min(MAX_TASKS);
+    p.tasks[..n]
+        .iter()
+        .filter(|s| {
+            let since = s.running_since_ns.load(Relaxed);
+            s.ready.load(Acquire) == 1
+                && since != 0
+                && now > since + s.deadline_ns.load(Relaxed)
+        })
+        .fold(0, |m, s| m | core_bit(s.core.load(Relaxed) as usize))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicBool;
+    use std::time::Duration;
+
+    fn page(name: &str) -> (std::path::PathBuf, Arc<Mapped<ServicePage>>) {
+        let path = std::env::temp_dir().join(format!(
+            "skybus-late-{name}-{}-{:?}",
+            std::process::id(),
+            std::thread::current().id()
+        ));
+        let _ = std::fs::remove_file(&path);
+        let m = Mapped::<ServicePage>::create(&path).unwrap();
+        let p = m.get();
+        p.claimed_tasks.store(1, Relaxed);
+        let s = &p.tasks[0];
+        s.core.store(1, Relaxed);
+        s.deadline_ns.store(1_000_000, Relaxed);
+        s.ready.store(1, Relaxed);
+        p.state.store(STATE_FLYING, Relaxed);
+        p.magic.store(MAGIC, Relaxed);
+        (path, Arc::new(m))
+    }
+
+    #[test]
+    fn a_release_past_its_deadline_wakes_the_supervisor_once_a_millisecond() {
+        let (path, m) = page("wake");
+        let watch = LateWatch::new();
+        let woke = Arc::new(AtomicBool::new(false));
+        let w = woke.clone();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let w2 = watch.clone();
+        let parked = std::thread::spawn(move || {
+            w2.wake_me();
+            tx.send(()).unwrap();
+            std::thread::park_timeout(Duration::from_secs(30));
+            w.store(true, Relaxed);
+            // SAFETY: sched_getcpu has no preconditions.
+            unsafe { libc::sched_getcpu() }
+        });
+        rx.recv().unwrap();
+        watch.set_pages(vec![m.clone()]);
+        let slot = &m.get().tasks[0];
+        const MS: u64 = 1_000_000;
+        // Between releases, and in a release not yet past its deadline: nobody is woken.
+        assert!(!watch.look(0, 100 * MS));
+        slot.running_since_ns.store(100 * MS, Relaxed);
+        assert!(!watch.look(0, 101 * MS), "at its deadline, not past it");
+        // Late on core 1: core 0's monitor moves the supervisor to core 0, then wakes it.
+        assert!(watch.look(0, 101 * MS + 1));
+        let cpu = parked.join().unwrap();
+        assert!(woke.load(Relaxed));
+        assert_eq!(watch.moved_to(), Some(0));
+        assert_eq!(cpu, 0, "the supervisor woke on the core it was moved to");
+        // Still late: again only a millisecond later.
+        assert!(!watch.look(0, 101 * MS + 500_000));
+        // Core 1's own monitor wakes it but leaves it where it is.
+        assert!(watch.look(1, 102 * MS + 1));
+        assert_eq!(watch.moved_to(), Some(0));
+        // A page that is not flying is not watched.
+        m.get().state.store(0, Relaxed);
+        assert!(!watch.look(0, 110 * MS));
+        let _ = std::fs::remove_file(path);
+    }
+}
