@@ -16,12 +16,14 @@
 //! monitor finds a runaway instead (`launch/health.rs`).
 //! The kernel charges an overrun at its next scheduling event (another task's wake-up, or the
 //! tick) and throttles the runaway for about (charge / budget) periods, and the signal is taken
-//! only when the thread runs again: 5–10 ms after the release when the charge was small, up to
-//! about 85 ms when a whole 4 ms tick was charged (HZ=250, 50 µs budget per 1 ms); counting
-//! three signals alone took 130 ms.
+//! only when the thread runs again: alone, this handler found a runaway 5–85 ms after its
+//! release. The launcher's health monitor reads the kernel's debt (`dl.runtime`) instead and
+//! finds it in 1–4 ms (`launch/health.rs`); the handler is the fallback when it cannot.
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
-//! gets up to one tick (1–4 ms) beyond its runtime before it is throttled; `skybus doctor`
+//! gets up to one tick (1–4 ms) beyond its runtime at once, repaid by a longer throttle; on a
+//! partitioned core the platform monitor's reservation wakes every 0.5 ms and bounds that by
+//! about half a millisecond. `skybus doctor`
 //! says whether this kernel has `HRTICK_DL`.
 
 use std::cell::Cell;
