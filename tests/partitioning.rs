@@ -134,6 +134,21 @@ fn fly_a_runaway(policy: &str, tag: &str) -> Containment {
             .arg(&dir),
     );
     let r = report(&dir);
+    // What the kernel enforced is in the report: the reservations and their cpusets when asked.
+    let asked = (policy == "deadline").then_some(true);
+    assert_eq!(
+        r["privileges"]["deadline"],
+        serde_json::json!(asked),
+        "{}",
+        r["privileges"]
+    );
+    assert_eq!(
+        r["privileges"]["cpusets"],
+        serde_json::json!(asked),
+        "{}",
+        r["privileges"]
+    );
+    assert_eq!(r["privileges"]["memory_limits"], serde_json::Value::Null);
     // The override the run was flown with is in its report, as given.
     assert_eq!(
         r["overrides"],
@@ -340,6 +355,11 @@ fn a_leaking_service_is_killed_at_its_memory_limit_and_restarted_and_no_other_lo
             .arg(&dir),
     );
     let r = report(&dir);
+    assert_eq!(
+        r["privileges"]["memory_limits"], true,
+        "{}",
+        r["privileges"]
+    );
     let events = r["health"].as_array().unwrap();
     let violation = events
         .iter()

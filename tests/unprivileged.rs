@@ -138,3 +138,75 @@ fn an_unprivileged_user_gets_a_complete_report_right_after_a_root_run() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// What only root may set up — deadline reservations, per-core cpusets, memory and pids
+/// limits — degrades for anyone else as SCHED_FIFO does: one warning naming each, a report
+/// whose `privileges` says which were not enforced, and a complete run; under
+/// `realtime = "require"` the run is refused before a service starts, naming what is missing.
+#[test]
+fn without_privileges_deadline_cpusets_and_limits_degrade_with_one_warning_or_refuse() {
+    let _turn = exclusive();
+    let out = std::env::temp_dir().join(format!("skybus-unpriv-dl-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o777)).unwrap();
+    let asks = [
+        "--set",
+        "exec.policy=deadline",
+        "--set",
+        "service.deck-predictor.memory_limit_mib=400",
+        "--set",
+        "service.ins-corrector.pids_limit=64",
+    ];
+    let mut args = vec!["run", "--quiet", "--duration", "2"];
+    args.extend(asks);
+    let o = unprivileged(&args, &out);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{}\n{stderr}", o.status);
+    let r = report(&out);
+    let p = &r["privileges"];
+    if is_root() {
+        assert_eq!(stderr.matches("warning").count(), 1, "{stderr}");
+        for what in [
+            "SCHED_DEADLINE",
+            "cpusets",
+            "memory and pids limits",
+            "SCHED_FIFO",
+            "deck-predictor, ins-corrector",
+        ] {
+            assert!(stderr.contains(what), "{what}: {stderr}");
+        }
+        assert_eq!(p["deadline"], false, "{p}");
+        assert_eq!(p["cpusets"], false, "{p}");
+        assert_eq!(p["memory_limits"], false, "{p}");
+    }
+    for t in r["tasks"].as_array().unwrap() {
+        assert!(t["releases"].as_u64().unwrap() > 0, "{}", t["name"]);
+    }
+    for s in r["services"].as_array().unwrap() {
+        assert_eq!(s["exits"][0], "exit 0", "{s}; health: {}", r["health"]);
+    }
+    if is_root() {
+        let mut args = vec![
+            "run",
+            "--quiet",
+            "--duration",
+            "2",
+            "--set",
+            "exec.realtime=require",
+        ];
+        args.extend(asks);
+        let refused = out.join("refused");
+        std::fs::create_dir_all(&refused).unwrap();
+        std::fs::set_permissions(&refused, std::fs::Permissions::from_mode(0o777)).unwrap();
+        let o = unprivileged(&args, &refused);
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "require must refuse: {stderr}");
+        assert!(stderr.contains("realtime = \"require\", but"), "{stderr}");
+        for what in ["SCHED_DEADLINE", "cpusets", "/sys/fs/cgroup/memory"] {
+            assert!(stderr.contains(what), "{what}: {stderr}");
+        }
+        assert!(!refused.join("pids").exists(), "no service was started");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

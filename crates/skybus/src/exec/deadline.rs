@@ -184,6 +184,19 @@ pub fn reserve(
     Ok(())
 }
 
+/// Whether this process may make reservations: a 100 µs / 10 ms one, tried on a short-lived
+/// thread (which leaves it at once).
+pub fn probe() -> Result<(), std::io::Error> {
+    std::thread::spawn(|| {
+        let r = reserve(100_000, 10_000_000, 0, None);
+        release();
+        super::rt::set_normal();
+        r
+    })
+    .join()
+    .unwrap_or_else(|_| Err(std::io::Error::other("probe thread failed")))
+}
+
 /// The `sched_attr` of a reservation of `runtime_ns` per `deadline_ns`, with `flags`.
 fn reservation(runtime_ns: u64, deadline_ns: u64, flags: u64) -> libc::sched_attr {
     libc::sched_attr {

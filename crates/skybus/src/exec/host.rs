@@ -348,14 +348,7 @@ pub fn wakeup_probe(cpus: &[usize], secs: f64) -> Vec<(usize, bool, Percentiles)
 /// controllers, and whether runtime is charged at a high-resolution timer (`HRTICK_DL`).
 pub fn partitioning_checks() -> Vec<(String, String, bool, String)> {
     let mut v = Vec::new();
-    let probe = std::thread::spawn(|| {
-        let r = super::deadline::reserve(100_000, 10_000_000, 0, None);
-        super::deadline::release();
-        super::rt::set_normal();
-        r
-    })
-    .join()
-    .unwrap_or_else(|_| Err(std::io::Error::other("probe thread failed")));
+    let probe = super::deadline::probe();
     v.push((
         "sched_deadline".into(),
         match &probe {

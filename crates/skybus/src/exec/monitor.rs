@@ -69,12 +69,10 @@ pub struct PlatformObservation {
 fn take_the_core(core: usize, partitioned: bool) -> bool {
     if partitioned {
         let joined = super::cpuset::join(core);
-        let reserved = joined
-            .clone()
-            .and_then(|()| {
-                super::deadline::reserve_untold(MONITOR_RUNTIME_NS, PERIOD_NS)
-                    .map_err(|e| format!("sched_setattr: {e}"))
-            });
+        let reserved = joined.clone().and_then(|()| {
+            super::deadline::reserve_untold(MONITOR_RUNTIME_NS, PERIOD_NS)
+                .map_err(|e| format!("sched_setattr: {e}"))
+        });
         match reserved {
             Ok(()) => return true,
             Err(e) => eprintln!(

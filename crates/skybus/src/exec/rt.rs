@@ -124,6 +124,15 @@ pub struct Privileges {
     pub cap_ipc_lock: bool,
     /// Why something is missing, one line each.
     pub notes: Vec<String>,
+    /// SCHED_DEADLINE reservations could be made (`None`: the run asks for none).
+    #[serde(default)]
+    pub deadline: Option<bool>,
+    /// Per-core cpusets for the reservations could be made (`None`: none asked).
+    #[serde(default)]
+    pub cpusets: Option<bool>,
+    /// The cgroups of the services' memory and pids limits could be made (`None`: no limits).
+    #[serde(default)]
+    pub memory_limits: Option<bool>,
 }
 
 impl Privileges {
@@ -155,6 +164,7 @@ impl Privileges {
             memlock_limit_bytes: limit,
             cap_ipc_lock: cap,
             notes,
+            ..Self::default()
         }
     }
 }

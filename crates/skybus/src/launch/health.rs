@@ -23,8 +23,8 @@
 //! looked at about a millisecond after its deadline, not at the supervisor's next 5 ms tick.
 
 use crate::config::Plan;
-use crate::status::{self, Mapped, ServicePage};
 use crate::exec::deadline::RUNAWAY_BUDGETS;
+use crate::status::{self, Mapped, ServicePage};
 use std::collections::HashMap;
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
 use std::sync::Arc;
@@ -336,7 +336,12 @@ fn running_away(
     let stalled = |from: u64| {
         stalls.map_or(0, |(s, plan)| {
             let reservations = plan.reservations_on(core);
-            s.stalled_within(core, (from, now), crate::exec::monitor::PERIOD_NS, &reservations)
+            s.stalled_within(
+                core,
+                (from, now),
+                crate::exec::monitor::PERIOD_NS,
+                &reservations,
+            )
         })
     };
     let limit = u64::from(RUNAWAY_BUDGETS - 1) * budget;
@@ -633,7 +638,10 @@ clock-delta                                  :                   54
                 "the spinning reservation was not found in 3 s: {other:?} (runtime {spinner_runtime:?})"
             ),
         }
-        assert_eq!(sleeper_flagged, None, "a reservation that sleeps is no runaway");
+        assert_eq!(
+            sleeper_flagged, None,
+            "a reservation that sleeps is no runaway"
+        );
         assert_eq!(sleeper_last, None);
     }
 }

@@ -45,6 +45,32 @@ fn cgroup_of(root: &str, service: &str) -> Result<PathBuf, String> {
     Ok(dir)
 }
 
+/// Whether this process can make cgroups for the limits `spec`s ask for: the hierarchies are
+/// mounted and writable. The reason, naming the hierarchy, when not.
+pub fn available<'a>(
+    specs: impl IntoIterator<Item = &'a crate::config::ServiceSpec>,
+) -> Result<(), String> {
+    let (mut memory, mut pids) = (false, false);
+    for s in specs {
+        memory |= s.memory_limit_mib.is_some();
+        pids |= s.pids_limit.is_some();
+    }
+    for (root, asked) in [(MEMORY_ROOT, memory), (PIDS_ROOT, pids)] {
+        if !asked {
+            continue;
+        }
+        if !Path::new(root).join("cgroup.procs").exists() {
+            return Err(format!("no cgroup v1 hierarchy at {root}"));
+        }
+        let c = CString::new(root).expect("no NUL in a path");
+        // SAFETY: access(2) on a valid C string.
+        if unsafe { libc::access(c.as_ptr(), libc::W_OK) } != 0 {
+            return Err(format!("{root} is not writable (needs root)"));
+        }
+    }
+    Ok(())
+}
+
 fn dir_name(service: &str) -> String {
     format!("skybus.{}.{service}", std::process::id())
 }

@@ -6,6 +6,7 @@
 pub mod align;
 pub mod collect;
 pub mod connect;
+pub mod enforcement;
 pub mod expect;
 mod external;
 pub mod health;
@@ -57,6 +58,10 @@ pub enum LaunchError {
     #[error("deployment refused: {0}")]
     /// The deployments already running leave no room for this one.
     MachineOverload(machine::Overload),
+    #[error("realtime = \"require\", but {0}: refused")]
+    /// `realtime = "require"` and the box cannot enforce what the deployment asks (deadline
+    /// reservations, per-core cpusets, memory or pids limits).
+    Unenforceable(String),
 }
 
 /// How to run.
@@ -120,13 +125,18 @@ extern "C" fn on_sigint(_: libc::c_int) {
 /// (recorder, keep-awake spinners, helpers, status page, platform monitor), supervise, and
 /// report.
 pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, LaunchError> {
-    let deployment = deployment_for(loaded, opts)?;
+    let mut deployment = deployment_for(loaded, opts)?;
     let schedule = admit(loaded)?;
     for f in &opts.inject {
         f.check(&deployment, &loaded.catalog)
             .map_err(LaunchError::Io)?;
     }
-    let privileges = probe_privileges(&deployment);
+    let enforcement = enforcement::probe(&deployment);
+    if deployment.exec.realtime == crate::config::RealtimeMode::Require && !enforcement.complete() {
+        return Err(LaunchError::Unenforceable(enforcement.missing.join("; ")));
+    }
+    enforcement.degrade(&mut deployment);
+    let privileges = probe_privileges(&deployment, &enforcement);
     // Machine-wide: the union with every deployment already flying at SCHED_FIFO must still be
     // schedulable. Listed until this run ends.
     let _admitted = if privileges.sched_fifo {
@@ -406,23 +416,37 @@ pub fn expectations_of(
     expect::evaluate(d, &streams, &json)
 }
 
-/// Probes what real-time privileges this process has and says, once, what is missing.
-fn probe_privileges(d: &crate::config::Deployment) -> crate::exec::rt::Privileges {
+/// Probes what real-time privileges this process has and says, once, what is missing, with
+/// what of `enforced` the box cannot give.
+fn probe_privileges(
+    d: &crate::config::Deployment,
+    enforced: &enforcement::Enforcement,
+) -> crate::exec::rt::Privileges {
     use crate::config::RealtimeMode;
-    if d.exec.realtime == RealtimeMode::Off {
-        return crate::exec::rt::Privileges {
+    let mut p = if d.exec.realtime == RealtimeMode::Off {
+        crate::exec::rt::Privileges {
             notes: vec!["realtime = \"off\" in the deployment".into()],
             ..Default::default()
-        };
-    }
-    let p = crate::exec::rt::Privileges::probe(
-        d.exec.priority_highest as i32,
-        d.cores.first().copied().unwrap_or(0),
-    );
-    if !p.notes.is_empty() {
+        }
+    } else {
+        crate::exec::rt::Privileges::probe(
+            d.exec.priority_highest as i32,
+            d.cores.first().copied().unwrap_or(0),
+        )
+    };
+    let rt_missing = d.exec.realtime != RealtimeMode::Off && !p.notes.is_empty();
+    p.notes.extend(enforced.notes.iter().cloned());
+    (p.deadline, p.cpusets, p.memory_limits) =
+        (enforced.deadline, enforced.cpusets, enforced.memory_limits);
+    if rt_missing || !enforced.notes.is_empty() {
         eprintln!(
-            "skybus: warning: {}; running without real-time guarantees (report: \"realtime\": false)",
-            p.notes.join("; ")
+            "skybus: warning: {}; {}",
+            p.notes.join("; "),
+            if rt_missing {
+                "running without real-time guarantees (report: \"realtime\": false)"
+            } else {
+                "the run goes on without it (report: \"privileges\")"
+            }
         );
     }
     p

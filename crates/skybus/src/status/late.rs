@@ -73,7 +73,9 @@ impl LateWatch {
         let Ok(pages) = self.pages.try_lock() else {
             return false;
         };
-        let late = pages.iter().fold(0u64, |m, page| m | late_cores(page.get(), now));
+        let late = pages
+            .iter()
+            .fold(0u64, |m, page| m | late_cores(page.get(), now));
         drop(pages);
         if late == 0 {
             return false;
@@ -127,9 +129,7 @@ fn late_cores(p: &ServicePage, now: u64) -> u64 {
         .iter()
         .filter(|s| {
             let since = s.running_since_ns.load(Relaxed);
-            s.ready.load(Acquire) == 1
-                && since != 0
-                && now > since + s.deadline_ns.load(Relaxed)
+            s.ready.load(Acquire) == 1 && since != 0 && now > since + s.deadline_ns.load(Relaxed)
         })
         .fold(0, |m, s| m | core_bit(s.core.load(Relaxed) as usize))
 }
