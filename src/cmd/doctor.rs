@@ -26,6 +26,7 @@ pub fn doctor(a: DoctorArgs) -> ExitCode {
     let facts = host::HostFacts::probe();
     let mut advice = facts.advice();
     advice.extend(host::partitioning_checks());
+    advice.extend(skybus::launch::limits::controller_checks());
     let steal = host::steal_share(500);
     let cpus: Vec<usize> = (0..facts.online_cpus).collect();
     let probe = if probe_seconds > 0.0 {

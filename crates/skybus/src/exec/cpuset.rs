@@ -11,9 +11,12 @@
 //! launcher is reused by the next run and removed at its end, as shared memory is. A task
 //! thread joins its core's partition by writing its thread id to `tasks`.
 //!
-//! cgroup v2 partitions (`cpuset.cpus.partition = root`) need the whole process in one cgroup
-//! (threads move only within a threaded subtree): not done yet; under v2 alone the deadline
-//! policy says so and the tasks run at SCHED_FIFO.
+//! cgroup v2 partitions (`cpuset.cpus.partition = root`) are not used: a v2 partition takes its
+//! CPUs from every process outside it (a box must keep one for the rest), and threads of a
+//! process join other cgroups only inside a threaded subtree, whose domain controllers then
+//! cover all of it, so per-core partitions and a memory limit per service exclude each other.
+//! Under v2 alone the deadline policy says so (`launch/enforcement.rs`) and the tasks run as
+//! under `fifo`.
 
 use std::path::{Path, PathBuf};
 

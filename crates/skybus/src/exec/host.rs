@@ -344,8 +344,9 @@ pub fn wakeup_probe(cpus: &[usize], secs: f64) -> Vec<(usize, bool, Percentiles)
 }
 
 /// What the deadline policy and per-service limits need, each as (check, value, ok, advice):
-/// SCHED_DEADLINE (probed on a short-lived thread), writable cpusets, the memory and pids
-/// controllers, and whether runtime is charged at a high-resolution timer (`HRTICK_DL`).
+/// SCHED_DEADLINE (probed on a short-lived thread), writable cpusets, and whether runtime is
+/// charged at a high-resolution timer (`HRTICK_DL`). The memory and pids controllers are
+/// `launch::limits::controller_checks`'.
 pub fn partitioning_checks() -> Vec<(String, String, bool, String)> {
     let mut v = Vec::new();
     let probe = super::deadline::probe();
@@ -373,25 +374,6 @@ pub fn partitioning_checks() -> Vec<(String, String, bool, String)> {
             super::cpuset::CpusetSupport::None => "no writable cpuset hierarchy (needs root and cgroup v1 cpuset)".into(),
         },
     ));
-    for controller in ["memory", "pids"] {
-        let dir = format!("/sys/fs/cgroup/{controller}");
-        let ok = std::path::Path::new(&dir).join("cgroup.procs").exists()
-            && std::fs::metadata(&dir).is_ok_and(|m| !m.permissions().readonly());
-        v.push((
-            format!("{controller} controller"),
-            if ok {
-                format!("{dir} (cgroup v1)")
-            } else {
-                "not found as cgroup v1".into()
-            },
-            ok,
-            if ok {
-                format!("the {controller} controller is there for per-service limits")
-            } else {
-                format!("mount the cgroup v1 {controller} hierarchy at {dir}")
-            },
-        ));
-    }
     let hrtick = super::deadline::hrtick_dl();
     v.push((
         "HRTICK_DL".into(),

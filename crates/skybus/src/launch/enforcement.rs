@@ -58,8 +58,9 @@ pub fn probe(d: &Deployment) -> Enforcement {
                 "policy = \"deadline\" cannot be enforced: {}",
                 why.join(", ")
             );
-            e.notes
-                .push(format!("{missing}; its tasks run as under policy = \"fifo\""));
+            e.notes.push(format!(
+                "{missing}; its tasks run as under policy = \"fifo\""
+            ));
             e.missing.push(missing);
         }
     }
