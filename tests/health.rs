@@ -204,9 +204,14 @@ fn an_overrunning_task_is_found_and_restarted() {
     );
     let r = report(&dir);
     // (A platform stall may make an earlier miss an overrun too; the injected one must be seen.)
-    let found = events(&r, "gyro-filter", "deadline_miss").iter().any(|e| {
-        let t = e["logical_s"].as_f64().unwrap();
-        e["task"] == "filter" && (2.0..2.2).contains(&t)
+    // Either as the miss, or, when the health monitor looks while the spin still computes past
+    // the deadline (it looks within about a millisecond of a late release), as a budget
+    // overrun: what it is, found before the step ends.
+    let found = ["deadline_miss", "budget_overrun"].iter().any(|kind| {
+        events(&r, "gyro-filter", kind).iter().any(|e| {
+            let t = e["logical_s"].as_f64().unwrap();
+            e["task"] == "filter" && (2.0..2.2).contains(&t)
+        })
     });
     assert!(found, "{}", r["health"]);
     assert!(
