@@ -20,7 +20,7 @@ use std::thread::JoinHandle;
 pub const MONITOR_PRIORITY: i32 = 95;
 /// Wake-up period: short enough that any stall long enough to push a 1 ms task past its
 /// deadline (≳ 0.9 ms) covers at least one monitor wake-up by ≥ 0.4 ms.
-pub(crate) const PERIOD_NS: u64 = 500_000;
+pub const PERIOD_NS: u64 = 500_000;
 /// The monitor thread's reservation per [`PERIOD_NS`] on a core of the deadline policy, ns:
 /// about twice what a wake-up costs here (10–12 µs measured: the timer, the switch, the look
 /// through the late watch), 5 % of the core, which `check` counts in the core's admission.

@@ -222,7 +222,6 @@ pub fn deadline_admission(
     limit: crate::sched::edf::KernelLimit,
 ) -> Result<Vec<ReservedCore>, ReservationRefusal> {
     use crate::sched::edf::{check_core, utilisation, Reservation};
-    use crate::sched::{response_time, Interferer, ResponseTime};
     let reserved = |service: &str| {
         d.services
             .iter()
@@ -253,38 +252,7 @@ pub fn deadline_admission(
             .chain([monitor])
             .collect();
         check_core(&set, limit.per_core()).map_err(|f| ReservationRefusal::Edf(c.core, f))?;
-        // The FIFO tasks in priority order, each under the reservations and those above it.
-        let mut higher: Vec<Interferer> = set
-            .iter()
-            .map(|r| Interferer {
-                wcet_ns: r.runtime_ns,
-                period_ns: r.period_ns,
-            })
-            .collect();
-        for (i, t) in fifo.iter().enumerate() {
-            // A group's member also waits for the members stepped before it on its thread.
-            if let ResponseTime::DeadlineExceeded(r) =
-                response_time(t.wcet_before_ns + t.wcet_ns, t.deadline_ns, &higher)
-            {
-                return Err(ReservationRefusal::Fifo {
-                    task: t.name.clone(),
-                    core: c.core,
-                    response_ns: r,
-                    deadline_ns: t.deadline_ns,
-                });
-            }
-            // A group interferes below it as one task, once its last member is counted.
-            let group_goes_on = t.group.is_some()
-                && fifo.get(i + 1).is_some_and(|n| {
-                    n.group.as_ref().map(|g| &g.group) == t.group.as_ref().map(|g| &g.group)
-                });
-            if !group_goes_on {
-                higher.push(Interferer {
-                    wcet_ns: t.wcet_before_ns + t.wcet_ns,
-                    period_ns: t.period_ns,
-                });
-            }
-        }
+        fifo_under_reservations(&set, &fifo, c.core)?;
         out.push(ReservedCore {
             core: c.core,
             tasks: dl
@@ -297,6 +265,48 @@ pub fn deadline_admission(
         });
     }
     Ok(out)
+}
+
+/// The FIFO tasks `fifo` of core `core`, in priority order, each analysed under the core's
+/// reservations `set` and the FIFO tasks above it.
+fn fifo_under_reservations(
+    set: &[crate::sched::edf::Reservation],
+    fifo: &[&crate::sched::TaskVerdict],
+    core: usize,
+) -> Result<(), ReservationRefusal> {
+    use crate::sched::{response_time, Interferer, ResponseTime};
+    let mut higher: Vec<Interferer> = set
+        .iter()
+        .map(|r| Interferer {
+            wcet_ns: r.runtime_ns,
+            period_ns: r.period_ns,
+        })
+        .collect();
+    for (i, t) in fifo.iter().enumerate() {
+        // A group's member also waits for the members stepped before it on its thread.
+        if let ResponseTime::DeadlineExceeded(r) =
+            response_time(t.wcet_before_ns + t.wcet_ns, t.deadline_ns, &higher)
+        {
+            return Err(ReservationRefusal::Fifo {
+                task: t.name.clone(),
+                core,
+                response_ns: r,
+                deadline_ns: t.deadline_ns,
+            });
+        }
+        // A group interferes below it as one task, once its last member is counted.
+        let group_goes_on = t.group.is_some()
+            && fifo.get(i + 1).is_some_and(|n| {
+                n.group.as_ref().map(|g| &g.group) == t.group.as_ref().map(|g| &g.group)
+            });
+        if !group_goes_on {
+            higher.push(Interferer {
+                wcet_ns: t.wcet_before_ns + t.wcet_ns,
+                period_ns: t.period_ns,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The per-task assignments of an admitted schedule.
