@@ -166,7 +166,13 @@ fn without_privileges_deadline_cpusets_and_limits_degrade_with_one_warning_or_re
     let r = report(&out);
     let p = &r["privileges"];
     if is_root() {
-        assert_eq!(stderr.matches("warning").count(), 1, "{stderr}");
+        // Said once, in the launcher's privilege warning, not once per task or service.
+        let said: Vec<_> = stderr
+            .lines()
+            .filter(|l| l.contains("SCHED_DEADLINE") || l.contains("partition"))
+            .collect();
+        assert_eq!(said.len(), 1, "{stderr}");
+        assert!(said[0].starts_with("skybus: warning:"), "{stderr}");
         for what in [
             "SCHED_DEADLINE",
             "cpusets",
@@ -174,7 +180,7 @@ fn without_privileges_deadline_cpusets_and_limits_degrade_with_one_warning_or_re
             "SCHED_FIFO",
             "deck-predictor, ins-corrector",
         ] {
-            assert!(stderr.contains(what), "{what}: {stderr}");
+            assert!(said[0].contains(what), "{what}: {stderr}");
         }
         assert_eq!(p["deadline"], false, "{p}");
         assert_eq!(p["cpusets"], false, "{p}");

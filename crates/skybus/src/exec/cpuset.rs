@@ -13,8 +13,9 @@
 //!
 //! cgroup v2 partitions (`cpuset.cpus.partition = root`) are not used: a v2 partition takes its
 //! CPUs from every process outside it (a box must keep one for the rest), and threads of a
-//! process join other cgroups only inside a threaded subtree, whose domain controllers then
-//! cover all of it, so per-core partitions and a memory limit per service exclude each other.
+//! process join other cgroups only inside a threaded subtree, whose domain controller (memory)
+//! then covers all of it, so per-core partitions and a memory limit per service exclude each
+//! other.
 //! Under v2 alone the deadline policy says so (`launch/enforcement.rs`) and the tasks run as
 //! under `fifo`.
 

@@ -22,8 +22,8 @@
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
 //! gets up to one tick (1–4 ms) beyond its runtime at once, repaid by a longer throttle; on a
-//! partitioned core the platform monitor's reservation wakes every 0.5 ms and bounds that by
-//! about half a millisecond. `skybus doctor`
+//! partitioned core the platform monitor's reservation wakes every 0.5 ms and, for a task of a
+//! deadline of 1 ms or more, bounds that by about half a millisecond. `skybus doctor`
 //! says whether this kernel has `HRTICK_DL`.
 
 use std::cell::Cell;
@@ -185,11 +185,23 @@ pub fn reserve(
 }
 
 /// Whether this process may make reservations: a 100 µs / 10 ms one, tried on a short-lived
-/// thread (which leaves it at once).
+/// thread (which leaves it at once). Without `SCHED_FLAG_DL_OVERRUN`: the launcher has no
+/// SIGXCPU handler, and the signal's default action would end it. The thread first asks for
+/// every online CPU, since the kernel refuses a reservation whose CPUs do not span its root
+/// domain (a launcher started under a narrower `taskset` would otherwise be told it lacks a
+/// privilege).
 pub fn probe() -> Result<(), std::io::Error> {
     std::thread::spawn(|| {
-        let r = reserve(100_000, 10_000_000, 0, None);
-        release();
+        // SAFETY: sysconf has no preconditions; a zeroed cpu_set_t filled with valid indices.
+        unsafe {
+            let n = libc::sysconf(libc::_SC_NPROCESSORS_ONLN).max(1) as usize;
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            for c in 0..n.min(libc::CPU_SETSIZE as usize) {
+                libc::CPU_SET(c, &mut set);
+            }
+            libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set);
+        }
+        let r = reserve_untold(100_000, 10_000_000);
         super::rt::set_normal();
         r
     })

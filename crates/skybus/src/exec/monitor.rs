@@ -22,8 +22,11 @@ pub const MONITOR_PRIORITY: i32 = 95;
 /// deadline (≳ 0.9 ms) covers at least one monitor wake-up by ≥ 0.4 ms.
 pub const PERIOD_NS: u64 = 500_000;
 /// The monitor thread's reservation per [`PERIOD_NS`] on a core of the deadline policy, ns:
-/// about twice what a wake-up costs here (10–12 µs measured: the timer, the switch, the look
-/// through the late watch), 5 % of the core, which `check` counts in the core's admission.
+/// about twice the thread's own CPU time per wake-up, which is what the kernel charges it
+/// (10–12 µs measured: the timer, the switch, the look through the late watch; the
+/// hypervisor's exits around it are not charged to the thread), 5 % of the core, which
+/// `check` counts in the core's admission. A wake-up that overran it would be throttled to
+/// its next period: a late sample, which the stall log shows as one.
 pub const MONITOR_RUNTIME_NS: u64 = 25_000;
 /// A wake-up later than this is a stall.
 pub const STALL_THRESHOLD_NS: u64 = 100_000;
@@ -98,10 +101,12 @@ impl PlatformMonitor {
     /// the core's partition and is a SCHED_DEADLINE reservation of [`MONITOR_RUNTIME_NS`] per
     /// [`PERIOD_NS`]: a reservation preempts every SCHED_FIFO thread, so a FIFO monitor there
     /// would take a runaway reservation's time for a host stall and wake only when the kernel
-    /// throttled it. As a reservation of the nearest deadline it runs on time, and each of its
-    /// wake-ups makes the kernel charge the task it preempts: a runaway is throttled within
-    /// half a millisecond of spending its budget, not at the next tick (4 ms, without
-    /// `HRTICK_DL`).
+    /// throttled it. As a reservation of a 0.5 ms deadline it preempts every reservation whose
+    /// absolute deadline is later, and preempting makes the kernel charge the task it
+    /// preempts: a runaway of a deadline of 1 ms or more (its deadline is pushed a period on
+    /// at each replenishment) is throttled within half a millisecond of spending its budget,
+    /// not at the next tick (4 ms, without `HRTICK_DL`). One of a shorter deadline is charged
+    /// at its next scheduling event, as without the monitor.
     pub fn start(
         cores: &[usize],
         status: Option<Arc<crate::status::LauncherStatus>>,

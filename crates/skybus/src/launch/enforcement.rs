@@ -31,8 +31,10 @@ fn asks_deadline(d: &Deployment) -> bool {
         })
 }
 
-/// Probes what `d` asks for.
-pub fn probe(d: &Deployment) -> Enforcement {
+/// Probes what `d` asks for. With `external_services` (systemd starts the services, and its
+/// units carry the limits as `MemoryMax=` and `TasksMax=`) the launcher makes no cgroups, so
+/// the limits are not its to probe.
+pub fn probe(d: &Deployment, external_services: bool) -> Enforcement {
     let mut e = Enforcement::default();
     if asks_deadline(d) {
         let reserved = crate::exec::deadline::probe();
@@ -69,7 +71,7 @@ pub fn probe(d: &Deployment) -> Enforcement {
         .iter()
         .filter(|s| s.memory_limit_mib.is_some() || s.pids_limit.is_some())
         .collect();
-    if !limited.is_empty() {
+    if !limited.is_empty() && !external_services {
         let available = super::limits::available(limited.iter().copied());
         e.memory_limits = Some(available.is_ok());
         if let Err(err) = available {
@@ -84,6 +86,52 @@ pub fn probe(d: &Deployment) -> Enforcement {
 }
 
 impl Enforcement {
+    /// Makes the per-core partitions of `d`'s deadline tasks (placed by `assigned`), when the
+    /// probe found reservations and cpusets possible. Partitions a SIGKILLed launcher left are
+    /// removed first, whatever this run asks. If they cannot be made after all, that is recorded as the cpusets'
+    /// absence (and said), so the deployment is degraded as if the probe had found it.
+    pub fn partition(
+        &mut self,
+        d: &Deployment,
+        assigned: &[crate::config::Assignment],
+    ) -> Option<crate::exec::cpuset::Partitions> {
+        use crate::exec::cpuset::{CpusetSupport, Partitions};
+        if crate::exec::cpuset::support() == CpusetSupport::V1 {
+            Partitions::remove_stale();
+        }
+        if !(self.deadline == Some(true) && self.cpusets == Some(true)) {
+            return None;
+        }
+        let mut cores: Vec<usize> = assigned
+            .iter()
+            .filter(|a| {
+                d.services.iter().any(|s| {
+                    s.name == a.service
+                        && d.policy_of(s) == Policy::Deadline
+                        && s.tasks
+                            .iter()
+                            .any(|t| t.name == a.task && !t.is_background())
+                })
+            })
+            .map(|a| a.core)
+            .collect();
+        cores.sort_unstable();
+        cores.dedup();
+        match Partitions::create(&cores) {
+            Ok(p) => Some(p),
+            Err(e) => {
+                self.cpusets = Some(false);
+                let missing =
+                    format!("policy = \"deadline\" cannot be enforced: no per-core cpusets ({e})");
+                self.notes.push(format!(
+                    "{missing}; its tasks run as under policy = \"fifo\""
+                ));
+                self.missing.push(missing);
+                None
+            }
+        }
+    }
+
     /// Whether everything asked for can be had.
     pub fn complete(&self) -> bool {
         [self.deadline, self.cpusets, self.memory_limits]
@@ -169,10 +217,10 @@ core = 0
         assert_eq!(d.policy_of(&d.services[0]), Policy::Deadline);
         assert_eq!(d.services[0].memory_limit_mib, Some(64));
         d.exec.realtime = RealtimeMode::Off;
-        let probed = probe(&deployment(""));
+        let probed = probe(&deployment(""), false);
         assert_eq!(probed.memory_limits, None, "no limits asked");
         d.services[0].memory_limit_mib = None;
-        let off = probe(&d);
+        let off = probe(&d, false);
         assert_eq!(
             (off.deadline, off.cpusets),
             (None, None),

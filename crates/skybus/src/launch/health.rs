@@ -284,8 +284,9 @@ type Late = HashMap<(usize, u32, usize), (u64, u64, u64)>;
 /// The runtime a SCHED_DEADLINE thread has left in its current period by the kernel's books
 /// (`dl.runtime` of `/proc/<pid>/task/<tid>/sched`, on kernels with scheduler debugging), ns:
 /// negative while it is throttled for CPU time charged past its budget, by that much. The
-/// kernel charges at its tick, or when the thread sleeps, the CPU time it really ran, so the
-/// debt is exact once charged. (Its `dl.deadline` is pushed a period per budget overrun too,
+/// kernel charges at its tick, or when the thread is preempted or sleeps, the CPU time it ran
+/// (scaled by the CPU's frequency and capacity where those vary: then less), so the debt is at
+/// most what it took past its budget once charged: a runaway found by it is one. (Its `dl.deadline` is pushed a period per budget overrun too,
 /// but it counts in the run queue's clock while `se.exec_start` counts in its task clock, which
 /// leaves out the time stolen from the CPU since boot: they cannot be compared.)
 fn reservation_runtime_ns(pid: u32, tid: u64) -> Option<i64> {

@@ -9,8 +9,9 @@
 //!   `pids.max`, the kill count in `memory.oom_control`, the peak in `memory.max_usage_in_bytes`;
 //! - v2 (the unified hierarchy, found in `/proc/self/mountinfo`):
 //!   `<mount>/skybus.<launcher pid>.<service>`, with the controllers enabled in the root's
-//!   `cgroup.subtree_control`; `memory.max` and `memory.swap.max = 0` (the limit is of memory,
-//!   as v1's is: the service is not swapped instead of killed), `pids.max`, the kill count in
+//!   `cgroup.subtree_control` (left on at the end); `memory.max` and `memory.swap.max = 0` (so
+//!   the service is killed at its limit, not swapped: stricter than v1's `limit_in_bytes`,
+//!   which does not cover swap where the box has any), `pids.max`, the kill count in
 //!   `memory.events`, the peak in `memory.peak` (kernels ≥ 5.19).
 //!
 //! Locked memory (`[exec] lock_memory`) is charged like any other: a service's limit must hold
@@ -150,7 +151,16 @@ pub fn available<'a>(
         memory |= s.memory_limit_mib.is_some();
         pids |= s.pids_limit.is_some();
     }
-    Hierarchy::find(memory, pids)
+    let h = Hierarchy::find(memory, pids)?;
+    if let Hierarchy::V2 { root } = &h {
+        // Done here, not per service: a root that holds processes itself (a container's
+        // namespace root) refuses it (EBUSY), and that must degrade the run, not end it.
+        let mut controllers = Vec::new();
+        memory.then(|| controllers.push("memory"));
+        pids.then(|| controllers.push("pids"));
+        enable_v2(root, &controllers)?;
+    }
+    Ok(h)
 }
 
 /// One service's cgroups, removed when dropped (after its processes are gone).

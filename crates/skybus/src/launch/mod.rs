@@ -131,7 +131,10 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         f.check(&deployment, &loaded.catalog)
             .map_err(LaunchError::Io)?;
     }
-    let enforcement = enforcement::probe(&deployment);
+    let assigned = assignments(&schedule, &loaded.deployment);
+    let mut enforcement = enforcement::probe(&deployment, opts.external_services);
+    // Made now, before any service is told its policy: what cannot be made is degraded below.
+    let partitions = enforcement.partition(&deployment, &assigned);
     if deployment.exec.realtime == crate::config::RealtimeMode::Require && !enforcement.complete() {
         return Err(LaunchError::Unenforceable(enforcement.missing.join("; ")));
     }
@@ -163,7 +166,7 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
         catalog: loaded.catalog.clone(),
         domain_prefix: domain.prefix().to_string(),
         run_dir: run_dir.display().to_string(),
-        assignments: assignments(&schedule, &loaded.deployment),
+        assignments: assigned,
         faults: opts.inject.clone(),
         overrides: loaded.overrides.clone(),
         externals_from_receipts: false,
@@ -174,7 +177,9 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
             .record
             .clone()
             .unwrap_or_else(|| run_dir.join("record.mcap"));
-        let flown = fly(loaded, &plan, &plan_path, &domain, &mcap_path, opts)?;
+        let flown = fly(
+            loaded, &plan, &plan_path, &domain, &mcap_path, opts, partitions,
+        )?;
         report(&plan, &schedule, &privileges, &run_dir, &mcap_path, flown)
     })();
     domain.remove_all();
@@ -255,6 +260,7 @@ fn fly(
     domain: &Domain,
     mcap_path: &Path,
     opts: &RunOptions,
+    partitions: Option<crate::exec::cpuset::Partitions>,
 ) -> Result<Flown, LaunchError> {
     let d = &plan.deployment;
     let run_dir = Path::new(&plan.run_dir);
@@ -271,7 +277,6 @@ fn fly(
         .exec
         .keep_awake
         .then(|| crate::exec::rt::KeepAwake::start(&d.cores));
-    let partitions = partitions_for(plan);
     let helpers = match helper::Helpers::start(&d.helpers, &substitutions(loaded, run_dir)) {
         Ok(h) => h,
         Err(e) => {
@@ -297,7 +302,11 @@ fn fly(
             service::notify_systemd("READY=1");
             external::supervise_external(plan, opts, status.as_deref())
         }
-        Some(late) => supervise::supervise(plan, plan_path, opts, (status.as_deref(), late)),
+        Some(late) => {
+            let r = supervise::supervise(plan, plan_path, opts, (status.as_deref(), late));
+            late.finish();
+            r
+        }
     };
     if let Some(s) = &status {
         s.set_ended();
@@ -450,40 +459,6 @@ fn probe_privileges(
         );
     }
     p
-}
-
-/// The per-core cpusets the deadline policy pins its reservations with (none when no service
-/// uses it, or when the machine cannot: said once, and the tasks run at SCHED_FIFO). Partitions
-/// a SIGKILLed launcher left are removed first.
-fn partitions_for(plan: &Plan) -> Option<crate::exec::cpuset::Partitions> {
-    use crate::exec::cpuset::Partitions;
-    let d = &plan.deployment;
-    if crate::exec::cpuset::support() == crate::exec::cpuset::CpusetSupport::V1 {
-        Partitions::remove_stale();
-    }
-    let mut cores: Vec<usize> = d
-        .services
-        .iter()
-        .filter(|s| d.policy_of(s) == crate::config::Policy::Deadline)
-        .flat_map(|s| {
-            s.tasks
-                .iter()
-                .filter(|t| !t.is_background())
-                .filter_map(|t| plan.assignment(&s.name, &t.name).map(|a| a.core))
-        })
-        .collect();
-    cores.sort_unstable();
-    cores.dedup();
-    if cores.is_empty() || d.exec.realtime == crate::config::RealtimeMode::Off {
-        return None;
-    }
-    match Partitions::create(&cores) {
-        Ok(p) => Some(p),
-        Err(e) => {
-            eprintln!("skybus: warning: policy deadline: no per-core partitions ({e}); the tasks run at SCHED_FIFO");
-            None
-        }
-    }
 }
 
 /// How the services ended.

@@ -34,6 +34,8 @@ pub struct LateWatch {
     supervisor_tid: AtomicI32,
     /// The core the supervisor was last moved to (`usize::MAX`: never moved).
     moved_to: AtomicUsize,
+    /// The supervisor's CPUs before any move (what the launcher was started with).
+    allowed: OnceLock<libc::cpu_set_t>,
 }
 
 impl LateWatch {
@@ -49,9 +51,38 @@ impl LateWatch {
     /// release, and moves it off a core where a release is late.
     pub fn wake_me(&self) {
         let _ = self.waker.set(std::thread::current());
-        // SAFETY: gettid has no preconditions.
-        self.supervisor_tid
-            .store(unsafe { libc::gettid() }, Relaxed);
+        // SAFETY: gettid has no preconditions; sched_getaffinity fills a zeroed set.
+        unsafe {
+            let mut set: libc::cpu_set_t = core::mem::zeroed();
+            if libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0 {
+                let _ = self.allowed.set(set);
+            }
+            self.supervisor_tid.store(libc::gettid(), Relaxed);
+        }
+    }
+
+    /// The end of supervision: nothing is watched any more, and the supervisor gets its CPUs
+    /// of before back.
+    pub fn finish(&self) {
+        self.set_pages(Vec::new());
+        let tid = self.supervisor_tid.load(Relaxed);
+        if let (Some(set), true) = (self.allowed.get(), tid != 0) {
+            // SAFETY: a valid cpu_set_t for thread `tid`.
+            unsafe { libc::sched_setaffinity(tid, core::mem::size_of::<libc::cpu_set_t>(), set) };
+            self.moved_to.store(usize::MAX, Relaxed);
+        }
+    }
+
+    /// The mask of the cores (of the first 64) the supervisor may run on; every core when not
+    /// known.
+    fn allowed_mask(&self) -> u64 {
+        let Some(set) = self.allowed.get() else {
+            return u64::MAX;
+        };
+        // SAFETY: CPU_ISSET reads a valid set.
+        (0..64).fold(0, |m, c| {
+            m | (u64::from(unsafe { libc::CPU_ISSET(c, set) }) << c)
+        })
     }
 
     /// Watches `pages` from now on.
@@ -81,7 +112,11 @@ impl LateWatch {
             return false;
         }
         self.woken_ns.store(now, Relaxed);
-        if late & !core_bit(own) != 0 && self.moved_to.load(Relaxed) != own {
+        // Moved only off cores it may run on, and only onto one of them: a launcher started
+        // on housekeeping CPUs stays there.
+        let allowed = self.allowed_mask();
+        let may_starve = late & allowed & !core_bit(own) != 0;
+        if may_starve && allowed & core_bit(own) != 0 && self.moved_to.load(Relaxed) != own {
             self.move_supervisor(own);
         }
         if let Some(t) = self.waker.get() {
@@ -140,7 +175,7 @@ mod tests {
     use std::sync::atomic::AtomicBool;
     use std::time::Duration;
 
-    fn page(name: &str) -> (std::path::PathBuf, Arc<Mapped<ServicePage>>) {
+    fn page(name: &str, core: usize) -> (std::path::PathBuf, Arc<Mapped<ServicePage>>) {
         let path = std::env::temp_dir().join(format!(
             "skybus-late-{name}-{}-{:?}",
             std::process::id(),
@@ -151,7 +186,7 @@ mod tests {
         let p = m.get();
         p.claimed_tasks.store(1, Relaxed);
         let s = &p.tasks[0];
-        s.core.store(1, Relaxed);
+        s.core.store(core as u64, Relaxed);
         s.deadline_ns.store(1_000_000, Relaxed);
         s.ready.store(1, Relaxed);
         p.state.store(STATE_FLYING, Relaxed);
@@ -159,15 +194,36 @@ mod tests {
         (path, Arc::new(m))
     }
 
-    #[test]
-    fn a_release_past_its_deadline_wakes_the_supervisor_once_a_millisecond() {
-        let (path, m) = page("wake");
-        let watch = LateWatch::new();
+    /// Two CPUs this process may run on, if it may run on two.
+    fn two_cpus() -> Option<(usize, usize)> {
+        // SAFETY: sched_getaffinity fills a zeroed set; CPU_ISSET reads it.
+        let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
+        let size = core::mem::size_of::<libc::cpu_set_t>();
+        if unsafe { libc::sched_getaffinity(0, size, &mut set) } != 0 {
+            return None;
+        }
+        let mut cpus = (0..64).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) });
+        Some((cpus.next()?, cpus.next()?))
+    }
+
+    /// A supervisor stand-in: parks until woken (or 30 s), then says where it woke. With
+    /// `only`, it first confines itself to that CPU, as a launcher under `taskset` is.
+    fn supervisor(
+        watch: &Arc<LateWatch>,
+        only: Option<usize>,
+    ) -> (std::thread::JoinHandle<i32>, Arc<AtomicBool>) {
         let woke = Arc::new(AtomicBool::new(false));
-        let w = woke.clone();
+        let (w, w2) = (woke.clone(), watch.clone());
         let (tx, rx) = std::sync::mpsc::channel();
-        let w2 = watch.clone();
-        let parked = std::thread::spawn(move || {
+        let h = std::thread::spawn(move || {
+            if let Some(c) = only {
+                // SAFETY: a zeroed cpu_set_t with one CPU set, for the calling thread.
+                unsafe {
+                    let mut set: libc::cpu_set_t = core::mem::zeroed();
+                    libc::CPU_SET(c, &mut set);
+                    libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set);
+                }
+            }
             w2.wake_me();
             tx.send(()).unwrap();
             std::thread::park_timeout(Duration::from_secs(30));
@@ -176,27 +232,74 @@ mod tests {
             unsafe { libc::sched_getcpu() }
         });
         rx.recv().unwrap();
+        (h, woke)
+    }
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn a_release_past_its_deadline_wakes_the_supervisor_once_a_millisecond() {
+        let Some((own, other)) = two_cpus() else {
+            eprintln!("note: one CPU allowed here: nothing to move the supervisor between");
+            return;
+        };
+        let (path, m) = page("wake", other);
+        let watch = LateWatch::new();
+        let (parked, woke) = supervisor(&watch, None);
         watch.set_pages(vec![m.clone()]);
         let slot = &m.get().tasks[0];
-        const MS: u64 = 1_000_000;
         // Between releases, and in a release not yet past its deadline: nobody is woken.
-        assert!(!watch.look(0, 100 * MS));
+        assert!(!watch.look(own, 100 * MS));
         slot.running_since_ns.store(100 * MS, Relaxed);
-        assert!(!watch.look(0, 101 * MS), "at its deadline, not past it");
-        // Late on core 1: core 0's monitor moves the supervisor to core 0, then wakes it.
-        assert!(watch.look(0, 101 * MS + 1));
+        assert!(!watch.look(own, 101 * MS), "at its deadline, not past it");
+        // Late on the other CPU: this CPU's monitor moves the supervisor here, then wakes it.
+        assert!(watch.look(own, 101 * MS + 1));
         let cpu = parked.join().unwrap();
         assert!(woke.load(Relaxed));
-        assert_eq!(watch.moved_to(), Some(0));
-        assert_eq!(cpu, 0, "the supervisor woke on the core it was moved to");
+        assert_eq!(watch.moved_to(), Some(own));
+        assert_eq!(
+            cpu, own as i32,
+            "the supervisor woke on the core it was moved to"
+        );
         // Still late: again only a millisecond later.
-        assert!(!watch.look(0, 101 * MS + 500_000));
-        // Core 1's own monitor wakes it but leaves it where it is.
-        assert!(watch.look(1, 102 * MS + 1));
-        assert_eq!(watch.moved_to(), Some(0));
+        assert!(!watch.look(own, 101 * MS + 500_000));
+        // The late CPU's own monitor wakes it but leaves it where it is.
+        assert!(watch.look(other, 102 * MS + 1));
+        assert_eq!(watch.moved_to(), Some(own));
         // A page that is not flying is not watched.
         m.get().state.store(0, Relaxed);
-        assert!(!watch.look(0, 110 * MS));
+        assert!(!watch.look(own, 110 * MS));
+        // At the end it gets its CPUs of before back, and nothing is watched.
+        m.get().state.store(STATE_FLYING, Relaxed);
+        watch.finish();
+        assert_eq!(watch.moved_to(), None);
+        assert!(!watch.look(own, 120 * MS), "no pages after the end");
+        let _ = std::fs::remove_file(path);
+    }
+
+    #[test]
+    fn a_supervisor_kept_off_the_late_core_is_woken_but_not_moved() {
+        let Some((own, other)) = two_cpus() else {
+            eprintln!("note: one CPU allowed here: nothing to keep the supervisor off");
+            return;
+        };
+        let (path, m) = page("kept-off", other);
+        let watch = LateWatch::new();
+        // Started on `own` only (a housekeeping CPU): a late release on `other` cannot starve it.
+        let (parked, woke) = supervisor(&watch, Some(own));
+        watch.set_pages(vec![m.clone()]);
+        m.get().tasks[0].running_since_ns.store(100 * MS, Relaxed);
+        assert!(watch.look(own, 101 * MS + 1));
+        assert_eq!(parked.join().unwrap(), own as i32);
+        assert!(woke.load(Relaxed));
+        assert_eq!(
+            watch.moved_to(),
+            None,
+            "not moved: it may not run on the late core"
+        );
+        // Nor onto a CPU it may not run on.
+        assert!(watch.look(other, 103 * MS));
+        assert_eq!(watch.moved_to(), None);
         let _ = std::fs::remove_file(path);
     }
 }
