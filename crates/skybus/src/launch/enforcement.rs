@@ -117,6 +117,9 @@ impl Enforcement {
             .collect();
         cores.sort_unstable();
         cores.dedup();
+        if cores.is_empty() {
+            return None;
+        }
         match Partitions::create(&cores) {
             Ok(p) => Some(p),
             Err(e) => {
