@@ -18,7 +18,8 @@
 //! tick) and throttles the runaway for about (charge / budget) periods, and the signal is taken
 //! only when the thread runs again: alone, this handler found a runaway 5–85 ms after its
 //! release. The launcher's health monitor reads the kernel's debt (`dl.runtime`) instead and
-//! finds it in 1–4 ms (`launch/health.rs`); the handler is the fallback when it cannot.
+//! finds it at the same age, ten deadlines (`launch/health.rs`); the handler is the fallback
+//! when it cannot.
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
 //! gets up to one tick (1–4 ms) beyond its runtime at once, repaid by a longer throttle; on a

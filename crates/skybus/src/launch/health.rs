@@ -23,7 +23,7 @@
 //! looked at about a millisecond after its deadline, not at the supervisor's next 5 ms tick.
 
 use crate::config::Plan;
-use crate::exec::deadline::RUNAWAY_BUDGETS;
+use crate::exec::deadline::{RUNAWAY_BUDGETS, RUNAWAY_DEADLINES};
 use crate::status::{self, Mapped, ServicePage};
 use std::collections::HashMap;
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
@@ -308,10 +308,12 @@ fn parse_reservation(text: &str) -> Option<i64> {
 }
 
 /// The runaway check of one task: its release in progress is past its deadline, and
-/// - under the deadline policy, the kernel's books show it throttled owing two budgets or
-///   more (one look), or its thread used [`RUNAWAY_BUDGETS`] budgets since the release was
-///   first seen late: it ran through three budgets without returning, which the kernel's
-///   throttling stretches over three periods;
+/// - under the deadline policy, it is still running [`RUNAWAY_DEADLINES`] deadlines after its
+///   release, and the kernel's books show it throttled owing two budgets or more, or its
+///   thread used [`RUNAWAY_BUDGETS`] budgets since the release was first seen late. Not
+///   sooner: a healthy step that overran once (a page fault, a new connection mapped after a
+///   peer's restart) is throttled owing the same and late for as many periods as it owes, and
+///   taking it for a runaway at the first look restarted a healthy filter in a CI run;
 /// - under either policy, it was past its deadline at an earlier look too, at least
 ///   [`RUNAWAY_WINDOW_NS`] before, and its thread computed more than the task's budget and
 ///   most of the time in between.
@@ -353,7 +355,10 @@ fn running_away(
         budget_ns: budget,
     };
     let reserved = reservation_runtime_ns(pid, tid);
-    if let Some(runtime) = reserved {
+    // Under the deadline policy only a release this old is judged by the kernel's books.
+    let long_late = now.saturating_sub(release).saturating_sub(stalled(release))
+        >= RUNAWAY_DEADLINES * deadline;
+    if let (Some(runtime), true) = (reserved, long_late) {
         let owed = ((-runtime).max(0) as u64).saturating_sub(stalled(release));
         if owed >= limit {
             return Some(throttled(owed));
@@ -365,7 +370,7 @@ fn running_away(
             let used = cpu.saturating_sub(first).saturating_sub(stalled(at));
             // At least this much past its budget: the release used `used` since, and no more
             // than its budget is its own.
-            if reserved.is_some() && used.saturating_sub(budget) >= limit {
+            if reserved.is_some() && long_late && used.saturating_sub(budget) >= limit {
                 return Some(throttled(used - budget));
             }
             if now < at + RUNAWAY_WINDOW_NS {
@@ -624,6 +629,10 @@ clock-delta                                  :                   54
             found = look(&spins);
             sleeper_flagged = sleeper_flagged.or(look(&sleeps));
         }
+        // The same throttled thread, in a release only three deadlines old: as a healthy step
+        // that overran once would look; not judged by the books yet.
+        let recent = budget(slot("recent", tid(true), monotonic_ns() - 3_000_000));
+        let recent_flagged = look(&recent);
         let (sleeper_last, spinner_runtime) =
             (look(&sleeps), reservation_runtime_ns(pid, tid(true)));
         release_all();
@@ -644,5 +653,9 @@ clock-delta                                  :                   54
             "a reservation that sleeps is no runaway"
         );
         assert_eq!(sleeper_last, None);
+        assert_eq!(
+            recent_flagged, None,
+            "three deadlines late is not yet a runaway"
+        );
     }
 }
