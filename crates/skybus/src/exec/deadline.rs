@@ -193,15 +193,7 @@ pub fn reserve(
 /// privilege).
 pub fn probe() -> Result<(), std::io::Error> {
     std::thread::spawn(|| {
-        // SAFETY: sysconf has no preconditions; a zeroed cpu_set_t filled with valid indices.
-        unsafe {
-            let n = libc::sysconf(libc::_SC_NPROCESSORS_ONLN).max(1) as usize;
-            let mut set: libc::cpu_set_t = core::mem::zeroed();
-            for c in 0..n.min(libc::CPU_SETSIZE as usize) {
-                libc::CPU_SET(c, &mut set);
-            }
-            libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set);
-        }
+        super::rt::unpin();
         let r = reserve_untold(100_000, 10_000_000);
         super::rt::set_normal();
         r

@@ -24,6 +24,7 @@ pub use crate::time as clock;
 pub mod cpuset;
 pub mod deadline;
 pub mod host;
+pub mod late;
 mod policy;
 pub use policy::Policy;
 pub mod monitor;

@@ -110,7 +110,7 @@ impl PlatformMonitor {
     pub fn start(
         cores: &[usize],
         status: Option<Arc<crate::status::LauncherStatus>>,
-        late: Option<Arc<crate::status::LateWatch>>,
+        late: Option<Arc<super::late::LateWatch>>,
         partitioned: &[usize],
     ) -> Self {
         let stop = Arc::new(AtomicBool::new(false));

@@ -203,15 +203,37 @@ pub fn set_background() {
 /// Lets the calling thread run on every CPU of the process's mask again (a helper thread of a
 /// task, e.g. a network I/O thread, must not stay on the task's real-time core).
 pub fn unpin() {
-    // SAFETY: a zeroed cpu_set_t filled by CPU_SET, then plain syscalls on the calling thread.
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_CONF) }.max(1) as usize;
+    set_thread_affinity(0, &cpu_set(0..n));
+}
+
+/// A CPU set of `cpus` (those past the set's size are left out).
+pub fn cpu_set(cpus: impl IntoIterator<Item = usize>) -> libc::cpu_set_t {
+    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET is given indices within it.
     unsafe {
-        let mut all: libc::cpu_set_t = core::mem::zeroed();
-        let n = libc::sysconf(libc::_SC_NPROCESSORS_CONF).max(1) as usize;
-        for c in 0..n.min(libc::CPU_SETSIZE as usize) {
-            libc::CPU_SET(c, &mut all);
+        let mut set: libc::cpu_set_t = core::mem::zeroed();
+        for c in cpus.into_iter().filter(|&c| c < libc::CPU_SETSIZE as usize) {
+            libc::CPU_SET(c, &mut set);
         }
-        libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &all);
+        set
     }
+}
+
+/// The CPUs thread `tid` may run on (0: the calling thread).
+pub fn thread_affinity(tid: libc::pid_t) -> Option<libc::cpu_set_t> {
+    let mut set = cpu_set([]);
+    // SAFETY: the kernel fills a cpu_set_t of the size given.
+    let r =
+        unsafe { libc::sched_getaffinity(tid, core::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    (r == 0).then_some(set)
+}
+
+/// Lets thread `tid` (0: the calling thread) run on `set` only; whether the kernel agreed. One
+/// system call, so it may be called between fork and exec.
+pub fn set_thread_affinity(tid: libc::pid_t, set: &libc::cpu_set_t) -> bool {
+    // SAFETY: a valid cpu_set_t of the size given.
+    unsafe { libc::sched_setaffinity(tid, core::mem::size_of::<libc::cpu_set_t>(), set) == 0 }
 }
 
 /// Pins the calling thread to CPU `core`.

@@ -19,7 +19,7 @@
 //! SIGXCPU finds it too (`exec::deadline`), but only when the throttled thread runs again.
 //!
 //! The platform monitor's threads wake the supervisor as soon as a release is past its
-//! deadline (`status::LateWatch`), and every millisecond while it stays late, so a runaway is
+//! deadline (`exec::late::LateWatch`), and every millisecond while it stays late, so a runaway is
 //! looked at about a millisecond after its deadline, not at the supervisor's next 5 ms tick.
 
 use crate::config::Plan;
@@ -89,7 +89,7 @@ pub enum Unhealthy {
 pub struct HealthMonitor {
     pages: HashMap<(usize, u32), Arc<Mapped<ServicePage>>>,
     /// Where the platform monitor watches the pages for a late release.
-    late_watch: Option<Arc<status::LateWatch>>,
+    late_watch: Option<Arc<crate::exec::late::LateWatch>>,
     /// Per incarnation and task slot: (start of the current second, rejections at its start).
     rejections: HashMap<(usize, u32, usize), (u64, u64)>,
     /// Tasks seen past their deadline.
@@ -108,7 +108,7 @@ fn thread_cpu_ns(pid: u32, tid: u64) -> Option<u64> {
 
 impl HealthMonitor {
     /// Lets the platform monitor watch the pages for a release past its deadline.
-    pub fn set_late_watch(&mut self, watch: Arc<status::LateWatch>) {
+    pub fn set_late_watch(&mut self, watch: Arc<crate::exec::late::LateWatch>) {
         self.late_watch = Some(watch);
         self.share_pages();
     }
@@ -543,28 +543,6 @@ clock-delta                                  :                   54
         assert_eq!(parse_reservation(&cut), None, "no runtime shown");
     }
 
-    /// Makes the calling thread a reservation of 50 µs per 1 ms (without the overrun signal,
-    /// which this test process does not handle).
-    fn reserve_50us_per_ms() -> std::io::Result<()> {
-        let attr = libc::sched_attr {
-            size: core::mem::size_of::<libc::sched_attr>() as u32,
-            sched_policy: libc::SCHED_DEADLINE as u32,
-            sched_flags: libc::SCHED_FLAG_RESET_ON_FORK as u64,
-            sched_nice: 0,
-            sched_priority: 0,
-            sched_runtime: 50_000,
-            sched_deadline: 1_000_000,
-            sched_period: 1_000_000,
-        };
-        // SAFETY: a valid sched_attr for the calling thread.
-        let r = unsafe { libc::syscall(libc::SYS_sched_setattr, 0, &attr as *const _, 0u32) };
-        if r == 0 {
-            Ok(())
-        } else {
-            Err(std::io::Error::last_os_error())
-        }
-    }
-
     #[test]
     fn a_throttled_deadline_runaway_is_found_at_one_look_and_a_sleeping_one_is_not() {
         use std::sync::atomic::AtomicBool;
@@ -574,7 +552,8 @@ clock-delta                                  :                   54
         let spawn = |spin: bool| {
             let (stop, tx) = (stop.clone(), tx.clone());
             std::thread::spawn(move || {
-                let reserved = reserve_50us_per_ms();
+                // Without the overrun signal, which this test process does not handle.
+                let reserved = crate::exec::deadline::reserve_untold(50_000, 1_000_000);
                 // SAFETY: gettid has no preconditions.
                 tx.send((spin, unsafe { libc::gettid() } as u64, reserved.err()))
                     .unwrap();

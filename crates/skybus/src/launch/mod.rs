@@ -289,7 +289,7 @@ fn fly(
     let listed = crate::status::RunIndexEntry::create(&crate::bus::user_root(), run_dir).ok();
     // The health monitor's pages, watched by the platform monitor between its looks (systemd
     // supervises external services).
-    let late = (!opts.external_services).then(crate::status::LateWatch::new);
+    let late = (!opts.external_services).then(crate::exec::late::LateWatch::new);
     let monitor = crate::exec::monitor::PlatformMonitor::start(
         &d.cores,
         status.clone(),

@@ -201,25 +201,19 @@ pub(crate) fn stop_all(running: &mut [Option<Running>]) {
 }
 
 /// Gives `cmd`'s child the CPUs the launcher started with: the supervisor that spawns a restart
-/// may have been pinned to one core since (`status::LateWatch` moves it off a core where a
+/// may have been pinned to one core since (`exec::late::LateWatch` moves it off a core where a
 /// release runs late), and a child inherits its parent thread's affinity.
 fn keep_launch_affinity(cmd: &mut Command) {
+    use crate::exec::rt::{set_thread_affinity, thread_affinity};
     use std::os::unix::process::CommandExt;
     static AT_LAUNCH: std::sync::OnceLock<Option<libc::cpu_set_t>> = std::sync::OnceLock::new();
-    let Some(set) = *AT_LAUNCH.get_or_init(|| {
-        // SAFETY: a zeroed cpu_set_t filled by the kernel for the calling thread.
-        unsafe {
-            let mut set: libc::cpu_set_t = core::mem::zeroed();
-            (libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0)
-                .then_some(set)
-        }
-    }) else {
+    let Some(set) = *AT_LAUNCH.get_or_init(|| thread_affinity(0)) else {
         return;
     };
-    // SAFETY: between fork and exec, one raw system call on a set copied before the fork.
+    // SAFETY: between fork and exec, one system call on a set copied before the fork.
     unsafe {
         cmd.pre_exec(move || {
-            libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set);
+            set_thread_affinity(0, &set);
             Ok(())
         });
     }

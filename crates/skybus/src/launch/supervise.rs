@@ -36,7 +36,7 @@ pub(super) fn supervise(
     opts: &RunOptions,
     (status, late): (
         Option<&crate::status::LauncherStatus>,
-        &Arc<crate::status::LateWatch>,
+        &Arc<crate::exec::late::LateWatch>,
     ),
 ) -> Result<RunOutcome, LaunchError> {
     let mut s = Supervisor::spawn(plan, plan_path, opts)?;

@@ -8,10 +8,8 @@
 //! carry the domain's prefix, so the domain's cleanup removes them with its shared memory; a
 //! killed incarnation's page survives until then, counters and all.
 
-mod late;
 mod page;
 
-pub use late::{LateWatch, LOOK_GAP_NS};
 pub use page::*;
 
 use std::cell::Cell;

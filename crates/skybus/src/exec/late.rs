@@ -1,5 +1,5 @@
 //! The late watch: the flying services' task slots, handed by the launcher's health monitor to
-//! the platform monitor's threads, which wake every half millisecond anyway. A thread that sees
+//! the platform monitor's threads (`exec::monitor`), which wake every half millisecond anyway. A thread that sees
 //! a release of any core past its deadline wakes the supervisor at once, so the health monitor
 //! looks at a runaway within about a millisecond of its deadline instead of at its next 5 ms
 //! tick, and again every millisecond while it stays late. No wake-up is added: the looks ride
@@ -11,14 +11,15 @@
 //! looks 120–160 ms apart under fifo, 107 ms under deadline). So a monitor thread that sees a
 //! release late on another core first moves the supervisor onto its own core, then wakes it.
 
-use super::{Mapped, ServicePage, MAGIC, MAX_TASKS, STATE_FLYING};
+use super::rt::{cpu_set, set_thread_affinity, thread_affinity};
+use crate::status::{Mapped, ServicePage, MAGIC, MAX_TASKS, STATE_FLYING};
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
 use std::sync::atomic::{AtomicI32, AtomicU64, AtomicUsize};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::Thread;
 
 /// How often at most a late release wakes the supervisor.
-pub const LOOK_GAP_NS: u64 = 1_000_000;
+const LOOK_GAP_NS: u64 = 1_000_000;
 
 /// The pages to watch and whom to wake.
 #[derive(Default)]
@@ -51,14 +52,12 @@ impl LateWatch {
     /// release, and moves it off a core where a release is late.
     pub fn wake_me(&self) {
         let _ = self.waker.set(std::thread::current());
-        // SAFETY: gettid has no preconditions; sched_getaffinity fills a zeroed set.
-        unsafe {
-            let mut set: libc::cpu_set_t = core::mem::zeroed();
-            if libc::sched_getaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &mut set) == 0 {
-                let _ = self.allowed.set(set);
-            }
-            self.supervisor_tid.store(libc::gettid(), Relaxed);
+        if let Some(set) = thread_affinity(0) {
+            let _ = self.allowed.set(set);
         }
+        // SAFETY: gettid has no preconditions.
+        self.supervisor_tid
+            .store(unsafe { libc::gettid() }, Relaxed);
     }
 
     /// The end of supervision: nothing is watched any more, and the supervisor gets its CPUs
@@ -67,8 +66,7 @@ impl LateWatch {
         self.set_pages(Vec::new());
         let tid = self.supervisor_tid.load(Relaxed);
         if let (Some(set), true) = (self.allowed.get(), tid != 0) {
-            // SAFETY: a valid cpu_set_t for thread `tid`.
-            unsafe { libc::sched_setaffinity(tid, core::mem::size_of::<libc::cpu_set_t>(), set) };
+            set_thread_affinity(tid, set);
             self.moved_to.store(usize::MAX, Relaxed);
         }
     }
@@ -128,16 +126,7 @@ impl LateWatch {
     /// Pins the supervisor to core `core`.
     fn move_supervisor(&self, core: usize) {
         let tid = self.supervisor_tid.load(Relaxed);
-        if tid == 0 {
-            return;
-        }
-        // SAFETY: a zeroed cpu_set_t with one CPU set, for thread `tid`.
-        let moved = unsafe {
-            let mut set: libc::cpu_set_t = core::mem::zeroed();
-            libc::CPU_SET(core, &mut set);
-            libc::sched_setaffinity(tid, core::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-        };
-        if moved {
+        if tid != 0 && set_thread_affinity(tid, &cpu_set([core])) {
             self.moved_to.store(core, Relaxed);
         }
     }
@@ -196,12 +185,8 @@ mod tests {
 
     /// Two CPUs this process may run on, if it may run on two.
     fn two_cpus() -> Option<(usize, usize)> {
-        // SAFETY: sched_getaffinity fills a zeroed set; CPU_ISSET reads it.
-        let mut set: libc::cpu_set_t = unsafe { core::mem::zeroed() };
-        let size = core::mem::size_of::<libc::cpu_set_t>();
-        if unsafe { libc::sched_getaffinity(0, size, &mut set) } != 0 {
-            return None;
-        }
+        let set = thread_affinity(0)?;
+        // SAFETY: CPU_ISSET reads a valid set.
         let mut cpus = (0..64).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) });
         Some((cpus.next()?, cpus.next()?))
     }
@@ -217,12 +202,7 @@ mod tests {
         let (tx, rx) = std::sync::mpsc::channel();
         let h = std::thread::spawn(move || {
             if let Some(c) = only {
-                // SAFETY: a zeroed cpu_set_t with one CPU set, for the calling thread.
-                unsafe {
-                    let mut set: libc::cpu_set_t = core::mem::zeroed();
-                    libc::CPU_SET(c, &mut set);
-                    libc::sched_setaffinity(0, core::mem::size_of::<libc::cpu_set_t>(), &set);
-                }
+                assert!(crate::exec::rt::pin_to_core(c));
             }
             w2.wake_me();
             tx.send(()).unwrap();
