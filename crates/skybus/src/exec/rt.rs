@@ -124,15 +124,38 @@ pub struct Privileges {
     pub cap_ipc_lock: bool,
     /// Why something is missing, one line each.
     pub notes: Vec<String>,
-    /// SCHED_DEADLINE reservations could be made (`None`: the run asks for none).
+    /// What the kernel was to enforce beyond SCHED_FIFO, and whether it could.
+    #[serde(flatten)]
+    pub enforced: Enforced,
+}
+
+/// What a run asked the kernel to enforce beyond SCHED_FIFO and got: `None` where it asked
+/// nothing, `false` where the run went on without it (`launch::enforcement`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Enforced {
+    /// SCHED_DEADLINE reservations (`false`: the deadline policy's tasks ran as under `fifo`).
     #[serde(default)]
     pub deadline: Option<bool>,
-    /// Per-core cpusets for the reservations could be made (`None`: none asked).
+    /// The per-core cpusets that pin the reservations.
     #[serde(default)]
     pub cpusets: Option<bool>,
-    /// The cgroups of the services' memory and pids limits could be made (`None`: no limits).
+    /// The cgroups of the services' memory and pids limits (`false`: they ran without them).
     #[serde(default)]
     pub memory_limits: Option<bool>,
+}
+
+impl Enforced {
+    /// Whether everything asked for was had.
+    pub fn complete(&self) -> bool {
+        [self.deadline, self.cpusets, self.memory_limits]
+            .iter()
+            .all(|x| x.unwrap_or(true))
+    }
+
+    /// Whether the deadline policy can be flown: reservations, and the cpusets that pin them.
+    pub fn reservations(&self) -> bool {
+        self.deadline == Some(true) && self.cpusets == Some(true)
+    }
 }
 
 impl Privileges {

@@ -471,9 +471,7 @@ fn privilege_report(
             .unwrap_or_default(),
         memlock_limit_bytes: privileges.memlock_limit_bytes,
         notes,
-        deadline: privileges.deadline,
-        cpusets: privileges.cpusets,
-        memory_limits: privileges.memory_limits,
+        enforced: privileges.enforced,
     }
 }
 

@@ -7,27 +7,28 @@
 //! `realtime = "require"` the run is refused instead.
 
 use crate::config::{Deployment, Policy, RealtimeMode};
+use crate::exec::rt::Enforced;
 
-/// What a run asked the kernel to enforce and got: `None` where it asked nothing.
+/// What a run asked the kernel to enforce, what it got, and what it goes without.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Enforcement {
-    /// SCHED_DEADLINE reservations could be made.
-    pub deadline: Option<bool>,
-    /// Per-core exclusive cpusets could be made.
-    pub cpusets: Option<bool>,
-    /// The memory and pids cgroups the limits need could be made.
-    pub memory_limits: Option<bool>,
-    /// What is missing and what the run does instead, one line each.
-    pub notes: Vec<String>,
-    /// What is missing, one line each (a refusal's reason).
-    pub missing: Vec<String>,
+    /// What was asked and got.
+    pub granted: Enforced,
+    /// What is missing, each with what the run does instead.
+    shortfalls: Vec<(String, String)>,
 }
 
-/// Whether `d` runs any periodic task under the deadline policy.
-fn asks_deadline(d: &Deployment) -> bool {
-    d.exec.realtime != RealtimeMode::Off
-        && d.services.iter().any(|s| {
-            d.policy_of(s) == Policy::Deadline && s.tasks.iter().any(|t| !t.is_background())
+/// The periodic tasks `(service, task)` of `d` under the deadline policy (none when
+/// `realtime = "off"`).
+fn deadline_tasks(d: &Deployment) -> impl Iterator<Item = (&str, &str)> {
+    d.services
+        .iter()
+        .filter(move |s| d.exec.realtime != RealtimeMode::Off && d.policy_of(s) == Policy::Deadline)
+        .flat_map(|s| {
+            s.tasks
+                .iter()
+                .filter(|t| !t.is_background())
+                .map(move |t| (s.name.as_str(), t.name.as_str()))
         })
 }
 
@@ -35,35 +36,30 @@ fn asks_deadline(d: &Deployment) -> bool {
 /// units carry the limits as `MemoryMax=` and `TasksMax=`) the launcher makes no cgroups, so
 /// the limits are not its to probe.
 pub fn probe(d: &Deployment, external_services: bool) -> Enforcement {
+    use crate::exec::cpuset::{support, CpusetSupport, V1_ROOT};
     let mut e = Enforcement::default();
-    if asks_deadline(d) {
+    if deadline_tasks(d).next().is_some() {
         let reserved = crate::exec::deadline::probe();
-        let cpusets = crate::exec::cpuset::support();
-        e.deadline = Some(reserved.is_ok());
-        e.cpusets = Some(cpusets == crate::exec::cpuset::CpusetSupport::V1);
+        let cpusets = support();
+        e.granted.deadline = Some(reserved.is_ok());
+        e.granted.cpusets = Some(cpusets == CpusetSupport::V1);
         let mut why = Vec::new();
         if let Err(err) = reserved {
             why.push(format!(
                 "no SCHED_DEADLINE ({err}): needs root or CAP_SYS_NICE"
             ));
         }
-        if e.cpusets == Some(false) {
-            why.push(match cpusets {
-                crate::exec::cpuset::CpusetSupport::V2Only => {
-                    "no per-core cpusets (only cgroup v2 is mounted, and partitions need the v1 cpuset hierarchy)".to_string()
-                }
-                _ => format!("no per-core cpusets ({} is missing or not writable: needs root)", crate::exec::cpuset::V1_ROOT),
-            });
+        match cpusets {
+            CpusetSupport::V1 => {}
+            CpusetSupport::V2Only => why.push(
+                "no per-core cpusets (only cgroup v2 is mounted, and partitions need the v1 cpuset hierarchy)".into(),
+            ),
+            CpusetSupport::None => why.push(format!(
+                "no per-core cpusets ({V1_ROOT} is missing or not writable: needs root)"
+            )),
         }
         if !why.is_empty() {
-            let missing = format!(
-                "policy = \"deadline\" cannot be enforced: {}",
-                why.join(", ")
-            );
-            e.notes.push(format!(
-                "{missing}; its tasks run as under policy = \"fifo\""
-            ));
-            e.missing.push(missing);
+            e.no_deadline(&why.join(", "));
         }
     }
     let limited: Vec<_> = d
@@ -73,23 +69,48 @@ pub fn probe(d: &Deployment, external_services: bool) -> Enforcement {
         .collect();
     if !limited.is_empty() && !external_services {
         let available = super::limits::available(limited.iter().copied());
-        e.memory_limits = Some(available.is_ok());
+        e.granted.memory_limits = Some(available.is_ok());
         if let Err(err) = available {
             let names: Vec<_> = limited.iter().map(|s| s.name.as_str()).collect();
-            let missing = format!("memory and pids limits cannot be enforced ({err})");
-            e.notes
-                .push(format!("{missing}: {} run without them", names.join(", ")));
-            e.missing.push(missing);
+            e.shortfalls.push((
+                format!("memory and pids limits cannot be enforced ({err})"),
+                format!("{} run without them", names.join(", ")),
+            ));
         }
     }
     e
 }
 
 impl Enforcement {
+    /// Records that the deadline policy cannot be flown, and `why`.
+    fn no_deadline(&mut self, why: &str) {
+        self.shortfalls.push((
+            format!("policy = \"deadline\" cannot be enforced: {why}"),
+            "its tasks run as under policy = \"fifo\"".into(),
+        ));
+    }
+
+    /// What is missing, one line each (a refusal's reason).
+    pub fn missing(&self) -> Vec<String> {
+        self.shortfalls
+            .iter()
+            .map(|(what, _)| what.clone())
+            .collect()
+    }
+
+    /// What is missing and what the run does instead, one line each (the warning's).
+    pub fn notes(&self) -> Vec<String> {
+        self.shortfalls
+            .iter()
+            .map(|(what, instead)| format!("{what}; {instead}"))
+            .collect()
+    }
+
     /// Makes the per-core partitions of `d`'s deadline tasks (placed by `assigned`), when the
     /// probe found reservations and cpusets possible. Partitions a SIGKILLed launcher left are
-    /// removed first, whatever this run asks. If they cannot be made after all, that is recorded as the cpusets'
-    /// absence (and said), so the deployment is degraded as if the probe had found it.
+    /// removed first, whatever this run asks. If they cannot be made after all, that is
+    /// recorded as the cpusets' absence (and said), so the deployment is degraded as if the
+    /// probe had found it.
     pub fn partition(
         &mut self,
         d: &Deployment,
@@ -99,20 +120,12 @@ impl Enforcement {
         if crate::exec::cpuset::support() == CpusetSupport::V1 {
             Partitions::remove_stale();
         }
-        if !(self.deadline == Some(true) && self.cpusets == Some(true)) {
+        if !self.granted.reservations() {
             return None;
         }
         let mut cores: Vec<usize> = assigned
             .iter()
-            .filter(|a| {
-                d.services.iter().any(|s| {
-                    s.name == a.service
-                        && d.policy_of(s) == Policy::Deadline
-                        && s.tasks
-                            .iter()
-                            .any(|t| t.name == a.task && !t.is_background())
-                })
-            })
+            .filter(|a| deadline_tasks(d).any(|(s, t)| s == a.service && t == a.task))
             .map(|a| a.core)
             .collect();
         cores.sort_unstable();
@@ -120,38 +133,25 @@ impl Enforcement {
         if cores.is_empty() {
             return None;
         }
-        match Partitions::create(&cores) {
-            Ok(p) => Some(p),
-            Err(e) => {
-                self.cpusets = Some(false);
-                let missing =
-                    format!("policy = \"deadline\" cannot be enforced: no per-core cpusets ({e})");
-                self.notes.push(format!(
-                    "{missing}; its tasks run as under policy = \"fifo\""
-                ));
-                self.missing.push(missing);
-                None
-            }
-        }
-    }
-
-    /// Whether everything asked for can be had.
-    pub fn complete(&self) -> bool {
-        [self.deadline, self.cpusets, self.memory_limits]
-            .iter()
-            .all(|x| x.unwrap_or(true))
+        Partitions::create(&cores)
+            .map_err(|e| {
+                self.granted.cpusets = Some(false);
+                self.no_deadline(&format!("no per-core cpusets ({e})"));
+            })
+            .ok()
     }
 
     /// Takes out of `d` what cannot be enforced: the deadline policy (its tasks run at
     /// SCHED_FIFO, as `policy = "fifo"` would), and the limits.
     pub fn degrade(&self, d: &mut Deployment) {
-        if self.deadline == Some(false) || self.cpusets == Some(false) {
+        let g = &self.granted;
+        if g.deadline == Some(false) || g.cpusets == Some(false) {
             d.exec.policy = Policy::Fifo;
             for s in &mut d.services {
                 s.policy = None;
             }
         }
-        if self.memory_limits == Some(false) {
+        if g.memory_limits == Some(false) {
             for s in &mut d.services {
                 s.memory_limit_mib = None;
                 s.pids_limit = None;
@@ -192,13 +192,18 @@ core = 0
     fn what_cannot_be_enforced_is_taken_out_of_the_flown_deployment() {
         let mut d = deployment("memory_limit_mib = 64\npids_limit = 16");
         let e = Enforcement {
-            deadline: Some(true),
-            cpusets: Some(false),
-            memory_limits: Some(false),
-            notes: vec!["x".into()],
-            missing: vec!["x".into()],
+            granted: Enforced {
+                deadline: Some(true),
+                cpusets: Some(false),
+                memory_limits: Some(false),
+            },
+            shortfalls: vec![("x".into(), "y".into())],
         };
-        assert!(!e.complete());
+        assert!(!e.granted.complete());
+        assert_eq!(
+            (e.missing(), e.notes()),
+            (vec!["x".into()], vec!["x; y".into()])
+        );
         e.degrade(&mut d);
         assert_eq!(d.policy_of(&d.services[0]), Policy::Fifo);
         assert_eq!(d.services[0].memory_limit_mib, None);
@@ -209,23 +214,24 @@ core = 0
     fn what_can_be_enforced_is_kept_and_what_is_not_asked_is_not_probed() {
         let mut d = deployment("memory_limit_mib = 64");
         let e = Enforcement {
-            deadline: Some(true),
-            cpusets: Some(true),
-            memory_limits: None,
-            notes: vec![],
-            missing: vec![],
+            granted: Enforced {
+                deadline: Some(true),
+                cpusets: Some(true),
+                memory_limits: None,
+            },
+            shortfalls: vec![],
         };
-        assert!(e.complete());
+        assert!(e.granted.complete());
         e.degrade(&mut d);
         assert_eq!(d.policy_of(&d.services[0]), Policy::Deadline);
         assert_eq!(d.services[0].memory_limit_mib, Some(64));
         d.exec.realtime = RealtimeMode::Off;
         let probed = probe(&deployment(""), false);
-        assert_eq!(probed.memory_limits, None, "no limits asked");
+        assert_eq!(probed.granted.memory_limits, None, "no limits asked");
         d.services[0].memory_limit_mib = None;
         let off = probe(&d, false);
         assert_eq!(
-            (off.deadline, off.cpusets),
+            (off.granted.deadline, off.granted.cpusets),
             (None, None),
             "realtime off asks nothing"
         );

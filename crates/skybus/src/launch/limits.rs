@@ -25,6 +25,23 @@ use std::path::{Path, PathBuf};
 const MEMORY_ROOT: &str = "/sys/fs/cgroup/memory";
 const PIDS_ROOT: &str = "/sys/fs/cgroup/pids";
 
+/// The controllers that `memory` and `pids` limits need, by name.
+fn controllers(memory: bool, pids: bool) -> Vec<&'static str> {
+    [("memory", memory), ("pids", pids)]
+        .into_iter()
+        .filter_map(|(c, asked)| asked.then_some(c))
+        .collect()
+}
+
+/// The cgroup v1 hierarchy of controller `c`.
+fn v1_root(c: &str) -> &'static str {
+    if c == "memory" {
+        MEMORY_ROOT
+    } else {
+        PIDS_ROOT
+    }
+}
+
 /// Where the services' cgroups go.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Hierarchy {
@@ -66,17 +83,17 @@ impl Hierarchy {
     /// v1 (and writable), else v2 where its root lists them (and is writable). Why not, naming
     /// what was looked at.
     pub fn find(memory: bool, pids: bool) -> Result<Self, String> {
-        let asked: Vec<(&str, &str)> = [("memory", MEMORY_ROOT), ("pids", PIDS_ROOT)]
-            .into_iter()
-            .zip([memory, pids])
-            .filter_map(|(c, a)| a.then_some(c))
-            .collect();
+        let asked = controllers(memory, pids);
         let v1 = asked
             .iter()
-            .all(|(_, root)| Path::new(root).join("cgroup.procs").exists());
+            .all(|c| Path::new(v1_root(c)).join("cgroup.procs").exists());
         if v1 {
-            return match asked.iter().find(|(_, root)| !writable(Path::new(root))) {
-                Some((_, root)) => Err(format!("{root} is not writable (needs root)")),
+            return match asked
+                .iter()
+                .map(|c| v1_root(c))
+                .find(|r| !writable(Path::new(r)))
+            {
+                Some(root) => Err(format!("{root} is not writable (needs root)")),
                 None => Ok(Self::V1 {
                     memory: MEMORY_ROOT.into(),
                     pids: PIDS_ROOT.into(),
@@ -89,12 +106,12 @@ impl Hierarchy {
                 "no cgroup v1 hierarchy at {} and no cgroup v2 mount",
                 asked
                     .iter()
-                    .map(|(_, r)| *r)
+                    .map(|c| v1_root(c))
                     .collect::<Vec<_>>()
                     .join(" or ")
             ));
         };
-        Self::v2_at(&root, &asked.iter().map(|(c, _)| *c).collect::<Vec<_>>())
+        Self::v2_at(&root, &asked)
     }
 
     /// The v2 hierarchy at `root`, if it offers `controllers` and is writable.
@@ -155,10 +172,7 @@ pub fn available<'a>(
     if let Hierarchy::V2 { root } = &h {
         // Done here, not per service: a root that holds processes itself (a container's
         // namespace root) refuses it (EBUSY), and that must degrade the run, not end it.
-        let mut controllers = Vec::new();
-        memory.then(|| controllers.push("memory"));
-        pids.then(|| controllers.push("pids"));
-        enable_v2(root, &controllers)?;
+        enable_v2(root, &controllers(memory, pids))?;
     }
     Ok(h)
 }
@@ -247,10 +261,10 @@ impl ServiceLimits {
                 }
             }
             Hierarchy::V2 { root } => {
-                let mut controllers = Vec::new();
-                bytes.is_some().then(|| controllers.push("memory"));
-                spec.pids_limit.is_some().then(|| controllers.push("pids"));
-                enable_v2(root, &controllers)?;
+                enable_v2(
+                    root,
+                    &controllers(bytes.is_some(), spec.pids_limit.is_some()),
+                )?;
                 let dir = join(root)?;
                 if let Some(b) = &bytes {
                     write(&dir.join("memory.max"), b)?;

@@ -135,8 +135,10 @@ pub fn run(loaded: &LoadedDeployment, opts: &RunOptions) -> Result<Report, Launc
     let mut enforcement = enforcement::probe(&deployment, opts.external_services);
     // Made now, before any service is told its policy: what cannot be made is degraded below.
     let partitions = enforcement.partition(&deployment, &assigned);
-    if deployment.exec.realtime == crate::config::RealtimeMode::Require && !enforcement.complete() {
-        return Err(LaunchError::Unenforceable(enforcement.missing.join("; ")));
+    if deployment.exec.realtime == crate::config::RealtimeMode::Require
+        && !enforcement.granted.complete()
+    {
+        return Err(LaunchError::Unenforceable(enforcement.missing().join("; ")));
     }
     enforcement.degrade(&mut deployment);
     let privileges = probe_privileges(&deployment, &enforcement);
@@ -444,10 +446,11 @@ fn probe_privileges(
         )
     };
     let rt_missing = d.exec.realtime != RealtimeMode::Off && !p.notes.is_empty();
-    p.notes.extend(enforced.notes.iter().cloned());
-    (p.deadline, p.cpusets, p.memory_limits) =
-        (enforced.deadline, enforced.cpusets, enforced.memory_limits);
-    if rt_missing || !enforced.notes.is_empty() {
+    let shortfalls = enforced.notes();
+    let short = !shortfalls.is_empty();
+    p.notes.extend(shortfalls);
+    p.enforced = enforced.granted;
+    if rt_missing || short {
         eprintln!(
             "skybus: warning: {}; {}",
             p.notes.join("; "),

@@ -285,17 +285,10 @@ pub struct PrivilegeReport {
     pub memlock_limit_bytes: Option<u64>,
     /// What the launcher's probe found missing, and what services could not lock.
     pub notes: Vec<String>,
-    /// The deadline policy's reservations were made (`null`: no task uses the policy; `false`:
-    /// its tasks ran at SCHED_FIFO).
-    #[serde(default)]
-    pub deadline: Option<bool>,
-    /// The per-core cpusets that pin reservations were made (`null`: none asked).
-    #[serde(default)]
-    pub cpusets: Option<bool>,
-    /// The services' memory and pids limits were enforced (`null`: no service has one;
-    /// `false`: they ran without them).
-    #[serde(default)]
-    pub memory_limits: Option<bool>,
+    /// `deadline`, `cpusets`, `memory_limits`: enforced, not (the run went on without), or
+    /// `null` when not asked.
+    #[serde(flatten)]
+    pub enforced: crate::exec::rt::Enforced,
 }
 
 /// What the platform monitor saw on the deployment's cores.
