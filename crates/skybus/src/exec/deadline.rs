@@ -22,10 +22,10 @@
 //! when it cannot.
 //!
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
-//! gets up to one tick (1–4 ms) beyond its runtime at once, repaid by a longer throttle; on a
-//! partitioned core the platform monitor's reservation wakes every 0.5 ms and, for a task of a
-//! deadline of 1 ms or more, bounds that by about half a millisecond. `skybus doctor`
-//! says whether this kernel has `HRTICK_DL`.
+//! gets up to one tick (1–4 ms) beyond its runtime at once, repaid by a longer throttle (the
+//! platform monitor's reservation on a partitioned core makes the kernel charge sooner when
+//! it preempts the runaway, which it does not always). `skybus doctor` says whether this
+//! kernel has `HRTICK_DL`.
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -22,12 +22,13 @@ pub const MONITOR_PRIORITY: i32 = 95;
 /// deadline (≳ 0.9 ms) covers at least one monitor wake-up by ≥ 0.4 ms.
 pub const PERIOD_NS: u64 = 500_000;
 /// The monitor thread's reservation per [`PERIOD_NS`] on a core of the deadline policy, ns:
-/// about twice the thread's own CPU time per wake-up, which is what the kernel charges it
-/// (10–12 µs measured: the timer, the switch, the look through the late watch; the
-/// hypervisor's exits around it are not charged to the thread), 5 % of the core, which
-/// `check` counts in the core's admission. A wake-up that overran it would be throttled to
-/// its next period: a late sample, which the stall log shows as one.
-pub const MONITOR_RUNTIME_NS: u64 = 25_000;
+/// about 2.5 times the thread's own CPU time per wake-up, which is what the kernel charges it
+/// (19–22 µs on this VM on 2026-12-24, `/proc/<pid>/task/<tid>/schedstat` over 4 s of the
+/// default deployment: the timer, the switch, the look through the late watch), 10 % of the
+/// core, which `check` counts in the core's admission. A wake-up that overruns it is
+/// throttled to its next period, a late sample the stall log takes for a stall: at 25 µs the
+/// monitor made 7 488–7 587 of its 8 000 wake-ups in 4 s, at 50 µs 7 886–8 002.
+pub const MONITOR_RUNTIME_NS: u64 = 50_000;
 /// A wake-up later than this is a stall.
 pub const STALL_THRESHOLD_NS: u64 = 100_000;
 /// Stalls kept per core (24 bytes each, allocated before the run): a loaded host stalls tens of
@@ -103,10 +104,9 @@ impl PlatformMonitor {
     /// would take a runaway reservation's time for a host stall and wake only when the kernel
     /// throttled it. As a reservation of a 0.5 ms deadline it preempts every reservation whose
     /// absolute deadline is later, and preempting makes the kernel charge the task it
-    /// preempts: a runaway of a deadline of 1 ms or more (its deadline is pushed a period on
-    /// at each replenishment) is throttled within half a millisecond of spending its budget,
-    /// not at the next tick (4 ms, without `HRTICK_DL`). One of a shorter deadline is charged
-    /// at its next scheduling event, as without the monitor.
+    /// preempts, sooner than the next tick (4 ms, without `HRTICK_DL`). Not always: a
+    /// runaway's deadline is earlier than the monitor's once half a millisecond has passed
+    /// since it was set, and one run's health monitor found a runaway owing 2.75 ms.
     pub fn start(
         cores: &[usize],
         status: Option<Arc<crate::status::LauncherStatus>>,

@@ -14,8 +14,8 @@
 //! either; only a release that is computing past its deadline is charged. Under SCHED_DEADLINE
 //! a runaway is throttled to its budget per period, so it does not compute most of the time;
 //! there the kernel's own books on the reservation find it (`/proc/…/sched`: its runtime
-//! overdrawn by more than two budgets while it is throttled), and
-//! a reservation that overran once and finishes late is a miss, not a runaway. The kernel's
+//! overdrawn by two budgets or more while it is throttled, ten deadlines after its release),
+//! and a reservation that overran once and finishes late is a miss, not a runaway. The kernel's
 //! SIGXCPU finds it too (`exec::deadline`), but only when the throttled thread runs again.
 //!
 //! The platform monitor's threads wake the supervisor as soon as a release is past its
@@ -62,9 +62,10 @@ pub enum Unhealthy {
         /// Its budget.
         budget_ns: u64,
     },
-    /// A release of the task, a SCHED_DEADLINE reservation, is running past its deadline and
-    /// has run through [`RUNAWAY_BUDGETS`] budgets: the kernel's books show it throttled
-    /// owing two budgets or more, or its thread used three budgets since it was seen late.
+    /// A release of the task, a SCHED_DEADLINE reservation, is still running ten deadlines
+    /// after it began and has run through [`RUNAWAY_BUDGETS`] budgets: the kernel's books show
+    /// it throttled owing two budgets or more, or its thread used three budgets since it was
+    /// seen late.
     Throttled {
         /// The task.
         task: String,
@@ -286,9 +287,10 @@ type Late = HashMap<(usize, u32, usize), (u64, u64, u64)>;
 /// negative while it is throttled for CPU time charged past its budget, by that much. The
 /// kernel charges at its tick, or when the thread is preempted or sleeps, the CPU time it ran
 /// (scaled by the CPU's frequency and capacity where those vary: then less), so the debt is at
-/// most what it took past its budget once charged: a runaway found by it is one. (Its `dl.deadline` is pushed a period per budget overrun too,
-/// but it counts in the run queue's clock while `se.exec_start` counts in its task clock, which
-/// leaves out the time stolen from the CPU since boot: they cannot be compared.)
+/// most what it took past its budget once charged. (Its `dl.deadline` is pushed a period per
+/// budget overrun too, but it counts in the run queue's clock while `se.exec_start` counts in
+/// its task clock, which leaves out the time stolen from the CPU since boot: they cannot be
+/// compared.)
 fn reservation_runtime_ns(pid: u32, tid: u64) -> Option<i64> {
     parse_reservation(&std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/sched")).ok()?)
 }
