@@ -91,8 +91,8 @@ impl LateWatch {
     }
 
     /// One look by core `own`'s monitor thread at `now`: if a release on any core is past its
-    /// deadline and the supervisor was not woken in the last millisecond (`LOOK_GAP_NS`), wakes it, after
-    /// moving it onto core `own` if the late release is on another core. Returns whether it
+    /// deadline and the supervisor was not woken in the last millisecond (`LOOK_GAP_NS`),
+    /// wakes it, after moving it onto core `own` if the late release is on another core. Returns whether it
     /// woke it. Atomic loads, a lock it only tries, and on a late release `sched_setaffinity`
     /// once per move.
     pub fn look(&self, own: usize, now: u64) -> bool {
