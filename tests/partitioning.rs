@@ -306,15 +306,15 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     );
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
     // Found by its budget, about ten of its periods after its release: the kernel charges a
-    // reservation's CPU time at its next scheduling event, which the core's platform monitor
-    // (a reservation of the nearer deadline) makes every 0.5 ms, else at the 4 ms tick (HZ=250,
-    // no HRTICK_DL here); the health monitor, woken by the platform monitor when the release is
-    // late, reads the kernel's books (the runtime it owes, or the CPU time it used since) and
-    // acts once the release is ten deadlines old (a healthy step that overran once is late as
-    // long as it owes): 10.2-10.9 ms measured. The kernel's SIGXCPU, taken only when the
-    // throttled thread runs again, may end it first. Restarted at once from its checkpoint, so the autopilot
-    // holds its last rate and the capture ends close to the fault-free one. The bound leaves
-    // room for platform stalls of 10 ms.
+    // reservation's CPU time at its next scheduling event (the 4 ms tick, HZ=250 and no
+    // HRTICK_DL here, or sooner when the core's platform monitor preempts it); the health
+    // monitor, woken by the platform monitor when the release is late, reads the kernel's
+    // books (the runtime it owes, or the CPU time it used since) and acts once the release is
+    // ten deadlines old (a healthy step that overran once is late as long as it owes):
+    // 10.2-10.9 ms measured. The kernel's SIGXCPU, taken only when the throttled thread runs
+    // again, may end it first. Restarted at once from its checkpoint, so the autopilot holds
+    // its last rate and the capture ends close to the fault-free one. The bound leaves room
+    // for platform stalls of 10 ms.
     assert!(
         dl.found_after_s < 0.06,
         "found after {} s: {dl:?}",

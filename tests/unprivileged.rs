@@ -15,6 +15,13 @@ fn is_root() -> bool {
     unsafe { libc::geteuid() == 0 }
 }
 
+/// A fresh output directory at `path` that the unprivileged user may write.
+fn writable_by_anyone(path: &Path) {
+    let _ = std::fs::remove_dir_all(path);
+    std::fs::create_dir_all(path).unwrap();
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o777)).unwrap();
+}
+
 /// `skybus ARGS` as an unprivileged user: `nobody` when we are root, else ourselves.
 fn unprivileged(args: &[&str], out: &Path) -> std::process::Output {
     let bin = env!("CARGO_BIN_EXE_skybus");
@@ -64,9 +71,7 @@ fn an_unprivileged_user_gets_a_complete_report_right_after_a_root_run() {
     }
     // The output directory must be the user's to write.
     let out = std::env::temp_dir().join(format!("skybus-unpriv-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    std::fs::create_dir_all(&out).unwrap();
-    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o777)).unwrap();
+    writable_by_anyone(&out);
 
     let o = unprivileged(&["run", "--quiet", "--duration", "3"], &out);
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -147,9 +152,7 @@ fn an_unprivileged_user_gets_a_complete_report_right_after_a_root_run() {
 fn without_privileges_deadline_cpusets_and_limits_degrade_with_one_warning_or_refuse() {
     let _turn = exclusive();
     let out = std::env::temp_dir().join(format!("skybus-unpriv-dl-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    std::fs::create_dir_all(&out).unwrap();
-    std::fs::set_permissions(&out, std::fs::Permissions::from_mode(0o777)).unwrap();
+    writable_by_anyone(&out);
     let asks = [
         "--set",
         "exec.policy=deadline",
@@ -203,8 +206,7 @@ fn without_privileges_deadline_cpusets_and_limits_degrade_with_one_warning_or_re
         ];
         args.extend(asks);
         let refused = out.join("refused");
-        std::fs::create_dir_all(&refused).unwrap();
-        std::fs::set_permissions(&refused, std::fs::Permissions::from_mode(0o777)).unwrap();
+        writable_by_anyone(&refused);
         let o = unprivileged(&args, &refused);
         let stderr = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "require must refuse: {stderr}");
