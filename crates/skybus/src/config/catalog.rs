@@ -182,13 +182,36 @@ pub fn resolve_binary(binary: Option<&str>, first_kind: &str, base: &Path) -> Pa
     }
 }
 
-/// Asks `binary --describe` for its manifest.
-pub fn describe(binary: &Path) -> Result<Manifest, String> {
-    let out = std::process::Command::new(binary)
-        .arg("--describe")
-        .stdin(std::process::Stdio::null())
-        .output()
-        .map_err(|e| format!("cannot run `{} --describe`: {e}", binary.display()))?;
+/// Asks each of `binaries` `--describe` for its manifest, once per binary, all of them at the
+/// same time (a deployment of fourteen services waits for one start-up, not fourteen).
+pub fn describe_all(binaries: Vec<PathBuf>) -> BTreeMap<PathBuf, Result<Manifest, String>> {
+    let unique: std::collections::BTreeSet<PathBuf> = binaries.into_iter().collect();
+    let started: Vec<(PathBuf, std::io::Result<std::process::Child>)> = unique
+        .into_iter()
+        .map(|b| {
+            let child = std::process::Command::new(&b)
+                .arg("--describe")
+                .stdin(std::process::Stdio::null())
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn();
+            (b, child)
+        })
+        .collect();
+    started
+        .into_iter()
+        .map(|(b, child)| {
+            let m = child
+                .and_then(|c| c.wait_with_output())
+                .map_err(|e| format!("cannot run `{} --describe`: {e}", b.display()))
+                .and_then(|out| manifest_of(&b, &out));
+            (b, m)
+        })
+        .collect()
+}
+
+/// The manifest in `binary --describe`'s output.
+fn manifest_of(binary: &Path, out: &std::process::Output) -> Result<Manifest, String> {
     if !out.status.success() {
         return Err(format!(
             "`{} --describe` failed ({}): {}",

@@ -25,7 +25,6 @@ pub use fault::{InjectedFault, Injection};
 pub use overrides::Override;
 pub use plan::{Assignment, Plan};
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// A configuration error that says where and what.
@@ -117,23 +116,16 @@ pub fn load_text(
     finish(d, base, origin.to_string(), opts)
 }
 
-/// A binary's manifest, asked once per load.
-fn describe_once<'a>(
-    cache: &'a mut BTreeMap<PathBuf, Manifest>,
-    path: &Path,
-) -> Result<&'a Manifest, String> {
-    if !cache.contains_key(path) {
-        let m = catalog::describe(path)?;
-        cache.insert(path.to_path_buf(), m);
-    }
-    Ok(&cache[path])
-}
-
 /// The catalog of a deployment: the manifest of every service binary it names (asked with
 /// `--describe`), their kinds, messages and bundles.
 pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog, ConfigError> {
     let mut c = Catalog::default();
-    let mut manifests = BTreeMap::new();
+    let binary_of = |s: &ServiceSpec| {
+        let first = s.tasks.first().map(|t| t.kind.as_str()).unwrap_or("");
+        catalog::resolve_binary(s.binary.as_deref(), first, base)
+    };
+    // Every binary is asked once, all at the same time.
+    let manifests = catalog::describe_all(d.services.iter().map(binary_of).collect());
     for (i, s) in d.services.iter().enumerate() {
         let key_name = format!("service[{i}] ({}).binary", s.name);
         let invalid = |problem: String, fix: &str| ConfigError::Invalid {
@@ -142,8 +134,7 @@ pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog,
             problem,
             fix: fix.into(),
         };
-        let first = s.tasks.first().map(|t| t.kind.as_str()).unwrap_or("");
-        let path = catalog::resolve_binary(s.binary.as_deref(), first, base);
+        let path = binary_of(s);
         // A binary beside skybus is named bare (found beside whichever skybus runs the plan,
         // `export systemd --bin-dir` included); one the file names by path, by its path.
         let key = match s.binary.as_deref() {
@@ -153,7 +144,7 @@ pub fn catalog_for(d: &Deployment, base: &Path, origin: &str) -> Result<Catalog,
                 .map(|n| n.to_string_lossy().to_string())
                 .unwrap_or_default(),
         };
-        let m = describe_once(&mut manifests, &path).map_err(|e| invalid(e, "name a skybus service binary (one that answers --describe), relative to the deployment file or beside skybus"))?;
+        let m = manifests[&path].as_ref().map_err(|e| invalid(e.clone(), "name a skybus service binary (one that answers --describe), relative to the deployment file or beside skybus"))?;
         for k in &m.kinds {
             if let Some(prev) = c.kinds.get(&k.name) {
                 if prev != k {
