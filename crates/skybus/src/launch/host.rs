@@ -17,7 +17,7 @@
 //! binaries, which each build every flight kind, host the whole default deployment in one
 //! process, and a user's binary hosts its services beside them.
 
-use super::lockstep::{build_with, recorded_topics, step_one, SteppedTask};
+use super::lockstep::{build_with, recorded_topics, step_one, Calendar, SteppedTask};
 use super::recorder::Taps;
 use super::service::TaskBuilder;
 use crate::bus::Domain;
@@ -188,12 +188,12 @@ fn run_to(
         .map(|st| st.outputs.iter().filter_map(|o| taps.index_of(o)).collect())
         .collect();
     let mut due: Vec<usize> = Vec::with_capacity(writes.iter().map(Vec::len).sum());
-    let tick = plan.deployment.base_tick_us * 1000;
-    let (mut t, mut releases) = (0, 0);
-    while t < end {
+    let mut calendar = Calendar::new(tasks.iter().map(|st| (st.offset_ns, st.period_ns)));
+    let mut releases = 0;
+    while let Some(t) = calendar.next_instant().filter(|&t| t < end) {
         due.clear();
-        for (st, w) in tasks.iter_mut().zip(&writes) {
-            if step_one(st, t) {
+        for (i, (st, w)) in tasks.iter_mut().zip(&writes).enumerate() {
+            if calendar.take(i, t) && step_one(st, t) {
                 releases += 1;
                 due.extend_from_slice(w);
             }
@@ -201,7 +201,6 @@ fn run_to(
         due.sort_unstable();
         due.dedup();
         taps.poll_taps(&due, &mut ());
-        t += tick;
     }
     // Anything published outside a writer's own step is still recorded.
     taps.poll(&mut ());

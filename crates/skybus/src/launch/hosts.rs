@@ -183,6 +183,11 @@ impl Hosts {
             .collect())
     }
 
+    /// Every host's tasks' timings (offset, period), host by host.
+    pub fn timings(&self) -> impl Iterator<Item = (u64, u64)> + '_ {
+        self.hosts.iter().flat_map(|h| h.timings.iter().copied())
+    }
+
     /// Steps every host with a task released at `t`; returns the releases.
     pub fn step(&mut self, t: u64) -> Result<u64, String> {
         let due: Vec<usize> = (0..self.hosts.len())

@@ -109,6 +109,42 @@ pub fn step_tick(tasks: &mut [SteppedTask], t: u64) -> u64 {
     tasks.iter_mut().map(|st| step_one(st, t) as u64).sum()
 }
 
+/// The releases of a set of tasks, `(offset, period)` ns each, in logical-time order: a
+/// stepping loop goes from one instant with a release to the next instead of through every
+/// base tick between them (most of a 100 µs grid under 1 kHz tasks releases nothing). The
+/// instants are those [`released_at`] finds on the grid: offsets and periods are multiples
+/// of the base tick (the deployment's validation refuses others).
+#[derive(Debug, Clone)]
+pub struct Calendar {
+    /// Per task: its next release and its period.
+    next: Vec<(u64, u64)>,
+}
+
+impl Calendar {
+    /// The calendar of tasks of `timings` (offset, period), from logical time 0.
+    pub fn new(timings: impl IntoIterator<Item = (u64, u64)>) -> Self {
+        Self {
+            next: timings.into_iter().map(|(o, p)| (o, p.max(1))).collect(),
+        }
+    }
+
+    /// The next instant at which some task is released, if any task is.
+    pub fn next_instant(&self) -> Option<u64> {
+        self.next.iter().map(|&(t, _)| t).min()
+    }
+
+    /// Whether task `i` is released at `t` (the next instant, or earlier: never), and if so
+    /// moves it on to its next release.
+    pub fn take(&mut self, i: usize, t: u64) -> bool {
+        let (next, period) = &mut self.next[i];
+        if *next != t {
+            return false;
+        }
+        *next += *period;
+        true
+    }
+}
+
 /// Whether a task of this timing is released at logical time `t`.
 pub fn released_at(offset_ns: u64, period_ns: u64, t: u64) -> bool {
     t >= offset_ns && (t - offset_ns) % period_ns == 0
@@ -254,18 +290,19 @@ fn step_hosts(
     )?
     .with_attachment(super::recording::attachment_of(plan))?
     .with_writer_thread()?;
-    let (tick, end) = (
-        plan.deployment.base_tick_us * 1000,
-        plan.deployment.duration_ns(),
-    );
-    let (mut t, mut releases) = (0, 0);
-    while t < end {
+    let end = plan.deployment.duration_ns();
+    let mut calendar = Calendar::new(hosts.timings());
+    let tasks = hosts.timings().count();
+    let mut releases = 0;
+    while let Some(t) = calendar.next_instant().filter(|&t| t < end) {
+        for i in 0..tasks {
+            calendar.take(i, t);
+        }
         let n = hosts.step(t)?;
         if n > 0 {
             releases += n;
             taps.poll(&mut ());
         }
-        t += tick;
     }
     Ok((releases, taps.finish(&mut ())))
 }
@@ -330,4 +367,54 @@ fn finish(
     };
     r.expectations = super::expectations_of(plan, mcap, &r);
     Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every (instant, task) a scan through every base tick finds, in the order it finds them.
+    fn scanned(timings: &[(u64, u64)], tick: u64, end: u64) -> Vec<(u64, usize)> {
+        let mut out = Vec::new();
+        let mut t = 0;
+        while t < end {
+            for (i, &(o, p)) in timings.iter().enumerate() {
+                if released_at(o, p, t) {
+                    out.push((t, i));
+                }
+            }
+            t += tick;
+        }
+        out
+    }
+
+    #[test]
+    fn the_calendar_releases_what_a_scan_of_every_tick_releases_in_the_same_order() {
+        let tick = 100_000;
+        // Periods and offsets on the grid, as validation demands: 1 kHz, 100 Hz with an
+        // offset, an odd period, a 100 µs task and one first released after the end.
+        let timings = [
+            (0, 1_000_000),
+            (300_000, 10_000_000),
+            (0, 700_000),
+            (0, 100_000),
+            (2_000_000, 1_300_000),
+            (90_000_000, 1_000_000),
+        ];
+        let end = 50_000_000;
+        let mut calendar = Calendar::new(timings);
+        let mut found = Vec::new();
+        while let Some(t) = calendar.next_instant().filter(|&t| t < end) {
+            for i in 0..timings.len() {
+                if calendar.take(i, t) {
+                    found.push((t, i));
+                }
+            }
+        }
+        let expected = scanned(&timings, tick, end);
+        assert_eq!(found.len(), expected.len());
+        assert_eq!(found, expected);
+        assert!(!found.iter().any(|&(_, i)| i == 5));
+        assert_eq!(Calendar::new([]).next_instant(), None);
+    }
 }
