@@ -212,6 +212,14 @@ fn lockstep_steps_a_user_binary_in_its_own_process_on_the_launchers_clock() {
     assert_eq!(r["hosts"], 2, "{r}");
     // 4 s: plant, imu, filter at 1 kHz, autopilot and damper at 100 Hz.
     assert_eq!(r["releases"], 3 * 4000 + 2 * 400);
+    // Stepped apart as LET allows, not instant by instant: the damper reads the plant's
+    // state 1 ms after its release, and nothing of the flight reads the damper, so the
+    // flight host runs ahead by what the damper's queue holds (18 ms), the damper follows.
+    let rounds = r["rounds"].as_u64().unwrap();
+    assert!(
+        rounds > 0 && rounds < 4000 / 4,
+        "{rounds} rounds for 4000 instants"
+    );
     run_ok(
         skybus()
             .args(["run", "--lockstep", "--duration", "4", "--out"])

@@ -7,7 +7,11 @@
 //! connects and warms them up, prints `CONNECTED` and reads, one per line:
 //!
 //! - `STEP <t>`: step every task released at logical time t, highest priority first; answer
-//!   `DONE <t> <releases>`. LET makes tasks of one tick independent, so hosts step concurrently.
+//!   `DONE <t> <releases>`. LET makes tasks of one tick independent, so hosts step concurrently
+//!   (a replay steps its hosts this way).
+//! - `UNTIL <h>`: step every release before logical time h not stepped yet, instant by
+//!   instant, and answer `DONE <h> <releases>`: a lockstep run of several hosts lets each step
+//!   as far ahead of the others as LET allows ([`super::pacing`]).
 //! - `RUN <end>`: a host alone in its run steps every tick before `end` itself, recording the
 //!   plan's topics into `run_dir/record/` and the `--mcap` file, and answers
 //!   `DONE <end> <releases>` then `RECORDED <json>` (the [`RecordingReport`]).
@@ -127,6 +131,8 @@ pub fn serve(args: &HostArgs, build: &TaskBuilder) -> Result<ExitCode, String> {
             build(&plan, t, &domain, &node)
         },
     )?;
+    // Where `UNTIL` has stepped to (a run is stepped by `STEP` or by `UNTIL`, never both).
+    let mut calendar = Calendar::new(tasks.iter().map(|st| (st.offset_ns, st.period_ns)));
     let mut out = std::io::stdout();
     say(&mut out, "CONNECTED")?;
     let stdin = std::io::stdin();
@@ -147,6 +153,10 @@ pub fn serve(args: &HostArgs, build: &TaskBuilder) -> Result<ExitCode, String> {
                 let n: u64 = tasks.iter_mut().map(|st| step_one(st, t) as u64).sum();
                 say(&mut out, &format!("DONE {t} {n}"))?;
             }
+            (Some("UNTIL"), Some(Ok(h))) => {
+                let n = step_until(&mut tasks, &mut calendar, h);
+                say(&mut out, &format!("DONE {h} {n}"))?;
+            }
             (Some("RUN"), Some(Ok(end))) => {
                 let (n, rec) = run_to(&plan, &domain, &mut tasks, end, args.mcap.as_ref())?;
                 say(&mut out, &format!("DONE {end} {n}"))?;
@@ -159,6 +169,19 @@ pub fn serve(args: &HostArgs, build: &TaskBuilder) -> Result<ExitCode, String> {
     }
     drop(tasks);
     Ok(ExitCode::SUCCESS)
+}
+
+/// Steps every release before `h` not stepped yet, instant by instant; returns how many.
+fn step_until(tasks: &mut [SteppedTask], calendar: &mut Calendar, h: u64) -> u64 {
+    let mut n = 0;
+    while let Some(t) = calendar.next_instant().filter(|&t| t < h) {
+        for (i, st) in tasks.iter_mut().enumerate() {
+            if calendar.take(i, t) && step_one(st, t) {
+                n += 1;
+            }
+        }
+    }
+    n
 }
 
 /// Steps every tick before `end` and records the plan's topics meanwhile: the whole run, when

@@ -3,6 +3,7 @@
 
 use super::host::HostArgs;
 use super::lockstep::released_at;
+use super::pacing::Pacing;
 use crate::config::{Catalog, Plan};
 use crate::report::RecordingReport;
 use std::io::{BufRead, BufReader, Write};
@@ -19,6 +20,8 @@ struct Host {
     services: Vec<String>,
     /// (offset, period) of every task it steps.
     timings: Vec<(u64, u64)>,
+    /// (service, task) of every task it steps, in the order of `timings`.
+    tasks: Vec<(String, String)>,
     child: Child,
     stdin: Option<ChildStdin>,
 }
@@ -64,13 +67,20 @@ impl Hosts {
         let (tx, rx) = mpsc::channel();
         let mut hosts = Vec::new();
         for (binary, services) in groups(plan) {
-            let timings: Vec<(u64, u64)> = plan
+            let stepped: Vec<_> = plan
                 .deployment
                 .tasks()
                 .filter(|(s, t)| {
                     services.contains(&s.name) && !skip.contains(&(s.name.clone(), t.name.clone()))
                 })
+                .collect();
+            let timings: Vec<(u64, u64)> = stepped
+                .iter()
                 .map(|(_, t)| (t.offset_us * 1000, t.period_us * 1000))
+                .collect();
+            let tasks = stepped
+                .iter()
+                .map(|(s, t)| (s.name.clone(), t.name.clone()))
                 .collect();
             if timings.is_empty() {
                 continue;
@@ -103,6 +113,7 @@ impl Hosts {
                 binary: path,
                 services,
                 timings,
+                tasks,
                 child,
                 stdin,
             });
@@ -183,11 +194,6 @@ impl Hosts {
             .collect())
     }
 
-    /// Every host's tasks' timings (offset, period), host by host.
-    pub fn timings(&self) -> impl Iterator<Item = (u64, u64)> + '_ {
-        self.hosts.iter().flat_map(|h| h.timings.iter().copied())
-    }
-
     /// Steps every host with a task released at `t`; returns the releases.
     pub fn step(&mut self, t: u64) -> Result<u64, String> {
         let due: Vec<usize> = (0..self.hosts.len())
@@ -206,6 +212,44 @@ impl Hosts {
         }
         let done = self.wait_for(&due, |_| format!("DONE {t} "))?;
         Ok(done.iter().map(|n| n.parse::<u64>().unwrap_or(0)).sum())
+    }
+
+    /// The pacing of these hosts in `plan`, for a recording of `recorded` topics.
+    pub fn pacing(&self, plan: &Plan, recorded: &[String]) -> Pacing {
+        let tasks: Vec<Vec<(String, String)>> =
+            self.hosts.iter().map(|h| h.tasks.clone()).collect();
+        Pacing::of(plan, &tasks, recorded)
+    }
+
+    /// Steps every release before `end`, the hosts apart as far as `pacing` lets them, in
+    /// rounds: each host with a release before its horizon is told `UNTIL horizon`, the
+    /// others are as far as their horizon already; `after_round` runs after each round that
+    /// stepped something. Where no host may move, the hosts step the earliest release instant
+    /// together. Returns the releases and the rounds.
+    pub fn run_paced(
+        &mut self,
+        pacing: &Pacing,
+        end: u64,
+        mut after_round: impl FnMut(),
+    ) -> Result<(u64, u64), String> {
+        let mut progress = vec![0u64; self.hosts.len()];
+        let (mut releases, mut rounds) = (0, 0);
+        let timings: Vec<Vec<(u64, u64)>> = self.hosts.iter().map(|h| h.timings.clone()).collect();
+        while let Some(movers) = pacing.next_round(&timings, &mut progress, end) {
+            for &(i, h) in &movers {
+                self.say(i, &format!("UNTIL {h}"))?;
+            }
+            let who: Vec<usize> = movers.iter().map(|&(i, _)| i).collect();
+            let horizon_of = |i: usize| movers.iter().find(|m| m.0 == i).map_or(0, |m| m.1);
+            let done = self.wait_for(&who, |i| format!("DONE {} ", horizon_of(i)))?;
+            for (&(i, h), n) in movers.iter().zip(&done) {
+                progress[i] = h;
+                releases += n.parse::<u64>().unwrap_or(0);
+            }
+            rounds += 1;
+            after_round();
+        }
+        Ok((releases, rounds))
     }
 
     /// The one host steps the whole run to `end` and records it: (releases, what it recorded).

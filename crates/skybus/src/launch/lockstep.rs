@@ -4,10 +4,11 @@
 //! The launcher starts one *host* process per group of services one binary can build (see
 //! [`super::host`]): the flight bundle's binaries each build every flight kind, so the default
 //! deployment is one host, and a user's binary hosts its services beside it. A host alone steps
-//! the whole run itself and records it; several hosts are stepped tick by tick (`STEP t`, then
-//! every `DONE t`), the launcher recording between ticks. Since every output is valid only
-//! from t + its LET, hosts step one tick concurrently and the streams are those a miss-free
-//! real run must produce (`tests/determinism.rs`). The bundles then score the recording as
+//! the whole run itself and records it; several hosts are stepped in rounds (`UNTIL h`, then
+//! every `DONE h`), the launcher recording between rounds. Since every output is valid only
+//! from t + its LET, a host may step ahead of the hosts it reads from by their writers'
+//! deadlines ([`super::pacing`]), and the streams are those a miss-free real run must produce
+//! (`tests/determinism.rs`). The bundles then score the recording as
 //! they score a real run.
 
 use super::collect;
@@ -35,6 +36,11 @@ pub struct LockstepReport {
     pub releases: u64,
     /// Host processes that stepped it.
     pub hosts: usize,
+    /// Rounds in which the launcher stepped them: 1 for a host alone, which steps the whole
+    /// run itself; several step apart as far as LET allows ([`super::pacing`]), each round
+    /// through many release instants.
+    #[serde(default)]
+    pub rounds: u64,
     /// The sections the deployment's bundles scored (the flight bundle: `flight`).
     #[serde(flatten)]
     pub sections: std::collections::BTreeMap<String, serde_json::Value>,
@@ -231,19 +237,22 @@ pub fn run(
         plan.run_dir = run_dir.display().to_string();
         let plan_path = write_plan(&plan, &domain, &run_dir)?;
         let mut hosts = Hosts::start(&plan, &plan_path, &[], Some(&mcap))?;
-        let (releases, recording) = if hosts.len() == 1 {
-            hosts.run_alone(plan.deployment.duration_ns())?
+        let (stepped, recording) = if hosts.len() == 1 {
+            let (releases, recording) = hosts.run_alone(plan.deployment.duration_ns())?;
+            let stepped = Stepped {
+                releases,
+                hosts: 1,
+                rounds: 1,
+            };
+            (stepped, recording)
         } else {
             step_hosts(&plan, &domain, &mut hosts, &run_dir, &mcap)?
         };
-        let n_hosts = hosts.len();
         hosts.end()?;
         if let Some(e) = &recording.error {
             return Err(format!("the recording is incomplete: {e}"));
         }
-        finish(
-            &plan, "lockstep", releases, n_hosts, recording, &mcap, &run_dir,
-        )
+        finish(&plan, "lockstep", stepped, recording, &mcap, &run_dir)
     })();
     domain.remove_all();
     let r = result?;
@@ -273,14 +282,15 @@ pub fn write_plan(
     Ok(plan_path)
 }
 
-/// Several hosts: tick by tick, the launcher recording after every tick with a release.
+/// Several hosts: paced apart as LET allows ([`super::pacing`]), the launcher recording after
+/// every round.
 fn step_hosts(
     plan: &Plan,
     domain: &Domain,
     hosts: &mut Hosts,
     run_dir: &Path,
     mcap: &Path,
-) -> Result<(u64, crate::report::RecordingReport), String> {
+) -> Result<(Stepped, crate::report::RecordingReport), String> {
     let mut taps = Taps::open(
         domain,
         "lockstep.recorder",
@@ -290,21 +300,17 @@ fn step_hosts(
     )?
     .with_attachment(super::recording::attachment_of(plan))?
     .with_writer_thread()?;
-    let end = plan.deployment.duration_ns();
-    let mut calendar = Calendar::new(hosts.timings());
-    let tasks = hosts.timings().count();
-    let mut releases = 0;
-    while let Some(t) = calendar.next_instant().filter(|&t| t < end) {
-        for i in 0..tasks {
-            calendar.take(i, t);
-        }
-        let n = hosts.step(t)?;
-        if n > 0 {
-            releases += n;
-            taps.poll(&mut ());
-        }
-    }
-    Ok((releases, taps.finish(&mut ())))
+    let recorded: Vec<String> = recorded_topics(plan).into_iter().map(|(t, _)| t).collect();
+    let pacing = hosts.pacing(plan, &recorded);
+    let (releases, rounds) = hosts.run_paced(&pacing, plan.deployment.duration_ns(), || {
+        taps.poll(&mut ());
+    })?;
+    let stepped = Stepped {
+        releases,
+        hosts: hosts.len(),
+        rounds,
+    };
+    Ok((stepped, taps.finish(&mut ())))
 }
 
 /// The `[record]` topics with their layouts, and every topic a replay must feed
@@ -337,12 +343,22 @@ pub fn recorded_topics(plan: &Plan) -> Vec<(String, crate::msg::MessageLayout)> 
     recorded
 }
 
+/// How a stepped run was stepped.
+struct Stepped {
+    releases: u64,
+    hosts: usize,
+    rounds: u64,
+}
+
 /// Plots, the bundles' sections and the report of a finished stepped run.
 fn finish(
     plan: &Plan,
     mode: &str,
-    releases: u64,
-    hosts: usize,
+    Stepped {
+        releases,
+        hosts,
+        rounds,
+    }: Stepped,
     recording: crate::report::RecordingReport,
     mcap: &Path,
     run_dir: &Path,
@@ -360,6 +376,7 @@ fn finish(
         seed: d.seed,
         releases,
         hosts,
+        rounds,
         section_text: sections.iter().map(|s| s.text.clone()).collect(),
         sections: sections.into_iter().map(|s| (s.name, s.value)).collect(),
         recording,

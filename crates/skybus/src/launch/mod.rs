@@ -19,6 +19,7 @@ pub mod limits;
 pub mod lockstep;
 pub mod machine;
 pub mod mcap_file;
+pub mod pacing;
 pub mod plan;
 mod process;
 pub mod recorder;
