@@ -6,12 +6,12 @@
 //! task of the named services (but the skipped ones, which a replay feeds from its recording),
 //! connects and warms them up, prints `CONNECTED` and reads, one per line:
 //!
-//! - `STEP <t>`: step every task released at logical time t, highest priority first; answer
-//!   `DONE <t> <releases>`. LET makes tasks of one tick independent, so hosts step concurrently
-//!   (a replay steps its hosts this way).
 //! - `UNTIL <h>`: step every release before logical time h not stepped yet, instant by
-//!   instant, and answer `DONE <h> <releases>`: a lockstep run of several hosts lets each step
-//!   as far ahead of the others as LET allows ([`super::pacing`]).
+//!   instant (at each, every task released then, highest priority first), and answer
+//!   `DONE <h> <releases>`. LET makes the tasks of one instant independent, and lets hosts
+//!   step apart: a lockstep run of several hosts lets each step as far ahead of the others as
+//!   LET allows, a replay steps them level, as far as its feed's readers' queues hold
+//!   ([`super::pacing`]).
 //! - `RUN <end>`: a host alone in its run steps every tick before `end` itself, recording the
 //!   plan's topics into `run_dir/record/` and the `--mcap` file, and answers
 //!   `DONE <end> <releases>` then `RECORDED <json>` (the [`RecordingReport`]).
@@ -131,7 +131,7 @@ pub fn serve(args: &HostArgs, build: &TaskBuilder) -> Result<ExitCode, String> {
             build(&plan, t, &domain, &node)
         },
     )?;
-    // Where `UNTIL` has stepped to (a run is stepped by `STEP` or by `UNTIL`, never both).
+    // Where `UNTIL` has stepped to.
     let mut calendar = Calendar::new(tasks.iter().map(|st| (st.offset_ns, st.period_ns)));
     let mut out = std::io::stdout();
     say(&mut out, "CONNECTED")?;
@@ -149,10 +149,6 @@ pub fn serve(args: &HostArgs, build: &TaskBuilder) -> Result<ExitCode, String> {
         }
         let mut words = line.split_whitespace();
         match (words.next(), words.next().map(str::parse::<u64>)) {
-            (Some("STEP"), Some(Ok(t))) => {
-                let n: u64 = tasks.iter_mut().map(|st| step_one(st, t) as u64).sum();
-                say(&mut out, &format!("DONE {t} {n}"))?;
-            }
             (Some("UNTIL"), Some(Ok(h))) => {
                 let n = step_until(&mut tasks, &mut calendar, h);
                 say(&mut out, &format!("DONE {h} {n}"))?;

@@ -2,7 +2,6 @@
 //! per group of services that one binary can build, and stepped on the launcher's clock.
 
 use super::host::HostArgs;
-use super::lockstep::released_at;
 use super::pacing::Pacing;
 use crate::config::{Catalog, Plan};
 use crate::report::RecordingReport;
@@ -194,31 +193,37 @@ impl Hosts {
             .collect())
     }
 
-    /// Steps every host with a task released at `t`; returns the releases.
-    pub fn step(&mut self, t: u64) -> Result<u64, String> {
-        let due: Vec<usize> = (0..self.hosts.len())
-            .filter(|&i| {
-                self.hosts[i]
-                    .timings
-                    .iter()
-                    .any(|&(o, p)| released_at(o, p, t))
-            })
-            .collect();
-        if due.is_empty() {
-            return Ok(0);
-        }
-        for &i in &due {
-            self.say(i, &format!("STEP {t}"))?;
-        }
-        let done = self.wait_for(&due, |_| format!("DONE {t} "))?;
-        Ok(done.iter().map(|n| n.parse::<u64>().unwrap_or(0)).sum())
-    }
-
     /// The pacing of these hosts in `plan`, for a recording of `recorded` topics.
     pub fn pacing(&self, plan: &Plan, recorded: &[String]) -> Pacing {
         let tasks: Vec<Vec<(String, String)>> =
             self.hosts.iter().map(|h| h.tasks.clone()).collect();
         Pacing::of(plan, &tasks, recorded)
+    }
+
+    /// How far these hosts may step in one round of a replay of `plan` feeding `fed` and
+    /// comparing `compared` ([`Pacing::replay_span`]).
+    pub fn replay_span(&self, plan: &Plan, fed: &[String], compared: &[String]) -> u64 {
+        let tasks: Vec<Vec<(String, String)>> =
+            self.hosts.iter().map(|h| h.tasks.clone()).collect();
+        Pacing::replay_span(plan, &tasks, fed, compared)
+    }
+
+    /// The first release instant at or after `t` of any host, if there is one.
+    pub fn next_instant(&self, t: u64) -> Option<u64> {
+        self.hosts
+            .iter()
+            .filter_map(|h| super::pacing::next_instant(&h.timings, t))
+            .min()
+    }
+
+    /// Every host steps every release before `h` (`UNTIL h`); returns the releases.
+    pub fn until(&mut self, h: u64) -> Result<u64, String> {
+        for i in 0..self.hosts.len() {
+            self.say(i, &format!("UNTIL {h}"))?;
+        }
+        let all: Vec<usize> = (0..self.hosts.len()).collect();
+        let done = self.wait_for(&all, |_| format!("DONE {h} "))?;
+        Ok(done.iter().map(|n| n.parse::<u64>().unwrap_or(0)).sum())
     }
 
     /// Steps every release before `end`, the hosts apart as far as `pacing` lets them, in

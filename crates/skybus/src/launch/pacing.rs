@@ -38,14 +38,22 @@ pub struct Pacing {
     pub span_ns: u64,
 }
 
-/// Samples of a topic a reader may find waiting, less a margin: its queue (a task's, or what
-/// the payload's size leaves) and its ring, whichever is smaller.
-fn capacity(bytes: usize) -> u64 {
+/// How far ahead of a reader's release (of `reader_period` ns) a topic's samples (of `bytes`,
+/// every `writer_period` ns) may already be published, ns: what its ring keeps besides the
+/// sample it reads, and what its queue holds between two of its releases, less a margin. A
+/// reader slower than half its queue's worth of samples (subsampling, as the service API
+/// judges it) loses samples to its queue in a real run too, and needs only its ring; a
+/// queuing reader's queue is the largest.
+fn room_ns(bytes: usize, writer_period: u64, reader_period: u64) -> u64 {
     let d = qos::depth(bytes);
-    qos::TASK_BUFFER
-        .min(d.max_buffer)
-        .min(d.ring)
-        .saturating_sub(3) as u64
+    let samples = |n: usize| n.saturating_sub(3) as u64 * writer_period;
+    let ring = samples(d.ring.min(qos::RING));
+    let subsampling = reader_period > writer_period * qos::TASK_BUFFER as u64 / 2;
+    let queue = match subsampling {
+        true => samples(d.max_buffer.min(qos::MAX_BUFFER)),
+        false => samples(d.max_buffer.min(qos::TASK_BUFFER)),
+    };
+    ring.min(queue.saturating_sub(reader_period))
 }
 
 /// A topic written by a task of one host and read by a task of another.
@@ -111,11 +119,11 @@ impl Pacing {
                 of: l.writer,
                 ahead_ns: l.deadline_ns,
             });
-            let room = capacity(l.bytes) * l.period_ns;
+            let room = room_ns(l.bytes, l.period_ns, l.reader_period_ns);
             bounds.push(Bound {
                 host: l.writer,
                 of: l.reader,
-                ahead_ns: room.saturating_sub(l.reader_period_ns + l.deadline_ns),
+                ahead_ns: room.saturating_sub(l.deadline_ns),
             });
         }
         let span_ns = taps
@@ -124,6 +132,47 @@ impl Pacing {
             .min()
             .unwrap_or(u64::MAX);
         Self { bounds, span_ns }
+    }
+
+    /// How far hosts stepping level with one another (a replay's, all to one horizon per
+    /// round, its feed published up to that horizon first) may step in one round, ns: no
+    /// further than any bound between them, the recorder's queues of the `compared` topics,
+    /// and what the readers of each `fed` topic hold of it (their period taken out). 0 (step
+    /// release instant by instant) when a feed is a foreign participant's receipts, which a
+    /// reader stamps with the release that takes them off its queue.
+    pub fn replay_span(
+        plan: &Plan,
+        hosts: &[Vec<(String, String)>],
+        fed: &[String],
+        compared: &[String],
+    ) -> u64 {
+        let level = Self::of(plan, hosts, compared);
+        let mut span = level
+            .bounds
+            .iter()
+            .map(|b| b.ahead_ns)
+            .fold(level.span_ns, u64::min);
+        let d = &plan.deployment;
+        let topics = d.topics(&plan.catalog);
+        for f in fed {
+            let Some(info) = topics.get(f).filter(|i| !i.external) else {
+                return 0;
+            };
+            let (ws, wt) = &info.writer;
+            let period = d
+                .find_task(ws, wt)
+                .map_or(info.writer_period_us, |w| w.period_us)
+                * 1000;
+            for (rs, rt) in &info.readers {
+                let hosted = hosts
+                    .iter()
+                    .any(|h| h.iter().any(|(s, t)| s == rs && t == rt));
+                if let Some(r) = d.find_task(rs, rt).filter(|_| hosted) {
+                    span = span.min(room_ns(info.layout.size, period, r.period_us * 1000));
+                }
+            }
+        }
+        span
     }
 
     /// How far each host may step this round, given how far each has (`progress`, ns: every

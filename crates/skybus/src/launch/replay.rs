@@ -340,8 +340,8 @@ pub fn replay(
     Ok(report)
 }
 
-/// Flies the replay tick by tick: the recording's feeds published up to each tick, the hosted
-/// services stepped, the recomputed topics tapped. Returns what was tapped, and how many fed
+/// Flies the replay in rounds: the recording's feeds published up to each round's horizon,
+/// the hosted services stepped to it, the recomputed topics tapped. Returns what was tapped, and how many fed
 /// samples the bus refused (with the first reason).
 fn fly_replay(
     loaded: &LoadedDeployment,
@@ -378,16 +378,22 @@ fn fly_replay(
             .push((w, st.samples.iter().map(|(_, b)| b.clone()).collect(), 0));
     }
     let mut hosts = Hosts::start(&plan, &plan_path, &rp.replaced, None)?;
-    let tick = plan.deployment.base_tick_us * 1000;
     let end = plan.deployment.duration_ns();
-    let mut t = 0;
-    while t < end {
-        feed.publish_until(t);
-        if hosts.step(t)? > 0 {
+    let compared: Vec<String> = rp.compared.iter().map(|(t, _)| t.clone()).collect();
+    let span = hosts.replay_span(&plan, &rp.feeds, &compared);
+    // Every host steps to one horizon per round, the feed published up to it first: as far
+    // as `span` allows, and at least the next release instant.
+    let mut progress = 0;
+    while let Some(t) = hosts.next_instant(progress).filter(|&t| t < end) {
+        let h = progress.saturating_add(span).min(end).max(t + 1);
+        feed.publish_until(h - 1);
+        if hosts.until(h)? > 0 {
             taps.poll(&mut obs);
         }
-        t += tick;
+        progress = h;
     }
+    // The rest of the feed, which no release reads, still meets the bus's checks.
+    feed.publish_until(end.saturating_sub(1));
     hosts.end()?;
     let _ = taps.finish(&mut obs);
     Ok((obs, feed.refused, feed.first_refusal))
