@@ -9,9 +9,8 @@
 //! - `UNTIL <h>`: step every release before logical time h not stepped yet, instant by
 //!   instant (at each, every task released then, highest priority first), and answer
 //!   `DONE <h> <releases>`. LET makes the tasks of one instant independent, and lets hosts
-//!   step apart: a lockstep run of several hosts lets each step as far ahead of the others as
-//!   LET allows, a replay steps them level, as far as its feed's readers' queues hold
-//!   ([`super::pacing`]).
+//!   step apart: a lockstep run or a replay lets each host step as far ahead of the others as
+//!   LET and its readers' queues allow ([`super::pacing`]).
 //! - `RUN <end>`: a host alone in its run steps every tick before `end` itself, recording the
 //!   plan's topics into `run_dir/record/` and the `--mcap` file, and answers
 //!   `DONE <end> <releases>` then `RECORDED <json>` (the [`RecordingReport`]).

@@ -200,47 +200,32 @@ impl Hosts {
         Pacing::of(plan, &tasks, recorded)
     }
 
-    /// How far these hosts may step in one round of a replay of `plan` feeding `fed` and
-    /// comparing `compared` ([`Pacing::replay_span`]).
-    pub fn replay_span(&self, plan: &Plan, fed: &[String], compared: &[String]) -> u64 {
+    /// The pacing of these hosts in a replay of `plan` feeding `fed` and comparing
+    /// `compared` ([`Pacing::of_replay`]).
+    pub fn replay_pacing(&self, plan: &Plan, fed: &[String], compared: &[String]) -> Pacing {
         let tasks: Vec<Vec<(String, String)>> =
             self.hosts.iter().map(|h| h.tasks.clone()).collect();
-        Pacing::replay_span(plan, &tasks, fed, compared)
-    }
-
-    /// The first release instant at or after `t` of any host, if there is one.
-    pub fn next_instant(&self, t: u64) -> Option<u64> {
-        self.hosts
-            .iter()
-            .filter_map(|h| super::pacing::next_instant(&h.timings, t))
-            .min()
-    }
-
-    /// Every host steps every release before `h` (`UNTIL h`); returns the releases.
-    pub fn until(&mut self, h: u64) -> Result<u64, String> {
-        for i in 0..self.hosts.len() {
-            self.say(i, &format!("UNTIL {h}"))?;
-        }
-        let all: Vec<usize> = (0..self.hosts.len()).collect();
-        let done = self.wait_for(&all, |_| format!("DONE {h} "))?;
-        Ok(done.iter().map(|n| n.parse::<u64>().unwrap_or(0)).sum())
+        Pacing::of_replay(plan, &tasks, fed, compared)
     }
 
     /// Steps every release before `end`, the hosts apart as far as `pacing` lets them, in
     /// rounds: each host with a release before its horizon is told `UNTIL horizon`, the
     /// others are as far as their horizon already; `after_round` runs after each round that
-    /// stepped something. Where no host may move, the hosts step the earliest release instant
-    /// together. Returns the releases and the rounds.
+    /// stepped something; `before_round` is told the furthest horizon of each round before
+    /// it (a replay publishes its feed up to it). Where no host may move, the hosts step the
+    /// earliest release instant together. Returns the releases and the rounds.
     pub fn run_paced(
         &mut self,
         pacing: &Pacing,
         end: u64,
+        mut before_round: impl FnMut(u64),
         mut after_round: impl FnMut(),
     ) -> Result<(u64, u64), String> {
         let mut progress = vec![0u64; self.hosts.len()];
         let (mut releases, mut rounds) = (0, 0);
         let timings: Vec<Vec<(u64, u64)>> = self.hosts.iter().map(|h| h.timings.clone()).collect();
         while let Some(movers) = pacing.next_round(&timings, &mut progress, end) {
+            before_round(movers.iter().map(|m| m.1).max().unwrap_or(0));
             for &(i, h) in &movers {
                 self.say(i, &format!("UNTIL {h}"))?;
             }

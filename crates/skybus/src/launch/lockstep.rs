@@ -302,9 +302,15 @@ fn step_hosts(
     .with_writer_thread()?;
     let recorded: Vec<String> = recorded_topics(plan).into_iter().map(|(t, _)| t).collect();
     let pacing = hosts.pacing(plan, &recorded);
-    let (releases, rounds) = hosts.run_paced(&pacing, plan.deployment.duration_ns(), || {
-        taps.poll(&mut ());
-    })?;
+    let end = plan.deployment.duration_ns();
+    let (releases, rounds) = hosts.run_paced(
+        &pacing,
+        end,
+        |_| {},
+        || {
+            taps.poll(&mut ());
+        },
+    )?;
     let stepped = Stepped {
         releases,
         hosts: hosts.len(),

@@ -14,6 +14,10 @@
 //! deadline taken out), and no host steps more in one round than the recorder's queues hold
 //! of any recorded topic. Where these leave no host room (a cycle of hosts with no room
 //! either way), the hosts step the earliest release instant together, as tick by tick did.
+//!
+//! A replay's feed is published by the launcher up to each round's furthest horizon, so no
+//! horizon may lie further ahead of a fed topic's reader than its queue and ring hold
+//! ([`Pacing::of_replay`]).
 
 use crate::bus::qos;
 use crate::config::Plan;
@@ -134,45 +138,54 @@ impl Pacing {
         Self { bounds, span_ns }
     }
 
-    /// How far hosts stepping level with one another (a replay's, all to one horizon per
-    /// round, its feed published up to that horizon first) may step in one round, ns: no
-    /// further than any bound between them, the recorder's queues of the `compared` topics,
-    /// and what the readers of each `fed` topic hold of it (their period taken out). 0 (step
-    /// release instant by instant) when a feed is a foreign participant's receipts, which a
-    /// reader stamps with the release that takes them off its queue.
-    pub fn replay_span(
+    /// The bounds of `plan`'s hosts in a replay that feeds `fed` (published up to the
+    /// furthest horizon before each round) and compares `compared`: those of
+    /// [`Pacing::of`], and no host's horizon past what a reader of a fed topic holds of it
+    /// ahead of that reader's progress. A feed of a foreign participant's receipts, which a
+    /// reader stamps with the release that takes them off its queue, holds nothing ahead:
+    /// its readers' hosts go release instant by instant, and so do all others.
+    pub fn of_replay(
         plan: &Plan,
         hosts: &[Vec<(String, String)>],
         fed: &[String],
         compared: &[String],
-    ) -> u64 {
-        let level = Self::of(plan, hosts, compared);
-        let mut span = level
-            .bounds
-            .iter()
-            .map(|b| b.ahead_ns)
-            .fold(level.span_ns, u64::min);
+    ) -> Self {
+        let mut pacing = Self::of(plan, hosts, compared);
         let d = &plan.deployment;
         let topics = d.topics(&plan.catalog);
+        let host_of = |s: &str, t: &str| {
+            hosts
+                .iter()
+                .position(|h| h.iter().any(|(hs, ht)| hs == s && ht == t))
+        };
         for f in fed {
-            let Some(info) = topics.get(f).filter(|i| !i.external) else {
-                return 0;
+            // (reader's host, room) for every hosted reader of the feed.
+            let readers: Vec<(usize, u64)> = match topics.get(f).filter(|i| !i.external) {
+                Some(info) => {
+                    let (ws, wt) = &info.writer;
+                    let period = d
+                        .find_task(ws, wt)
+                        .map_or(info.writer_period_us, |w| w.period_us)
+                        * 1000;
+                    info.readers
+                        .iter()
+                        .filter_map(|(rs, rt)| Some((host_of(rs, rt)?, d.find_task(rs, rt)?)))
+                        .map(|(k, r)| (k, room_ns(info.layout.size, period, r.period_us * 1000)))
+                        .collect()
+                }
+                None => (0..hosts.len()).map(|k| (k, 0)).collect(),
             };
-            let (ws, wt) = &info.writer;
-            let period = d
-                .find_task(ws, wt)
-                .map_or(info.writer_period_us, |w| w.period_us)
-                * 1000;
-            for (rs, rt) in &info.readers {
-                let hosted = hosts
-                    .iter()
-                    .any(|h| h.iter().any(|(s, t)| s == rs && t == rt));
-                if let Some(r) = d.find_task(rs, rt).filter(|_| hosted) {
-                    span = span.min(room_ns(info.layout.size, period, r.period_us * 1000));
+            for (k, room) in readers {
+                for host in 0..hosts.len() {
+                    pacing.bounds.push(Bound {
+                        host,
+                        of: k,
+                        ahead_ns: room,
+                    });
                 }
             }
         }
-        span
+        pacing
     }
 
     /// How far each host may step this round, given how far each has (`progress`, ns: every

@@ -340,8 +340,9 @@ pub fn replay(
     Ok(report)
 }
 
-/// Flies the replay in rounds: the recording's feeds published up to each round's horizon,
-/// the hosted services stepped to it, the recomputed topics tapped. Returns what was tapped, and how many fed
+/// Flies the replay in rounds ([`super::pacing`]): the recording's feeds published up to each
+/// round's furthest horizon, the hosted services stepped to theirs, the recomputed topics
+/// tapped. Returns what was tapped, and how many fed
 /// samples the bus refused (with the first reason).
 fn fly_replay(
     loaded: &LoadedDeployment,
@@ -380,18 +381,15 @@ fn fly_replay(
     let mut hosts = Hosts::start(&plan, &plan_path, &rp.replaced, None)?;
     let end = plan.deployment.duration_ns();
     let compared: Vec<String> = rp.compared.iter().map(|(t, _)| t.clone()).collect();
-    let span = hosts.replay_span(&plan, &rp.feeds, &compared);
-    // Every host steps to one horizon per round, the feed published up to it first: as far
-    // as `span` allows, and at least the next release instant.
-    let mut progress = 0;
-    while let Some(t) = hosts.next_instant(progress).filter(|&t| t < end) {
-        let h = progress.saturating_add(span).min(end).max(t + 1);
-        feed.publish_until(h - 1);
-        if hosts.until(h)? > 0 {
+    let pacing = hosts.replay_pacing(&plan, &rp.feeds, &compared);
+    hosts.run_paced(
+        &pacing,
+        end,
+        |h| feed.publish_until(h - 1),
+        || {
             taps.poll(&mut obs);
-        }
-        progress = h;
-    }
+        },
+    )?;
     // The rest of the feed, which no release reads, still meets the bus's checks.
     feed.publish_until(end.saturating_sub(1));
     hosts.end()?;
