@@ -20,7 +20,7 @@
 //! binaries, which each build every flight kind, host the whole default deployment in one
 //! process, and a user's binary hosts its services beside them.
 
-use super::lockstep::{build_with, recorded_topics, step_one, Calendar, SteppedTask};
+use super::lockstep::{build_with, recorded_topics, step_at, Calendar, SteppedTask};
 use super::recorder::Taps;
 use super::service::TaskBuilder;
 use crate::bus::Domain;
@@ -171,7 +171,8 @@ fn step_until(tasks: &mut [SteppedTask], calendar: &mut Calendar, h: u64) -> u64
     let mut n = 0;
     while let Some(t) = calendar.next_instant().filter(|&t| t < h) {
         for (i, st) in tasks.iter_mut().enumerate() {
-            if calendar.take(i, t) && step_one(st, t) {
+            if calendar.take(i, t) {
+                step_at(st, t);
                 n += 1;
             }
         }
@@ -179,7 +180,7 @@ fn step_until(tasks: &mut [SteppedTask], calendar: &mut Calendar, h: u64) -> u64
     n
 }
 
-/// Steps every tick before `end` and records the plan's topics meanwhile: the whole run, when
+/// Steps every release before `end` and records the plan's topics meanwhile: the whole run, when
 /// this host is the only one.
 fn run_to(
     plan: &Plan,
@@ -211,7 +212,8 @@ fn run_to(
     while let Some(t) = calendar.next_instant().filter(|&t| t < end) {
         due.clear();
         for (i, (st, w)) in tasks.iter_mut().zip(&writes).enumerate() {
-            if calendar.take(i, t) && step_one(st, t) {
+            if calendar.take(i, t) {
+                step_at(st, t);
                 releases += 1;
                 due.extend_from_slice(w);
             }

@@ -195,17 +195,18 @@ impl Hosts {
 
     /// The pacing of these hosts in `plan`, for a recording of `recorded` topics.
     pub fn pacing(&self, plan: &Plan, recorded: &[String]) -> Pacing {
-        let tasks: Vec<Vec<(String, String)>> =
-            self.hosts.iter().map(|h| h.tasks.clone()).collect();
-        Pacing::of(plan, &tasks, recorded)
+        Pacing::of(plan, &self.stepped(), recorded)
+    }
+
+    /// The (service, task) pairs each host steps, host by host.
+    fn stepped(&self) -> Vec<Vec<(String, String)>> {
+        self.hosts.iter().map(|h| h.tasks.clone()).collect()
     }
 
     /// The pacing of these hosts in a replay of `plan` feeding `fed` and comparing
     /// `compared` ([`Pacing::of_replay`]).
     pub fn replay_pacing(&self, plan: &Plan, fed: &[String], compared: &[String]) -> Pacing {
-        let tasks: Vec<Vec<(String, String)>> =
-            self.hosts.iter().map(|h| h.tasks.clone()).collect();
-        Pacing::of_replay(plan, &tasks, fed, compared)
+        Pacing::of_replay(plan, &self.stepped(), fed, compared)
     }
 
     /// Steps every release before `end`, the hosts apart as far as `pacing` lets them, in

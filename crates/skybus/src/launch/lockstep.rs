@@ -158,16 +158,21 @@ pub fn released_at(offset_ns: u64, period_ns: u64, t: u64) -> bool {
 
 /// Steps `st` if it is released at logical time `t`; says whether it was.
 pub fn step_one(st: &mut SteppedTask, t: u64) -> bool {
-    if !released_at(st.offset_ns, st.period_ns, t) {
-        return false;
+    let released = released_at(st.offset_ns, st.period_ns, t);
+    if released {
+        step_at(st, t);
     }
+    released
+}
+
+/// Steps `st`'s release at logical time `t` (a [`Calendar`] said it is one).
+pub fn step_at(st: &mut SteppedTask, t: u64) {
     st.task.step(&Release {
         index: (t - st.offset_ns) / st.period_ns,
         logical_ns: t,
         valid_from_ns: t + st.deadline_ns,
         period_ns: st.period_ns,
     });
-    true
 }
 
 /// A plan for a stepped run (lockstep, replay, tests that step tasks in one process).

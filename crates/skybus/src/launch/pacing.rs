@@ -60,6 +60,14 @@ fn room_ns(bytes: usize, writer_period: u64, reader_period: u64) -> u64 {
     ring.min(queue.saturating_sub(reader_period))
 }
 
+/// The host (of `hosts`, each the (service, task) pairs it steps) that steps `task` of
+/// `service`, if one does.
+fn host_of(hosts: &[Vec<(String, String)>], service: &str, task: &str) -> Option<usize> {
+    hosts
+        .iter()
+        .position(|h| h.iter().any(|(s, t)| s == service && t == task))
+}
+
 /// A topic written by a task of one host and read by a task of another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Link {
@@ -67,7 +75,7 @@ pub struct Link {
     pub writer: usize,
     /// The reader's host.
     pub reader: usize,
-    /// The writer's period and deadline, ns.
+    /// The writer's period, ns.
     pub period_ns: u64,
     /// The writer's deadline (its LET), ns.
     pub deadline_ns: u64,
@@ -81,11 +89,7 @@ impl Pacing {
     /// The bounds of `plan`'s hosts, each given as the (service, task) pairs it steps, for a
     /// recording of `recorded` topics.
     pub fn of(plan: &Plan, hosts: &[Vec<(String, String)>], recorded: &[String]) -> Self {
-        let host_of = |s: &str, t: &str| {
-            hosts
-                .iter()
-                .position(|h| h.iter().any(|(hs, ht)| hs == s && ht == t))
-        };
+        let host_of = |s: &str, t: &str| host_of(hosts, s, t);
         let d = &plan.deployment;
         let (mut links, mut taps) = (Vec::new(), Vec::new());
         for (name, info) in d.topics(&plan.catalog) {
@@ -153,11 +157,7 @@ impl Pacing {
         let mut pacing = Self::of(plan, hosts, compared);
         let d = &plan.deployment;
         let topics = d.topics(&plan.catalog);
-        let host_of = |s: &str, t: &str| {
-            hosts
-                .iter()
-                .position(|h| h.iter().any(|(hs, ht)| hs == s && ht == t))
-        };
+        let host_of = |s: &str, t: &str| host_of(hosts, s, t);
         for f in fed {
             // (reader's host, room) for every hosted reader of the feed.
             let readers: Vec<(usize, u64)> = match topics.get(f).filter(|i| !i.external) {
