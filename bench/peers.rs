@@ -7,7 +7,10 @@
 //!   stage reads its input at its release, so its hop latency is the designed phase step. The
 //!   filter and sink *await* their inputs (`await_inputs`): a stage whose producer is late waits
 //!   for the token due, up to its own deadline less its budget, instead of reading the one
-//!   before.
+//!   before. They read queuing ports (`Reader::drain_at`), as dora's nodes take every message:
+//!   a token whose producer finished past its LET is forwarded at the stage's next release,
+//!   a period late and stamped with the logical time of the release that was due to forward
+//!   it (never passed on as on time), instead of being superseded by the next one.
 //! * **skybus-group**: the same three tasks as one service whose tasks are a task group on
 //!   core 0 (`group = "pipe"`): one thread wakes once per period and steps source, filter and
 //!   sink in order, the filter and sink right after their producers, each under its own LET.
@@ -105,7 +108,7 @@ fn main() {
 }
 
 /// The rows, for a terminal. `late` (skybus): the source's and filter's releases that missed
-/// their LET, the cause of the tokens lost (see [`Row::late`]).
+/// their LET, whose tokens go on a period late (see [`Row::late`]).
 fn print_table(rows: &[Row], secs: u64) {
     println!("{secs} s per framework, 1 kHz, 64 B; µs (p50 / p99 / p99.9 / max)");
     println!(
@@ -187,9 +190,10 @@ struct Row {
     lost: u64,
     /// skybus: releases of the source and the filter that ended past their LET or were skipped
     /// (their deadline misses), counted apart from the tokens lost. A late release's token is
-    /// not passed on as on time: the next stage, released before it was written, takes a newer
-    /// one at its next release (lost) or, if none is newer yet, this one then (delivered late).
-    /// So `late` is the cause of what is lost, not a share of it. (The peers have no LET:
+    /// not passed on as on time: the next stage, released before it was written, forwards it
+    /// at its next release from its queuing port, a period late, with the next token. So
+    /// `late` is what adds a period to a token's end to end; a token is lost only when it was
+    /// never written (a skipped release) or overflowed a queue. (The peers have no LET:
     /// `None`.)
     late: Option<u64>,
     period_error: Pcts,

@@ -563,10 +563,13 @@ fn a_task_group_runs_a_pipeline_on_one_thread() {
 }
 
 /// An awaited input (`await_inputs`): a filter whose producer was held (SIGSTOP) until 10 ms
-/// past its LET still reads the token the timeline says, by waiting for it within its own
-/// deadline; without it, the filter reads the token before, and that one is lost at the sink.
-/// 100 ms periods and about 20 ms of slack either side: a platform stall of 10 ms (or the
-/// launcher's 5 ms tick, which sends the signals) changes neither outcome.
+/// past its LET still forwards the token the timeline says at that release, by waiting for it
+/// within its own deadline; without it, the filter's release finds nothing new, and its queuing
+/// port forwards the late token at its next release, a period late and stamped with the
+/// logical time of the release that was due to forward it (never as on time): the sink gets
+/// every token either way, only later. 100 ms periods and about 20 ms of slack either side: a
+/// platform stall of 10 ms (or the launcher's 5 ms tick, which sends the signals) changes
+/// neither outcome.
 #[test]
 fn an_awaited_input_waits_for_a_late_producers_token() {
     let _turn = exclusive();
@@ -643,11 +646,23 @@ fn an_awaited_input_waits_for_a_late_producers_token() {
         task(&with, "t2")
     );
     assert_eq!(task(&with, "t1")["own_misses"], 0, "{}", task(&with, "t1"));
+    let e2e_max_ms =
+        |r: &serde_json::Value| task(r, "t2")["histograms"]["e2e"]["max"].as_f64().unwrap() / 1e3;
+    assert!(e2e_max_ms(&with) < 100.0, "{}", task(&with, "t2"));
     let without = fly(false);
     assert_eq!(port(&without)["awaited"], 0);
+    let sink = task(&without, "t2");
+    assert_eq!(sink["counters"]["lost"], 0, "{sink}");
     assert!(
-        task(&without, "t2")["counters"]["lost"].as_u64().unwrap() >= 1,
-        "{}",
-        task(&without, "t2")
+        e2e_max_ms(&without) >= 100.0,
+        "no token was a period late: {sink}"
     );
+    let filter_out = without["topics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "pipe.b")
+        .cloned()
+        .unwrap();
+    assert_eq!(filter_out["rejected"], 0, "{filter_out}");
 }

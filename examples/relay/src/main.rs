@@ -1,6 +1,6 @@
 //! Pass-through services for the scale and peers benchmarks: `relay-source` publishes a token at
-//! every release; `relay` forwards the newest token it sees, one hop further; `relay-sink` takes
-//! it. 64-byte messages (the 40-byte header and three words), so what is measured is skybus's
+//! every release; `relay` forwards every token it has not yet forwarded, oldest first, one hop further;
+//! `relay-sink` takes each (both read queuing ports, `Reader::drain_at`). 64-byte messages (the 40-byte header and three words), so what is measured is skybus's
 //! cost, not the work. Each keeps histograms for the report: the source how far the interval
 //! between its releases is from its period (`period_error`), a relay and the sink the time from the token's publication to
 //! their read of it (`hop`), and the sink the time from the source's stamp (`e2e`).
@@ -76,21 +76,22 @@ impl Task for Relay {
     }
 
     fn step(&mut self, r: &Release) {
-        let i = self.input.read_at(r.logical_ns);
-        let Some(t) = i.value.filter(|_| i.fresh) else {
-            return;
-        };
-        self.hop
-            .record(monotonic_ns().saturating_sub(t.header.publish_ns));
-        let _ = self.out.publish(RelayToken {
-            header: Header {
-                logical_ns: r.valid_from_ns,
-                origin_ns: t.header.origin_ns,
-                ..Default::default()
-            },
-            hops: t.hops + 1,
-            index: t.index,
-            reserved: 0,
+        // A queuing port: every token not yet forwarded, oldest first, so one its producer
+        // finished past its LET goes on at this release instead of being superseded. It keeps
+        // the logical time of the release that was due to forward it: late, never on time.
+        let (out, hop) = (&mut self.out, &mut self.hop);
+        self.input.drain_at(r.logical_ns, |t| {
+            hop.record(monotonic_ns().saturating_sub(t.header.publish_ns));
+            let _ = out.publish(RelayToken {
+                header: Header {
+                    logical_ns: valid_from_of_due_release(r, t.header.logical_ns),
+                    origin_ns: t.header.origin_ns,
+                    ..Default::default()
+                },
+                hops: t.hops + 1,
+                index: t.index,
+                reserved: 0,
+            });
         });
     }
 
@@ -106,6 +107,16 @@ impl Task for Relay {
     }
 }
 
+/// When the outputs of the release due to read a sample of logical time `logical` become
+/// valid: that of the first release at or after it, of the same task as `r` (periodic from
+/// `r`'s own release times), never later than `r`'s.
+fn valid_from_of_due_release(r: &Release, logical: u64) -> u64 {
+    let first = r.logical_ns - r.index * r.period_ns;
+    let n = logical.saturating_sub(first).div_ceil(r.period_ns);
+    let due = first + n * r.period_ns;
+    (due + (r.valid_from_ns - r.logical_ns)).min(r.valid_from_ns)
+}
+
 struct Sink {
     input: Reader<RelayToken>,
     last_index: Option<u64>,
@@ -117,21 +128,28 @@ struct Sink {
 
 impl Task for Sink {
     fn step(&mut self, r: &Release) {
-        let i = self.input.read_at(r.logical_ns);
-        let Some(t) = i.value.filter(|_| i.fresh) else {
-            return;
-        };
-        if self.last_index == Some(t.index) {
-            return;
-        }
-        let now = monotonic_ns();
-        if let Some(last) = self.last_index {
-            self.lost += t.index.saturating_sub(last + 1);
-        }
-        self.last_index = Some(t.index);
-        self.received += 1;
-        self.hop.record(now.saturating_sub(t.header.publish_ns));
-        self.e2e.record(now.saturating_sub(t.header.origin_ns));
+        // A queuing port, as the relay's: each token once, in order.
+        let Self {
+            input,
+            last_index,
+            received,
+            lost,
+            hop,
+            e2e,
+        } = self;
+        input.drain_at(r.logical_ns, |t| {
+            if last_index.is_some_and(|last| t.index <= last) {
+                return;
+            }
+            let now = monotonic_ns();
+            if let Some(last) = *last_index {
+                *lost += t.index - (last + 1);
+            }
+            *last_index = Some(t.index);
+            *received += 1;
+            hop.record(now.saturating_sub(t.header.publish_ns));
+            e2e.record(now.saturating_sub(t.header.origin_ns));
+        });
     }
 
     fn ports(&self) -> Vec<PortReport> {
@@ -187,4 +205,29 @@ fn main() -> std::process::ExitCode {
             .input::<RelayToken>("in"),
         )
         .main()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A relay released at 100 µs past each millisecond with a 100 µs LET: a token valid at
+    /// this release goes on with this release's stamp; one a period late keeps the stamp of
+    /// the release that was due to forward it; none is stamped later than this release.
+    #[test]
+    fn a_late_token_keeps_the_stamp_of_the_release_due_to_forward_it() {
+        let us = 1_000;
+        let r = Release {
+            index: 7,
+            logical_ns: 7_100 * us,
+            valid_from_ns: 7_200 * us,
+            period_ns: 1_000 * us,
+        };
+        assert_eq!(valid_from_of_due_release(&r, 7_100 * us), 7_200 * us);
+        assert_eq!(valid_from_of_due_release(&r, 7_050 * us), 7_200 * us);
+        assert_eq!(valid_from_of_due_release(&r, 6_100 * us), 6_200 * us);
+        assert_eq!(valid_from_of_due_release(&r, 6_050 * us), 6_200 * us);
+        assert_eq!(valid_from_of_due_release(&r, 5_101 * us), 6_200 * us);
+        assert_eq!(valid_from_of_due_release(&r, 0), 200 * us);
+    }
 }

@@ -431,8 +431,15 @@ impl<T: Message> Reader<T> {
     /// handed out, oldest first, each exactly once. A sample not yet valid at `t` stops the
     /// drain and is handed out by a later one, so the logical timeline is kept. Samples are
     /// queued by iceoryx2 (open the reader with a buffer that holds a release's worth); an
-    /// overflow evicts the oldest and counts as `dropped`. No allocation.
+    /// overflow evicts the oldest and counts as `dropped`. An awaited input
+    /// ([`Reader::await_producer`]) first takes what has arrived into the ring and waits for
+    /// the sample due at `t`, as a read does (its ring then bounds what a drain can still
+    /// hand out after a long stall). No allocation.
     pub fn drain_at(&mut self, t: u64, mut f: impl FnMut(&T)) -> usize {
+        if self.due.is_some() {
+            self.poll();
+            self.await_due(t);
+        }
         self.read_time_ns = t;
         let mut handed = 0;
         // Accepted earlier (by a drain that stopped at them, or by `read_at`) and still in the
