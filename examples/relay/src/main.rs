@@ -1,6 +1,6 @@
 //! Pass-through services for the scale and peers benchmarks: `relay-source` publishes a token at
 //! every release; `relay` forwards every token it has not yet forwarded, oldest first, one hop further;
-//! `relay-sink` takes each (both read queuing ports, `Reader::drain_at`). 64-byte messages (the 40-byte header and three words), so what is measured is skybus's
+//! `relay-sink` takes each (both read queuing ports: `ctx.queue`, `Reader::drain_at`). 64-byte messages (the 40-byte header and three words), so what is measured is skybus's
 //! cost, not the work. Each keeps histograms for the report: the source how far the interval
 //! between its releases is from its period (`period_error`), a relay and the sink the time from the token's publication to
 //! their read of it (`hop`), and the sink the time from the source's stamp (`e2e`).
@@ -183,7 +183,7 @@ fn main() -> std::process::ExitCode {
         .kind(
             Kind::new("relay", |ctx: &mut Context| {
                 Ok(Relay {
-                    input: ctx.reader("in")?,
+                    input: ctx.queue("in")?,
                     out: ctx.writer("out")?,
                     hop: LatencyHistogram::new(),
                 })
@@ -194,7 +194,7 @@ fn main() -> std::process::ExitCode {
         .kind(
             Kind::new("relay-sink", |ctx: &mut Context| {
                 Ok(Sink {
-                    input: ctx.reader("in")?,
+                    input: ctx.queue("in")?,
                     last_index: None,
                     received: 0,
                     lost: 0,

@@ -479,8 +479,11 @@ fn open_port<M: Message>(
         if !plan.externals_from_receipts {
             r.set_receipt_log(bus.receipt_log::<M>(&receipts).map_err(|e| e.to_string())?);
         }
-    } else if !queue {
-        r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
+    } else {
+        if !queue {
+            r.set_subsampling(spec.period_us > producer * crate::bus::qos::TASK_BUFFER as u64 / 2);
+        }
+        // A queuing port awaits as a sampling one does (`Reader::drain_at`).
         if spec.await_inputs {
             let (ws, wt) = &info.writer;
             if let Some(w) = plan

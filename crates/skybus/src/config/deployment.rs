@@ -335,10 +335,11 @@ pub struct TaskSpec {
     /// thread, one wake-up per period, in release order ([`super::group`]).
     #[serde(default)]
     pub group: Option<String>,
-    /// Its sampling inputs from periodic tasks are *awaited*: a read whose due sample (the one
+    /// Its inputs from periodic tasks are *awaited*: a read or drain whose due sample (the one
     /// the timeline says) has not arrived waits for it, up to the latest start that still meets
     /// this task's deadline (release + deadline − WCET budget). A late producer's token then
-    /// still arrives, where it would otherwise be replaced by its predecessor.
+    /// still arrives at this release, where a sampling port would otherwise read its
+    /// predecessor and a queuing port would take it at its next release.
     #[serde(default)]
     pub await_inputs: bool,
 }
