@@ -1,7 +1,7 @@
 //! The late watch: the flying services' task slots, handed by the launcher's health monitor to
 //! the platform monitor's threads (`exec::monitor`), which wake every half millisecond anyway. A thread that sees
 //! a release of any core past its deadline wakes the supervisor at once, so the health monitor
-//! looks at a runaway within about a millisecond of its deadline instead of at its next 5 ms
+//! looks at a runaway within about a millisecond of its deadline instead of at its next 25 ms
 //! tick, and again every millisecond while it stays late. No wake-up is added: the looks ride
 //! on the monitor's own. Every thread looks at every core.
 //!

@@ -20,7 +20,8 @@
 //!
 //! The platform monitor's threads wake the supervisor as soon as a release is past its
 //! deadline (`exec::late::LateWatch`), and every millisecond while it stays late, so a runaway is
-//! looked at about a millisecond after its deadline, not at the supervisor's next 5 ms tick.
+//! looked at about a millisecond after its deadline, not at the supervisor's next tick (25 ms in
+//! steady flight).
 
 use crate::config::Plan;
 use crate::exec::deadline::{RUNAWAY_BUDGETS, RUNAWAY_DEADLINES};

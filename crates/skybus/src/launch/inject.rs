@@ -30,6 +30,11 @@ impl Injector {
         }
     }
 
+    /// The logical time of the next fault due, if any.
+    pub fn next_at_ns(&self) -> Option<u64> {
+        self.pending.first().map(|f| f.at_ns)
+    }
+
     /// The faults due at logical time `t`, removed from the pending ones.
     pub fn due(&mut self, t: u64) -> Vec<InjectedFault> {
         let n = self.pending.iter().take_while(|f| f.at_ns <= t).count();

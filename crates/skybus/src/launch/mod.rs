@@ -7,6 +7,7 @@ pub mod align;
 pub mod collect;
 pub mod connect;
 pub mod enforcement;
+mod exits;
 pub mod expect;
 mod external;
 pub mod health;

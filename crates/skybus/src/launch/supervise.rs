@@ -1,6 +1,8 @@
 //! Supervision of a run whose services the launcher starts: a small state machine. The
 //! services are spawned, awaited until every one is READY, and told one epoch; then, every
-//! 5 ms until the logical end, the supervisor injects the faults that are due, resumes stopped
+//! 25 ms in steady flight and every 5 ms in transition ([`STEADY_TICK`], [`TICK`]; a child's
+//! exit and a late release wake it sooner) until the logical end, the supervisor injects the
+//! faults that are due, resumes stopped
 //! processes, checks health, forwards Ctrl-C, starts restarted incarnations once they are
 //! ready, reaps the dead and restarts them by their policy; services that do not stop at the
 //! end are terminated.
@@ -26,8 +28,16 @@ use std::time::Duration;
 const READY_TIMEOUT_NS: u64 = 20_000_000_000;
 /// How long after the logical end services may take to stop by themselves.
 const STOP_GRACE_NS: u64 = 10_000_000_000;
-/// The supervisor's period.
+/// The supervisor's period while anything is in transition: before the epoch and after the
+/// logical end, while an incarnation starts (its READY comes over a channel), a restart waits
+/// for its backoff or a stopped process for its SIGCONT.
 const TICK: Duration = Duration::from_millis(5);
+/// Its period in steady flight. Nothing it looks for then needs a sooner look: a child's exit
+/// wakes it at once (`launch::exits`), a release past its deadline too (the platform monitor's
+/// late watch), a fault's time is slept to exactly, and a heartbeat timeout is 500 ms at
+/// least. Each look costs about 50 µs of CPU on this VM, half of it the wake-up: at 5 ms the
+/// look was a sixth of the grouped peers pipeline's CPU per message.
+const STEADY_TICK: Duration = Duration::from_millis(25);
 
 /// Starts, supervises and stops the services of `plan` (written at `plan_path`).
 pub(super) fn supervise(
@@ -40,8 +50,10 @@ pub(super) fn supervise(
     ),
 ) -> Result<RunOutcome, LaunchError> {
     let mut s = Supervisor::spawn(plan, plan_path, opts)?;
-    // A late release wakes the loop before its tick (the platform monitor looks for one).
+    // A late release wakes the loop before its tick (the platform monitor looks for one), and
+    // so does a child's exit.
     late.wake_me();
+    let _exits = super::exits::ExitWatch::start(std::thread::current(), STEADY_TICK);
     s.health.set_late_watch(late.clone());
     s.wait_ready()?;
     let start = match choose_epoch(&plan.deployment, opts) {
@@ -76,7 +88,7 @@ pub(super) fn supervise(
             s.terminate_stuck();
             break;
         }
-        std::thread::park_timeout(TICK);
+        std::thread::park_timeout(s.until_next_look(monotonic_ns()));
     }
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -318,6 +330,26 @@ impl<'a> Supervisor<'a> {
             unsafe { libc::kill(pid as i32, libc::SIGKILL) };
             self.condemned.insert(key);
         }
+    }
+
+    /// How long the loop may sleep: [`STEADY_TICK`] in steady flight, [`TICK`] while anything
+    /// is in transition, and never past the next fault, SIGCONT or restart due.
+    fn until_next_look(&self, now: u64) -> Duration {
+        let steady = now >= self.epoch
+            && now + (STEADY_TICK.as_nanos() as u64) < self.epoch + self.end_ns
+            && !self.interrupted
+            && self.pending.is_empty()
+            && self.continues.is_empty()
+            && self.running.iter().flatten().all(|r| r.started);
+        let tick = if steady { STEADY_TICK } else { TICK }.as_nanos() as u64;
+        let due = self
+            .continues
+            .iter()
+            .map(|c| c.0)
+            .chain(self.pending.iter().map(|p| p.1))
+            .chain(self.injector.next_at_ns().map(|t| self.epoch + t));
+        let wait = due.fold(tick, |w, t| w.min(t.saturating_sub(now)));
+        Duration::from_nanos(wait)
     }
 
     fn service_of(&self, name: &str) -> Option<usize> {
