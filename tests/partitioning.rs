@@ -254,11 +254,11 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
     );
     // Under deadline the kernel throttles it at its budget; it is found running away within
     // three of its periods and restarted, and no other task of its core misses a deadline. A
-    // platform stall may still cost a release, and so may the restart: the autopilot's first
-    // read after the new incarnation built its ports connects to its publisher, which can take
-    // more than its 200 µs reservation and throttle it past its deadline (1-3 releases at
-    // about 3.1 s in roughly one attempt of four on this VM, `docs/partitioning.md`). So a run
-    // that lost any is flown again, at most five times.
+    // platform stall may still cost a release. (So did the restart, one attempt in four,
+    // before reservations reclaimed idle bandwidth: the autopilot's first read after the new
+    // incarnation built its ports connects to its publisher, which can take more than its
+    // 200 µs runtime; `docs/partitioning.md`.) So a run that lost any is flown again, at most
+    // five times.
     let mut attempt = 0;
     let dl = loop {
         attempt += 1;
