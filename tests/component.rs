@@ -332,12 +332,7 @@ fn a_deployment_of_user_binaries_only_gets_the_generic_report() {
         sink["counters"]["received"].as_u64().unwrap() > 100,
         "{sink}"
     );
-    let pipe = r["topics"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|t| t["name"] == "pipe.b")
-        .unwrap();
+    let pipe = topic(&r, "pipe.b");
     assert!(pipe["published"].as_u64().unwrap() > 100, "{pipe}");
     assert!(dir.join("record/pipe.b.csv").exists());
     // A flight bundle's table belongs to the flight bundle: without a flight service it is
@@ -622,21 +617,12 @@ fn an_awaited_input_waits_for_a_late_producers_token() {
         );
         serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
     };
-    let port = |r: &serde_json::Value| {
-        r["topics"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|p| p["name"] == "pipe.a")
-            .cloned()
-            .unwrap()
-    };
     let with = fly(true);
     assert!(
         task(&with, "t0")["misses"].as_u64().unwrap() >= 1,
         "the stop made no miss"
     );
-    let p = port(&with);
+    let p = topic(&with, "pipe.a");
     assert!(p["awaited"].as_u64().unwrap() >= 1, "{p}");
     assert_eq!(p["await_missed"], 0, "{p}");
     assert_eq!(
@@ -650,19 +636,13 @@ fn an_awaited_input_waits_for_a_late_producers_token() {
         |r: &serde_json::Value| task(r, "t2")["histograms"]["e2e"]["max"].as_f64().unwrap() / 1e3;
     assert!(e2e_max_ms(&with) < 100.0, "{}", task(&with, "t2"));
     let without = fly(false);
-    assert_eq!(port(&without)["awaited"], 0);
+    assert_eq!(topic(&without, "pipe.a")["awaited"], 0);
     let sink = task(&without, "t2");
     assert_eq!(sink["counters"]["lost"], 0, "{sink}");
     assert!(
         e2e_max_ms(&without) >= 100.0,
         "no token was a period late: {sink}"
     );
-    let filter_out = without["topics"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "pipe.b")
-        .cloned()
-        .unwrap();
+    let filter_out = topic(&without, "pipe.b");
     assert_eq!(filter_out["rejected"], 0, "{filter_out}");
 }

@@ -10,13 +10,12 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::thread::{JoinHandle, Thread};
+use std::thread::Thread;
 use std::time::Duration;
 
-/// A running exit watch; stopped (and detached) when dropped.
+/// A running exit watch (a detached thread); stopped when dropped.
 pub(super) struct ExitWatch {
     stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
 }
 
 impl ExitWatch {
@@ -24,19 +23,18 @@ impl ExitWatch {
     pub(super) fn start(supervisor: Thread, steady: Duration) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
-        let thread = std::thread::Builder::new()
+        // Not joined: it may be blocked until the launcher's next child exits. Without the
+        // thread the supervisor still looks at its tick.
+        let _ = std::thread::Builder::new()
             .name("exit-watch".into())
-            .spawn(move || watch(&supervisor, &flag, steady))
-            .ok();
-        Self { stop, thread }
+            .spawn(move || watch(&supervisor, &flag, steady));
+        Self { stop }
     }
 }
 
 impl Drop for ExitWatch {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
-        // Not joined: it may be blocked until the launcher's next child exits.
-        drop(self.thread.take());
     }
 }
 

@@ -36,7 +36,7 @@ const TICK: Duration = Duration::from_millis(5);
 /// wakes it at once (`launch::exits`), a release past its deadline too (the platform monitor's
 /// late watch), a fault's time is slept to exactly, and a heartbeat timeout is 500 ms at
 /// least. Each look costs about 50 µs of CPU on this VM, half of it the wake-up: at 5 ms the
-/// look was a sixth of the grouped peers pipeline's CPU per message.
+/// looks were about a seventh of the grouped peers pipeline's CPU (8 of 57 ticks in 6 s).
 const STEADY_TICK: Duration = Duration::from_millis(25);
 
 /// Starts, supervises and stops the services of `plan` (written at `plan_path`).
