@@ -19,7 +19,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::Thread;
 
 /// How often at most a late release wakes the supervisor.
-const LOOK_GAP_NS: u64 = 1_000_000;
+const LOOK_GAP_NS: u64 = 500_000;
 
 /// The pages to watch and whom to wake.
 #[derive(Default)]

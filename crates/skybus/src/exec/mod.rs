@@ -28,6 +28,7 @@ pub mod late;
 mod policy;
 pub use policy::Policy;
 pub mod monitor;
+pub mod poke;
 mod resync;
 pub mod rt;
 mod state;

@@ -279,9 +279,37 @@ fn computing(used_ns: u64, window_ns: u64, budget_ns: u64) -> bool {
     used_ns > budget_ns.max(window_ns / 2)
 }
 
-/// Per incarnation and task slot seen past its deadline: (that release, its thread's CPU time
-/// then, when).
-type Late = HashMap<(usize, u32, usize), (u64, u64, u64)>;
+/// Under the deadline policy, the age in deadlines from which a release still running is a
+/// runaway once its thread has used [`RUNAWAY_BUDGETS`] budgets since it was first seen late.
+/// Reclaiming its core's idle bandwidth, a healthy step that overran once (a page fault, a new
+/// connection mapped after a peer's restart) by several budgets ends within its first
+/// deadlines; a step that never returns runs a burst of about 0.4 ms every 1-2 ms here (the
+/// kernel charges a reclaiming reservation a fraction of what it runs), and a throttled one
+/// that reclaims nothing owes the kernel what it ran past its budget at its tick, which the
+/// kernel's books show (at [`RUNAWAY_DEADLINES`]).
+const RUNAWAY_RESERVED_DEADLINES: u64 = 2;
+
+/// A release seen past its deadline.
+struct LateRelease {
+    /// The release (its `running_since_ns`).
+    release: u64,
+    /// Its thread's CPU time when it was first seen late.
+    first_ns: u64,
+    /// When it was first seen late.
+    at: u64,
+}
+
+/// Whether a reservation's release `age_ns` old (the core's stalls taken out), whose thread
+/// used `used_ns` of CPU since it was first seen late, ran through [`RUNAWAY_BUDGETS`]
+/// budgets: a runaway. The kernel throttles a reservation between its bursts, so it never
+/// computes most of the time, as [`computing`] asks of a SCHED_FIFO one.
+fn ran_through_budgets(age_ns: u64, used_ns: u64, deadline_ns: u64, budget_ns: u64) -> bool {
+    age_ns >= RUNAWAY_RESERVED_DEADLINES * deadline_ns
+        && used_ns >= u64::from(RUNAWAY_BUDGETS) * budget_ns
+}
+
+/// Per incarnation and task slot, its release in progress seen past its deadline.
+type Late = HashMap<(usize, u32, usize), LateRelease>;
 
 /// The runtime a SCHED_DEADLINE thread has left in its current period by the kernel's books
 /// (`dl.runtime` of `/proc/<pid>/task/<tid>/sched`, on kernels with scheduler debugging), ns:
@@ -367,30 +395,37 @@ fn running_away(
             return Some(throttled(owed));
         }
     }
+    // What the thread ran until the last look's poke; poked now, until now at the next.
     let cpu = thread_cpu_ns(pid, tid)?;
-    match late.get(&key) {
-        Some(&(seen, first, at)) if seen == release => {
-            let used = cpu.saturating_sub(first).saturating_sub(stalled(at));
-            // At least this much past its budget: the release used `used` since, and no more
-            // than its budget is its own.
-            if reserved.is_some() && long_late && used.saturating_sub(budget) >= limit {
-                return Some(throttled(used - budget));
-            }
-            if now < at + RUNAWAY_WINDOW_NS {
-                return None;
-            }
-            computing(used, now - at, budget).then(|| Unhealthy::Runaway {
-                task: slot.name.get(),
-                late_ns: now - release - deadline,
-                cpu_ns: used,
-                budget_ns: budget,
-            })
-        }
+    crate::exec::poke::poke(pid, tid);
+    let seen = match late.get(&key) {
+        Some(seen) if seen.release == release => seen,
         _ => {
-            late.insert(key, (release, cpu, now));
-            None
+            let seen = LateRelease {
+                release,
+                first_ns: cpu,
+                at: now,
+            };
+            late.insert(key, seen);
+            return None;
         }
+    };
+    let at = seen.at;
+    let used = cpu.saturating_sub(seen.first_ns).saturating_sub(stalled(at));
+    let runaway = || Unhealthy::Runaway {
+        task: slot.name.get(),
+        late_ns: now - release - deadline,
+        cpu_ns: used,
+        budget_ns: budget,
+    };
+    let age = now.saturating_sub(release).saturating_sub(stalled(release));
+    if reserved.is_some() && ran_through_budgets(age, used, deadline, budget) {
+        return Some(runaway());
     }
+    if now < at + RUNAWAY_WINDOW_NS {
+        return None;
+    }
+    computing(used, now - at, budget).then(runaway)
 }
 
 #[cfg(test)]
@@ -426,6 +461,21 @@ mod tests {
         assert!(
             !computing(0, 80 * MS, 50_000),
             "throttled for a whole tick's overrun"
+        );
+    }
+
+    #[test]
+    fn a_reservation_two_deadlines_late_through_three_budgets_ran_away() {
+        const US: u64 = 1_000;
+        let (deadline, budget) = (1_000 * US, 50 * US);
+        assert!(ran_through_budgets(2_100 * US, 160 * US, deadline, budget));
+        assert!(
+            !ran_through_budgets(1_900 * US, 1_000 * US, deadline, budget),
+            "a step that overran once by a millisecond may still end in its second deadline"
+        );
+        assert!(
+            !ran_through_budgets(5_000 * US, 140 * US, deadline, budget),
+            "throttled to under three budgets since it was seen late"
         );
     }
 

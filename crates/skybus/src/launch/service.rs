@@ -359,6 +359,7 @@ pub fn run(manifest: &Manifest, build: TaskBuilder) -> ExitCode {
 fn run_service(manifest: &Manifest, build: TaskBuilder) -> Result<ExitCode, String> {
     // Before any thread: SIGXCPU (a reservation's overrun) reaches deadline task threads only.
     crate::exec::deadline::prepare_process();
+    crate::exec::poke::install();
     install_stop_handlers();
     let args = parse_args()?;
     let text = std::fs::read_to_string(&args.plan).map_err(|e| format!("{}: {e}", args.plan))?;
