@@ -252,8 +252,8 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         fifo.filter_exits.len() >= 2,
         "the runaway was not restarted: {fifo:?}"
     );
-    // Under deadline the kernel throttles it at its budget; it is found running away within
-    // three of its periods and restarted, and no other task of its core misses a deadline. A
+    // Under deadline the kernel throttles it at its budget (once its idle bandwidth is
+    // spent); it is found running away within three of its periods and restarted, and no other task of its core misses a deadline. A
     // platform stall may still cost a release. (So did the restart, one attempt in four,
     // before reservations reclaimed idle bandwidth: the autopilot's first read after the new
     // incarnation built its ports connects to its publisher, which can take more than its
@@ -309,16 +309,15 @@ fn a_runaway_task_costs_no_other_task_of_its_core_a_deadline_under_the_deadline_
         "{dl:?}"
     );
     assert_eq!(dl.filter_exits.len(), 2, "restarted once: {dl:?}");
-    // Found by its budget, about ten of its periods after its release: the kernel charges a
-    // reservation's CPU time at its next scheduling event (the 4 ms tick, HZ=250 and no
-    // HRTICK_DL here, or sooner when the core's platform monitor preempts it); the health
-    // monitor, woken by the platform monitor when the release is late, reads the kernel's
-    // books (the runtime it owes, or the CPU time it used since) and acts once the release is
-    // ten deadlines old (a healthy step that overran once is late as long as it owes):
-    // 10.2-10.9 ms measured. The kernel's SIGXCPU, taken only when the throttled thread runs
-    // again, may end it first. Restarted at once from its checkpoint, so the autopilot holds
-    // its last rate and the capture ends close to the fault-free one. The bound leaves room
-    // for platform stalls of 10 ms.
+    // Found by its budget within three of its periods: the health monitor, woken by the
+    // platform monitor when the release is late, pokes the runaway's thread so that the
+    // kernel accounts what it ran (it charges at its 4 ms tick otherwise, HZ=250 and no
+    // HRTICK_DL here), and a release two deadlines old that ran through three budgets since it
+    // was seen late is a runaway: 2.1-2.9 ms measured. A runaway the kernel throttled for
+    // long is found by its debt in the kernel's books at ten deadlines, and the kernel's
+    // SIGXCPU, taken only when the throttled thread runs again, may end it first. Restarted at
+    // once from its checkpoint, so the autopilot holds its last rate and the capture ends
+    // close to the fault-free one. The bound leaves room for platform stalls of 10 ms.
     assert!(
         dl.found_after_s < 0.06,
         "found after {} s: {dl:?}",

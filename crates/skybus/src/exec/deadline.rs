@@ -17,10 +17,10 @@
 //! The kernel charges an overrun at its next scheduling event (another task's wake-up, or the
 //! tick) and throttles the runaway for about (charge / budget) periods, and the signal is taken
 //! only when the thread runs again: alone, this handler found a runaway 5–85 ms after its
-//! release. The launcher's health monitor reads the kernel's debt (`dl.runtime`) instead and
-//! finds it at the same age, ten deadlines (`launch/health.rs`); the handler is the fallback
-//! when it cannot.
-//!
+//! release. The launcher's health monitor finds it sooner, by the CPU time the thread ran
+//! through (it pokes the thread so that the kernel charges it at once, `exec::poke`), or by
+//! the kernel's debt (`dl.runtime`) at ten deadlines (`launch/health.rs`); the handler is the
+//! fallback when it cannot.
 //! The kernel charges runtime at the scheduler tick unless `HRTICK_DL` is set, so a runaway
 //! gets up to one tick (1–4 ms) beyond its runtime at once, repaid by a longer throttle (the
 //! platform monitor's reservation on a partitioned core makes the kernel charge sooner when

@@ -1,8 +1,8 @@
 //! The late watch: the flying services' task slots, handed by the launcher's health monitor to
 //! the platform monitor's threads (`exec::monitor`), which wake every half millisecond anyway. A thread that sees
 //! a release of any core past its deadline wakes the supervisor at once, so the health monitor
-//! looks at a runaway within about a millisecond of its deadline instead of at its next 25 ms
-//! tick, and again every millisecond while it stays late. No wake-up is added: the looks ride
+//! looks at a runaway within about half a millisecond of its deadline instead of at its next
+//! 25 ms tick, and again every half millisecond while it stays late. No wake-up is added: the looks ride
 //! on the monitor's own. Every thread looks at every core.
 //!
 //! The supervisor is an ordinary thread, and a runaway on its CPU starves it: SCHED_FIFO and
@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicI32, AtomicU64, AtomicUsize};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::Thread;
 
-/// How often at most a late release wakes the supervisor.
+/// How often at most a late release wakes the supervisor: each of the monitor's wake-ups.
 const LOOK_GAP_NS: u64 = 500_000;
 
 /// The pages to watch and whom to wake.
@@ -91,7 +91,7 @@ impl LateWatch {
     }
 
     /// One look by core `own`'s monitor thread at `now`: if a release on any core is past its
-    /// deadline and the supervisor was not woken in the last millisecond (`LOOK_GAP_NS`),
+    /// deadline and the supervisor was not woken in the last half millisecond (`LOOK_GAP_NS`),
     /// wakes it, after moving it onto core `own` if the late release is on another core. Returns whether it
     /// woke it. Atomic loads, a lock it only tries, and on a late release `sched_setaffinity`
     /// once per move.
@@ -218,7 +218,7 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     #[test]
-    fn a_release_past_its_deadline_wakes_the_supervisor_once_a_millisecond() {
+    fn a_release_past_its_deadline_wakes_the_supervisor_once_a_half_millisecond() {
         let Some((own, other)) = two_cpus() else {
             eprintln!("note: one CPU allowed here: nothing to move the supervisor between");
             return;
@@ -241,10 +241,10 @@ mod tests {
             cpu, own as i32,
             "the supervisor woke on the core it was moved to"
         );
-        // Still late: again only a millisecond later.
-        assert!(!watch.look(own, 101 * MS + 500_000));
+        // Still late: again only half a millisecond later.
+        assert!(!watch.look(own, 101 * MS + 400_000));
         // The late CPU's own monitor wakes it but leaves it where it is.
-        assert!(watch.look(other, 102 * MS + 1));
+        assert!(watch.look(other, 101 * MS + 500_001));
         assert_eq!(watch.moved_to(), Some(own));
         // A page that is not flying is not watched.
         m.get().state.store(0, Relaxed);

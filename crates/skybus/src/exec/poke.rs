@@ -52,7 +52,14 @@ pub fn install() {
 pub fn poke(pid: u32, tid: u64) -> bool {
     // SAFETY: tgkill with a process and thread id; the thread must belong to the process,
     // so a reused id of another process is never signalled.
-    unsafe { libc::syscall(libc::SYS_tgkill, pid as libc::pid_t, tid as libc::pid_t, POKE_SIGNAL) == 0 }
+    unsafe {
+        libc::syscall(
+            libc::SYS_tgkill,
+            pid as libc::pid_t,
+            tid as libc::pid_t,
+            POKE_SIGNAL,
+        ) == 0
+    }
 }
 
 #[cfg(test)]

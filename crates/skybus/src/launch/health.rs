@@ -6,22 +6,27 @@
 //! monitor first saw it late, and more than its whole budget. The supervisor then acts by the
 //! health table.
 //!
-//! The runaway check is what finds a task that never returns under SCHED_FIFO in milliseconds
-//! instead of a heartbeat timeout. It cannot be fooled by the host: a vCPU the hypervisor took
-//! gives its thread no CPU time (`/proc/…/schedstat` runs on the scheduler's task clock, which
-//! leaves stolen time out where the kernel has paravirtual steal accounting; the platform
-//! monitor's stalls are taken out too), and a task preempted by higher priorities gets none
-//! either; only a release that is computing past its deadline is charged. Under SCHED_DEADLINE
-//! a runaway is throttled to its budget per period, so it does not compute most of the time;
-//! there the kernel's own books on the reservation find it (`/proc/…/sched`: its runtime
-//! overdrawn by two budgets or more while it is throttled, ten deadlines after its release),
-//! and a reservation that overran once and finishes late is a miss, not a runaway. The kernel's
-//! SIGXCPU finds it too (`exec::deadline`), but only when the throttled thread runs again.
+//! The runaway check is what finds a task that never returns in milliseconds instead of a
+//! heartbeat timeout. It cannot be fooled by the host: a vCPU the hypervisor took gives its
+//! thread no CPU time (`/proc/…/schedstat` runs on the scheduler's task clock, which leaves
+//! stolen time out where the kernel has paravirtual steal accounting; the platform monitor's
+//! stalls are taken out too), and a task preempted by higher priorities gets none either; only
+//! a release that is computing past its deadline is charged. The scheduler accounts a
+//! computing thread only at its own events (its 4 ms tick here), so at every look at a late
+//! release the monitor pokes its thread (`exec::poke`), and the next look reads what it ran
+//! until then. Under SCHED_DEADLINE a runaway is throttled between its bursts, so it does not
+//! compute most of the time; there a release two deadlines old whose thread ran through
+//! [`RUNAWAY_BUDGETS`] budgets since it was seen late is a runaway, and the kernel's own books
+//! on the reservation (`/proc/…/sched`: its runtime overdrawn by two budgets or more, ten
+//! deadlines after its release) find one that the kernel throttled for long after a tick's
+//! overrun. A reservation that overran once and finishes late is a miss, not a runaway. The
+//! kernel's SIGXCPU finds it too (`exec::deadline`), but only when the throttled thread runs
+//! again.
 //!
 //! The platform monitor's threads wake the supervisor as soon as a release is past its
-//! deadline (`exec::late::LateWatch`), and every millisecond while it stays late, so a runaway is
-//! looked at about a millisecond after its deadline, not at the supervisor's next tick (25 ms in
-//! steady flight).
+//! deadline (`exec::late::LateWatch`), and every half millisecond while it stays late, so a
+//! runaway is looked at within about half a millisecond of its deadline, not at the
+//! supervisor's next tick (25 ms in steady flight).
 
 use crate::config::Plan;
 use crate::exec::deadline::{RUNAWAY_BUDGETS, RUNAWAY_DEADLINES};
@@ -52,7 +57,8 @@ pub enum Unhealthy {
         per_second: u64,
     },
     /// A release of the task is running past its deadline and used more CPU than its budget
-    /// since it was first seen late: it is overrunning its budget (or never returns).
+    /// since it was first seen late (most of the time, or, a reservation two deadlines late,
+    /// [`RUNAWAY_BUDGETS`] budgets): it is overrunning its budget (or never returns).
     Runaway {
         /// The task.
         task: String,
@@ -64,9 +70,7 @@ pub enum Unhealthy {
         budget_ns: u64,
     },
     /// A release of the task, a SCHED_DEADLINE reservation, is still running ten deadlines
-    /// after it began and has run through [`RUNAWAY_BUDGETS`] budgets: the kernel's books show
-    /// it throttled owing two budgets or more, or its thread used three budgets since it was
-    /// seen late.
+    /// after it began, and the kernel's books show it throttled owing two budgets or more.
     Throttled {
         /// The task.
         task: String,
@@ -339,18 +343,20 @@ fn parse_reservation(text: &str) -> Option<i64> {
 }
 
 /// The runaway check of one task: its release in progress is past its deadline, and
-/// - under the deadline policy, it is still running [`RUNAWAY_DEADLINES`] deadlines after its
-///   release, and the kernel's books show it throttled owing two budgets or more, or its
-///   thread used [`RUNAWAY_BUDGETS`] budgets since the release was first seen late. Not
-///   sooner: a healthy step that overran once (a page fault, a new connection mapped after a
-///   peer's restart) is throttled owing the same and late for as many periods as it owes, and
-///   taking it for a runaway at the first look restarted a healthy filter in a CI run;
+/// - under the deadline policy, it is [`RUNAWAY_RESERVED_DEADLINES`] deadlines old and its
+///   thread used [`RUNAWAY_BUDGETS`] budgets since it was first seen late, or it is
+///   [`RUNAWAY_DEADLINES`] deadlines old and the kernel's books show it throttled owing two
+///   budgets or more. Not at the first look by the books: a healthy step that overran once (a
+///   page fault, a new connection mapped after a peer's restart) is throttled owing the same
+///   and late for as many periods as it owes, and taking it for a runaway at the first look
+///   restarted a healthy filter in a CI run (before reservations reclaimed idle bandwidth);
 /// - under either policy, it was past its deadline at an earlier look too, at least
 ///   [`RUNAWAY_WINDOW_NS`] before, and its thread computed more than the task's budget and
 ///   most of the time in between.
 ///
-/// What the platform monitor saw the core stalled meanwhile is taken out of both, for a host
-/// whose kernel charges stolen time to the thread that was running.
+/// The thread is poked at every such look, so its CPU time is read as of the look before. What
+/// the platform monitor saw the core stalled meanwhile is taken out, for a host whose kernel
+/// charges stolen time to the thread that was running.
 fn running_away(
     late: &mut Late,
     slot: &status::TaskSlot,
@@ -411,7 +417,9 @@ fn running_away(
         }
     };
     let at = seen.at;
-    let used = cpu.saturating_sub(seen.first_ns).saturating_sub(stalled(at));
+    let used = cpu
+        .saturating_sub(seen.first_ns)
+        .saturating_sub(stalled(at));
     let runaway = || Unhealthy::Runaway {
         task: slot.name.get(),
         late_ns: now - release - deadline,
