@@ -12,7 +12,8 @@
 //! thread joins its core's partition by writing its thread id to `tasks`.
 //!
 //! cgroup v2 partitions (`cpuset.cpus.partition = root`) are not used: a v2 partition takes its
-//! CPUs from every process outside it (a box must keep one for the rest), and threads of a
+//! CPUs from every process outside it (the root keeps one, which every other process of the
+//! box then shares with that core's tasks), and threads of a
 //! process join other cgroups only inside a threaded subtree, whose domain controller (memory)
 //! then covers all of it, so per-core partitions and a memory limit per service exclude each
 //! other.
