@@ -65,6 +65,7 @@ pub fn poke(pid: u32, tid: u64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::os::unix::thread::JoinHandleExt;
     use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
     use std::sync::{mpsc, Arc};
     use std::time::Duration;
@@ -80,58 +81,66 @@ mod tests {
             .unwrap()
     }
 
-    /// Looks every 2 ms, 50 times, at a spinning thread's `schedstat`, poking it before each
-    /// look or not; how many of the looks saw it grow.
-    fn looks_that_grew(pid: u32, tid: u64, poking: bool) -> u32 {
-        let mut last = schedstat_ns(tid);
-        let mut grew = 0;
-        for _ in 0..50 {
-            if poking {
-                assert!(poke(pid, tid), "tgkill refused");
-            }
-            std::thread::sleep(Duration::from_millis(2));
-            let now = schedstat_ns(tid);
-            grew += u32::from(now > last);
-            last = now;
-        }
-        grew
+    /// How far a spinning thread's `schedstat` lags its CPU time (its own clock, read fresh
+    /// from this process; that read also brings `schedstat` up to date, so each look's lag is
+    /// at most the time since the one before), over 50 looks 2 ms apart, poking it 200 µs
+    /// before each look or not: the median, ns.
+    fn median_lag_ns(pid: u32, tid: u64, clock: libc::clockid_t, poking: bool) -> u64 {
+        let mut lags: Vec<u64> = (0..50)
+            .map(|_| {
+                std::thread::sleep(Duration::from_micros(1_800));
+                if poking {
+                    assert!(poke(pid, tid), "tgkill refused");
+                }
+                std::thread::sleep(Duration::from_micros(200));
+                let shown = schedstat_ns(tid);
+                let mut ts = libc::timespec {
+                    tv_sec: 0,
+                    tv_nsec: 0,
+                };
+                // SAFETY: a valid clock id of a live thread of this process, a valid timespec.
+                unsafe { libc::clock_gettime(clock, &mut ts) };
+                let ran = ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64;
+                ran.saturating_sub(shown)
+            })
+            .collect();
+        lags.sort_unstable();
+        lags[lags.len() / 2]
     }
 
-    /// A spinning SCHED_FIFO thread alone on its core is charged only at its tick (4 ms at
-    /// HZ=250), so unpoked its `schedstat` grows at about every other 2 ms look; poked before
-    /// each look, at every one.
+    /// A spinning thread is charged only at its own scheduling events (its tick: 4 ms at
+    /// HZ=250), so unpoked what another process reads of it lags what it ran by up to the
+    /// time since the last event; poked, by the time since the poke. A stall of its vCPU
+    /// gives it no CPU time, so it can only shorten the lag, poked or not.
     #[test]
     fn a_poked_thread_shows_the_cpu_time_it_has_run() {
         install();
-        let (cores, pid) = (crate::exec::rt::cpu_set([0]), std::process::id());
         let stop = Arc::new(AtomicBool::new(false));
         let (tx, rx) = mpsc::channel();
         let spinner = {
             let stop = stop.clone();
             std::thread::spawn(move || {
-                let fifo = crate::exec::rt::set_fifo(10).is_ok()
-                    // SAFETY: gettid has no preconditions.
-                    && crate::exec::rt::set_thread_affinity(unsafe { libc::gettid() }, &cores);
                 // SAFETY: gettid has no preconditions.
-                tx.send((unsafe { libc::gettid() } as u64, fifo)).unwrap();
+                tx.send(unsafe { libc::gettid() } as u64).unwrap();
                 while !stop.load(Relaxed) {
                     std::hint::spin_loop();
                 }
             })
         };
-        let (tid, fifo) = rx.recv().unwrap();
-        std::thread::sleep(Duration::from_millis(10));
-        let unpoked = looks_that_grew(pid, tid, false);
-        let poked = looks_that_grew(pid, tid, true);
+        let tid = rx.recv().unwrap();
+        let mut clock: libc::clockid_t = 0;
+        // SAFETY: the pthread of a live thread; a valid out pointer.
+        let got = unsafe { libc::pthread_getcpuclockid(spinner.as_pthread_t(), &mut clock) };
+        assert_eq!(got, 0, "no CPU clock for the spinner");
+        let pid = std::process::id();
+        let unpoked = median_lag_ns(pid, tid, clock, false);
+        let poked = median_lag_ns(pid, tid, clock, true);
         stop.store(true, Relaxed);
         spinner.join().unwrap();
-        eprintln!("schedstat grew at {unpoked} of 50 looks unpoked, {poked} poked");
+        eprintln!("schedstat lags the spinner's clock by {unpoked} ns unpoked, {poked} ns poked (medians)");
         assert!(!poke(pid, u64::from(u32::MAX >> 2)), "no such thread");
-        if !fifo {
-            eprintln!("note: no SCHED_FIFO here: other threads preempt the spinner too");
-            return;
-        }
-        // A host stall may take a look's whole 2 ms from the spinner.
-        assert!(poked >= 45, "the reading grew at {poked} of 50 poked looks");
+        // Poked 200 µs before the look: a lag of a millisecond means the poke did nothing
+        // (unpoked, it is the 2 ms since the last look, less the ticks and preemptions).
+        assert!(poked < 1_000_000, "{poked} ns stale after a poke");
     }
 }

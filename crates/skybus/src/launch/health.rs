@@ -287,8 +287,8 @@ fn computing(used_ns: u64, window_ns: u64, budget_ns: u64) -> bool {
 /// runaway once its thread has used [`RUNAWAY_BUDGETS`] budgets since it was first seen late.
 /// Reclaiming its core's idle bandwidth, a healthy step that overran once (a page fault, a new
 /// connection mapped after a peer's restart) by several budgets ends within its first
-/// deadlines; a step that never returns runs a burst of about 0.4 ms every 1-2 ms here (the
-/// kernel charges a reclaiming reservation a fraction of what it runs), and a throttled one
+/// deadlines; a step that never returns ran bursts of about 0.4 ms every 1-2 ms here, unpoked
+/// (the kernel charges a reclaiming reservation a fraction of what it runs), and a throttled one
 /// that reclaims nothing owes the kernel what it ran past its budget at its tick, which the
 /// kernel's books show (at [`RUNAWAY_DEADLINES`]).
 const RUNAWAY_RESERVED_DEADLINES: u64 = 2;
