@@ -186,7 +186,6 @@ fn a_fault_that_names_nothing_is_refused_before_anything_starts() {
 #[test]
 fn an_overrunning_task_is_found_and_restarted() {
     let _turn = exclusive();
-    let dir = scratch("inject-overrun");
     // One miss in a row is an overrun here, so the injected 5 ms spin in the 1 ms filter is one.
     let text = default_toml().replacen(
         "name = \"gyro-filter\"\n",
@@ -194,26 +193,41 @@ fn an_overrunning_task_is_found_and_restarted() {
         1,
     );
     assert!(text.contains("max_consecutive_misses"));
-    let cfg = write_deployment(&dir, "overrun.toml", &text);
-    run_ok(
-        skybus()
-            .args(["run", "--quiet", "--duration", "4", "--out"])
-            .arg(&dir)
-            .arg(&cfg)
-            .args(["--inject", "overrun:filter:5000@2"]),
-    );
-    let r = report(&dir);
     // (A platform stall may make an earlier miss an overrun too; the injected one must be seen.)
     // Either as the miss, or, when the health monitor looks while the spin still computes past
     // the deadline (it looks within about a millisecond of a late release), as a budget
     // overrun: what it is, found before the step ends.
-    let found = ["deadline_miss", "budget_overrun"].iter().any(|kind| {
-        events(&r, "gyro-filter", kind).iter().any(|e| {
-            let t = e["logical_s"].as_f64().unwrap();
-            e["task"] == "filter" && (2.0..2.2).contains(&t)
+    let found = |r: &serde_json::Value| {
+        ["deadline_miss", "budget_overrun"].iter().any(|kind| {
+            events(r, "gyro-filter", kind).iter().any(|e| {
+                let t = e["logical_s"].as_f64().unwrap();
+                e["task"] == "filter" && (2.0..2.2).contains(&t)
+            })
         })
-    });
-    assert!(found, "{}", r["health"]);
+    };
+    let mut attempt = 0;
+    let r = loop {
+        attempt += 1;
+        let dir = scratch(&format!("inject-overrun-{attempt}"));
+        let cfg = write_deployment(&dir, "overrun.toml", &text);
+        run_ok(
+            skybus()
+                .args(["run", "--quiet", "--duration", "4", "--out"])
+                .arg(&dir)
+                .arg(&cfg)
+                .args(["--inject", "overrun:filter:5000@2"]),
+        );
+        let r = report(&dir);
+        // The spin runs by the clock: a host that takes the filter's vCPU meanwhile gives it
+        // no CPU time to be found by, and its miss is the platform's (seen once in CI: a
+        // 7.7 ms stall of CPU 0 at 2.001 s). Rightly blamed on nobody; flown again.
+        let stalled = task(&r, "filter")["misses_in_stalls"].as_u64().unwrap_or(0) > 0;
+        if found(&r) || !stalled || attempt == 3 {
+            break r;
+        }
+        eprintln!("note: attempt {attempt}: the overrun fell in a platform stall; flying again");
+    };
+    assert!(found(&r), "{}", r["health"]);
     assert!(
         !events(&r, "gyro-filter", "restarted").is_empty(),
         "{}",
