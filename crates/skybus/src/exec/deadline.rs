@@ -139,13 +139,9 @@ fn past_its_deadline(started: u64) -> bool {
 /// that every thread spawned from it blocks it too and only deadline task threads (which
 /// unblock it in [`reserve`]) receive it. Call first in a service's `main`, before any thread.
 pub fn prepare_process() {
-    // SAFETY: a zeroed sigaction with a plain handler; sigset operations on local sets.
+    super::rt::set_signal_handler(libc::SIGXCPU, on_sigxcpu);
+    // SAFETY: sigset operations on a local set.
     unsafe {
-        let mut sa: libc::sigaction = core::mem::zeroed();
-        sa.sa_sigaction = on_sigxcpu as *const () as usize;
-        sa.sa_flags = libc::SA_RESTART;
-        libc::sigemptyset(&mut sa.sa_mask);
-        libc::sigaction(libc::SIGXCPU, &sa, core::ptr::null_mut());
         let mut set: libc::sigset_t = core::mem::zeroed();
         libc::sigemptyset(&mut set);
         libc::sigaddset(&mut set, libc::SIGXCPU);

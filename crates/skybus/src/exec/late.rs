@@ -1,9 +1,9 @@
 //! The late watch: the flying services' task slots, handed by the launcher's health monitor to
-//! the platform monitor's threads (`exec::monitor`), which wake every half millisecond anyway. A thread that sees
-//! a release of any core past its deadline wakes the supervisor at once, so the health monitor
-//! looks at a runaway within about half a millisecond of its deadline instead of at its next
-//! 25 ms tick, and again every half millisecond while it stays late. No wake-up is added: the looks ride
-//! on the monitor's own. Every thread looks at every core.
+//! the platform monitor's threads (`exec::monitor`), which wake every half millisecond anyway.
+//! A thread that sees a release of any core past its deadline wakes the supervisor at once, so
+//! the health monitor looks at a runaway within about half a millisecond of its deadline
+//! instead of at its next 25 ms tick, and again every half millisecond while it stays late. No
+//! wake-up is added: the looks ride on the monitor's own. Every thread looks at every core.
 //!
 //! The supervisor is an ordinary thread, and a runaway on its CPU starves it: SCHED_FIFO and
 //! SCHED_DEADLINE outrank it, the kernel's fair server lets it run 50 ms a second, and under the
@@ -92,8 +92,8 @@ impl LateWatch {
 
     /// One look by core `own`'s monitor thread at `now`: if a release on any core is past its
     /// deadline and the supervisor was not woken in the last half millisecond (`LOOK_GAP_NS`),
-    /// wakes it, after moving it onto core `own` if the late release is on another core. Returns whether it
-    /// woke it. Atomic loads, a lock it only tries, and on a late release `sched_setaffinity`
+    /// wakes it, after moving it onto core `own` if the late release is on another core.
+    /// Returns whether it woke it. Atomic loads, a lock it only tries, and on a late release `sched_setaffinity`
     /// once per move.
     pub fn look(&self, own: usize, now: u64) -> bool {
         if now < self.woken_ns.load(Relaxed) + LOOK_GAP_NS {

@@ -25,25 +25,25 @@
 pub const POKE_SIGNAL: libc::c_int = libc::SIGURG;
 
 extern "C" fn on_poke(_: libc::c_int) {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime is async-signal-safe; a valid timespec. The read itself is the
-    // point: the kernel updates the calling thread's runtime to answer it.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    // clock_gettime is async-signal-safe. The read itself is the point: the kernel updates the
+    // calling thread's runtime to answer it.
+    crate::time::clock_ns(libc::CLOCK_THREAD_CPUTIME_ID);
 }
 
 /// Installs the poke's handler for the process (a service's `main`, before its task threads).
 pub fn install() {
-    // SAFETY: a zeroed sigaction with a plain handler that only reads a clock.
-    unsafe {
-        let mut sa: libc::sigaction = core::mem::zeroed();
-        sa.sa_sigaction = on_poke as *const () as usize;
-        sa.sa_flags = libc::SA_RESTART;
-        libc::sigemptyset(&mut sa.sa_mask);
-        libc::sigaction(POKE_SIGNAL, &sa, core::ptr::null_mut());
-    }
+    super::rt::set_signal_handler(POKE_SIGNAL, on_poke);
+}
+
+/// CPU time thread `tid` of process `pid` has run, ns, as another process reads it (the first
+/// field of its `schedstat`): as of the thread's last scheduling event or poke.
+pub fn thread_cpu_ns(pid: u32, tid: u64) -> Option<u64> {
+    std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/schedstat"))
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
 }
 
 /// Pokes thread `tid` of process `pid`: its CPU time is brought up to date as soon as it next
@@ -70,17 +70,6 @@ mod tests {
     use std::sync::{mpsc, Arc};
     use std::time::Duration;
 
-    /// CPU time of thread `tid` of this process, as another process reads it.
-    fn schedstat_ns(tid: u64) -> u64 {
-        std::fs::read_to_string(format!("/proc/self/task/{tid}/schedstat"))
-            .unwrap()
-            .split_whitespace()
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap()
-    }
-
     /// How far a spinning thread's `schedstat` lags its CPU time (its own clock, read fresh
     /// from this process; that read also brings `schedstat` up to date, so each look's lag is
     /// at most the time since the one before), over 50 looks 2 ms apart, poking it 200 µs
@@ -93,15 +82,8 @@ mod tests {
                     assert!(poke(pid, tid), "tgkill refused");
                 }
                 std::thread::sleep(Duration::from_micros(200));
-                let shown = schedstat_ns(tid);
-                let mut ts = libc::timespec {
-                    tv_sec: 0,
-                    tv_nsec: 0,
-                };
-                // SAFETY: a valid clock id of a live thread of this process, a valid timespec.
-                unsafe { libc::clock_gettime(clock, &mut ts) };
-                let ran = ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64;
-                ran.saturating_sub(shown)
+                let shown = thread_cpu_ns(pid, tid).expect("the spinner's schedstat");
+                crate::time::clock_ns(clock).saturating_sub(shown)
             })
             .collect();
         lags.sort_unstable();

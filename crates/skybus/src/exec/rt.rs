@@ -192,6 +192,20 @@ impl Privileges {
     }
 }
 
+/// Installs `handler` for `signal` in the whole process, `SA_RESTART`, blocking nothing else
+/// while it runs. The handler must be async-signal-safe (atomics, thread-local cells, raw
+/// syscalls).
+pub fn set_signal_handler(signal: libc::c_int, handler: extern "C" fn(libc::c_int)) {
+    // SAFETY: a zeroed sigaction with a plain handler and an empty mask.
+    unsafe {
+        let mut sa: libc::sigaction = core::mem::zeroed();
+        sa.sa_sigaction = handler as *const () as usize;
+        sa.sa_flags = libc::SA_RESTART;
+        libc::sigemptyset(&mut sa.sa_mask);
+        libc::sigaction(signal, &sa, core::ptr::null_mut());
+    }
+}
+
 /// SCHED_FIFO at `priority` for the calling thread.
 pub fn set_fifo(priority: i32) -> Result<(), std::io::Error> {
     let param = libc::sched_param {

@@ -30,6 +30,7 @@
 
 use crate::config::Plan;
 use crate::exec::deadline::{RUNAWAY_BUDGETS, RUNAWAY_DEADLINES};
+use crate::exec::poke::thread_cpu_ns;
 use crate::status::{self, Mapped, ServicePage};
 use std::collections::HashMap;
 use std::sync::atomic::Ordering::{Acquire, Relaxed};
@@ -100,16 +101,6 @@ pub struct HealthMonitor {
     rejections: HashMap<(usize, u32, usize), (u64, u64)>,
     /// Tasks seen past their deadline.
     late: Late,
-}
-
-/// CPU time thread `tid` of process `pid` has run, ns (the first field of its `schedstat`).
-fn thread_cpu_ns(pid: u32, tid: u64) -> Option<u64> {
-    std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/schedstat"))
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
 }
 
 impl HealthMonitor {
